@@ -1,0 +1,1 @@
+"""fieldnav: overhead-camera potential-field navigation, distributed over Zenoh."""

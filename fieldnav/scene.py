@@ -1,0 +1,224 @@
+"""Scene files: the field, the camera that watches it, robots, goal and obstacles.
+
+A scene is TOML (see ``scenes/`` and docs/scene-format.md). Coordinates are field
+millimetres (origin at the field centre, x right, y up); headings are given in
+degrees in the file for people and held in radians here.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fieldnav.tomlfields import FieldError, Table, load_toml
+
+
+class SceneError(FieldError):
+    """A scene file is malformed; the message names the file and the field."""
+
+
+@dataclass(frozen=True)
+class Motion:
+    """Constant-velocity motion of an obstacle between two times (thesis figs 4.18-4.19)."""
+
+    velocity_mm_s: tuple[float, float]
+    start_s: float = 0.0
+    stop_s: float = math.inf
+
+    def offset_mm(self, t_s: float) -> tuple[float, float]:
+        moving_s = max(0.0, min(t_s, self.stop_s) - self.start_s)
+        return self.velocity_mm_s[0] * moving_s, self.velocity_mm_s[1] * moving_s
+
+
+@dataclass(frozen=True)
+class ObstacleShape:
+    """A red obstacle: a circle (centre, radius) or a polygon (vertices, CCW or CW)."""
+
+    kind: str  # "circle" | "polygon"
+    center_mm: tuple[float, float]
+    radius_mm: float = 0.0
+    vertices_mm: tuple[tuple[float, float], ...] = ()
+    motion: Motion | None = None
+
+    def at(self, t_s: float) -> "ObstacleShape":
+        """This obstacle where it is at time t_s (static obstacles return themselves)."""
+        if self.motion is None:
+            return self
+        dx, dy = self.motion.offset_mm(t_s)
+        return ObstacleShape(
+            kind=self.kind,
+            center_mm=(self.center_mm[0] + dx, self.center_mm[1] + dy),
+            radius_mm=self.radius_mm,
+            vertices_mm=tuple((x + dx, y + dy) for x, y in self.vertices_mm),
+            motion=None,
+        )
+
+    def outline_mm(self, spacing_mm: float = 10.0) -> np.ndarray:
+        """Boundary points (N×2, mm), at most spacing_mm apart."""
+        if self.kind == "circle":
+            n = max(12, int(math.ceil(2 * math.pi * self.radius_mm / spacing_mm)))
+            a = np.linspace(0.0, 2 * math.pi, n, endpoint=False)
+            return np.column_stack((self.center_mm[0] + self.radius_mm * np.cos(a),
+                                    self.center_mm[1] + self.radius_mm * np.sin(a)))
+        pts = np.asarray(self.vertices_mm, dtype=float)
+        out = []
+        for p, q in zip(pts, np.roll(pts, -1, axis=0)):
+            n = max(1, int(math.ceil(np.hypot(*(q - p)) / spacing_mm)))
+            t = np.arange(n)[:, None] / n
+            out.append(p + t * (q - p))
+        return np.vstack(out)
+
+
+@dataclass(frozen=True)
+class RobotStart:
+    id: int
+    x_mm: float
+    y_mm: float
+    theta_rad: float
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """The emulated overhead camera: orthographic, looking straight down at the centre."""
+
+    width_px: int = 640
+    height_px: int = 480
+    mm_per_px: float = 3.0
+    fps: float = 10.0
+    noise_sigma: float = 2.0        # grey levels, Gaussian sensor noise
+    blur_px: float = 0.0            # Gaussian blur sigma, pixels
+    brightness: float = 1.0         # global gain
+    gradient: float = 0.0           # brightness change across the image, fraction
+    vignette: float = 0.0           # darkening at the corners, fraction
+    floor_bgr: tuple[int, int, int] = (200, 200, 200)
+
+
+@dataclass(frozen=True)
+class Scene:
+    name: str
+    description: str
+    camera: CameraModel
+    robots: tuple[RobotStart, ...]
+    goal: tuple[float, float]
+    goal_radius_mm: float
+    obstacles: tuple[ObstacleShape, ...]
+    time_limit_s: float = 60.0
+    # What the thesis reports for this experiment, for the report's comparison column.
+    thesis_outcome: str = ""
+    source: str = ""
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def field_size_mm(self) -> tuple[float, float]:
+        return (self.camera.width_px * self.camera.mm_per_px,
+                self.camera.height_px * self.camera.mm_per_px)
+
+    def obstacles_at(self, t_s: float) -> tuple[ObstacleShape, ...]:
+        return tuple(o.at(t_s) for o in self.obstacles)
+
+
+_OBSTACLE_FIELDS = {"shape", "center_mm", "radius_mm", "size_mm", "angle_deg", "points_mm",
+                    "velocity_mm_s", "move_start_s", "move_stop_s", "arm_mm", "thickness_mm"}
+
+
+def _rotated_rect(cx: float, cy: float, w: float, h: float, angle_rad: float) -> tuple:
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    corners = [(-w / 2, -h / 2), (w / 2, -h / 2), (w / 2, h / 2), (-w / 2, h / 2)]
+    return tuple((cx + c * x - s * y, cy + s * x + c * y) for x, y in corners)
+
+
+def _polygon_area(vertices) -> float:
+    pts = np.asarray(vertices, dtype=float)
+    x, y = pts[:, 0], pts[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def _parse_obstacle(t: Table) -> ObstacleShape:
+    t.check_known(_OBSTACLE_FIELDS)
+    shape = t.string("shape", choices=("circle", "rect", "polygon"))
+    motion = None
+    if t.has("velocity_mm_s"):
+        start = t.number("move_start_s", 0.0, min=0.0)
+        stop = t.number("move_stop_s", math.inf, min=start) if t.has("move_stop_s") else math.inf
+        motion = Motion(t.point("velocity_mm_s"), start, stop)
+    if shape == "circle":
+        return ObstacleShape("circle", t.point("center_mm"), radius_mm=t.number("radius_mm", positive=True),
+                             motion=motion)
+    if shape == "rect":
+        cx, cy = t.point("center_mm")
+        w, h = t.point("size_mm")
+        if w <= 0 or h <= 0:
+            raise t.fail(t.name("size_mm"), f"both sides must be > 0, got [{w:g}, {h:g}]")
+        verts = _rotated_rect(cx, cy, w, h, math.radians(t.number("angle_deg", 0.0)))
+        return ObstacleShape("polygon", (cx, cy), vertices_mm=verts, motion=motion)
+    verts = tuple(t.points("points_mm", min_count=3))
+    if abs(_polygon_area(verts)) < 1.0:
+        raise t.fail(t.name("points_mm"), "polygon has no area (points are collinear or repeated)")
+    centroid = tuple(np.mean(np.asarray(verts), axis=0))
+    return ObstacleShape("polygon", (float(centroid[0]), float(centroid[1])), vertices_mm=verts, motion=motion)
+
+
+def _parse_camera(t: Table) -> CameraModel:
+    t.check_known({"width_px", "height_px", "mm_per_px", "fps", "noise_sigma", "blur_px",
+                   "brightness", "gradient", "vignette", "floor_bgr"})
+    d = CameraModel()
+    floor = t.data.get("floor_bgr", list(d.floor_bgr))
+    if (not isinstance(floor, list) or len(floor) != 3
+            or not all(isinstance(v, int) and 0 <= v <= 255 for v in floor)):
+        raise t.fail(t.name("floor_bgr"), f"expected [b, g, r] integers 0-255, got {floor!r}")
+    return CameraModel(
+        width_px=t.integer("width_px", d.width_px, min=64, max=4096),
+        height_px=t.integer("height_px", d.height_px, min=64, max=4096),
+        mm_per_px=t.number("mm_per_px", d.mm_per_px, positive=True),
+        fps=t.number("fps", d.fps, positive=True, max=1000),
+        noise_sigma=t.number("noise_sigma", d.noise_sigma, min=0, max=100),
+        blur_px=t.number("blur_px", d.blur_px, min=0, max=20),
+        brightness=t.number("brightness", d.brightness, positive=True, max=4),
+        gradient=t.number("gradient", d.gradient, min=-1, max=1),
+        vignette=t.number("vignette", d.vignette, min=0, max=1),
+        floor_bgr=tuple(floor),
+    )
+
+
+def parse_scene(data: dict, source: str) -> Scene:
+    top = Table(data, source, error=SceneError)
+    top.check_known({"name", "description", "camera", "robot", "robots", "goal", "obstacles",
+                     "time_limit_s", "thesis_outcome", "extra"})
+    camera = _parse_camera(top.table("camera", {}))
+    robot_tables = top.tables("robots") if top.has("robots") else [top.table("robot")]
+    robots = []
+    for r in robot_tables:
+        r.check_known({"id", "x_mm", "y_mm", "theta_deg"})
+        robots.append(RobotStart(r.integer("id", len(robots) + 1, min=0, max=250),
+                                 r.number("x_mm"), r.number("y_mm"),
+                                 math.radians(r.number("theta_deg", 0.0))))
+    ids = [r.id for r in robots]
+    if len(set(ids)) != len(ids):
+        raise top.fail("robots", f"robot ids must be unique, got {ids}")
+    g = top.table("goal")
+    g.check_known({"x_mm", "y_mm", "radius_mm"})
+    scene = Scene(
+        name=top.string("name", Path(source).stem),
+        description=top.string("description", ""),
+        camera=camera,
+        robots=tuple(robots),
+        goal=(g.number("x_mm"), g.number("y_mm")),
+        goal_radius_mm=g.number("radius_mm", 30.0, positive=True),
+        obstacles=tuple(_parse_obstacle(o) for o in top.tables("obstacles")),
+        time_limit_s=top.number("time_limit_s", 60.0, positive=True),
+        thesis_outcome=top.string("thesis_outcome", ""),
+        source=source,
+        extra=top.data.get("extra", {}),
+    )
+    half_w, half_h = (s / 2 for s in scene.field_size_mm)
+    for name, (x, y) in [("goal", scene.goal)] + [(f"robots[{i}]", (r.x_mm, r.y_mm)) for i, r in enumerate(robots)]:
+        if abs(x) > half_w or abs(y) > half_h:
+            raise top.fail(name, f"({x:g}, {y:g}) mm lies outside the camera's view "
+                                 f"(±{half_w:g} × ±{half_h:g} mm)")
+    return scene
+
+
+def load_scene(path: str | Path) -> Scene:
+    return parse_scene(load_toml(path, SceneError), str(path))
