@@ -34,6 +34,8 @@ class CameraFrame(msgspec.Struct, kw_only=True):
     encoding: str = "bgr8"
     # Known scale of an emulated orthographic camera; 0 when unknown (real camera).
     mm_per_px: float = 0.0
+    # Seconds since the emulated scene started (moving obstacles); 0 for a real camera.
+    scene_time_s: float = 0.0
 
 
 class RobotPose(msgspec.Struct, kw_only=True):

@@ -1,0 +1,1 @@
+"""Topology files: which processes run on which host, which robots, keys and rates (see README)."""

@@ -1,0 +1,224 @@
+"""The Zenoh side of every service: sessions, typed publishers, checked subscribers.
+
+Services are thin shells around pure algorithms; this module is the shell's wiring.
+A subscriber decodes each sample strictly, checks it (validity flag, freshness of its
+``stamp_ns``) and hands only good messages on; anything else is dropped with a
+counted, rate-limited log line naming the key and the reason, never a crash.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Callable, Generic, TypeVar
+
+import msgspec
+import zenoh
+
+from fieldnav.keys import Keys
+from fieldnav.messages import decoder, encode
+
+log = logging.getLogger("fieldnav.bus")
+
+M = TypeVar("M", bound=msgspec.Struct)
+
+DROP_LOG_INTERVAL_S = 2.0  # at most one log line per key and reason this often
+
+
+@dataclass
+class BusOptions:
+    """Where a process finds the rest of the system (DESIGN.md §2: --connect, --listen, --ns)."""
+
+    connect: list[str] = field(default_factory=list)
+    listen: list[str] = field(default_factory=list)
+    mode: str = "peer"
+    namespace: str = ""
+    multicast_scouting: bool = False
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> "BusOptions":
+        return cls(connect=list(args.connect or []), listen=list(args.listen or []),
+                   mode=args.mode, namespace=args.ns,
+                   multicast_scouting=args.scouting)
+
+
+def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group("zenoh")
+    group.add_argument("--connect", action="append", metavar="ENDPOINT",
+                       help="Zenoh endpoint to connect to, e.g. tcp/10.0.0.5:7447 (repeatable)")
+    group.add_argument("--listen", action="append", metavar="ENDPOINT",
+                       help="Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")
+    group.add_argument("--mode", choices=("peer", "client", "router"), default=None,
+                       help="Zenoh mode (default: client when --connect is given, else peer)")
+    group.add_argument("--ns", default="", metavar="NAME",
+                       help="namespace prefix for every key (NAME/field/poses, ...)")
+    group.add_argument("--scouting", action="store_true",
+                       help="enable multicast scouting (off by default: endpoints are explicit)")
+
+
+def resolve_mode(args: argparse.Namespace) -> None:
+    if args.mode is None:
+        args.mode = "client" if args.connect and not args.listen else "peer"
+
+
+def zenoh_config(options: BusOptions) -> zenoh.Config:
+    config = zenoh.Config()
+    config.insert_json5("mode", json.dumps(options.mode))
+    config.insert_json5("scouting/multicast/enabled", json.dumps(options.multicast_scouting))
+    if options.connect:
+        config.insert_json5("connect/endpoints", json.dumps(options.connect))
+    if options.listen:
+        config.insert_json5("listen/endpoints", json.dumps(options.listen))
+    return config
+
+
+class DropLog:
+    """Counts dropped inputs by (key, reason) and logs them without flooding."""
+
+    def __init__(self, service: str) -> None:
+        self.service = service
+        self.counts: Counter[tuple[str, str]] = Counter()
+        self._last_log: dict[tuple[str, str], float] = {}
+        self._lock = threading.Lock()
+
+    def drop(self, key: str, reason: str) -> None:
+        now = time.monotonic()
+        with self._lock:
+            self.counts[(key, reason)] += 1
+            count = self.counts[(key, reason)]
+            last = self._last_log.get((key, reason), -1e9)
+            if now - last < DROP_LOG_INTERVAL_S:
+                return
+            self._last_log[(key, reason)] = now
+        log.warning("%s: dropped input on %s: %s (%d so far)", self.service, key, reason, count)
+
+    def total(self) -> int:
+        with self._lock:
+            return sum(self.counts.values())
+
+
+class Publisher(Generic[M]):
+    """Publishes one message type on one key, numbering messages with ``seq``."""
+
+    def __init__(self, session: zenoh.Session, key: str, *, express: bool = False) -> None:
+        self.key = key
+        self._pub = session.declare_publisher(key, express=express)
+        self.seq = 0
+
+    def next_seq(self) -> int:
+        self.seq += 1
+        return self.seq
+
+    def put(self, message: msgspec.Struct) -> None:
+        self._pub.put(encode(message))
+
+
+class Bus:
+    """One Zenoh session for one service, with its key namespace and drop counters."""
+
+    def __init__(self, service: str, options: BusOptions) -> None:
+        self.service = service
+        self.options = options
+        self.keys = Keys(options.namespace)
+        self.drops = DropLog(service)
+        self._session: zenoh.Session | None = None
+        self._subscribers: list = []
+
+    def __enter__(self) -> "Bus":
+        try:
+            self._session = zenoh.open(zenoh_config(self.options))
+        except zenoh.ZError as exc:
+            raise RuntimeError(f"{self.service}: cannot open a Zenoh session "
+                               f"(connect={self.options.connect}, listen={self.options.listen}): {exc}") from None
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._session is not None:
+            for sub in self._subscribers:
+                try:
+                    sub.undeclare()
+                except Exception:  # the session may already be gone; closing matters more
+                    pass
+            self._subscribers.clear()
+            self._session.close()
+            self._session = None
+
+    @property
+    def session(self) -> zenoh.Session:
+        if self._session is None:
+            raise RuntimeError("bus is not open")
+        return self._session
+
+    def publisher(self, key: str, *, express: bool = False) -> Publisher:
+        return Publisher(self.session, key, express=express)
+
+    def subscribe(self, key: str, message_type: type[M], on_message: Callable[[str, M], None], *,
+                  max_age_s: float | None = None, clock_ns: Callable[[], int] = time.time_ns) -> None:
+        """Calls on_message(key, message) for every good message on key (may be a wildcard).
+
+        Drops, with a counted reason: undecodable bytes, messages flagged invalid, and
+        messages whose stamp_ns is older than max_age_s by the clock passed in.
+        """
+        decode = decoder(message_type).decode
+        max_age_ns = None if max_age_s is None else int(max_age_s * 1e9)
+
+        def callback(sample: zenoh.Sample) -> None:
+            sample_key = str(sample.key_expr)
+            try:
+                message = decode(sample.payload.to_bytes())
+            except (msgspec.DecodeError, msgspec.ValidationError) as exc:
+                self.drops.drop(sample_key, f"undecodable {message_type.__name__}: {exc}")
+                return
+            if getattr(message, "valid", True) is False:
+                self.drops.drop(sample_key, "flagged invalid by its sender")
+                return
+            if max_age_ns is not None:
+                age_ns = clock_ns() - message.stamp_ns
+                if age_ns > max_age_ns:
+                    self.drops.drop(sample_key, f"stale: {age_ns / 1e6:.0f} ms old (limit {max_age_s * 1e3:.0f} ms)")
+                    return
+            try:
+                on_message(sample_key, message)
+            except Exception:  # a bug in a handler must be visible but must not kill the session thread
+                log.exception("%s: handler for %s failed", self.service, sample_key)
+
+        self._subscribers.append(self.session.declare_subscriber(key, callback))
+
+
+class Latest(Generic[M]):
+    """The newest message per key, with a wake-up for whoever waits on it.
+
+    Where only the latest value matters (poses, commands, frames) older ones are
+    replaced, never queued, so a slow consumer never works on stale data.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._values: dict[str, M] = {}
+        self._fresh: set[str] = set()
+        self.updated = threading.Event()
+
+    def put(self, key: str, message: M) -> None:
+        with self._lock:
+            self._values[key] = message
+            self._fresh.add(key)
+        self.updated.set()
+
+    def take_fresh(self) -> dict[str, M]:
+        """The messages that arrived since the last call, newest per key."""
+        with self._lock:
+            fresh = {k: self._values[k] for k in self._fresh}
+            self._fresh.clear()
+            self.updated.clear()
+        return fresh
+
+    def snapshot(self) -> dict[str, M]:
+        with self._lock:
+            return dict(self._values)

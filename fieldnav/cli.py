@@ -1,0 +1,49 @@
+"""The one command-line program, ``fieldnav``: each subcommand lives in its own module.
+
+Modules are imported only when their subcommand runs, so ``fieldnav --help`` is fast
+and a service does not pay for the others' imports.
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+
+# subcommand -> (module:function taking argv and returning an exit code, one-line help)
+SUBCOMMANDS = {
+    "demo": ("fieldnav.demo:main", "run the whole loop in emulation and write a run folder"),
+    "up": ("fieldnav.launcher:main", "start the processes of a topology file (deploy/*.toml)"),
+    "router": ("fieldnav.services.router:main", "a Zenoh router for the other processes"),
+    "field-emu": ("fieldnav.services.field_emu.service:main", "emulated field and overhead camera"),
+    "camera": ("fieldnav.services.field_emu.camera_service:main", "a real camera through OpenCV"),
+    "robot-emu": ("fieldnav.services.robot_emu.service:main", "emulated robots (firmware C code in the loop)"),
+    "vision": ("fieldnav.services.vision.service:main", "vision service: frames in, field/poses out"),
+    "planner": ("fieldnav.services.planner.service:main", "planner service: poses in, wheel commands out"),
+    "radio": ("fieldnav.services.radio.main:main", "radio service, or `radio encode` to print a frame"),
+    "firmware": ("fieldnav.services.robot_emu.feed_cli:main", "`firmware feed FILE|-`: run bytes through the parser"),
+    "detect": ("fieldnav.services.vision.cli:main", "detect robots, goal and obstacles in one image"),
+    "scenario": ("fieldnav.scenario:main", "run thesis experiments in the lockstep runner; report"),
+    "bench": ("fieldnav.bench:main", "benchmarks (vision, lockstep runner)"),
+}
+
+
+def usage() -> str:
+    lines = ["usage: fieldnav <command> [options]   (fieldnav <command> --help for each)", "", "commands:"]
+    lines += [f"  {name:<10} {help_text}" for name, (_, help_text) in SUBCOMMANDS.items()]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(usage())
+        return 0
+    name, rest = argv[0], argv[1:]
+    if name not in SUBCOMMANDS:
+        print(f"fieldnav: unknown command {name!r}\n\n{usage()}", file=sys.stderr)
+        return 2
+    module_name, function_name = SUBCOMMANDS[name][0].split(":")
+    function = getattr(importlib.import_module(module_name), function_name)
+    try:
+        return int(function(rest) or 0)
+    except KeyboardInterrupt:
+        return 130

@@ -1,0 +1,225 @@
+"""``fieldnav demo``: the whole loop, emulated, as separate processes over Zenoh.
+
+Starts the demo topology (router, robot emulator, field/camera emulator, vision,
+planner, radio) on loopback with a free port, watches it from its own Zenoh
+session, and records a run folder: motion-history image, annotated movie, trace
+CSV, plots and ``summary.json``. Stops when the robot reaches the goal or the time
+limit passes; exits 0 only if the goal was reached without a collision.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import queue
+import socket
+import sys
+import threading
+import time
+from datetime import datetime
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from fieldnav.bus import Bus, BusOptions
+from fieldnav.launcher import Launcher
+from fieldnav.messages import CameraFrame, ControllerTrace, LinkStats, RadioTx, RobotTruth
+from fieldnav.runfolder.recorder import RunRecorder
+from fieldnav.scene import Scene, load_scene
+from fieldnav.topology import TopologyError, load_topology
+from fieldnav.world import ROBOT_RADIUS_MM, CollisionCounter, clearance_mm
+
+REACH_TOLERANCE_MM = 40.0   # the robot has reached the goal when its body is this close to the goal disc
+STARTUP_TIMEOUT_S = 30.0    # the first ground truth must arrive within this long
+PROGRESS_PERIOD_S = 0.5
+
+
+def free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def default_topology_path() -> Path:
+    return Path(str(resources.files("fieldnav.deploy").joinpath("demo.toml")))
+
+
+def goal_gap_mm(scene: Scene, x_mm: float, y_mm: float) -> float:
+    """Distance between the robot's body and the goal disc (thesis 3.3.2: radii subtracted)."""
+    return math.hypot(scene.goal[0] - x_mm, scene.goal[1] - y_mm) - ROBOT_RADIUS_MM - scene.goal_radius_mm
+
+
+class Watcher:
+    """Collects what the demo's own session hears; the main thread drains it in order."""
+
+    def __init__(self) -> None:
+        self.frames: queue.Queue[CameraFrame] = queue.Queue(maxsize=64)
+        self.truths: queue.Queue[RobotTruth] = queue.Queue()
+        self.traces: queue.Queue[ControllerTrace] = queue.Queue()
+        self.tx_first_sent: dict[int, int] = {}   # frame stamp -> first time its command hit the port
+        self.stats: LinkStats | None = None
+        self.frames_dropped = 0
+        self._lock = threading.Lock()
+
+    def on_frame(self, _key: str, frame: CameraFrame) -> None:
+        try:
+            self.frames.put_nowait(frame)
+        except queue.Full:  # the recorder fell behind; the movie skips a frame rather than lag
+            self.frames_dropped += 1
+
+    def on_truth(self, _key: str, truth: RobotTruth) -> None:
+        self.truths.put(truth)
+
+    def on_trace(self, _key: str, trace: ControllerTrace) -> None:
+        self.traces.put(trace)
+
+    def on_tx(self, _key: str, tx: RadioTx) -> None:
+        with self._lock:
+            self.tx_first_sent.setdefault(tx.stamp_ns, tx.sent_ns)
+
+    def on_stats(self, _key: str, stats: LinkStats) -> None:
+        self.stats = stats
+
+    def latencies_ms(self) -> np.ndarray:
+        with self._lock:
+            return np.array([(sent - stamp) / 1e6 for stamp, sent in self.tx_first_sent.items()])
+
+
+def _drain(q: queue.Queue):
+    while True:
+        try:
+            yield q.get_nowait()
+        except queue.Empty:
+            return
+
+
+def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, echo: bool) -> dict:
+    topology = load_topology(topology_path)
+    port = free_tcp_port()
+    topology = dataclasses.replace(topology, router=f"tcp/127.0.0.1:{port}")
+    scene = load_scene(topology.scene)
+    robot_id = topology.robots[0].id
+    limit_s = time_limit_s or scene.time_limit_s
+    out_dir.mkdir(parents=True, exist_ok=True)
+    watcher = Watcher()
+    collisions = CollisionCounter()
+    path_mm = 0.0
+    last_xy = None
+    reached = False
+    t0_ns = None
+    elapsed_s = 0.0
+    first_frame_ns = last_frame_ns = None
+    frames_seen = 0
+    recorder = None
+    latest_pose = None
+    latest_trace = None
+
+    with Launcher(topology, out_dir, echo=echo) as launcher, \
+            Bus("demo", BusOptions(connect=[topology.router], mode="client", namespace=topology.namespace)) as bus:
+        keys = bus.keys
+        bus.subscribe(keys.frame("*"), CameraFrame, watcher.on_frame)
+        bus.subscribe(keys.truth(robot_id), RobotTruth, watcher.on_truth)
+        bus.subscribe(keys.trace(robot_id), ControllerTrace, watcher.on_trace)
+        bus.subscribe(keys.radio_tx("*"), RadioTx, watcher.on_tx)
+        bus.subscribe(keys.radio_stats("*"), LinkStats, watcher.on_stats)
+        started = time.monotonic()
+        next_progress = started
+        print(f"demo: {scene.name}: {len(launcher.children)} processes on {topology.router}; "
+              f"run folder {out_dir}", file=sys.stderr, flush=True)
+        while True:
+            time.sleep(0.02)
+            if launcher.check():
+                break
+            for truth in _drain(watcher.truths):
+                if t0_ns is None:
+                    t0_ns = truth.stamp_ns
+                t_s = (truth.stamp_ns - t0_ns) / 1e9
+                if last_xy is not None:
+                    path_mm += math.hypot(truth.x_mm - last_xy[0], truth.y_mm - last_xy[1])
+                last_xy = (truth.x_mm, truth.y_mm)
+                clearance = clearance_mm(scene.obstacles_at(t_s), truth.x_mm, truth.y_mm)
+                touching = collisions.update(clearance)
+                latest_pose = (truth.x_mm, truth.y_mm, truth.theta_rad)
+                if recorder is not None:
+                    recorder.add_truth(t_s, truth.x_mm, truth.y_mm, truth.theta_rad,
+                                       truth.vl_mm_s, truth.vr_mm_s, clearance, touching)
+                elapsed_s = t_s
+                if goal_gap_mm(scene, truth.x_mm, truth.y_mm) <= REACH_TOLERANCE_MM:
+                    reached = True
+            for trace in _drain(watcher.traces):
+                latest_trace = trace
+                if recorder is not None and t0_ns is not None:
+                    recorder.add_trace((trace.stamp_ns - t0_ns) / 1e9, trace)
+            for frame in _drain(watcher.frames):
+                image = np.frombuffer(frame.data, np.uint8).reshape(frame.height, frame.width, 3)
+                frames_seen += 1
+                first_frame_ns = first_frame_ns or frame.stamp_ns
+                last_frame_ns = frame.stamp_ns
+                if recorder is None:
+                    recorder = RunRecorder(out_dir, image.copy(), frame.mm_per_px or scene.camera.mm_per_px,
+                                           topology.rates.camera_fps)
+                t_s = (frame.stamp_ns - (t0_ns or frame.stamp_ns)) / 1e9
+                recorder.add_frame(image, t_s, latest_pose, latest_trace)
+            now = time.monotonic()
+            if now >= next_progress:
+                gap = goal_gap_mm(scene, *latest_pose[:2]) if latest_pose else float("nan")
+                print(f"demo: t={elapsed_s:5.1f} s  goal {gap:6.0f} mm away  frames {frames_seen}  "
+                      f"clearance {collisions.min_clearance_mm:6.0f} mm", file=sys.stderr, flush=True)
+                next_progress = now + PROGRESS_PERIOD_S
+            if reached or elapsed_s > limit_s:
+                break
+            if t0_ns is None and now - started > STARTUP_TIMEOUT_S:
+                launcher.failures.append(f"no ground truth from the robot emulator within {STARTUP_TIMEOUT_S:g} s")
+                break
+        failures = list(launcher.failures)
+
+    latencies = watcher.latencies_ms()
+    frame_rate = ((frames_seen - 1) / ((last_frame_ns - first_frame_ns) / 1e9)
+                  if frames_seen > 1 and last_frame_ns > first_frame_ns else 0.0)
+    summary = {
+        "scene": scene.name,
+        "reached": reached,
+        "time_s": round(elapsed_s, 3),
+        "path_mm": round(path_mm, 1),
+        "min_clearance_mm": round(collisions.min_clearance_mm, 1) if math.isfinite(collisions.min_clearance_mm) else None,
+        "collisions": collisions.collisions,
+        "frame_rate_hz": round(frame_rate, 2),
+        "frames": frames_seen,
+        "latency_capture_to_serial_ms": {
+            "median": round(float(np.median(latencies)), 2) if latencies.size else None,
+            "p99": round(float(np.percentile(latencies, 99)), 2) if latencies.size else None,
+            "samples": int(latencies.size),
+        },
+        "failures": failures,
+    }
+    if recorder is not None:
+        summary["files"] = {k: str(v) for k, v in recorder.finish(summary).items()}
+    else:
+        (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="fieldnav demo", description=__doc__.splitlines()[0])
+    parser.add_argument("--topology", help="topology file (default: the packaged deploy/demo.toml)")
+    parser.add_argument("--out", help="run folder (default: runs/demo-<date-time>)")
+    parser.add_argument("--time-limit", type=float, help="seconds (default: the scene's time_limit_s)")
+    parser.add_argument("--verbose", action="store_true", help="echo every process's log lines")
+    args = parser.parse_args(argv)
+    out = Path(args.out or f"runs/demo-{datetime.now():%Y%m%d-%H%M%S}").resolve()
+    try:
+        summary = run_demo(Path(args.topology) if args.topology else default_topology_path(), out,
+                           args.time_limit, args.verbose)
+    except TopologyError as exc:
+        print(f"fieldnav demo: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps({k: v for k, v in summary.items() if k != "files"}, indent=2))
+    print(f"run folder: {out}")
+    for failure in summary["failures"]:
+        print(f"fieldnav demo: {failure}", file=sys.stderr)
+    ok = summary["reached"] and summary["collisions"] == 0 and not summary["failures"]
+    if not summary["reached"]:
+        print("fieldnav demo: the robot did not reach the goal", file=sys.stderr)
+    return 0 if ok else 1

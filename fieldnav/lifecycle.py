@@ -1,0 +1,33 @@
+"""How every fieldnav process starts and stops: logging, and SIGINT/SIGTERM as a stop request.
+
+A service's main loop waits on the returned event instead of sleeping, so a stop
+request ends it within one loop period and its Zenoh session is closed on the way out.
+"""
+from __future__ import annotations
+
+import logging
+import signal
+import sys
+import threading
+
+
+def setup_logging(service: str, verbose: bool = False) -> logging.Logger:
+    logging.basicConfig(
+        level=logging.DEBUG if verbose else logging.INFO,
+        format=f"%(asctime)s.%(msecs)03d {service} %(levelname)s %(message)s",
+        datefmt="%H:%M:%S",
+        stream=sys.stderr,
+    )
+    return logging.getLogger(f"fieldnav.{service}")
+
+
+def stop_event_on_signals() -> threading.Event:
+    """An event set by SIGINT or SIGTERM (the launcher stops children with SIGTERM)."""
+    stop = threading.Event()
+
+    def request_stop(signum, _frame):
+        stop.set()
+
+    signal.signal(signal.SIGINT, request_stop)
+    signal.signal(signal.SIGTERM, request_stop)
+    return stop

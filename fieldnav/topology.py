@@ -1,0 +1,270 @@
+"""The topology file: which processes run where, which robots, which keys and rates.
+
+One TOML file (``deploy/*.toml``) describes a whole system. ``fieldnav up`` reads it
+and starts the processes of one host; ``fieldnav up --print`` shows the process list
+and the topic table that it implies. Everything a process needs is turned into
+explicit command-line flags here, so each service also runs alone with the same flags.
+"""
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fieldnav.keys import Keys
+from fieldnav.tomlfields import FieldError, Table, load_toml
+
+
+class TopologyError(FieldError):
+    """A topology file is malformed; the message names the file and the field."""
+
+
+# The services a topology may name, and what each one is (the process list, in one place).
+SERVICES = {
+    "router": "Zenoh router every other process connects to",
+    "field-emu": "emulated field and overhead camera: renders the scene with the robots' ground truth",
+    "camera": "a real camera (device index, video file or stream URL) through OpenCV",
+    "robot-emu": "emulated robots of one radio link: firmware C code, motors, kinematics",
+    "vision": "finds robots, goal and obstacles in camera frames",
+    "planner": "the layered potential-field controller: poses in, wheel commands out",
+    "radio": "frames commands into radio packets on a serial port",
+}
+
+# Start order: the router first, then whatever owns a serial port before its users.
+_START_ORDER = ["router", "robot-emu", "field-emu", "camera", "vision", "planner", "radio"]
+
+
+@dataclass(frozen=True)
+class Rates:
+    camera_fps: float = 10.0      # frames per second the emulated or real camera delivers
+    truth_hz: float = 50.0        # ground-truth publications per second per robot
+    radio_max_hz: float = 50.0    # frames per second per link at most (the link budget may be lower)
+    stats_hz: float = 1.0         # link statistics per second
+
+
+@dataclass(frozen=True)
+class Link:
+    name: str
+    port: str = "pty"             # "pty" (emulation), a device path, or a pyserial URL
+    baud: int = 9600
+    bit_flip_rate: float = 0.0    # per bit, applied by the emulated receiver
+    drop_rate: float = 0.0        # per byte
+    truncate_rate: float = 0.0    # per frame: the rest of the frame is lost
+
+
+@dataclass(frozen=True)
+class Robot:
+    id: int
+    link: str
+
+
+@dataclass(frozen=True)
+class Process:
+    service: str
+    host: str
+    options: dict
+    where: str                    # "processes[3]", for messages
+
+    @property
+    def label(self) -> str:
+        detail = self.options.get("link") or self.options.get("cam") or ""
+        return f"{self.service}:{detail}" if detail else self.service
+
+
+@dataclass(frozen=True)
+class Topology:
+    name: str
+    source: Path
+    namespace: str
+    router: str
+    scene: Path | None
+    rates: Rates
+    links: dict[str, Link]
+    robots: tuple[Robot, ...]
+    processes: tuple[Process, ...]
+    hosts: dict[str, str] = field(default_factory=dict)
+
+    def robots_on(self, link: str) -> list[int]:
+        return [r.id for r in self.robots if r.link == link]
+
+    def processes_for(self, host: str | None) -> list[Process]:
+        chosen = [p for p in self.processes if host is None or p.host == host]
+        return sorted(chosen, key=lambda p: _START_ORDER.index(p.service))
+
+    def topics(self) -> list[tuple[str, str, str]]:
+        """(key, publisher, rate) for every key the processes publish."""
+        keys = Keys(self.namespace)
+        rows = []
+        for p in self.processes:
+            if p.service in ("field-emu", "camera"):
+                rows.append((keys.frame(p.options.get("cam", "cam0")), p.label, f"{self.rates.camera_fps:g} Hz"))
+            elif p.service == "vision":
+                rows.append((keys.poses(), p.label, "per frame"))
+            elif p.service == "planner":
+                for rid in p.options.get("robots") or [r.id for r in self.robots]:
+                    rows.append((keys.cmd(rid), p.label, "per poses"))
+                    rows.append((keys.trace(rid), p.label, "per poses"))
+            elif p.service == "robot-emu":
+                for rid in self.robots_on(p.options["link"]):
+                    rows.append((keys.truth(rid), p.label, f"{self.rates.truth_hz:g} Hz"))
+            elif p.service == "radio":
+                link = p.options["link"]
+                rows.append((keys.radio_tx(link), p.label, f"≤ {self.rates.radio_max_hz:g} Hz"))
+                rows.append((keys.radio_stats(link), p.label, f"{self.rates.stats_hz:g} Hz"))
+        return rows
+
+
+_PROCESS_FIELDS = {
+    "router": {"listen"},
+    "field-emu": {"cam", "scene", "seed"},
+    "camera": {"cam", "source", "mm_per_px"},
+    "robot-emu": {"link", "seed"},
+    "vision": {"cam", "config"},
+    "planner": {"robots", "navigator", "params"},
+    "radio": {"link"},
+}
+
+
+def parse_topology(data: dict, source: Path) -> Topology:
+    top = Table(data, str(source), error=TopologyError)
+    top.check_known({"name", "namespace", "router", "scene", "rates", "links", "robots", "processes", "hosts"})
+    base = source.parent
+
+    r = top.table("rates", {})
+    r.check_known({"camera_fps", "truth_hz", "radio_max_hz", "stats_hz"})
+    d = Rates()
+    rates = Rates(
+        camera_fps=r.number("camera_fps", d.camera_fps, positive=True, max=1000),
+        truth_hz=r.number("truth_hz", d.truth_hz, positive=True, max=1000),
+        radio_max_hz=r.number("radio_max_hz", d.radio_max_hz, positive=True, max=1000),
+        stats_hz=r.number("stats_hz", d.stats_hz, positive=True, max=100),
+    )
+
+    links: dict[str, Link] = {}
+    for t in top.tables("links"):
+        t.check_known({"name", "port", "baud", "bit_flip_rate", "drop_rate", "truncate_rate"})
+        name = t.string("name")
+        if name in links:
+            raise t.fail(t.name("name"), f"link {name!r} is defined twice")
+        links[name] = Link(name, t.string("port", "pty"), t.integer("baud", 9600, min=300, max=4_000_000),
+                           t.number("bit_flip_rate", 0.0, min=0, max=1), t.number("drop_rate", 0.0, min=0, max=1),
+                           t.number("truncate_rate", 0.0, min=0, max=1))
+
+    robots = []
+    for t in top.tables("robots"):
+        t.check_known({"id", "link"})
+        rid = t.integer("id", min=0, max=250)
+        link = t.string("link")
+        if link not in links:
+            raise t.fail(t.name("link"), f"no link named {link!r} (links: {', '.join(links) or 'none'})")
+        if any(x.id == rid for x in robots):
+            raise t.fail(t.name("id"), f"robot id {rid} is used twice")
+        robots.append(Robot(rid, link))
+
+    hosts_table = top.table("hosts", {"local": "127.0.0.1"})
+    hosts = {k: str(v) for k, v in hosts_table.data.items()}
+
+    processes = []
+    for t in top.tables("processes"):
+        service = t.string("service", choices=tuple(SERVICES))
+        t.check_known({"service", "host"} | _PROCESS_FIELDS[service])
+        host = t.string("host", next(iter(hosts)))
+        if host not in hosts:
+            raise t.fail(t.name("host"), f"no host named {host!r} in [hosts] ({', '.join(hosts)})")
+        options = {k: v for k, v in t.data.items() if k not in ("service", "host")}
+        if service in ("robot-emu", "radio"):
+            link = t.string("link")
+            if link not in links:
+                raise t.fail(t.name("link"), f"no link named {link!r}")
+        if service == "planner" and "robots" in options:
+            ids = options["robots"]
+            if not isinstance(ids, list) or not all(isinstance(i, int) for i in ids):
+                raise t.fail(t.name("robots"), "expected a list of robot ids")
+            unknown = [i for i in ids if i not in {r.id for r in robots}]
+            if unknown:
+                raise t.fail(t.name("robots"), f"robot {unknown[0]} is not in [[robots]]")
+        for path_field in ("scene", "config", "params"):
+            if path_field in options:
+                options[path_field] = str((base / t.string(path_field)).resolve())
+        processes.append(Process(service, host, options, t.where))
+
+    scene = None
+    if top.has("scene"):
+        scene = (base / top.string("scene")).resolve()
+        if not scene.exists():
+            raise top.fail("scene", f"file not found: {scene}")
+    needs_scene = [p for p in processes if p.service in ("field-emu", "robot-emu") and "scene" not in p.options]
+    if needs_scene and scene is None:
+        raise top.fail(needs_scene[0].where, f"{needs_scene[0].service} needs a scene (top-level scene = ...)")
+
+    routers = [p for p in processes if p.service == "router"]
+    if len(routers) > 1:
+        raise top.fail(routers[1].where, "only one router per topology")
+
+    return Topology(
+        name=top.string("name", source.stem),
+        source=source,
+        namespace=top.string("namespace", ""),
+        router=top.string("router", "tcp/127.0.0.1:7447"),
+        scene=scene,
+        rates=rates,
+        links=links,
+        robots=tuple(robots),
+        processes=tuple(processes),
+        hosts=hosts,
+    )
+
+
+def load_topology(path: str | Path) -> Topology:
+    path = Path(path)
+    return parse_topology(load_toml(path, TopologyError), path)
+
+
+def pty_path(run_dir: Path, link: str) -> Path:
+    return run_dir / f"{link}.pty"
+
+
+def command_for(topology: Topology, process: Process, run_dir: Path) -> list[str]:
+    """The command line that starts one process of the topology."""
+    o = process.options
+    argv = [sys.executable, "-m", "fieldnav", process.service, "--ns", topology.namespace]
+    if process.service == "router":
+        argv += ["--listen", o.get("listen", topology.router)]
+    else:
+        argv += ["--connect", topology.router]
+    robots_all = ",".join(str(r.id) for r in topology.robots)
+    if process.service == "field-emu":
+        argv += ["--scene", o.get("scene", str(topology.scene)), "--cam", o.get("cam", "cam0"),
+                 "--fps", f"{topology.rates.camera_fps:g}", "--seed", str(o.get("seed", 0))]
+    elif process.service == "camera":
+        argv += ["--source", str(o["source"]), "--cam", o.get("cam", "cam0"),
+                 "--fps", f"{topology.rates.camera_fps:g}"]
+        if "mm_per_px" in o:
+            argv += ["--mm-per-px", str(o["mm_per_px"])]
+    elif process.service == "robot-emu":
+        link = topology.links[o["link"]]
+        ids = ",".join(str(i) for i in topology.robots_on(link.name))
+        argv += ["--scene", o.get("scene", str(topology.scene)), "--link", link.name, "--robots", ids,
+                 "--truth-hz", f"{topology.rates.truth_hz:g}", "--seed", str(o.get("seed", 0)),
+                 "--bit-flip-rate", f"{link.bit_flip_rate:g}", "--drop-rate", f"{link.drop_rate:g}",
+                 "--truncate-rate", f"{link.truncate_rate:g}"]
+        if link.port == "pty":
+            argv += ["--pty", str(pty_path(run_dir, link.name))]
+        else:
+            argv += ["--from-zenoh"]
+    elif process.service == "vision":
+        argv += ["--cam", o.get("cam", "cam0"), "--robots", robots_all]
+        if "config" in o:
+            argv += ["--config", o["config"]]
+    elif process.service == "planner":
+        ids = ",".join(str(i) for i in (o.get("robots") or [r.id for r in topology.robots]))
+        argv += ["--robots", ids, "--navigator", o.get("navigator", "thesis")]
+        if "params" in o:
+            argv += ["--params", o["params"]]
+    elif process.service == "radio":
+        link = topology.links[o["link"]]
+        port = str(pty_path(run_dir, link.name)) if link.port == "pty" else link.port
+        argv += ["--link", link.name, "--port", port, "--baud", str(link.baud),
+                 "--robots", ",".join(str(i) for i in topology.robots_on(link.name)),
+                 "--max-hz", f"{topology.rates.radio_max_hz:g}", "--stats-hz", f"{topology.rates.stats_hz:g}"]
+    return argv

@@ -1,0 +1,50 @@
+"""Ground-truth geometry of the emulated world: clearance and collisions.
+
+Collisions are judged here, from the scene's geometry and the robot's true pose,
+never from what the controller believed.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from fieldnav.scene import ObstacleShape
+
+ROBOT_RADIUS_MM = 90.0  # the robot's body (the dark marker disc), mm
+
+
+def distance_to_obstacle_mm(obstacle: ObstacleShape, x_mm: float, y_mm: float) -> float:
+    """Signed distance from a point to an obstacle's boundary: negative inside it."""
+    if obstacle.kind == "circle":
+        return math.hypot(x_mm - obstacle.center_mm[0], y_mm - obstacle.center_mm[1]) - obstacle.radius_mm
+    contour = np.asarray(obstacle.vertices_mm, dtype=np.float32).reshape(-1, 1, 2)
+    # pointPolygonTest is positive inside; we want positive outside.
+    return -float(cv2.pointPolygonTest(contour, (float(x_mm), float(y_mm)), True))
+
+
+def clearance_mm(obstacles: tuple[ObstacleShape, ...], x_mm: float, y_mm: float,
+                 robot_radius_mm: float = ROBOT_RADIUS_MM) -> float:
+    """Gap between the robot's body and the nearest obstacle (negative: overlapping)."""
+    if not obstacles:
+        return math.inf
+    return min(distance_to_obstacle_mm(o, x_mm, y_mm) for o in obstacles) - robot_radius_mm
+
+
+@dataclass
+class CollisionCounter:
+    """Counts collision episodes: entering contact counts once, however long it lasts."""
+
+    collisions: int = 0
+    min_clearance_mm: float = math.inf
+    in_contact: bool = False
+
+    def update(self, clearance: float) -> bool:
+        self.min_clearance_mm = min(self.min_clearance_mm, clearance)
+        touching = clearance < 0.0
+        if touching and not self.in_contact:
+            self.collisions += 1
+        self.in_contact = touching
+        return touching

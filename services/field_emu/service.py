@@ -1,0 +1,65 @@
+"""``fieldnav field-emu``: the emulated field and its overhead camera.
+
+Holds the scene (goal, obstacles, their motion), takes each robot's ground truth
+from ``robot/<id>/truth`` and renders the camera frames the real camera would see,
+at the configured frame rate, onto ``camera/<cam>/frame``.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+from fieldnav.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
+from fieldnav.lifecycle import setup_logging, stop_event_on_signals
+from fieldnav.messages import CameraFrame, RobotTruth
+from fieldnav.scene import SceneError, load_scene
+from fieldnav.services.field_emu.render import Renderer
+from fieldnav.services.vision.config import load_vision_config
+
+TRUTH_MAX_AGE_S = 0.5  # a robot whose truth is older than this is not drawn
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="fieldnav field-emu", description=__doc__.splitlines()[0])
+    parser.add_argument("--scene", required=True, help="scene file (TOML)")
+    parser.add_argument("--cam", default="cam0", help="camera name in the key camera/<cam>/frame")
+    parser.add_argument("--fps", type=float, default=0.0, help="frame rate (default: the scene's camera fps)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the camera noise")
+    add_bus_arguments(parser)
+    args = parser.parse_args(argv)
+    resolve_mode(args)
+    log = setup_logging("field-emu")
+    try:
+        scene = load_scene(args.scene)
+    except SceneError as exc:
+        log.error("%s", exc)
+        return 2
+    fps = args.fps or scene.camera.fps
+    renderer = Renderer(scene, load_vision_config().marker, seed=args.seed)
+    stop = stop_event_on_signals()
+    truths: Latest[RobotTruth] = Latest()
+    with Bus("field-emu", BusOptions.from_args(args)) as bus:
+        bus.subscribe(bus.keys.truth("*"), RobotTruth, truths.put, max_age_s=TRUTH_MAX_AGE_S)
+        frames = bus.publisher(bus.keys.frame(args.cam))
+        log.info("rendering %s at %g fps onto %s", scene.name, fps, frames.key)
+        period_s = 1.0 / fps
+        start = time.monotonic()
+        next_frame = start
+        while not stop.is_set():
+            stamp_ns = time.time_ns()
+            now_ns = stamp_ns
+            robots = [t for t in truths.snapshot().values()
+                      if now_ns - t.stamp_ns < TRUTH_MAX_AGE_S * 1e9 and t.running]
+            image = renderer.render(robots, time.monotonic() - start)
+            frames.put(CameraFrame(seq=frames.next_seq(), stamp_ns=stamp_ns, cam=args.cam,
+                                   width=image.shape[1], height=image.shape[0], data=image.tobytes(),
+                                   mm_per_px=scene.camera.mm_per_px,
+                                   scene_time_s=time.monotonic() - start))
+            next_frame += period_s
+            delay = next_frame - time.monotonic()
+            if delay < -period_s:  # fell behind by more than a frame: do not burst to catch up
+                next_frame = time.monotonic()
+                delay = 0.0
+            stop.wait(max(0.0, delay))
+    log.info("stopped after %d frames", frames.seq)
+    return 0

@@ -1,0 +1,108 @@
+"""``fieldnav planner``: ``field/poses`` in, ``robot/<id>/cmd`` (and its trace) out.
+
+A thin shell around the navigator: it builds each robot's perception from the
+newest poses, calls the navigator with the frame's time as the clock, and carries
+the frame's ``stamp_ns`` onto the command. A robot that vision lost, or poses that
+stop coming, get a stop command. Parameters can be changed live by publishing a
+msgpack map of overrides on ``params/planner`` (the thesis's control dialog).
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import msgspec
+
+from fieldnav.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
+from fieldnav.lifecycle import setup_logging, stop_event_on_signals
+from fieldnav.messages import ControllerTrace, FieldPoses, WheelCommand
+from fieldnav.services.planner.params import load_params
+from fieldnav.services.planner.perception import Perception
+from fieldnav.services.planner.registry import get_navigator, new_state
+from fieldnav.tomlfields import FieldError
+
+POSES_MAX_AGE_S = 0.5     # poses older than this are stale on arrival and dropped
+POSES_TIMEOUT_S = 0.3     # no poses for this long: command the robots to stop
+WAIT_PERIOD_S = 0.05
+
+
+def plan_robot(navigator, params, state, poses: FieldPoses, robot_id: int, seq: int):
+    """One decision for one robot: (WheelCommand, ControllerTrace | None)."""
+    perception = Perception.from_poses(poses, robot_id)
+    if perception is None:
+        return WheelCommand(seq=seq, stamp_ns=poses.stamp_ns, robot_id=robot_id,
+                            vl_mm_s=0.0, vr_mm_s=0.0, ctrl="stop"), None
+    decision = navigator(perception, params, state, poses.stamp_ns / 1e9)
+    command = WheelCommand(seq=seq, stamp_ns=poses.stamp_ns, robot_id=robot_id,
+                           vl_mm_s=decision.vl_mm_s, vr_mm_s=decision.vr_mm_s, ctrl=decision.ctrl)
+    trace = ControllerTrace(seq=seq, stamp_ns=poses.stamp_ns, robot_id=robot_id, **decision.trace)
+    return command, trace
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="fieldnav planner", description=__doc__.splitlines()[0])
+    parser.add_argument("--robots", default="1", help="comma-separated robot ids to drive")
+    parser.add_argument("--navigator", default="thesis",
+                        help="navigator name, or module:function of a plug-in (default: thesis)")
+    parser.add_argument("--params", help="controller parameter file (default: the packaged one)")
+    add_bus_arguments(parser)
+    args = parser.parse_args(argv)
+    resolve_mode(args)
+    log = setup_logging("planner")
+    try:
+        params = load_params(args.params)
+        navigator = get_navigator(args.navigator)
+        robot_ids = [int(i) for i in args.robots.split(",") if i.strip()]
+    except (FieldError, ValueError, LookupError) as exc:
+        log.error("%s", exc)
+        return 2
+    states = {rid: new_state() for rid in robot_ids}
+    stop = stop_event_on_signals()
+    latest: Latest[FieldPoses] = Latest()
+    overrides: Latest[dict] = Latest()
+    with Bus("planner", BusOptions.from_args(args)) as bus:
+        bus.subscribe(bus.keys.poses(), FieldPoses, latest.put, max_age_s=POSES_MAX_AGE_S)
+
+        def on_params(sample) -> None:
+            try:
+                change = msgspec.msgpack.decode(sample.payload.to_bytes(), type=dict)
+            except msgspec.DecodeError as exc:
+                bus.drops.drop(str(sample.key_expr), f"undecodable parameter map: {exc}")
+                return
+            overrides.put("params", change)
+            latest.updated.set()
+
+        bus.session.declare_subscriber(bus.keys.params("planner"), on_params)
+        cmd_pubs = {rid: bus.publisher(bus.keys.cmd(rid), express=True) for rid in robot_ids}
+        trace_pubs = {rid: bus.publisher(bus.keys.trace(rid)) for rid in robot_ids}
+        log.info("driving robots %s with navigator %s", robot_ids, args.navigator)
+        last_poses = time.monotonic()
+        stopped_for_timeout = False
+        while not stop.is_set():
+            latest.updated.wait(WAIT_PERIOD_S)
+            for change in overrides.take_fresh().values():
+                try:
+                    params = params.replace(**change)
+                    log.info("parameters changed: %s", change)
+                except (ValueError, TypeError) as exc:
+                    log.warning("rejected parameter change %s: %s", change, exc)
+            fresh = latest.take_fresh()
+            if not fresh:
+                if time.monotonic() - last_poses > POSES_TIMEOUT_S and not stopped_for_timeout:
+                    log.warning("no poses for %.0f ms: stopping robots", POSES_TIMEOUT_S * 1e3)
+                    for rid in robot_ids:
+                        pub = cmd_pubs[rid]
+                        pub.put(WheelCommand(seq=pub.next_seq(), stamp_ns=time.time_ns(), robot_id=rid,
+                                             vl_mm_s=0.0, vr_mm_s=0.0, ctrl="stop"))
+                    stopped_for_timeout = True
+                continue
+            last_poses = time.monotonic()
+            stopped_for_timeout = False
+            poses = next(iter(fresh.values()))
+            for rid in robot_ids:
+                command, trace = plan_robot(navigator, params, states[rid], poses, rid, cmd_pubs[rid].next_seq())
+                cmd_pubs[rid].put(command)
+                if trace is not None:
+                    trace_pubs[rid].put(trace)
+    log.info("stopped")
+    return 0

@@ -1,0 +1,70 @@
+"""``fieldnav vision``: camera frames in, ``field/poses`` out.
+
+Only the newest frame matters: a frame that arrives while one is being processed
+replaces any waiting frame, so vision never works through a backlog.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from fieldnav.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
+from fieldnav.lifecycle import setup_logging, stop_event_on_signals
+from fieldnav.messages import CameraFrame
+from fieldnav.services.vision.config import load_vision_config
+from fieldnav.services.vision.pipeline import VisionPipeline
+from fieldnav.tomlfields import FieldError
+
+FRAME_MAX_AGE_S = 0.5  # older frames are dropped: their poses would be stale on arrival
+WAIT_PERIOD_S = 0.1    # how often the loop looks at the stop request when no frame comes
+
+
+def frame_image(frame: CameraFrame) -> np.ndarray:
+    expected = frame.width * frame.height * 3
+    if frame.encoding != "bgr8" or len(frame.data) != expected:
+        raise ValueError(f"frame {frame.seq}: expected bgr8 {frame.width}x{frame.height} "
+                         f"({expected} bytes), got {frame.encoding} with {len(frame.data)} bytes")
+    return np.frombuffer(frame.data, dtype=np.uint8).reshape(frame.height, frame.width, 3)
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="fieldnav vision", description=__doc__.splitlines()[0])
+    parser.add_argument("--cam", default="cam0", help="camera name (key camera/<cam>/frame)")
+    parser.add_argument("--robots", default="1", help="comma-separated robot ids to track")
+    parser.add_argument("--config", help="vision configuration file (default: the packaged one)")
+    add_bus_arguments(parser)
+    args = parser.parse_args(argv)
+    resolve_mode(args)
+    log = setup_logging("vision")
+    try:
+        config = load_vision_config(args.config)
+        robot_ids = [int(i) for i in args.robots.split(",") if i.strip()]
+    except FieldError as exc:
+        log.error("%s", exc)
+        return 2
+    pipeline = VisionPipeline(config, robot_ids=robot_ids)
+    stop = stop_event_on_signals()
+    frames: Latest[CameraFrame] = Latest()
+    with Bus("vision", BusOptions.from_args(args)) as bus:
+        bus.subscribe(bus.keys.frame(args.cam), CameraFrame, frames.put, max_age_s=FRAME_MAX_AGE_S)
+        poses = bus.publisher(bus.keys.poses())
+        log.info("watching %s for robots %s", bus.keys.frame(args.cam), robot_ids)
+        while not stop.is_set():
+            if not frames.updated.wait(WAIT_PERIOD_S):
+                continue
+            for key, frame in frames.take_fresh().items():
+                try:
+                    image = frame_image(frame)
+                except ValueError as exc:
+                    bus.drops.drop(key, str(exc))
+                    continue
+                started = time.perf_counter_ns()
+                result = pipeline.process(image, stamp_ns=frame.stamp_ns, seq=poses.next_seq(),
+                                          mm_per_px=frame.mm_per_px)
+                result.cam = frame.cam
+                result.process_ns = time.perf_counter_ns() - started
+                poses.put(result)
+    log.info("stopped after %d frames", poses.seq)
+    return 0

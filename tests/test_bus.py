@@ -1,0 +1,70 @@
+"""The bus drops bad input with a counted reason and delivers good messages."""
+from __future__ import annotations
+
+import threading
+import time
+
+from fieldnav.bus import Bus, Latest
+from fieldnav.keys import Keys
+from fieldnav.messages import WheelCommand, encode
+
+
+def wait_until(predicate, timeout_s=5.0):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def test_keys_under_namespace():
+    keys = Keys("teamA")
+    assert keys.poses() == "teamA/field/poses"
+    assert keys.cmd(3) == "teamA/robot/3/cmd"
+    assert Keys().truth(1) == "robot/1/truth"
+    assert Keys.robot_id_of("teamA/robot/7/cmd") == 7
+
+
+def test_good_messages_arrive_and_bad_ones_are_counted(router_options, client_options):
+    received: Latest[WheelCommand] = Latest()
+    with Bus("router", router_options), Bus("rx", client_options) as rx, Bus("tx", client_options) as tx:
+        key = rx.keys.cmd(1)
+        rx.subscribe(key, WheelCommand, received.put, max_age_s=1.0)
+        time.sleep(0.3)  # let the subscription propagate through the router
+        raw = tx.session.declare_publisher(key)
+        now = time.time_ns()
+        raw.put(b"\x93not a command")                                          # undecodable
+        raw.put(encode(WheelCommand(seq=1, stamp_ns=now - 5_000_000_000, robot_id=1,
+                                    vl_mm_s=10, vr_mm_s=10)))                  # stale by 5 s
+        raw.put(encode(WheelCommand(seq=2, stamp_ns=now, robot_id=1, vl_mm_s=1, vr_mm_s=1,
+                                    valid=False)))                             # flagged invalid
+        raw.put(encode(WheelCommand(seq=3, stamp_ns=now, robot_id=1, vl_mm_s=50, vr_mm_s=60)))
+        assert wait_until(lambda: received.snapshot())
+        assert wait_until(lambda: rx.drops.total() == 3)
+        command = received.snapshot()[key]
+        assert (command.seq, command.vl_mm_s, command.vr_mm_s) == (3, 50, 60)
+        reasons = sorted(reason.split(":")[0] for (_, reason) in rx.drops.counts)
+        assert reasons == ["flagged invalid by its sender", "stale", "undecodable WheelCommand"]
+
+
+def test_latest_keeps_only_the_newest_value():
+    latest: Latest[int] = Latest()
+    for i in range(5):
+        latest.put("k", i)
+    assert latest.take_fresh() == {"k": 4}
+    assert latest.take_fresh() == {}
+    assert not latest.updated.is_set()
+
+
+def test_session_closes_without_hanging(client_options, router_options):
+    done = threading.Event()
+
+    def open_and_close():
+        with Bus("router", router_options), Bus("c", client_options):
+            pass
+        done.set()
+
+    t = threading.Thread(target=open_and_close, daemon=True)
+    t.start()
+    assert done.wait(10.0)

@@ -1,0 +1,75 @@
+"""Topology files: validation names the file and field; the plan lists processes and keys."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from fieldnav.topology import TopologyError, command_for, load_topology
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    (tmp_path / "scene.toml").write_text((REPO / "scenes" / "demo.toml").read_text())
+    path = tmp_path / "topo.toml"
+    path.write_text(text)
+    return path
+
+
+BASE = """
+name = "t"
+scene = "scene.toml"
+[[links]]
+name = "radio0"
+[[robots]]
+id = 1
+link = "radio0"
+"""
+
+
+def test_demo_topology_loads_and_lists_topics():
+    topology = load_topology(REPO / "deploy" / "demo.toml")
+    services = [p.service for p in topology.processes_for(None)]
+    assert services == ["router", "robot-emu", "field-emu", "vision", "planner", "radio"]
+    keys = [k for k, _, _ in topology.topics()]
+    assert {"camera/cam0/frame", "field/poses", "robot/1/cmd", "robot/1/truth", "radio/radio0/tx"} <= set(keys)
+
+
+def test_every_topology_in_deploy_loads():
+    for path in sorted((REPO / "deploy").glob("*.toml")):
+        assert load_topology(path).processes, path
+
+
+def test_commands_carry_endpoints_and_namespace(tmp_path):
+    path = write(tmp_path, 'namespace = "teamA"\nrouter = "tcp/127.0.0.1:9999"\n' + BASE
+                 + '[[processes]]\nservice = "radio"\nlink = "radio0"\n')
+    topology = load_topology(path)
+    argv = command_for(topology, topology.processes[0], tmp_path)
+    assert argv[3:] [:6] == ["radio", "--ns", "teamA", "--connect", "tcp/127.0.0.1:9999", "--link"]
+    assert str(tmp_path / "radio0.pty") in argv
+
+
+@pytest.mark.parametrize("extra, message", [
+    ('[[processes]]\nservice = "teleporter"\n', "processes[0].service: must be one of"),
+    ('[[processes]]\nservice = "radio"\nlink = "nope"\n', "processes[0].link: no link named 'nope'"),
+    ('[[processes]]\nservice = "vision"\nfps = 3\n', "processes[0].fps: unknown field"),
+    ('[[processes]]\nservice = "planner"\nrobots = [9]\n', "processes[0].robots: robot 9 is not in"),
+    ('[rates]\ncamera_fps = -1\n', "rates.camera_fps: must be > 0"),
+    ('[[robots]]\nid = 1\nlink = "radio0"\n', "robots[1].id: robot id 1 is used twice"),
+])
+def test_bad_topologies_name_the_field(tmp_path, extra, message):
+    path = write(tmp_path, BASE + extra)
+    with pytest.raises(TopologyError) as info:
+        load_topology(path)
+    assert str(path) in str(info.value)
+    assert message in str(info.value)
+
+
+def test_missing_file_and_bad_toml(tmp_path):
+    with pytest.raises(TopologyError, match="file not found"):
+        load_topology(tmp_path / "absent.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("name = \n")
+    with pytest.raises(TopologyError, match="not valid TOML"):
+        load_topology(bad)
