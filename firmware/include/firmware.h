@@ -19,7 +19,7 @@
 /* PI gains, duty % per (mm/s) and duty % per (mm/s·s); tuned on the emulated robot
  * (services/robot_emu/robot.py RobotParams, tests/test_robot_emu.py step response). */
 #define FW_KP_PCT_PER_MM_S 0.06f
-#define FW_KI_PCT_PER_MM 1.6f
+#define FW_KI_PCT_PER_MM 3.0f
 #define FW_DUTY_LIMIT_PCT 100.0f
 /* Wheel travel per encoder count: 2π · 25 mm wheel radius / 3000 counts per wheel turn. */
 #define FW_MM_PER_COUNT 0.05235988f

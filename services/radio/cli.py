@@ -1,0 +1,33 @@
+"""`fieldnav radio encode`: print one radio frame as hex (firmware/PROTOCOL.md)."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from fieldnav.services.radio.packet import CTRL_MODES, encode_frame, to_hex
+
+
+def main(argv: list[str]) -> int:
+    argv = list(argv)
+    if argv and argv[0] == "encode":
+        argv = argv[1:]
+    parser = argparse.ArgumentParser(
+        prog="fieldnav radio encode",
+        description="Print the bytes of one radio frame for one robot, hex, space separated.")
+    parser.add_argument("--id", type=int, required=True, help="robot address 0..255")
+    parser.add_argument("--vl", type=float, required=True, help="left wheel velocity, mm/s")
+    parser.add_argument("--vr", type=float, required=True, help="right wheel velocity, mm/s")
+    parser.add_argument("--ctrl", choices=sorted(CTRL_MODES), default="drive")
+    parser.add_argument("--seq", type=int, default=0, help="frame counter (low 8 bits are sent)")
+    args = parser.parse_args(argv)
+    try:
+        frame = encode_frame([(args.id, args.vl, args.vr, args.ctrl)], args.seq)
+    except ValueError as exc:
+        print(f"fieldnav radio encode: {exc}", file=sys.stderr)
+        return 2
+    print(to_hex(frame))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,116 @@
+"""Radio frame encoder, PC side of firmware/PROTOCOL.md (thesis 3.4).
+
+A frame carries wheel-velocity commands for up to 11 robots on one 9600-baud,
+half-duplex BiM link. The robot-side parser is firmware/src/protocol.c; both follow
+PROTOCOL.md byte for byte.
+"""
+from __future__ import annotations
+
+import math
+from typing import Iterable, Sequence
+
+PREAMBLE = b"\x55\x55\x55\x55"   # 4 bytes = 4.2 ms at 9600 baud: > 3 ms for the data slicer
+SYNC = b"\xff\xff"               # lets the receiving UART lock onto byte boundaries
+START_BYTE = 0x01
+HEADER_BYTES = 2                 # SEQ, COUNT
+ENTRY_BYTES = 4                  # ADDR, CTRL, VL, VR
+CRC_BYTES = 2
+MAX_ROBOTS_PER_FRAME = 11
+BITS_PER_SERIAL_BYTE = 10        # 8N1: start bit, 8 data bits, stop bit
+DEFAULT_BAUD = 9600
+
+CTRL_MODES = {"drive": 0, "stop": 1, "exit": 2}
+CTRL_NAMES = {code: name for name, code in CTRL_MODES.items()}
+CTRL_CM_PER_S = 0x80             # CTRL bit 7: VL and VR are in cm/s, else mm/s
+VELOCITY_BYTE_LIMIT = 127        # ±127 in either unit; -128 is never sent
+
+CRC16_POLY = 0x1021
+CRC16_INIT = 0xFFFF
+
+
+def crc16_ccitt_false(data: bytes) -> int:
+    """CRC-16/CCITT-FALSE: poly 0x1021, init 0xFFFF, no reflection, no final xor."""
+    crc = CRC16_INIT
+    for byte in data:
+        crc ^= byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ CRC16_POLY) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+    return crc
+
+
+def _round_half_away(value: float) -> int:
+    return int(math.copysign(math.floor(abs(value) + 0.5), value))
+
+
+def _saturate(value: int) -> int:
+    return max(-VELOCITY_BYTE_LIMIT, min(VELOCITY_BYTE_LIMIT, value))
+
+
+def encode_velocities(vl_mm_s: float, vr_mm_s: float) -> tuple[int, int, int]:
+    """(unit flag, VL, VR) as sent: mm/s when both fit in ±127 mm/s, else cm/s (saturated)."""
+    for name, value in (("vl_mm_s", vl_mm_s), ("vr_mm_s", vr_mm_s)):
+        if not math.isfinite(value):
+            raise ValueError(f"radio command: {name} must be a finite number, got {value!r}")
+    vl, vr = _round_half_away(vl_mm_s), _round_half_away(vr_mm_s)
+    if abs(vl) <= VELOCITY_BYTE_LIMIT and abs(vr) <= VELOCITY_BYTE_LIMIT:
+        return 0, vl, vr
+    return (CTRL_CM_PER_S,
+            _saturate(_round_half_away(vl_mm_s / 10.0)),
+            _saturate(_round_half_away(vr_mm_s / 10.0)))
+
+
+def _entry(robot_id: int, vl_mm_s: float, vr_mm_s: float, ctrl: str) -> bytes:
+    if not isinstance(robot_id, int) or not 0 <= robot_id <= 255:
+        raise ValueError(f"radio command: robot_id must be an integer 0..255, got {robot_id!r}")
+    if ctrl not in CTRL_MODES:
+        raise ValueError(f"radio command for robot {robot_id}: ctrl must be one of "
+                         f"{sorted(CTRL_MODES)}, got {ctrl!r}")
+    unit, vl, vr = encode_velocities(vl_mm_s, vr_mm_s)
+    return bytes((robot_id, CTRL_MODES[ctrl] | unit, vl & 0xFF, vr & 0xFF))
+
+
+def encode_frame(commands: Sequence[tuple[int, float, float, str]], seq: int) -> bytes:
+    """One frame on the air for (robot_id, vl_mm_s, vr_mm_s, ctrl) commands.
+
+    seq is the link's frame counter; only its low 8 bits are sent, so a caller may
+    simply count up.
+    """
+    commands = list(commands)
+    if not 1 <= len(commands) <= MAX_ROBOTS_PER_FRAME:
+        raise ValueError(f"radio frame: needs 1..{MAX_ROBOTS_PER_FRAME} commands, got {len(commands)}")
+    ids = [command[0] for command in commands]
+    if len(set(ids)) != len(ids):
+        raise ValueError(f"radio frame: robot ids must be unique in a frame, got {ids}")
+    if not isinstance(seq, int) or seq < 0:
+        raise ValueError(f"radio frame: seq must be a non-negative integer, got {seq!r}")
+    body = bytes((seq & 0xFF, len(commands))) + b"".join(_entry(*command) for command in commands)
+    checked = bytes((len(body),)) + body
+    crc = crc16_ccitt_false(checked)
+    return PREAMBLE + SYNC + bytes((START_BYTE,)) + checked + crc.to_bytes(2, "big")
+
+
+def frame_bytes(n_robots: int) -> int:
+    """Bytes on the air for one frame addressing n_robots (PROTOCOL.md, link budget)."""
+    if not 1 <= n_robots <= MAX_ROBOTS_PER_FRAME:
+        raise ValueError(f"radio frame: n_robots must be 1..{MAX_ROBOTS_PER_FRAME}, got {n_robots}")
+    length_byte = 1
+    return (len(PREAMBLE) + len(SYNC) + 1 + length_byte
+            + HEADER_BYTES + ENTRY_BYTES * n_robots + CRC_BYTES)
+
+
+def max_update_hz(n_robots: int, baud: int = DEFAULT_BAUD) -> float:
+    """Highest frame rate the link carries back to back (8N1 framing, no gaps)."""
+    return baud / BITS_PER_SERIAL_BYTE / frame_bytes(n_robots)
+
+
+def link_budget_rows(robot_counts: Iterable[int] = (1, 3, 5, 11), baud: int = DEFAULT_BAUD):
+    """(robots, bytes per frame, ms on air, highest update Hz) rows of PROTOCOL.md's table."""
+    rows = []
+    for n in robot_counts:
+        size = frame_bytes(n)
+        rows.append((n, size, 1000.0 * size * BITS_PER_SERIAL_BYTE / baud, max_update_hz(n, baud)))
+    return rows
+
+
+def to_hex(data: bytes) -> str:
+    return " ".join(f"{byte:02X}" for byte in data)
