@@ -12,8 +12,8 @@ Drawn here, on top of the frame:
 - the reference orientations theta_DTG (G), theta_OA (O) and theta_ref (TetaRef),
   each an arrow at heading + angle: the controller works in the robot's local polar
   frame (thesis 2.3.1), so its angles are heading changes, CCW positive;
-- the sensor range, a half-disc ahead of the robot (thesis 2.3.1, figure 2.2; 3.3.3,
-  figure 3.14);
+- the sensor range, a half-disc ahead of the robot, or the planner's sector
+  (thesis 2.3.1, figure 2.2; 3.3.3, figure 3.14);
 - the obstacle's representative point that the controller used (closest point or
   most critical pie point, thesis 3.3.3 and figure 3.18), in field millimetres;
 - a text block with V, VL, VR (mm/s), G, O, TetaRef (degrees) and the weights.
@@ -55,7 +55,9 @@ HALO_EXTRA_PX = 2         # the halo is this much thicker than the arrow
 OBSTACLE_POINT_RADIUS_PX = 4
 TEXT_ORIGIN_PX = (6, 6)   # the text block's corner, away from the image edges
 
-DEFAULT_SENSOR_RANGE_MM = 300.0  # radius of the half-disc; pass the planner's value
+# The planner's defaults (fieldnav/data/controller.toml); pass its actual parameters.
+DEFAULT_SENSOR_RANGE_MM = 350.0               # from the robot's centre
+DEFAULT_SENSOR_HALF_ANGLE_RAD = math.pi / 2   # the half-disc ahead (thesis figure 2.2)
 
 
 def _arrow(image: np.ndarray, start: tuple[float, float], angle_rad: float, length_px: float,
@@ -69,18 +71,20 @@ def _arrow(image: np.ndarray, start: tuple[float, float], angle_rad: float, leng
     cv2.arrowedLine(image, p, q, color_bgr, ARROW_THICKNESS_PX, cv2.LINE_AA, DRAW_SHIFT, tip_ratio)
 
 
-def _sensor_half_disc(image: np.ndarray, centre: tuple[float, float], heading_rad: float,
-                      radius_px: float) -> None:
-    """The half-disc ahead of the robot: an arc from heading-90° to heading+90° and its diameter."""
+def _sensor_range(image: np.ndarray, centre: tuple[float, float], heading_rad: float,
+                  radius_px: float, half_angle_rad: float) -> None:
+    """The sector ahead of the robot: an arc over heading ± half angle and its two radii
+    (with the thesis's 90° the radii make the half-disc's diameter)."""
     c = fixed_point(*centre)
     r = fixed_length(radius_px)
     mid = FieldToImage.image_angle_deg(heading_rad)
-    cv2.ellipse(image, c, (r, r), 0.0, mid - 90.0, mid + 90.0, SENSOR_RANGE_BGR, 1, cv2.LINE_AA,
-                DRAW_SHIFT)
-    du, dv = FieldToImage.direction(heading_rad + math.pi / 2)
-    a = fixed_point(centre[0] + du * radius_px, centre[1] + dv * radius_px)
-    b = fixed_point(centre[0] - du * radius_px, centre[1] - dv * radius_px)
-    cv2.line(image, a, b, SENSOR_RANGE_BGR, 1, cv2.LINE_AA, DRAW_SHIFT)
+    half_deg = math.degrees(half_angle_rad)
+    cv2.ellipse(image, c, (r, r), 0.0, mid - half_deg, mid + half_deg, SENSOR_RANGE_BGR, 1,
+                cv2.LINE_AA, DRAW_SHIFT)
+    for side in (1.0, -1.0):
+        du, dv = FieldToImage.direction(heading_rad + side * half_angle_rad)
+        edge = fixed_point(centre[0] + du * radius_px, centre[1] + dv * radius_px)
+        cv2.line(image, c, edge, SENSOR_RANGE_BGR, 1, cv2.LINE_AA, DRAW_SHIFT)
 
 
 def _obstacle_point(image: np.ndarray, point: tuple[float, float],
@@ -129,7 +133,8 @@ def _text_lines(t_s: float | None, pose_seen: bool, trace: ControllerTrace | Non
 def draw_controller_overlay(image: np.ndarray, mapping: FieldToImage,
                             pose: tuple[float, float, float] | None,
                             trace: ControllerTrace | None, *, t_s: float | None = None,
-                            sensor_range_mm: float = DEFAULT_SENSOR_RANGE_MM) -> np.ndarray:
+                            sensor_range_mm: float = DEFAULT_SENSOR_RANGE_MM,
+                            sensor_half_angle_rad: float = DEFAULT_SENSOR_HALF_ANGLE_RAD) -> np.ndarray:
     """Draw figure 3.17's overlay on a BGR uint8 image in place and return it.
 
     pose is (x_mm, y_mm, theta_rad) in the field frame, or None when the robot was
@@ -139,7 +144,7 @@ def draw_controller_overlay(image: np.ndarray, mapping: FieldToImage,
     if pose is not None and all(math.isfinite(v) for v in pose):
         x_mm, y_mm, heading = pose
         robot_px = mapping.pixel(x_mm, y_mm)
-        _sensor_half_disc(image, robot_px, heading, mapping.length_px(sensor_range_mm))
+        _sensor_range(image, robot_px, heading, mapping.length_px(sensor_range_mm), sensor_half_angle_rad)
     if trace is not None and trace.obs_point_mm is not None and len(trace.obs_point_mm) >= 2:
         ox, oy = trace.obs_point_mm[0], trace.obs_point_mm[1]
         if math.isfinite(ox) and math.isfinite(oy):

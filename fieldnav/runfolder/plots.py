@@ -200,8 +200,8 @@ def _draw_series(image: np.ndarray, axes: _Axes, series: Series, color: tuple[in
     ok = np.isfinite(x) & np.isfinite(y)
     if not ok.any():
         return
-    # Clip to the panel (only matters for fixed ranges) without bending the line
-    # beyond a pixel: values outside are pinned just past the frame, then cut by the ROI.
+    # Only fixed ranges can leave data outside: pin it just past the frame, where the
+    # drawing region (the plot area plus one pixel) cuts it off.
     span = axes.y_hi - axes.y_lo
     y = np.clip(y, axes.y_lo - span * 0.02, axes.y_hi + span * 0.02)
     roi = image[axes.v0 - 1:axes.v1 + 2, axes.u0:axes.u1 + 1]

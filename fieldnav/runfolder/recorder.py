@@ -110,6 +110,7 @@ class RunRecorder:
     def __init__(self, folder: Path, first_frame: np.ndarray, mm_per_px: float, fps: float, *,
                  goal_mm: tuple[float, float] | None = None, goal_radius_mm: float = 0.0,
                  sensor_range_mm: float = annotate.DEFAULT_SENSOR_RANGE_MM,
+                 sensor_half_angle_rad: float = annotate.DEFAULT_SENSOR_HALF_ANGLE_RAD,
                  movie: bool = True) -> None:
         _check_bgr("RunRecorder first_frame", first_frame)
         if not (isinstance(fps, (int, float)) and fps > 0 and math.isfinite(fps)):
@@ -122,6 +123,7 @@ class RunRecorder:
         self.goal_mm = goal_mm
         self.goal_radius_mm = goal_radius_mm
         self.sensor_range_mm = sensor_range_mm
+        self.sensor_half_angle_rad = sensor_half_angle_rad
         self._movie_wanted = movie
         self._movie: MovieWriter | None = None
         self._traces: list[tuple[float, ControllerTrace]] = []
@@ -154,7 +156,8 @@ class RunRecorder:
         if self._movie is None:
             self._movie = MovieWriter(self.folder / MOVIE_STEM, (image.shape[1], image.shape[0]), self.fps)
         frame = annotate.draw_controller_overlay(image.copy(), self.mapping, pose, trace, t_s=t_s,
-                                                 sensor_range_mm=self.sensor_range_mm)
+                                                 sensor_range_mm=self.sensor_range_mm,
+                                                 sensor_half_angle_rad=self.sensor_half_angle_rad)
         self._movie.write(frame)
 
     def add_truth(self, t_s: float, x_mm: float, y_mm: float, theta_rad: float,
