@@ -1,0 +1,224 @@
+"""What one robot knows at one instant: its pose, the goal and the obstacles.
+
+The thesis's robot sees only what lies in its sensor range, a half-disc ahead of it
+(thesis 2.3.2, figure 2.2; 3.3.3, figure 3.14).  Bearings here are relative to the
+robot's heading, counter-clockwise positive, wrapped to (-pi, pi]; the thesis measured
+them clockwise (figure 3.12).
+
+A Perception is built either from what vision published (``from_poses``) or from the
+scene's ground truth (``from_scene``), so the same controller runs on both.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fieldnav.messages import FieldPoses, Obstacle
+
+ROBOT_RADIUS_MM = 90.0  # small-size league robots fit a 180 mm circle (thesis 1.2.6.1)
+# Obstacles that come without a contour (other robots, circles from a simple vision
+# model) are given a circular outline with points at most this far apart, so that the
+# closest-point and pie models can see them too.
+FALLBACK_OUTLINE_SPACING_MM = 10.0
+MIN_OUTLINE_POINTS = 12  # even a tiny circle keeps a recognisable outline
+
+
+# Bearings this close to 0 (or to ±pi) count as "exactly ahead" ("exactly behind"):
+# below it the side is float noise (a contour point on the heading line comes out at
+# ±1e-17 rad), not geometry.
+DEAD_AHEAD_RAD = 1e-9
+
+
+def side_of(bearing_rad: float, tie_side: float) -> float:
+    """+1 for a bearing to the left, -1 to the right, ``tie_side`` for one dead ahead or behind."""
+    if abs(bearing_rad) <= DEAD_AHEAD_RAD or abs(bearing_rad) >= math.pi - DEAD_AHEAD_RAD:
+        return tie_side
+    return 1.0 if bearing_rad > 0.0 else -1.0
+
+
+def wrap_angle(angle_rad: float) -> float:
+    """An angle folded into (-pi, pi]."""
+    return math.pi - (math.pi - angle_rad) % (2.0 * math.pi)
+
+
+def wrap_angles(angles_rad: np.ndarray) -> np.ndarray:
+    """Angles folded into (-pi, pi], element-wise."""
+    return math.pi - np.mod(math.pi - angles_rad, 2.0 * math.pi)
+
+
+def circle_outline_mm(x_mm: float, y_mm: float, radius_mm: float,
+                      spacing_mm: float = FALLBACK_OUTLINE_SPACING_MM) -> np.ndarray:
+    n = max(MIN_OUTLINE_POINTS, int(math.ceil(2.0 * math.pi * radius_mm / spacing_mm)))
+    a = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
+    return np.column_stack((x_mm + radius_mm * np.cos(a), y_mm + radius_mm * np.sin(a)))
+
+
+@dataclass(frozen=True)
+class SensedPoints:
+    """Obstacle outline points inside the sensor range, with their robot-frame polar coordinates."""
+
+    x_mm: np.ndarray                 # (M,) field frame
+    y_mm: np.ndarray                 # (M,)
+    centre_distance_mm: np.ndarray   # (M,) from the robot's centre
+    bearing_rad: np.ndarray          # (M,) from the heading, CCW positive
+    obstacle_index: np.ndarray       # (M,) which entry of Perception.obstacles
+
+
+@dataclass(frozen=True)
+class SensedCircles:
+    """Obstacles as circles (thesis 2.5.3 figure 2.14) whose centre lies inside the sensor range."""
+
+    centre_xy_mm: np.ndarray         # (M, 2) field frame
+    surface_distance_mm: np.ndarray  # (M,) robot centre to the circle's edge
+    bearing_rad: np.ndarray          # (M,) bearing of the centre
+    obstacle_index: np.ndarray       # (M,)
+
+
+@dataclass(eq=False)
+class Perception:
+    robot_xy_mm: tuple[float, float]
+    robot_theta_rad: float
+    goal_xy_mm: tuple[float, float] | None
+    goal_radius_mm: float
+    # fieldnav.messages.Obstacle; contour_mm may be any (N, 2) array-like, or empty.
+    obstacles: list[Obstacle]
+    robot_radius_mm: float = ROBOT_RADIUS_MM
+    # (points (N, 2), x (N,), y (N,), owner index (N,)), built on first use.
+    _outline_cache: tuple | None = field(default=None, init=False, repr=False)
+
+    # --- construction -------------------------------------------------------------
+
+    @classmethod
+    def from_poses(cls, poses: FieldPoses, robot_id: int, *, include_other_robots: bool = True,
+                   robot_radius_mm: float = ROBOT_RADIUS_MM) -> "Perception | None":
+        """This robot's view of one vision frame; None when the frame is invalid or the robot is not in it.
+
+        Other robots that vision saw are obstacles too (thesis 2.5.3: "modeling other
+        robots as circular obstacles in robot soccer").
+        """
+        if not poses.valid:
+            return None
+        me = next((r for r in poses.robots if r.id == robot_id and not r.missing), None)
+        if me is None:
+            return None
+        obstacles = list(poses.obstacles)
+        if include_other_robots:
+            obstacles += [Obstacle(x_mm=r.x_mm, y_mm=r.y_mm, radius_mm=robot_radius_mm)
+                          for r in poses.robots if r.id != robot_id and not r.missing]
+        goal = poses.goal
+        return cls(robot_xy_mm=(me.x_mm, me.y_mm), robot_theta_rad=me.theta_rad,
+                   goal_xy_mm=None if goal is None else (goal.x_mm, goal.y_mm),
+                   goal_radius_mm=0.0 if goal is None else goal.radius_mm,
+                   obstacles=obstacles, robot_radius_mm=robot_radius_mm)
+
+    @classmethod
+    def from_scene(cls, scene, robot, t_s: float, *, other_robots=(),
+                   robot_radius_mm: float = ROBOT_RADIUS_MM) -> "Perception":
+        """The ground-truth view: obstacles where the scene puts them at t_s.
+
+        ``robot`` (and each of ``other_robots``) is anything with x_mm, y_mm, theta_rad
+        (RobotPose, RobotTruth, RobotStart) or an (x_mm, y_mm, theta_rad) tuple.
+        """
+        x, y, theta = _pose_of(robot)
+        obstacles = []
+        for shape in scene.obstacles_at(t_s):
+            outline = shape.outline_mm()
+            if shape.kind == "circle":
+                radius = shape.radius_mm
+            else:  # the radius of the circle of equal area, as vision would report it
+                radius = math.sqrt(abs(_shoelace_area(np.asarray(shape.vertices_mm, dtype=float))) / math.pi)
+            obstacles.append(Obstacle(x_mm=shape.center_mm[0], y_mm=shape.center_mm[1],
+                                      radius_mm=radius, contour_mm=outline))
+        for other in other_robots:
+            ox, oy, _ = _pose_of(other)
+            obstacles.append(Obstacle(x_mm=ox, y_mm=oy, radius_mm=robot_radius_mm))
+        return cls(robot_xy_mm=(x, y), robot_theta_rad=theta, goal_xy_mm=tuple(scene.goal),
+                   goal_radius_mm=scene.goal_radius_mm, obstacles=obstacles,
+                   robot_radius_mm=robot_radius_mm)
+
+    # --- the goal in the robot's frame (thesis 3.3.2) ----------------------------
+
+    def goal_polar(self) -> tuple[float, float]:
+        """(centre distance mm, bearing rad) of the goal; the goal must exist."""
+        dx = self.goal_xy_mm[0] - self.robot_xy_mm[0]
+        dy = self.goal_xy_mm[1] - self.robot_xy_mm[1]
+        return math.hypot(dx, dy), wrap_angle(math.atan2(dy, dx) - self.robot_theta_rad)
+
+    # --- obstacles in the sensor range (thesis 2.3.2, 3.3.3) ----------------------
+
+    def outline_points(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every obstacle's outline stacked: (N, 2) points and (N,) obstacle indices."""
+        points, _, _, owners = self._outline()
+        return points, owners
+
+    def _outline(self) -> tuple:
+        if self._outline_cache is None:
+            chunks, owners = [], []
+            for i, o in enumerate(self.obstacles):
+                contour = _contour_array(o.contour_mm, i)
+                if contour.size == 0:
+                    contour = circle_outline_mm(o.x_mm, o.y_mm, o.radius_mm)
+                chunks.append(contour)
+                owners.append(np.full(len(contour), i, dtype=np.intp))
+            points = np.vstack(chunks) if chunks else np.empty((0, 2))
+            owner = np.concatenate(owners) if owners else np.empty(0, dtype=np.intp)
+            # Contiguous columns: the per-frame arithmetic below runs on them.
+            self._outline_cache = (points, np.ascontiguousarray(points[:, 0]),
+                                   np.ascontiguousarray(points[:, 1]), owner)
+        return self._outline_cache
+
+    def sense_points(self, range_mm: float, half_angle_rad: float) -> SensedPoints:
+        """Outline points within range_mm of the robot's centre and within ±half_angle of its heading."""
+        _, x, y, owners = self._outline()
+        dx = x - self.robot_xy_mm[0]
+        dy = y - self.robot_xy_mm[1]
+        # Rotating into the robot's frame makes arctan2 return the bearing already wrapped.
+        c, s = math.cos(self.robot_theta_rad), math.sin(self.robot_theta_rad)
+        bearing = np.arctan2(dy * c - dx * s, dx * c + dy * s)
+        distance_sq = dx * dx + dy * dy
+        seen = (distance_sq <= range_mm * range_mm) & (np.abs(bearing) <= half_angle_rad)
+        return SensedPoints(x[seen], y[seen], np.sqrt(distance_sq[seen]), bearing[seen], owners[seen])
+
+    def sense_circles(self, range_mm: float, half_angle_rad: float) -> SensedCircles:
+        """Circles whose centre is within ±half_angle and whose edge is within range_mm (thesis 3.3.3)."""
+        if not self.obstacles:
+            return SensedCircles(np.empty((0, 2)), np.empty(0), np.empty(0), np.empty(0, dtype=np.intp))
+        centres = np.array([(o.x_mm, o.y_mm) for o in self.obstacles], dtype=float)
+        radii = np.array([o.radius_mm for o in self.obstacles], dtype=float)
+        dx = centres[:, 0] - self.robot_xy_mm[0]
+        dy = centres[:, 1] - self.robot_xy_mm[1]
+        surface = np.hypot(dx, dy) - radii
+        bearing = wrap_angles(np.arctan2(dy, dx) - self.robot_theta_rad)
+        seen = (surface <= range_mm) & (np.abs(bearing) <= half_angle_rad)
+        return SensedCircles(centres[seen], surface[seen], bearing[seen], np.flatnonzero(seen))
+
+
+def _contour_array(contour, index: int) -> np.ndarray:
+    """An obstacle contour as an (N, 2) float array; decoded messages carry lists of [x, y]."""
+    if len(contour) == 0:
+        return np.empty((0, 2))
+    if not isinstance(contour, np.ndarray) and min(map(len, contour)) == 2 == max(map(len, contour)):
+        # Twice as fast as np.asarray on a list of pairs, and this runs every frame.
+        return np.fromiter(itertools.chain.from_iterable(contour), float, count=2 * len(contour)).reshape(-1, 2)
+    try:
+        array = np.asarray(contour, dtype=float)
+    except (TypeError, ValueError):
+        array = None
+    if array is None or array.ndim != 2 or array.shape[1] != 2:
+        raise ValueError(f"obstacles[{index}].contour_mm: expected a list of [x, y] points")
+    return array
+
+
+def _pose_of(robot) -> tuple[float, float, float]:
+    if isinstance(robot, (tuple, list)):
+        x, y, theta = robot
+        return float(x), float(y), float(theta)
+    return float(robot.x_mm), float(robot.y_mm), float(robot.theta_rad)
+
+
+def _shoelace_area(vertices: np.ndarray) -> float:
+    x, y = vertices[:, 0], vertices[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
