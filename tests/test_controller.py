@@ -20,7 +20,7 @@ from fieldnav.services.planner.motion_control import wheel_speeds
 from fieldnav.services.planner.obstacle_models import closest_point, pies
 from fieldnav.services.planner.params import ParamsError, load_params
 from fieldnav.services.planner.perception import Perception, circle_outline_mm
-from fieldnav.services.planner.registry import NavigatorError, get_navigator, list_navigators
+from fieldnav.services.planner.registry import NavigatorError, get_navigator, list_navigators, new_state
 from fieldnav.services.planner.speed_laws import distance_cos_speed
 
 DEG = math.pi / 180
@@ -422,7 +422,7 @@ def test_load_params_overlays_a_user_file_and_names_file_and_field(tmp_path):
 
 
 def test_state_records_decisions(params):
-    state = NavigatorState()
+    state = new_state()
     for t in (0.0, 0.1, 0.2):
         decide(view((800.0, 0.0), []), params, state, t)
     assert state.decisions == 3 and state.last_decision_s == 0.2

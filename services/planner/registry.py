@@ -49,6 +49,11 @@ def register(name: str) -> Callable[[Navigator], Navigator]:
     return add
 
 
+def new_state() -> NavigatorState:
+    """Fresh per-robot memory for any navigator (one per robot, kept by the caller)."""
+    return NavigatorState()
+
+
 def list_navigators() -> list[str]:
     return sorted(_NAVIGATORS)
 
