@@ -1,0 +1,247 @@
+"""The emulated overhead camera: draws the field as the thesis's camera saw it.
+
+Thesis 3.3: a light floor, an orange goal, red obstacles and robots whose dark top
+plate carries a green patch behind and a blue patch ahead of the centre. The camera
+is orthographic and looks straight down at the field centre, so
+u = W/2 + x/mm_per_px and v = H/2 - y/mm_per_px (pixel centres at integers, as in
+OpenCV moments).
+
+Camera effects, from ``scene.camera``: a lighting gain map (global brightness, a
+linear gradient left to right, vignetting towards the corners), Gaussian optical
+blur and Gaussian sensor noise.
+
+Speed (this runs inside a lockstep simulation that must stay >100x real time):
+
+- Everything that does not move (floor, lighting, static obstacles, goal) is drawn,
+  lit and blurred once, at construction.
+- Shapes are drawn 4x supersampled and area-averaged down, so edges carry partial
+  coverage and sub-pixel positions are measurable. Only the windows around moving
+  things (robots, moving obstacles) are redrawn each frame, from a supersampled copy
+  of the static scene.
+- Sensor noise: generating 640x480x3 Gaussian samples costs ~10 ms, so a bank of
+  ``noise_bank_size`` noise layers is drawn once from the seed. Each frame uses one
+  layer, picked by hashing (seed, t_s), so a frame is a pure function of its inputs.
+  The static scene is stored once per layer with that layer's noise already added;
+  redrawn windows add the same layer's noise, so they join the background seamlessly.
+  The price: noise repeats among noise_bank_size patterns instead of being fresh
+  every frame. Vision does not average across frames, so this does not flatter it.
+"""
+from __future__ import annotations
+
+import math
+from typing import Iterable, Sequence
+
+import cv2
+import numpy as np
+
+from fieldnav.scene import ObstacleShape, Scene
+from fieldnav.services.vision.config import MarkerConfig
+
+SUPERSAMPLE = 4          # drawing resolution per output pixel, each axis (a power of 2)
+SUBPIXEL_BITS = 4        # fixed-point fraction bits passed to OpenCV's fillPoly
+CIRCLE_SAGITTA_PX = 0.1  # max gap between a drawn circle and its polygon, supersampled px
+WINDOW_PAD_PX = 2        # beyond an object's bounding box, for edge coverage
+
+# fillPoly fills every pixel whose centre lies on the outline, so a filled shape is
+# half a (supersampled) pixel larger on each side; circles are drawn that much smaller.
+FILL_GROWTH_PX = 0.5     # supersampled pixels
+
+
+def _splitmix64(x: int) -> int:
+    """A well-mixed 64-bit hash (Steele et al., SplitMix64), to pick noise layers."""
+    x = (x + 0x9E3779B97F4A7C15) & 0xFFFFFFFFFFFFFFFF
+    x = ((x ^ (x >> 30)) * 0xBF58476D1CE4E5B9) & 0xFFFFFFFFFFFFFFFF
+    x = ((x ^ (x >> 27)) * 0x94D049BB133111EB) & 0xFFFFFFFFFFFFFFFF
+    return x ^ (x >> 31)
+
+
+def _pose_of(robot) -> tuple[float, float, float]:
+    if isinstance(robot, (tuple, list)):
+        x, y, theta = robot
+        return float(x), float(y), float(theta)
+    return float(robot.x_mm), float(robot.y_mm), float(robot.theta_rad)
+
+
+def lighting_gain(width: int, height: int, brightness: float, gradient: float, vignette: float) -> np.ndarray:
+    """Per-pixel gain, HxWx3 float32 (one per channel, as cv2.multiply wants).
+
+    gain = brightness · (1 + gradient·(u/(W-1) - 1/2)) · (1 - vignette·(r/r_corner)²),
+    r the distance from the image centre: the gradient changes brightness by the
+    fraction ``gradient`` from the left edge to the right edge; the corners are
+    darkened by the fraction ``vignette``.
+    """
+    u = np.arange(width, dtype=np.float32)
+    v = np.arange(height, dtype=np.float32)
+    uc, vc = (width - 1) / 2.0, (height - 1) / 2.0
+    ramp = 1.0 + gradient * (u / max(1, width - 1) - 0.5)
+    r2 = ((u[None, :] - uc) ** 2 + (v[:, None] - vc) ** 2) / (uc ** 2 + vc ** 2)
+    gain = brightness * ramp[None, :] * (1.0 - vignette * r2)
+    return np.repeat(gain.astype(np.float32)[:, :, None], 3, axis=2)
+
+
+class Renderer:
+    """Renders camera frames of one scene; deterministic for a seed."""
+
+    def __init__(self, scene: Scene, marker: MarkerConfig, seed: int = 0, noise_bank_size: int = 8):
+        cam = scene.camera
+        self.scene = scene
+        self.marker = marker
+        self.seed = int(seed)
+        self.width, self.height = cam.width_px, cam.height_px
+        self.mm_per_px = cam.mm_per_px
+        self._circles: dict[int, np.ndarray] = {}  # vertex count → unit circle
+        self._moving = tuple(o for o in scene.obstacles if o.motion is not None)
+        static = tuple(o for o in scene.obstacles if o.motion is None)
+
+        self._gain = lighting_gain(self.width, self.height, cam.brightness, cam.gradient, cam.vignette)
+        self._blur_sigma_px = cam.blur_px
+        # GaussianBlur's kernel reaches ~3 sigma; windows carry that much context.
+        self._blur_radius_px = int(math.ceil(3.0 * cam.blur_px)) if cam.blur_px > 0 else 0
+
+        # The static scene, unlit, supersampled: the canvas that moving things are drawn on.
+        s = SUPERSAMPLE
+        self._static_hi = np.empty((self.height * s, self.width * s, 3), np.uint8)
+        self._static_hi[:] = cam.floor_bgr
+        self._draw_circle(self._static_hi, (0, 0), scene.goal, scene.goal_radius_mm, marker.goal_bgr)
+        for obstacle in static:
+            self._draw_obstacle(self._static_hi, (0, 0), obstacle)
+        static_lit = self._finish(self._static_hi, self._gain)
+
+        rng = np.random.default_rng(self.seed)
+        if cam.noise_sigma > 0:
+            self._noise = [np.rint(rng.standard_normal((self.height, self.width, 3), np.float32)
+                                   * cam.noise_sigma).astype(np.int16)
+                           for _ in range(max(1, noise_bank_size))]
+        else:
+            self._noise = [None]
+        self._static_frames = [self._add_noise(static_lit, n) for n in self._noise]
+
+    # --- geometry -------------------------------------------------------------------
+
+    def to_pixel(self, x_mm: float, y_mm: float) -> tuple[float, float]:
+        return self.width / 2.0 + x_mm / self.mm_per_px, self.height / 2.0 - y_mm / self.mm_per_px
+
+    def _hi_points(self, origin_px: tuple[int, int], points_mm: np.ndarray) -> np.ndarray:
+        """Field mm → supersampled pixel coordinates (float) in a canvas whose pixel (0, 0)
+        is output pixel origin_px. Output pixel u covers supersampled pixels s·u … s·u+s-1,
+        whose centre is s·u + (s-1)/2."""
+        s = SUPERSAMPLE
+        offset = np.array([s * (self.width / 2.0 - origin_px[0]) + (s - 1) / 2.0,
+                           s * (self.height / 2.0 - origin_px[1]) + (s - 1) / 2.0])
+        return offset + points_mm * np.array([s / self.mm_per_px, -s / self.mm_per_px])
+
+    def _fill(self, canvas: np.ndarray, points_hi: np.ndarray, bgr) -> None:
+        fixed = (points_hi * (1 << SUBPIXEL_BITS)).astype(np.int32)
+        cv2.fillPoly(canvas, [fixed], bgr, cv2.LINE_8, SUBPIXEL_BITS)
+
+    def _draw_polygon(self, canvas: np.ndarray, origin_px, points_mm: np.ndarray, bgr) -> None:
+        self._fill(canvas, self._hi_points(origin_px, points_mm), bgr)
+
+    def _unit_circle(self, radius_hi: float) -> np.ndarray:
+        """Vertices of a unit circle, enough that the polygon strays < 0.1 supersampled px."""
+        n = max(16, int(math.ceil(math.pi / math.acos(max(-1.0, 1.0 - CIRCLE_SAGITTA_PX / max(radius_hi, 1.0))))))
+        if n not in self._circles:
+            a = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
+            self._circles[n] = np.column_stack((np.cos(a), np.sin(a)))
+        return self._circles[n]
+
+    def _draw_circle(self, canvas: np.ndarray, origin_px, centre_mm, radius_mm: float, bgr) -> None:
+        centre_hi = self._hi_points(origin_px, np.asarray(centre_mm, dtype=float))
+        radius_hi = max(0.0, radius_mm * SUPERSAMPLE / self.mm_per_px - FILL_GROWTH_PX)
+        self._fill(canvas, centre_hi + radius_hi * self._unit_circle(radius_hi), bgr)
+
+    def _draw_obstacle(self, canvas: np.ndarray, origin_px, obstacle: ObstacleShape) -> None:
+        if obstacle.kind == "circle":
+            self._draw_circle(canvas, origin_px, obstacle.center_mm, obstacle.radius_mm, self.marker.obstacle_bgr)
+        else:
+            self._draw_polygon(canvas, origin_px, np.asarray(obstacle.vertices_mm, dtype=float),
+                               self.marker.obstacle_bgr)
+
+    def _draw_robot(self, canvas: np.ndarray, origin_px, pose: tuple[float, float, float]) -> None:
+        m = self.marker
+        x, y, theta = pose
+        dx, dy = m.patch_offset_mm * math.cos(theta), m.patch_offset_mm * math.sin(theta)
+        self._draw_circle(canvas, origin_px, (x, y), m.body_radius_mm, m.body_bgr)
+        self._draw_circle(canvas, origin_px, (x - dx, y - dy), m.patch_radius_mm, m.rear_patch_bgr)
+        self._draw_circle(canvas, origin_px, (x + dx, y + dy), m.patch_radius_mm, m.front_patch_bgr)
+
+    def _bbox_px(self, points_mm: np.ndarray, radius_mm: float = 0.0) -> tuple[float, float, float, float]:
+        u, v = self.to_pixel(points_mm[:, 0], points_mm[:, 1])
+        r = radius_mm / self.mm_per_px
+        return float(u.min() - r), float(v.min() - r), float(u.max() + r), float(v.max() + r)
+
+    # --- image formation ------------------------------------------------------------
+
+    def _finish(self, canvas_hi: np.ndarray, gain: np.ndarray) -> np.ndarray:
+        """Supersampled unlit canvas → blurred, lit uint8 image at output resolution.
+
+        Blur is applied before the lighting gain (the reverse of the optics) because
+        it is cheaper in this order; the gain changes by well under 1 % across a blur
+        kernel, so the difference is below one grey level.
+        """
+        low = canvas_hi
+        for _ in range(SUPERSAMPLE.bit_length() - 1):
+            # Halving steps: OpenCV's 2x area average is ~3x faster than one 4x step.
+            low = cv2.resize(low, (low.shape[1] // 2, low.shape[0] // 2), interpolation=cv2.INTER_AREA)
+        if self._blur_radius_px:
+            k = 2 * self._blur_radius_px + 1
+            low = cv2.GaussianBlur(low, (k, k), self._blur_sigma_px, borderType=cv2.BORDER_REPLICATE)
+        return cv2.multiply(low, gain, dtype=cv2.CV_8U)
+
+    @staticmethod
+    def _add_noise(lit: np.ndarray, noise: np.ndarray | None) -> np.ndarray:
+        if noise is None:
+            return lit
+        return cv2.add(lit, noise, dtype=cv2.CV_8U)  # saturates at 0 and 255
+
+    def _noise_layer(self, t_s: float) -> int:
+        t_us = int(round(t_s * 1e6)) & 0xFFFFFFFFFFFFFFFF
+        return _splitmix64(self.seed * 0x100000001B3 ^ t_us) % len(self._noise)
+
+    def _moving_items(self, poses, moving: Sequence[ObstacleShape]) -> list[tuple[tuple[int, int, int, int], object]]:
+        """Each moving thing with the pixel rectangle [u0, u1) × [v0, v1) it changes."""
+        items = []
+        for pose in poses:
+            items.append((self._bbox_px(np.array([pose[:2]]), self.marker.body_radius_mm), pose))
+        for o in moving:
+            if o.kind == "circle":
+                items.append((self._bbox_px(np.array([o.center_mm]), o.radius_mm), o))
+            else:
+                items.append((self._bbox_px(np.asarray(o.vertices_mm, dtype=float)), o))
+        pad = WINDOW_PAD_PX + self._blur_radius_px
+        out = []
+        for (u0, v0, u1, v1), thing in items:
+            u0, v0 = max(0, int(math.floor(u0)) - pad), max(0, int(math.floor(v0)) - pad)
+            u1, v1 = min(self.width, int(math.ceil(u1)) + pad + 1), min(self.height, int(math.ceil(v1)) + pad + 1)
+            if u0 < u1 and v0 < v1:
+                out.append(((u0, v0, u1, v1), thing))
+        return out
+
+    def render(self, robots: Iterable, t_s: float) -> np.ndarray:
+        """One frame, HxWx3 uint8 BGR, of the robots at the given poses at time t_s.
+
+        robots: (x_mm, y_mm, theta_rad) tuples or objects with x_mm, y_mm, theta_rad.
+        """
+        poses = [_pose_of(r) for r in robots]
+        items = self._moving_items(poses, [o.at(t_s) for o in self._moving])
+        # Obstacles are drawn before robots: a robot that touches an obstacle is on top.
+        items.sort(key=lambda item: isinstance(item[1], tuple))
+        layer = self._noise_layer(t_s)
+        frame = self._static_frames[layer].copy()
+        noise = self._noise[layer]
+        s = SUPERSAMPLE
+        margin = self._blur_radius_px
+        for (u0, v0, u1, v1), _ in items:
+            # Draw with blur context around the window, then keep only the window.
+            a0, b0 = max(0, u0 - margin), max(0, v0 - margin)
+            a1, b1 = min(self.width, u1 + margin), min(self.height, v1 + margin)
+            canvas = self._static_hi[b0 * s:b1 * s, a0 * s:a1 * s].copy()
+            for (p0, q0, p1, q1), thing in items:
+                if p0 < a1 and a0 < p1 and q0 < b1 and b0 < q1:
+                    if isinstance(thing, tuple):
+                        self._draw_robot(canvas, (a0, b0), thing)
+                    else:
+                        self._draw_obstacle(canvas, (a0, b0), thing)
+            lit = self._finish(canvas, self._gain[b0:b1, a0:a1])[v0 - b0:v1 - b0, u0 - a0:u1 - a0]
+            frame[v0:v1, u0:u1] = self._add_noise(lit, None if noise is None else noise[v0:v1, u0:u1])
+        return frame
