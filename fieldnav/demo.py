@@ -159,7 +159,8 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
                 last_frame_ns = frame.stamp_ns
                 if recorder is None:
                     recorder = RunRecorder(out_dir, image.copy(), frame.mm_per_px or scene.camera.mm_per_px,
-                                           topology.rates.camera_fps)
+                                           topology.rates.camera_fps, goal_mm=scene.goal,
+                                           goal_radius_mm=scene.goal_radius_mm)
                 t_s = (frame.stamp_ns - (t0_ns or frame.stamp_ns)) / 1e9
                 recorder.add_frame(image, t_s, latest_pose, latest_trace)
             now = time.monotonic()

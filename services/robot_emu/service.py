@@ -166,9 +166,8 @@ def main(argv: list[str]) -> int:
 
 
 def truth_message(robot: EmulatedRobot, seq: int, stamp_ns: int) -> RobotTruth:
-    state = robot.truth()
     return RobotTruth(seq=seq, stamp_ns=stamp_ns, robot_id=robot.robot_id,
-                      x_mm=state.x_mm, y_mm=state.y_mm, theta_rad=state.theta_rad,
-                      vl_mm_s=state.vl_mm_s, vr_mm_s=state.vr_mm_s,
-                      ref_vl_mm_s=state.ref_vl_mm_s, ref_vr_mm_s=state.ref_vr_mm_s,
-                      failsafe=state.failsafe, running=state.running)
+                      x_mm=robot.x_mm, y_mm=robot.y_mm, theta_rad=robot.theta_rad,
+                      vl_mm_s=robot.vl_mm_s, vr_mm_s=robot.vr_mm_s,
+                      ref_vl_mm_s=robot.ref_vl_mm_s, ref_vr_mm_s=robot.ref_vr_mm_s,
+                      failsafe=robot.failsafe, running=robot.running)

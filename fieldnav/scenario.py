@@ -1,0 +1,129 @@
+"""``fieldnav scenario``: run the thesis's experiments in the lockstep runner, and report.
+
+    fieldnav scenario list
+    fieldnav scenario run NAME|all [--variant V] [--preset P] [--seed N] [--truth] [--json] [--out DIR]
+    fieldnav scenario report [--out FILE]
+
+A scenario is a scene file in ``scenes/`` (``exp01-…`` to ``exp12-…`` after chapter 4
+of the thesis), or a path to any scene file.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from importlib import resources
+from pathlib import Path
+
+from fieldnav.presets import PRESETS, get_preset
+from fieldnav.scene import Scene, SceneError, load_scene
+from fieldnav.variants import VARIANTS, variant_setup
+
+
+def scene_dir() -> Path:
+    return Path(str(resources.files("fieldnav.scenes")))
+
+
+def scenario_names() -> list[str]:
+    return sorted(p.stem for p in scene_dir().glob("*.toml") if p.stem != "demo")
+
+
+def resolve_scene(name: str) -> Scene:
+    path = Path(name)
+    if path.suffix == ".toml" and path.exists():
+        return load_scene(path)
+    candidates = [n for n in scenario_names() if n == name or n.startswith(name + "-")]
+    if len(candidates) != 1:
+        known = ", ".join(scenario_names())
+        problem = "matches several scenarios" if candidates else "is not a scenario"
+        raise SceneError(f"{name!r} {problem} (scenarios: {known})")
+    return load_scene(scene_dir() / f"{candidates[0]}.toml")
+
+
+class Progress:
+    """A one-line progress bar on a terminal; silent otherwise."""
+
+    def __init__(self, label: str, enabled: bool) -> None:
+        self.label = label
+        self.enabled = enabled
+        self._last = -1
+
+    def __call__(self, t_s: float, limit_s: float) -> None:
+        if not self.enabled:
+            return
+        percent = int(100 * t_s / limit_s)
+        if percent == self._last:
+            return
+        self._last = percent
+        filled = percent // 5
+        sys.stderr.write(f"\r{self.label:<40} [{'#' * filled}{'.' * (20 - filled)}] {t_s:5.1f}/{limit_s:g} s")
+        sys.stderr.flush()
+
+    def done(self, outcome: str) -> None:
+        if self.enabled:
+            sys.stderr.write(f"\r{self.label:<40} {outcome:<40}\n")
+            sys.stderr.flush()
+
+
+def run_one(scene: Scene, variant: str, preset: str, seed: int, truth: bool, out: Path | None, show: bool):
+    from fieldnav.lockstep import run_scenario
+
+    navigator, params = variant_setup(variant)
+    progress = Progress(f"{scene.name} {variant} {preset}", show)
+    record_dir = out / f"{scene.name}-{variant}-{preset}-s{seed}" if out else None
+    result = run_scenario(scene, navigator=navigator, params=params, preset=get_preset(preset), seed=seed,
+                          truth=truth, variant_label=variant, record_dir=record_dir, progress=progress)
+    progress.done(result.outcome)
+    return result
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="fieldnav scenario", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("list", help="list the scenarios and variants")
+    run = sub.add_parser("run", help="run scenarios in the lockstep runner")
+    run.add_argument("name", help="scenario name (exp01, exp12-u-trap, ...), a scene file, or 'all'")
+    run.add_argument("--variant", default=None, help=f"controller variant ({', '.join(VARIANTS)}); "
+                                                     "default: the scenario's own")
+    run.add_argument("--preset", default="thesis", choices=sorted(PRESETS))
+    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--truth", action="store_true", help="bypass vision: perfect perception")
+    run.add_argument("--json", action="store_true", help="print one JSON object per run (default: a table row)")
+    run.add_argument("--out", help="write a run folder per run under this folder")
+    report = sub.add_parser("report", help="write the scenario x variant table (Markdown with images)")
+    report.add_argument("--out", default="docs/report", help="folder for report.md and its images")
+    report.add_argument("--preset", default="thesis", choices=sorted(PRESETS))
+    report.add_argument("--truth", action="store_true", help="bypass vision")
+    args = parser.parse_args(argv)
+
+    if args.command == "list":
+        for name in scenario_names():
+            scene = load_scene(scene_dir() / f"{name}.toml")
+            print(f"{name:<34} {scene.description}")
+        print("\nvariants:", ", ".join(VARIANTS))
+        return 0
+    if args.command == "report":
+        from fieldnav.report import write_report
+        path = write_report(Path(args.out), preset=args.preset, truth=args.truth)
+        print(f"report: {path}")
+        return 0
+    try:
+        scenes = ([load_scene(scene_dir() / f"{n}.toml") for n in scenario_names()]
+                  if args.name == "all" else [resolve_scene(args.name)])
+        if args.variant is not None and args.variant not in VARIANTS:
+            raise ValueError(f"unknown variant {args.variant!r} (variants: {', '.join(VARIANTS)})")
+    except (SceneError, ValueError) as exc:
+        print(f"fieldnav scenario: {exc}", file=sys.stderr)
+        return 2
+    show = sys.stderr.isatty()
+    out = Path(args.out) if args.out else None
+    for scene in scenes:
+        variant = args.variant or scene.extra.get("variant", "thesis")
+        result = run_one(scene, variant, args.preset, args.seed, args.truth, out, show)
+        if args.json:
+            print(json.dumps(result.as_dict()), flush=True)
+        else:
+            d = result.as_dict()
+            print(f"{d['scenario']:<34} {d['variant']:<16} {d['outcome']:<9} {d['time_s']:7.1f} s "
+                  f"{d['path_mm']:8.0f} mm  clearance {d['min_clearance_mm']} mm  x{d['speedup']:.0f}", flush=True)
+    return 0

@@ -1,0 +1,36 @@
+"""Named controller variants: a navigator plus parameter overrides.
+
+The thesis's experiments each ran one combination of heuristics; a variant names
+that combination so that a scene file, the scenario runner and the report can ask
+for it by name. Any registered navigator name (or ``module:function`` plug-in) is
+also accepted, with the packaged parameters.
+"""
+from __future__ import annotations
+
+from fieldnav.services.planner.params import ControllerParams, load_params
+from fieldnav.services.planner.registry import get_navigator
+
+# name -> (navigator, parameter overrides, what it is)
+VARIANTS: dict[str, tuple[str, dict, str]] = {
+    "thesis": ("layered", {}, "pies + modified arbitration + goal-distance rule + r·cosθ speed (4.3.6)"),
+    "original": ("layered", {"obstacle_model": "circles", "arbitration": "original",
+                             "goal_distance_rule": False, "speed_law": "constant"},
+                 "discrete circles, original arbitration (2.17), constant speed ([6] as first built)"),
+    "circles": ("layered", {"obstacle_model": "circles"},
+                "discrete circles, closest only (4.2), modified arbitration, r·cosθ speed"),
+    "closest_point": ("layered", {"obstacle_model": "closest_point"},
+                      "closest point of the continuous obstacle (4.3), with the goal-distance rule"),
+    "closest_point_no_rule": ("layered", {"obstacle_model": "closest_point", "goal_distance_rule": False},
+                              "closest point without the goal-distance rule (experiment 9)"),
+    "classical": ("classical", {}, "classical potential field: sum of forces, steer along the resultant"),
+}
+
+
+def variant_setup(name: str, params: ControllerParams | None = None) -> tuple[str, ControllerParams]:
+    """(navigator name, parameters) for a variant or a navigator name."""
+    params = params or load_params()
+    if name in VARIANTS:
+        navigator, overrides, _ = VARIANTS[name]
+        return navigator, params.replace(**overrides)
+    get_navigator(name)  # raises with the list of known names if it is neither
+    return name, params
