@@ -20,6 +20,7 @@ enum hal_wheel { HAL_LEFT = 0, HAL_RIGHT = 1, HAL_WHEELS = 2 };
 #define HAL_DUTY_MAX_PCT ...
 #define FW_TICK_MS ...
 #define FW_CMD_TIMEOUT_MS ...
+#define FW_RX_IDLE_TICKS ...
 #define PROTO_MAX_ENTRIES ...
 
 typedef struct fw_config {
@@ -44,6 +45,7 @@ typedef struct fw_counters {
     uint32_t bad_crc;
     uint32_t bad_length;
     uint32_t bad_count;
+    uint32_t truncated;
     uint32_t bytes_skipped;
     uint32_t no_entry_for_me;
     uint32_t bad_ctrl;
@@ -67,6 +69,8 @@ void fw_init_config(fw_state_t *fw, hal_t *hal, const fw_config_t *config);
 void fw_rx_byte(fw_state_t *fw, uint8_t byte);
 void fw_poll_serial(fw_state_t *fw);
 size_t fw_feed(fw_state_t *fw, const uint8_t *data, size_t n, fw_command_t *out, size_t max_out);
+size_t fw_rx_idle(fw_state_t *fw, fw_command_t *out, size_t max_out);
+void fw_check_rx_idle(fw_state_t *fw);
 void fw_tick_10ms(fw_state_t *fw);
 float fw_ref_mm_s(const fw_state_t *fw, int wheel);
 float fw_measured_mm_s(const fw_state_t *fw, int wheel);
@@ -89,6 +93,8 @@ int fw_host_tick(fw_state_t *fw, uint32_t clock_ms, int32_t left_count, int32_t 
     hal_host_set_clock_ms(fw->hal, clock_ms);
     hal_host_set_encoders(fw->hal, left_count, right_count);
     fw_tick_10ms(fw);
+    /* The host has one thread: the serial side's idle check can run right here. */
+    fw_check_rx_idle(fw);
     return (hal_host_duty(fw->hal, HAL_LEFT) + 128) * 256 + (hal_host_duty(fw->hal, HAL_RIGHT) + 128);
 }
 """

@@ -16,6 +16,7 @@
 
 #define FW_TICK_MS 10                    /* timer interrupt period (thesis 3.5) */
 #define FW_CMD_TIMEOUT_MS 250            /* wheels stop this long after the last valid command */
+#define FW_RX_IDLE_TICKS 2               /* an open frame silent for this many ticks was cut short */
 /* PI gains, duty % per (mm/s) and duty % per (mm/s·s); tuned on the emulated robot
  * (services/robot_emu/robot.py RobotParams, tests/test_robot_emu.py step response). */
 #define FW_KP_PCT_PER_MM_S 0.06f
@@ -47,6 +48,7 @@ typedef struct fw_counters {
     uint32_t bad_crc;
     uint32_t bad_length;
     uint32_t bad_count;
+    uint32_t truncated;
     uint32_t bytes_skipped;
     uint32_t no_entry_for_me;
     uint32_t bad_ctrl;
@@ -73,6 +75,7 @@ typedef struct fw_state {
     int duty_pct[HAL_WHEELS];
     uint8_t failsafe;
     uint8_t running;
+    volatile uint8_t ticks_since_rx;  /* ticks since the last received byte, saturating */
     uint32_t no_entry_for_me, bad_ctrl, commands_ok, feed_overflow;
 } fw_state_t;
 
@@ -87,6 +90,13 @@ void fw_poll_serial(fw_state_t *fw);
 /* Feed bytes and also report every entry of every valid frame (any address) into out;
  * returns how many were written (at most max_out; the rest count as feed_overflow). */
 size_t fw_feed(fw_state_t *fw, const uint8_t *data, size_t n, fw_command_t *out, size_t max_out);
+
+/* The line is idle: close a frame left open (see proto_flush), reporting like fw_feed. */
+size_t fw_rx_idle(fw_state_t *fw, fw_command_t *out, size_t max_out);
+
+/* Serial side: close a frame that received no byte for FW_RX_IDLE_TICKS ticks (at least
+ * one whole tick, about ten byte times at 9600 baud). fw_poll_serial calls it. */
+void fw_check_rx_idle(fw_state_t *fw);
 
 /* The 10 ms timer task: failsafe, encoder speeds, PI, motor duties. */
 void fw_tick_10ms(fw_state_t *fw);

@@ -41,6 +41,7 @@ typedef struct proto_counters {
     uint32_t bad_crc;
     uint32_t bad_length;
     uint32_t bad_count;
+    uint32_t truncated;
     uint32_t bytes_skipped;
 } proto_counters_t;
 
@@ -65,6 +66,13 @@ void proto_init(proto_parser_t *parser);
 /* Feed one received byte; sink is called for every valid frame it completes
  * (a rescan after a rejected frame can complete several). */
 void proto_push(proto_parser_t *parser, uint8_t byte, proto_frame_sink sink, void *context);
+
+/* The line went idle: a frame still open was cut short. Reject it (counted as
+ * truncated) and rescan its bytes, which may hold a complete frame. */
+void proto_flush(proto_parser_t *parser, proto_frame_sink sink, void *context);
+
+/* 1 while a frame is open (its start byte was seen, its CRC not yet). */
+int proto_in_frame(const proto_parser_t *parser);
 
 /* Wheel velocity of an entry in mm/s, whatever unit it was sent in. */
 int16_t proto_velocity_mm_s(uint8_t ctrl, int8_t value);

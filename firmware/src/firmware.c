@@ -105,8 +105,22 @@ size_t fw_feed(fw_state_t *fw, const uint8_t *data, size_t n, fw_command_t *out,
     /* After exit the program no longer reads the serial port (thesis 3.6.2). */
     if (!fw->running)
         return 0;
+    if (n > 0)
+        fw->ticks_since_rx = 0;
     for (i = 0; i < n; i++)
         proto_push(&fw->parser, data[i], on_frame, &sink);
+    return sink.written;
+}
+
+size_t fw_rx_idle(fw_state_t *fw, fw_command_t *out, size_t max_out)
+{
+    feed_sink_t sink;
+    sink.fw = fw;
+    sink.out = out;
+    sink.max_out = max_out;
+    sink.written = 0;
+    if (fw->running)
+        proto_flush(&fw->parser, on_frame, &sink);
     return sink.written;
 }
 
@@ -115,11 +129,18 @@ void fw_rx_byte(fw_state_t *fw, uint8_t byte)
     fw_feed(fw, &byte, 1, NULL, 0);
 }
 
+void fw_check_rx_idle(fw_state_t *fw)
+{
+    if (fw->ticks_since_rx >= FW_RX_IDLE_TICKS && proto_in_frame(&fw->parser))
+        fw_rx_idle(fw, NULL, 0);
+}
+
 void fw_poll_serial(fw_state_t *fw)
 {
     uint8_t byte;
     while (fw->running && hal_serial_read(fw->hal, &byte))
         fw_rx_byte(fw, byte);
+    fw_check_rx_idle(fw);
 }
 
 static void reset_integrators(fw_state_t *fw)
@@ -211,6 +232,9 @@ void fw_tick_10ms(fw_state_t *fw)
 {
     if (!fw->running)
         return;
+    /* The parser belongs to the serial side; the tick only counts the silence. */
+    if (fw->ticks_since_rx < FW_RX_IDLE_TICKS)
+        fw->ticks_since_rx++;
     measure_speeds(fw);
     if (!take_pending_command(fw))
         return;
@@ -254,6 +278,7 @@ void fw_get_counters(const fw_state_t *fw, fw_counters_t *out)
     out->bad_crc = fw->parser.counters.bad_crc;
     out->bad_length = fw->parser.counters.bad_length;
     out->bad_count = fw->parser.counters.bad_count;
+    out->truncated = fw->parser.counters.truncated;
     out->bytes_skipped = fw->parser.counters.bytes_skipped;
     out->no_entry_for_me = fw->no_entry_for_me;
     out->bad_ctrl = fw->bad_ctrl;

@@ -146,9 +146,30 @@ static void step(proto_parser_t *p, uint8_t byte, proto_frame_sink sink, void *c
     }
 }
 
+static void drain(proto_parser_t *parser, proto_frame_sink sink, void *context)
+{
+    while (parser->pending_count > 0)
+        step(parser, pending_pop_front(parser), sink, context);
+}
+
 void proto_push(proto_parser_t *parser, uint8_t byte, proto_frame_sink sink, void *context)
 {
     pending_push_back(parser, byte);
-    while (parser->pending_count > 0)
-        step(parser, pending_pop_front(parser), sink, context);
+    drain(parser, sink, context);
+}
+
+/* Without this, a truncated frame whose claimed length swallowed the next, complete
+ * frame would hold that frame until more bytes arrive. Radio frames have no gaps
+ * between bytes (thesis 3.4), so an idle line means the open frame is over. */
+void proto_flush(proto_parser_t *parser, proto_frame_sink sink, void *context)
+{
+    while (parser->state != PROTO_HUNT) {
+        reject(parser, &parser->counters.truncated);
+        drain(parser, sink, context);
+    }
+}
+
+int proto_in_frame(const proto_parser_t *parser)
+{
+    return parser->state != PROTO_HUNT;
 }

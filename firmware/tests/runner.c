@@ -19,6 +19,7 @@ static const struct { const char *name; void (*run)(void); } all_tests[] = {
     TEST(test_start_byte_needs_sync),
     TEST(test_concatenated_frames_all_accepted),
     TEST(test_truncated_frame_then_valid_frame),
+    TEST(test_flush_releases_swallowed_frame),
     TEST(test_pi_proportional),
     TEST(test_pi_integral_accumulates),
     TEST(test_pi_output_saturates),
@@ -38,6 +39,7 @@ static const struct { const char *name; void (*run)(void); } all_tests[] = {
     TEST(test_fw_clock_wrap),
     TEST(test_fw_feed_reports_all_entries),
     TEST(test_fw_poll_serial_reads_hal),
+    TEST(test_fw_idle_line_closes_open_frame),
 };
 
 int main(void)

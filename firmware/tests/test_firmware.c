@@ -276,3 +276,27 @@ void test_fw_poll_serial_reads_hal(void)
     tick(&r);
     CHECK_NEAR(fw_ref_mm_s(&r.fw, HAL_RIGHT), 70.0, 1e-6);
 }
+
+void test_fw_idle_line_closes_open_frame(void)
+{
+    robot_t r;
+    uint8_t buf[2 * TEST_FRAME_MAX_BYTES];
+    proto_entry_t entries[4] = {{1, 0, 1, 1}, {2, 0, 2, 2}, {3, 0, 3, 3}, {4, 0, 4, 4}};
+    size_t n;
+    fw_counters_t counters;
+    start(&r, 1, 250);
+    make_frame(buf, 1, entries, 4);
+    n = 10;
+    n += make_drive_frame(buf + n, 2, 1, 80, 80);
+    CHECK(hal_host_serial_push(&r.hal, buf, (unsigned)n) == n);
+    fw_poll_serial(&r.fw);
+    tick(&r);
+    fw_poll_serial(&r.fw);
+    CHECK(fw_ref_mm_s(&r.fw, HAL_LEFT) == 0.0f);   /* still held by the open frame */
+    tick(&r);
+    fw_poll_serial(&r.fw);                          /* a whole tick of silence: closed */
+    tick(&r);
+    CHECK_NEAR(fw_ref_mm_s(&r.fw, HAL_LEFT), 80.0, 1e-6);
+    fw_get_counters(&r.fw, &counters);
+    CHECK(counters.truncated == 1);
+}

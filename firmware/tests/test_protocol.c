@@ -217,3 +217,25 @@ void test_truncated_frame_then_valid_frame(void)
     CHECK(c.n == 1);
     CHECK(c.n == 1 && c.frames[0].seq == 2);
 }
+
+void test_flush_releases_swallowed_frame(void)
+{
+    /* A 4-entry frame cut after its COUNT byte: its claimed 18 body bytes swallow the
+     * whole next frame, which only an idle line (flush) can give back. */
+    uint8_t buf[3 * TEST_FRAME_MAX_BYTES];
+    proto_entry_t entries[4] = {{1, 0, 1, 1}, {2, 0, 2, 2}, {3, 0, 3, 3}, {4, 0, 4, 4}};
+    proto_parser_t p;
+    collected_t c = {0};
+    size_t n = make_frame(buf, 1, entries, 4);
+    n = 10;                                   /* keep preamble, sync, start, LEN, SEQ, COUNT */
+    n += make_drive_frame(buf + n, 2, 1, 5, 5);
+    proto_init(&p);
+    push_all(&p, buf, n, &c);
+    CHECK(c.n == 0);
+    CHECK(proto_in_frame(&p));
+    proto_flush(&p, collect, &c);
+    CHECK(c.n == 1);
+    CHECK(c.n == 1 && c.frames[0].seq == 2);
+    CHECK(p.counters.truncated == 1);
+    CHECK(!proto_in_frame(&p));
+}

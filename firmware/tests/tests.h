@@ -12,6 +12,7 @@ void test_garbage_counted_as_skipped(void);
 void test_start_byte_needs_sync(void);
 void test_concatenated_frames_all_accepted(void);
 void test_truncated_frame_then_valid_frame(void);
+void test_flush_releases_swallowed_frame(void);
 void test_pi_proportional(void);
 void test_pi_integral_accumulates(void);
 void test_pi_output_saturates(void);
@@ -31,4 +32,5 @@ void test_fw_instances_independent(void);
 void test_fw_clock_wrap(void);
 void test_fw_feed_reports_all_entries(void);
 void test_fw_poll_serial_reads_hal(void);
+void test_fw_idle_line_closes_open_frame(void);
 #endif

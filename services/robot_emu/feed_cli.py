@@ -50,7 +50,8 @@ def main(argv: list[str]) -> int:
         print(f"fieldnav firmware feed: {args.input}: cannot read: {exc.strerror}", file=sys.stderr)
         return 2
     firmware = Firmware(args.id if args.id is not None else _LISTEN_ALL_ADDR)
-    for command in firmware.feed(decode_input(raw)):
+    # The end of the input is an idle line: a frame still open there was cut short.
+    for command in firmware.feed(decode_input(raw)) + firmware.idle():
         if args.id is not None and command.id != args.id:
             continue
         print(json.dumps({"id": command.id, "seq": command.seq, "vl_mm_s": command.vl_mm_s,

@@ -16,7 +16,7 @@ TICK_MS = lib.FW_TICK_MS                      # the firmware's timer period
 DEFAULT_CMD_TIMEOUT_MS = lib.FW_CMD_TIMEOUT_MS
 MAX_COMMANDS_PER_FRAME = lib.PROTO_MAX_ENTRIES
 MODE_NAMES = {0: "drive", 1: "stop", 2: "exit", 3: "reserved"}
-COUNTER_NAMES = ("frames_ok", "bad_crc", "bad_length", "bad_count", "bytes_skipped",
+COUNTER_NAMES = ("frames_ok", "bad_crc", "bad_length", "bad_count", "truncated", "bytes_skipped",
                  "no_entry_for_me", "bad_ctrl", "commands_ok", "feed_overflow")
 LEFT, RIGHT = lib.HAL_LEFT, lib.HAL_RIGHT
 _DUTY_OFFSET = 128                            # fw_host_tick packs each duty as duty + 128
@@ -75,10 +75,17 @@ class Firmware:
         for start in range(0, len(data), chunk):
             piece = data[start:start + chunk]
             n = lib.fw_feed(self._state, piece, len(piece), out, capacity)
-            for i in range(n):
-                c = out[i]
-                accepted.append(AcceptedCommand(c.id, c.seq, c.vl_mm_s, c.vr_mm_s, MODE_NAMES[c.mode]))
+            accepted += [self._accepted(out[i]) for i in range(n)]
         return accepted
+
+    def idle(self) -> list[AcceptedCommand]:
+        """The line went quiet: close a frame left open (it was cut short) and rescan it."""
+        n = lib.fw_rx_idle(self._state, self._out, len(self._out))
+        return [self._accepted(self._out[i]) for i in range(n)]
+
+    @staticmethod
+    def _accepted(c) -> AcceptedCommand:
+        return AcceptedCommand(c.id, c.seq, c.vl_mm_s, c.vr_mm_s, MODE_NAMES[c.mode])
 
     def rx(self, data: bytes) -> None:
         """Give received bytes to the parser without collecting the decoded entries."""
