@@ -1,0 +1,81 @@
+"""`fieldnav detect IMAGE`: run the vision pipeline on one image file.
+
+Prints one JSON object: robots (id, x_mm, y_mm, theta_rad; robots not seen are left
+out), goal ({x_mm, y_mm} or null) and obstacles (x_mm, y_mm, radius_mm, contour_mm).
+With --bench N it also times both pipeline strategies on the image (stderr).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import cv2
+
+from fieldnav.services.vision.config import VisionConfigError, load_vision_config
+from fieldnav.services.vision.pipeline import VisionPipeline
+
+EXIT_BAD_INPUT = 2
+
+
+def detections_json(poses) -> dict:
+    return {
+        "robots": [{"id": r.id, "x_mm": r.x_mm, "y_mm": r.y_mm, "theta_rad": r.theta_rad}
+                   for r in poses.robots if not r.missing],
+        "goal": None if poses.goal is None else {"x_mm": poses.goal.x_mm, "y_mm": poses.goal.y_mm},
+        "obstacles": [{"x_mm": o.x_mm, "y_mm": o.y_mm, "radius_mm": o.radius_mm, "contour_mm": o.contour_mm}
+                      for o in poses.obstacles],
+        "mm_per_px": poses.mm_per_px,
+        "scale_known": poses.valid,
+    }
+
+
+def bench(image, config, mm_per_px: float, frames: int) -> dict[str, float]:
+    """Milliseconds per frame for each strategy on this image (the better of 3 runs)."""
+    out = {}
+    for strategy in ("full_frame", "windowed"):
+        pipeline = VisionPipeline(config, strategy=strategy)
+        best = float("inf")
+        for _ in range(3):
+            start = time.perf_counter()
+            for i in range(frames):
+                pipeline.process(image, i * 100_000_000, i, mm_per_px)
+            best = min(best, (time.perf_counter() - start) / frames * 1e3)
+        out[strategy] = best
+    return out
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="fieldnav detect", description="Find robots, goal and obstacles in an image.")
+    parser.add_argument("image", help="image file (PNG, JPEG, ...), BGR colour")
+    parser.add_argument("--mm-per-px", type=float, default=0.0,
+                        help="known scale; 0 (default) measures it from the robot's patch spacing")
+    parser.add_argument("--config", help="vision TOML overriding fieldnav/data/vision.toml")
+    parser.add_argument("--json", action="store_true", help="print JSON (the only output format)")
+    parser.add_argument("--bench", type=int, default=0, metavar="N",
+                        help="also time N frames of each strategy and report ms/frame on stderr")
+    args = parser.parse_args(argv)
+    if args.mm_per_px < 0:
+        print(f"fieldnav detect: --mm-per-px must be >= 0, got {args.mm_per_px:g}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        config = load_vision_config(args.config)
+    except VisionConfigError as exc:
+        print(f"fieldnav detect: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    image = cv2.imread(args.image, cv2.IMREAD_COLOR)
+    if image is None:
+        print(f"fieldnav detect: {args.image}: cannot read as an image", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    poses = VisionPipeline(config).process(image, stamp_ns=0, seq=0, mm_per_px=args.mm_per_px)
+    print(json.dumps(detections_json(poses)))
+    if args.bench > 0:
+        figures = bench(image, config, args.mm_per_px, args.bench)
+        print(" ".join(f"{k}={v:.3f}ms/frame" for k, v in figures.items())
+              + f" speedup={figures['full_frame'] / figures['windowed']:.1f}x", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

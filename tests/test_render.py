@@ -1,0 +1,128 @@
+"""The emulated overhead camera: determinism, thesis colours, camera effects."""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from fieldnav.scene import parse_scene
+from fieldnav.services.field_emu.render import Renderer
+from fieldnav.services.vision.config import load_vision_config
+
+MARKER = load_vision_config().marker
+ROBOT = (-300.0, -150.0, math.radians(30))
+
+
+def make_scene(**camera):
+    return parse_scene({
+        "camera": {"noise_sigma": 0.0, **camera},
+        "robot": {"id": 1, "x_mm": ROBOT[0], "y_mm": ROBOT[1]},
+        "goal": {"x_mm": 600.0, "y_mm": 400.0, "radius_mm": 30.0},
+        "obstacles": [
+            {"shape": "circle", "center_mm": [0.0, 0.0], "radius_mm": 100.0},
+            {"shape": "rect", "center_mm": [400.0, -300.0], "size_mm": [200.0, 60.0], "angle_deg": 30.0},
+            {"shape": "circle", "center_mm": [-500.0, 400.0], "radius_mm": 50.0, "velocity_mm_s": [100.0, 0.0]},
+        ],
+    }, "test")
+
+
+def pixel(renderer, image, x_mm, y_mm):
+    u, v = renderer.to_pixel(x_mm, y_mm)
+    return image[int(round(v)), int(round(u))].astype(int)
+
+
+def test_same_seed_same_frame_and_other_seed_other_noise():
+    scene = make_scene(noise_sigma=3.0)
+    a = Renderer(scene, MARKER, seed=7).render([ROBOT], 1.2)
+    b = Renderer(scene, MARKER, seed=7).render([ROBOT], 1.2)
+    c = Renderer(scene, MARKER, seed=8).render([ROBOT], 1.2)
+    assert a.shape == (480, 640, 3) and a.dtype == np.uint8
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_frame_depends_only_on_its_inputs_not_on_call_history():
+    r = Renderer(make_scene(noise_sigma=3.0), MARKER, seed=1)
+    first = r.render([ROBOT], 0.5)
+    r.render([(100.0, 100.0, 0.0)], 0.6)
+    assert np.array_equal(first, r.render([ROBOT], 0.5))
+
+
+def test_thesis_colours_where_the_objects_are():
+    r = Renderer(make_scene(), MARKER)
+    img = r.render([ROBOT], 0.0)
+    x, y, th = ROBOT
+    off = MARKER.patch_offset_mm
+    assert np.array_equal(pixel(r, img, x + off * math.cos(th), y + off * math.sin(th)), MARKER.front_patch_bgr)
+    assert np.array_equal(pixel(r, img, x - off * math.cos(th), y - off * math.sin(th)), MARKER.rear_patch_bgr)
+    # Across the heading from the centre, inside the body: dark plate.
+    assert np.array_equal(pixel(r, img, x - 70 * math.sin(th), y + 70 * math.cos(th)), MARKER.body_bgr)
+    assert np.array_equal(pixel(r, img, 600, 400), MARKER.goal_bgr)
+    assert np.array_equal(pixel(r, img, 0, 0), MARKER.obstacle_bgr)
+    assert np.array_equal(pixel(r, img, 400, -300), MARKER.obstacle_bgr)
+    assert np.array_equal(pixel(r, img, 800, -600), (200, 200, 200))  # floor
+
+
+def test_edges_are_antialiased_with_subpixel_position():
+    r = Renderer(make_scene(), MARKER)
+    a = r.render([(0.0, -500.0, 0.0)], 0.0)
+    b = r.render([(1.0, -500.0, 0.0)], 0.0)  # a third of a pixel to the right
+    diff = np.abs(a.astype(int) - b.astype(int))
+    assert diff.max() > 0
+    # Partial coverage: edge pixels hold values between body and floor.
+    row = a[int(round(r.to_pixel(0, -500)[1]))].astype(int)[:, 1]
+    assert np.any((row > MARKER.body_bgr[1] + 10) & (row < 190))
+
+
+def test_moving_obstacle_moves_and_static_one_stays():
+    r = Renderer(make_scene(), MARKER)
+    t0, t2 = r.render([], 0.0), r.render([], 2.0)
+    assert np.array_equal(pixel(r, t0, -500, 400), MARKER.obstacle_bgr)
+    assert np.array_equal(pixel(r, t2, -500, 400), (200, 200, 200))
+    assert np.array_equal(pixel(r, t2, -300, 400), MARKER.obstacle_bgr)
+    assert np.array_equal(pixel(r, t2, 0, 0), MARKER.obstacle_bgr)
+
+
+def test_robot_leaves_no_trace_when_it_moves():
+    r = Renderer(make_scene(), MARKER)
+    r.render([ROBOT], 0.0)
+    img = r.render([(500.0, 0.0, 0.0)], 0.1)
+    assert np.array_equal(pixel(r, img, ROBOT[0], ROBOT[1]), (200, 200, 200))
+
+
+def floor_patch(img):
+    return img[380:460, 500:620].astype(float)  # lower right: floor only
+
+
+def test_noise_has_the_configured_sigma():
+    img = Renderer(make_scene(noise_sigma=4.0), MARKER).render([ROBOT], 0.0)
+    assert floor_patch(img).std() == pytest.approx(4.0, rel=0.15)
+
+
+def test_brightness_gradient_vignette_and_blur_change_pixels():
+    plain = Renderer(make_scene(), MARKER).render([ROBOT], 0.0)
+    bright = Renderer(make_scene(brightness=0.7), MARKER).render([ROBOT], 0.0)
+    assert floor_patch(bright).mean() == pytest.approx(0.7 * 200, abs=1.0)
+    gradient = Renderer(make_scene(gradient=0.4), MARKER).render([ROBOT], 0.0)
+    assert gradient[240, 630, 0] - gradient[240, 10, 0] == pytest.approx(0.4 * 200 * 620 / 639, abs=2)
+    vignette = Renderer(make_scene(vignette=0.3), MARKER).render([ROBOT], 0.0)
+    assert vignette[0, 0, 0] == pytest.approx(0.7 * 200, abs=2)
+    assert vignette[240, 380, 0] == pytest.approx(200 * (1 - 0.3 * 60**2 / (319.5**2 + 239.5**2)), abs=1)
+    blurred = Renderer(make_scene(blur_px=2.0), MARKER).render([ROBOT], 0.0)
+    # A blurred edge spreads over more pixels of intermediate value.
+    def intermediate(img):
+        g = img[:, :, 1].astype(int)
+        return int(np.count_nonzero((g > 60) & (g < 180)))
+    assert intermediate(blurred) > 1.5 * intermediate(plain)
+
+
+def test_render_speed_is_printed():
+    r = Renderer(make_scene(noise_sigma=3.0), MARKER, seed=3)
+    n = 200
+    start = time.perf_counter()
+    for i in range(n):
+        r.render([(ROBOT[0] + i, ROBOT[1], 0.01 * i)], 0.1 * i)
+    ms = (time.perf_counter() - start) / n * 1e3
+    print(f"\nrender 640x480, one robot + one moving obstacle: {ms:.3f} ms/frame")
