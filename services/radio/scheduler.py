@@ -1,0 +1,103 @@
+"""What the radio sends, and when: pure scheduling of several robots on one channel.
+
+The channel is half duplex at 9600 baud (thesis 3.4), so one frame carries every
+robot that has something to say, and frames are spaced by their air time. Only the
+newest command per robot is kept (a command that is replaced before the channel
+was free is counted as dropped, never queued), a command stale by its camera stamp
+is never sent, and a command is repeated against loss only for a short window
+after it arrived, so that a dead planner is not kept alive by the radio.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from fieldnav.messages import WheelCommand
+from fieldnav.services.radio.packet import BITS_PER_SERIAL_BYTE, encode_frame, frame_bytes
+
+CMD_STALE_S = 0.35        # a command older than this (from its camera frame) is never sent
+REPEAT_PERIOD_S = 0.1     # a fresh command is re-sent this often, against loss on the air ...
+REPEAT_WINDOW_S = 0.15    # ... but only this long after it arrived
+
+
+def air_time_s(n_bytes: int, baud: int) -> float:
+    """Seconds a frame occupies the channel (8N1: 10 bits per byte)."""
+    return n_bytes * BITS_PER_SERIAL_BYTE / baud
+
+
+@dataclass
+class Pending:
+    command: WheelCommand
+    arrived_s: float
+    sent_s: float | None = None      # last time this command went out
+
+
+@dataclass
+class Frame:
+    data: bytes
+    commands: list[WheelCommand]
+    new: list[bool]                  # first transmission of each command?
+
+
+@dataclass
+class LinkScheduler:
+    robot_ids: list[int]
+    baud: int = 9600
+    max_hz: float = 50.0
+    pending: dict[int, Pending] = field(default_factory=dict)
+    dropped: int = 0
+    seq: int = 0
+    last_frame_s: float = -1e9
+
+    @property
+    def min_interval_s(self) -> float:
+        return max(1.0 / self.max_hz, air_time_s(frame_bytes(len(self.robot_ids)), self.baud))
+
+    def offer(self, command: WheelCommand, now_s: float) -> None:
+        """A new command from the planner; only robots of this link are taken."""
+        if command.robot_id not in self.robot_ids:
+            return
+        previous = self.pending.get(command.robot_id)
+        if previous is not None and previous.sent_s is None:
+            self.dropped += 1        # replaced before it ever went on the air
+        self.pending[command.robot_id] = Pending(command, now_s)
+
+    def holdoff_s(self, now_s: float) -> float:
+        """How long the channel is still busy with the previous frame."""
+        return max(0.0, self.min_interval_s - (now_s - self.last_frame_s))
+
+    def next_frame(self, now_s: float, now_ns: int) -> Frame | None:
+        """The frame to send now, or None (channel busy, or nothing fresh to say)."""
+        if self.holdoff_s(now_s) > 0:
+            return None
+        chosen, new = [], []
+        for robot_id in self.robot_ids:
+            p = self.pending.get(robot_id)
+            if p is None:
+                continue
+            stale = now_ns - p.command.stamp_ns > CMD_STALE_S * 1e9 or now_s - p.arrived_s > REPEAT_WINDOW_S
+            if stale:
+                if p.sent_s is None:
+                    self.dropped += 1
+                del self.pending[robot_id]
+                continue
+            if p.sent_s is None or now_s - p.sent_s >= REPEAT_PERIOD_S:
+                chosen.append(p.command)
+                new.append(p.sent_s is None)
+        if not chosen:
+            return None
+        self.seq = (self.seq + 1) & 0xFF
+        data = encode_frame([(c.robot_id, c.vl_mm_s, c.vr_mm_s, c.ctrl) for c in chosen], self.seq)
+        return Frame(data, chosen, new)
+
+    def sent(self, frame: Frame, now_s: float) -> None:
+        self.last_frame_s = now_s
+        for command in frame.commands:
+            p = self.pending.get(command.robot_id)
+            if p is not None and p.command is command:
+                p.sent_s = now_s
+
+    def failed(self, frame: Frame) -> None:
+        """The port could not take the frame: its new commands are lost."""
+        self.dropped += sum(frame.new)
+        for command in frame.commands:
+            self.pending.pop(command.robot_id, None)
