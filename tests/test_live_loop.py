@@ -1,0 +1,177 @@
+"""The live system: separate processes over Zenoh on loopback (multicast off, free ports)."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from fieldnav.bus import Bus, BusOptions, Latest
+from fieldnav.launcher import Launcher
+from fieldnav.messages import LinkStats, RobotTruth
+from fieldnav.topology import load_topology
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).parent))
+from conftest import free_port  # noqa: E402
+
+
+def test_demo_reaches_the_goal_without_collision(tmp_path):
+    run = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "fieldnav", "demo", "--out", str(run)],
+                          capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["reached"] is True
+    assert summary["collisions"] == 0
+    assert summary["min_clearance_mm"] > 0
+    assert summary["frame_rate_hz"] > 8.0
+    for name in ("motion_history.png", "trace.csv", "forces_goal.png", "forces_obstacle.png"):
+        assert (run / name).stat().st_size > 0, name
+    latency = summary["latency_capture_to_serial_ms"]
+    print(f"\ndemo: time {summary['time_s']} s, path {summary['path_mm']} mm, "
+          f"clearance {summary['min_clearance_mm']} mm, {summary['frame_rate_hz']} fps, "
+          f"capture->serial median {latency['median']} ms p99 {latency['p99']} ms")
+
+
+def _demo_topology(tmp_path):
+    topology = load_topology(REPO / "deploy" / "demo.toml")
+    return dataclasses.replace(topology, router=f"tcp/127.0.0.1:{free_port()}")
+
+
+def _wait(predicate, timeout_s):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.01)
+    return None
+
+
+def test_killing_the_planner_stops_the_robot_by_the_firmware_failsafe(tmp_path):
+    topology = _demo_topology(tmp_path)
+    truths: Latest[RobotTruth] = Latest()
+    with Launcher(topology, tmp_path, echo=False) as launcher, \
+            Bus("test", BusOptions(connect=[topology.router], mode="client")) as bus:
+        bus.subscribe(bus.keys.truth(1), RobotTruth, truths.put)
+        moving = lambda: (t := truths.snapshot().get("robot/1/truth")) and (t.vl_mm_s + t.vr_mm_s) / 2 > 40
+        assert _wait(moving, 30.0), "the robot never started driving"
+        planner = next(c for c in launcher.children if c.process.service == "planner")
+        killed = time.monotonic()
+        os.killpg(planner.popen.pid, signal.SIGKILL)
+        stopped = lambda: (t := truths.snapshot().get("robot/1/truth")) and t.failsafe and \
+            abs(t.vl_mm_s) < 1 and abs(t.vr_mm_s) < 1 and t
+        truth = _wait(stopped, 5.0)
+        stop_s = time.monotonic() - killed
+        assert truth, "the robot kept driving after its planner died"
+        assert truth.ref_vl_mm_s == 0 and truth.ref_vr_mm_s == 0
+        print(f"\nplanner killed: wheels stopped by the failsafe {stop_s * 1e3:.0f} ms later")
+
+
+def test_up_stops_every_child_on_sigterm(tmp_path):
+    topo = tmp_path / "t.toml"
+    text = (REPO / "deploy" / "demo.toml").read_text().replace("tcp/127.0.0.1:7447", f"tcp/127.0.0.1:{free_port()}")
+    topo.write_text(text.replace('scene = "../scenes/demo.toml"', f'scene = "{REPO / "scenes" / "demo.toml"}"'))
+    up = subprocess.Popen([sys.executable, "-m", "fieldnav", "up", str(topo), "--run-dir", str(tmp_path / "run"),
+                           "--quiet"], stderr=subprocess.PIPE, text=True)
+    try:
+        children = _wait(lambda: [p for p in _children_of(up.pid)] if len(_children_of(up.pid)) >= 6 else None, 20)
+        assert children, "fieldnav up did not start its six processes"
+        time.sleep(1.0)
+        up.send_signal(signal.SIGTERM)
+        assert up.wait(timeout=15) == 0
+    finally:
+        if up.poll() is None:
+            up.kill()
+    leftovers = [pid for pid in children if Path(f"/proc/{pid}").exists() and _state(pid) != "Z"]
+    assert leftovers == []
+    assert "all processes stopped" in up.stderr.read()
+
+
+def _children_of(pid: int) -> list[int]:
+    out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True).stdout
+    return [int(p) for p in out.split()]
+
+
+def _state(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split()[2]
+    except OSError:
+        return "gone"
+
+
+def test_radio_reopens_a_port_that_vanished_and_came_back(tmp_path):
+    """The radio writes to a pty path that disappears and reappears; frames flow again."""
+    import pty
+    import tty
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    link = tmp_path / "radio0.pty"
+
+    def make_pty():
+        master, slave = pty.openpty()
+        tty.setraw(slave)
+        os.set_blocking(master, False)
+        link.unlink(missing_ok=True)
+        link.symlink_to(os.ttyname(slave))
+        return master, slave
+
+    def read_all(fd):
+        data = b""
+        while True:
+            try:
+                chunk = os.read(fd, 4096)
+            except (BlockingIOError, OSError):
+                return data
+            if not chunk:
+                return data
+            data += chunk
+
+    router = subprocess.Popen([sys.executable, "-m", "fieldnav", "router", "--listen", endpoint],
+                              stderr=subprocess.DEVNULL)
+    radio = subprocess.Popen([sys.executable, "-m", "fieldnav", "radio", "--connect", endpoint, "--port", str(link),
+                              "--robots", "1", "--stats-hz", "5"], stderr=subprocess.PIPE, text=True)
+    master, slave = make_pty()
+    from fieldnav.launcher import endpoint_host_port, wait_for_port
+    assert wait_for_port(*endpoint_host_port(endpoint), timeout_s=10)
+    try:
+        stats: Latest[LinkStats] = Latest()
+        with Bus("test", BusOptions(connect=[endpoint], mode="client")) as bus:
+            bus.subscribe(bus.keys.radio_stats("radio0"), LinkStats, stats.put)
+            from fieldnav.messages import WheelCommand
+            pub = bus.publisher(bus.keys.cmd(1))
+
+            def drive_for(seconds):
+                end = time.monotonic() + seconds
+                while time.monotonic() < end:
+                    pub.put(WheelCommand(seq=pub.next_seq(), stamp_ns=time.time_ns(), robot_id=1,
+                                         vl_mm_s=50, vr_mm_s=50))
+                    time.sleep(0.05)
+
+            drive_for(2.0)
+            assert b"\x55\x55\x55\x55\xff\xff\x01" in read_all(master)
+            os.close(master)
+            os.close(slave)
+            link.unlink()
+            drive_for(1.5)                    # the port is gone: commands are dropped, not queued
+            master, slave = make_pty()
+            drive_for(2.0)
+            assert b"\x55\x55\x55\x55\xff\xff\x01" in read_all(master)
+            s = _wait(lambda: stats.snapshot().get("radio/radio0/stats"), 3.0)
+            assert s.port_open and s.commands_dropped > 0
+    finally:
+        for p in (radio, router):
+            p.send_signal(signal.SIGTERM)
+        radio_log = radio.communicate(timeout=10)[1]
+        router.wait(timeout=10)
+        os.close(master)
+        os.close(slave)
+    assert "reopening" in radio_log or "not available" in radio_log
+    assert radio_log.count("open at 9600 baud") >= 2
