@@ -175,3 +175,33 @@ def test_radio_reopens_a_port_that_vanished_and_came_back(tmp_path):
         os.close(slave)
     assert "reopening" in radio_log or "not available" in radio_log
     assert radio_log.count("open at 9600 baud") >= 2
+
+
+def test_two_host_topology_runs_as_two_launchers(tmp_path):
+    """deploy/two-hosts.toml split over two `fieldnav up --host` launchers (both on loopback here):
+    the robot emulator gets its bytes over Zenoh from radio/radio0/tx, and the robot drives."""
+    port = free_port()
+    text = (REPO / "deploy" / "two-hosts.toml").read_text()
+    text = text.replace("tcp/10.0.0.5:7447", f"tcp/127.0.0.1:{port}").replace("tcp/0.0.0.0:7447", f"tcp/127.0.0.1:{port}")
+    text = text.replace('scene = "../scenes/demo.toml"', f'scene = "{REPO / "scenes" / "demo.toml"}"')
+    topo = tmp_path / "two-hosts.toml"
+    topo.write_text(text)
+    launchers = []
+    truths: Latest[RobotTruth] = Latest()
+    try:
+        for host in ("field-pc", "vision-pc"):
+            launchers.append(subprocess.Popen(
+                [sys.executable, "-m", "fieldnav", "up", str(topo), "--host", host,
+                 "--run-dir", str(tmp_path / host), "--quiet"], stderr=subprocess.DEVNULL))
+            if host == "field-pc":
+                from fieldnav.launcher import endpoint_host_port, wait_for_port
+                assert wait_for_port(*endpoint_host_port(f"tcp/127.0.0.1:{port}"), timeout_s=15)
+        with Bus("test", BusOptions(connect=[f"tcp/127.0.0.1:{port}"], mode="client")) as bus:
+            bus.subscribe(bus.keys.truth(1), RobotTruth, truths.put)
+            moving = lambda: (t := truths.snapshot().get("robot/1/truth")) and (t.vl_mm_s + t.vr_mm_s) / 2 > 40
+            assert _wait(moving, 40.0), "the robot never drove: bytes did not cross from the radio to the emulator"
+    finally:
+        for launcher in reversed(launchers):
+            launcher.send_signal(signal.SIGTERM)
+        for launcher in launchers:
+            launcher.wait(timeout=20)
