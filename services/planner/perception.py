@@ -161,6 +161,8 @@ class Perception:
                 contour = _contour_array(o.contour_mm, i)
                 if contour.size == 0:
                     contour = circle_outline_mm(o.x_mm, o.y_mm, o.radius_mm)
+                else:
+                    contour = densify_closed_outline(contour)
                 chunks.append(contour)
                 owners.append(np.full(len(contour), i, dtype=np.intp))
             points = np.vstack(chunks) if chunks else np.empty((0, 2))
@@ -194,6 +196,27 @@ class Perception:
         bearing = wrap_angles(np.arctan2(dy, dx) - self.robot_theta_rad)
         seen = (surface <= range_mm) & (np.abs(bearing) <= half_angle_rad)
         return SensedCircles(centres[seen], surface[seen], bearing[seen], np.flatnonzero(seen))
+
+
+def densify_closed_outline(points: np.ndarray,
+                           spacing_mm: float = FALLBACK_OUTLINE_SPACING_MM) -> np.ndarray:
+    """A closed outline with points at most ``spacing_mm`` apart along every edge.
+
+    Vision reports an obstacle's outline as the vertices of a simplified polygon
+    (an 800 mm wall is 4 corners); the closest-point and pie models look for the
+    nearest outline *point*, so without this they would see only the corners and
+    drive into the middle of a wall.  Outlines that are already dense come back as they are.
+    """
+    if len(points) < 2:
+        return points
+    edges = np.roll(points, -1, axis=0) - points
+    counts = np.maximum(1, np.ceil(np.hypot(edges[:, 0], edges[:, 1]) / spacing_mm)).astype(np.intp)
+    if counts.max() == 1:
+        return points
+    edge = np.repeat(np.arange(len(points)), counts)
+    first = np.repeat(np.cumsum(counts) - counts, counts)
+    fraction = (np.arange(len(edge)) - first) / counts[edge]
+    return points[edge] + fraction[:, None] * edges[edge]
 
 
 def _contour_array(contour, index: int) -> np.ndarray:
