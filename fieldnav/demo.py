@@ -25,7 +25,7 @@ import numpy as np
 
 from fieldnav.bus import Bus, BusOptions
 from fieldnav.launcher import Launcher
-from fieldnav.messages import CameraFrame, ControllerTrace, LinkStats, RadioTx, RobotTruth
+from fieldnav.messages import CameraFrame, ControllerTrace, FieldPoses, LinkStats, RadioTx, RobotTruth, WheelCommand
 from fieldnav.runfolder.recorder import RunRecorder
 from fieldnav.scene import Scene, load_scene
 from fieldnav.topology import TopologyError, load_topology
@@ -59,6 +59,8 @@ class Watcher:
         self.truths: queue.Queue[RobotTruth] = queue.Queue()
         self.traces: queue.Queue[ControllerTrace] = queue.Queue()
         self.tx_first_sent: dict[int, int] = {}   # frame stamp -> first time its command hit the port
+        self.poses_seen: dict[int, int] = {}      # frame stamp -> when its poses reached this process
+        self.cmd_seen: dict[int, int] = {}        # frame stamp -> when its command reached this process
         self.stats: LinkStats | None = None
         self.frames_dropped = 0
         self._lock = threading.Lock()
@@ -82,9 +84,26 @@ class Watcher:
     def on_stats(self, _key: str, stats: LinkStats) -> None:
         self.stats = stats
 
-    def latencies_ms(self) -> np.ndarray:
+    def on_poses(self, _key: str, poses: FieldPoses) -> None:
         with self._lock:
-            return np.array([(sent - stamp) / 1e6 for stamp, sent in self.tx_first_sent.items()])
+            self.poses_seen.setdefault(poses.stamp_ns, time.time_ns())
+
+    def on_cmd(self, _key: str, command: WheelCommand) -> None:
+        with self._lock:
+            self.cmd_seen.setdefault(command.stamp_ns, time.time_ns())
+
+    def latencies_ms(self, stage: str = "serial") -> np.ndarray:
+        """Frame capture to: poses published ("poses"), command published ("cmd"), bytes on the port."""
+        table = {"poses": self.poses_seen, "cmd": self.cmd_seen, "serial": self.tx_first_sent}[stage]
+        with self._lock:
+            return np.array([(seen - stamp) / 1e6 for stamp, seen in table.items()])
+
+
+def percentiles(values: np.ndarray) -> dict:
+    if not values.size:
+        return {"median": None, "p99": None, "samples": 0}
+    return {"median": round(float(np.median(values)), 2), "p99": round(float(np.percentile(values, 99)), 2),
+            "samples": int(values.size)}
 
 
 def _drain(q: queue.Queue):
@@ -115,6 +134,7 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
     recorder = None
     latest_pose = None
     latest_trace = None
+    last_truth = None
 
     with Launcher(topology, out_dir, echo=echo) as launcher, \
             Bus("demo", BusOptions(connect=[topology.router], mode="client", namespace=topology.namespace)) as bus:
@@ -124,6 +144,8 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
         bus.subscribe(keys.trace(robot_id), ControllerTrace, watcher.on_trace)
         bus.subscribe(keys.radio_tx("*"), RadioTx, watcher.on_tx)
         bus.subscribe(keys.radio_stats("*"), LinkStats, watcher.on_stats)
+        bus.subscribe(keys.poses(), FieldPoses, watcher.on_poses)
+        bus.subscribe(keys.cmd(robot_id), WheelCommand, watcher.on_cmd)
         started = time.monotonic()
         next_progress = started
         print(f"demo: {scene.name}: {len(launcher.children)} processes on {topology.router}; "
@@ -142,6 +164,7 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
                 clearance = clearance_mm(scene.obstacles_at(t_s), truth.x_mm, truth.y_mm)
                 touching = collisions.update(clearance)
                 latest_pose = (truth.x_mm, truth.y_mm, truth.theta_rad)
+                last_truth = truth
                 if recorder is not None:
                     recorder.add_truth(t_s, truth.x_mm, truth.y_mm, truth.theta_rad,
                                        truth.vl_mm_s, truth.vr_mm_s, clearance, touching)
@@ -176,7 +199,6 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
                 break
         failures = list(launcher.failures)
 
-    latencies = watcher.latencies_ms()
     frame_rate = ((frames_seen - 1) / ((last_frame_ns - first_frame_ns) / 1e9)
                   if frames_seen > 1 and last_frame_ns > first_frame_ns else 0.0)
     summary = {
@@ -188,11 +210,13 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
         "collisions": collisions.collisions,
         "frame_rate_hz": round(frame_rate, 2),
         "frames": frames_seen,
-        "latency_capture_to_serial_ms": {
-            "median": round(float(np.median(latencies)), 2) if latencies.size else None,
-            "p99": round(float(np.percentile(latencies, 99)), 2) if latencies.size else None,
-            "samples": int(latencies.size),
-        },
+        "latency_capture_to_serial_ms": percentiles(watcher.latencies_ms("serial")),
+        # Where the time goes: capture to poses out of vision, to the command out of the planner
+        # (both as heard by this process, so each includes one Zenoh hop).
+        "latency_capture_to_poses_ms": percentiles(watcher.latencies_ms("poses")),
+        "latency_capture_to_cmd_ms": percentiles(watcher.latencies_ms("cmd")),
+        "firmware_link": ({"frames_ok": last_truth.link_frames_ok, "rejected": last_truth.link_rejected}
+                          if last_truth is not None else None),
         "failures": failures,
     }
     if recorder is not None:

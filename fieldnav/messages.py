@@ -137,6 +137,9 @@ class RobotTruth(msgspec.Struct, kw_only=True):
     ref_vr_mm_s: float = 0.0
     failsafe: bool = False
     running: bool = True
+    # The firmware parser's counters: frames accepted, and frames rejected by reason.
+    link_frames_ok: int = 0
+    link_rejected: dict[str, int] = msgspec.field(default_factory=dict)
 
 
 class RadioTx(msgspec.Struct, kw_only=True):
@@ -177,7 +180,15 @@ MESSAGE_TYPES = (
     LinkStats,
 )
 
-_encoder = msgspec.msgpack.Encoder()
+def _encode_extra(value):
+    """numpy scalars and arrays, which OpenCV and numpy code hands back, as plain msgpack."""
+    tolist = getattr(value, "tolist", None)
+    if tolist is not None:
+        return tolist()
+    raise NotImplementedError(f"cannot encode {type(value).__name__} in a message")
+
+
+_encoder = msgspec.msgpack.Encoder(enc_hook=_encode_extra)
 
 
 def encode(message: msgspec.Struct) -> bytes:

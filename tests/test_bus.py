@@ -68,3 +68,14 @@ def test_session_closes_without_hanging(client_options, router_options):
     t = threading.Thread(target=open_and_close, daemon=True)
     t.start()
     assert done.wait(10.0)
+
+
+def test_numpy_values_encode_as_plain_msgpack():
+    import msgspec
+    import numpy as np
+
+    from fieldnav.messages import Obstacle
+    data = encode(Obstacle(x_mm=np.float64(1.5), y_mm=np.float32(2.0), radius_mm=3.0,
+                           contour_mm=np.array([[0.0, 1.0], [2.0, 3.0]])))
+    plain = msgspec.msgpack.decode(data)          # any msgpack client reads it by field name
+    assert plain["x_mm"] == 1.5 and plain["contour_mm"] == [[0.0, 1.0], [2.0, 3.0]]

@@ -205,3 +205,44 @@ def test_two_host_topology_runs_as_two_launchers(tmp_path):
             launcher.send_signal(signal.SIGTERM)
         for launcher in launchers:
             launcher.wait(timeout=20)
+
+
+def test_loop_reaches_the_goal_over_a_noisy_radio(tmp_path):
+    """Bit flips, dropped bytes and truncated frames on the emulated link: the firmware
+    rejects the damaged frames (counted by reason) and the robot still gets there."""
+    text = (REPO / "deploy" / "demo.toml").read_text()
+    text = text.replace('scene = "../scenes/demo.toml"', f'scene = "{REPO / "scenes" / "demo.toml"}"')
+    text = text.replace('baud = 9600', 'baud = 9600\nbit_flip_rate = 0.002\ndrop_rate = 0.002\ntruncate_rate = 0.05')
+    topo = tmp_path / "noisy.toml"
+    topo.write_text(text)
+    run = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "fieldnav", "demo", "--topology", str(topo), "--out", str(run)],
+                          capture_output=True, text=True, timeout=180)
+    summary = json.loads((run / "summary.json").read_text())
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert summary["reached"] and summary["collisions"] == 0
+    link = summary["firmware_link"]
+    rejected = sum(link["rejected"].values())
+    assert rejected > 0 and link["frames_ok"] > 0
+    print(f"\nnoisy radio: {link['frames_ok']} frames accepted, rejected {link['rejected']}, "
+          f"reached in {summary['time_s']} s")
+
+
+def test_killing_the_radio_stops_the_robot_by_the_firmware_failsafe(tmp_path):
+    topology = _demo_topology(tmp_path)
+    truths: Latest[RobotTruth] = Latest()
+    with Launcher(topology, tmp_path, echo=False) as launcher, \
+            Bus("test", BusOptions(connect=[topology.router], mode="client")) as bus:
+        bus.subscribe(bus.keys.truth(1), RobotTruth, truths.put)
+        moving = lambda: (t := truths.snapshot().get("robot/1/truth")) and (t.vl_mm_s + t.vr_mm_s) / 2 > 40
+        assert _wait(moving, 30.0), "the robot never started driving"
+        radio = next(c for c in launcher.children if c.process.service == "radio")
+        killed = time.monotonic()
+        os.killpg(radio.popen.pid, signal.SIGKILL)
+        failsafe = _wait(lambda: (t := truths.snapshot().get("robot/1/truth")) and t.failsafe and t, 5.0)
+        failsafe_s = time.monotonic() - killed
+        halted = _wait(lambda: (t := truths.snapshot().get("robot/1/truth")) and
+                       abs(t.vl_mm_s) < 1 and abs(t.vr_mm_s) < 1 and t, 5.0)
+        halted_s = time.monotonic() - killed
+        assert failsafe and halted, "the robot kept driving after its radio died"
+        print(f"\nradio killed: failsafe after {failsafe_s * 1e3:.0f} ms, wheels still after {halted_s * 1e3:.0f} ms")

@@ -25,6 +25,7 @@ from fieldnav.services.robot_emu.robot import EmulatedRobot
 
 TICK_S = 0.010  # the firmware's timer period (thesis 3.6.2: PI loop every 10 ms)
 READ_CHUNK_BYTES = 4096
+REJECTION_COUNTERS = ("bad_crc", "bad_length", "bad_count", "truncated", "bad_ctrl")
 
 
 class PseudoTerminal:
@@ -166,8 +167,11 @@ def main(argv: list[str]) -> int:
 
 
 def truth_message(robot: EmulatedRobot, seq: int, stamp_ns: int) -> RobotTruth:
+    counters = robot.counters()
     return RobotTruth(seq=seq, stamp_ns=stamp_ns, robot_id=robot.robot_id,
                       x_mm=robot.x_mm, y_mm=robot.y_mm, theta_rad=robot.theta_rad,
                       vl_mm_s=robot.vl_mm_s, vr_mm_s=robot.vr_mm_s,
                       ref_vl_mm_s=robot.ref_vl_mm_s, ref_vr_mm_s=robot.ref_vr_mm_s,
-                      failsafe=robot.failsafe, running=robot.running)
+                      failsafe=robot.failsafe, running=robot.running,
+                      link_frames_ok=counters["frames_ok"],
+                      link_rejected={k: v for k, v in counters.items() if k in REJECTION_COUNTERS and v})
