@@ -17,7 +17,7 @@ SUBCOMMANDS = {
     "camera": ("fieldnav.services.field_emu.camera_service:main", "a real camera through OpenCV"),
     "robot-emu": ("fieldnav.services.robot_emu.service:main", "emulated robots (firmware C code in the loop)"),
     "vision": ("fieldnav.services.vision.main:main", "vision service, or `vision calibrate` (geometry and colours)"),
-    "planner": ("fieldnav.services.planner.service:main", "planner service: poses in, wheel commands out"),
+    "planner": ("fieldnav.services.planner.main:main", "planner service, or `planner set KEY=VALUE` to tune it live"),
     "radio": ("fieldnav.services.radio.main:main", "radio service, or `radio encode` to print a frame"),
     "firmware": ("fieldnav.services.robot_emu.feed_cli:main", "`firmware feed FILE|-`: run bytes through the parser"),
     "detect": ("fieldnav.services.vision.cli:main", "detect robots, goal and obstacles in one image"),

@@ -258,7 +258,7 @@ def command_for(topology: Topology, process: Process, run_dir: Path) -> list[str
             argv += ["--config", o["config"]]
     elif process.service == "planner":
         ids = ",".join(str(i) for i in (o.get("robots") or [r.id for r in topology.robots]))
-        argv += ["--robots", ids, "--navigator", o.get("navigator", "thesis")]
+        argv += ["--robots", ids, "--navigator", o.get("navigator", "layered")]
         if "params" in o:
             argv += ["--params", o["params"]]
     elif process.service == "radio":

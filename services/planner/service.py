@@ -4,7 +4,9 @@ A thin shell around the navigator: it builds each robot's perception from the
 newest poses, calls the navigator with the frame's time as the clock, and carries
 the frame's ``stamp_ns`` onto the command. A robot that vision lost, or poses that
 stop coming, get a stop command. Parameters can be changed live by publishing a
-msgpack map of overrides on ``params/planner`` (the thesis's control dialog).
+msgpack map of overrides on ``params/planner`` (the thesis's control dialog), e.g.
+with ``fieldnav planner set obstacle_model=circles``; a ``navigator`` entry switches
+the navigator itself.
 """
 from __future__ import annotations
 
@@ -42,8 +44,9 @@ def plan_robot(navigator, params, state, poses: FieldPoses, robot_id: int, seq: 
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fieldnav planner", description=__doc__.splitlines()[0])
     parser.add_argument("--robots", default="1", help="comma-separated robot ids to drive")
-    parser.add_argument("--navigator", default="thesis",
-                        help="navigator name, or module:function of a plug-in (default: thesis)")
+    parser.add_argument("--navigator", default="layered",
+                        help="navigator name, or module:function of a plug-in (default: layered, "
+                             "the thesis's controller with every part chosen by the parameters)")
     parser.add_argument("--params", help="controller parameter file (default: the packaged one)")
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
@@ -82,9 +85,12 @@ def main(argv: list[str]) -> int:
             latest.updated.wait(WAIT_PERIOD_S)
             for change in overrides.take_fresh().values():
                 try:
-                    params = params.replace(**change)
-                    log.info("parameters changed: %s", change)
-                except (ValueError, TypeError) as exc:
+                    change = dict(change)
+                    new_navigator = get_navigator(change.pop("navigator")) if "navigator" in change else navigator
+                    params = params.replace(**change) if change else params
+                    navigator = new_navigator
+                    log.info("parameters changed: %s", change or "navigator only")
+                except (ValueError, TypeError, LookupError) as exc:
                     log.warning("rejected parameter change %s: %s", change, exc)
             fresh = latest.take_fresh()
             if not fresh:

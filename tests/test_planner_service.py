@@ -1,0 +1,76 @@
+"""The planner as a process: poses in, commands out, parameters changed live."""
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from fieldnav.bus import Bus, BusOptions, Latest
+from fieldnav.launcher import endpoint_host_port, wait_for_port
+from fieldnav.messages import ControllerTrace, FieldPoses, Goal, Obstacle, RobotPose, WheelCommand
+from fieldnav.services.planner.main import parse_assignment
+
+sys.path.insert(0, str(Path(__file__).parent))
+from conftest import free_port  # noqa: E402
+
+
+def test_assignments_parse_as_toml_values():
+    assert parse_assignment("max_speed_mm_s=100") == ("max_speed_mm_s", 100)
+    assert parse_assignment("goal_distance_rule=false") == ("goal_distance_rule", False)
+    assert parse_assignment("obstacle_model=circles") == ("obstacle_model", "circles")
+    assert parse_assignment('navigator="classical"') == ("navigator", "classical")
+
+
+def test_planner_follows_poses_and_takes_parameter_changes_live():
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    fieldnav = [sys.executable, "-m", "fieldnav"]
+    router = subprocess.Popen(fieldnav + ["router", "--listen", endpoint], stderr=subprocess.DEVNULL)
+    assert wait_for_port(*endpoint_host_port(endpoint), timeout_s=10)
+    planner = subprocess.Popen(fieldnav + ["planner", "--connect", endpoint, "--robots", "1"],
+                               stderr=subprocess.PIPE, text=True)
+    traces: Latest[ControllerTrace] = Latest()
+    commands: Latest[WheelCommand] = Latest()
+    try:
+        with Bus("test", BusOptions(connect=[endpoint], mode="client")) as bus:
+            bus.subscribe(bus.keys.trace(1), ControllerTrace, traces.put)
+            bus.subscribe(bus.keys.cmd(1), WheelCommand, commands.put)
+            poses = bus.publisher(bus.keys.poses())
+            obstacle = Obstacle(x_mm=250, y_mm=40, radius_mm=60,
+                                contour_mm=[[250 + 60 * c, 40 + 60 * s] for c, s in
+                                            ((1, 0), (0.7, 0.7), (0, 1), (-0.7, 0.7), (-1, 0), (-0.7, -0.7), (0, -1), (0.7, -0.7))])
+
+            def publish_until(predicate, timeout_s=10.0):
+                deadline = time.monotonic() + timeout_s
+                while time.monotonic() < deadline:
+                    poses.put(FieldPoses(seq=poses.next_seq(), stamp_ns=time.time_ns(),
+                                         robots=[RobotPose(id=1, x_mm=0, y_mm=0, theta_rad=0)],
+                                         goal=Goal(x_mm=800, y_mm=0), obstacles=[obstacle]))
+                    time.sleep(0.05)
+                    if predicate():
+                        return True
+                return False
+
+            trace_of = lambda: traces.snapshot().get("robot/1/trace")
+            assert publish_until(lambda: trace_of() is not None)
+            assert "pies" in trace_of().variant
+            command = commands.snapshot()["robot/1/cmd"]
+            assert command.ctrl == "drive" and command.vl_mm_s > command.vr_mm_s   # obstacle ahead-left: turn right
+            setter = subprocess.run(fieldnav + ["planner", "set", "--connect", endpoint, "obstacle_model=circles"],
+                                    capture_output=True, text=True, timeout=20)
+            assert setter.returncode == 0, setter.stderr
+            assert publish_until(lambda: "circles" in trace_of().variant)
+            bad = subprocess.run(fieldnav + ["planner", "set", "--connect", endpoint, "no_such_gain=3"],
+                                 capture_output=True, text=True, timeout=20)
+            assert bad.returncode == 0
+            assert publish_until(lambda: False, timeout_s=1.0) is False   # keeps planning meanwhile
+            assert "circles" in trace_of().variant
+    finally:
+        planner.send_signal(signal.SIGTERM)
+        log = planner.communicate(timeout=10)[1]
+        router.send_signal(signal.SIGTERM)
+        router.wait(timeout=10)
+    assert planner.returncode == 0
+    assert "parameters changed" in log
+    assert "rejected parameter change {'no_such_gain': 3}" in log
