@@ -55,24 +55,36 @@ def _wait(predicate, timeout_s):
     return None
 
 
-def test_killing_the_planner_stops_the_robot_by_the_firmware_failsafe(tmp_path):
+def _kill_while_driving(tmp_path, service: str) -> tuple[float, float, RobotTruth | None]:
+    """Drive the demo, SIGKILL one service; (s to failsafe, s to standstill, last truth)."""
     topology = _demo_topology(tmp_path)
     truths: Latest[RobotTruth] = Latest()
+    latest = lambda: truths.snapshot().get("robot/1/truth")
     with Launcher(topology, tmp_path, echo=False) as launcher, \
             Bus("test", BusOptions(connect=[topology.router], mode="client")) as bus:
         bus.subscribe(bus.keys.truth(1), RobotTruth, truths.put)
-        moving = lambda: (t := truths.snapshot().get("robot/1/truth")) and (t.vl_mm_s + t.vr_mm_s) / 2 > 40
-        assert _wait(moving, 30.0), "the robot never started driving"
-        planner = next(c for c in launcher.children if c.process.service == "planner")
+        assert _wait(lambda: (t := latest()) and (t.vl_mm_s + t.vr_mm_s) / 2 > 40, 30.0), \
+            "the robot never started driving"
+        victim = next(c for c in launcher.children if c.process.service == service)
         killed = time.monotonic()
-        os.killpg(planner.popen.pid, signal.SIGKILL)
-        stopped = lambda: (t := truths.snapshot().get("robot/1/truth")) and t.failsafe and \
-            abs(t.vl_mm_s) < 1 and abs(t.vr_mm_s) < 1 and t
-        truth = _wait(stopped, 5.0)
-        stop_s = time.monotonic() - killed
-        assert truth, "the robot kept driving after its planner died"
-        assert truth.ref_vl_mm_s == 0 and truth.ref_vr_mm_s == 0
-        print(f"\nplanner killed: wheels stopped by the failsafe {stop_s * 1e3:.0f} ms later")
+        os.killpg(victim.popen.pid, signal.SIGKILL)
+        failsafe = _wait(lambda: (t := latest()) and t.failsafe, 5.0)
+        failsafe_s = time.monotonic() - killed
+        halted = _wait(lambda: (t := latest()) and abs(t.vl_mm_s) < 1 and abs(t.vr_mm_s) < 1 and t, 5.0)
+        halted_s = time.monotonic() - killed
+    assert failsafe and halted, f"the robot kept driving after its {service} died"
+    assert halted.ref_vl_mm_s == 0 and halted.ref_vr_mm_s == 0
+    return failsafe_s, halted_s, halted
+
+
+def test_killing_the_planner_stops_the_robot_by_the_firmware_failsafe(tmp_path):
+    failsafe_s, halted_s, _ = _kill_while_driving(tmp_path, "planner")
+    print(f"\nplanner killed: failsafe after {failsafe_s * 1e3:.0f} ms, wheels still after {halted_s * 1e3:.0f} ms")
+
+
+def test_killing_the_radio_stops_the_robot_by_the_firmware_failsafe(tmp_path):
+    failsafe_s, halted_s, _ = _kill_while_driving(tmp_path, "radio")
+    print(f"\nradio killed: failsafe after {failsafe_s * 1e3:.0f} ms, wheels still after {halted_s * 1e3:.0f} ms")
 
 
 def test_up_stops_every_child_on_sigterm(tmp_path):
@@ -226,23 +238,3 @@ def test_loop_reaches_the_goal_over_a_noisy_radio(tmp_path):
     assert rejected > 0 and link["frames_ok"] > 0
     print(f"\nnoisy radio: {link['frames_ok']} frames accepted, rejected {link['rejected']}, "
           f"reached in {summary['time_s']} s")
-
-
-def test_killing_the_radio_stops_the_robot_by_the_firmware_failsafe(tmp_path):
-    topology = _demo_topology(tmp_path)
-    truths: Latest[RobotTruth] = Latest()
-    with Launcher(topology, tmp_path, echo=False) as launcher, \
-            Bus("test", BusOptions(connect=[topology.router], mode="client")) as bus:
-        bus.subscribe(bus.keys.truth(1), RobotTruth, truths.put)
-        moving = lambda: (t := truths.snapshot().get("robot/1/truth")) and (t.vl_mm_s + t.vr_mm_s) / 2 > 40
-        assert _wait(moving, 30.0), "the robot never started driving"
-        radio = next(c for c in launcher.children if c.process.service == "radio")
-        killed = time.monotonic()
-        os.killpg(radio.popen.pid, signal.SIGKILL)
-        failsafe = _wait(lambda: (t := truths.snapshot().get("robot/1/truth")) and t.failsafe and t, 5.0)
-        failsafe_s = time.monotonic() - killed
-        halted = _wait(lambda: (t := truths.snapshot().get("robot/1/truth")) and
-                       abs(t.vl_mm_s) < 1 and abs(t.vr_mm_s) < 1 and t, 5.0)
-        halted_s = time.monotonic() - killed
-        assert failsafe and halted, "the robot kept driving after its radio died"
-        print(f"\nradio killed: failsafe after {failsafe_s * 1e3:.0f} ms, wheels still after {halted_s * 1e3:.0f} ms")
