@@ -56,6 +56,7 @@ class Link:
 class Robot:
     id: int
     link: str
+    goal_mm: tuple[float, float] | None = None   # its own target; None: the goal vision sees
 
 
 @dataclass(frozen=True)
@@ -152,14 +153,14 @@ def parse_topology(data: dict, source: Path) -> Topology:
 
     robots = []
     for t in top.tables("robots"):
-        t.check_known({"id", "link"})
+        t.check_known({"id", "link", "goal_mm"})
         rid = t.integer("id", min=0, max=250)
         link = t.string("link")
         if link not in links:
             raise t.fail(t.name("link"), f"no link named {link!r} (links: {', '.join(links) or 'none'})")
         if any(x.id == rid for x in robots):
             raise t.fail(t.name("id"), f"robot id {rid} is used twice")
-        robots.append(Robot(rid, link))
+        robots.append(Robot(rid, link, t.point("goal_mm") if t.has("goal_mm") else None))
 
     hosts_table = top.table("hosts", {"local": "127.0.0.1"})
     hosts = {k: str(v) for k, v in hosts_table.data.items()}
@@ -227,7 +228,9 @@ def pty_path(run_dir: Path, link: str) -> Path:
 def command_for(topology: Topology, process: Process, run_dir: Path) -> list[str]:
     """The command line that starts one process of the topology."""
     o = process.options
-    argv = [sys.executable, "-m", "fieldnav", process.service, "--ns", topology.namespace]
+    argv = [sys.executable, "-m", "fieldnav", process.service]
+    if topology.namespace:
+        argv += ["--ns", topology.namespace]
     if process.service == "router":
         argv += ["--listen", o.get("listen", topology.router)]
     else:
@@ -259,6 +262,9 @@ def command_for(topology: Topology, process: Process, run_dir: Path) -> list[str
     elif process.service == "planner":
         ids = ",".join(str(i) for i in (o.get("robots") or [r.id for r in topology.robots]))
         argv += ["--robots", ids, "--navigator", o.get("navigator", "layered")]
+        for robot in topology.robots:
+            if robot.goal_mm is not None and str(robot.id) in ids.split(","):
+                argv += ["--goal", f"{robot.id}={robot.goal_mm[0]:g},{robot.goal_mm[1]:g}"]
         if "params" in o:
             argv += ["--params", o["params"]]
     elif process.service == "radio":

@@ -46,6 +46,7 @@ def test_commands_carry_endpoints_and_namespace(tmp_path):
                  + '[[processes]]\nservice = "radio"\nlink = "radio0"\n')
     topology = load_topology(path)
     argv = command_for(topology, topology.processes[0], tmp_path)
+    assert "--ns" in argv
     assert argv[3:] [:6] == ["radio", "--ns", "teamA", "--connect", "tcp/127.0.0.1:9999", "--link"]
     assert str(tmp_path / "radio0.pty") in argv
 

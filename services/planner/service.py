@@ -28,9 +28,25 @@ POSES_TIMEOUT_S = 0.3     # no poses for this long: command the robots to stop
 WAIT_PERIOD_S = 0.05
 
 
-def plan_robot(navigator, params, state, poses: FieldPoses, robot_id: int, seq: int):
-    """One decision for one robot: (WheelCommand, ControllerTrace | None)."""
+def parse_goal(text: str) -> tuple[int, tuple[float, float]]:
+    """``2=650,-300`` -> (2, (650.0, -300.0)): robot 2 drives to that field point."""
+    try:
+        robot, _, point = text.partition("=")
+        x, y = point.split(",")
+        return int(robot), (float(x), float(y))
+    except ValueError:
+        raise ValueError(f"--goal: expected ID=X_MM,Y_MM, got {text!r}") from None
+
+
+def plan_robot(navigator, params, state, poses: FieldPoses, robot_id: int, seq: int,
+               goal_mm: tuple[float, float] | None = None):
+    """One decision for one robot: (WheelCommand, ControllerTrace | None).
+
+    goal_mm, when given, replaces the goal vision saw: each robot of a team gets its own target.
+    """
     perception = Perception.from_poses(poses, robot_id)
+    if perception is not None and goal_mm is not None:
+        perception.goal_xy_mm, perception.goal_radius_mm = goal_mm, 0.0
     if perception is None:
         return WheelCommand(seq=seq, stamp_ns=poses.stamp_ns, robot_id=robot_id,
                             vl_mm_s=0.0, vr_mm_s=0.0, ctrl="stop"), None
@@ -48,6 +64,8 @@ def main(argv: list[str]) -> int:
                         help="navigator name, or module:function of a plug-in (default: layered, "
                              "the thesis's controller with every part chosen by the parameters)")
     parser.add_argument("--params", help="controller parameter file (default: the packaged one)")
+    parser.add_argument("--goal", action="append", default=[], metavar="ID=X,Y",
+                        help="drive robot ID to this field point (mm) instead of the goal vision sees (repeatable)")
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
     resolve_mode(args)
@@ -56,6 +74,7 @@ def main(argv: list[str]) -> int:
         params = load_params(args.params)
         navigator = get_navigator(args.navigator)
         robot_ids = [int(i) for i in args.robots.split(",") if i.strip()]
+        goals = dict(parse_goal(g) for g in args.goal)
     except (FieldError, ValueError, LookupError) as exc:
         log.error("%s", exc)
         return 2
@@ -106,7 +125,8 @@ def main(argv: list[str]) -> int:
             stopped_for_timeout = False
             poses = next(iter(fresh.values()))
             for rid in robot_ids:
-                command, trace = plan_robot(navigator, params, states[rid], poses, rid, cmd_pubs[rid].next_seq())
+                command, trace = plan_robot(navigator, params, states[rid], poses, rid, cmd_pubs[rid].next_seq(),
+                                            goals.get(rid))
                 cmd_pubs[rid].put(command)
                 if trace is not None:
                     trace_pubs[rid].put(trace)
