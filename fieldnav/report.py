@@ -1,0 +1,119 @@
+"""``fieldnav scenario report``: every experiment of chapter 4 with every variant, as one Markdown table.
+
+Each row is a scenario (a scene file in ``scenes/``), each cell a variant's outcome and
+figures (simulated time, path length, minimum clearance), beside what the thesis
+reports for that experiment.  The last column says whether the scenario's faithful
+variant (the one the thesis ran, ``[extra] variant``) came out as the thesis says, and
+if not, why (``[extra] differs_why``, written where the difference is understood).
+Under the table, one motion-history image per scenario: the faithful variant's path.
+
+A scene states the thesis's result in machine-readable form as ``[extra] expect``:
+``reached``, ``not_reached``, ``collided`` or ``trapped``.
+"""
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+
+from fieldnav.experiments import faithful_variant, run_experiment
+from fieldnav.lockstep import RunResult
+from fieldnav.runfolder.recorder import MOTION_HISTORY_PNG
+from fieldnav.scenario import scenario_names, scene_dir
+from fieldnav.scene import Scene, load_scene
+from fieldnav.variants import VARIANTS
+
+REPORT_MD = "report.md"
+IMAGE_DIR = "images"
+# Motion histories are re-encoded as JPEG: the camera noise makes a PNG ~500 kB each.
+IMAGE_JPEG_QUALITY = 85  # OpenCV JPEG quality, 0-100
+EXPECTATIONS = ("reached", "not_reached", "collided", "trapped")
+
+
+def matches_thesis(outcome: str, expect: str) -> bool:
+    """Whether a run's outcome is what the thesis reports (``expect`` as in ``[extra] expect``)."""
+    if expect == "not_reached":
+        return outcome != "reached"
+    return outcome == expect
+
+
+def expectation(scene: Scene) -> str | None:
+    expect = scene.extra.get("expect")
+    if expect is None:
+        return None
+    if expect not in EXPECTATIONS:
+        raise ValueError(f"{scene.source}: extra.expect: expected one of {', '.join(EXPECTATIONS)}, got {expect!r}")
+    return expect
+
+
+def cell(result: RunResult) -> str:
+    clearance = f"{result.min_clearance_mm:.0f}" if math.isfinite(result.min_clearance_mm) else "–"
+    return f"**{result.outcome}** {result.time_s:.1f} s, {result.path_mm:.0f} mm, clr {clearance} mm"
+
+
+def verdict(scene: Scene, faithful: RunResult) -> str:
+    expect = expectation(scene)
+    if expect is None:
+        return "(no thesis result stated)"
+    if matches_thesis(faithful.outcome, expect):
+        return "as the thesis"
+    why = scene.extra.get("differs_why", "not yet understood")
+    return f"**differs**: `{faithful.variant}` {faithful.outcome}, the thesis {expect}. {why}"
+
+
+def write_report(out_dir: Path, preset: str = "thesis", truth: bool = False,
+                 scenarios: list[str] | None = None) -> Path:
+    """Runs every scenario × every variant; writes out_dir/report.md and out_dir/images/*.jpg."""
+    out_dir = Path(out_dir)
+    images = out_dir / IMAGE_DIR
+    images.mkdir(parents=True, exist_ok=True)
+    names = scenarios if scenarios is not None else scenario_names()
+    variants = list(VARIANTS)
+    wall_start = time.perf_counter()
+    rows, figures = [], []
+    simulated_s = 0.0
+    with tempfile.TemporaryDirectory(prefix="fieldnav-report-") as scratch:
+        for name in names:
+            scene = load_scene(scene_dir() / f"{name}.toml")
+            faithful = faithful_variant(scene)
+            results: dict[str, RunResult] = {}
+            for variant in variants + ([faithful] if faithful not in variants else []):
+                record_dir = Path(scratch) / name if variant == faithful else None
+                results[variant] = run_experiment(scene, variant, preset=preset, truth=truth,
+                                                  record_dir=record_dir).result
+                simulated_s += results[variant].time_s
+            image = images / f"{name}.jpg"
+            history = cv2.imread(str(Path(scratch) / name / MOTION_HISTORY_PNG))
+            cv2.imwrite(str(image), history, [cv2.IMWRITE_JPEG_QUALITY, IMAGE_JPEG_QUALITY])
+            cells = [cell(results[v]) + (" ◆" if v == faithful else "") for v in variants]
+            rows.append([f"`{name}`", scene.thesis_outcome or "–", f"`{faithful}`"] + cells
+                        + [verdict(scene, results[faithful])])
+            figures.append((name, scene, results[faithful], image.relative_to(out_dir)))
+    wall_s = time.perf_counter() - wall_start
+
+    perception = "ground truth (`--truth`)" if truth else "vision on rendered frames"
+    lines = [
+        "# Thesis chapter 4, reproduced",
+        "",
+        f"Preset `{preset}`, perception: {perception}, seed 0. {len(names)} scenarios × "
+        f"{len(variants)} variants; {simulated_s:.0f} s simulated in {wall_s:.0f} s of wall time.",
+        "Each cell: outcome, simulated time, path length, minimum clearance between the robot's body and",
+        "an obstacle. ◆ marks the scenario's faithful variant (the one the thesis ran).",
+        "Regenerate with `fieldnav scenario report --out DIR [--truth] [--preset P]`.",
+        "",
+        "| scenario | thesis reports | faithful | " + " | ".join(f"`{v}`" for v in variants) + " | vs the thesis |",
+        "| --- | --- | --- | " + " | ".join("---" for _ in variants) + " | --- |",
+    ]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    lines += ["", "## Variants", ""]
+    lines += [f"- `{name}`: {description}" for name, (_, _, description) in VARIANTS.items()]
+    lines += ["", "## Motion histories of the faithful variants", ""]
+    for name, scene, result, image in figures:
+        lines += [f"### {name}", "", f"{scene.description}. Thesis: {scene.thesis_outcome}. "
+                  f"`{result.variant}`: {result.outcome}.", "", f"![{name}]({image.as_posix()})", ""]
+    report = out_dir / REPORT_MD
+    report.write_text("\n".join(lines), encoding="utf-8")
+    return report

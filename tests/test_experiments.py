@@ -1,0 +1,214 @@
+"""The thesis's chapter-4 outcomes, pinned for each experiment's faithful variant.
+
+Every run is the lockstep runner under the `thesis` preset (10 fps, 100 ms delay,
+13 cm/s, 9600 baud): with perfect perception (truth) for all experiments, and through
+vision on the rendered frames for those whose outcome hinges on perception (sides,
+passages, grazes, the goal-distance rule).  Known failures of the method are tests of
+that failure; known differences from the thesis are strict xfails saying why.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fieldnav.experiments import faithful_variant, run_experiment
+from fieldnav.messages import Obstacle
+from fieldnav.outcomes import TrapDetector
+from fieldnav.report import EXPECTATIONS, matches_thesis, write_report
+from fieldnav.scenario import resolve_scene, scenario_names
+from fieldnav.services.planner.perception import Perception
+from fieldnav.variants import VARIANTS
+
+PERCEPTION = [pytest.param(True, id="truth"), pytest.param(False, id="vision")]
+THESIS_SCENARIOS = [n for n in scenario_names() if n.startswith(("exp", "dynamic", "forces"))]
+KNOWN_DIFFERENCES = {"exp11-pies-sharp-edge", "exp12-u-trap"}  # see their [extra] differs_why
+
+_runs: dict = {}
+
+
+def run(name: str, variant: str | None = None, truth: bool = True):
+    """One run per (scenario, variant, perception) for the whole file: runs are deterministic."""
+    key = (name, variant, truth)
+    if key not in _runs:
+        _runs[key] = run_experiment(resolve_scene(name), variant, truth=truth)
+    return _runs[key]
+
+
+def crossings(xy: np.ndarray, axis: int, value: float) -> np.ndarray:
+    """The other coordinate wherever the path crosses ``coordinate[axis] == value``."""
+    a, b = xy[:-1], xy[1:]
+    crossing = np.flatnonzero((a[:, axis] - value) * (b[:, axis] - value) <= 0)
+    other = 1 - axis
+    out = []
+    for i in crossing:
+        span = b[i, axis] - a[i, axis]
+        f = 0.0 if span == 0 else (value - a[i, axis]) / span
+        out.append(a[i, other] + f * (b[i, other] - a[i, other]))
+    return np.array(out)
+
+
+# --- The scene files ------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", THESIS_SCENARIOS)
+def test_scene_states_the_thesis_result_and_its_faithful_variant(name):
+    scene = resolve_scene(name)
+    assert scene.thesis_outcome, "thesis_outcome says what the thesis reports"
+    assert scene.extra.get("expect") in EXPECTATIONS
+    assert faithful_variant(scene) in VARIANTS
+    half_w, half_h = (s / 2 for s in scene.field_size_mm)
+    start = scene.robots[0]
+    assert abs(start.x_mm) + 90 <= half_w and abs(start.y_mm) + 90 <= half_h, "the robot starts in view"
+
+
+def test_every_experiment_of_chapter_4_has_a_scene():
+    for prefix in [f"exp{n:02d}" for n in range(1, 13)] + ["exp03b", "exp03c", "dynamic1", "dynamic2", "forces"]:
+        assert any(n.startswith(prefix + "-") for n in THESIS_SCENARIOS), prefix
+
+
+# --- Outcomes of the faithful variants ---------------------------------------------------
+
+@pytest.mark.parametrize("name", [n for n in THESIS_SCENARIOS if n not in KNOWN_DIFFERENCES])
+def test_faithful_variant_gives_the_thesis_outcome_with_truth(name):
+    scene = resolve_scene(name)
+    result = run(name).result
+    assert matches_thesis(result.outcome, scene.extra["expect"]), result.as_dict()
+
+
+@pytest.mark.parametrize("name", ["exp03b-wall-side-passage", "exp04-circles-closest-point",
+                                  "exp06-boundary-following", "dynamic2-moving-obstacle"])
+def test_faithful_variant_gives_the_thesis_outcome_through_vision(name):
+    scene = resolve_scene(name)
+    result = run(name, truth=False).result
+    assert matches_thesis(result.outcome, scene.extra["expect"]), result.as_dict()
+
+
+@pytest.mark.parametrize("truth", PERCEPTION)
+def test_arc_is_passed_on_the_left_when_the_robot_starts_turned_left(truth):
+    experiment = run("exp01-arc-left", truth=truth)
+    assert experiment.result.outcome == "reached"
+    y = experiment.xy_mm[:, 1]
+    assert y.max() > 400 and y.min() > -50        # over the top of the arc (tips at y = ±286)
+
+
+@pytest.mark.parametrize("truth", PERCEPTION)
+def test_arc_is_passed_on_the_right_when_the_robot_starts_turned_right(truth):
+    experiment = run("exp02-arc-right", truth=truth)
+    assert experiment.result.outcome == "reached"
+    y = experiment.xy_mm[:, 1]
+    assert y.min() < -400 and y.max() < 50
+
+
+@pytest.mark.parametrize("truth", PERCEPTION)
+def test_robot_passes_between_two_closely_spaced_obstacles(truth):
+    experiment = run("exp03-passage", truth=truth)
+    assert experiment.result.outcome == "reached"
+    # The obstacles' inner edges are at y = ±120 where x = 0.
+    at_gap = crossings(experiment.xy_mm, axis=0, value=0.0)
+    assert len(at_gap) == 1 and abs(at_gap[0]) < 120 - 90
+
+
+def test_side_passage_is_refused_and_the_robot_goes_round_the_far_wall():
+    experiment = run("exp03b-wall-side-passage")
+    assert experiment.result.outcome == "reached"
+    # The passage is 40 < x < 260 on y = 0; the far wall B ends at x = 640.
+    through_wall_line = crossings(experiment.xy_mm, axis=1, value=0.0)
+    assert len(through_wall_line) == 1 and through_wall_line[0] > 640
+
+
+def test_discrete_arc_from_inside_the_robot_goes_for_the_gaps():
+    experiment = run("exp03c-inside-arc")
+    assert experiment.result.outcome == "collided"
+    end = experiment.xy_mm[-1]
+    # It hit the arc from inside (arc radius 330 around (300, 0)), not going round its tips.
+    assert math.hypot(end[0] - 300, end[1]) < 330 - 40
+
+
+@pytest.mark.parametrize("truth", PERCEPTION)
+def test_closest_point_grazes_sharp_edge(truth):
+    experiment = run("exp08-sharp-edge", truth=truth)
+    assert experiment.result.outcome == "collided"
+    assert experiment.result.min_clearance_mm > -5     # a graze, not a crash through the obstacle
+    x, y = experiment.xy_mm[-1]
+    assert math.hypot(x - 260, y - 100) < 90 + 60     # at the spike's tip (260, 100)
+
+
+def test_pies_avoid_the_sharp_edge_that_the_closest_point_grazes():
+    assert run("exp08-sharp-edge", "thesis").result.outcome == "reached"
+
+
+@pytest.mark.parametrize("truth", PERCEPTION)
+def test_goal_near_obstacle_fails_without_goal_distance_rule(truth):
+    assert run("exp09-goal-near-obstacle", "closest_point_no_rule", truth=truth).result.outcome != "reached"
+
+
+@pytest.mark.parametrize("truth", PERCEPTION)
+def test_goal_near_obstacle_is_reached_with_goal_distance_rule(truth):
+    experiment = run("exp10-goal-near-obstacle-rule", "closest_point", truth=truth)
+    assert experiment.result.outcome == "reached"
+    assert np.all(np.abs(experiment.xy_mm[:, 1]) < 100)   # straight at it, not repelled sideways
+
+
+def test_classical_potential_field_is_detected_as_trapped_not_timed_out():
+    # The classical baseline settles into a local minimum inside the arc: the trap
+    # detector must end the run long before the 60 s limit.
+    result = run("exp03c-inside-arc", "classical").result
+    assert result.outcome == "trapped" and result.time_s < 40
+
+
+@pytest.mark.xfail(strict=True, reason="exp12 differs_why: the reconstructed controller runs into the U's bottom")
+def test_u_trap_is_detected_as_trapped():
+    assert run("exp12-u-trap").result.outcome == "trapped"
+
+
+@pytest.mark.xfail(strict=True, reason="exp11 differs_why: the reconstructed pies run into the V's apex")
+def test_pies_get_out_of_a_sharp_edged_obstacle():
+    assert run("exp11-pies-sharp-edge").result.outcome == "reached"
+
+
+# --- The trap detector (outcomes.py) ------------------------------------------------------
+
+def test_trap_detector_flags_a_robot_circling_without_progress():
+    trap = TrapDetector()
+    path, trapped_at = 0.0, None
+    for i in range(400):
+        t = i * 0.1
+        path += 13.0                                          # 130 mm/s
+        gap = 500 + 200 * math.sin(t)                         # round and round, never nearer than 300
+        if trap.update(t, gap, path):
+            trapped_at = t
+            break
+    assert trapped_at is not None and trapped_at < 30
+
+
+def test_trap_detector_leaves_a_robot_that_keeps_getting_nearer_alone():
+    trap = TrapDetector()
+    for i in range(600):
+        t = i * 0.1
+        assert not trap.update(t, 5000 - 5.0 * i, 13.0 * i)  # 50 mm/s nearer, 130 mm/s travelled
+
+
+# --- Perception of vision's polygon outlines ------------------------------------------------
+
+def test_a_wall_reported_by_its_corners_is_seen_in_its_middle():
+    # Vision sends a rectangle's outline as its 4 vertices; the wall's middle is what is near.
+    wall = Obstacle(x_mm=300.0, y_mm=0.0, radius_mm=150.0,
+                    contour_mm=[[260.0, -400.0], [340.0, -400.0], [340.0, 400.0], [260.0, 400.0]])
+    p = Perception(robot_xy_mm=(0.0, 0.0), robot_theta_rad=0.0, goal_xy_mm=(800.0, 0.0),
+                   goal_radius_mm=30.0, obstacles=[wall])
+    seen = p.sense_points(350.0, math.pi / 2)
+    assert seen.centre_distance_mm.size > 0 and seen.centre_distance_mm.min() == pytest.approx(260.0, abs=1.0)
+
+
+# --- The report -------------------------------------------------------------------------------
+
+def test_report_has_a_row_per_scenario_and_links_its_images(tmp_path):
+    report = write_report(tmp_path, truth=True, scenarios=["exp09-goal-near-obstacle", "exp12-u-trap"])
+    text = report.read_text()
+    assert "| `exp09-goal-near-obstacle` | fails: repelled from the goal" in text
+    row = next(line for line in text.splitlines() if line.startswith("| `exp12-u-trap`"))
+    assert "**differs**" in row and "**collided**" in row
+    for name in ("exp09-goal-near-obstacle", "exp12-u-trap"):
+        assert f"](images/{name}.jpg)" in text
+        assert (tmp_path / "images" / f"{name}.jpg").stat().st_size > 10_000
