@@ -14,10 +14,13 @@ Speed (this runs inside a lockstep simulation that must stay >100x real time):
 
 - Everything that does not move (floor, lighting, static obstacles, goal) is drawn,
   lit and blurred once, at construction.
-- Shapes are drawn 4x supersampled and area-averaged down, so edges carry partial
-  coverage and sub-pixel positions are measurable. Only the windows around moving
-  things (robots, moving obstacles) are redrawn each frame, from a supersampled copy
-  of the static scene.
+- Shapes that vision measures (patches, goal, obstacles) are drawn 4x supersampled
+  and area-averaged down, so edges carry partial coverage and sub-pixel positions
+  are measurable. Only the windows around moving things are redrawn each frame. A
+  robot's dark body (which vision does not measure) is drawn straight at output
+  resolution with OpenCV's anti-aliased circle; only its small patch windows are
+  supersampled. Moving obstacles are redrawn on a supersampled copy of the static
+  scene.
 - Sensor noise: generating 640x480x3 Gaussian samples costs ~10 ms, so a bank of
   ``noise_bank_size`` noise layers is drawn once from the seed. Each frame uses one
   layer, picked by hashing (seed, t_s), so a frame is a pure function of its inputs.
@@ -55,11 +58,13 @@ def _splitmix64(x: int) -> int:
     return x ^ (x >> 31)
 
 
-def _pose_of(robot) -> tuple[float, float, float]:
+def _pose_of(robot) -> tuple[float, float, float, int | None]:
+    """(x_mm, y_mm, theta_rad, robot id or None) of a tuple or a pose/truth object."""
     if isinstance(robot, (tuple, list)):
-        x, y, theta = robot
-        return float(x), float(y), float(theta)
-    return float(robot.x_mm), float(robot.y_mm), float(robot.theta_rad)
+        x, y, theta = robot[:3]
+        return float(x), float(y), float(theta), (int(robot[3]) if len(robot) > 3 else None)
+    rid = getattr(robot, "robot_id", getattr(robot, "id", None))
+    return float(robot.x_mm), float(robot.y_mm), float(robot.theta_rad), rid
 
 
 def lighting_gain(width: int, height: int, brightness: float, gradient: float, vignette: float) -> np.ndarray:
@@ -105,7 +110,8 @@ class Renderer:
         self._draw_circle(self._static_hi, (0, 0), scene.goal, scene.goal_radius_mm, marker.goal_bgr)
         for obstacle in static:
             self._draw_obstacle(self._static_hi, (0, 0), obstacle)
-        static_lit = self._finish(self._static_hi, self._gain)
+        self._static_low = self._downsample(self._static_hi)
+        static_lit = self._light(self._static_low, self._gain)
 
         rng = np.random.default_rng(self.seed)
         if cam.noise_sigma > 0:
@@ -157,13 +163,36 @@ class Renderer:
             self._draw_polygon(canvas, origin_px, np.asarray(obstacle.vertices_mm, dtype=float),
                                self.marker.obstacle_bgr)
 
-    def _draw_robot(self, canvas: np.ndarray, origin_px, pose: tuple[float, float, float]) -> None:
+    def _draw_robot(self, low: np.ndarray, origin_px: tuple[int, int], pose) -> None:
+        """A robot on an output-resolution (unlit) canvas whose pixel (0, 0) is output
+        pixel origin_px: the body anti-aliased at output resolution, each patch
+        supersampled in its own small window (thesis 3.3.1 marker)."""
         m = self.marker
-        x, y, theta = pose
-        dx, dy = m.patch_offset_mm * math.cos(theta), m.patch_offset_mm * math.sin(theta)
-        self._draw_circle(canvas, origin_px, (x, y), m.body_radius_mm, m.body_bgr)
-        self._draw_circle(canvas, origin_px, (x - dx, y - dy), m.patch_radius_mm, m.rear_patch_bgr)
-        self._draw_circle(canvas, origin_px, (x + dx, y + dy), m.patch_radius_mm, m.front_patch_bgr)
+        x, y, theta, rid = pose
+        u, v = self.to_pixel(x, y)
+        one = 1 << SUBPIXEL_BITS
+        centre = (int(round((u - origin_px[0]) * one)), int(round((v - origin_px[1]) * one)))
+        cv2.circle(low, centre, int(round(m.body_radius_mm / self.mm_per_px * one)), m.body_bgr, -1,
+                   cv2.LINE_AA, SUBPIXEL_BITS)
+        c, s = math.cos(theta), math.sin(theta)
+        patches = [((x - m.patch_offset_mm * c, y - m.patch_offset_mm * s), m.patch_radius_mm, m.rear_patch_bgr),
+                   ((x + m.patch_offset_mm * c, y + m.patch_offset_mm * s), m.patch_radius_mm, m.front_patch_bgr)]
+        id_bgr = m.id_patch_bgr(rid)
+        if id_bgr is not None:  # to the left of the heading
+            patches.append(((x - m.id_patch_offset_mm * s, y + m.id_patch_offset_mm * c), m.id_patch_radius_mm, id_bgr))
+        h, w = low.shape[:2]
+        for centre_mm, radius_mm, bgr in patches:
+            pu, pv = self.to_pixel(*centre_mm)
+            r = radius_mm / self.mm_per_px + 1
+            a0, b0 = max(0, int(math.floor(pu - r)) - origin_px[0]), max(0, int(math.floor(pv - r)) - origin_px[1])
+            a1, b1 = min(w, int(math.ceil(pu + r)) + 1 - origin_px[0]), min(h, int(math.ceil(pv + r)) + 1 - origin_px[1])
+            if a0 >= a1 or b0 >= b1:
+                continue
+            # Supersample what is under the patch (the body, as drawn) and paint the patch on it.
+            hi = cv2.resize(low[b0:b1, a0:a1], ((a1 - a0) * SUPERSAMPLE, (b1 - b0) * SUPERSAMPLE),
+                            interpolation=cv2.INTER_NEAREST)
+            self._draw_circle(hi, (origin_px[0] + a0, origin_px[1] + b0), centre_mm, radius_mm, bgr)
+            low[b0:b1, a0:a1] = self._downsample(hi)
 
     def _bbox_px(self, points_mm: np.ndarray, radius_mm: float = 0.0) -> tuple[float, float, float, float]:
         u, v = self.to_pixel(points_mm[:, 0], points_mm[:, 1])
@@ -172,17 +201,22 @@ class Renderer:
 
     # --- image formation ------------------------------------------------------------
 
-    def _finish(self, canvas_hi: np.ndarray, gain: np.ndarray) -> np.ndarray:
-        """Supersampled unlit canvas → blurred, lit uint8 image at output resolution.
+    @staticmethod
+    def _downsample(canvas_hi: np.ndarray) -> np.ndarray:
+        """Supersampled canvas → output resolution, each pixel the mean of its cell."""
+        low = canvas_hi
+        for _ in range(SUPERSAMPLE.bit_length() - 1):
+            # Halving steps: OpenCV's 2x area average is ~3x faster than one 4x step.
+            low = cv2.resize(low, (low.shape[1] // 2, low.shape[0] // 2), interpolation=cv2.INTER_AREA)
+        return low
+
+    def _light(self, low: np.ndarray, gain: np.ndarray) -> np.ndarray:
+        """Unlit output-resolution canvas → blurred, lit uint8 image.
 
         Blur is applied before the lighting gain (the reverse of the optics) because
         it is cheaper in this order; the gain changes by well under 1 % across a blur
         kernel, so the difference is below one grey level.
         """
-        low = canvas_hi
-        for _ in range(SUPERSAMPLE.bit_length() - 1):
-            # Halving steps: OpenCV's 2x area average is ~3x faster than one 4x step.
-            low = cv2.resize(low, (low.shape[1] // 2, low.shape[0] // 2), interpolation=cv2.INTER_AREA)
         if self._blur_radius_px:
             k = 2 * self._blur_radius_px + 1
             low = cv2.GaussianBlur(low, (k, k), self._blur_sigma_px, borderType=cv2.BORDER_REPLICATE)
@@ -220,7 +254,8 @@ class Renderer:
     def render(self, robots: Iterable, t_s: float) -> np.ndarray:
         """One frame, HxWx3 uint8 BGR, of the robots at the given poses at time t_s.
 
-        robots: (x_mm, y_mm, theta_rad) tuples or objects with x_mm, y_mm, theta_rad.
+        robots: (x_mm, y_mm, theta_rad[, robot_id]) tuples or objects with x_mm, y_mm,
+        theta_rad (and robot_id or id); the id picks the robot's id patch, if any.
         """
         poses = [_pose_of(r) for r in robots]
         items = self._moving_items(poses, [o.at(t_s) for o in self._moving])
@@ -235,13 +270,17 @@ class Renderer:
             # Draw with blur context around the window, then keep only the window.
             a0, b0 = max(0, u0 - margin), max(0, v0 - margin)
             a1, b1 = min(self.width, u1 + margin), min(self.height, v1 + margin)
-            canvas = self._static_hi[b0 * s:b1 * s, a0 * s:a1 * s].copy()
-            for (p0, q0, p1, q1), thing in items:
-                if p0 < a1 and a0 < p1 and q0 < b1 and b0 < q1:
-                    if isinstance(thing, tuple):
-                        self._draw_robot(canvas, (a0, b0), thing)
-                    else:
-                        self._draw_obstacle(canvas, (a0, b0), thing)
-            lit = self._finish(canvas, self._gain[b0:b1, a0:a1])[v0 - b0:v1 - b0, u0 - a0:u1 - a0]
+            inside = [thing for (p0, q0, p1, q1), thing in items if p0 < a1 and a0 < p1 and q0 < b1 and b0 < q1]
+            obstacles = [t for t in inside if not isinstance(t, tuple)]
+            if obstacles:
+                canvas = self._static_hi[b0 * s:b1 * s, a0 * s:a1 * s].copy()
+                for obstacle in obstacles:
+                    self._draw_obstacle(canvas, (a0, b0), obstacle)
+                low = self._downsample(canvas)
+            else:
+                low = self._static_low[b0:b1, a0:a1].copy()
+            for pose in (t for t in inside if isinstance(t, tuple)):
+                self._draw_robot(low, (a0, b0), pose)
+            lit = self._light(low, self._gain[b0:b1, a0:a1])[v0 - b0:v1 - b0, u0 - a0:u1 - a0]
             frame[v0:v1, u0:u1] = self._add_noise(lit, None if noise is None else noise[v0:v1, u0:u1])
         return frame

@@ -6,6 +6,7 @@ file and the field (``file: threshold.goal.hue_max: must be <= 179, got 200``).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -31,6 +32,17 @@ class MarkerConfig:
     front_patch_bgr: tuple[int, int, int] = (200, 100, 30)
     goal_bgr: tuple[int, int, int] = (0, 120, 240)
     obstacle_bgr: tuple[int, int, int] = (40, 40, 200)
+    # Optional per-robot id patches (thesis 3.3.1 identifies robots by association
+    # alone; a colour makes identity survive a robot being lost and found again).
+    id_patch_offset_mm: float = 55.0   # id patch centre, left of the heading
+    id_patch_radius_mm: float = 18.0
+    id_patches: tuple[tuple[int, tuple[int, int, int]], ...] = ()  # (robot_id, bgr)
+
+    def id_patch_bgr(self, robot_id: int | None) -> tuple[int, int, int] | None:
+        for rid, bgr in self.id_patches:
+            if rid == robot_id:
+                return bgr
+        return None
 
     @property
     def patch_spacing_mm(self) -> float:
@@ -53,6 +65,25 @@ class ColourThreshold:
 
 
 @dataclass(frozen=True)
+class IdPatch:
+    """A robot's id colour: the paint and the class that finds it."""
+
+    robot_id: int
+    bgr: tuple[int, int, int]
+    threshold: ColourThreshold
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Image → field mapping. Without a homography the camera is orthographic,
+    looking straight down at the field centre (DESIGN.md §2)."""
+
+    homography: tuple[tuple[float, ...], ...] | None = None   # 3x3, undistorted image px → field mm
+    camera_matrix: tuple[tuple[float, ...], ...] | None = None  # 3x3 OpenCV intrinsics
+    distortion: tuple[float, ...] = ()                          # OpenCV k1 k2 p1 p2 [k3 ...]
+
+
+@dataclass(frozen=True)
 class AreaThresholds:
     min_patch_px: int = 40
     min_goal_px: int = 40
@@ -63,7 +94,8 @@ class AreaThresholds:
 class SearchConfig:
     front_window_frac: float = 0.08
     spacing_tolerance: float = 0.3
-    coarse_factor: int = 4
+    coarse_factor: int = 8
+    coarse_factor_unknown_scale: int = 4
     coarse_min_patch_radius_px: float = 2.0
     scale_average_frames: int = 30
 
@@ -75,6 +107,7 @@ class TrackerConfig:
     lost_after_s: float = 1.0
     alpha: float = 0.85
     beta: float = 0.3
+    predict_latency_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -87,10 +120,18 @@ class VisionConfig:
     area: AreaThresholds
     search: SearchConfig
     tracker: TrackerConfig
+    geometry: Geometry = Geometry()
+    id_patches: tuple[IdPatch, ...] = ()
     source: str = ""
 
+    def colour_classes(self) -> list[tuple[str, ColourThreshold]]:
+        """Every colour class the pipeline segments, in a fixed order."""
+        classes = [(name, getattr(self, name)) for name in COLOUR_CLASSES]
+        return classes + [(f"id_{p.robot_id}", p.threshold) for p in self.id_patches]
 
-_COLOUR_CLASSES = ("rear_patch", "front_patch", "goal", "obstacle")
+
+COLOUR_CLASSES = ("rear_patch", "front_patch", "goal", "obstacle")
+MAX_ID_PATCHES = 4  # 4 base classes + 4 id classes fit in one 8-bit class image
 
 
 def _bgr(t: Table, key: str) -> tuple[int, int, int]:
@@ -101,9 +142,9 @@ def _bgr(t: Table, key: str) -> tuple[int, int, int]:
     return (value[0], value[1], value[2])
 
 
-def _parse_marker(t: Table) -> MarkerConfig:
+def _parse_marker(t: Table, id_patches: tuple[IdPatch, ...]) -> MarkerConfig:
     names = ("body_radius_mm", "patch_offset_mm", "patch_radius_mm", "body_bgr", "rear_patch_bgr",
-             "front_patch_bgr", "goal_bgr", "obstacle_bgr")
+             "front_patch_bgr", "goal_bgr", "obstacle_bgr", "id_patch_offset_mm", "id_patch_radius_mm")
     t.check_known(set(names))
     marker = MarkerConfig(
         body_radius_mm=t.number("body_radius_mm", positive=True),
@@ -114,6 +155,9 @@ def _parse_marker(t: Table) -> MarkerConfig:
         front_patch_bgr=_bgr(t, "front_patch_bgr"),
         goal_bgr=_bgr(t, "goal_bgr"),
         obstacle_bgr=_bgr(t, "obstacle_bgr"),
+        id_patch_offset_mm=t.number("id_patch_offset_mm", 55.0, positive=True),
+        id_patch_radius_mm=t.number("id_patch_radius_mm", 18.0, positive=True),
+        id_patches=tuple((p.robot_id, p.bgr) for p in id_patches),
     )
     if marker.patch_offset_mm + marker.patch_radius_mm > marker.body_radius_mm:
         raise t.fail(t.name("patch_offset_mm"), "patches must lie inside the body disc "
@@ -121,11 +165,19 @@ def _parse_marker(t: Table) -> MarkerConfig:
                      f"> body radius {marker.body_radius_mm:g} mm)")
     if marker.patch_offset_mm <= marker.patch_radius_mm:
         raise t.fail(t.name("patch_offset_mm"), "the two patches overlap (offset must exceed patch radius)")
+    if id_patches:
+        reach = marker.id_patch_offset_mm + marker.id_patch_radius_mm
+        gap = math.hypot(marker.id_patch_offset_mm, marker.patch_offset_mm)
+        if reach > marker.body_radius_mm:
+            raise t.fail(t.name("id_patch_offset_mm"), f"id patch reaches {reach:g} mm from the centre, "
+                         f"beyond the body radius {marker.body_radius_mm:g} mm")
+        if gap < marker.id_patch_radius_mm + marker.patch_radius_mm:
+            raise t.fail(t.name("id_patch_offset_mm"), "id patch overlaps the rear or front patch")
     return marker
 
 
-def _parse_threshold(t: Table) -> ColourThreshold:
-    t.check_known({"hue_min", "hue_max", "sat_min", "val_min"})
+def _parse_threshold(t: Table, extra: set[str] = frozenset()) -> ColourThreshold:
+    t.check_known({"hue_min", "hue_max", "sat_min", "val_min"} | set(extra))
     return ColourThreshold(
         hue_min=t.integer("hue_min", min=0, max=HUE_MAX),
         hue_max=t.integer("hue_max", min=0, max=HUE_MAX),
@@ -144,37 +196,88 @@ def _parse_area(t: Table) -> AreaThresholds:
 
 
 def _parse_search(t: Table) -> SearchConfig:
-    t.check_known({"front_window_frac", "spacing_tolerance", "coarse_factor", "coarse_min_patch_radius_px",
-                   "scale_average_frames"})
+    t.check_known({"front_window_frac", "spacing_tolerance", "coarse_factor", "coarse_factor_unknown_scale",
+                   "coarse_min_patch_radius_px", "scale_average_frames"})
     return SearchConfig(
         front_window_frac=t.number("front_window_frac", positive=True, max=1.0),
         spacing_tolerance=t.number("spacing_tolerance", positive=True, max=1.0),
         coarse_factor=t.integer("coarse_factor", min=1, max=16),
+        coarse_factor_unknown_scale=t.integer("coarse_factor_unknown_scale", 4, min=1, max=16),
         coarse_min_patch_radius_px=t.number("coarse_min_patch_radius_px", positive=True),
         scale_average_frames=t.integer("scale_average_frames", min=1),
     )
 
 
+def _parse_id_patches(top: Table) -> tuple[IdPatch, ...]:
+    patches = []
+    for t in top.tables("id_patch"):
+        patch = IdPatch(robot_id=t.integer("robot_id", min=0, max=250), bgr=_bgr(t, "bgr"),
+                        threshold=_parse_threshold(t, {"robot_id", "bgr"}))
+        if any(p.robot_id == patch.robot_id for p in patches):
+            raise t.fail(t.name("robot_id"), f"robot {patch.robot_id} has two id patches")
+        patches.append(patch)
+    if len(patches) > MAX_ID_PATCHES:
+        raise top.fail("id_patch", f"at most {MAX_ID_PATCHES} id patch colours, got {len(patches)}")
+    return tuple(patches)
+
+
+def _matrix(t: Table, key: str, rows: int, cols: int) -> tuple[tuple[float, ...], ...] | None:
+    value = t.data.get(key)
+    if value is None:
+        return None
+    ok = (isinstance(value, list) and len(value) == rows and all(
+        isinstance(r, list) and len(r) == cols and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in r) for r in value))
+    if not ok:
+        raise t.fail(t.name(key), f"expected a {rows}x{cols} list of numbers, got {value!r}")
+    return tuple(tuple(float(v) for v in r) for r in value)
+
+
+def _parse_geometry(t: Table) -> Geometry:
+    t.check_known({"homography", "camera_matrix", "distortion", "image_points", "field_points_mm", "rms_px"})
+    homography = _matrix(t, "homography", 3, 3)
+    camera_matrix = _matrix(t, "camera_matrix", 3, 3)
+    distortion = t.data.get("distortion", [])
+    if not isinstance(distortion, list) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in distortion) \
+            or len(distortion) not in (0, 4, 5, 8, 12, 14):
+        raise t.fail(t.name("distortion"), f"expected 4, 5, 8, 12 or 14 numbers, got {distortion!r}")
+    if distortion and camera_matrix is None:
+        raise t.fail(t.name("distortion"), "needs camera_matrix too")
+    if homography is not None and abs(_det3(homography)) < 1e-12:
+        raise t.fail(t.name("homography"), "is singular")
+    return Geometry(homography, camera_matrix, tuple(float(v) for v in distortion))
+
+
+def _det3(m) -> float:
+    return (m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]))
+
+
 def _parse_tracker(t: Table) -> TrackerConfig:
-    t.check_known({"max_speed_mm_s", "gate_margin_mm", "lost_after_s", "alpha", "beta"})
+    t.check_known({"max_speed_mm_s", "gate_margin_mm", "lost_after_s", "alpha", "beta", "predict_latency_s"})
     return TrackerConfig(
         max_speed_mm_s=t.number("max_speed_mm_s", positive=True),
         gate_margin_mm=t.number("gate_margin_mm", min=0.0),
         lost_after_s=t.number("lost_after_s", positive=True),
         alpha=t.number("alpha", positive=True, max=1.0),
         beta=t.number("beta", min=0.0, max=2.0),
+        predict_latency_s=t.number("predict_latency_s", 0.0, min=0.0, max=2.0),
     )
 
 
 def parse_vision_config(data: dict, source: str) -> VisionConfig:
     """A VisionConfig from a complete table (defaults already merged in)."""
     top = Table(data, source, error=VisionConfigError)
-    top.check_known({"marker", "threshold", "area", "search", "tracker"})
+    top.check_known({"marker", "threshold", "area", "search", "tracker", "geometry", "id_patch"})
     thresholds = top.table("threshold")
-    thresholds.check_known(set(_COLOUR_CLASSES))
-    colours = {name: _parse_threshold(thresholds.table(name)) for name in _COLOUR_CLASSES}
+    thresholds.check_known(set(COLOUR_CLASSES))
+    colours = {name: _parse_threshold(thresholds.table(name)) for name in COLOUR_CLASSES}
+    id_patches = _parse_id_patches(top)
     return VisionConfig(
-        marker=_parse_marker(top.table("marker")),
+        marker=_parse_marker(top.table("marker"), id_patches),
+        geometry=_parse_geometry(top.table("geometry", {})),
+        id_patches=id_patches,
         area=_parse_area(top.table("area")),
         search=_parse_search(top.table("search")),
         tracker=_parse_tracker(top.table("tracker")),

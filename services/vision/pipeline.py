@@ -6,43 +6,53 @@ segmentation relies on), threshold hue and saturation (and a value floor, so tha
 near-black pixels with noise-driven hue are rejected), take 8-connected components,
 drop those below an area threshold, and take centroids from the moments.
 
-- Robot (3.3.1): a rear (green) patch; the front (blue) patch is sought only in a
-  window around it. Centre = midpoint of the two, heading = vector rear → front.
-  When the scale is unknown (mm_per_px = 0) it is the nominal patch spacing divided
-  by the measured spacing, averaged over recent frames.
+- Robot (3.3.1): a rear (green) patch, and a front (blue) patch within a window
+  around it. Centre = midpoint of the two, heading = vector rear → front. When the
+  scale is unknown (no calibration, mm_per_px = 0) it is the nominal patch spacing
+  divided by the measured spacing, averaged over recent frames. An optional id
+  patch beside them names the robot.
 - Goal (3.3.2): the largest orange component.
 - Obstacles (3.3.3): every red component, with centroid, area-equivalent radius and
   outer contour (simplified to ~1 px).
 
-Field frame: the image centre is the origin, x right, y up, angles counter-clockwise:
-x_mm = (u - W/2)·s, y_mm = (H/2 - v)·s, with (u, v) pixel centres.
+Pixels become field millimetres through ``field_mapping`` (orthographic by default,
+a calibrated homography when the configuration has one).
 
 Two strategies give the same answer:
 
-- ``full_frame``: the straightforward pipeline, every colour over the whole image.
-- ``windowed`` (default): a candidate pass over every coarse_factor-th pixel finds
-  where each colour is, then each candidate is measured at full resolution in a
-  window around it (robots: the thesis's window around the rear patch). Obstacles
-  and goal are re-detected everywhere every frame, so moving ones are never stale.
-  A tracked robot's predicted position is always searched as well, in case the
-  candidate pass missed it.
+- ``full_frame``: the straightforward pipeline: HSV of the whole image, one
+  ``inRange`` mask per colour, connected components on each (the benchmark's
+  baseline).
+- ``windowed`` (default): a candidate pass over every f-th pixel of every f-th row
+  finds where each colour is; each candidate is then measured at full resolution in
+  a window around it, all classes at once with one lookup table
+  (``colour_classes``). A window whose object runs off its edge grows until the
+  object fits, so thin or partly seen shapes are measured whole. Goal and obstacles
+  are re-detected everywhere every frame, so moving ones are never stale. A tracked
+  robot that the candidate pass did not find is sought in a window around its
+  predicted position (thesis 3.3.1: a circle whose radius follows from top speed).
+  The cost follows the area of the coloured things, not the image or the number of
+  tracked robots.
 """
 from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
 from fieldnav.messages import FieldPoses, Goal, Obstacle
+from fieldnav.services.vision.colour_classes import ColourClassifier
 from fieldnav.services.vision.config import ColourThreshold, VisionConfig
+from fieldnav.services.vision.field_mapping import mapping_for
 from fieldnav.services.vision.tracker import Detection, RobotTracker
 
 CONTOUR_TOLERANCE_PX = 1.0   # approxPolyDP: simplified outline within 1 px of the pixels
 WINDOW_PAD_PX = 2            # around a candidate's extent, for blurred edges
-MAX_WINDOW_GROWTH = 8        # times an obstacle window may grow to hold its whole object
+MAX_WINDOW_GROWTH = 8        # times a window may grow to hold its whole object
+TOUCH_AREA_FRACTION = 0.25   # a component this fraction of its class's min area, cut by a window edge, grows it
 STRATEGIES = ("windowed", "full_frame")
 
 Rect = tuple[int, int, int, int]  # u0, v0, u1, v1: columns u0..u1-1, rows v0..v1-1
@@ -57,6 +67,7 @@ class Blob:
     v: float
     rect: Rect
     label: int = 0
+    contour: np.ndarray | None = None  # obstacles: simplified outer outline, full-image px
 
 
 def colour_mask(hsv: np.ndarray, t: ColourThreshold) -> np.ndarray:
@@ -77,15 +88,24 @@ def find_blobs(mask: np.ndarray, min_area: int, origin: tuple[int, int] = (0, 0)
     n, labels, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=ltype)
     du, dv = origin
     blobs = []
-    for i in range(1, n):
-        area = int(stats[i, cv2.CC_STAT_AREA])
-        if area < min_area:
-            continue
-        x, y, w, h = (int(stats[i, k]) for k in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP,
-                                                cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT))
-        blobs.append(Blob(area, float(centroids[i, 0]) + du, float(centroids[i, 1]) + dv,
-                          (x + du, y + dv, x + w + du, y + h + dv), i))
+    keep = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= min_area) + 1
+    for i, (x, y, bw, bh, area), (cu, cv) in zip(keep.tolist(), stats[keep].tolist(), centroids[keep].tolist()):
+        blobs.append(Blob(area, cu + du, cv + dv, (x + du, y + dv, x + bw + du, y + bh + dv), i))
     return blobs, (labels if with_labels else None)
+
+
+def outline(labels: np.ndarray, blob: Blob, origin: tuple[int, int]) -> np.ndarray:
+    """The blob's outer contour, simplified to CONTOUR_TOLERANCE_PX, full-image pixels."""
+    u0, v0, u1, v1 = blob.rect
+    du, dv = origin
+    one = (labels[v0 - dv:v1 - dv, u0 - du:u1 - du] == blob.label).astype(np.uint8)
+    contours, _ = cv2.findContours(one, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    longest = max(contours, key=cv2.contourArea)
+    return cv2.approxPolyDP(longest, CONTOUR_TOLERANCE_PX, True).reshape(-1, 2) + np.array([u0, v0])
+
+
+def _overlap(a: Rect, b: Rect) -> bool:
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
 
 
 def merge_rects(rects: list[Rect]) -> list[Rect]:
@@ -97,7 +117,7 @@ def merge_rects(rects: list[Rect]) -> list[Rect]:
         out: list[Rect] = []
         for r in rects:
             for k, q in enumerate(out):
-                if r[0] < q[2] and q[0] < r[2] and r[1] < q[3] and q[1] < r[3]:
+                if _overlap(r, q):
                     out[k] = (min(r[0], q[0]), min(r[1], q[1]), max(r[2], q[2]), max(r[3], q[3]))
                     merged = True
                     break
@@ -113,14 +133,32 @@ def _clip(rect: Rect, width: int, height: int) -> Rect:
 
 @dataclass
 class PatchPair:
-    """A robot in pixels: rear and front patch centroids."""
+    """A robot in pixels: rear and front patch centroids, and its id patch if any."""
 
     rear: Blob
     front: Blob
+    id_name: str | None = None
 
     @property
     def spacing_px(self) -> float:
         return math.hypot(self.front.u - self.rear.u, self.front.v - self.rear.v)
+
+    @property
+    def centre(self) -> tuple[float, float]:
+        return (self.rear.u + self.front.u) / 2.0, (self.rear.v + self.front.v) / 2.0
+
+
+@dataclass
+class Found:
+    """Everything measured in one frame, in pixels, by class name."""
+
+    blobs: dict[str, list[Blob]] = field(default_factory=dict)
+
+    def add(self, name: str, blobs: list[Blob]) -> None:
+        self.blobs.setdefault(name, []).extend(blobs)
+
+    def of(self, name: str) -> list[Blob]:
+        return self.blobs.get(name, [])
 
 
 class VisionPipeline:
@@ -130,71 +168,107 @@ class VisionPipeline:
                  cam: str = "cam0"):
         if strategy not in STRATEGIES:
             raise ValueError(f"strategy must be one of {', '.join(STRATEGIES)}; got {strategy!r}")
-        self.config = config
         self.strategy = strategy
         self.cam = cam
         self.tracker = RobotTracker(list(robot_ids) if robot_ids is not None else [1], config.tracker)
         self._scale_estimates: deque[float] = deque(maxlen=config.search.scale_average_frames)
+        self.set_config(config)
+
+    def set_config(self, config: VisionConfig) -> None:
+        """Use a new configuration from the next frame on; tracks and learned scale stay."""
+        self.config = config
+        self.tracker.config = config.tracker
+        self.classifier = ColourClassifier(config.colour_classes())
+        a = config.area
+        self._min_area = {name: a.min_patch_px for name in self.classifier.names}
+        self._min_area.update(goal=a.min_goal_px, obstacle=a.min_obstacle_px)
+        self._id_of = {f"id_{p.robot_id}": p.robot_id for p in config.id_patches}
 
     # --- frame → field -------------------------------------------------------------
 
-    def process(self, image: np.ndarray, stamp_ns: int, seq: int, mm_per_px: float = 0.0) -> FieldPoses:
+    def process(self, image: np.ndarray, stamp_ns: int, seq: int, mm_per_px: float = 0.0,
+                latency_s: float = 0.0) -> FieldPoses:
+        """One frame captured at stamp_ns. mm_per_px: the orthographic scale if known
+        (ignored when the configuration holds a calibration). latency_s: measured time
+        from capture until now, added to tracker.predict_latency_s for the prediction."""
         if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
             raise ValueError(f"expected an HxWx3 uint8 BGR image, got shape {image.shape} {image.dtype}")
         height, width = image.shape[:2]
-        known_scale = mm_per_px if mm_per_px > 0 else self._learned_scale()
+        calibrated = self.config.geometry.homography is not None
+        given = mm_per_px if mm_per_px > 0 else None
+        mapping = mapping_for(self.config.geometry, width, height, given or self._learned_scale())
         if self.strategy == "full_frame":
-            pairs, goal_blob, obstacle_blobs = self._detect_full_frame(image, known_scale)
+            found = self._detect_full_frame(image)
         else:
-            pairs, goal_blob, obstacle_blobs = self._detect_windowed(image, known_scale, stamp_ns)
+            found = self._detect_windowed(image, mapping, stamp_ns)
+        pairs = self._pair_patches(found, width, mapping)
 
-        if mm_per_px <= 0:
+        if not calibrated and given is None:
             spacing_mm = self.config.marker.patch_spacing_mm
             self._scale_estimates.extend(spacing_mm / p.spacing_px for p in pairs if p.spacing_px > 0)
-        scale = mm_per_px if mm_per_px > 0 else self._learned_scale()
-        valid = scale is not None
-        scale = scale or 1.0  # nothing to measure the scale against yet; values are pixels
-
-        def to_field(u: float, v: float) -> tuple[float, float]:
-            return (u - width / 2.0) * scale, (height / 2.0 - v) * scale
+            mapping = mapping_for(self.config.geometry, width, height, self._learned_scale())
+        valid = mapping is not None
+        if mapping is None:  # nothing to measure the scale against yet: values are pixels
+            mapping = mapping_for(self.config.geometry, width, height, 1.0)
 
         detections = []
         for p in pairs:
-            x, y = to_field((p.rear.u + p.front.u) / 2.0, (p.rear.v + p.front.v) / 2.0)
-            # Image v points down, field y up: the heading flips the v component.
-            theta = math.atan2(-(p.front.v - p.rear.v), p.front.u - p.rear.u)
-            detections.append(Detection(x, y, theta))
-        robots = self.tracker.update(detections, stamp_ns)
+            (rx, ry), (fx, fy) = mapping.to_field(np.array([[p.rear.u, p.rear.v], [p.front.u, p.front.v]]))
+            detections.append(Detection((rx + fx) / 2.0, (ry + fy) / 2.0, math.atan2(fy - ry, fx - rx),
+                                        confidence=self._confidence(p, mapping if valid else None),
+                                        robot_id=self._id_of.get(p.id_name)))
+        predict_s = self.config.tracker.predict_latency_s + max(0.0, latency_s)
+        robots = self.tracker.update(detections, stamp_ns, predict_s)
 
         goal = None
-        if goal_blob is not None:
-            gx, gy = to_field(goal_blob.u, goal_blob.v)
-            goal = Goal(x_mm=gx, y_mm=gy, radius_mm=math.sqrt(goal_blob.area / math.pi) * scale)
+        goals = found.of("goal")
+        if goals:
+            g = max(goals, key=lambda b: b.area)
+            (gx, gy), = mapping.to_field(np.array([[g.u, g.v]]))
+            goal = Goal(x_mm=float(gx), y_mm=float(gy),
+                        radius_mm=math.sqrt(g.area / math.pi) * mapping.mm_per_px_at(g.u, g.v))
         obstacles = []
-        for blob, contour_px in obstacle_blobs:
-            ox, oy = to_field(blob.u, blob.v)
-            contour = ((contour_px - (width / 2.0, height / 2.0)) * (scale, -scale)).tolist()
-            obstacles.append(Obstacle(x_mm=ox, y_mm=oy, radius_mm=math.sqrt(blob.area / math.pi) * scale,
-                                      contour_mm=contour))
+        for b in found.of("obstacle"):
+            (ox, oy), = mapping.to_field(np.array([[b.u, b.v]]))
+            obstacles.append(Obstacle(x_mm=float(ox), y_mm=float(oy),
+                                      radius_mm=math.sqrt(b.area / math.pi) * mapping.mm_per_px_at(b.u, b.v),
+                                      contour_mm=mapping.to_field(b.contour).tolist()))
         return FieldPoses(seq=seq, stamp_ns=stamp_ns, cam=self.cam, robots=robots, goal=goal,
-                          obstacles=obstacles, mm_per_px=scale if valid else 0.0, valid=valid)
+                          obstacles=obstacles, mm_per_px=mapping.mm_per_px if valid else 0.0, valid=valid)
 
     def _learned_scale(self) -> float | None:
         if not self._scale_estimates:
             return None
         return float(np.median(self._scale_estimates))
 
-    # --- measuring in one window ---------------------------------------------------
+    def _confidence(self, pair: PatchPair, mapping) -> float:
+        """How much the pair looks like the marker, 0-1: each patch's area against the
+        painted patch's, and the spacing against the nominal one (the worst term).
+        With the scale unknown, the two patches' areas against each other."""
+        m = self.config.marker
+        if mapping is None:
+            a, b = pair.rear.area, pair.front.area
+            return min(a, b) / max(a, b)
+        s = mapping.mm_per_px_at(*pair.centre)
+        expected = math.pi * (m.patch_radius_mm / s) ** 2
+        terms = [min(b.area, expected) / max(b.area, expected) for b in (pair.rear, pair.front)]
+        nominal = m.patch_spacing_mm / s
+        terms.append(max(0.0, 1.0 - abs(pair.spacing_px - nominal) / (self.config.search.spacing_tolerance * nominal)))
+        return float(min(terms))
 
-    def _pair_patches(self, rears: list[Blob], fronts: list[Blob], width: int,
-                      scale: float | None) -> list[PatchPair]:
+    # --- pairing ---------------------------------------------------------------------
+
+    def _pair_patches(self, found: Found, width: int, mapping) -> list[PatchPair]:
         """Each rear patch with the front patch in the window around it (thesis 3.3.1);
-        with a known scale the pair's spacing must also match the marker's."""
+        with a known scale the pair's spacing must also match the marker's. Pairs are
+        taken best first, each patch used once."""
         s = self.config.search
         half = s.front_window_frac * width
-        nominal_px = self.config.marker.patch_spacing_mm / scale if scale else None
+        rears, fronts = found.of("rear_patch"), found.of("front_patch")
         candidates = []
         for ri, r in enumerate(rears):
+            nominal_px = None if mapping is None else \
+                self.config.marker.patch_spacing_mm / mapping.mm_per_px_at(r.u, r.v)
             for fi, f in enumerate(fronts):
                 if abs(f.u - r.u) > half or abs(f.v - r.v) > half:
                     continue
@@ -211,136 +285,207 @@ class VisionPipeline:
                 pairs.append(PatchPair(rears[ri], fronts[fi]))
                 used_r.add(ri)
                 used_f.add(fi)
+        self._name_pairs(pairs, found, mapping)
         return pairs
 
-    def _measure_patches(self, hsv: np.ndarray, origin: tuple[int, int]) -> tuple[list[Blob], list[Blob]]:
-        c = self.config
-        rears, _ = find_blobs(colour_mask(hsv, c.rear_patch), c.area.min_patch_px, origin)
-        fronts, _ = find_blobs(colour_mask(hsv, c.front_patch), c.area.min_patch_px, origin)
-        return rears, fronts
+    def _name_pairs(self, pairs: list[PatchPair], found: Found, mapping) -> None:
+        """Each pair takes the nearest id patch lying on its body."""
+        if not self._id_of or not pairs:
+            return
+        m = self.config.marker
+        for name in self._id_of:
+            for blob in found.of(name):
+                best, best_d = None, math.inf
+                for p in pairs:
+                    cu, cv = p.centre
+                    reach = m.body_radius_mm / mapping.mm_per_px_at(cu, cv) if mapping else 2.5 * p.spacing_px
+                    d = math.hypot(blob.u - cu, blob.v - cv)
+                    if d < reach and d < best_d:
+                        best, best_d = p, d
+                if best is not None and best.id_name is None:
+                    best.id_name = name
 
-    def _measure_obstacles(self, hsv: np.ndarray, origin: tuple[int, int]) -> tuple[list, list[Blob]]:
-        """Red components with their simplified outer contours (full-image pixels)."""
-        mask = colour_mask(hsv, self.config.obstacle)
-        blobs, labels = find_blobs(mask, self.config.area.min_obstacle_px, origin, with_labels=True)
-        found = []
-        for b in blobs:
-            u0, v0, u1, v1 = b.rect
-            du, dv = origin
-            one = (labels[v0 - dv:v1 - dv, u0 - du:u1 - du] == b.label).astype(np.uint8)
-            contours, _ = cv2.findContours(one, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-            outline = max(contours, key=cv2.contourArea)
-            outline = cv2.approxPolyDP(outline, CONTOUR_TOLERANCE_PX, True).reshape(-1, 2)
-            found.append((b, outline + np.array([u0, v0])))
-        return found, blobs
+    # --- measuring -------------------------------------------------------------------
 
-    @staticmethod
-    def _largest(blobs: list[Blob]) -> Blob | None:
-        return max(blobs, key=lambda b: b.area) if blobs else None
+    def _measure(self, masks: dict[str, np.ndarray], origin: tuple[int, int], touch: bool):
+        """Blobs of every class in one window; with touch, also the smaller components
+        (used to see whether something runs off the window's edge)."""
+        found, labels_of, edge_blobs = Found(), {}, []
+        for name, mask in masks.items():
+            min_area = self._min_area[name]
+            floor = max(1, int(min_area * TOUCH_AREA_FRACTION)) if touch else min_area
+            blobs, labels = find_blobs(mask, floor, origin, with_labels=name == "obstacle")
+            found.add(name, [b for b in blobs if b.area >= min_area])
+            edge_blobs += blobs
+            if labels is not None:
+                labels_of[name] = labels
+        return found, labels_of, edge_blobs
 
-    # --- strategies ------------------------------------------------------------------
+    def _with_outlines(self, found: Found, labels_of: dict, origin: tuple[int, int]) -> Found:
+        for b in found.of("obstacle"):
+            b.contour = outline(labels_of["obstacle"], b, origin)
+        return found
 
-    def _detect_full_frame(self, image: np.ndarray, scale: float | None):
+    def _detect_full_frame(self, image: np.ndarray) -> Found:
         """The straightforward pipeline: every colour over the whole image."""
-        c = self.config
         hsv = cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
-        rears, fronts = self._measure_patches(hsv, (0, 0))
-        goal, _ = find_blobs(colour_mask(hsv, c.goal), c.area.min_goal_px)
-        obstacles, _ = self._measure_obstacles(hsv, (0, 0))
-        return self._pair_patches(rears, fronts, image.shape[1], scale), self._largest(goal), obstacles
+        masks = {name: colour_mask(hsv, t) for name, t in self.config.colour_classes()}
+        found, labels_of, _ = self._measure(masks, (0, 0), touch=False)
+        return self._with_outlines(found, labels_of, (0, 0))
 
-    def _coarse_factor(self, scale: float | None) -> int:
+    def _coarse_factor(self, mapping) -> int:
         s = self.config.search
-        if scale is None:
-            return s.coarse_factor
-        patch_radius_px = self.config.marker.patch_radius_mm / scale
+        if mapping is None:
+            return min(s.coarse_factor, s.coarse_factor_unknown_scale)
+        patch_radius_px = self.config.marker.patch_radius_mm / mapping.mm_per_px
         return max(1, min(s.coarse_factor, int(patch_radius_px / s.coarse_min_patch_radius_px)))
 
-    def _detect_windowed(self, image: np.ndarray, scale: float | None, stamp_ns: int):
-        c = self.config
+    def _detect_windowed(self, image: np.ndarray, mapping, stamp_ns: int) -> Found:
         height, width = image.shape[:2]
-        f = self._coarse_factor(scale)
+        f = self._coarse_factor(mapping)
         offset = f // 2
         # Candidate pass on a sparse grid of pixels: INTER_NEAREST_EXACT takes pixel
         # j·f + f//2 of each row and column.
         sparse = cv2.resize(image, ((width - offset + f - 1) // f, (height - offset + f - 1) // f),
                             interpolation=cv2.INTER_NEAREST_EXACT) if f > 1 else image
-        hsv_sparse = cv2.cvtColor(sparse, cv2.COLOR_BGR2HSV)
+        bits = self.classifier.classify(sparse)
+        # One candidate per region of any class: windows measure every class anyway.
+        contours, _ = cv2.findContours(bits, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        pad = f + WINDOW_PAD_PX
+        rects = []
+        for contour in contours:
+            j, i, w, h = cv2.boundingRect(contour)
+            # Sparse pixel j is full pixel offset + j·f; the object may reach up to
+            # f - 1 pixels beyond the outermost sparse pixels that saw it.
+            rects.append((offset + j * f - pad, offset + i * f - pad,
+                          offset + (j + w - 1) * f + pad + 1, offset + (i + h - 1) * f + pad + 1))
+        found = self._measure_windows(image, rects, f)
 
-        def candidate_rects(threshold: ColourThreshold, pad: int) -> list[Rect]:
-            contours, _ = cv2.findContours(colour_mask(hsv_sparse, threshold), cv2.RETR_EXTERNAL,
-                                           cv2.CHAIN_APPROX_SIMPLE)
-            rects = []
-            for contour in contours:
-                j, i, w, h = cv2.boundingRect(contour)
-                # Sparse pixel j is full pixel offset + j·f; the object may reach up to
-                # f - 1 pixels beyond the outermost sparse pixels that saw it.
-                rects.append(_clip((offset + j * f - f - pad, offset + i * f - f - pad,
-                                    offset + (j + w - 1) * f + f + pad + 1, offset + (i + h - 1) * f + f + pad + 1),
-                                   width, height))
-            return rects
+        # Tracked robots the candidate pass did not find: search around the prediction.
+        missed = self._missed_robot_windows(found, mapping, stamp_ns, width)
+        if missed:
+            found = self._measure_windows(image, rects + missed, f)
+        return found
 
-        # Robots: a window around each rear-patch candidate and each tracked robot's
-        # predicted position, wide enough to hold the front patch (thesis 3.3.1).
-        half = int(math.ceil(c.search.front_window_frac * width))
-        robot_rects = []
-        for u0, v0, u1, v1 in candidate_rects(c.rear_patch, 0):
-            cu, cv = (u0 + u1) // 2, (v0 + v1) // 2
-            robot_rects.append(_clip((cu - half, cv - half, cu + half + 1, cv + half + 1), width, height))
-        if scale is not None:
-            for x, y, _, gate_mm in self.tracker.predictions(stamp_ns).values():
-                cu, cv = int(width / 2 + x / scale), int(height / 2 - y / scale)
-                reach = half + int(min(gate_mm / scale, width))
-                robot_rects.append(_clip((cu - reach, cv - reach, cu + reach + 1, cv + reach + 1), width, height))
-        rears, fronts = [], []
-        for u0, v0, u1, v1 in merge_rects([r for r in robot_rects if r[0] < r[2] and r[1] < r[3]]):
-            hsv = cv2.cvtColor(image[v0:v1, u0:u1], cv2.COLOR_BGR2HSV)
-            r, fr = self._measure_patches(hsv, (u0, v0))
-            rears += r
-            fronts += fr
-        pairs = self._pair_patches(rears, fronts, width, scale)
+    def _missed_robot_windows(self, found: Found, mapping, stamp_ns: int, width: int) -> list[Rect]:
+        if mapping is None:
+            return []
+        predictions = self.tracker.predictions(stamp_ns)
+        if not predictions:
+            return []
+        pairs = self._pair_patches(found, width, mapping)
+        centres = mapping.to_field(np.array([p.centre for p in pairs])) if pairs else np.zeros((0, 2))
+        rects = []
+        for x, y, _, gate_mm in predictions.values():
+            if any(math.hypot(cx - x, cy - y) <= gate_mm for cx, cy in centres):
+                continue
+            (u, v), = mapping.to_image(np.array([[x, y]]))
+            if not (math.isfinite(u) and math.isfinite(v)):
+                continue
+            reach = int(math.ceil((gate_mm + self.config.marker.body_radius_mm) / mapping.mm_per_px_at(u, v)))
+            reach = min(reach, width)
+            rects.append((int(u) - reach, int(v) - reach, int(u) + reach + 1, int(v) + reach + 1))
+        return rects
 
-        goals = []
-        for u0, v0, u1, v1 in merge_rects(candidate_rects(c.goal, WINDOW_PAD_PX)):
-            hsv = cv2.cvtColor(image[v0:v1, u0:u1], cv2.COLOR_BGR2HSV)
-            goals += find_blobs(colour_mask(hsv, c.goal), c.area.min_goal_px, (u0, v0))[0]
-
-        obstacles = self._obstacles_in_windows(image, candidate_rects(c.obstacle, WINDOW_PAD_PX + f))
-        return pairs, self._largest(goals), obstacles
-
-    def _obstacles_in_windows(self, image: np.ndarray, rects: list[Rect]) -> list:
-        """Measure obstacles window by window; a window whose object runs off its edge
-        (a part thinner than the candidate grid) grows until the object fits."""
+    def _measure_windows(self, image: np.ndarray, rects: list[Rect], f: int) -> Found:
+        """Measure every class in each window; a window with a component cut by its
+        edge grows on that side and is measured again (merged with any it now meets)."""
         height, width = image.shape[:2]
-        pending = merge_rects(rects)
-        done: list[Rect] = []
-        found_by_window: dict[Rect, list] = {}
+        pending = merge_rects([r for r in (_clip(r, width, height) for r in rects) if r[0] < r[2] and r[1] < r[3]])
+        done: dict[Rect, Found] = {}
+        step = 2 * f + WINDOW_PAD_PX
         for attempt in range(MAX_WINDOW_GROWTH + 1):
             regrow = []
-            for rect in pending:
+            for rect, (found, edge_blobs) in zip(pending, self._measure_mosaic(image, pending)):
                 u0, v0, u1, v1 = rect
-                hsv = cv2.cvtColor(image[v0:v1, u0:u1], cv2.COLOR_BGR2HSV)
-                found, blobs = self._measure_obstacles(hsv, (u0, v0))
-                step = 2 * self.config.search.coarse_factor
-                grown = (u0 - step if any(b.rect[0] == u0 for b in blobs) else u0,
-                         v0 - step if any(b.rect[1] == v0 for b in blobs) else v0,
-                         u1 + step if any(b.rect[2] == u1 for b in blobs) else u1,
-                         v1 + step if any(b.rect[3] == v1 for b in blobs) else v1)
-                grown = _clip(grown, width, height)
+                grown = _clip((u0 - step if u0 > 0 and any(b.rect[0] == u0 for b in edge_blobs) else u0,
+                               v0 - step if v0 > 0 and any(b.rect[1] == v0 for b in edge_blobs) else v0,
+                               u1 + step if u1 < width and any(b.rect[2] == u1 for b in edge_blobs) else u1,
+                               v1 + step if v1 < height and any(b.rect[3] == v1 for b in edge_blobs) else v1),
+                              width, height)
                 if grown != rect and attempt < MAX_WINDOW_GROWTH:
                     regrow.append(grown)
                 else:
-                    done.append(rect)
-                    found_by_window[rect] = found
+                    done[rect] = found
             if not regrow:
                 break
-            # Grown windows may now overlap finished ones: measure their union again.
-            pending = merge_rects(regrow + [d for d in done if any(_overlap(d, g) for g in regrow)])
-            for d in [d for d in done if d in pending or any(_overlap(d, p) for p in pending)]:
-                done.remove(d)
-                found_by_window.pop(d, None)
-        return [item for rect in done for item in found_by_window[rect]]
+            # Grown windows may now meet finished ones: measure their union again.
+            pending = merge_rects(regrow)
+            while True:
+                absorbed = [d for d in done if any(_overlap(d, p) for p in pending)]
+                if not absorbed:
+                    break
+                for d in absorbed:
+                    del done[d]
+                pending = merge_rects(pending + absorbed)
+        total = Found()
+        for found in done.values():
+            for name, blobs in found.blobs.items():
+                total.add(name, blobs)
+        return total
+
+    def _measure_mosaic(self, image: np.ndarray, rects: list[Rect]) -> list[tuple[Found, list[Blob]]]:
+        """Measure many windows with one classification and one connected-components
+        call per class: the windows are packed side by side into one mosaic image,
+        one unclassified pixel apart, so no component can join two windows. Returns,
+        per window, its blobs and the components that reach its edges."""
+        places, shape = _pack(rects)
+        mosaic = np.zeros(shape + (3,), np.uint8)
+        owner = np.zeros(shape, np.uint8)  # 1 + window index, 0 in the gaps
+        for k, ((u0, v0, u1, v1), (x, y)) in enumerate(zip(rects, places)):
+            mosaic[y:y + v1 - v0, x:x + u1 - u0] = image[v0:v1, u0:u1]
+            owner[y:y + v1 - v0, x:x + u1 - u0] = k + 1
+        bits = self.classifier.classify(mosaic)
+        if not self.classifier.black_is_unclassified:
+            bits = cv2.bitwise_and(bits, 255, mask=(owner > 0).view(np.uint8))
+        boxes = [(x, y, x + u1 - u0, y + v1 - v0) for (u0, v0, u1, v1), (x, y) in zip(rects, places)]
+        present = [int(np.bitwise_or.reduce(bits[y0:y1, x0:x1], axis=None)) for x0, y0, x1, y1 in boxes]
+        results = [(Found(), []) for _ in rects]
+        offsets = [(u0 - x, v0 - y) for (u0, v0, _, _), (x, y) in zip(rects, places)]
+        for name in self.classifier.names:
+            bit = self.classifier.bit[name]
+            holding = [box for box, p in zip(boxes, present) if p & bit]
+            if not holding:
+                continue
+            # Connected components only over the part of the mosaic holding this class.
+            x0, y0 = min(b[0] for b in holding), min(b[1] for b in holding)
+            x1, y1 = max(b[2] for b in holding), max(b[3] for b in holding)
+            min_area = self._min_area[name]
+            floor = max(1, int(min_area * TOUCH_AREA_FRACTION))
+            blobs, labels = find_blobs(self.classifier.mask(bits[y0:y1, x0:x1], name), floor, (x0, y0),
+                                       with_labels=name == "obstacle")
+            for b in blobs:
+                k = int(owner[b.rect[1], b.rect[0]]) - 1
+                found, edge = results[k]
+                if b.area >= min_area and labels is not None:
+                    b.contour = outline(labels, b, (x0, y0))
+                du, dv = offsets[k]
+                b.u += du
+                b.v += dv
+                b.rect = (b.rect[0] + du, b.rect[1] + dv, b.rect[2] + du, b.rect[3] + dv)
+                if b.contour is not None:
+                    b.contour = b.contour + np.array([du, dv])
+                edge.append(b)
+                if b.area >= min_area:
+                    found.add(name, [b])
+        return results
 
 
-def _overlap(a: Rect, b: Rect) -> bool:
-    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+MOSAIC_MIN_WIDTH_PX = 256  # shelf width for packing windows; wider windows widen it
+
+
+def _pack(rects: list[Rect]) -> tuple[list[tuple[int, int]], tuple[int, int]]:
+    """Shelf packing, tallest first: each window's top-left corner in the mosaic and
+    the mosaic's (height, width). Windows keep one empty pixel right of and below them."""
+    sizes = [(r[2] - r[0] + 1, r[3] - r[1] + 1) for r in rects]
+    width = max([MOSAIC_MIN_WIDTH_PX] + [w for w, _ in sizes])
+    places: list[tuple[int, int]] = [(0, 0)] * len(rects)
+    x = y = shelf = 0
+    for k in sorted(range(len(rects)), key=lambda k: -sizes[k][1]):
+        w, h = sizes[k]
+        if x + w > width:
+            x, y, shelf = 0, y + shelf, 0
+        places[k] = (x, y)
+        x += w
+        shelf = max(shelf, h)
+    return places, (y + shelf, width)

@@ -13,9 +13,19 @@ Tracking", §5.3) estimates velocities for downstream use:
     predicted = x + v·dt,  r = z - predicted,  x ← predicted + α·r,  v ← v + (β/dt)·r
 
 Reported poses are the measurements themselves (the thesis controller used raw
-positions and filtering would add lag); the filter contributes the velocities and the
-prediction that gates association. A robot not matched this frame is reported
-missing, with NaN coordinates, never a stale pose.
+positions and filtering would add lag), moved forward along the filter's velocity by
+the latency to compensate (``predict_latency_s`` plus what the caller measured):
+
+    reported = z + v·latency
+
+The filter contributes the velocities and the prediction that gates association. A
+robot not matched this frame is reported missing, with NaN coordinates, never a
+stale pose.
+
+Association, in this order: a detection wearing a robot's id colour is that robot;
+each tracked robot takes the nearest detection inside its gate (closest pairs
+first); robots without a track take what is left, in id order. A detection that no
+robot takes is dropped (it is not one of ours).
 """
 from __future__ import annotations
 
@@ -40,6 +50,8 @@ class Detection:
     x_mm: float
     y_mm: float
     theta_rad: float
+    confidence: float = 1.0
+    robot_id: int | None = None   # from an id colour patch, when the robot wears one
 
 
 @dataclass
@@ -82,8 +94,9 @@ class RobotTracker:
             out[rid] = (x, y, th, self.config.max_speed_mm_s * dt + self.config.gate_margin_mm)
         return out
 
-    def update(self, detections: list[Detection], stamp_ns: int) -> list[RobotPose]:
-        """One pose per robot id, in robot_ids order; unmatched ids are missing."""
+    def update(self, detections: list[Detection], stamp_ns: int, predict_s: float = 0.0) -> list[RobotPose]:
+        """One pose per robot id, in robot_ids order; unmatched ids are missing.
+        Poses are predicted predict_s seconds past stamp_ns."""
         self._drop_lost(stamp_ns)
         assigned = self._associate(detections, stamp_ns)
         poses = []
@@ -92,9 +105,12 @@ class RobotTracker:
                 poses.append(missing_pose(rid))
                 continue
             det = detections[assigned[rid]]
-            track = self._filter(rid, det, stamp_ns)
-            poses.append(RobotPose(id=rid, x_mm=det.x_mm, y_mm=det.y_mm, theta_rad=det.theta_rad,
-                                   vx_mm_s=track.vx_mm_s, vy_mm_s=track.vy_mm_s, omega_rad_s=track.omega_rad_s))
+            t = self._filter(rid, det, stamp_ns)
+            poses.append(RobotPose(id=rid, x_mm=det.x_mm + t.vx_mm_s * predict_s,
+                                   y_mm=det.y_mm + t.vy_mm_s * predict_s,
+                                   theta_rad=wrap_angle(det.theta_rad + t.omega_rad_s * predict_s),
+                                   confidence=det.confidence,
+                                   vx_mm_s=t.vx_mm_s, vy_mm_s=t.vy_mm_s, omega_rad_s=t.omega_rad_s))
         return poses
 
     def _drop_lost(self, stamp_ns: int) -> None:
@@ -103,21 +119,29 @@ class RobotTracker:
             del self._tracks[rid]
 
     def _associate(self, detections: list[Detection], stamp_ns: int) -> dict[int, int]:
-        """robot id → detection index. Tracked robots take the nearest detection inside
-        their gate (closest pairs first); untracked ids take what is left, in id order."""
+        """robot id → detection index (the order in the module docstring)."""
+        assigned: dict[int, int] = {}
+        used: set[int] = set()
+        known = set(self.robot_ids)
+        for i, d in enumerate(detections):
+            if d.robot_id in known and d.robot_id not in assigned:
+                assigned[d.robot_id] = i
+                used.add(i)
         pairs = []
         for rid, (x, y, _, gate) in self.predictions(stamp_ns).items():
+            if rid in assigned:
+                continue
             for i, d in enumerate(detections):
+                if i in used or (d.robot_id is not None and d.robot_id != rid):
+                    continue
                 dist = math.hypot(d.x_mm - x, d.y_mm - y)
                 if dist <= gate:
                     pairs.append((dist, rid, i))
-        assigned: dict[int, int] = {}
-        used: set[int] = set()
         for _, rid, i in sorted(pairs):
             if rid not in assigned and i not in used:
                 assigned[rid] = i
                 used.add(i)
-        free = [i for i in range(len(detections)) if i not in used]
+        free = [i for i, d in enumerate(detections) if i not in used and d.robot_id is None]
         for rid in self.robot_ids:
             if rid not in assigned and rid not in self._tracks and free:
                 assigned[rid] = free.pop(0)

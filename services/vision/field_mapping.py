@@ -1,0 +1,88 @@
+"""Image pixels ↔ field millimetres.
+
+Two cameras (DESIGN.md §2):
+
+- ``Orthographic``: the uncalibrated default, a camera looking straight down at the
+  field centre: x = (u - W/2)·s, y = (H/2 - v)·s, (u, v) pixel centres as in OpenCV
+  moments; s in mm per pixel, known or measured from the robot's patch spacing
+  (thesis 3.3.1).
+- ``Projective``: a calibrated camera. Lens distortion (OpenCV's Brown–Conrady
+  model, from ``cv2.calibrateCamera``) is removed from the pixel first, then a plane
+  homography maps the undistorted pixel to the floor (Hartley & Zisserman,
+  "Multiple View Geometry", §4.1: x ~ H·u in homogeneous coordinates).
+"""
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from fieldnav.services.vision.config import Geometry
+
+
+class Orthographic:
+    def __init__(self, width: int, height: int, mm_per_px: float):
+        self.width, self.height = width, height
+        self.mm_per_px = float(mm_per_px)
+        self._centre = np.array([width / 2.0, height / 2.0])
+        self._flip = np.array([mm_per_px, -mm_per_px])
+
+    def to_field(self, uv: np.ndarray) -> np.ndarray:
+        """N×2 pixels → N×2 field mm."""
+        return (np.asarray(uv, dtype=float) - self._centre) * self._flip
+
+    def to_image(self, xy: np.ndarray) -> np.ndarray:
+        return np.asarray(xy, dtype=float) / self._flip + self._centre
+
+    def mm_per_px_at(self, u: float, v: float) -> float:
+        return self.mm_per_px
+
+
+class Projective:
+    def __init__(self, width: int, height: int, geometry: Geometry):
+        if geometry.homography is None:
+            raise ValueError("a projective mapping needs a homography")
+        self.width, self.height = width, height
+        self._h = np.array(geometry.homography, dtype=float)
+        self._h_inv = np.linalg.inv(self._h)
+        self._k = None if geometry.camera_matrix is None else np.array(geometry.camera_matrix, dtype=float)
+        self._dist = np.array(geometry.distortion, dtype=float) if geometry.distortion else None
+        # Nominal scale at the image centre: sizes windows and the coarse grid.
+        self.mm_per_px = self.mm_per_px_at(width / 2.0, height / 2.0)
+
+    def _undistort(self, uv: np.ndarray) -> np.ndarray:
+        if self._dist is None:
+            return uv
+        pts = uv.reshape(-1, 1, 2).astype(np.float64)
+        return cv2.undistortPoints(pts, self._k, self._dist, P=self._k).reshape(-1, 2)
+
+    def _distort(self, uv: np.ndarray) -> np.ndarray:
+        if self._dist is None:
+            return uv
+        normalised = (np.linalg.inv(self._k) @ np.column_stack((uv, np.ones(len(uv)))).T).T
+        projected, _ = cv2.projectPoints(normalised.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), self._k, self._dist)
+        return projected.reshape(-1, 2)
+
+    def to_field(self, uv: np.ndarray) -> np.ndarray:
+        uv = np.asarray(uv, dtype=float).reshape(-1, 2)
+        return cv2.perspectiveTransform(self._undistort(uv).reshape(-1, 1, 2), self._h).reshape(-1, 2)
+
+    def to_image(self, xy: np.ndarray) -> np.ndarray:
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        return self._distort(cv2.perspectiveTransform(xy.reshape(-1, 1, 2), self._h_inv).reshape(-1, 2))
+
+    def mm_per_px_at(self, u: float, v: float) -> float:
+        """√|det J| of the pixel → field map at (u, v): the local linear scale."""
+        d = 0.5
+        p = self.to_field(np.array([[u - d, v], [u + d, v], [u, v - d], [u, v + d]]))
+        ju, jv = (p[1] - p[0]) / (2 * d), (p[3] - p[2]) / (2 * d)
+        return math.sqrt(abs(ju[0] * jv[1] - ju[1] * jv[0]))
+
+
+def mapping_for(geometry: Geometry, width: int, height: int, mm_per_px: float | None):
+    """The calibrated mapping if there is one, else orthographic at the given scale
+    (None when the scale is not known yet)."""
+    if geometry.homography is not None:
+        return Projective(width, height, geometry)
+    return Orthographic(width, height, mm_per_px) if mm_per_px else None
