@@ -65,13 +65,17 @@ def verdict(scene: Scene, faithful: RunResult) -> str:
 
 
 def write_report(out_dir: Path, preset: str = "thesis", truth: bool = False,
-                 scenarios: list[str] | None = None) -> Path:
-    """Runs every scenario × every variant; writes out_dir/report.md and out_dir/images/*.jpg."""
+                 scenarios: list[str] | None = None, variants: list[str] | None = None) -> Path:
+    """Runs every scenario × every variant; writes out_dir/report.md and out_dir/images/*.jpg.
+
+    ``scenarios`` defaults to every scene in ``scenes/``; ``variants`` to every entry of
+    VARIANTS, and may also name plug-ins (``module:function``, ``file.py:function``).
+    """
     out_dir = Path(out_dir)
     images = out_dir / IMAGE_DIR
     images.mkdir(parents=True, exist_ok=True)
     names = scenarios if scenarios is not None else scenario_names()
-    variants = list(VARIANTS)
+    variants = list(variants) if variants is not None else list(VARIANTS)
     wall_start = time.perf_counter()
     rows, figures = [], []
     simulated_s = 0.0
@@ -109,7 +113,7 @@ def write_report(out_dir: Path, preset: str = "thesis", truth: bool = False,
     ]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
     lines += ["", "## Variants", ""]
-    lines += [f"- `{name}`: {description}" for name, (_, _, description) in VARIANTS.items()]
+    lines += [f"- `{name}`: {VARIANTS[name][2] if name in VARIANTS else 'plug-in navigator'}" for name in variants]
     lines += ["", "## Motion histories of the faithful variants", ""]
     for name, scene, result, image in figures:
         lines += [f"### {name}", "", f"{scene.description}. Thesis: {scene.thesis_outcome}. "
