@@ -103,14 +103,13 @@ class Renderer:
         # GaussianBlur's kernel reaches ~3 sigma; windows carry that much context.
         self._blur_radius_px = int(math.ceil(3.0 * cam.blur_px)) if cam.blur_px > 0 else 0
 
-        # The static scene, unlit, supersampled: the canvas that moving things are drawn on.
-        s = SUPERSAMPLE
-        self._static_hi = np.empty((self.height * s, self.width * s, 3), np.uint8)
-        self._static_hi[:] = cam.floor_bgr
-        self._draw_circle(self._static_hi, (0, 0), scene.goal, scene.goal_radius_mm, marker.goal_bgr)
+        # The static scene, unlit, at output resolution: the canvas that moving things
+        # are drawn on. Each shape is supersampled in its own bounding box only.
+        self._static_low = np.empty((self.height, self.width, 3), np.uint8)
+        self._static_low[:] = cam.floor_bgr
+        self._paint_circle(self._static_low, (0, 0), scene.goal, scene.goal_radius_mm, marker.goal_bgr)
         for obstacle in static:
-            self._draw_obstacle(self._static_hi, (0, 0), obstacle)
-        self._static_low = self._downsample(self._static_hi)
+            self._paint_obstacle(self._static_low, (0, 0), obstacle)
         static_lit = self._light(self._static_low, self._gain)
 
         rng = np.random.default_rng(self.seed)
@@ -156,13 +155,6 @@ class Renderer:
         radius_hi = max(0.0, radius_mm * SUPERSAMPLE / self.mm_per_px - FILL_GROWTH_PX)
         self._fill(canvas, centre_hi + radius_hi * self._unit_circle(radius_hi), bgr)
 
-    def _draw_obstacle(self, canvas: np.ndarray, origin_px, obstacle: ObstacleShape) -> None:
-        if obstacle.kind == "circle":
-            self._draw_circle(canvas, origin_px, obstacle.center_mm, obstacle.radius_mm, self.marker.obstacle_bgr)
-        else:
-            self._draw_polygon(canvas, origin_px, np.asarray(obstacle.vertices_mm, dtype=float),
-                               self.marker.obstacle_bgr)
-
     def _draw_robot(self, low: np.ndarray, origin_px: tuple[int, int], pose) -> None:
         """A robot on an output-resolution (unlit) canvas whose pixel (0, 0) is output
         pixel origin_px: the body anti-aliased at output resolution, each patch
@@ -180,19 +172,35 @@ class Renderer:
         id_bgr = m.id_patch_bgr(rid)
         if id_bgr is not None:  # to the left of the heading
             patches.append(((x - m.id_patch_offset_mm * s, y + m.id_patch_offset_mm * c), m.id_patch_radius_mm, id_bgr))
-        h, w = low.shape[:2]
         for centre_mm, radius_mm, bgr in patches:
-            pu, pv = self.to_pixel(*centre_mm)
-            r = radius_mm / self.mm_per_px + 1
-            a0, b0 = max(0, int(math.floor(pu - r)) - origin_px[0]), max(0, int(math.floor(pv - r)) - origin_px[1])
-            a1, b1 = min(w, int(math.ceil(pu + r)) + 1 - origin_px[0]), min(h, int(math.ceil(pv + r)) + 1 - origin_px[1])
-            if a0 >= a1 or b0 >= b1:
-                continue
-            # Supersample what is under the patch (the body, as drawn) and paint the patch on it.
-            hi = cv2.resize(low[b0:b1, a0:a1], ((a1 - a0) * SUPERSAMPLE, (b1 - b0) * SUPERSAMPLE),
-                            interpolation=cv2.INTER_NEAREST)
-            self._draw_circle(hi, (origin_px[0] + a0, origin_px[1] + b0), centre_mm, radius_mm, bgr)
-            low[b0:b1, a0:a1] = self._downsample(hi)
+            self._paint_circle(low, origin_px, centre_mm, radius_mm, bgr)
+
+    def _paint(self, low: np.ndarray, origin_px: tuple[int, int], bbox_px, draw) -> None:
+        """Supersample the part of an output-resolution canvas under bbox_px (output
+        pixels u0, v0, u1, v1), let draw(hi, hi_origin_px) paint on it, and average it
+        back down. Nearest upsampling then area averaging returns every untouched
+        pixel unchanged, so only the new shape's edges gain partial coverage."""
+        h, w = low.shape[:2]
+        a0, b0 = max(0, int(math.floor(bbox_px[0])) - 1 - origin_px[0]), max(0, int(math.floor(bbox_px[1])) - 1 - origin_px[1])
+        a1, b1 = min(w, int(math.ceil(bbox_px[2])) + 2 - origin_px[0]), min(h, int(math.ceil(bbox_px[3])) + 2 - origin_px[1])
+        if a0 >= a1 or b0 >= b1:
+            return
+        hi = cv2.resize(low[b0:b1, a0:a1], ((a1 - a0) * SUPERSAMPLE, (b1 - b0) * SUPERSAMPLE),
+                        interpolation=cv2.INTER_NEAREST)
+        draw(hi, (origin_px[0] + a0, origin_px[1] + b0))
+        low[b0:b1, a0:a1] = self._downsample(hi)
+
+    def _paint_circle(self, low: np.ndarray, origin_px, centre_mm, radius_mm: float, bgr) -> None:
+        bbox = self._bbox_px(np.array([centre_mm], dtype=float), radius_mm)
+        self._paint(low, origin_px, bbox, lambda hi, o: self._draw_circle(hi, o, centre_mm, radius_mm, bgr))
+
+    def _paint_obstacle(self, low: np.ndarray, origin_px, obstacle: ObstacleShape) -> None:
+        if obstacle.kind == "circle":
+            self._paint_circle(low, origin_px, obstacle.center_mm, obstacle.radius_mm, self.marker.obstacle_bgr)
+            return
+        vertices = np.asarray(obstacle.vertices_mm, dtype=float)
+        self._paint(low, origin_px, self._bbox_px(vertices),
+                    lambda hi, o: self._draw_polygon(hi, o, vertices, self.marker.obstacle_bgr))
 
     def _bbox_px(self, points_mm: np.ndarray, radius_mm: float = 0.0) -> tuple[float, float, float, float]:
         u, v = self.to_pixel(points_mm[:, 0], points_mm[:, 1])
@@ -264,21 +272,15 @@ class Renderer:
         layer = self._noise_layer(t_s)
         frame = self._static_frames[layer].copy()
         noise = self._noise[layer]
-        s = SUPERSAMPLE
         margin = self._blur_radius_px
         for (u0, v0, u1, v1), _ in items:
             # Draw with blur context around the window, then keep only the window.
             a0, b0 = max(0, u0 - margin), max(0, v0 - margin)
             a1, b1 = min(self.width, u1 + margin), min(self.height, v1 + margin)
             inside = [thing for (p0, q0, p1, q1), thing in items if p0 < a1 and a0 < p1 and q0 < b1 and b0 < q1]
-            obstacles = [t for t in inside if not isinstance(t, tuple)]
-            if obstacles:
-                canvas = self._static_hi[b0 * s:b1 * s, a0 * s:a1 * s].copy()
-                for obstacle in obstacles:
-                    self._draw_obstacle(canvas, (a0, b0), obstacle)
-                low = self._downsample(canvas)
-            else:
-                low = self._static_low[b0:b1, a0:a1].copy()
+            low = self._static_low[b0:b1, a0:a1].copy()
+            for obstacle in (t for t in inside if not isinstance(t, tuple)):
+                self._paint_obstacle(low, (a0, b0), obstacle)
             for pose in (t for t in inside if isinstance(t, tuple)):
                 self._draw_robot(low, (a0, b0), pose)
             lit = self._light(low, self._gain[b0:b1, a0:a1])[v0 - b0:v1 - b0, u0 - a0:u1 - a0]

@@ -30,10 +30,10 @@ class Orthographic:
 
     def to_field(self, uv: np.ndarray) -> np.ndarray:
         """N×2 pixels → N×2 field mm."""
-        return (np.asarray(uv, dtype=float) - self._centre) * self._flip
+        return (np.asarray(uv, dtype=float).reshape(-1, 2) - self._centre) * self._flip
 
     def to_image(self, xy: np.ndarray) -> np.ndarray:
-        return np.asarray(xy, dtype=float) / self._flip + self._centre
+        return np.asarray(xy, dtype=float).reshape(-1, 2) / self._flip + self._centre
 
     def mm_per_px_at(self, u: float, v: float) -> float:
         return self.mm_per_px

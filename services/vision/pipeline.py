@@ -109,22 +109,37 @@ def _overlap(a: Rect, b: Rect) -> bool:
 
 
 def merge_rects(rects: list[Rect]) -> list[Rect]:
-    """Union overlapping rectangles until none overlap, so each pixel is measured once."""
+    """Union overlapping rectangles until none overlap, so each pixel is measured once.
+    A sweep along u finds the overlapping pairs; each round joins whole groups."""
     rects = list(rects)
-    merged = True
-    while merged:
-        merged = False
-        out: list[Rect] = []
-        for r in rects:
-            for k, q in enumerate(out):
-                if _overlap(r, q):
-                    out[k] = (min(r[0], q[0]), min(r[1], q[1]), max(r[2], q[2]), max(r[3], q[3]))
-                    merged = True
-                    break
-            else:
-                out.append(r)
-        rects = out
-    return rects
+    while True:
+        parent = list(range(len(rects)))
+
+        def root(i: int) -> int:
+            while parent[i] != i:
+                parent[i] = parent[parent[i]]
+                i = parent[i]
+            return i
+
+        order = sorted(range(len(rects)), key=lambda k: rects[k][0])
+        joined = False
+        for n, a in enumerate(order):
+            a0, b0, a1, b1 = rects[a]
+            for b in order[n + 1:]:
+                c0, d0, _, d1 = rects[b]
+                if c0 >= a1:
+                    break  # sorted by u0: no later rectangle reaches back over a
+                if d0 < b1 and b0 < d1:
+                    parent[root(b)] = root(a)
+                    joined = True
+        if not joined:
+            return rects
+        groups: dict[int, Rect] = {}
+        for k, r in enumerate(rects):
+            g = root(k)
+            q = groups.get(g, r)
+            groups[g] = (min(q[0], r[0]), min(q[1], r[1]), max(q[2], r[2]), max(q[3], r[3]))
+        rects = list(groups.values())
 
 
 def _clip(rect: Rect, width: int, height: int) -> Rect:
@@ -153,6 +168,7 @@ class Found:
     """Everything measured in one frame, in pixels, by class name."""
 
     blobs: dict[str, list[Blob]] = field(default_factory=dict)
+    pairs: list[PatchPair] | None = None  # robots, once paired
 
     def add(self, name: str, blobs: list[Blob]) -> None:
         self.blobs.setdefault(name, []).extend(blobs)
@@ -212,8 +228,8 @@ class VisionPipeline:
             mapping = mapping_for(self.config.geometry, width, height, 1.0)
 
         detections = []
-        for p in pairs:
-            (rx, ry), (fx, fy) = mapping.to_field(np.array([[p.rear.u, p.rear.v], [p.front.u, p.front.v]]))
+        ends = mapping.to_field(np.array([(b.u, b.v) for p in pairs for b in (p.rear, p.front)])).reshape(-1, 4)
+        for p, (rx, ry, fx, fy) in zip(pairs, ends.tolist()):
             detections.append(Detection((rx + fx) / 2.0, (ry + fy) / 2.0, math.atan2(fy - ry, fx - rx),
                                         confidence=self._confidence(p, mapping if valid else None),
                                         robot_id=self._id_of.get(p.id_name)))
@@ -262,25 +278,31 @@ class VisionPipeline:
         """Each rear patch with the front patch in the window around it (thesis 3.3.1);
         with a known scale the pair's spacing must also match the marker's. Pairs are
         taken best first, each patch used once."""
+        if found.pairs is None:
+            found.pairs = self._pairs_of(found, width, mapping)
+        return found.pairs
+
+    def _pairs_of(self, found: Found, width: int, mapping) -> list[PatchPair]:
         s = self.config.search
         half = s.front_window_frac * width
         rears, fronts = found.of("rear_patch"), found.of("front_patch")
-        candidates = []
-        for ri, r in enumerate(rears):
-            nominal_px = None if mapping is None else \
-                self.config.marker.patch_spacing_mm / mapping.mm_per_px_at(r.u, r.v)
-            for fi, f in enumerate(fronts):
-                if abs(f.u - r.u) > half or abs(f.v - r.v) > half:
-                    continue
-                d = math.hypot(f.u - r.u, f.v - r.v)
-                if nominal_px is not None:
-                    if abs(d - nominal_px) > s.spacing_tolerance * nominal_px:
-                        continue
-                    candidates.append((abs(d - nominal_px), ri, fi))
-                else:
-                    candidates.append((d, ri, fi))
+        if not rears or not fronts:
+            return []
+        r_uv = np.array([(b.u, b.v) for b in rears])
+        f_uv = np.array([(b.u, b.v) for b in fronts])
+        delta = f_uv[None, :, :] - r_uv[:, None, :]          # rear × front × (du, dv)
+        inside = np.all(np.abs(delta) <= half, axis=2)
+        distance = np.hypot(delta[:, :, 0], delta[:, :, 1])
+        if mapping is None:
+            cost = distance
+        else:
+            nominal = self.config.marker.patch_spacing_mm / np.array([mapping.mm_per_px_at(u, v) for u, v in r_uv])
+            cost = np.abs(distance - nominal[:, None])
+            inside &= cost <= s.spacing_tolerance * nominal[:, None]
+        ri_all, fi_all = np.nonzero(inside)
+        candidates = sorted(zip(cost[ri_all, fi_all].tolist(), ri_all.tolist(), fi_all.tolist()))
         pairs, used_r, used_f = [], set(), set()
-        for _, ri, fi in sorted(candidates):
+        for _, ri, fi in candidates:
             if ri not in used_r and fi not in used_f:
                 pairs.append(PatchPair(rears[ri], fronts[fi]))
                 used_r.add(ri)
@@ -377,7 +399,7 @@ class VisionPipeline:
         centres = mapping.to_field(np.array([p.centre for p in pairs])) if pairs else np.zeros((0, 2))
         rects = []
         for x, y, _, gate_mm in predictions.values():
-            if any(math.hypot(cx - x, cy - y) <= gate_mm for cx, cy in centres):
+            if len(centres) and np.min(np.hypot(centres[:, 0] - x, centres[:, 1] - y)) <= gate_mm:
                 continue
             (u, v), = mapping.to_image(np.array([[x, y]]))
             if not (math.isfinite(u) and math.isfinite(v)):

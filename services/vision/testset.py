@@ -153,7 +153,8 @@ def random_case(rng: np.random.Generator, width: int, height: int, marker: Marke
         robots.append((x, y, float(rng.uniform(-math.pi, math.pi)), k + 1))
     scene = parse_scene({"camera": camera, "robot": {"id": 1, "x_mm": robots[0][0], "y_mm": robots[0][1]},
                          "goal": {"x_mm": goal[0], "y_mm": goal[1]}, "obstacles": obstacles}, name)
-    image = Renderer(scene, marker, seed=int(rng.integers(1 << 30))).render(robots, 0.0)
+    # One noise layer: a case is one frame, so a bank of layers would never be used.
+    image = Renderer(scene, marker, seed=int(rng.integers(1 << 30)), noise_bank_size=1).render(robots, 0.0)
     return Case(name, scene, image, robots, scene.obstacles)
 
 

@@ -1,0 +1,109 @@
+"""`fieldnav bench vision`: vision speed against the straightforward pipeline, and accuracy.
+
+Speed: at 640×480 and 1280×960, with 1 and with 11 robots driving on the benchmark
+field (``testset.bench_frames``), milliseconds per frame of the windowed pipeline and
+of the straightforward full-frame pipeline (HSV of the whole image, one mask per
+colour, connected components on each), measured in the same run on the same frames,
+and their ratio. Each figure is the best of several passes over the frames, so that
+other load on the machine inflates it as little as possible. OpenCV runs on one
+thread, as it does in the services.
+
+Accuracy (``--accuracy``): the table of ``accuracy.py`` on the generated test set.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import cv2
+
+from fieldnav.services.vision import testset
+from fieldnav.services.vision.accuracy import evaluate, format_table
+from fieldnav.services.vision.config import VisionConfig, VisionConfigError, load_vision_config
+from fieldnav.services.vision.pipeline import VisionPipeline
+
+CONFIGURATIONS = ((640, 480, 1), (640, 480, 11), (1280, 960, 1), (1280, 960, 11))
+NS_PER_FRAME = 100_000_000  # frames are stamped 100 ms apart (thesis: 10 fps)
+
+
+def ms_per_frame(config: VisionConfig, frames, mm_per_px: float, robot_ids: list[int], strategy: str,
+                 passes: int) -> float:
+    """Best pass of a fresh pipeline (tracking from the first frame) over the frames."""
+    best = float("inf")
+    for _ in range(passes):
+        pipeline = VisionPipeline(config, robot_ids=robot_ids, strategy=strategy)
+        start = time.perf_counter()
+        for i, frame in enumerate(frames):
+            pipeline.process(frame, i * NS_PER_FRAME, i, mm_per_px)
+        best = min(best, (time.perf_counter() - start) / len(frames) * 1e3)
+    return best
+
+
+def speed(config: VisionConfig, n_frames: int = 20, passes: int = 3,
+          configurations=CONFIGURATIONS) -> list[dict]:
+    rows = []
+    for width, height, n_robots in configurations:
+        scene, frames = testset.bench_frames(width, height, n_robots, n_frames, config.marker)
+        ids = list(range(1, n_robots + 1))
+        scale = scene.camera.mm_per_px
+        windowed = ms_per_frame(config, frames, scale, ids, "windowed", passes)
+        baseline = ms_per_frame(config, frames, scale, ids, "full_frame", passes)
+        rows.append({"width": width, "height": height, "robots": n_robots, "ms_per_frame": round(windowed, 4),
+                     "baseline_ms_per_frame": round(baseline, 4), "ratio": round(baseline / windowed, 2)})
+    return rows
+
+
+def accuracy(config: VisionConfig, n_cases: int, seed: int = 0):
+    rows = []
+    for width, height in testset.RESOLUTIONS:
+        cases = testset.accuracy_cases(width, height, n_cases, config.marker, seed)
+        rows.append(evaluate(cases, config))
+        if (width, height) == testset.RESOLUTIONS[0]:
+            rows.append(evaluate(cases, config, scale_given=False))
+    return rows
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="fieldnav bench vision", description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="one JSON object per line per configuration")
+    parser.add_argument("--frames", type=int, default=20, help="frames per configuration (default 20)")
+    parser.add_argument("--passes", type=int, default=3, help="timed passes over the frames; the best counts")
+    parser.add_argument("--accuracy", action="store_true", help="print the accuracy table instead of speed")
+    parser.add_argument("--cases", type=int, default=100, help="accuracy: frames per resolution (default 100)")
+    parser.add_argument("--seed", type=int, default=0, help="accuracy: test set seed")
+    parser.add_argument("--config", help="vision TOML overriding fieldnav/data/vision.toml")
+    args = parser.parse_args(argv)
+    if args.frames < 1 or args.passes < 1 or args.cases < 1:
+        print("fieldnav bench vision: --frames, --passes and --cases must be >= 1", file=sys.stderr)
+        return 2
+    try:
+        config = load_vision_config(args.config)
+    except VisionConfigError as exc:
+        print(f"fieldnav bench vision: {exc}", file=sys.stderr)
+        return 2
+    cv2.setNumThreads(1)
+    if args.accuracy:
+        rows = accuracy(config, args.cases, args.seed)
+        if args.json:
+            for row in rows:
+                print(json.dumps(row.as_dict()))
+        else:
+            print(format_table(rows))
+        return 0
+    rows = speed(config, args.frames, args.passes)
+    if args.json:
+        for row in rows:
+            print(json.dumps(row))
+        return 0
+    print(f"vision ms per frame (best of {args.passes} passes over {args.frames} frames, one OpenCV thread)")
+    print(f"{'image':>10} {'robots':>6} {'windowed':>9} {'full-frame':>10} {'ratio':>6}")
+    for r in rows:
+        print(f"{r['width']:>5}x{r['height']:<4} {r['robots']:>6} {r['ms_per_frame']:>9.3f} "
+              f"{r['baseline_ms_per_frame']:>10.3f} {r['ratio']:>5.1f}x")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
