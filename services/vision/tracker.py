@@ -85,6 +85,13 @@ class RobotTracker:
         self.config = config
         self._tracks: dict[int, _Track] = {}
 
+    def seed(self, robot_id: int, x_mm: float, y_mm: float, theta_rad: float, stamp_ns: int) -> None:
+        """Start a track at a known position (thesis 3.3.1: "knowing the initial
+        positions of all robots"), so the first frame binds ids to the right robots."""
+        if robot_id not in self.robot_ids:
+            raise ValueError(f"robot {robot_id} is not tracked (ids: {self.robot_ids})")
+        self._tracks[robot_id] = _Track(x_mm, y_mm, theta_rad, stamp_ns)
+
     def predictions(self, stamp_ns: int) -> dict[int, tuple[float, float, float, float]]:
         """Live tracks: id → (x_mm, y_mm, theta_rad, gate_mm) at stamp_ns."""
         out = {}
