@@ -172,6 +172,7 @@ def figure_2_10():
 
 
 def test_figure_2_10_original_ignores_the_obstacle_modified_does_not(params):
+    params = params.replace(proximity_none_mm=0.0)   # the weights of 2.17 / 2.5.1 alone
     original = run(figure_2_10(), params, obstacle_model="closest_point", arbitration="original")
     modified = run(figure_2_10(), params, obstacle_model="closest_point", arbitration="modified")
     assert original.trace["obs_point_mm"] == pytest.approx([0.0, -150.0])
@@ -457,3 +458,34 @@ def test_malformed_contour_is_a_clear_error():
     bad = view((800.0, 0.0), [Obstacle(x_mm=0.0, y_mm=0.0, radius_mm=5.0, contour_mm=[[1.0, 2.0, 3.0], [4.0]])])
     with pytest.raises(ValueError, match=r"obstacles\[0\].contour_mm: expected a list of \[x, y\] points"):
         bad.outline_points()
+
+
+# --- Proximity (4.2.2, 2.5.2) -----------------------------------------------------------
+
+def test_near_wall_the_obstacle_weight_is_at_least_the_proximity_floor(params):
+    """Figure 2.10's wall 60 mm from the robot's edge: the original weight alone is 0,
+    the proximity floor makes it (160 - 60) / (160 - 40)."""
+    near = run(figure_2_10(), params, obstacle_model="closest_point", arbitration="original")
+    assert near.trace["weight_oa"] == pytest.approx((160 - 60) / (160 - 40))
+    off = run(figure_2_10(), params.replace(proximity_none_mm=0.0), obstacle_model="closest_point",
+              arbitration="original")
+    assert off.trace["weight_oa"] == 0.0
+
+
+def test_speed_is_capped_near_an_obstacle(params):
+    from fieldnav.services.planner.speed_laws import proximity_speed_cap
+    assert proximity_speed_cap(10.0, params) == params.min_speed_mm_s
+    assert proximity_speed_cap(55.0, params) == pytest.approx(
+        params.min_speed_mm_s + (params.max_speed_mm_s - params.min_speed_mm_s) * 0.5)
+    assert proximity_speed_cap(500.0, params) == params.max_speed_mm_s
+    assert proximity_speed_cap(10.0, params.replace(slowdown_full_mm=0.0)) == params.max_speed_mm_s
+    near = run(figure_2_10(), params, obstacle_model="closest_point")
+    assert near.trace["v_mm_s"] <= proximity_speed_cap(60.0, params) + 1e-9
+
+
+def test_proximity_ranges_are_validated(params):
+    from fieldnav.services.planner.params import ParamsError
+    with pytest.raises(ParamsError, match="proximity_none_mm: must be > proximity_full_mm"):
+        params.replace(proximity_full_mm=100.0, proximity_none_mm=50.0)
+    with pytest.raises(ParamsError, match="slowdown_full_mm: must be > slowdown_stop_mm"):
+        params.replace(slowdown_stop_mm=100.0, slowdown_full_mm=50.0)

@@ -40,6 +40,17 @@ def modified_weight(obstacle_bearing_rad: float, goal_bearing_rad: float) -> flo
     return min(1.0, max(0.0, 1.0 - theta_turn / RIGHT_ANGLE_RAD))
 
 
+def proximity_floor(obstacle_distance_mm: float, full_mm: float, none_mm: float) -> float:
+    """The least OA weight at this distance: 1 at full_mm and nearer, 0 from none_mm (0: off).
+
+    The layer laws as reconstructed do not depend on distance; the thesis's text says the
+    OA output grows as the obstacle comes near (4.2.2), and near a wall the obstacle must win.
+    """
+    if none_mm <= 0.0:
+        return 0.0
+    return min(1.0, max(0.0, (none_mm - obstacle_distance_mm) / (none_mm - full_mm)))
+
+
 def goal_is_nearer(goal_distance_mm: float, obstacle_distance_mm: float) -> bool:
     """The goal-distance rule's test (2.5.1, figure 2.12); both distances from the robot's edge."""
     return goal_distance_mm < obstacle_distance_mm

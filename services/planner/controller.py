@@ -25,7 +25,7 @@ from .motion_control import wheel_speeds
 from .obstacle_models import OBSTACLE_MODELS
 from .params import ControllerParams
 from .perception import Perception, side_of
-from .speed_laws import SPEED_LAWS
+from .speed_laws import SPEED_LAWS, proximity_speed_cap
 
 LEFT = 1.0   # tie-break side when goal or obstacle is exactly ahead/behind: CCW
 TRACE_FIELDS = tuple(f for f in ControllerTrace.__struct_fields__ if f not in ("seq", "stamp_ns", "robot_id"))
@@ -120,6 +120,8 @@ def decide_variant(perception: Perception, params: ControllerParams, state: Navi
             weight_oa = arbitration.original_weight(view.bearing_rad)
         else:
             weight_oa = arbitration.modified_weight(view.bearing_rad, goal_bearing)
+        weight_oa = max(weight_oa, arbitration.proximity_floor(view.distance_mm, params.proximity_full_mm,
+                                                               params.proximity_none_mm))
         goal_edge_distance = r - perception.robot_radius_mm
         if variant.goal_distance_rule and arbitration.goal_is_nearer(goal_edge_distance, view.nearest_distance_mm):
             weight_oa = 0.0
@@ -129,6 +131,8 @@ def decide_variant(perception: Perception, params: ControllerParams, state: Navi
 
     # 6. Speed law (2.5.2) and motion control (2.4.4).
     v = SPEED_LAWS[variant.speed_law](r, theta_ref, params)
+    if view is not None:
+        v = min(v, proximity_speed_cap(view.distance_mm, params))
     vl, vr = wheel_speeds(v, theta_ref, params)
     trace.update(weight_oa=weight_oa, weight_gtr=1.0 - weight_oa, theta_ref_rad=theta_ref,
                  v_mm_s=v, vl_mm_s=vl, vr_mm_s=vr)

@@ -56,6 +56,13 @@ class ControllerParams:
     sensor_range_mm: float       # from the robot's centre
     sensor_half_angle_deg: float  # 90 gives the thesis's half-disc
     pie_width_deg: float         # sector width of the pie model (2.5.3: "10-15 degrees")
+    # Proximity (4.2.2: OA's output "will be large due to small distance"; 2.5.2: "when
+    # robot is close to an obstacle, slowing it down will let it safely avoid the
+    # obstacle"): the distance that the layer laws lose, given back to arbitration and speed.
+    proximity_full_mm: float     # OA weight is at least 1 at this obstacle distance (edge to point) ...
+    proximity_none_mm: float     # ... falling linearly to 0 here; 0 switches the floor off
+    slowdown_stop_mm: float      # the speed cap is V_min at this obstacle distance ...
+    slowdown_full_mm: float      # ... rising linearly to V_max here; 0 switches the cap off
 
     @property
     def sensor_half_angle_rad(self) -> float:
@@ -101,7 +108,17 @@ def _params_from_table(t: Table) -> ControllerParams:
         sensor_range_mm=t.number("sensor_range_mm", positive=True),
         sensor_half_angle_deg=t.number("sensor_half_angle_deg", positive=True, max=180.0),
         pie_width_deg=t.number("pie_width_deg", min=1.0, max=180.0),
+        proximity_full_mm=t.number("proximity_full_mm", min=0.0),
+        proximity_none_mm=t.number("proximity_none_mm", min=0.0),
+        slowdown_stop_mm=t.number("slowdown_stop_mm", min=0.0),
+        slowdown_full_mm=t.number("slowdown_full_mm", min=0.0),
     )
+    if p.proximity_none_mm and p.proximity_none_mm <= p.proximity_full_mm:
+        raise t.fail("proximity_none_mm", f"must be > proximity_full_mm ({p.proximity_full_mm:g}) or 0, "
+                                          f"got {p.proximity_none_mm:g}")
+    if p.slowdown_full_mm and p.slowdown_full_mm <= p.slowdown_stop_mm:
+        raise t.fail("slowdown_full_mm", f"must be > slowdown_stop_mm ({p.slowdown_stop_mm:g}) or 0, "
+                                         f"got {p.slowdown_full_mm:g}")
     if p.min_speed_mm_s > p.max_speed_mm_s:
         raise t.fail("min_speed_mm_s", f"must be <= max_speed_mm_s ({p.max_speed_mm_s:g}), got {p.min_speed_mm_s:g}")
     return p

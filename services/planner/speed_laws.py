@@ -33,6 +33,18 @@ def distance_cos_speed(goal_distance_mm: float, theta_ref_rad: float, params: Co
     return _clamp(params.speed_gain_per_s * max(goal_distance_mm, 0.0) * math.cos(saturated), params)
 
 
+def proximity_speed_cap(obstacle_distance_mm: float, params: ControllerParams) -> float:
+    """The highest speed at this obstacle distance: V_min at slowdown_stop_mm, V_max from slowdown_full_mm.
+
+    2.5.2: "when robot is close to an obstacle, slowing it down will let it safely avoid
+    the obstacle"; the cos law alone slows only for sharp turns, not for near walls.
+    """
+    if params.slowdown_full_mm <= 0.0:
+        return params.max_speed_mm_s
+    fraction = (obstacle_distance_mm - params.slowdown_stop_mm) / (params.slowdown_full_mm - params.slowdown_stop_mm)
+    return params.min_speed_mm_s + (params.max_speed_mm_s - params.min_speed_mm_s) * min(1.0, max(0.0, fraction))
+
+
 SPEED_LAWS = {
     "constant": constant_speed,
     "distance": distance_speed,
