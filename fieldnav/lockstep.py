@@ -12,7 +12,7 @@ import heapq
 import itertools
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
@@ -50,6 +50,8 @@ class RunResult:
     oscillations_per_m: float
     frames: int
     wall_s: float
+    # (N, 4): t_s, x_mm, y_mm, theta_rad of the true pose at every camera frame.
+    path: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
 
     @property
     def speedup(self) -> float:
@@ -91,12 +93,12 @@ def add_pose_noise(poses: FieldPoses, rng: np.random.Generator, preset: Preset) 
 
 def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerParams, preset: Preset,
                  seed: int = 0, truth: bool = False, variant_label: str | None = None,
-                 record_dir: Path | None = None,
+                 record_dir: Path | None = None, movie: bool = True,
                  progress: Callable[[float, float], None] | None = None) -> RunResult:
     """Runs one scene until the robot reaches the goal, collides, is trapped or times out.
 
-    Only the first robot of the scene is driven and judged; other robots in the scene
-    are emulated and rendered standing still (they are obstacles to it).
+    Only the first robot of the scene is driven and judged. ``record_dir`` writes a run
+    folder there (``movie=False`` leaves out the movie, the slowest part of it).
     """
     wall_start = time.perf_counter()
     rng = np.random.default_rng(seed)
@@ -122,6 +124,7 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
     path_mm = 0.0
     last_xy = (start.x_mm, start.y_mm)
     frames = 0
+    path: list[tuple[float, float, float, float]] = []
     radio_seq = 0
     outcome = "timeout"
     latest_trace: ControllerTrace | None = None
@@ -134,6 +137,7 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
         if t_ns >= next_frame_ns:
             t_s = t_ns / 1e9
             frames += 1
+            path.append((t_s, robot.x_mm, robot.y_mm, robot.theta_rad))
             image = renderer.render([robot], t_s) if renderer is not None else None
             if record_dir is not None:
                 if recorder is None:
@@ -141,7 +145,7 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
                     recorder = RunRecorder(record_dir, image.copy(), scene.camera.mm_per_px, preset.camera_fps,
                                            goal_mm=scene.goal, goal_radius_mm=scene.goal_radius_mm,
                                            sensor_range_mm=params.sensor_range_mm,
-                                           sensor_half_angle_rad=params.sensor_half_angle_rad)
+                                           sensor_half_angle_rad=params.sensor_half_angle_rad, movie=movie)
                 s = robot
                 recorder.add_frame(image, t_s, (s.x_mm, s.y_mm, s.theta_rad), latest_trace)
             if truth:
@@ -205,7 +209,7 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
         scenario=scene.name, variant=variant_label or navigator, preset=preset.name, seed=seed,
         outcome=outcome, time_s=t_ns / 1e9, path_mm=path_mm, min_clearance_mm=collisions.min_clearance_mm,
         oscillations_per_m=oscillation.per_metre(path_mm), frames=frames,
-        wall_s=time.perf_counter() - wall_start,
+        wall_s=time.perf_counter() - wall_start, path=np.array(path).reshape(-1, 4),
     )
     if recorder is not None:
         recorder.finish(result.as_dict())
