@@ -17,6 +17,7 @@ import socket
 import sys
 import threading
 import time
+from dataclasses import dataclass, field
 from datetime import datetime
 from importlib import resources
 from pathlib import Path
@@ -44,11 +45,6 @@ def free_tcp_port() -> int:
 
 def default_topology_path() -> Path:
     return Path(str(resources.files("fieldnav.deploy").joinpath("demo.toml")))
-
-
-def goal_gap_mm(scene: Scene, x_mm: float, y_mm: float) -> float:
-    """Distance between the robot's body and the goal disc (thesis 3.3.2: radii subtracted)."""
-    return math.hypot(scene.goal[0] - x_mm, scene.goal[1] - y_mm) - ROBOT_RADIUS_MM - scene.goal_radius_mm
 
 
 class Watcher:
@@ -114,38 +110,72 @@ def _drain(q: queue.Queue):
             return
 
 
+@dataclass
+class RobotProgress:
+    """One robot's run as the ground truth shows it: path, clearance, collisions, arrival."""
+
+    robot_id: int
+    goal_mm: tuple[float, float]
+    goal_radius_mm: float
+    collisions: CollisionCounter = field(default_factory=CollisionCounter)
+    path_mm: float = 0.0
+    last_xy: tuple[float, float] | None = None
+    reached_s: float | None = None
+    last: RobotTruth | None = None
+
+    def gap_mm(self, x_mm: float, y_mm: float) -> float:
+        """Distance between the robot's body and its goal (thesis 3.3.2: radii subtracted)."""
+        return math.hypot(self.goal_mm[0] - x_mm, self.goal_mm[1] - y_mm) - ROBOT_RADIUS_MM - self.goal_radius_mm
+
+    def update(self, truth: RobotTruth, t_s: float, scene: Scene) -> tuple[float, bool]:
+        if self.last_xy is not None:
+            self.path_mm += math.hypot(truth.x_mm - self.last_xy[0], truth.y_mm - self.last_xy[1])
+        self.last_xy = (truth.x_mm, truth.y_mm)
+        self.last = truth
+        clearance = clearance_mm(scene.obstacles_at(t_s), truth.x_mm, truth.y_mm)
+        touching = self.collisions.update(clearance)
+        if self.reached_s is None and self.gap_mm(truth.x_mm, truth.y_mm) <= REACH_TOLERANCE_MM:
+            self.reached_s = t_s
+        return clearance, touching
+
+    def summary(self) -> dict:
+        clearance = self.collisions.min_clearance_mm
+        return {"id": self.robot_id, "reached": self.reached_s is not None,
+                "time_s": None if self.reached_s is None else round(self.reached_s, 3),
+                "path_mm": round(self.path_mm, 1),
+                "min_clearance_mm": round(clearance, 1) if math.isfinite(clearance) else None,
+                "collisions": self.collisions.collisions,
+                "firmware_link": None if self.last is None else
+                {"frames_ok": self.last.link_frames_ok, "rejected": self.last.link_rejected}}
+
+
 def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, echo: bool) -> dict:
     topology = load_topology(topology_path)
-    port = free_tcp_port()
-    topology = dataclasses.replace(topology, router=f"tcp/127.0.0.1:{port}")
+    topology = dataclasses.replace(topology, router=f"tcp/127.0.0.1:{free_tcp_port()}")
     scene = load_scene(topology.scene)
-    robot_id = topology.robots[0].id
+    robots = {r.id: RobotProgress(r.id, r.goal_mm or scene.goal, 0.0 if r.goal_mm else scene.goal_radius_mm)
+              for r in topology.robots}
+    recorded = topology.robots[0].id       # the robot the movie, trace and plots follow
     limit_s = time_limit_s or scene.time_limit_s
     out_dir.mkdir(parents=True, exist_ok=True)
     watcher = Watcher()
-    collisions = CollisionCounter()
-    path_mm = 0.0
-    last_xy = None
-    reached = False
     t0_ns = None
     elapsed_s = 0.0
     first_frame_ns = last_frame_ns = None
     frames_seen = 0
     recorder = None
-    latest_pose = None
     latest_trace = None
-    last_truth = None
 
     with Launcher(topology, out_dir, echo=echo) as launcher, \
             Bus("demo", BusOptions(connect=[topology.router], mode="client", namespace=topology.namespace)) as bus:
         keys = bus.keys
         bus.subscribe(keys.frame("*"), CameraFrame, watcher.on_frame)
-        bus.subscribe(keys.truth(robot_id), RobotTruth, watcher.on_truth)
-        bus.subscribe(keys.trace(robot_id), ControllerTrace, watcher.on_trace)
+        bus.subscribe(keys.truth("*"), RobotTruth, watcher.on_truth)
+        bus.subscribe(keys.trace(recorded), ControllerTrace, watcher.on_trace)
         bus.subscribe(keys.radio_tx("*"), RadioTx, watcher.on_tx)
         bus.subscribe(keys.radio_stats("*"), LinkStats, watcher.on_stats)
         bus.subscribe(keys.poses(), FieldPoses, watcher.on_poses)
-        bus.subscribe(keys.cmd(robot_id), WheelCommand, watcher.on_cmd)
+        bus.subscribe(keys.cmd(recorded), WheelCommand, watcher.on_cmd)
         started = time.monotonic()
         next_progress = started
         print(f"demo: {scene.name}: {len(launcher.children)} processes on {topology.router}; "
@@ -155,22 +185,16 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
             if launcher.check():
                 break
             for truth in _drain(watcher.truths):
-                if t0_ns is None:
-                    t0_ns = truth.stamp_ns
+                progress = robots.get(truth.robot_id)
+                if progress is None:
+                    continue
+                t0_ns = t0_ns or truth.stamp_ns
                 t_s = (truth.stamp_ns - t0_ns) / 1e9
-                if last_xy is not None:
-                    path_mm += math.hypot(truth.x_mm - last_xy[0], truth.y_mm - last_xy[1])
-                last_xy = (truth.x_mm, truth.y_mm)
-                clearance = clearance_mm(scene.obstacles_at(t_s), truth.x_mm, truth.y_mm)
-                touching = collisions.update(clearance)
-                latest_pose = (truth.x_mm, truth.y_mm, truth.theta_rad)
-                last_truth = truth
-                if recorder is not None:
+                clearance, touching = progress.update(truth, t_s, scene)
+                if recorder is not None and truth.robot_id == recorded:
                     recorder.add_truth(t_s, truth.x_mm, truth.y_mm, truth.theta_rad,
                                        truth.vl_mm_s, truth.vr_mm_s, clearance, touching)
-                elapsed_s = t_s
-                if goal_gap_mm(scene, truth.x_mm, truth.y_mm) <= REACH_TOLERANCE_MM:
-                    reached = True
+                elapsed_s = max(elapsed_s, t_s)
             for trace in _drain(watcher.traces):
                 latest_trace = trace
                 if recorder is not None and t0_ns is not None:
@@ -182,17 +206,19 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
                 last_frame_ns = frame.stamp_ns
                 if recorder is None:
                     recorder = RunRecorder(out_dir, image.copy(), frame.mm_per_px or scene.camera.mm_per_px,
-                                           topology.rates.camera_fps, goal_mm=scene.goal,
-                                           goal_radius_mm=scene.goal_radius_mm)
-                t_s = (frame.stamp_ns - (t0_ns or frame.stamp_ns)) / 1e9
-                recorder.add_frame(image, t_s, latest_pose, latest_trace)
+                                           topology.rates.camera_fps, goal_mm=robots[recorded].goal_mm,
+                                           goal_radius_mm=robots[recorded].goal_radius_mm)
+                last = robots[recorded].last
+                pose = None if last is None else (last.x_mm, last.y_mm, last.theta_rad)
+                recorder.add_frame(image, (frame.stamp_ns - (t0_ns or frame.stamp_ns)) / 1e9, pose, latest_trace)
             now = time.monotonic()
             if now >= next_progress:
-                gap = goal_gap_mm(scene, *latest_pose[:2]) if latest_pose else float("nan")
-                print(f"demo: t={elapsed_s:5.1f} s  goal {gap:6.0f} mm away  frames {frames_seen}  "
-                      f"clearance {collisions.min_clearance_mm:6.0f} mm", file=sys.stderr, flush=True)
+                gaps = "  ".join(f"robot {p.robot_id}: " + ("there" if p.reached_s is not None else
+                                 f"{p.gap_mm(*p.last_xy):4.0f} mm to go" if p.last_xy else "waiting")
+                                 for p in robots.values())
+                print(f"demo: t={elapsed_s:5.1f} s  {gaps}  frames {frames_seen}", file=sys.stderr, flush=True)
                 next_progress = now + PROGRESS_PERIOD_S
-            if reached or elapsed_s > limit_s:
+            if all(p.reached_s is not None for p in robots.values()) or elapsed_s > limit_s:
                 break
             if t0_ns is None and now - started > STARTUP_TIMEOUT_S:
                 launcher.failures.append(f"no ground truth from the robot emulator within {STARTUP_TIMEOUT_S:g} s")
@@ -201,13 +227,16 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
 
     frame_rate = ((frames_seen - 1) / ((last_frame_ns - first_frame_ns) / 1e9)
                   if frames_seen > 1 and last_frame_ns > first_frame_ns else 0.0)
+    per_robot = [p.summary() for p in robots.values()]
+    clearances = [r["min_clearance_mm"] for r in per_robot if r["min_clearance_mm"] is not None]
     summary = {
         "scene": scene.name,
-        "reached": reached,
-        "time_s": round(elapsed_s, 3),
-        "path_mm": round(path_mm, 1),
-        "min_clearance_mm": round(collisions.min_clearance_mm, 1) if math.isfinite(collisions.min_clearance_mm) else None,
-        "collisions": collisions.collisions,
+        "reached": all(r["reached"] for r in per_robot),
+        "time_s": round(max((p.reached_s for p in robots.values() if p.reached_s is not None), default=elapsed_s)
+                        if all(r["reached"] for r in per_robot) else elapsed_s, 3),
+        "path_mm": round(sum(r["path_mm"] for r in per_robot), 1),
+        "min_clearance_mm": min(clearances) if clearances else None,
+        "collisions": sum(r["collisions"] for r in per_robot),
         "frame_rate_hz": round(frame_rate, 2),
         "frames": frames_seen,
         "latency_capture_to_serial_ms": percentiles(watcher.latencies_ms("serial")),
@@ -215,8 +244,8 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
         # (both as heard by this process, so each includes one Zenoh hop).
         "latency_capture_to_poses_ms": percentiles(watcher.latencies_ms("poses")),
         "latency_capture_to_cmd_ms": percentiles(watcher.latencies_ms("cmd")),
-        "firmware_link": ({"frames_ok": last_truth.link_frames_ok, "rejected": last_truth.link_rejected}
-                          if last_truth is not None else None),
+        "firmware_link": per_robot[0]["firmware_link"],
+        "robots": per_robot,
         "failures": failures,
     }
     if recorder is not None:
@@ -240,7 +269,7 @@ def main(argv: list[str]) -> int:
     except TopologyError as exc:
         print(f"fieldnav demo: {exc}", file=sys.stderr)
         return 2
-    print(json.dumps({k: v for k, v in summary.items() if k != "files"}, indent=2))
+    print(json.dumps({k: v for k, v in summary.items() if k not in ("files", "robots")}, indent=2))
     print(f"run folder: {out}")
     for failure in summary["failures"]:
         print(f"fieldnav demo: {failure}", file=sys.stderr)
