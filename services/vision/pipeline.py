@@ -451,6 +451,8 @@ class VisionPipeline:
         call per class: the windows are packed side by side into one mosaic image,
         one unclassified pixel apart, so no component can join two windows. Returns,
         per window, its blobs and the components that reach its edges."""
+        if not rects:
+            return []
         places, shape = _pack(rects)
         mosaic = np.zeros(shape + (3,), np.uint8)
         owner = np.zeros(shape, np.uint8)  # 1 + window index, 0 in the gaps

@@ -1,19 +1,24 @@
 """``fieldnav vision``: camera frames in, ``field/poses`` out.
 
 Only the newest frame matters: a frame that arrives while one is being processed
-replaces any waiting frame, so vision never works through a backlog.
+replaces any waiting frame, so vision never works through a backlog. A changed
+``--config`` file is reloaded between frames (a broken one is logged and the
+previous configuration kept). With tracker.predict_latency_s > 0, poses are also
+predicted forward by the latency measured from the frame's capture to publication.
 """
 from __future__ import annotations
 
 import argparse
 import time
 
+import cv2
 import numpy as np
 
 from fieldnav.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
 from fieldnav.lifecycle import setup_logging, stop_event_on_signals
 from fieldnav.messages import CameraFrame
 from fieldnav.services.vision.config import load_vision_config
+from fieldnav.services.vision.config_watch import ConfigWatch
 from fieldnav.services.vision.pipeline import VisionPipeline
 from fieldnav.tomlfields import FieldError
 
@@ -38,13 +43,21 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     resolve_mode(args)
     log = setup_logging("vision")
+    cv2.setNumThreads(1)  # one core per service; OpenCV's thread pool would fight the others
+    # Watch from before the first load, so a change made meanwhile is not missed.
+    watch = ConfigWatch(args.config, load_vision_config) if args.config else None
     try:
         config = load_vision_config(args.config)
-        robot_ids = [int(i) for i in args.robots.split(",") if i.strip()]
     except FieldError as exc:
         log.error("%s", exc)
         return 2
+    try:
+        robot_ids = [int(i) for i in args.robots.split(",") if i.strip()]
+    except ValueError:
+        log.error("--robots %r: expected comma-separated integer ids", args.robots)
+        return 2
     pipeline = VisionPipeline(config, robot_ids=robot_ids)
+    last_process_s = 0.0
     stop = stop_event_on_signals()
     frames: Latest[CameraFrame] = Latest()
     with Bus("vision", BusOptions.from_args(args)) as bus:
@@ -54,6 +67,13 @@ def main(argv: list[str]) -> int:
         while not stop.is_set():
             if not frames.updated.wait(WAIT_PERIOD_S):
                 continue
+            if watch is not None:
+                new_config, error = watch.poll()
+                if new_config is not None:
+                    pipeline.set_config(new_config)
+                    log.info("reloaded %s", watch.path)
+                elif error is not None:
+                    log.error("%s", error)
             for key, frame in frames.take_fresh().items():
                 try:
                     image = frame_image(frame)
@@ -61,10 +81,14 @@ def main(argv: list[str]) -> int:
                     bus.drops.drop(key, str(exc))
                     continue
                 started = time.perf_counter_ns()
+                latency_s = 0.0
+                if pipeline.config.tracker.predict_latency_s > 0:
+                    latency_s = (time.time_ns() - frame.stamp_ns) / 1e9 + last_process_s
                 result = pipeline.process(image, stamp_ns=frame.stamp_ns, seq=poses.next_seq(),
-                                          mm_per_px=frame.mm_per_px)
+                                          mm_per_px=frame.mm_per_px, latency_s=latency_s)
                 result.cam = frame.cam
                 result.process_ns = time.perf_counter_ns() - started
+                last_process_s = result.process_ns / 1e9
                 poses.put(result)
     log.info("stopped after %d frames", poses.seq)
     return 0
