@@ -234,7 +234,7 @@ def _matrix(t: Table, key: str, rows: int, cols: int) -> tuple[tuple[float, ...]
 
 
 def _parse_geometry(t: Table) -> Geometry:
-    t.check_known({"homography", "camera_matrix", "distortion", "image_points", "field_points_mm", "rms_px"})
+    t.check_known({"homography", "camera_matrix", "distortion", "image_points", "field_points_mm", "rms_mm"})
     homography = _matrix(t, "homography", 3, 3)
     camera_matrix = _matrix(t, "camera_matrix", 3, 3)
     distortion = t.data.get("distortion", [])
