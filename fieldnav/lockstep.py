@@ -199,7 +199,7 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
             outcome = "reached"
             break
         if t_ns % 100_000_000 == 0:
-            if trap.update(t_s, gap, path_mm):
+            if trap.update(t_s, gap, path_mm, s.x_mm, s.y_mm):
                 outcome = "trapped"
                 break
             if progress is not None:

@@ -10,30 +10,59 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
+import numpy as np
+
 TRAP_WINDOW_S = 20.0        # look at this much recent motion
 TRAP_PROGRESS_MM = 60.0     # the window must bring the robot this much nearer its best goal distance
 TRAP_MIN_PATH_MM = 600.0    # ... while it travelled at least this far (a robot standing still is not looping)
+TRAP_REVISIT_FRACTION = 0.5  # ... and at least this share of the window's positions lie on its own
+                            # earlier track: it went round in circles (a robot going round an
+                            # obstacle's outside, away from the goal for a while, is not trapped)
+REVISIT_RADIUS_MM = 80.0    # a position this near an earlier one is on the earlier track ...
+REVISIT_AGE_S = 3.0         # ... if that one is at least this much older
 OSCILLATION_MIN_RATE = 0.15  # rad/s: smaller turn rates do not count as a turn direction
 
 
 @dataclass
 class TrapDetector:
-    """Trapped: moving a lot for TRAP_WINDOW_S without getting nearer the goal than before."""
+    """Trapped: going round in circles for TRAP_WINDOW_S without getting nearer the goal than before."""
 
-    history: deque = field(default_factory=deque)   # (t_s, goal_gap_mm, path_mm)
+    window_s: float = TRAP_WINDOW_S
+    progress_mm: float = TRAP_PROGRESS_MM
+    min_path_mm: float = TRAP_MIN_PATH_MM
+    revisit_fraction: float = TRAP_REVISIT_FRACTION
+    history: deque = field(default_factory=deque)   # (t_s, goal_gap_mm, path_mm, x_mm, y_mm)
     best_before_window_mm: float = math.inf
 
-    def update(self, t_s: float, goal_gap_mm: float, path_mm: float) -> bool:
-        self.history.append((t_s, goal_gap_mm, path_mm))
-        while self.history and self.history[0][0] < t_s - TRAP_WINDOW_S:
-            _, gap, _ = self.history.popleft()
+    def update(self, t_s: float, goal_gap_mm: float, path_mm: float,
+               x_mm: float = math.nan, y_mm: float = math.nan) -> bool:
+        """Whether the robot is trapped now; without a position the going-round test is left out."""
+        self.history.append((t_s, goal_gap_mm, path_mm, x_mm, y_mm))
+        while self.history and self.history[0][0] < t_s - self.window_s:
+            gap = self.history.popleft()[1]
             self.best_before_window_mm = min(self.best_before_window_mm, gap)
         if not math.isfinite(self.best_before_window_mm):
             return False  # not a full window yet
-        best_in_window = min(gap for _, gap, _ in self.history)
+        best_in_window = min(h[1] for h in self.history)
         travelled = path_mm - self.history[0][2]
-        return (best_in_window > self.best_before_window_mm - TRAP_PROGRESS_MM
-                and travelled >= TRAP_MIN_PATH_MM)
+        if best_in_window <= self.best_before_window_mm - self.progress_mm or travelled < self.min_path_mm:
+            return False
+        return self.revisit_fraction <= 0.0 or self._revisited() >= self.revisit_fraction
+
+    def _revisited(self) -> float:
+        """Share of the recent half of the window's positions that lie on the window's earlier track.
+
+        The recent half only: a robot that looped and is now getting out is not trapped.
+        """
+        track = np.array([(h[0], h[3], h[4]) for h in self.history])
+        if not np.isfinite(track[:, 1:]).all():
+            return 1.0  # no positions given: judge by progress alone
+        t, xy = track[:, 0], track[:, 1:]
+        recent = t >= t[-1] - self.window_s / 2
+        gaps = xy[recent][:, None, :] - xy[None, :, :]
+        near = np.hypot(gaps[..., 0], gaps[..., 1]) < REVISIT_RADIUS_MM
+        older = t[None, :] < t[recent][:, None] - REVISIT_AGE_S
+        return float(np.mean(np.any(near & older, axis=1)))
 
 
 @dataclass

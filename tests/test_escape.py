@@ -1,0 +1,71 @@
+"""Traps: the judge that calls a loop a loop, and the navigator that gets out of one."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from fieldnav.lockstep import run_scenario
+from fieldnav.outcomes import TrapDetector
+from fieldnav.presets import get_preset
+from fieldnav.scene import load_scene
+from fieldnav.services.planner.params import load_params
+
+SCENES = Path(__file__).resolve().parents[1] / "scenes"
+
+
+def feed(detector: TrapDetector, track, goal=(2000.0, 0.0), dt=0.1) -> float | None:
+    """Time at which the detector first calls the track trapped, or None."""
+    path = 0.0
+    for i, (x, y) in enumerate(track):
+        if i:
+            path += math.hypot(x - track[i - 1][0], y - track[i - 1][1])
+        gap = math.hypot(goal[0] - x, goal[1] - y)
+        if detector.update(i * dt, gap, path, x, y):
+            return i * dt
+    return None
+
+
+def circle(n, radius=250.0, period_s=8.0, dt=0.1):
+    a = 2 * math.pi * np.arange(n) * dt / period_s
+    return list(zip(radius * np.cos(a), radius * np.sin(a)))
+
+
+def test_going_round_in_circles_is_trapped():
+    assert feed(TrapDetector(), circle(600)) is not None
+
+
+def test_a_detour_away_from_the_goal_is_not_trapped():
+    """Loop for 12 s, then go round an obstacle's outside: 25 s farther from the goal, on new ground."""
+    loop = circle(120)
+    x0, y0 = loop[-1]
+    detour = [(x0 - 13.0 * i, y0 + 5.0 * i) for i in range(1, 250)]
+    assert feed(TrapDetector(), loop + detour) is None
+
+
+def run(scene_name, navigator, truth=True, **params):
+    scene = load_scene(SCENES / f"{scene_name}.toml")
+    return run_scenario(scene, navigator=navigator, params=load_params().replace(**params),
+                        preset=get_preset("thesis"), truth=truth)
+
+
+def test_thesis_controller_loops_in_the_u_for_ever():
+    result = run("trap-escape", "layered", obstacle_model="closest_point")
+    assert result.outcome == "trapped"
+
+
+def test_escape_navigator_follows_the_boundary_out_and_reaches_the_goal():
+    for truth in (True, False):
+        result = run("trap-escape", "escape", truth=truth, obstacle_model="closest_point")
+        assert result.outcome == "reached", (truth, result.as_dict())
+        assert result.min_clearance_mm > 0
+        # It left the U through its mouth: some of its path lies left of the U's open end.
+        assert result.path[:, 1].min() < -450
+
+
+def test_escape_navigator_drives_like_the_layered_one_when_not_trapped():
+    plain = run("demo", "layered")
+    escaping = run("demo", "escape")
+    assert plain.outcome == escaping.outcome == "reached"
+    assert abs(plain.time_s - escaping.time_s) < 0.05
