@@ -286,21 +286,20 @@ class VisionPipeline:
         s = self.config.search
         half = s.front_window_frac * width
         rears, fronts = found.of("rear_patch"), found.of("front_patch")
-        if not rears or not fronts:
-            return []
-        r_uv = np.array([(b.u, b.v) for b in rears])
-        f_uv = np.array([(b.u, b.v) for b in fronts])
-        delta = f_uv[None, :, :] - r_uv[:, None, :]          # rear × front × (du, dv)
-        inside = np.all(np.abs(delta) <= half, axis=2)
-        distance = np.hypot(delta[:, :, 0], delta[:, :, 1])
-        if mapping is None:
-            cost = distance
-        else:
-            nominal = self.config.marker.patch_spacing_mm / np.array([mapping.mm_per_px_at(u, v) for u, v in r_uv])
-            cost = np.abs(distance - nominal[:, None])
-            inside &= cost <= s.spacing_tolerance * nominal[:, None]
-        ri_all, fi_all = np.nonzero(inside)
-        candidates = sorted(zip(cost[ri_all, fi_all].tolist(), ri_all.tolist(), fi_all.tolist()))
+        candidates = []
+        for ri, r in enumerate(rears):
+            nominal_px = None if mapping is None else \
+                self.config.marker.patch_spacing_mm / mapping.mm_per_px_at(r.u, r.v)
+            for fi, f in enumerate(fronts):
+                du, dv = f.u - r.u, f.v - r.v
+                if abs(du) > half or abs(dv) > half:
+                    continue
+                d = math.hypot(du, dv)
+                if nominal_px is None:
+                    candidates.append((d, ri, fi))
+                elif abs(d - nominal_px) <= s.spacing_tolerance * nominal_px:
+                    candidates.append((abs(d - nominal_px), ri, fi))
+        candidates.sort()
         pairs, used_r, used_f = [], set(), set()
         for _, ri, fi in candidates:
             if ri not in used_r and fi not in used_f:
