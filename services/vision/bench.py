@@ -4,9 +4,10 @@ Speed: at 640×480 and 1280×960, with 1 and with 11 robots driving on the bench
 field (``testset.bench_frames``), milliseconds per frame of the windowed pipeline and
 of the straightforward full-frame pipeline (HSV of the whole image, one mask per
 colour, connected components on each), measured in the same run on the same frames,
-and their ratio. Each figure is the best of several passes over the frames, so that
-other load on the machine inflates it as little as possible. OpenCV runs on one
-thread, as it does in the services.
+and their ratio. Each figure is the process's CPU time (one OpenCV thread, as in
+the services, so CPU time is the time the frame takes on an idle core), the best
+of several passes over the frames, so that other load on a shared machine
+inflates it as little as possible.
 
 Accuracy (``--accuracy``): the table of ``accuracy.py`` on the generated test set.
 """
@@ -34,10 +35,10 @@ def ms_per_frame(config: VisionConfig, frames, mm_per_px: float, robot_ids: list
     best = float("inf")
     for _ in range(passes):
         pipeline = VisionPipeline(config, robot_ids=robot_ids, strategy=strategy)
-        start = time.perf_counter()
+        start = time.process_time()
         for i, frame in enumerate(frames):
             pipeline.process(frame, i * NS_PER_FRAME, i, mm_per_px)
-        best = min(best, (time.perf_counter() - start) / len(frames) * 1e3)
+        best = min(best, (time.process_time() - start) / len(frames) * 1e3)
     return best
 
 
@@ -97,7 +98,7 @@ def main(argv: list[str]) -> int:
         for row in rows:
             print(json.dumps(row))
         return 0
-    print(f"vision ms per frame (best of {args.passes} passes over {args.frames} frames, one OpenCV thread)")
+    print(f"vision CPU ms per frame (best of {args.passes} passes over {args.frames} frames, one OpenCV thread)")
     print(f"{'image':>10} {'robots':>6} {'windowed':>9} {'full-frame':>10} {'ratio':>6}")
     for r in rows:
         print(f"{r['width']:>5}x{r['height']:<4} {r['robots']:>6} {r['ms_per_frame']:>9.3f} "

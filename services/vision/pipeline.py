@@ -370,6 +370,7 @@ class VisionPipeline:
         sparse = cv2.resize(image, ((width - offset + f - 1) // f, (height - offset + f - 1) // f),
                             interpolation=cv2.INTER_NEAREST_EXACT) if f > 1 else image
         bits = self.classifier.classify(sparse)
+        self._coarse = (bits, f, offset)
         # One candidate per region of any class: windows measure every class anyway.
         contours, _ = cv2.findContours(bits, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         pad = f + WINDOW_PAD_PX
@@ -445,6 +446,14 @@ class VisionPipeline:
                 total.add(name, blobs)
         return total
 
+    def _coarse_classes(self, rect: Rect) -> int:
+        """The class bits the candidate pass saw inside a window (0 if it saw none)."""
+        bits, f, offset = self._coarse
+        j0, i0 = max(0, (rect[0] - offset + f - 1) // f), max(0, (rect[1] - offset + f - 1) // f)
+        j1, i1 = (rect[2] - offset + f - 1) // f, (rect[3] - offset + f - 1) // f
+        region = bits[i0:i1, j0:j1]
+        return int(np.bitwise_or.reduce(region, axis=None)) if region.size else 0
+
     def _measure_mosaic(self, image: np.ndarray, rects: list[Rect]) -> list[tuple[Found, list[Blob]]]:
         """Measure many windows with one classification and one connected-components
         call per class: the windows are packed side by side into one mosaic image,
@@ -452,7 +461,7 @@ class VisionPipeline:
         per window, its blobs and the components that reach its edges."""
         if not rects:
             return []
-        places, shape = _pack(rects)
+        places, shape = _pack(rects, [self._coarse_classes(r) for r in rects])
         mosaic = np.zeros(shape + (3,), np.uint8)
         owner = np.zeros(shape, np.uint8)  # 1 + window index, 0 in the gaps
         for k, ((u0, v0, u1, v1), (x, y)) in enumerate(zip(rects, places)):
@@ -497,17 +506,21 @@ class VisionPipeline:
 MOSAIC_MIN_WIDTH_PX = 256  # shelf width for packing windows; wider windows widen it
 
 
-def _pack(rects: list[Rect]) -> tuple[list[tuple[int, int]], tuple[int, int]]:
-    """Shelf packing, tallest first: each window's top-left corner in the mosaic and
-    the mosaic's (height, width). Windows keep one empty pixel right of and below them."""
+def _pack(rects: list[Rect], groups: list[int]) -> tuple[list[tuple[int, int]], tuple[int, int]]:
+    """Shelf packing, by group and then tallest first: each window's top-left corner in
+    the mosaic and the mosaic's (height, width). Windows keep one empty pixel right of
+    and below them. Each group starts a new shelf, so that windows holding the same
+    classes sit together and each class's connected components cover little else."""
     sizes = [(r[2] - r[0] + 1, r[3] - r[1] + 1) for r in rects]
     width = max([MOSAIC_MIN_WIDTH_PX] + [w for w, _ in sizes])
     places: list[tuple[int, int]] = [(0, 0)] * len(rects)
     x = y = shelf = 0
-    for k in sorted(range(len(rects)), key=lambda k: -sizes[k][1]):
+    group = None
+    for k in sorted(range(len(rects)), key=lambda k: (groups[k], -sizes[k][1])):
         w, h = sizes[k]
-        if x + w > width:
+        if x + w > width or (groups[k] != group and x > 0):
             x, y, shelf = 0, y + shelf, 0
+        group = groups[k]
         places[k] = (x, y)
         x += w
         shelf = max(shelf, h)
