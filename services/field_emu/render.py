@@ -19,11 +19,14 @@ Speed (this runs inside a lockstep simulation that must stay >100x real time):
   are measurable. Only the windows around moving things are redrawn each frame. A
   robot's dark body (which vision does not measure) is drawn straight at output
   resolution with OpenCV's anti-aliased circle; only its small patch windows are
-  supersampled. Moving obstacles are redrawn on a supersampled copy of the static
-  scene.
-- Sensor noise: generating 640x480x3 Gaussian samples costs ~10 ms, so a bank of
-  ``noise_bank_size`` noise layers is drawn once from the seed. Each frame uses one
-  layer, picked by hashing (seed, t_s), so a frame is a pure function of its inputs.
+  supersampled. Moving obstacles are painted into the redrawn windows the same way.
+- Sensor noise: generating 640x480x3 Gaussian samples costs ~20 ms, so a bank of
+  ``noise_bank_size`` noise layers is made once from the seed: one field of noise a
+  little larger than the frame, each layer a different shifted window of it (so
+  a layer's noise at a pixel is independent of another layer's at that pixel, and
+  the bank costs one frame's worth of samples, not noise_bank_size). Each frame
+  uses one layer, picked by hashing (seed, t_s), so a frame is a pure function of
+  its inputs.
   The static scene is stored once per layer with that layer's noise already added;
   redrawn windows add the same layer's noise, so they join the background seamlessly.
   The price: noise repeats among noise_bank_size patterns instead of being fresh
@@ -44,6 +47,7 @@ SUPERSAMPLE = 4          # drawing resolution per output pixel, each axis (a pow
 SUBPIXEL_BITS = 4        # fixed-point fraction bits passed to OpenCV's fillPoly
 CIRCLE_SAGITTA_PX = 0.1  # max gap between a drawn circle and its polygon, supersampled px
 WINDOW_PAD_PX = 2        # beyond an object's bounding box, for edge coverage
+NOISE_SHIFT_RANGE_PX = 64  # noise layers are windows of one noise field shifted by up to this
 
 # fillPoly fills every pixel whose centre lies on the outline, so a filled shape is
 # half a (supersampled) pixel larger on each side; circles are drawn that much smaller.
@@ -114,9 +118,11 @@ class Renderer:
 
         rng = np.random.default_rng(self.seed)
         if cam.noise_sigma > 0:
-            self._noise = [np.rint(rng.standard_normal((self.height, self.width, 3), np.float32)
-                                   * cam.noise_sigma).astype(np.int16)
-                           for _ in range(max(1, noise_bank_size))]
+            pad = NOISE_SHIFT_RANGE_PX
+            field = np.rint(rng.standard_normal((self.height + pad, self.width + pad, 3), np.float32)
+                            * cam.noise_sigma).astype(np.int16)
+            shifts = [((k * 37) % pad, (k * 23) % pad) for k in range(max(1, noise_bank_size))]
+            self._noise = [field[dy:dy + self.height, dx:dx + self.width] for dy, dx in shifts]
         else:
             self._noise = [None]
         self._static_frames = [self._add_noise(static_lit, n) for n in self._noise]
