@@ -22,7 +22,7 @@ import cv2
 from fieldnav.experiments import faithful_variant, run_experiment
 from fieldnav.lockstep import RunResult
 from fieldnav.runfolder.recorder import MOTION_HISTORY_PNG
-from fieldnav.scenario import scenario_names, scene_dir
+from fieldnav.scenario import reported_scenario_names, scene_dir
 from fieldnav.scene import Scene, load_scene
 from fieldnav.variants import VARIANTS
 
@@ -68,13 +68,14 @@ def write_report(out_dir: Path, preset: str = "thesis", truth: bool = False,
                  scenarios: list[str] | None = None, variants: list[str] | None = None) -> Path:
     """Runs every scenario × every variant; writes out_dir/report.md and out_dir/images/*.jpg.
 
-    ``scenarios`` defaults to every scene in ``scenes/``; ``variants`` to every entry of
-    VARIANTS, and may also name plug-ins (``module:function``, ``file.py:function``).
+    ``scenarios`` defaults to every scene in ``scenes/`` not marked ``[extra] report = false``;
+    ``variants`` to every entry of VARIANTS, and may also name registered navigators and
+    plug-ins (``module:function``, ``file.py:function``).
     """
     out_dir = Path(out_dir)
     images = out_dir / IMAGE_DIR
     images.mkdir(parents=True, exist_ok=True)
-    names = scenarios if scenarios is not None else scenario_names()
+    names = scenarios if scenarios is not None else reported_scenario_names()
     variants = list(variants) if variants is not None else list(VARIANTS)
     wall_start = time.perf_counter()
     rows, figures = [], []
@@ -113,7 +114,8 @@ def write_report(out_dir: Path, preset: str = "thesis", truth: bool = False,
     ]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
     lines += ["", "## Variants", ""]
-    lines += [f"- `{name}`: {VARIANTS[name][2] if name in VARIANTS else 'plug-in navigator'}" for name in variants]
+    lines += [f"- `{name}`: {VARIANTS[name][2] if name in VARIANTS else 'navigator ' + name + ', packaged parameters'}"
+              for name in variants]
     lines += ["", "## Motion histories of the faithful variants", ""]
     for name, scene, result, image in figures:
         lines += [f"### {name}", "", f"{scene.description}. Thesis: {scene.thesis_outcome}. "

@@ -2,21 +2,26 @@
 
     fieldnav scenario list
     fieldnav scenario run NAME|all [--variant V] [--preset P] [--seed N] [--truth] [--json] [--out DIR]
-    fieldnav scenario report [--out FILE]
+    fieldnav scenario report [--out DIR] [--variant V ...] [--preset P] [--truth]
 
 A scenario is a scene file in ``scenes/`` (``exp01-…`` to ``exp12-…`` after chapter 4
-of the thesis), or a path to any scene file.
+of the thesis), or a path to any scene file.  A scene whose ``[extra]`` says
+``report = false`` (the demo, the multi-robot scene) runs by name but is left out of
+``run all`` and of the report.  A variant is a name of ``fieldnav.variants.VARIANTS``,
+a registered navigator, or a plug-in (``package.module:function``, ``file.py:function``).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from importlib import resources
 from pathlib import Path
 
 from fieldnav.presets import PRESETS, get_preset
 from fieldnav.scene import Scene, SceneError, load_scene
+from fieldnav.services.planner.registry import NavigatorError
 from fieldnav.variants import VARIANTS, variant_setup
 
 
@@ -25,7 +30,27 @@ def scene_dir() -> Path:
 
 
 def scenario_names() -> list[str]:
-    return sorted(p.stem for p in scene_dir().glob("*.toml") if p.stem != "demo")
+    """Every scene file in ``scenes/``, by name."""
+    return sorted(p.stem for p in scene_dir().glob("*.toml"))
+
+
+def is_reported(scene: Scene) -> bool:
+    """Whether ``run all`` and the report include this scene (``[extra] report``, default true)."""
+    flag = scene.extra.get("report", True)
+    if not isinstance(flag, bool):
+        raise SceneError(f"{scene.source}: extra.report: expected true or false, got {flag!r}")
+    return flag
+
+
+def reported_scenario_names() -> list[str]:
+    """The scenarios of ``run all`` and the report: every scene not marked ``report = false``."""
+    return [n for n in scenario_names() if is_reported(load_scene(scene_dir() / f"{n}.toml"))]
+
+
+def check_variant(name: str) -> str:
+    """``name`` if it names a variant, a navigator or a loadable plug-in; else NavigatorError."""
+    variant_setup(name)
+    return name
 
 
 def resolve_scene(name: str) -> Scene:
@@ -70,7 +95,9 @@ def run_one(scene: Scene, variant: str, preset: str, seed: int, truth: bool, out
 
     navigator, params = variant_setup(variant)
     progress = Progress(f"{scene.name} {variant} {preset}", show)
-    record_dir = out / f"{scene.name}-{variant}-{preset}-s{seed}" if out else None
+    # A plug-in's name may hold "/" and ":"; the folder name keeps letters, digits, "._-".
+    folder = re.sub(r"[^A-Za-z0-9._-]+", "_", f"{scene.name}-{variant}-{preset}-s{seed}")
+    record_dir = out / folder if out else None
     result = run_scenario(scene, navigator=navigator, params=params, preset=get_preset(preset), seed=seed,
                           truth=truth, variant_label=variant, record_dir=record_dir, progress=progress)
     progress.done(result.outcome)
@@ -83,7 +110,8 @@ def main(argv: list[str]) -> int:
     sub.add_parser("list", help="list the scenarios and variants")
     run = sub.add_parser("run", help="run scenarios in the lockstep runner")
     run.add_argument("name", help="scenario name (exp01, exp12-u-trap, ...), a scene file, or 'all'")
-    run.add_argument("--variant", default=None, help=f"controller variant ({', '.join(VARIANTS)}); "
+    run.add_argument("--variant", default=None, help=f"controller variant ({', '.join(VARIANTS)}), a navigator "
+                                                     "name, or a plug-in module:function / file.py:function; "
                                                      "default: the scenario's own")
     run.add_argument("--preset", default="thesis", choices=sorted(PRESETS))
     run.add_argument("--seed", type=int, default=0)
@@ -94,25 +122,33 @@ def main(argv: list[str]) -> int:
     report.add_argument("--out", default="docs/report", help="folder for report.md and its images")
     report.add_argument("--preset", default="thesis", choices=sorted(PRESETS))
     report.add_argument("--truth", action="store_true", help="bypass vision")
+    report.add_argument("--variant", action="append", default=None,
+                        help="a column (repeatable; variant, navigator name or plug-in); default: every variant")
     args = parser.parse_args(argv)
 
     if args.command == "list":
         for name in scenario_names():
             scene = load_scene(scene_dir() / f"{name}.toml")
-            print(f"{name:<34} {scene.description}")
+            note = "" if is_reported(scene) else "  (not in 'run all' or the report)"
+            print(f"{name:<34} {scene.description}{note}")
         print("\nvariants:", ", ".join(VARIANTS))
         return 0
     if args.command == "report":
         from fieldnav.report import write_report
-        path = write_report(Path(args.out), preset=args.preset, truth=args.truth)
+        try:
+            variants = [check_variant(v) for v in args.variant] if args.variant else None
+        except NavigatorError as exc:
+            print(f"fieldnav scenario report: {exc}", file=sys.stderr)
+            return 2
+        path = write_report(Path(args.out), preset=args.preset, truth=args.truth, variants=variants)
         print(f"report: {path}")
         return 0
     try:
-        scenes = ([load_scene(scene_dir() / f"{n}.toml") for n in scenario_names()]
+        scenes = ([load_scene(scene_dir() / f"{n}.toml") for n in reported_scenario_names()]
                   if args.name == "all" else [resolve_scene(args.name)])
-        if args.variant is not None and args.variant not in VARIANTS:
-            raise ValueError(f"unknown variant {args.variant!r} (variants: {', '.join(VARIANTS)})")
-    except (SceneError, ValueError) as exc:
+        if args.variant is not None:
+            check_variant(args.variant)
+    except (SceneError, NavigatorError) as exc:
         print(f"fieldnav scenario: {exc}", file=sys.stderr)
         return 2
     show = sys.stderr.isatty()

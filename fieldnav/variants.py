@@ -8,7 +8,7 @@ also accepted, with the packaged parameters.
 from __future__ import annotations
 
 from fieldnav.services.planner.params import ControllerParams, load_params
-from fieldnav.services.planner.registry import get_navigator
+from fieldnav.services.planner.registry import NavigatorError, get_navigator, list_navigators
 
 # name -> (navigator, parameter overrides, what it is)
 VARIANTS: dict[str, tuple[str, dict, str]] = {
@@ -27,10 +27,21 @@ VARIANTS: dict[str, tuple[str, dict, str]] = {
 
 
 def variant_setup(name: str, params: ControllerParams | None = None) -> tuple[str, ControllerParams]:
-    """(navigator name, parameters) for a variant or a navigator name."""
+    """(navigator name, parameters) for a variant, a registered navigator or a plug-in.
+
+    Raises NavigatorError naming the variants and navigators when ``name`` is none of them,
+    or saying why a plug-in (``module:function``, ``file.py:function``) does not load.
+    """
     params = params or load_params()
     if name in VARIANTS:
         navigator, overrides, _ = VARIANTS[name]
         return navigator, params.replace(**overrides)
-    get_navigator(name)  # raises with the list of known names if it is neither
+    if ":" not in name:
+        try:
+            get_navigator(name)
+        except NavigatorError:
+            raise NavigatorError(f"unknown variant {name!r} (variants: {', '.join(VARIANTS)}; navigators: "
+                                 f"{', '.join(list_navigators())}; or a plug-in as package.module:function "
+                                 f"or file.py:function)") from None
+    get_navigator(name)  # a plug-in: loads it, or says why not
     return name, params

@@ -1,14 +1,15 @@
 """The thesis's chapter-4 outcomes, pinned for each experiment's faithful variant.
 
 Every run is the lockstep runner under the `thesis` preset (10 fps, 100 ms delay,
-13 cm/s, 9600 baud): with perfect perception (truth) for all experiments, and through
-vision on the rendered frames for those whose outcome hinges on perception (sides,
-passages, grazes, the goal-distance rule).  Known failures of the method are tests of
-that failure; known differences from the thesis are strict xfails saying why.
+13 cm/s, 9600 baud), with perfect perception (truth) and through vision on the
+rendered frames.  Known failures of the method (the gaps of a discrete arc, the graze
+near a sharp edge, the goal too near an obstacle, the U trap) are tests of that failure.
 """
 from __future__ import annotations
 
+import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -16,14 +17,15 @@ import pytest
 from fieldnav.experiments import faithful_variant, run_experiment
 from fieldnav.messages import Obstacle
 from fieldnav.outcomes import TrapDetector
-from fieldnav.report import EXPECTATIONS, matches_thesis, write_report
-from fieldnav.scenario import resolve_scene, scenario_names
+from fieldnav.lockstep import RunResult
+from fieldnav.report import EXPECTATIONS, matches_thesis, verdict, write_report
+from fieldnav.scenario import main as scenario_main
+from fieldnav.scenario import reported_scenario_names, resolve_scene, scenario_names
 from fieldnav.services.planner.perception import Perception
 from fieldnav.variants import VARIANTS
 
 PERCEPTION = [pytest.param(True, id="truth"), pytest.param(False, id="vision")]
 THESIS_SCENARIOS = [n for n in scenario_names() if n.startswith(("exp", "dynamic", "forces"))]
-KNOWN_DIFFERENCES = {"exp11-pies-sharp-edge", "exp12-u-trap"}  # see their [extra] differs_why
 
 _runs: dict = {}
 
@@ -69,18 +71,11 @@ def test_every_experiment_of_chapter_4_has_a_scene():
 
 # --- Outcomes of the faithful variants ---------------------------------------------------
 
-@pytest.mark.parametrize("name", [n for n in THESIS_SCENARIOS if n not in KNOWN_DIFFERENCES])
-def test_faithful_variant_gives_the_thesis_outcome_with_truth(name):
+@pytest.mark.parametrize("truth", PERCEPTION)
+@pytest.mark.parametrize("name", THESIS_SCENARIOS)
+def test_faithful_variant_gives_the_thesis_outcome(name, truth):
     scene = resolve_scene(name)
-    result = run(name).result
-    assert matches_thesis(result.outcome, scene.extra["expect"]), result.as_dict()
-
-
-@pytest.mark.parametrize("name", ["exp03b-wall-side-passage", "exp04-circles-closest-point",
-                                  "exp06-boundary-following", "dynamic2-moving-obstacle"])
-def test_faithful_variant_gives_the_thesis_outcome_through_vision(name):
-    scene = resolve_scene(name)
-    result = run(name, truth=False).result
+    result = run(name, truth=truth).result
     assert matches_thesis(result.outcome, scene.extra["expect"]), result.as_dict()
 
 
@@ -117,12 +112,24 @@ def test_side_passage_is_refused_and_the_robot_goes_round_the_far_wall():
     assert len(through_wall_line) == 1 and through_wall_line[0] > 640
 
 
-def test_discrete_arc_from_inside_the_robot_goes_for_the_gaps():
-    experiment = run("exp03c-inside-arc")
-    assert experiment.result.outcome == "collided"
-    end = experiment.xy_mm[-1]
-    # It hit the arc from inside (arc radius 330 around (300, 0)), not going round its tips.
-    assert math.hypot(end[0] - 300, end[1]) < 330 - 40
+@pytest.mark.parametrize("truth", PERCEPTION)
+def test_discrete_arc_from_inside_the_robot_goes_for_the_gaps(truth):
+    experiment = run("exp03c-inside-arc", truth=truth)
+    assert experiment.result.outcome in ("collided", "trapped")
+    xy = experiment.xy_mm
+    # Never round a tip: the circles' centres lie 330 mm from (300, 0), so a robot
+    # centre beyond 330 - 40 - 90 mm from it would be outside the arc.
+    assert np.hypot(xy[:, 0] - 300, xy[:, 1]).max() < 330 - 40 - 90
+    # Again and again at the gap on the line to the goal (between the circles at
+    # (-25, +-57)): at least twice within 180 mm of its middle (body edge 90 mm from it).
+    near_gap = np.hypot(xy[:, 0] + 25, xy[:, 1]) < 180
+    assert int(near_gap[0]) + int(np.sum(near_gap[1:] & ~near_gap[:-1])) >= 2
+
+
+def distance_to_segment(p, a, b) -> float:
+    p, a, b = (np.asarray(v, dtype=float) for v in (p, a, b))
+    f = np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
+    return float(np.linalg.norm(p - (a + f * (b - a))))
 
 
 @pytest.mark.parametrize("truth", PERCEPTION)
@@ -130,17 +137,25 @@ def test_closest_point_grazes_sharp_edge(truth):
     experiment = run("exp08-sharp-edge", truth=truth)
     assert experiment.result.outcome == "collided"
     assert experiment.result.min_clearance_mm > -5     # a graze, not a crash through the obstacle
-    x, y = experiment.xy_mm[-1]
-    assert math.hypot(x - 260, y - 100) < 90 + 60     # at the spike's tip (260, 100)
+    x, y = experiment.result.path[-1, 1:3]             # true pose at the touch
+    # Beside the spike (its near edge runs from (150, 0) to the tip (120, 190)), on the face.
+    assert distance_to_segment((x, y), (150, 0), (120, 190)) < 90 + 15
+    assert x < 150 and y < 90 + 15
 
 
-def test_pies_avoid_the_sharp_edge_that_the_closest_point_grazes():
-    assert run("exp08-sharp-edge", "thesis").result.outcome == "reached"
+@pytest.mark.parametrize("truth", PERCEPTION)
+def test_pies_avoid_the_sharp_edge_that_the_closest_point_grazes(truth):
+    experiment = run("exp08-sharp-edge", "thesis", truth=truth)
+    assert experiment.result.outcome == "reached" and experiment.result.min_clearance_mm > 50
 
 
 @pytest.mark.parametrize("truth", PERCEPTION)
 def test_goal_near_obstacle_fails_without_goal_distance_rule(truth):
-    assert run("exp09-goal-near-obstacle", "closest_point_no_rule", truth=truth).result.outcome != "reached"
+    experiment = run("exp09-goal-near-obstacle", "closest_point_no_rule", truth=truth)
+    assert experiment.result.outcome != "reached"
+    # Repelled: it never got as near the goal (320, 0) as the reach test asks (centre 160 mm).
+    xy = experiment.result.path[:, 1:3]
+    assert np.hypot(xy[:, 0] - 320, xy[:, 1]).min() > 160
 
 
 @pytest.mark.parametrize("truth", PERCEPTION)
@@ -157,14 +172,26 @@ def test_classical_potential_field_is_detected_as_trapped_not_timed_out():
     assert result.outcome == "trapped" and result.time_s < 40
 
 
-@pytest.mark.xfail(strict=True, reason="exp12 differs_why: the reconstructed controller runs into the U's bottom")
-def test_u_trap_is_detected_as_trapped():
-    assert run("exp12-u-trap").result.outcome == "trapped"
+@pytest.mark.parametrize("truth", PERCEPTION)
+def test_u_trap_is_detected_as_trapped(truth):
+    result = run("exp12-u-trap", truth=truth).result
+    assert result.outcome == "trapped" and result.time_s < 0.9 * 90   # the detector, not the time limit
 
 
-@pytest.mark.xfail(strict=True, reason="exp11 differs_why: the reconstructed pies run into the V's apex")
-def test_pies_get_out_of_a_sharp_edged_obstacle():
-    assert run("exp11-pies-sharp-edge").result.outcome == "reached"
+@pytest.mark.parametrize("truth", PERCEPTION)
+def test_pies_get_out_of_a_sharp_edged_obstacle(truth):
+    experiment = run("exp11-pies-sharp-edge", "thesis", truth=truth)
+    assert experiment.result.outcome == "reached"
+    # Out of the V's mouth and round an arm's end (the arms end at x = -45, y = +-289).
+    assert experiment.xy_mm[:, 1].min() < -289 or experiment.xy_mm[:, 1].max() > 289
+
+
+@pytest.mark.parametrize("truth", PERCEPTION)
+def test_closest_point_runs_into_the_sharp_edged_obstacle(truth):
+    experiment = run("exp11-pies-sharp-edge", "closest_point", truth=truth)
+    assert experiment.result.outcome == "collided"
+    x, y = experiment.result.path[-1, 1:3]
+    assert -45 < x < 191 and abs(y) < 100      # wedged between the arms, toward the apex
 
 
 # --- The trap detector (outcomes.py) ------------------------------------------------------
@@ -208,7 +235,51 @@ def test_report_has_a_row_per_scenario_and_links_its_images(tmp_path):
     text = report.read_text()
     assert "| `exp09-goal-near-obstacle` | fails: repelled from the goal" in text
     row = next(line for line in text.splitlines() if line.startswith("| `exp12-u-trap`"))
-    assert "**differs**" in row and "**collided**" in row
+    assert "**trapped**" in row and row.endswith("| as the thesis |")
     for name in ("exp09-goal-near-obstacle", "exp12-u-trap"):
         assert f"](images/{name}.jpg)" in text
         assert (tmp_path / "images" / f"{name}.jpg").stat().st_size > 10_000
+
+
+def test_report_says_where_the_faithful_variant_differs_and_why():
+    scene = resolve_scene("exp12-u-trap")
+    collided = RunResult("exp12-u-trap", "closest_point", "thesis", 0, "collided", 12.0, 900.0, -1.0, 0.0, 120, 0.1)
+    assert verdict(scene, collided).startswith("**differs**: `closest_point` collided, the thesis trapped.")
+    assert verdict(scene, replace(collided, outcome="trapped")) == "as the thesis"
+
+
+def test_report_takes_plug_in_variants(tmp_path):
+    plugin = tmp_path / "my_nav.py"
+    plugin.write_text("from fieldnav.services.planner.registry import get_navigator\n"
+                      "decide = get_navigator('closest_point')\n")
+    report = write_report(tmp_path / "out", truth=True, scenarios=["exp10-goal-near-obstacle-rule"],
+                          variants=[f"{plugin}:decide"])
+    lines = report.read_text().splitlines()
+    assert f"| `{plugin}:decide` |" in next(line for line in lines if line.startswith("| scenario |"))
+    row = next(line for line in lines if line.startswith("| `exp10-"))
+    assert row.count("**reached**") == 1 and row.endswith("| as the thesis |")
+
+
+# --- The command line ---------------------------------------------------------------------
+
+def test_scenes_marked_report_false_are_left_out_of_run_all_and_the_report():
+    names = reported_scenario_names()
+    assert "three-robots" not in names and "demo" not in names
+    assert set(THESIS_SCENARIOS) <= set(names)
+    assert resolve_scene("three-robots").extra["report"] is False   # still runs by name
+
+
+def test_scenario_run_takes_a_plug_in_variant(tmp_path, capsys):
+    plugin = tmp_path / "my_nav.py"
+    plugin.write_text("from fieldnav.services.planner.registry import get_navigator\n"
+                      "decide = get_navigator('closest_point')\n")
+    assert scenario_main(["run", "exp10", "--truth", "--json", "--variant", f"{plugin}:decide"]) == 0
+    line = json.loads(capsys.readouterr().out.strip())
+    assert line["variant"] == f"{plugin}:decide" and line["outcome"] == "reached"
+
+
+@pytest.mark.parametrize("command", [["run", "exp10"], ["report", "--out", "unused"]])
+def test_scenario_cli_refuses_an_unknown_variant_in_one_line(command, capsys):
+    assert scenario_main(command + ["--variant", "no_such_variant"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "no_such_variant" in err and "closest_point_no_rule" in err
