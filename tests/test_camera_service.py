@@ -108,8 +108,9 @@ def test_camera_service_publishes_the_file_and_survives_its_end(video):
     levels = [int(round(np.frombuffer(m.data, np.uint8).mean() / 40 - 0.5)) for m in received]  # frame index
     # After the stream ends (a gap of about RETRY_S without frames) the file plays again
     # from its first frame, every frame once, in order.
-    gaps = [i for i in range(1, len(stamps)) if (stamps[i] - stamps[i - 1]) / 1e9 > 0.8]
-    assert gaps, "no pause while the ended stream was reopened"
-    start = gaps[0]
+    restarts = [i for i in range(1, len(stamps)) if levels[i - 1] == N_FRAMES - 1 and levels[i] == 0]
+    assert restarts, f"the file never played again: {levels}"
+    start = restarts[0]
+    assert (stamps[start] - stamps[start - 1]) / 1e9 > 0.8, "no pause while the ended stream was reopened"
     assert levels[start:start + N_FRAMES] == list(range(N_FRAMES))
     assert "stream ended" in err
