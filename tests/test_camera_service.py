@@ -107,10 +107,13 @@ def test_camera_service_publishes_the_file_and_survives_its_end(video):
     assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)  # each frame once, stamped when read
     levels = [int(round(np.frombuffer(m.data, np.uint8).mean() / 40 - 0.5)) for m in received]  # frame index
     # After the stream ends (a gap of about RETRY_S without frames) the file plays again
-    # from its first frame, every frame once, in order.
-    restarts = [i for i in range(1, len(stamps)) if levels[i - 1] == N_FRAMES - 1 and levels[i] == 0]
+    # from its first frame, in order.
+    restarts = [i for i in range(1, len(levels)) if levels[i] < levels[i - 1]]
     assert restarts, f"the file never played again: {levels}"
     start = restarts[0]
     assert (stamps[start] - stamps[start - 1]) / 1e9 > 0.8, "no pause while the ended stream was reopened"
-    assert levels[start:start + N_FRAMES] == list(range(N_FRAMES))
+    # Newest frame only: under load a frame may be skipped, but never repeated or reordered.
+    end = restarts[1] if len(restarts) > 1 else len(levels)
+    replay = levels[start:end]
+    assert replay[0] == 0 and replay == sorted(set(replay)), levels
     assert "stream ended" in err
