@@ -139,10 +139,11 @@ def read_frames(source: CameraSource, newest: NewestFrame, stop: threading.Event
             continue
         newest.put(time.time_ns(), image)
         if file_period_s:
-            next_read += file_period_s
-            stop.wait(max(0.0, next_read - time.monotonic()))
-            if next_read < time.monotonic() - file_period_s:
-                next_read = time.monotonic()
+            # A steady schedule; after a pause (a reopen, a stall) restart it from now
+            # rather than bursting frames to catch up.
+            now = time.monotonic()
+            next_read = next_read + file_period_s if next_read + file_period_s > now else now + file_period_s
+            stop.wait(next_read - now)
 
 
 def main(argv: list[str]) -> int:
