@@ -39,26 +39,29 @@ def lockstep_main(argv: list[str]) -> int:
     navigator, params = variant_setup(args.variant)
     rows = []
     for mode, truth in (("vision", False), ("truth", True)):
-        best = None
+        walls = []
         for _ in range(max(1, args.repeat)):
             started = time.perf_counter()
             result = run_scenario(scene, navigator=navigator, params=params, preset=get_preset(args.preset),
                                   truth=truth, variant_label=args.variant)
-            wall = time.perf_counter() - started
-            if best is None or wall < best[0]:
-                best = (wall, result)
-        wall, result = best
+            walls.append(time.perf_counter() - started)
+        # The first run builds the renderer (static scene, noise bank); later runs of the
+        # same scene reuse it, as the report and `scenario run all` do.
+        first, best = walls[0], min(walls)
         rows.append({"scenario": scene.name, "preset": args.preset, "mode": mode, "outcome": result.outcome,
-                     "simulated_s": round(result.time_s, 2), "wall_s": round(wall, 4),
-                     "frames": result.frames, "ms_per_frame": round(1e3 * wall / max(1, result.frames), 3),
-                     "speedup_vs_real_time": round(result.time_s / wall, 1)})
+                     "simulated_s": round(result.time_s, 2), "frames": result.frames,
+                     "wall_s_first": round(first, 4), "wall_s_best": round(best, 4),
+                     "ms_per_frame": round(1e3 * best / max(1, result.frames), 3),
+                     "speedup_first": round(result.time_s / first, 1),
+                     "speedup_vs_real_time": round(result.time_s / best, 1)})
     for row in rows:
         if args.json:
             print(json.dumps(row))
         else:
             print(f"{row['scenario']} [{row['preset']}, {row['mode']:<6}] {row['outcome']}: "
-                  f"{row['simulated_s']} s simulated in {row['wall_s']} s wall "
-                  f"({row['ms_per_frame']} ms per frame) = {row['speedup_vs_real_time']}x real time")
+                  f"{row['simulated_s']} s simulated in {row['wall_s_best']} s wall "
+                  f"({row['ms_per_frame']} ms per frame) = {row['speedup_vs_real_time']}x real time "
+                  f"(first run {row['speedup_first']}x)")
     return 0
 
 

@@ -67,6 +67,24 @@ class RunResult:
         }
 
 
+_RENDERERS: dict = {}          # what a Renderer draws once, kept across runs of the same scene
+RENDERER_CACHE_SIZE = 8
+
+
+def cached_renderer(scene: Scene, marker, seed: int) -> Renderer:
+    """A Renderer for this scene's static content, camera and seed, built once per process.
+
+    Building one (static background, noise bank) costs as much as ~100 frames; the
+    report and ``scenario run all`` run each scene with several variants.
+    """
+    key = (scene.camera, scene.goal, scene.goal_radius_mm, scene.obstacles, marker, seed)
+    renderer = _RENDERERS.pop(key, None) or Renderer(scene, marker, seed=seed)
+    _RENDERERS[key] = renderer                     # most recently used last
+    while len(_RENDERERS) > RENDERER_CACHE_SIZE:
+        _RENDERERS.pop(next(iter(_RENDERERS)))
+    return renderer
+
+
 def goal_gap_mm(scene: Scene, x_mm: float, y_mm: float) -> float:
     return math.hypot(scene.goal[0] - x_mm, scene.goal[1] - y_mm) - ROBOT_RADIUS_MM - scene.goal_radius_mm
 
@@ -109,7 +127,7 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
     robot = EmulatedRobot(start.id, start.x_mm, start.y_mm, start.theta_rad)
     camera_scene = replace(scene, camera=replace(scene.camera, noise_sigma=preset.camera_noise_sigma))
     need_frames = not truth or record_dir is not None
-    renderer = Renderer(camera_scene, load_vision_config().marker, seed=seed) if need_frames else None
+    renderer = cached_renderer(camera_scene, load_vision_config().marker, seed) if need_frames else None
     pipeline = None if truth else VisionPipeline(load_vision_config(), robot_ids=[start.id])
     recorder = None
 

@@ -16,10 +16,10 @@ Speed (this runs inside a lockstep simulation that must stay >100x real time):
   lit and blurred once, at construction.
 - Shapes that vision measures (patches, goal, obstacles) are drawn 4x supersampled
   and area-averaged down, so edges carry partial coverage and sub-pixel positions
-  are measurable. Only the windows around moving things are redrawn each frame. A
-  robot's dark body (which vision does not measure) is drawn straight at output
-  resolution with OpenCV's anti-aliased circle; only its small patch windows are
-  supersampled. Moving obstacles are painted into the redrawn windows the same way.
+  are measurable. Only the windows around moving things are redrawn each frame.
+  Robots (body and patches) are blended discs with analytic edge coverage, drawn
+  straight at output resolution (Renderer._blend_disc). Moving obstacles are
+  painted into the redrawn windows supersampled, like the static ones.
 - Sensor noise: generating 640x480x3 Gaussian samples costs ~20 ms, so a bank of
   ``noise_bank_size`` noise layers is made once from the seed: one field of noise a
   little larger than the frame, each layer a different shifted window of it (so
@@ -161,17 +161,36 @@ class Renderer:
         radius_hi = max(0.0, radius_mm * SUPERSAMPLE / self.mm_per_px - FILL_GROWTH_PX)
         self._fill(canvas, centre_hi + radius_hi * self._unit_circle(radius_hi), bgr)
 
+    def _blend_disc(self, low: np.ndarray, origin_px: tuple[int, int], centre_mm, radius_mm: float, bgr) -> None:
+        """An anti-aliased disc blended onto an output-resolution canvas.
+
+        Each pixel takes the disc's colour in proportion to its coverage, approximated
+        by clip(r + 1/2 - d, 0, 1) with d the distance from the pixel centre to the
+        disc centre: exact for a straight edge and radially symmetric, so the disc's
+        centroid stays where the disc is (what vision measures). Some 5x cheaper than
+        supersampling the window, and what makes a moving robot cheap to draw.
+        """
+        u, v = self.to_pixel(*centre_mm)
+        u, v = u - origin_px[0], v - origin_px[1]
+        r = radius_mm / self.mm_per_px
+        h, w = low.shape[:2]
+        u0, v0 = max(0, int(math.floor(u - r - 1))), max(0, int(math.floor(v - r - 1)))
+        u1, v1 = min(w, int(math.ceil(u + r + 2))), min(h, int(math.ceil(v + r + 2)))
+        if u0 >= u1 or v0 >= v1:
+            return
+        du = np.arange(u0, u1, dtype=np.float32) - np.float32(u)
+        dv = np.arange(v0, v1, dtype=np.float32) - np.float32(v)
+        coverage = np.clip(np.float32(r + 0.5) - np.sqrt(du[None, :] ** 2 + dv[:, None] ** 2), 0.0, 1.0)
+        region = low[v0:v1, u0:u1].astype(np.float32)
+        region += coverage[:, :, None] * (np.asarray(bgr, np.float32) - region)
+        low[v0:v1, u0:u1] = region + 0.5  # round to nearest on the uint8 store
+
     def _draw_robot(self, low: np.ndarray, origin_px: tuple[int, int], pose) -> None:
         """A robot on an output-resolution (unlit) canvas whose pixel (0, 0) is output
-        pixel origin_px: the body anti-aliased at output resolution, each patch
-        supersampled in its own small window (thesis 3.3.1 marker)."""
+        pixel origin_px: body, then its patches, as anti-aliased discs (thesis 3.3.1 marker)."""
         m = self.marker
         x, y, theta, rid = pose
-        u, v = self.to_pixel(x, y)
-        one = 1 << SUBPIXEL_BITS
-        centre = (int(round((u - origin_px[0]) * one)), int(round((v - origin_px[1]) * one)))
-        cv2.circle(low, centre, int(round(m.body_radius_mm / self.mm_per_px * one)), m.body_bgr, -1,
-                   cv2.LINE_AA, SUBPIXEL_BITS)
+        self._blend_disc(low, origin_px, (x, y), m.body_radius_mm, m.body_bgr)
         c, s = math.cos(theta), math.sin(theta)
         patches = [((x - m.patch_offset_mm * c, y - m.patch_offset_mm * s), m.patch_radius_mm, m.rear_patch_bgr),
                    ((x + m.patch_offset_mm * c, y + m.patch_offset_mm * s), m.patch_radius_mm, m.front_patch_bgr)]
@@ -179,7 +198,7 @@ class Renderer:
         if id_bgr is not None:  # to the left of the heading
             patches.append(((x - m.id_patch_offset_mm * s, y + m.id_patch_offset_mm * c), m.id_patch_radius_mm, id_bgr))
         for centre_mm, radius_mm, bgr in patches:
-            self._paint_circle(low, origin_px, centre_mm, radius_mm, bgr)
+            self._blend_disc(low, origin_px, centre_mm, radius_mm, bgr)
 
     def _paint(self, low: np.ndarray, origin_px: tuple[int, int], bbox_px, draw) -> None:
         """Supersample the part of an output-resolution canvas under bbox_px (output
