@@ -23,6 +23,8 @@ VARIANTS: dict[str, tuple[str, dict, str]] = {
     "closest_point_no_rule": ("layered", {"obstacle_model": "closest_point", "goal_distance_rule": False},
                               "closest point without the goal-distance rule (experiment 9)"),
     "classical": ("classical", {}, "classical potential field: sum of forces, steer along the resultant"),
+    "escape": ("escape", {"obstacle_model": "closest_point"},
+               "ours: closest point, and boundary following out of a trap (Bug2's leave rule; 4.3.4, 5.2)"),
 }
 
 
