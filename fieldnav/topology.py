@@ -117,7 +117,7 @@ class Topology:
 
 _PROCESS_FIELDS = {
     "router": {"listen"},
-    "field-emu": {"cam", "scene", "seed"},
+    "field-emu": {"cam", "scene", "seed", "config"},
     "camera": {"cam", "source", "mm_per_px"},
     "robot-emu": {"link", "seed"},
     "vision": {"cam", "config"},
@@ -239,6 +239,8 @@ def command_for(topology: Topology, process: Process, run_dir: Path) -> list[str
     if process.service == "field-emu":
         argv += ["--scene", o.get("scene", str(topology.scene)), "--cam", o.get("cam", "cam0"),
                  "--fps", f"{topology.rates.camera_fps:g}", "--seed", str(o.get("seed", 0))]
+        if "config" in o:
+            argv += ["--config", o["config"]]
     elif process.service == "camera":
         argv += ["--source", str(o["source"]), "--cam", o.get("cam", "cam0"),
                  "--fps", f"{topology.rates.camera_fps:g}"]

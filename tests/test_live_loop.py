@@ -238,3 +238,18 @@ def test_loop_reaches_the_goal_over_a_noisy_radio(tmp_path):
     assert rejected > 0 and link["frames_ok"] > 0
     print(f"\nnoisy radio: {link['frames_ok']} frames accepted, rejected {link['rejected']}, "
           f"reached in {summary['time_s']} s")
+
+
+def test_three_robots_on_one_radio_link_reach_their_own_targets(tmp_path):
+    """deploy/three-robots.toml: one radio frame carries all three commands; each firmware
+    takes its own entry; vision tells the robots apart by their id colours."""
+    run = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "fieldnav", "demo", "--topology",
+                           str(REPO / "deploy" / "three-robots.toml"), "--out", str(run)],
+                          capture_output=True, text=True, timeout=180)
+    summary = json.loads((run / "summary.json").read_text())
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert [r["id"] for r in summary["robots"]] == [1, 2, 3]
+    assert all(r["reached"] and r["collisions"] == 0 for r in summary["robots"]), summary["robots"]
+    # Every firmware heard the same frames, each carrying the three entries.
+    assert len({r["firmware_link"]["frames_ok"] for r in summary["robots"]}) == 1

@@ -12,7 +12,8 @@ import time
 from fieldnav.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
 from fieldnav.lifecycle import setup_logging, stop_event_on_signals
 from fieldnav.messages import CameraFrame, RobotTruth
-from fieldnav.scene import SceneError, load_scene
+from fieldnav.scene import load_scene
+from fieldnav.tomlfields import FieldError
 from fieldnav.services.field_emu.render import Renderer
 from fieldnav.services.vision.config import load_vision_config
 
@@ -25,17 +26,19 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--cam", default="cam0", help="camera name in the key camera/<cam>/frame")
     parser.add_argument("--fps", type=float, default=0.0, help="frame rate (default: the scene's camera fps)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the camera noise")
+    parser.add_argument("--config", help="vision configuration whose marker (colours, id patches) is painted")
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
     resolve_mode(args)
     log = setup_logging("field-emu")
     try:
         scene = load_scene(args.scene)
-    except SceneError as exc:
+        marker = load_vision_config(args.config).marker
+    except FieldError as exc:
         log.error("%s", exc)
         return 2
     fps = args.fps or scene.camera.fps
-    renderer = Renderer(scene, load_vision_config().marker, seed=args.seed)
+    renderer = Renderer(scene, marker, seed=args.seed)
     stop = stop_event_on_signals()
     truths: Latest[RobotTruth] = Latest()
     with Bus("field-emu", BusOptions.from_args(args)) as bus:
