@@ -57,6 +57,16 @@ def test_planner_follows_poses_and_takes_parameter_changes_live():
             assert "pies" in trace_of().variant
             command = commands.snapshot()["robot/1/cmd"]
             assert command.ctrl == "drive" and command.vl_mm_s > command.vr_mm_s   # obstacle ahead-left: turn right
+            # Poses with a malformed contour: the planner says why, stops the robot, keeps running.
+            commands.take_fresh()
+            broken = Obstacle(x_mm=250, y_mm=40, radius_mm=60, contour_mm=[[1.0, 2.0, 3.0]])
+            deadline = time.monotonic() + 5
+            while time.monotonic() < deadline and commands.snapshot()["robot/1/cmd"].ctrl != "stop":
+                poses.put(FieldPoses(seq=poses.next_seq(), stamp_ns=time.time_ns(),
+                                     robots=[RobotPose(id=1, x_mm=0, y_mm=0, theta_rad=0)],
+                                     goal=Goal(x_mm=800, y_mm=0), obstacles=[broken]))
+                time.sleep(0.05)
+            assert commands.snapshot()["robot/1/cmd"].ctrl == "stop"
             setter = subprocess.run(fieldnav + ["planner", "set", "--connect", endpoint, "obstacle_model=circles"],
                                     capture_output=True, text=True, timeout=20)
             assert setter.returncode == 0, setter.stderr
@@ -74,3 +84,4 @@ def test_planner_follows_poses_and_takes_parameter_changes_live():
     assert planner.returncode == 0
     assert "parameters changed" in log
     assert "rejected parameter change {'no_such_gain': 3}" in log
+    assert "cannot plan robot 1: obstacles[0].contour_mm" in log

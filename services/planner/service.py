@@ -125,8 +125,13 @@ def main(argv: list[str]) -> int:
             stopped_for_timeout = False
             poses = next(iter(fresh.values()))
             for rid in robot_ids:
-                command, trace = plan_robot(navigator, params, states[rid], poses, rid, cmd_pubs[rid].next_seq(),
-                                            goals.get(rid))
+                seq = cmd_pubs[rid].next_seq()
+                try:
+                    command, trace = plan_robot(navigator, params, states[rid], poses, rid, seq, goals.get(rid))
+                except ValueError as exc:   # e.g. a malformed obstacle contour: stop rather than guess
+                    bus.drops.drop(bus.keys.poses(), f"cannot plan robot {rid}: {exc}")
+                    command, trace = WheelCommand(seq=seq, stamp_ns=poses.stamp_ns, robot_id=rid,
+                                                  vl_mm_s=0.0, vr_mm_s=0.0, ctrl="stop"), None
                 cmd_pubs[rid].put(command)
                 if trace is not None:
                     trace_pubs[rid].put(trace)

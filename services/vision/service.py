@@ -16,7 +16,7 @@ import numpy as np
 
 from fieldnav.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
 from fieldnav.lifecycle import setup_logging, stop_event_on_signals
-from fieldnav.messages import CameraFrame
+from fieldnav.messages import CameraFrame, FieldPoses
 from fieldnav.services.vision.config import load_vision_config
 from fieldnav.services.vision.config_watch import ConfigWatch
 from fieldnav.services.vision.pipeline import VisionPipeline
@@ -84,8 +84,14 @@ def main(argv: list[str]) -> int:
                 latency_s = 0.0
                 if pipeline.config.tracker.predict_latency_s > 0:
                     latency_s = (time.time_ns() - frame.stamp_ns) / 1e9 + last_process_s
-                result = pipeline.process(image, stamp_ns=frame.stamp_ns, seq=poses.next_seq(),
-                                          mm_per_px=frame.mm_per_px, latency_s=latency_s)
+                try:
+                    result = pipeline.process(image, stamp_ns=frame.stamp_ns, seq=poses.next_seq(),
+                                              mm_per_px=frame.mm_per_px, latency_s=latency_s)
+                except Exception as exc:  # a bug on one frame: say so downstream, keep watching
+                    log.exception("frame %d could not be processed", frame.seq)
+                    bus.drops.drop(key, f"vision failed: {exc!r}")
+                    poses.put(FieldPoses(seq=poses.seq, stamp_ns=frame.stamp_ns, cam=frame.cam, valid=False))
+                    continue
                 result.cam = frame.cam
                 result.process_ns = time.perf_counter_ns() - started
                 last_process_s = result.process_ns / 1e9
