@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 import time
 
 import cv2
@@ -63,6 +64,9 @@ def main(argv: list[str]) -> int:
         config = load_vision_config(args.config)
     except VisionConfigError as exc:
         print(f"fieldnav detect: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if not Path(args.image).is_file():  # before imread, which would also print its own warning
+        print(f"fieldnav detect: {args.image}: file not found", file=sys.stderr)
         return EXIT_BAD_INPUT
     image = cv2.imread(args.image, cv2.IMREAD_COLOR)
     if image is None:
