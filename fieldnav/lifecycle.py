@@ -5,6 +5,7 @@ request ends it within one loop period and its Zenoh session is closed on the wa
 """
 from __future__ import annotations
 
+import argparse
 import logging
 import signal
 import sys
@@ -31,3 +32,18 @@ def stop_event_on_signals() -> threading.Event:
     signal.signal(signal.SIGINT, request_stop)
     signal.signal(signal.SIGTERM, request_stop)
     return stop
+
+
+def robot_id_list(text: str) -> list[int]:
+    """argparse type of ``--robots``: ``1,2,3`` -> [1, 2, 3]."""
+    try:
+        ids = [int(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        ids = []
+    if not ids or any(not 0 <= i <= 250 for i in ids):
+        raise argparse.ArgumentTypeError(f"expected comma-separated robot ids 0-250 such as 1,2,3; got {text!r}")
+    return ids
+
+
+def add_robots_argument(parser: argparse.ArgumentParser, help_text: str) -> None:
+    parser.add_argument("--robots", type=robot_id_list, default=[1], metavar="ID,ID,...", help=help_text)

@@ -10,8 +10,6 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
-
 from fieldnav.bus import Bus, BusOptions, Latest
 from fieldnav.launcher import Launcher
 from fieldnav.messages import LinkStats, RobotTruth

@@ -16,7 +16,7 @@ import time
 import msgspec
 
 from fieldnav.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
-from fieldnav.lifecycle import setup_logging, stop_event_on_signals
+from fieldnav.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
 from fieldnav.messages import ControllerTrace, FieldPoses, WheelCommand
 from fieldnav.services.planner.params import load_params
 from fieldnav.services.planner.perception import Perception
@@ -59,7 +59,7 @@ def plan_robot(navigator, params, state, poses: FieldPoses, robot_id: int, seq: 
 
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fieldnav planner", description=__doc__.splitlines()[0])
-    parser.add_argument("--robots", default="1", help="comma-separated robot ids to drive")
+    add_robots_argument(parser, "robot ids to drive (default: 1)")
     parser.add_argument("--navigator", default="layered",
                         help="navigator name, or module:function of a plug-in (default: layered, "
                              "the thesis's controller with every part chosen by the parameters)")
@@ -73,11 +73,11 @@ def main(argv: list[str]) -> int:
     try:
         params = load_params(args.params)
         navigator = get_navigator(args.navigator)
-        robot_ids = [int(i) for i in args.robots.split(",") if i.strip()]
         goals = dict(parse_goal(g) for g in args.goal)
     except (FieldError, ValueError, LookupError) as exc:
         log.error("%s", exc)
         return 2
+    robot_ids = args.robots
     states = {rid: new_state() for rid in robot_ids}
     stop = stop_event_on_signals()
     latest: Latest[FieldPoses] = Latest()

@@ -19,7 +19,7 @@ import numpy as np
 import serial
 
 from fieldnav.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
-from fieldnav.lifecycle import setup_logging, stop_event_on_signals
+from fieldnav.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
 from fieldnav.messages import LinkStats, RadioTx, WheelCommand
 from fieldnav.services.radio.scheduler import CMD_STALE_S, LinkScheduler
 
@@ -77,18 +77,14 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--link", default="radio0", help="link name (keys radio/<link>/...)")
     parser.add_argument("--port", required=True, help="serial device, pseudo-terminal path or pyserial URL")
     parser.add_argument("--baud", type=int, default=9600)
-    parser.add_argument("--robots", default="1", help="comma-separated robot ids on this link")
+    add_robots_argument(parser, "robot ids on this link (default: 1)")
     parser.add_argument("--max-hz", type=float, default=50.0, help="frames per second at most")
     parser.add_argument("--stats-hz", type=float, default=1.0, help="link statistics per second")
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
     resolve_mode(args)
     log = setup_logging(f"radio:{args.link}")
-    try:
-        robot_ids = [int(i) for i in args.robots.split(",") if i.strip()]
-    except ValueError:
-        log.error("--robots: expected comma-separated integers, got %r", args.robots)
-        return 2
+    robot_ids = args.robots
     stop = stop_event_on_signals()
     scheduler = LinkScheduler(robot_ids, baud=args.baud, max_hz=args.max_hz)
     lock = threading.Lock()          # the scheduler is fed by Zenoh's thread and read by ours

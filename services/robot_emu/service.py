@@ -17,7 +17,7 @@ import tty
 from pathlib import Path
 
 from fieldnav.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
-from fieldnav.lifecycle import setup_logging, stop_event_on_signals
+from fieldnav.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
 from fieldnav.messages import RadioTx, RobotTruth
 from fieldnav.scene import SceneError, load_scene
 from fieldnav.services.robot_emu.noisy_link import NoisyLink
@@ -93,7 +93,7 @@ def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fieldnav robot-emu", description=__doc__.splitlines()[0])
     parser.add_argument("--scene", required=True, help="scene file with the robots' start poses")
     parser.add_argument("--link", default="radio0", help="radio link name")
-    parser.add_argument("--robots", default="1", help="comma-separated robot ids on this link")
+    add_robots_argument(parser, "robot ids on this link (default: 1)")
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--pty", help="create a pseudo-terminal and put its serial end at this path")
     source.add_argument("--from-zenoh", action="store_true", help="read the air bytes from radio/<link>/tx")
@@ -108,13 +108,10 @@ def main(argv: list[str]) -> int:
     log = setup_logging(f"robot-emu:{args.link}")
     try:
         scene = load_scene(args.scene)
-        ids = [int(i) for i in args.robots.split(",") if i.strip()]
     except SceneError as exc:
         log.error("%s", exc)
         return 2
-    except ValueError:
-        log.error("--robots: expected comma-separated integers, got %r", args.robots)
-        return 2
+    ids = args.robots
     starts = {r.id: r for r in scene.robots}
     missing = [i for i in ids if i not in starts]
     if missing:

@@ -34,7 +34,7 @@ import numpy as np
 
 from fieldnav.services.vision import toml_writer
 from fieldnav.services.vision.colour_classes import ColourClassifier
-from fieldnav.services.vision.config import (COLOUR_CLASSES, HUE_MAX, VisionConfig, VisionConfigError,
+from fieldnav.services.vision.config import (HUE_MAX, VisionConfig, VisionConfigError,
                                              load_vision_config)
 from fieldnav.services.vision.field_mapping import mapping_for
 from fieldnav.services.vision.pipeline import VisionPipeline

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from fieldnav.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
-from fieldnav.lifecycle import setup_logging, stop_event_on_signals
+from fieldnav.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
 from fieldnav.messages import CameraFrame, FieldPoses
 from fieldnav.services.vision.config import load_vision_config
 from fieldnav.services.vision.config_watch import ConfigWatch
@@ -37,7 +37,7 @@ def frame_image(frame: CameraFrame) -> np.ndarray:
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fieldnav vision", description=__doc__.splitlines()[0])
     parser.add_argument("--cam", default="cam0", help="camera name (key camera/<cam>/frame)")
-    parser.add_argument("--robots", default="1", help="comma-separated robot ids to track")
+    add_robots_argument(parser, "robot ids to track (default: 1)")
     parser.add_argument("--config", help="vision configuration file (default: the packaged one)")
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
@@ -51,11 +51,7 @@ def main(argv: list[str]) -> int:
     except FieldError as exc:
         log.error("%s", exc)
         return 2
-    try:
-        robot_ids = [int(i) for i in args.robots.split(",") if i.strip()]
-    except ValueError:
-        log.error("--robots %r: expected comma-separated integer ids", args.robots)
-        return 2
+    robot_ids = args.robots
     pipeline = VisionPipeline(config, robot_ids=robot_ids)
     last_process_s = 0.0
     stop = stop_event_on_signals()
