@@ -198,6 +198,18 @@ def parse_topology(data: dict, source: Path) -> Topology:
     if needs_scene and scene is None:
         raise top.fail(needs_scene[0].where, f"{needs_scene[0].service} needs a scene (top-level scene = ...)")
 
+    emulated_links = {p.options["link"] for p in processes if p.service == "robot-emu"}
+    if scene is not None and emulated_links:
+        from fieldnav.scene import SceneError, load_scene   # only topologies that emulate robots need it
+        try:
+            starts = {r.id for r in load_scene(scene).robots}
+        except SceneError as exc:
+            raise top.fail("scene", str(exc)) from None
+        for i, robot in enumerate(robots):
+            if robot.link in emulated_links and robot.id not in starts:
+                raise top.fail(f"robots[{i}].id", f"robot {robot.id} is emulated but {scene.name} has no start "
+                                                  f"pose for it (robots there: {', '.join(map(str, sorted(starts)))})")
+
     routers = [p for p in processes if p.service == "router"]
     if len(routers) > 1:
         raise top.fail(routers[1].where, "only one router per topology")

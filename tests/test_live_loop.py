@@ -251,3 +251,29 @@ def test_three_robots_on_one_radio_link_reach_their_own_targets(tmp_path):
     assert all(r["reached"] and r["collisions"] == 0 for r in summary["robots"]), summary["robots"]
     # Every firmware heard the same frames, each carrying the three entries.
     assert len({r["firmware_link"]["frames_ok"] for r in summary["robots"]}) == 1
+
+
+def test_up_reports_a_process_that_exits_unexpectedly(tmp_path):
+    topo = tmp_path / "t.toml"
+    text = (REPO / "deploy" / "demo.toml").read_text().replace("tcp/127.0.0.1:7447", f"tcp/127.0.0.1:{free_port()}")
+    text = text.replace('scene = "../scenes/demo.toml"', f'scene = "{REPO / "scenes" / "demo.toml"}"')
+    topo.write_text(text.replace('navigator = "layered"', 'navigator = "no_such_navigator"'))
+    up = subprocess.Popen([sys.executable, "-m", "fieldnav", "up", str(topo), "--run-dir", str(tmp_path / "run")],
+                          stderr=subprocess.PIPE, text=True)
+    lines = []
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            line = up.stderr.readline()
+            lines.append(line)
+            if "exited unexpectedly" in line:
+                break
+        up.send_signal(signal.SIGTERM)
+        rest = up.communicate(timeout=20)[1]
+    finally:
+        if up.poll() is None:
+            up.kill()
+    text = "".join(lines) + rest
+    assert "[up] planner exited unexpectedly with code 2" in text
+    assert "no_such_navigator" in text          # the planner's own one-line reason, prefixed with its name
+    assert up.returncode == 1

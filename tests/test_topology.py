@@ -58,6 +58,8 @@ def test_commands_carry_endpoints_and_namespace(tmp_path):
     ('[[processes]]\nservice = "planner"\nrobots = [9]\n', "processes[0].robots: robot 9 is not in"),
     ('[rates]\ncamera_fps = -1\n', "rates.camera_fps: must be > 0"),
     ('[[robots]]\nid = 1\nlink = "radio0"\n', "robots[1].id: robot id 1 is used twice"),
+    ('[[robots]]\nid = 4\nlink = "radio0"\n[[processes]]\nservice = "robot-emu"\nlink = "radio0"\n',
+     "robots[1].id: robot 4 is emulated but scene.toml has no start pose for it (robots there: 1)"),
 ])
 def test_bad_topologies_name_the_field(tmp_path, extra, message):
     path = write(tmp_path, BASE + extra)
