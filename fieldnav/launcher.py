@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import dataclasses
 import os
 import signal
 import socket
@@ -159,6 +160,22 @@ class Launcher:
         self.stop()
 
 
+def with_overrides(topology: Topology, connect: str | None, listen: str | None, namespace: str | None) -> Topology:
+    """The topology with the command line's --connect, --listen and --ns applied."""
+    changes = {}
+    if connect:
+        endpoint_host_port(connect)  # a clear error for a malformed endpoint
+        changes["router"] = connect
+    if namespace is not None:
+        changes["namespace"] = namespace
+    if listen:
+        endpoint_host_port(listen)
+        changes["processes"] = tuple(
+            dataclasses.replace(p, options={**p.options, "listen": listen}) if p.service == "router" else p
+            for p in topology.processes)
+    return dataclasses.replace(topology, **changes) if changes else topology
+
+
 def print_plan(topology: Topology, host: str | None, run_dir: Path) -> None:
     print(f"topology {topology.name} ({topology.source}), router {topology.router}, "
           f"namespace {topology.namespace or '(none)'}")
@@ -178,9 +195,14 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--print", action="store_true", dest="print_only",
                         help="print the processes and topics, start nothing")
     parser.add_argument("--quiet", action="store_true", help="do not echo the children's output")
+    parser.add_argument("--connect", metavar="ENDPOINT",
+                        help="the router's endpoint as the processes reach it (overrides the topology's router)")
+    parser.add_argument("--listen", metavar="ENDPOINT",
+                        help="where this host's router listens (overrides its listen = ...)")
+    parser.add_argument("--ns", metavar="NAME", help="namespace for every key (overrides the topology's)")
     args = parser.parse_args(argv)
     try:
-        topology = load_topology(args.topology)
+        topology = with_overrides(load_topology(args.topology), args.connect, args.listen, args.ns)
     except TopologyError as exc:
         print(f"fieldnav up: {exc}", file=sys.stderr)
         return 2

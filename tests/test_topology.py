@@ -76,3 +76,16 @@ def test_missing_file_and_bad_toml(tmp_path):
     bad.write_text("name = \n")
     with pytest.raises(TopologyError, match="not valid TOML"):
         load_topology(bad)
+
+
+def test_up_overrides_router_listen_and_namespace(tmp_path):
+    from fieldnav.launcher import with_overrides
+    topology = with_overrides(load_topology(REPO / "deploy" / "demo.toml"),
+                              "tcp/10.0.0.5:7448", "tcp/0.0.0.0:7448", "teamB")
+    router, planner = (next(p for p in topology.processes if p.service == s) for s in ("router", "planner"))
+    assert command_for(topology, router, tmp_path)[-2:] == ["--listen", "tcp/0.0.0.0:7448"]
+    argv = command_for(topology, planner, tmp_path)
+    assert argv[argv.index("--connect") + 1] == "tcp/10.0.0.5:7448"
+    assert argv[argv.index("--ns") + 1] == "teamB"
+    with pytest.raises(TopologyError, match="not of the form tcp/HOST:PORT"):
+        with_overrides(topology, "10.0.0.5", None, None)
