@@ -29,10 +29,11 @@ from fieldnav.services.planner.registry import get_navigator, new_state
 from fieldnav.services.radio.packet import encode_frame
 from fieldnav.services.robot_emu.robot import EmulatedRobot
 from fieldnav.services.vision.config import load_vision_config
-from fieldnav.services.vision.pipeline import VisionPipeline
+from fieldnav.lockstep_vision import make_vision
 from fieldnav.world import ROBOT_RADIUS_MM, CollisionCounter, clearance_mm
 
 TICK_NS = 10_000_000            # the firmware's 10 ms timer tick
+TICK_S = TICK_NS / 1e9
 REACH_TOLERANCE_MM = 40.0       # body within this of the goal disc counts as reached
 BITS_PER_BYTE = 10              # 8N1 on the radio's UART
 
@@ -85,10 +86,6 @@ def cached_renderer(scene: Scene, marker, seed: int) -> Renderer:
     return renderer
 
 
-def goal_gap_mm(scene: Scene, x_mm: float, y_mm: float) -> float:
-    return math.hypot(scene.goal[0] - x_mm, scene.goal[1] - y_mm) - ROBOT_RADIUS_MM - scene.goal_radius_mm
-
-
 def perceive_truth(scene: Scene, robot: EmulatedRobot, t_s: float, rng: np.random.Generator,
                    preset: Preset, robot_id: int) -> Perception:
     """Perfect perception (``--truth``), with the preset's pose noise if it has any."""
@@ -111,12 +108,15 @@ def add_pose_noise(poses: FieldPoses, rng: np.random.Generator, preset: Preset) 
 
 def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerParams, preset: Preset,
                  seed: int = 0, truth: bool = False, variant_label: str | None = None,
-                 record_dir: Path | None = None, movie: bool = True,
+                 record_dir: Path | None = None, movie: bool = True, pipelined: bool = True,
                  progress: Callable[[float, float], None] | None = None) -> RunResult:
     """Runs one scene until the robot reaches the goal, collides, is trapped or times out.
 
     Only the first robot of the scene is driven and judged. ``record_dir`` writes a run
     folder there (``movie=False`` leaves out the movie, the slowest part of it).
+    ``pipelined`` lets vision work on the other core while the next frame is made,
+    where the preset's vision delay leaves time for it (lockstep_vision.py); the run
+    comes out the same either way.
     """
     wall_start = time.perf_counter()
     rng = np.random.default_rng(seed)
@@ -128,11 +128,24 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
     camera_scene = replace(scene, camera=replace(scene.camera, noise_sigma=preset.camera_noise_sigma))
     need_frames = not truth or record_dir is not None
     renderer = cached_renderer(camera_scene, load_vision_config().marker, seed) if need_frames else None
-    pipeline = None if truth else VisionPipeline(load_vision_config(), robot_ids=[start.id])
     recorder = None
-
     frame_period_ns = int(round(1e9 / preset.camera_fps))
     delay_ns = int(round(preset.vision_delay_s * 1e9))
+    vision = None if truth else make_vision(
+        load_vision_config(), [start.id], scene.camera.mm_per_px,
+        (scene.camera.height_px, scene.camera.width_px, 3), pipelined=pipelined and delay_ns >= frame_period_ns)
+    try:
+        return _run(scene, navigator, params, preset, seed, truth, variant_label, record_dir, movie, progress,
+                    wall_start, rng, decide, state, start, robot, renderer, vision, frame_period_ns, delay_ns)
+    finally:
+        if vision is not None:
+            vision.close()
+
+
+def _run(scene, navigator, params, preset, seed, truth, variant_label, record_dir, movie, progress,
+         wall_start, rng, decide, state, start, robot, renderer, vision, frame_period_ns, delay_ns) -> RunResult:
+    recorder = None
+
     limit_ns = int(scene.time_limit_s * 1e9)
     events: list = []                      # (time_ns, order, kind, payload)
     order = itertools.count()
@@ -149,6 +162,11 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
     next_frame_ns = 0
     t_ns = 0
     wheel_base_mm = params.wheel_base_mm
+    # Hoisted out of the 10 ms loop: the goal, and the obstacles if none of them moves.
+    moving = any(o.motion is not None for o in scene.obstacles)
+    static_obstacles = scene.obstacles
+    goal_x, goal_y = scene.goal
+    goal_reach_mm = ROBOT_RADIUS_MM + scene.goal_radius_mm       # gap = centre distance minus both radii
 
     while t_ns <= limit_ns:
         # 1. Camera frame at this instant: what the world looks like now.
@@ -156,7 +174,8 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
             t_s = t_ns / 1e9
             frames += 1
             path.append((t_s, robot.x_mm, robot.y_mm, robot.theta_rad))
-            image = renderer.render([robot], t_s) if renderer is not None else None
+            image = None if renderer is None else renderer.render(
+                [robot], t_s, out=None if vision is None else vision.frame_buffer())
             if record_dir is not None:
                 if recorder is None:
                     from fieldnav.runfolder.recorder import RunRecorder
@@ -167,11 +186,10 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
                 s = robot
                 recorder.add_frame(image, t_s, (s.x_mm, s.y_mm, s.theta_rad), latest_trace)
             if truth:
-                perception = perceive_truth(scene, robot, t_s, rng, preset, start.id)
+                seen = perceive_truth(scene, robot, t_s, rng, preset, start.id)
             else:
-                poses = pipeline.process(image, stamp_ns=t_ns, seq=frames, mm_per_px=scene.camera.mm_per_px)
-                perception = Perception.from_poses(add_pose_noise(poses, rng, preset), start.id)
-            heapq.heappush(events, (t_ns + delay_ns, next(order), "perception", (t_ns, perception)))
+                seen = vision.submit(image, t_ns, frames)   # a ticket: the poses are read when due
+            heapq.heappush(events, (t_ns + delay_ns, next(order), "perception", (t_ns, seen)))
             next_frame_ns += frame_period_ns
 
         # 2. Whatever is due: poses reach the planner, radio bytes reach the robot.
@@ -179,6 +197,9 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
             _, _, kind, payload = heapq.heappop(events)
             if kind == "perception":
                 stamp_ns, perception = payload
+                if not truth:
+                    perception = Perception.from_poses(add_pose_noise(vision.result(perception), rng, preset),
+                                                       start.id)
                 if perception is None:
                     command = (start.id, 0.0, 0.0, "stop")
                 else:
@@ -198,18 +219,19 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
                 robot.feed(payload)
 
         # 3. One firmware tick: PI loop, motors, kinematics.
-        robot.step(TICK_NS / 1e9)
+        robot.step(TICK_S)
         t_ns += TICK_NS
-        s = robot
-        path_mm += math.hypot(s.x_mm - last_xy[0], s.y_mm - last_xy[1])
-        last_xy = (s.x_mm, s.y_mm)
+        x, y = robot.x_mm, robot.y_mm
+        path_mm += math.hypot(x - last_xy[0], y - last_xy[1])
+        last_xy = (x, y)
         t_s = t_ns / 1e9
-        clearance = clearance_mm(scene.obstacles_at(t_s), s.x_mm, s.y_mm)
+        clearance = clearance_mm(scene.obstacles_at(t_s) if moving else static_obstacles, x, y)
         touching = collisions.update(clearance)
-        oscillation.update((s.vr_mm_s - s.vl_mm_s) / wheel_base_mm)
+        vl, vr = robot.measured_wheels_mm_s()
+        oscillation.update((vr - vl) / wheel_base_mm)
         if recorder is not None:
-            recorder.add_truth(t_s, s.x_mm, s.y_mm, s.theta_rad, s.vl_mm_s, s.vr_mm_s, clearance, touching)
-        gap = goal_gap_mm(scene, s.x_mm, s.y_mm)
+            recorder.add_truth(t_s, x, y, robot.theta_rad, vl, vr, clearance, touching)
+        gap = math.hypot(goal_x - x, goal_y - y) - goal_reach_mm
         if touching:
             outcome = "collided"
             break
@@ -217,7 +239,7 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
             outcome = "reached"
             break
         if t_ns % 100_000_000 == 0:
-            if trap.update(t_s, gap, path_mm, s.x_mm, s.y_mm):
+            if trap.update(t_s, gap, path_mm, x, y):
                 outcome = "trapped"
                 break
             if progress is not None:

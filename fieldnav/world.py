@@ -5,6 +5,7 @@ never from what the controller believed.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -16,13 +17,18 @@ from fieldnav.scene import ObstacleShape
 ROBOT_RADIUS_MM = 90.0  # the robot's body (the dark marker disc), mm
 
 
+@functools.lru_cache(maxsize=256)
+def _contour(vertices_mm: tuple) -> np.ndarray:
+    """A polygon's vertices as OpenCV wants them; built once per polygon, asked for every tick."""
+    return np.asarray(vertices_mm, dtype=np.float32).reshape(-1, 1, 2)
+
+
 def distance_to_obstacle_mm(obstacle: ObstacleShape, x_mm: float, y_mm: float) -> float:
     """Signed distance from a point to an obstacle's boundary: negative inside it."""
     if obstacle.kind == "circle":
         return math.hypot(x_mm - obstacle.center_mm[0], y_mm - obstacle.center_mm[1]) - obstacle.radius_mm
-    contour = np.asarray(obstacle.vertices_mm, dtype=np.float32).reshape(-1, 1, 2)
     # pointPolygonTest is positive inside; we want positive outside.
-    return -float(cv2.pointPolygonTest(contour, (float(x_mm), float(y_mm)), True))
+    return -float(cv2.pointPolygonTest(_contour(obstacle.vertices_mm), (float(x_mm), float(y_mm)), True))
 
 
 def clearance_mm(obstacles: tuple[ObstacleShape, ...], x_mm: float, y_mm: float,

@@ -68,3 +68,52 @@ def test_lockstep_benchmark_prints_its_figures():
     for r in rows:
         assert r["outcome"] == "reached" and r["speedup_vs_real_time"] > 0 and r["frames"] > 0
         print(f"\nlockstep {r['mode']}: {r['speedup_vs_real_time']}x real time, {r['ms_per_frame']} ms per frame")
+
+
+PIPELINE_CHECK = r"""
+import json, sys
+import numpy as np
+import fieldnav.lockstep as L
+import fieldnav.lockstep_vision as LV
+from fieldnav.presets import get_preset
+from fieldnav.scene import load_scene
+from fieldnav.variants import variant_setup
+used = []
+make = LV.make_vision
+def spy(*a, **k):
+    v = make(*a, **k); used.append(type(v).__name__); return v
+L.make_vision = spy
+navigator, params = variant_setup("thesis")
+out = {}
+for preset in ("thesis", "ssl"):
+    runs = [L.run_scenario(load_scene(sys.argv[1]), navigator=navigator, params=params,
+                           preset=get_preset(preset), seed=4, pipelined=p) for p in (False, True)]
+    out[preset] = {"same": bool(np.array_equal(runs[0].path, runs[1].path)) and runs[0].outcome == runs[1].outcome,
+                   "outcome": runs[1].outcome}
+out["used"] = used
+print(json.dumps(out))
+"""
+
+
+def test_pipelined_vision_gives_the_same_run_as_inline():
+    """Vision on the other core (a forked worker) sees the same frames in the same order:
+    the run is identical to the inline one, bit for bit. In a fresh process, so the fork
+    happens where it is allowed (no Zenoh threads)."""
+    out = subprocess.run([sys.executable, "-c", PIPELINE_CHECK, str(DEMO)], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)
+    assert result["used"] == ["InlineVision", "ParallelVision"] * 2
+    assert result["thesis"] == {"same": True, "outcome": "reached"}
+    assert result["ssl"] == {"same": True, "outcome": "reached"}
+
+
+def test_vision_stays_inline_where_a_fork_is_unsafe():
+    from fieldnav.bus import Bus, BusOptions
+    from fieldnav.lockstep_vision import InlineVision, fork_is_safe, make_vision
+    from fieldnav.services.vision.config import load_vision_config
+    with Bus("test", BusOptions()):                       # a Zenoh session: its runtime threads run
+        assert not fork_is_safe()
+        vision = make_vision(load_vision_config(), [1], 3.0, (480, 640, 3), pipelined=True)
+        assert isinstance(vision, InlineVision)
+        vision.close()

@@ -34,6 +34,7 @@ Speed (this runs inside a lockstep simulation that must stay >100x real time):
 """
 from __future__ import annotations
 
+import functools
 import math
 from typing import Iterable, Sequence
 
@@ -86,6 +87,25 @@ def lighting_gain(width: int, height: int, brightness: float, gradient: float, v
     r2 = ((u[None, :] - uc) ** 2 + (v[:, None] - vc) ** 2) / (uc ** 2 + vc ** 2)
     gain = brightness * ramp[None, :] * (1.0 - vignette * r2)
     return np.repeat(gain.astype(np.float32)[:, :, None], 3, axis=2)
+
+
+DISC_SUBPIXEL_STEPS = 16  # disc centres are placed to 1/16 px (0.19 mm at 3 mm/px)
+
+
+@functools.lru_cache(maxsize=4096)
+def disc_coverage(radius_px: float, fu: int, fv: int) -> np.ndarray:
+    """Coverage of a disc centred (fu, fv)/DISC_SUBPIXEL_STEPS px right of and below a
+    pixel centre, for the square of pixels around it: (2R+3)x(2R+3)x1 float32.
+
+    Coverage is clip(r + 1/2 - d, 0, 1), d the distance from a pixel centre to the disc
+    centre: exact for a straight edge and radially symmetric.
+    """
+    reach = int(math.ceil(radius_px)) + 1
+    offsets = np.arange(-reach, reach + 1, dtype=np.float32)
+    du = offsets - np.float32(fu / DISC_SUBPIXEL_STEPS)
+    dv = offsets - np.float32(fv / DISC_SUBPIXEL_STEPS)
+    distance = np.sqrt(du[None, :] ** 2 + dv[:, None] ** 2)
+    return np.clip(np.float32(radius_px + 0.5) - distance, 0.0, 1.0)[:, :, None]
 
 
 class Renderer:
@@ -164,26 +184,29 @@ class Renderer:
     def _blend_disc(self, low: np.ndarray, origin_px: tuple[int, int], centre_mm, radius_mm: float, bgr) -> None:
         """An anti-aliased disc blended onto an output-resolution canvas.
 
-        Each pixel takes the disc's colour in proportion to its coverage, approximated
-        by clip(r + 1/2 - d, 0, 1) with d the distance from the pixel centre to the
-        disc centre: exact for a straight edge and radially symmetric, so the disc's
-        centroid stays where the disc is (what vision measures). Some 5x cheaper than
-        supersampling the window, and what makes a moving robot cheap to draw.
+        Each pixel takes the disc's colour in proportion to its coverage (disc_coverage),
+        so the disc's centroid stays where the disc is (what vision measures). Some 5x
+        cheaper than supersampling the window, and what makes a moving robot cheap to draw.
         """
         u, v = self.to_pixel(*centre_mm)
         u, v = u - origin_px[0], v - origin_px[1]
         r = radius_mm / self.mm_per_px
+        # The centre, snapped to 1/DISC_SUBPIXEL_STEPS px so that coverage masks can be reused.
+        su, sv = round(u * DISC_SUBPIXEL_STEPS), round(v * DISC_SUBPIXEL_STEPS)
+        iu, fu = divmod(su, DISC_SUBPIXEL_STEPS)
+        iv, fv = divmod(sv, DISC_SUBPIXEL_STEPS)
+        coverage = disc_coverage(r, fu, fv)
+        reach = (coverage.shape[0] - 1) // 2
         h, w = low.shape[:2]
-        u0, v0 = max(0, int(math.floor(u - r - 1))), max(0, int(math.floor(v - r - 1)))
-        u1, v1 = min(w, int(math.ceil(u + r + 2))), min(h, int(math.ceil(v + r + 2)))
-        if u0 >= u1 or v0 >= v1:
+        u0, v0 = iu - reach, iv - reach
+        a0, b0 = max(0, u0), max(0, v0)
+        a1, b1 = min(w, u0 + coverage.shape[1]), min(h, v0 + coverage.shape[0])
+        if a0 >= a1 or b0 >= b1:
             return
-        du = np.arange(u0, u1, dtype=np.float32) - np.float32(u)
-        dv = np.arange(v0, v1, dtype=np.float32) - np.float32(v)
-        coverage = np.clip(np.float32(r + 0.5) - np.sqrt(du[None, :] ** 2 + dv[:, None] ** 2), 0.0, 1.0)
-        region = low[v0:v1, u0:u1].astype(np.float32)
-        region += coverage[:, :, None] * (np.asarray(bgr, np.float32) - region)
-        low[v0:v1, u0:u1] = region + 0.5  # round to nearest on the uint8 store
+        alpha = coverage[b0 - v0:b1 - v0, a0 - u0:a1 - u0]
+        region = low[b0:b1, a0:a1].astype(np.float32)
+        region += alpha * (np.asarray(bgr, np.float32) - region)
+        low[b0:b1, a0:a1] = region + 0.5  # round to nearest on the uint8 store
 
     def _draw_robot(self, low: np.ndarray, origin_px: tuple[int, int], pose) -> None:
         """A robot on an output-resolution (unlit) canvas whose pixel (0, 0) is output
@@ -284,18 +307,23 @@ class Renderer:
                 out.append(((u0, v0, u1, v1), thing))
         return out
 
-    def render(self, robots: Iterable, t_s: float) -> np.ndarray:
+    def render(self, robots: Iterable, t_s: float, out: np.ndarray | None = None) -> np.ndarray:
         """One frame, HxWx3 uint8 BGR, of the robots at the given poses at time t_s.
 
         robots: (x_mm, y_mm, theta_rad[, robot_id]) tuples or objects with x_mm, y_mm,
         theta_rad (and robot_id or id); the id picks the robot's id patch, if any.
+        out: an HxWx3 uint8 array to draw into (e.g. shared memory) instead of a new one.
         """
         poses = [_pose_of(r) for r in robots]
         items = self._moving_items(poses, [o.at(t_s) for o in self._moving])
         # Obstacles are drawn before robots: a robot that touches an obstacle is on top.
         items.sort(key=lambda item: isinstance(item[1], tuple))
         layer = self._noise_layer(t_s)
-        frame = self._static_frames[layer].copy()
+        if out is None:
+            frame = self._static_frames[layer].copy()
+        else:
+            frame = out
+            np.copyto(frame, self._static_frames[layer])
         noise = self._noise[layer]
         margin = self._blur_radius_px
         for (u0, v0, u1, v1), _ in items:

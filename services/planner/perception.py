@@ -162,7 +162,7 @@ class Perception:
                 if contour.size == 0:
                     contour = circle_outline_mm(o.x_mm, o.y_mm, o.radius_mm)
                 else:
-                    contour = densify_closed_outline(contour)
+                    contour = densified(contour)
                 chunks.append(contour)
                 owners.append(np.full(len(contour), i, dtype=np.intp))
             points = np.vstack(chunks) if chunks else np.empty((0, 2))
@@ -196,6 +196,23 @@ class Perception:
         bearing = wrap_angles(np.arctan2(dy, dx) - self.robot_theta_rad)
         seen = (surface <= range_mm) & (np.abs(bearing) <= half_angle_rad)
         return SensedCircles(centres[seen], surface[seen], bearing[seen], np.flatnonzero(seen))
+
+
+_DENSIFIED: dict[bytes, np.ndarray] = {}
+DENSIFIED_CACHE_SIZE = 256   # outlines remembered; a static obstacle's outline repeats frame after frame
+
+
+def densified(points: np.ndarray) -> np.ndarray:
+    """densify_closed_outline, remembered for outlines seen before (vision reports a
+    still obstacle with the same vertices in most frames)."""
+    key = points.tobytes()
+    dense = _DENSIFIED.get(key)
+    if dense is None:
+        if len(_DENSIFIED) >= DENSIFIED_CACHE_SIZE:
+            _DENSIFIED.pop(next(iter(_DENSIFIED)))
+        dense = _DENSIFIED[key] = densify_closed_outline(points)
+        dense.flags.writeable = False   # shared between perceptions: nobody may change it
+    return dense
 
 
 def densify_closed_outline(points: np.ndarray,

@@ -117,6 +117,10 @@ class EmulatedRobot:
     def vr_mm_s(self) -> float:
         return self.firmware.measured_mm_s()[1]
 
+    def measured_wheels_mm_s(self) -> tuple[float, float]:
+        """(left, right) wheel speeds as the firmware measured them, in one call."""
+        return self.firmware.measured_mm_s()
+
     @property
     def true_vl_mm_s(self) -> float:
         return self.left.speed_rad_s * self._radius_mm

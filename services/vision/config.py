@@ -98,6 +98,8 @@ class SearchConfig:
     coarse_factor_unknown_scale: int = 4
     coarse_min_patch_radius_px: float = 2.0
     scale_average_frames: int = 30
+    full_pass_every: int = 1
+    track_pad_px: int = 12
 
 
 @dataclass(frozen=True)
@@ -197,7 +199,7 @@ def _parse_area(t: Table) -> AreaThresholds:
 
 def _parse_search(t: Table) -> SearchConfig:
     t.check_known({"front_window_frac", "spacing_tolerance", "coarse_factor", "coarse_factor_unknown_scale",
-                   "coarse_min_patch_radius_px", "scale_average_frames"})
+                   "coarse_min_patch_radius_px", "scale_average_frames", "full_pass_every", "track_pad_px"})
     return SearchConfig(
         front_window_frac=t.number("front_window_frac", positive=True, max=1.0),
         spacing_tolerance=t.number("spacing_tolerance", positive=True, max=1.0),
@@ -205,6 +207,8 @@ def _parse_search(t: Table) -> SearchConfig:
         coarse_factor_unknown_scale=t.integer("coarse_factor_unknown_scale", 4, min=1, max=16),
         coarse_min_patch_radius_px=t.number("coarse_min_patch_radius_px", positive=True),
         scale_average_frames=t.integer("scale_average_frames", min=1),
+        full_pass_every=t.integer("full_pass_every", 1, min=1, max=100),
+        track_pad_px=t.integer("track_pad_px", 12, min=0, max=200),
     )
 
 

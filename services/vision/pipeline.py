@@ -188,6 +188,9 @@ class VisionPipeline:
         self.cam = cam
         self.tracker = RobotTracker(list(robot_ids) if robot_ids is not None else [1], config.tracker)
         self._scale_estimates: deque[float] = deque(maxlen=config.search.scale_average_frames)
+        self._previous: Found | None = None    # what the last frame found, for its windows
+        self._frames_since_full_pass = 0
+        self._all_robots_seen = False          # every tracked robot was in the last frame
         self.set_config(config)
 
     def set_config(self, config: VisionConfig) -> None:
@@ -235,6 +238,7 @@ class VisionPipeline:
                                         robot_id=self._id_of.get(p.id_name)))
         predict_s = self.config.tracker.predict_latency_s + max(0.0, latency_s)
         robots = self.tracker.update(detections, stamp_ns, predict_s)
+        self._all_robots_seen = all(not r.missing for r in robots)
 
         goal = None
         goals = found.of("goal")
@@ -362,6 +366,27 @@ class VisionPipeline:
         return max(1, min(s.coarse_factor, int(patch_radius_px / s.coarse_min_patch_radius_px)))
 
     def _detect_windowed(self, image: np.ndarray, mapping, stamp_ns: int) -> Found:
+        """Windows around last frame's finds where that suffices, else the whole-image pass."""
+        s = self.config.search
+        previous = self._previous
+        # A robot that is missing is searched for in the whole image, every frame.
+        if (previous is not None and self._all_robots_seen
+                and self._frames_since_full_pass + 1 < s.full_pass_every):
+            f = self._coarse_factor(mapping)
+            pad = s.track_pad_px + WINDOW_PAD_PX
+            rects = [(b.rect[0] - pad, b.rect[1] - pad, b.rect[2] + pad, b.rect[3] + pad)
+                     for blobs in previous.blobs.values() for b in blobs]
+            found = self._measure_windows(image, rects, f)
+            if all(len(found.of(name)) >= len(blobs) for name, blobs in previous.blobs.items()):
+                self._frames_since_full_pass += 1
+                self._previous = found
+                return found
+        found = self._detect_whole_image(image, mapping, stamp_ns)
+        self._frames_since_full_pass = 0
+        self._previous = found
+        return found
+
+    def _detect_whole_image(self, image: np.ndarray, mapping, stamp_ns: int) -> Found:
         height, width = image.shape[:2]
         f = self._coarse_factor(mapping)
         offset = f // 2

@@ -1,0 +1,153 @@
+"""Vision for the lockstep runner: inline, or pipelined on the other core.
+
+In the live system vision is its own process, and the planner gets frame k's poses a
+vision delay after frame k was taken. The lockstep runner keeps that schedule on its
+simulated clock; when the delay is at least one frame period (the ``thesis`` and
+``ssl`` presets) the poses of frame k are not needed before frame k+1 is rendered, so
+a worker process can see frame k while the main process renders the next frame and
+steps the firmware. Frames go through an anonymous shared mapping that the fork
+inherits (drawn there directly by the renderer), poses come back msgpack encoded. The worker runs the same VisionPipeline on the same frames in the same
+order, so its answers are identical to seeing inline: only the wall time changes.
+
+The worker is forked, which is safe only while no other runtime's threads run in
+the process (a fork copies no other thread, and a lock one of them held would stay
+held in the child); in a process with, say, a Zenoh session, vision runs inline.
+"""
+from __future__ import annotations
+
+import mmap
+import multiprocessing
+import os
+
+import cv2
+import numpy as np
+
+from fieldnav.messages import FieldPoses, decoder, encode
+from fieldnav.services.vision.config import VisionConfig
+from fieldnav.services.vision.pipeline import VisionPipeline
+
+FRAME_SLOTS = 4  # frames in flight at most (a vision delay of up to three frame periods)
+
+_decode_poses = decoder(FieldPoses).decode
+
+
+def fork_is_safe() -> bool:
+    """No thread of a foreign runtime (a Zenoh session's, say) is running in this process.
+
+    Threads that name themselves (Zenoh's app-0, net-0, ...) may hold locks at the
+    fork; numpy's BLAS workers, which keep the process's own name, are idle and are
+    re-created by the child on use.
+    """
+    try:
+        tasks = os.listdir("/proc/self/task")
+        names = {open(f"/proc/self/task/{t}/comm").read().strip() for t in tasks}
+        with open("/proc/self/comm") as f:
+            return names == {f.read().strip()}
+    except OSError:
+        return False
+
+
+class InlineVision:
+    """Sees each frame when it is submitted."""
+
+    def __init__(self, config: VisionConfig, robot_ids: list[int], mm_per_px: float) -> None:
+        self.pipeline = VisionPipeline(config, robot_ids=robot_ids)
+        self.mm_per_px = mm_per_px
+        self._answers: dict[int, FieldPoses] = {}
+
+    def frame_buffer(self) -> None:
+        return None   # the renderer makes a new frame
+
+    def submit(self, image: np.ndarray, stamp_ns: int, seq: int) -> int:
+        self._answers[seq] = self.pipeline.process(image, stamp_ns=stamp_ns, seq=seq, mm_per_px=self.mm_per_px)
+        return seq
+
+    def result(self, ticket: int) -> FieldPoses:
+        return self._answers.pop(ticket)
+
+    def close(self) -> None:
+        self._answers.clear()
+
+
+def _worker(conn, slots: np.ndarray, config: VisionConfig, robot_ids: list[int], mm_per_px: float) -> None:
+    cv2.setNumThreads(1)
+    try:
+        pipeline = VisionPipeline(config, robot_ids=robot_ids)
+        while (job := conn.recv()) is not None:
+            slot, stamp_ns, seq = job
+            poses = pipeline.process(slots[slot], stamp_ns=stamp_ns, seq=seq, mm_per_px=mm_per_px)
+            conn.send_bytes(encode(poses))
+    except (EOFError, BrokenPipeError):
+        pass  # the runner is gone (ended or killed): so is the reason to see
+    finally:
+        conn.close()
+
+
+class ParallelVision:
+    """Sees frames in a forked worker; result() waits for a frame's poses when they are due."""
+
+    def __init__(self, config: VisionConfig, robot_ids: list[int], mm_per_px: float, shape: tuple) -> None:
+        self.shape = tuple(shape)
+        context = multiprocessing.get_context("fork")
+        self._memory = mmap.mmap(-1, FRAME_SLOTS * int(np.prod(self.shape)))   # MAP_SHARED | MAP_ANONYMOUS
+        self._slots = np.ndarray((FRAME_SLOTS, *self.shape), dtype=np.uint8, buffer=self._memory)
+        self._conn, child = context.Pipe()
+        self._process = context.Process(target=_worker, name="lockstep-vision", daemon=True,
+                                        args=(child, self._slots, config, robot_ids, mm_per_px))
+        self._process.start()
+        child.close()
+        self._sent: list[int] = []                 # tickets whose answers are not read yet, oldest first
+        self._answers: dict[int, FieldPoses] = {}
+        self._next_ticket = 0
+
+    def frame_buffer(self) -> np.ndarray:
+        """Where to draw the next frame: its shared-memory slot, so it needs no copy."""
+        if len(self._sent) >= FRAME_SLOTS:         # every slot in use: its oldest frame must be done first
+            self._read_oldest()
+        return self._slots[self._next_ticket % FRAME_SLOTS]
+
+    def submit(self, image: np.ndarray, stamp_ns: int, seq: int) -> int:
+        slot_image = self.frame_buffer()
+        ticket, self._next_ticket = self._next_ticket, self._next_ticket + 1
+        if not np.shares_memory(image, slot_image):
+            slot_image[...] = image
+        self._conn.send((ticket % FRAME_SLOTS, stamp_ns, seq))
+        self._sent.append(ticket)
+        return ticket
+
+    def _read_oldest(self) -> None:
+        ticket = self._sent.pop(0)
+        self._answers[ticket] = _decode_poses(self._conn.recv_bytes())
+
+    def result(self, ticket: int) -> FieldPoses:
+        while ticket not in self._answers:
+            self._read_oldest()
+        return self._answers.pop(ticket)
+
+    def close(self) -> None:
+        try:
+            self._conn.send(None)
+        except OSError:
+            pass
+        self._process.join(timeout=5)
+        if self._process.is_alive():
+            self._process.kill()
+            self._process.join()
+        self._conn.close()
+        del self._slots
+        self._memory.close()
+
+
+def make_vision(config: VisionConfig, robot_ids: list[int], mm_per_px: float, shape: tuple,
+                pipelined: bool) -> InlineVision | ParallelVision:
+    """Vision for one run; pipelined only where asked for and where forking is safe.
+
+    Pipelining sets OpenCV to one thread in this process: the runner's parallelism is
+    the second process, and OpenCV's own worker threads would not survive a fork (the
+    child would wait for them for ever).
+    """
+    if pipelined:
+        cv2.setNumThreads(1)   # also stops the pool threads OpenCV may have started
+    if pipelined and fork_is_safe():
+        return ParallelVision(config, robot_ids, mm_per_px, shape)
+    return InlineVision(config, robot_ids, mm_per_px)
