@@ -170,3 +170,32 @@ def test_confidence_drops_when_a_patch_is_partly_hidden():
     hidden = VisionPipeline(CONFIG).process(img, 0, 0, MM_PER_PX).robots[0]
     assert clean.confidence > 0.85
     assert not hidden.missing and hidden.confidence < clean.confidence - 0.2
+
+
+def test_windowed_tracking_between_whole_image_passes_finds_the_same_poses():
+    """search.full_pass_every = 4: frames between whole-image passes are measured only in
+    windows around the previous finds; the poses come out as with a pass every frame."""
+    import dataclasses
+
+    from fieldnav.scene import load_scene
+    from fieldnav.services.field_emu.render import Renderer
+    from fieldnav.services.vision.config import load_vision_config
+    from fieldnav.services.vision.pipeline import VisionPipeline
+    from pathlib import Path
+
+    config = load_vision_config()
+    scene = load_scene(Path(__file__).resolve().parents[1] / "scenes" / "demo.toml")
+    renderer = Renderer(scene, config.marker)
+    frames = [renderer.render([(-700 + 12.0 * i, -40 + 2.0 * i, 0.02 * i)], 0.1 * i) for i in range(30)]
+    results = {}
+    for every in (1, 4):
+        pipeline = VisionPipeline(dataclasses.replace(config, search=dataclasses.replace(
+            config.search, full_pass_every=every)), robot_ids=[1])
+        results[every] = [pipeline.process(f, stamp_ns=i * 100_000_000, seq=i, mm_per_px=3.0)
+                          for i, f in enumerate(frames)]
+    for every_frame, tracked in zip(results[1], results[4]):
+        a, b = every_frame.robots[0], tracked.robots[0]
+        assert not b.missing
+        assert abs(a.x_mm - b.x_mm) < 0.01 and abs(a.y_mm - b.y_mm) < 0.01
+        assert len(every_frame.obstacles) == len(tracked.obstacles) == 1
+        assert tracked.goal is not None
