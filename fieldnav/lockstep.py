@@ -127,12 +127,12 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
     robot = EmulatedRobot(start.id, start.x_mm, start.y_mm, start.theta_rad)
     camera_scene = replace(scene, camera=replace(scene.camera, noise_sigma=preset.camera_noise_sigma))
     need_frames = not truth or record_dir is not None
-    renderer = cached_renderer(camera_scene, load_vision_config().marker, seed) if need_frames else None
-    recorder = None
+    vision_config = load_vision_config()
+    renderer = cached_renderer(camera_scene, vision_config.marker, seed) if need_frames else None
     frame_period_ns = int(round(1e9 / preset.camera_fps))
     delay_ns = int(round(preset.vision_delay_s * 1e9))
     vision = None if truth else make_vision(
-        load_vision_config(), [start.id], scene.camera.mm_per_px,
+        vision_config, [start.id], scene.camera.mm_per_px,
         (scene.camera.height_px, scene.camera.width_px, 3), pipelined=pipelined and delay_ns >= frame_period_ns)
     try:
         return _run(scene, navigator, params, preset, seed, truth, variant_label, record_dir, movie, progress,
@@ -145,7 +145,6 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
 def _run(scene, navigator, params, preset, seed, truth, variant_label, record_dir, movie, progress,
          wall_start, rng, decide, state, start, robot, renderer, vision, frame_period_ns, delay_ns) -> RunResult:
     recorder = None
-
     limit_ns = int(scene.time_limit_s * 1e9)
     events: list = []                      # (time_ns, order, kind, payload)
     order = itertools.count()
