@@ -174,7 +174,7 @@ def _run(scene, navigator, params, preset, seed, truth, variant_label, record_di
             frames += 1
             path.append((t_s, robot.x_mm, robot.y_mm, robot.theta_rad))
             image = None if renderer is None else renderer.render(
-                [robot], t_s, out=None if vision is None else vision.frame_buffer())
+                [robot], t_s, out=None if vision is None else vision.canvas(renderer, renderer.noise_layer(t_s)))
             if record_dir is not None:
                 if recorder is None:
                     from fieldnav.runfolder.recorder import RunRecorder

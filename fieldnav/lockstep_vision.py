@@ -6,8 +6,12 @@ simulated clock; when the delay is at least one frame period (the ``thesis`` and
 ``ssl`` presets) the poses of frame k are not needed before frame k+1 is rendered, so
 a worker process can see frame k while the main process renders the next frame and
 steps the firmware. Frames go through an anonymous shared mapping that the fork
-inherits (drawn there directly by the renderer), poses come back msgpack encoded. The worker runs the same VisionPipeline on the same frames in the same
-order, so its answers are identical to seeing inline: only the wall time changes.
+inherits, drawn there directly by the renderer, poses come back msgpack encoded.
+Each slot remembers which static background (noise layer) it holds, and a frame
+goes to a free slot that holds its own layer, so the renderer restores only the
+windows the slot's last frame drew over. The worker runs the same VisionPipeline on
+the same frames in the same order, so its answers are identical to seeing inline:
+only the wall time changes.
 
 The worker is forked, which is safe only while no other runtime's threads run in
 the process (a fork copies no other thread, and a lock one of them held would stay
@@ -23,10 +27,14 @@ import cv2
 import numpy as np
 
 from fieldnav.messages import FieldPoses, decoder, encode
+from fieldnav.services.field_emu.render import FrameCanvas, Renderer
 from fieldnav.services.vision.config import VisionConfig
 from fieldnav.services.vision.pipeline import VisionPipeline
 
-FRAME_SLOTS = 4  # frames in flight at most (a vision delay of up to three frame periods)
+# Shared frame buffers: two per noise layer of the renderer's bank (8), so that a
+# frame nearly always finds a free one holding its layer. Anonymous pages are
+# committed only when first drawn on.
+FRAME_SLOTS = 16
 
 _decode_poses = decoder(FieldPoses).decode
 
@@ -50,13 +58,14 @@ def fork_is_safe() -> bool:
 class InlineVision:
     """Sees each frame when it is submitted."""
 
-    def __init__(self, config: VisionConfig, robot_ids: list[int], mm_per_px: float) -> None:
+    def __init__(self, config: VisionConfig, robot_ids: list[int], mm_per_px: float, shape: tuple) -> None:
         self.pipeline = VisionPipeline(config, robot_ids=robot_ids)
         self.mm_per_px = mm_per_px
+        self._canvas = FrameCanvas(np.empty(shape, np.uint8))   # seen before the next frame is drawn
         self._answers: dict[int, FieldPoses] = {}
 
-    def frame_buffer(self) -> None:
-        return None   # the renderer makes a new frame
+    def canvas(self, renderer: Renderer, layer: int) -> FrameCanvas:
+        return self._canvas
 
     def submit(self, image: np.ndarray, stamp_ns: int, seq: int) -> int:
         self._answers[seq] = self.pipeline.process(image, stamp_ns=stamp_ns, seq=seq, mm_per_px=self.mm_per_px)
@@ -91,32 +100,45 @@ class ParallelVision:
         context = multiprocessing.get_context("fork")
         self._memory = mmap.mmap(-1, FRAME_SLOTS * int(np.prod(self.shape)))   # MAP_SHARED | MAP_ANONYMOUS
         self._slots = np.ndarray((FRAME_SLOTS, *self.shape), dtype=np.uint8, buffer=self._memory)
+        self._canvases = [FrameCanvas(self._slots[k]) for k in range(FRAME_SLOTS)]
         self._conn, child = context.Pipe()
         self._process = context.Process(target=_worker, name="lockstep-vision", daemon=True,
                                         args=(child, self._slots, config, robot_ids, mm_per_px))
         self._process.start()
         child.close()
-        self._sent: list[int] = []                 # tickets whose answers are not read yet, oldest first
+        self._sent: list[tuple[int, int]] = []     # (ticket, slot) whose answers are not read yet, oldest first
         self._answers: dict[int, FieldPoses] = {}
         self._next_ticket = 0
+        self._next_slot: int | None = None   # the slot canvas() gave out, for submit()
 
-    def frame_buffer(self) -> np.ndarray:
-        """Where to draw the next frame: its shared-memory slot, so it needs no copy."""
-        if len(self._sent) >= FRAME_SLOTS:         # every slot in use: its oldest frame must be done first
+    def canvas(self, renderer: Renderer, layer: int) -> FrameCanvas:
+        """Where to draw the next frame: a free shared-memory slot, one that holds this
+        renderer's background with this noise layer if there is one, so it needs no copy."""
+        self._next_slot = self._free_slot(renderer, layer)
+        return self._canvases[self._next_slot]
+
+    def _free_slot(self, renderer: Renderer | None, layer: int) -> int:
+        while len(self._sent) >= FRAME_SLOTS:      # every slot in use: its oldest frame must be done first
             self._read_oldest()
-        return self._slots[self._next_ticket % FRAME_SLOTS]
+        busy = {slot for _, slot in self._sent}
+        free = [k for k in range(FRAME_SLOTS) if k not in busy]
+        return next((k for k in free if self._canvases[k].holds(renderer, layer)),
+                    next((k for k in free if self._canvases[k].renderer is None), free[0]))
 
     def submit(self, image: np.ndarray, stamp_ns: int, seq: int) -> int:
-        slot_image = self.frame_buffer()
+        """Hands a frame to the worker: one drawn on canvas(), or any other (copied in)."""
+        slot = self._next_slot if self._next_slot is not None else self._free_slot(None, -1)
+        self._next_slot = None
+        if not np.shares_memory(image, self._slots[slot]):
+            self._slots[slot][...] = image
+            self._canvases[slot].renderer = None   # holds no known background any more
         ticket, self._next_ticket = self._next_ticket, self._next_ticket + 1
-        if not np.shares_memory(image, slot_image):
-            slot_image[...] = image
-        self._conn.send((ticket % FRAME_SLOTS, stamp_ns, seq))
-        self._sent.append(ticket)
+        self._conn.send((slot, stamp_ns, seq))
+        self._sent.append((ticket, slot))
         return ticket
 
     def _read_oldest(self) -> None:
-        ticket = self._sent.pop(0)
+        ticket, _ = self._sent.pop(0)
         self._answers[ticket] = _decode_poses(self._conn.recv_bytes())
 
     def result(self, ticket: int) -> FieldPoses:
@@ -134,7 +156,7 @@ class ParallelVision:
             self._process.kill()
             self._process.join()
         self._conn.close()
-        del self._slots
+        del self._slots, self._canvases
         self._memory.close()
 
 
@@ -150,4 +172,4 @@ def make_vision(config: VisionConfig, robot_ids: list[int], mm_per_px: float, sh
         cv2.setNumThreads(1)   # also stops the pool threads OpenCV may have started
     if pipelined and fork_is_safe():
         return ParallelVision(config, robot_ids, mm_per_px, shape)
-    return InlineVision(config, robot_ids, mm_per_px)
+    return InlineVision(config, robot_ids, mm_per_px, shape)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fieldnav.scene import parse_scene
-from fieldnav.services.field_emu.render import Renderer
+from fieldnav.services.field_emu.render import FrameCanvas, Renderer
 from fieldnav.services.vision.config import load_vision_config
 
 MARKER = load_vision_config().marker
@@ -48,6 +48,25 @@ def test_frame_depends_only_on_its_inputs_not_on_call_history():
     first = r.render([ROBOT], 0.5)
     r.render([(100.0, 100.0, 0.0)], 0.6)
     assert np.array_equal(first, r.render([ROBOT], 0.5))
+
+
+def test_a_reused_canvas_gets_the_same_frames_as_fresh_ones():
+    """A FrameCanvas restores only what its last frame drew over when it holds the
+    same background; the frames must still equal freshly rendered ones, whether the
+    noise layer, the robots or the moving obstacle changed in between."""
+    r = Renderer(make_scene(noise_sigma=3.0), MARKER, seed=3)
+    other = Renderer(make_scene(noise_sigma=3.0), MARKER, seed=4)
+    canvas = FrameCanvas(np.zeros((480, 640, 3), np.uint8))
+    layers = set()
+    for k in range(40):
+        t = 0.1 * k
+        robots = [(-300.0 + 12.0 * k, -150.0 + 5.0 * k, 0.2 * k, 1)] if k % 7 else []
+        if k == 20:   # another scene's renderer takes the canvas over for one frame
+            assert np.array_equal(other.render(robots, t, out=canvas), other.render(robots, t))
+        layer_held = canvas.layer if canvas.renderer is r else None
+        layers.add(r.noise_layer(t) == layer_held)
+        assert np.array_equal(r.render(robots, t, out=canvas), r.render(robots, t)), f"frame {k}"
+    assert layers == {True, False}   # both the partial restore and the full copy ran
 
 
 def test_thesis_colours_where_the_objects_are():

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import functools
 import math
+from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
 import cv2
@@ -106,6 +107,21 @@ def disc_coverage(radius_px: float, fu: int, fv: int) -> np.ndarray:
     dv = offsets - np.float32(fv / DISC_SUBPIXEL_STEPS)
     distance = np.sqrt(du[None, :] ** 2 + dv[:, None] ** 2)
     return np.clip(np.float32(radius_px + 0.5) - distance, 0.0, 1.0)[:, :, None]
+
+
+@dataclass
+class FrameCanvas:
+    """A frame buffer drawn into again and again (a shared-memory slot, say), with what
+    it holds: a renderer that finds its own static scene with the same noise layer in
+    it restores only the windows the last frame drew over, not the whole frame."""
+
+    image: np.ndarray
+    renderer: "Renderer | None" = None   # whose static scene the image holds, if any
+    layer: int = -1                      # ... with which noise layer
+    drawn: list[tuple[int, int, int, int]] = field(default_factory=list)  # u0, v0, u1, v1 drawn over it
+
+    def holds(self, renderer: "Renderer", layer: int) -> bool:
+        return self.renderer is renderer and self.layer == layer
 
 
 class Renderer:
@@ -284,7 +300,8 @@ class Renderer:
             return lit
         return cv2.add(lit, noise, dtype=cv2.CV_8U)  # saturates at 0 and 255
 
-    def _noise_layer(self, t_s: float) -> int:
+    def noise_layer(self, t_s: float) -> int:
+        """Which of the noise bank's layers the frame at t_s carries."""
         t_us = int(round(t_s * 1e6)) & 0xFFFFFFFFFFFFFFFF
         return _splitmix64(self.seed * 0x100000001B3 ^ t_us) % len(self._noise)
 
@@ -307,23 +324,33 @@ class Renderer:
                 out.append(((u0, v0, u1, v1), thing))
         return out
 
-    def render(self, robots: Iterable, t_s: float, out: np.ndarray | None = None) -> np.ndarray:
+    def render(self, robots: Iterable, t_s: float, out: np.ndarray | FrameCanvas | None = None) -> np.ndarray:
         """One frame, HxWx3 uint8 BGR, of the robots at the given poses at time t_s.
 
         robots: (x_mm, y_mm, theta_rad[, robot_id]) tuples or objects with x_mm, y_mm,
         theta_rad (and robot_id or id); the id picks the robot's id patch, if any.
-        out: an HxWx3 uint8 array to draw into (e.g. shared memory) instead of a new one.
+        out: an HxWx3 uint8 array to draw into (e.g. shared memory) instead of a new
+        one, or a FrameCanvas, which also saves restoring what has not changed.
         """
         poses = [_pose_of(r) for r in robots]
         items = self._moving_items(poses, [o.at(t_s) for o in self._moving])
         # Obstacles are drawn before robots: a robot that touches an obstacle is on top.
         items.sort(key=lambda item: isinstance(item[1], tuple))
-        layer = self._noise_layer(t_s)
+        layer = self.noise_layer(t_s)
+        static = self._static_frames[layer]
         if out is None:
-            frame = self._static_frames[layer].copy()
+            frame = static.copy()
+        elif isinstance(out, FrameCanvas):
+            frame = out.image
+            if out.holds(self, layer):
+                for u0, v0, u1, v1 in out.drawn:
+                    frame[v0:v1, u0:u1] = static[v0:v1, u0:u1]
+            else:
+                np.copyto(frame, static)
+            out.renderer, out.layer, out.drawn = self, layer, [rect for rect, _ in items]
         else:
             frame = out
-            np.copyto(frame, self._static_frames[layer])
+            np.copyto(frame, static)
         noise = self._noise[layer]
         margin = self._blur_radius_px
         for (u0, v0, u1, v1), _ in items:
