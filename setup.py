@@ -1,8 +1,9 @@
-"""Builds the robot firmware's C code into a host extension (software in the loop).
+"""Builds the C parts into extensions: the robot firmware (software in the loop) and
+vision's colour lookup kernel.
 
 Everything else about the package is declared in pyproject.toml; this file exists
 only because cffi's build hook is configured through setup().
 """
 from setuptools import setup
 
-setup(cffi_modules=["firmware/build_ffi.py:ffibuilder"])
+setup(cffi_modules=["firmware/build_ffi.py:ffibuilder", "services/vision/build_ffi.py:ffibuilder"])

@@ -78,10 +78,9 @@ class InlineVision:
         self._answers.clear()
 
 
-def _worker(conn, slots: np.ndarray, config: VisionConfig, robot_ids: list[int], mm_per_px: float) -> None:
+def _worker(conn, slots: np.ndarray, pipeline: VisionPipeline, mm_per_px: float) -> None:
     cv2.setNumThreads(1)
     try:
-        pipeline = VisionPipeline(config, robot_ids=robot_ids)
         while (job := conn.recv()) is not None:
             slot, stamp_ns, seq = job
             poses = pipeline.process(slots[slot], stamp_ns=stamp_ns, seq=seq, mm_per_px=mm_per_px)
@@ -102,8 +101,10 @@ class ParallelVision:
         self._slots = np.ndarray((FRAME_SLOTS, *self.shape), dtype=np.uint8, buffer=self._memory)
         self._canvases = [FrameCanvas(self._slots[k]) for k in range(FRAME_SLOTS)]
         self._conn, child = context.Pipe()
+        # Built here, inherited by the fork: its colour table is made once per process, not per run.
+        pipeline = VisionPipeline(config, robot_ids=robot_ids)
         self._process = context.Process(target=_worker, name="lockstep-vision", daemon=True,
-                                        args=(child, self._slots, config, robot_ids, mm_per_px))
+                                        args=(child, self._slots, pipeline, mm_per_px))
         self._process.start()
         child.close()
         self._sent: list[tuple[int, int]] = []     # (ticket, slot) whose answers are not read yet, oldest first

@@ -1,4 +1,5 @@
-"""Every colour class of a frame in one pass: a lookup table per HSV channel.
+"""Every colour class of a frame in one pass: a lookup table per HSV channel, folded
+into one table over BGR colours.
 
 Thesis 3.3 (fig. 3.6) thresholds hue and saturation and ANDs the results, once per
 colour. The same test for all classes at once: each class owns one bit; a table per
@@ -10,23 +11,63 @@ idea of ssl-vision's colour lookup table, done per channel so that it stays exac
 
 Class k holds pixel p exactly when its hue lies in [hue_min, hue_max] (wrapping
 through 0 when hue_min > hue_max), s ≥ sat_min and v ≥ val_min — the same pixels
-that ``cv2.inRange`` on the HSV image selects, at a fraction of the cost of one
-inRange per class.
+that ``cv2.inRange`` on the HSV image selects.
+
+Per frame, converting to HSV and looking up three channels are six passes over the
+pixels. Since bits(p) depends on p's BGR colour alone, it is computed once for all
+2^24 colours (OpenCV's own HSV conversion, so nothing about it is re-derived) into a
+16 MiB table, and a frame then costs one lookup per pixel (colour_lookup.c), some
+2.5x cheaper on the windows vision measures. Tables are shared by classifiers with
+the same thresholds.
 """
 from __future__ import annotations
+
+import functools
 
 import cv2
 import numpy as np
 
+from fieldnav._colour_lookup import ffi, lib
 from fieldnav.services.vision.config import HUE_MAX, ColourThreshold
 
-MAX_CLASSES = 8  # one bit each in an 8-bit image
+MAX_CLASSES = 8            # one bit each in an 8-bit image
+TABLES_KEPT = 2            # 16 MiB each: a service's current and previous configuration
 
 
 def hue_accepts(t: ColourThreshold, hue: np.ndarray) -> np.ndarray:
     if t.wraps:
         return ((hue >= t.hue_min) | (hue <= t.hue_max)) & (hue <= HUE_MAX)
     return (hue >= t.hue_min) & (hue <= t.hue_max)
+
+
+def channel_tables(thresholds: tuple[ColourThreshold, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Class bits accepted by each value of H, S and V (class k is bit k)."""
+    value = np.arange(256)
+    hue, sat, val = (np.zeros(256, np.uint8) for _ in range(3))
+    for k, t in enumerate(thresholds):
+        bit = 1 << k
+        hue[hue_accepts(t, value)] |= bit
+        sat[value >= t.sat_min] |= bit
+        val[value >= t.val_min] |= bit
+    return hue, sat, val
+
+
+def classify_by_hsv(bgr: np.ndarray, tables: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
+    """The reference path: OpenCV's HSV conversion, then the three channel tables."""
+    h, s, v = cv2.split(cv2.cvtColor(np.ascontiguousarray(bgr), cv2.COLOR_BGR2HSV))
+    hue, sat, val = tables
+    bits = cv2.bitwise_and(cv2.LUT(h, hue), cv2.LUT(s, sat))
+    return cv2.bitwise_and(bits, cv2.LUT(v, val), dst=bits)
+
+
+@functools.lru_cache(maxsize=TABLES_KEPT)
+def colour_table(thresholds: tuple[ColourThreshold, ...]) -> np.ndarray:
+    """Class bits of every BGR colour, indexed by B | G << 8 | R << 16 (~0.3 s to build)."""
+    # The little-endian bytes of 0 … 2^24-1 are exactly those B, G, R triples.
+    every_colour = np.arange(1 << 24, dtype=np.uint32).view(np.uint8).reshape(4096, 4096, 4)[:, :, :3]
+    table = classify_by_hsv(every_colour, channel_tables(thresholds)).reshape(-1)
+    table.flags.writeable = False
+    return table
 
 
 class ColourClassifier:
@@ -37,24 +78,28 @@ class ColourClassifier:
             raise ValueError(f"at most {MAX_CLASSES} colour classes, got {len(classes)}")
         self.names = [name for name, _ in classes]
         self.bit = {name: 1 << k for k, name in enumerate(self.names)}
-        value = np.arange(256)
-        hue, sat, val = (np.zeros(256, np.uint8) for _ in range(3))
-        for name, t in classes:
-            bit = self.bit[name]
-            hue[hue_accepts(t, value)] |= bit
-            sat[value >= t.sat_min] |= bit
-            val[value >= t.val_min] |= bit
-        self._tables = (hue, sat, val)
-        # Whether black (HSV 0, 0, 0) belongs to a class: if not, black pixels can
-        # separate windows packed into one image (see pipeline._measure_mosaic).
-        self.black_is_unclassified = not (hue[0] & sat[0] & val[0])
+        self.thresholds = tuple(t for _, t in classes)
+        self._table = colour_table(self.thresholds)
+        self._table_ptr = ffi.cast("const uint8_t *", self._table.ctypes.data)
 
-    def classify(self, bgr: np.ndarray) -> np.ndarray:
-        # Three single-channel lookups are ~5x cheaper per pixel than one on 3 channels.
-        h, s, v = cv2.split(cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV))
-        hue, sat, val = self._tables
-        bits = cv2.bitwise_and(cv2.LUT(h, hue), cv2.LUT(s, sat))
-        return cv2.bitwise_and(bits, cv2.LUT(v, val), dst=bits)
+    def classify(self, bgr: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Class bits of every pixel of an HxWx3 uint8 image, which may be a strided
+        view (a window, or every f-th pixel of every f-th row). ``out``: an HxW uint8
+        array (or view) to write them to."""
+        if bgr.ndim != 3 or bgr.shape[2] != 3 or bgr.dtype != np.uint8 or bgr.strides[2] != 1:
+            raise ValueError(f"expected an HxWx3 uint8 BGR image with adjacent channels, "
+                             f"got shape {bgr.shape} {bgr.dtype} strides {bgr.strides}")
+        height, width = bgr.shape[:2]
+        if out is None:
+            out = np.empty((height, width), np.uint8)
+        elif out.shape != (height, width) or out.dtype != np.uint8 or out.strides[1] != 1:
+            raise ValueError(f"out must be a {height}x{width} uint8 array with adjacent columns, "
+                             f"got {out.shape} {out.dtype} strides {out.strides}")
+        if height and width:
+            lib.colour_lookup(self._table_ptr, ffi.cast("const uint8_t *", bgr.__array_interface__["data"][0]),
+                              bgr.strides[0], bgr.strides[1], width, height,
+                              ffi.cast("uint8_t *", out.__array_interface__["data"][0]), out.strides[0])
+        return out
 
     def mask(self, bits: np.ndarray, name: str) -> np.ndarray:
         """Nonzero where class ``name`` matches (what connected components want)."""

@@ -390,11 +390,9 @@ class VisionPipeline:
         height, width = image.shape[:2]
         f = self._coarse_factor(mapping)
         offset = f // 2
-        # Candidate pass on a sparse grid of pixels: INTER_NEAREST_EXACT takes pixel
-        # j·f + f//2 of each row and column.
-        sparse = cv2.resize(image, ((width - offset + f - 1) // f, (height - offset + f - 1) // f),
-                            interpolation=cv2.INTER_NEAREST_EXACT) if f > 1 else image
-        bits = self.classifier.classify(sparse)
+        # Candidate pass on a sparse grid: pixel j·f + f//2 of each row and column
+        # (a strided view, which the classifier reads in place).
+        bits = self.classifier.classify(image[offset::f, offset::f])
         self._coarse = (bits, f, offset)
         # One candidate per region of any class: windows measure every class anyway.
         contours, _ = cv2.findContours(bits, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
@@ -480,21 +478,18 @@ class VisionPipeline:
         return int(np.bitwise_or.reduce(region, axis=None)) if region.size else 0
 
     def _measure_mosaic(self, image: np.ndarray, rects: list[Rect]) -> list[tuple[Found, list[Blob]]]:
-        """Measure many windows with one classification and one connected-components
-        call per class: the windows are packed side by side into one mosaic image,
-        one unclassified pixel apart, so no component can join two windows. Returns,
-        per window, its blobs and the components that reach its edges."""
+        """Measure many windows with one connected-components call per class: the
+        windows' class bits are packed side by side into one mosaic, one pixel of no
+        class apart, so no component can join two windows. Returns, per window, its
+        blobs and the components that reach its edges."""
         if not rects:
             return []
         places, shape = _pack(rects, [self._coarse_classes(r) for r in rects])
-        mosaic = np.zeros(shape + (3,), np.uint8)
+        bits = np.zeros(shape, np.uint8)
         owner = np.zeros(shape, np.uint8)  # 1 + window index, 0 in the gaps
         for k, ((u0, v0, u1, v1), (x, y)) in enumerate(zip(rects, places)):
-            mosaic[y:y + v1 - v0, x:x + u1 - u0] = image[v0:v1, u0:u1]
+            self.classifier.classify(image[v0:v1, u0:u1], out=bits[y:y + v1 - v0, x:x + u1 - u0])
             owner[y:y + v1 - v0, x:x + u1 - u0] = k + 1
-        bits = self.classifier.classify(mosaic)
-        if not self.classifier.black_is_unclassified:
-            bits = cv2.bitwise_and(bits, 255, mask=(owner > 0).view(np.uint8))
         boxes = [(x, y, x + u1 - u0, y + v1 - v0) for (u0, v0, u1, v1), (x, y) in zip(rects, places)]
         present = [int(np.bitwise_or.reduce(bits[y0:y1, x0:x1], axis=None)) for x0, y0, x1, y1 in boxes]
         results = [(Found(), []) for _ in rects]

@@ -1,0 +1,55 @@
+"""Vision's colour lookup: the one-table path gives exactly the bits of OpenCV's HSV
+thresholds (thesis fig. 3.6), for every one of the 2^24 colours."""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from fieldnav.services.vision.colour_classes import ColourClassifier, colour_table
+from fieldnav.services.vision.config import ColourThreshold, load_vision_config
+from fieldnav.services.vision.pipeline import colour_mask
+
+DEFAULT_CLASSES = load_vision_config().colour_classes()
+# A wrapping hue band, thresholds at the ends of their ranges, an empty band.
+ODD_CLASSES = [("wrap", ColourThreshold(175, 3, 0, 0)), ("bright", ColourThreshold(0, 179, 255, 255)),
+               ("none", ColourThreshold(100, 99, 0, 0)), ("low", ColourThreshold(0, 0, 1, 1))]
+
+
+def every_colour() -> np.ndarray:
+    return np.arange(1 << 24, dtype=np.uint32).view(np.uint8).reshape(4096, 4096, 4)[:, :, :3]
+
+
+@pytest.mark.parametrize("classes", [DEFAULT_CLASSES, ODD_CLASSES], ids=["default", "odd"])
+def test_every_colour_gets_the_classes_whose_hsv_thresholds_accept_it(classes):
+    table = colour_table(tuple(t for _, t in classes)).reshape(4096, 4096)
+    hsv = cv2.cvtColor(np.ascontiguousarray(every_colour()), cv2.COLOR_BGR2HSV)
+    for k, (name, threshold) in enumerate(classes):
+        accepted = colour_mask(hsv, threshold) > 0
+        has_bit = (table & (1 << k)) > 0
+        assert np.array_equal(has_bit, accepted), f"class {name}: {np.count_nonzero(has_bit != accepted)} colours differ"
+    assert not table[0, 0] or classes is ODD_CLASSES   # black is in no default class
+
+
+def test_windows_grids_and_out_views_read_and_write_in_place():
+    classifier = ColourClassifier(DEFAULT_CLASSES)
+    rng = np.random.default_rng(1)
+    image = rng.integers(0, 256, (120, 160, 3), dtype=np.uint8)
+    whole = classifier.classify(image)
+    assert np.array_equal(classifier.classify(image[10:50, 20:90]), whole[10:50, 20:90])
+    assert np.array_equal(classifier.classify(image[3::8, 5::8]), whole[3::8, 5::8])
+    assert np.array_equal(classifier.classify(image[::-1, ::-1]), whole[::-1, ::-1])
+    mosaic = np.zeros((60, 200), np.uint8)
+    classifier.classify(image[10:50, 20:90], out=mosaic[5:45, 100:170])
+    assert np.array_equal(mosaic[5:45, 100:170], whole[10:50, 20:90])
+    assert not mosaic[:5].any() and not mosaic[45:].any() and not mosaic[:, :100].any()
+
+
+def test_wrong_images_are_refused_with_their_shape():
+    classifier = ColourClassifier(DEFAULT_CLASSES)
+    with pytest.raises(ValueError, match=r"\(10, 10\)"):
+        classifier.classify(np.zeros((10, 10), np.uint8))
+    with pytest.raises(ValueError, match="float32"):
+        classifier.classify(np.zeros((4, 4, 3), np.float32))
+    with pytest.raises(ValueError, match="out must be a 4x4"):
+        classifier.classify(np.zeros((4, 4, 3), np.uint8), out=np.zeros((4, 5), np.uint8))
