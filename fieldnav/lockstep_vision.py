@@ -13,12 +13,15 @@ windows the slot's last frame drew over. The worker runs the same VisionPipeline
 the same frames in the same order, so its answers are identical to seeing inline:
 only the wall time changes.
 
-The worker is forked, which is safe only while no other runtime's threads run in
-the process (a fork copies no other thread, and a lock one of them held would stay
-held in the child); in a process with, say, a Zenoh session, vision runs inline.
+The worker is forked once per process and serves every run after that (a fork
+costs every page either process writes afterwards). Forking is safe only while no
+other runtime's threads run in the process (a fork copies no other thread, and a
+lock one of them held would stay held in the child); in a process with, say, a
+Zenoh session and no worker yet, vision runs inline.
 """
 from __future__ import annotations
 
+import atexit
 import mmap
 import multiprocessing
 import os
@@ -78,35 +81,95 @@ class InlineVision:
         self._answers.clear()
 
 
-def _worker(conn, slots: np.ndarray, pipeline: VisionPipeline, mm_per_px: float) -> None:
+def _serve(conn, slots: np.ndarray) -> None:
+    """The worker: ("run", config, robot_ids, mm_per_px) starts a run with a fresh
+    pipeline; (slot, stamp_ns, seq) sees the frame in that slot; None ends."""
     cv2.setNumThreads(1)
+    pipeline, mm_per_px = None, 0.0
     try:
         while (job := conn.recv()) is not None:
+            if job[0] == "run":
+                _, config, robot_ids, mm_per_px = job
+                pipeline = VisionPipeline(config, robot_ids=robot_ids)
+                continue
             slot, stamp_ns, seq = job
-            poses = pipeline.process(slots[slot], stamp_ns=stamp_ns, seq=seq, mm_per_px=mm_per_px)
-            conn.send_bytes(encode(poses))
+            conn.send_bytes(encode(pipeline.process(slots[slot], stamp_ns=stamp_ns, seq=seq, mm_per_px=mm_per_px)))
     except (EOFError, BrokenPipeError):
         pass  # the runner is gone (ended or killed): so is the reason to see
     finally:
         conn.close()
 
 
-class ParallelVision:
-    """Sees frames in a forked worker; result() waits for a frame's poses when they are due."""
+class VisionWorker:
+    """A forked vision process and its shared frame slots, kept for the runs that follow.
 
-    def __init__(self, config: VisionConfig, robot_ids: list[int], mm_per_px: float, shape: tuple) -> None:
+    Forking costs more than the fork: afterwards every page either process writes is
+    copied first (some 6000 pages, 20 MiB, in the demo scene's run: 15 % of the run's
+    time). So one worker serves every run of the process; a run starts it on a fresh
+    pipeline. Colour tables the runner built before the fork come with it.
+    """
+
+    def __init__(self, shape: tuple) -> None:
         self.shape = tuple(shape)
         context = multiprocessing.get_context("fork")
         self._memory = mmap.mmap(-1, FRAME_SLOTS * int(np.prod(self.shape)))   # MAP_SHARED | MAP_ANONYMOUS
-        self._slots = np.ndarray((FRAME_SLOTS, *self.shape), dtype=np.uint8, buffer=self._memory)
-        self._canvases = [FrameCanvas(self._slots[k]) for k in range(FRAME_SLOTS)]
-        self._conn, child = context.Pipe()
-        # Built here, inherited by the fork: its colour table is made once per process, not per run.
-        pipeline = VisionPipeline(config, robot_ids=robot_ids)
-        self._process = context.Process(target=_worker, name="lockstep-vision", daemon=True,
-                                        args=(child, self._slots, pipeline, mm_per_px))
+        self.slots = np.ndarray((FRAME_SLOTS, *self.shape), dtype=np.uint8, buffer=self._memory)
+        self.canvases = [FrameCanvas(self.slots[k]) for k in range(FRAME_SLOTS)]
+        self.conn, child = context.Pipe()
+        self._process = context.Process(target=_serve, name="lockstep-vision", daemon=True,
+                                        args=(child, self.slots))
         self._process.start()
         child.close()
+
+    def alive(self) -> bool:
+        return self._process.is_alive() and not self.conn.closed
+
+    def close(self) -> None:
+        try:
+            self.conn.send(None)
+        except OSError:
+            pass
+        self._process.join(timeout=5)
+        if self._process.is_alive():
+            self._process.kill()
+            self._process.join()
+        self.conn.close()
+        del self.slots, self.canvases
+        self._memory.close()
+
+
+_shared: VisionWorker | None = None
+
+
+def shared_worker(shape: tuple) -> VisionWorker | None:
+    """This process's vision worker for frames of this shape; forked on first use, if
+    forking is safe here (None if not)."""
+    global _shared
+    if _shared is not None and (_shared.shape != tuple(shape) or not _shared.alive()):
+        stop_shared_worker()
+    if _shared is None and fork_is_safe():
+        _shared = VisionWorker(shape)
+    return _shared
+
+
+def stop_shared_worker() -> None:
+    global _shared
+    if _shared is not None:
+        worker, _shared = _shared, None
+        worker.close()
+
+
+atexit.register(stop_shared_worker)
+
+
+class ParallelVision:
+    """One run's vision on the shared worker; result() waits for a frame's poses when they are due."""
+
+    def __init__(self, worker: VisionWorker, config: VisionConfig, robot_ids: list[int], mm_per_px: float) -> None:
+        self._worker = worker
+        self._conn = worker.conn
+        self._slots, self._canvases = worker.slots, worker.canvases
+        self._conn.send(("run", config, list(robot_ids), mm_per_px))
         self._sent: list[tuple[int, int]] = []     # (ticket, slot) whose answers are not read yet, oldest first
         self._answers: dict[int, FieldPoses] = {}
         self._next_ticket = 0
@@ -148,22 +211,21 @@ class ParallelVision:
         return self._answers.pop(ticket)
 
     def close(self) -> None:
+        """Ends the run: reads the answers still coming, so the worker is ready for the next
+        run; a worker that cannot answer (an interrupted or failed run) is stopped."""
         try:
-            self._conn.send(None)
-        except OSError:
-            pass
-        self._process.join(timeout=5)
-        if self._process.is_alive():
-            self._process.kill()
-            self._process.join()
-        self._conn.close()
-        del self._slots, self._canvases
-        self._memory.close()
+            while self._sent:
+                self._read_oldest()
+        except (OSError, EOFError):
+            if self._worker is _shared:
+                stop_shared_worker()
+        self._answers.clear()
 
 
 def make_vision(config: VisionConfig, robot_ids: list[int], mm_per_px: float, shape: tuple,
                 pipelined: bool) -> InlineVision | ParallelVision:
-    """Vision for one run; pipelined only where asked for and where forking is safe.
+    """Vision for one run; pipelined only where asked for and where a worker exists or
+    forking is safe.
 
     Pipelining sets OpenCV to one thread in this process: the runner's parallelism is
     the second process, and OpenCV's own worker threads would not survive a fork (the
@@ -171,6 +233,8 @@ def make_vision(config: VisionConfig, robot_ids: list[int], mm_per_px: float, sh
     """
     if pipelined:
         cv2.setNumThreads(1)   # also stops the pool threads OpenCV may have started
-    if pipelined and fork_is_safe():
-        return ParallelVision(config, robot_ids, mm_per_px, shape)
+        VisionPipeline(config, robot_ids=robot_ids)   # builds its colour table before a fork, for the worker
+        worker = shared_worker(shape)
+        if worker is not None:
+            return ParallelVision(worker, config, robot_ids, mm_per_px)
     return InlineVision(config, robot_ids, mm_per_px, shape)

@@ -110,8 +110,9 @@ def test_pipelined_vision_gives_the_same_run_as_inline():
 
 def test_vision_stays_inline_where_a_fork_is_unsafe():
     from fieldnav.bus import Bus, BusOptions
-    from fieldnav.lockstep_vision import InlineVision, fork_is_safe, make_vision
+    from fieldnav.lockstep_vision import InlineVision, fork_is_safe, make_vision, stop_shared_worker
     from fieldnav.services.vision.config import load_vision_config
+    stop_shared_worker()                                  # one forked by an earlier test would be reused
     with Bus("test", BusOptions()):                       # a Zenoh session: its runtime threads run
         assert not fork_is_safe()
         vision = make_vision(load_vision_config(), [1], 3.0, (480, 640, 3), pipelined=True)

@@ -32,6 +32,7 @@ from fieldnav.services.vision.config import HUE_MAX, ColourThreshold
 
 MAX_CLASSES = 8            # one bit each in an 8-bit image
 TABLES_KEPT = 2            # 16 MiB each: a service's current and previous configuration
+TABLE_BLOCK_COLOURS = 1 << 18  # colours converted at a time while building a table
 
 
 def hue_accepts(t: ColourThreshold, hue: np.ndarray) -> np.ndarray:
@@ -62,10 +63,16 @@ def classify_by_hsv(bgr: np.ndarray, tables: tuple[np.ndarray, np.ndarray, np.nd
 
 @functools.lru_cache(maxsize=TABLES_KEPT)
 def colour_table(thresholds: tuple[ColourThreshold, ...]) -> np.ndarray:
-    """Class bits of every BGR colour, indexed by B | G << 8 | R << 16 (~0.3 s to build)."""
-    # The little-endian bytes of 0 … 2^24-1 are exactly those B, G, R triples.
-    every_colour = np.arange(1 << 24, dtype=np.uint32).view(np.uint8).reshape(4096, 4096, 4)[:, :, :3]
-    table = classify_by_hsv(every_colour, channel_tables(thresholds)).reshape(-1)
+    """Class bits of every BGR colour, indexed by B | G << 8 | R << 16 (~60 ms to build)."""
+    tables = channel_tables(thresholds)
+    table = np.empty(1 << 24, np.uint8)
+    # In blocks of TABLE_BLOCK_COLOURS that stay in cache: 4x faster than all at once.
+    # The little-endian bytes of the integers n … n+k-1 are exactly those B, G, R(, 0).
+    block = np.arange(TABLE_BLOCK_COLOURS, dtype=np.uint32)
+    for first in range(0, 1 << 24, TABLE_BLOCK_COLOURS):
+        bgra = (block + np.uint32(first)).view(np.uint8).reshape(-1, 4096, 4)
+        bits = classify_by_hsv(cv2.cvtColor(bgra, cv2.COLOR_BGRA2BGR), tables)
+        table[first:first + TABLE_BLOCK_COLOURS] = bits.reshape(-1)
     table.flags.writeable = False
     return table
 
