@@ -85,6 +85,7 @@ int fw_host_tick(fw_state_t *fw, uint32_t clock_ms, int32_t left_count, int32_t 
 # One call per emulated tick instead of four: the emulator's hot path (< 20 µs per
 # robot per 10 ms tick in total). Returns both duties packed, left in the high byte.
 HOST_GLUE = """
+#include "crc16.h"
 #include "firmware.h"
 #include "hal_host.h"
 

@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 from fieldnav.scene import parse_scene
-from fieldnav.services.field_emu.render import FrameCanvas, Renderer
+import cv2
+
+from fieldnav.services.field_emu.render import FrameCanvas, Renderer, blend_onto, expose_into
 from fieldnav.services.vision.config import load_vision_config
 
 MARKER = load_vision_config().marker
@@ -67,6 +69,32 @@ def test_a_reused_canvas_gets_the_same_frames_as_fresh_ones():
         layers.add(r.noise_layer(t) == layer_held)
         assert np.array_equal(r.render(robots, t, out=canvas), r.render(robots, t)), f"frame {k}"
     assert layers == {True, False}   # both the partial restore and the full copy ran
+
+
+def test_pixel_kernels_compute_exactly_the_array_expressions_they_replace():
+    rng = np.random.default_rng(5)
+    image = rng.integers(0, 256, (50, 70, 3), dtype=np.uint8)
+    coverage = rng.random((50, 70, 1), dtype=np.float32)
+    coverage[::3] = 0.0
+    coverage[1::5] = 1.0
+    coverage[2::7] = 0.5
+    bgr = (200, 100, 30)
+    region = image[5:45, 10:60].astype(np.float32)        # a strided window, as render() blends
+    expected = (region + coverage[5:45, 10:60] * (np.asarray(bgr, np.float32) - region) + 0.5).astype(np.uint8)
+    got = image.copy()
+    blend_onto(got[5:45, 10:60], coverage[5:45, 10:60], bgr)
+    assert np.array_equal(got[5:45, 10:60], expected)
+    assert np.array_equal(np.delete(got, np.s_[5:45], axis=0), np.delete(image, np.s_[5:45], axis=0))
+
+    gain = (rng.random((50, 70, 3)) * 1.6).astype(np.float32)
+    gain[0] = 0.5                                       # products at exact halves: rounding to even
+    noise = rng.integers(-40, 40, (50, 70, 3)).astype(np.int16)
+    for n in (noise, None):
+        lit = cv2.multiply(image[3:40, 4:66], gain[3:40, 4:66], dtype=cv2.CV_8U)
+        expected = lit if n is None else cv2.add(lit, n[3:40, 4:66], dtype=cv2.CV_8U)
+        out = np.zeros((60, 80, 3), np.uint8)
+        expose_into(out[10:47, 2:64], image[3:40, 4:66], gain[3:40, 4:66], None if n is None else n[3:40, 4:66])
+        assert np.array_equal(out[10:47, 2:64], expected)
 
 
 def test_thesis_colours_where_the_objects_are():

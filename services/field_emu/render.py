@@ -42,6 +42,7 @@ from typing import Iterable, Sequence
 import cv2
 import numpy as np
 
+from fieldnav._render_kernels import ffi, lib
 from fieldnav.scene import ObstacleShape, Scene
 from fieldnav.services.vision.config import MarkerConfig
 
@@ -122,6 +123,33 @@ class FrameCanvas:
 
     def holds(self, renderer: "Renderer", layer: int) -> bool:
         return self.renderer is renderer and self.layer == layer
+
+
+def _address(array: np.ndarray, ctype: str):
+    return ffi.cast(ctype, array.__array_interface__["data"][0])
+
+
+def blend_onto(region: np.ndarray, coverage: np.ndarray, bgr) -> None:
+    """region (HxWx3 uint8, rows may be strided) += coverage · (bgr - region), rounded,
+    in place: exactly ``region + coverage * (bgr - region) + 0.5`` in float32, truncated."""
+    height, width = region.shape[:2]
+    assert region.strides[1:] == (3, 1) and coverage.shape[:2] == (height, width) \
+        and coverage.dtype == np.float32 and coverage.strides[1] == 4
+    lib.blend_coverage(_address(region, "uint8_t *"), region.strides[0], width, height,
+                       _address(coverage, "const float *"), coverage.strides[0] // 4, *map(float, bgr))
+
+
+def expose_into(out: np.ndarray, low: np.ndarray, gain: np.ndarray, noise: np.ndarray | None) -> None:
+    """out = saturate(saturate(rint(low · gain)) + noise): exactly what _light's multiply
+    followed by _add_noise gives, for HxWx3 windows whose rows may be strided."""
+    height, width = out.shape[:2]
+    for array in (out, low, gain) + (() if noise is None else (noise,)):
+        assert array.shape == (height, width, 3) and array.strides[1:] == (3 * array.itemsize, array.itemsize)
+    assert gain.dtype == np.float32 and (noise is None or noise.dtype == np.int16)
+    lib.expose(_address(low, "const uint8_t *"), low.strides[0], _address(gain, "const float *"), gain.strides[0] // 4,
+               ffi.NULL if noise is None else _address(noise, "const int16_t *"),
+               0 if noise is None else noise.strides[0] // 2,
+               _address(out, "uint8_t *"), out.strides[0], width, height)
 
 
 class Renderer:
@@ -219,10 +247,7 @@ class Renderer:
         a1, b1 = min(w, u0 + coverage.shape[1]), min(h, v0 + coverage.shape[0])
         if a0 >= a1 or b0 >= b1:
             return
-        alpha = coverage[b0 - v0:b1 - v0, a0 - u0:a1 - u0]
-        region = low[b0:b1, a0:a1].astype(np.float32)
-        region += alpha * (np.asarray(bgr, np.float32) - region)
-        low[b0:b1, a0:a1] = region + 0.5  # round to nearest on the uint8 store
+        blend_onto(low[b0:b1, a0:a1], coverage[b0 - v0:b1 - v0, a0 - u0:a1 - u0], bgr)
 
     def _draw_robot(self, low: np.ndarray, origin_px: tuple[int, int], pose) -> None:
         """A robot on an output-resolution (unlit) canvas whose pixel (0, 0) is output
@@ -289,10 +314,13 @@ class Renderer:
         it is cheaper in this order; the gain changes by well under 1 % across a blur
         kernel, so the difference is below one grey level.
         """
-        if self._blur_radius_px:
-            k = 2 * self._blur_radius_px + 1
-            low = cv2.GaussianBlur(low, (k, k), self._blur_sigma_px, borderType=cv2.BORDER_REPLICATE)
-        return cv2.multiply(low, gain, dtype=cv2.CV_8U)
+        return cv2.multiply(self._blur(low), gain, dtype=cv2.CV_8U)
+
+    def _blur(self, low: np.ndarray) -> np.ndarray:
+        if not self._blur_radius_px:
+            return low
+        k = 2 * self._blur_radius_px + 1
+        return cv2.GaussianBlur(low, (k, k), self._blur_sigma_px, borderType=cv2.BORDER_REPLICATE)
 
     @staticmethod
     def _add_noise(lit: np.ndarray, noise: np.ndarray | None) -> np.ndarray:
@@ -363,6 +391,7 @@ class Renderer:
                 self._paint_obstacle(low, (a0, b0), obstacle)
             for pose in (t for t in inside if isinstance(t, tuple)):
                 self._draw_robot(low, (a0, b0), pose)
-            lit = self._light(low, self._gain[b0:b1, a0:a1])[v0 - b0:v1 - b0, u0 - a0:u1 - a0]
-            frame[v0:v1, u0:u1] = self._add_noise(lit, None if noise is None else noise[v0:v1, u0:u1])
+            blurred = self._blur(low)[v0 - b0:v1 - b0, u0 - a0:u1 - a0]
+            expose_into(frame[v0:v1, u0:u1], blurred, self._gain[v0:v1, u0:u1],
+                        None if noise is None else noise[v0:v1, u0:u1])
         return frame
