@@ -13,6 +13,10 @@ CDEF = """
 void colour_lookup(const uint8_t *table, const uint8_t *src, ptrdiff_t src_row_bytes,
                    ptrdiff_t src_pixel_bytes, int width, int height,
                    uint8_t *dst, ptrdiff_t dst_row_bytes);
+int colour_lookup_windows(const uint8_t *table, const uint8_t *image, int image_width, int image_height,
+                          ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows,
+                          uint8_t *bits, uint8_t *owner, int mosaic_width, int mosaic_height,
+                          uint8_t *present);
 """
 
 

@@ -77,6 +77,10 @@ def colour_table(thresholds: tuple[ColourThreshold, ...]) -> np.ndarray:
     return table
 
 
+def _address(array: np.ndarray, ctype: str):
+    return ffi.cast(ctype, array.ctypes.data)
+
+
 class ColourClassifier:
     """BGR image → uint8 image whose bit k is set where colour class k matches."""
 
@@ -103,10 +107,34 @@ class ColourClassifier:
             raise ValueError(f"out must be a {height}x{width} uint8 array with adjacent columns, "
                              f"got {out.shape} {out.dtype} strides {out.strides}")
         if height and width:
-            lib.colour_lookup(self._table_ptr, ffi.cast("const uint8_t *", bgr.__array_interface__["data"][0]),
-                              bgr.strides[0], bgr.strides[1], width, height,
-                              ffi.cast("uint8_t *", out.__array_interface__["data"][0]), out.strides[0])
+            lib.colour_lookup(self._table_ptr, _address(bgr, "const uint8_t *"), bgr.strides[0], bgr.strides[1],
+                              width, height, _address(out, "uint8_t *"), out.strides[0])
         return out
+
+    def classify_windows(self, image: np.ndarray, windows: list[tuple[int, int, int, int]],
+                         places: list[tuple[int, int]], shape: tuple[int, int]):
+        """Class bits of many windows of one image, packed into a mosaic of ``shape``:
+        window k = (u0, v0, u1, v1) goes to top-left corner places[k]. Returns the bits
+        (0 between windows), the owner map (k + 1 under window k, 0 between) and, per
+        window, the OR of its bits."""
+        height, width = image.shape[:2]
+        if image.ndim != 3 or image.strides[1:] != (3, 1) or image.dtype != np.uint8:
+            raise ValueError(f"expected an HxWx3 uint8 BGR image with rows of adjacent pixels, "
+                             f"got shape {image.shape} {image.dtype} strides {image.strides}")
+        spec = np.array([(*w, *p) for w, p in zip(windows, places)], np.int32)
+        bits = np.zeros(shape, np.uint8)
+        owner = np.zeros(shape, np.uint8)
+        present = np.zeros(len(spec), np.uint8)
+        failed = lib.colour_lookup_windows(
+            self._table_ptr, _address(image, "const uint8_t *"), width, height, image.strides[0],
+            ffi.from_buffer("int32_t[]", spec), len(spec), ffi.from_buffer("uint8_t[]", bits),
+            ffi.from_buffer("uint8_t[]", owner), shape[1], shape[0], ffi.from_buffer("uint8_t[]", present))
+        if failed < 0:
+            raise ValueError(f"at most 255 windows per mosaic, got {len(spec)}")
+        if failed:
+            raise ValueError(f"window {windows[failed - 1]} at {places[failed - 1]} does not fit "
+                             f"a {width}x{height} image and a {shape[1]}x{shape[0]} mosaic")
+        return bits, owner, present.tolist()
 
     def mask(self, bits: np.ndarray, name: str) -> np.ndarray:
         """Nonzero where class ``name`` matches (what connected components want)."""

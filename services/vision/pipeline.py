@@ -485,13 +485,9 @@ class VisionPipeline:
         if not rects:
             return []
         places, shape = _pack(rects, [self._coarse_classes(r) for r in rects])
-        bits = np.zeros(shape, np.uint8)
-        owner = np.zeros(shape, np.uint8)  # 1 + window index, 0 in the gaps
-        for k, ((u0, v0, u1, v1), (x, y)) in enumerate(zip(rects, places)):
-            self.classifier.classify(image[v0:v1, u0:u1], out=bits[y:y + v1 - v0, x:x + u1 - u0])
-            owner[y:y + v1 - v0, x:x + u1 - u0] = k + 1
+        # owner: 1 + window index, 0 in the gaps; present: the classes in each window.
+        bits, owner, present = self.classifier.classify_windows(image, rects, places, shape)
         boxes = [(x, y, x + u1 - u0, y + v1 - v0) for (u0, v0, u1, v1), (x, y) in zip(rects, places)]
-        present = [int(np.bitwise_or.reduce(bits[y0:y1, x0:x1], axis=None)) for x0, y0, x1, y1 in boxes]
         results = [(Found(), []) for _ in rects]
         offsets = [(u0 - x, v0 - y) for (u0, v0, _, _), (x, y) in zip(rects, places)]
         for name in self.classifier.names:
