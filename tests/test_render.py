@@ -79,12 +79,15 @@ def test_pixel_kernels_compute_exactly_the_array_expressions_they_replace():
     coverage[1::5] = 1.0
     coverage[2::7] = 0.5
     bgr = (200, 100, 30)
-    region = image[5:45, 10:60].astype(np.float32)        # a strided window, as render() blends
-    expected = (region + coverage[5:45, 10:60] * (np.asarray(bgr, np.float32) - region) + 0.5).astype(np.uint8)
-    got = image.copy()
-    blend_onto(got[5:45, 10:60], coverage[5:45, 10:60], bgr)
-    assert np.array_equal(got[5:45, 10:60], expected)
-    assert np.array_equal(np.delete(got, np.s_[5:45], axis=0), np.delete(image, np.s_[5:45], axis=0))
+    for u0, v0 in ((10, 5), (-20, -15), (40, 30)):          # inside, and hanging off either corner
+        got = image.copy()
+        blend_onto(got, np.ascontiguousarray(coverage[:, :50]), u0, v0, bgr)
+        a0, b0, a1, b1 = max(0, u0), max(0, v0), min(70, u0 + 50), min(50, v0 + 50)
+        region = image[b0:b1, a0:a1].astype(np.float32)
+        alpha = coverage[b0 - v0:b1 - v0, a0 - u0:a1 - u0]
+        expected = image.copy()
+        expected[b0:b1, a0:a1] = (region + alpha * (np.asarray(bgr, np.float32) - region) + 0.5).astype(np.uint8)
+        assert np.array_equal(got, expected), (u0, v0)
 
     gain = (rng.random((50, 70, 3)) * 1.6).astype(np.float32)
     gain[0] = 0.5                                       # products at exact halves: rounding to even

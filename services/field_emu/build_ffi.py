@@ -10,8 +10,8 @@ from cffi import FFI
 HERE = Path(__file__).resolve().parent
 
 CDEF = """
-void blend_coverage(uint8_t *region, ptrdiff_t region_row_bytes, int width, int height,
-                    const float *coverage, ptrdiff_t coverage_row_floats,
+void blend_coverage(uint8_t *canvas, int width, int height, ptrdiff_t canvas_row_bytes,
+                    const float *coverage, int size, int u0, int v0,
                     float blue, float green, float red);
 void expose(const uint8_t *low, ptrdiff_t low_row, const float *gain, ptrdiff_t gain_row,
             const int16_t *noise, ptrdiff_t noise_row, uint8_t *out, ptrdiff_t out_row,

@@ -129,14 +129,18 @@ def _address(array: np.ndarray, ctype: str):
     return ffi.cast(ctype, array.__array_interface__["data"][0])
 
 
-def blend_onto(region: np.ndarray, coverage: np.ndarray, bgr) -> None:
-    """region (HxWx3 uint8, rows may be strided) += coverage · (bgr - region), rounded,
-    in place: exactly ``region + coverage * (bgr - region) + 0.5`` in float32, truncated."""
-    height, width = region.shape[:2]
-    assert region.strides[1:] == (3, 1) and coverage.shape[:2] == (height, width) \
-        and coverage.dtype == np.float32 and coverage.strides[1] == 4
-    lib.blend_coverage(_address(region, "uint8_t *"), region.strides[0], width, height,
-                       _address(coverage, "const float *"), coverage.strides[0] // 4, *map(float, bgr))
+def blend_onto(canvas: np.ndarray, coverage: np.ndarray, u0: int, v0: int, bgr) -> None:
+    """Blends bgr onto a contiguous HxWx3 uint8 canvas through a square coverage map
+    (SxSx1 float32) whose top-left corner lies at canvas pixel (u0, v0), clipped to the
+    canvas, in place: exactly ``p + coverage * (bgr - p) + 0.5`` in float32, truncated."""
+    height, width = canvas.shape[:2]
+    size = coverage.shape[0]
+    if not (canvas.flags.c_contiguous and canvas.shape[2:] == (3,) and canvas.dtype == np.uint8
+            and coverage.flags.c_contiguous and coverage.shape[:2] == (size, size) and coverage.dtype == np.float32):
+        raise ValueError(f"blend_onto: needs a contiguous HxWx3 uint8 canvas and SxS float32 coverage, got "
+                         f"{canvas.shape} {canvas.dtype} and {coverage.shape} {coverage.dtype}")
+    lib.blend_coverage(ffi.from_buffer("uint8_t[]", canvas), width, height, canvas.strides[0],
+                       ffi.from_buffer("float[]", coverage), size, u0, v0, *bgr)
 
 
 def expose_into(out: np.ndarray, low: np.ndarray, gain: np.ndarray, noise: np.ndarray | None) -> None:
@@ -236,18 +240,11 @@ class Renderer:
         u, v = u - origin_px[0], v - origin_px[1]
         r = radius_mm / self.mm_per_px
         # The centre, snapped to 1/DISC_SUBPIXEL_STEPS px so that coverage masks can be reused.
-        su, sv = round(u * DISC_SUBPIXEL_STEPS), round(v * DISC_SUBPIXEL_STEPS)
-        iu, fu = divmod(su, DISC_SUBPIXEL_STEPS)
-        iv, fv = divmod(sv, DISC_SUBPIXEL_STEPS)
+        iu, fu = divmod(round(u * DISC_SUBPIXEL_STEPS), DISC_SUBPIXEL_STEPS)
+        iv, fv = divmod(round(v * DISC_SUBPIXEL_STEPS), DISC_SUBPIXEL_STEPS)
         coverage = disc_coverage(r, fu, fv)
         reach = (coverage.shape[0] - 1) // 2
-        h, w = low.shape[:2]
-        u0, v0 = iu - reach, iv - reach
-        a0, b0 = max(0, u0), max(0, v0)
-        a1, b1 = min(w, u0 + coverage.shape[1]), min(h, v0 + coverage.shape[0])
-        if a0 >= a1 or b0 >= b1:
-            return
-        blend_onto(low[b0:b1, a0:a1], coverage[b0 - v0:b1 - v0, a0 - u0:a1 - u0], bgr)
+        blend_onto(low, coverage, iu - reach, iv - reach, bgr)
 
     def _draw_robot(self, low: np.ndarray, origin_px: tuple[int, int], pose) -> None:
         """A robot on an output-resolution (unlit) canvas whose pixel (0, 0) is output
@@ -336,8 +333,10 @@ class Renderer:
     def _moving_items(self, poses, moving: Sequence[ObstacleShape]) -> list[tuple[tuple[int, int, int, int], object]]:
         """Each moving thing with the pixel rectangle [u0, u1) × [v0, v1) it changes."""
         items = []
+        body_px = self.marker.body_radius_mm / self.mm_per_px
         for pose in poses:
-            items.append((self._bbox_px(np.array([pose[:2]]), self.marker.body_radius_mm), pose))
+            u, v = self.to_pixel(pose[0], pose[1])
+            items.append(((u - body_px, v - body_px, u + body_px, v + body_px), pose))
         for o in moving:
             if o.kind == "circle":
                 items.append((self._bbox_px(np.array([o.center_mm]), o.radius_mm), o))

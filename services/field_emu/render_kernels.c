@@ -24,20 +24,22 @@ static inline float round_to_even(float x)
     return (x + shift) - shift;
 }
 
-void blend_coverage(uint8_t *region, ptrdiff_t region_row_bytes, int width, int height,
-                    const float *coverage, ptrdiff_t coverage_row_floats,
+void blend_coverage(uint8_t *canvas, int width, int height, ptrdiff_t canvas_row_bytes,
+                    const float *coverage, int size, int u0, int v0,
                     float blue, float green, float red)
 {
     const float colour[3] = {blue, green, red};
-    for (int v = 0; v < height; v++) {
-        uint8_t *p = region + v * region_row_bytes;
-        const float *a = coverage + v * coverage_row_floats;
-        for (int u = 0; u < width; u++, p += 3) {
-            if (a[u] == 0.0f)
+    const int a0 = u0 < 0 ? 0 : u0, a1 = u0 + size > width ? width : u0 + size;
+    const int b0 = v0 < 0 ? 0 : v0, b1 = v0 + size > height ? height : v0 + size;
+    for (int v = b0; v < b1; v++) {
+        uint8_t *p = canvas + v * canvas_row_bytes + 3 * (ptrdiff_t)a0;
+        const float *a = coverage + (ptrdiff_t)(v - v0) * size + (a0 - u0);
+        for (int u = a0; u < a1; u++, p += 3, a++) {
+            if (*a == 0.0f)
                 continue;  /* p + 0 * (c - p) + 0.5 truncates back to p */
             for (int c = 0; c < 3; c++) {
                 float value = (float)p[c];
-                value += a[u] * (colour[c] - value);
+                value += *a * (colour[c] - value);
                 p[c] = (uint8_t)(value + 0.5f);
             }
         }

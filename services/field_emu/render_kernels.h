@@ -4,10 +4,12 @@
 #include <stddef.h>
 #include <stdint.h>
 
-/* Blends one colour onto a width x height BGR uint8 region in proportion to a float
- * coverage map: p = (uint8)(p + a * (colour - p) + 0.5), in float arithmetic. */
-void blend_coverage(uint8_t *region, ptrdiff_t region_row_bytes, int width, int height,
-                    const float *coverage, ptrdiff_t coverage_row_floats,
+/* Blends one colour onto a width x height BGR uint8 canvas (adjacent pixels, rows
+ * canvas_row_bytes apart) in proportion to a size x size float coverage map whose
+ * top-left corner lies at canvas pixel (u0, v0), clipped to the canvas:
+ * p = (uint8)(p + a * (colour - p) + 0.5), in float arithmetic. */
+void blend_coverage(uint8_t *canvas, int width, int height, ptrdiff_t canvas_row_bytes,
+                    const float *coverage, int size, int u0, int v0,
                     float blue, float green, float red);
 
 /* Lights and exposes a width x height BGR region: out = sat(sat(rint(low * gain)) + noise),
