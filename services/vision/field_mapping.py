@@ -35,6 +35,11 @@ class Orthographic:
     def to_image(self, xy: np.ndarray) -> np.ndarray:
         return np.asarray(xy, dtype=float).reshape(-1, 2) / self._flip + self._centre
 
+    def point_to_field(self, u: float, v: float) -> tuple[float, float]:
+        """One pixel → field mm: to_field's arithmetic on plain floats (no array to build)."""
+        s = self.mm_per_px
+        return (u - self.width / 2.0) * s, (v - self.height / 2.0) * -s
+
     def mm_per_px_at(self, u: float, v: float) -> float:
         return self.mm_per_px
 
@@ -71,6 +76,10 @@ class Projective:
     def to_image(self, xy: np.ndarray) -> np.ndarray:
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         return self._distort(cv2.perspectiveTransform(xy.reshape(-1, 1, 2), self._h_inv).reshape(-1, 2))
+
+    def point_to_field(self, u: float, v: float) -> tuple[float, float]:
+        (x, y), = self.to_field(np.array([[u, v]])).tolist()
+        return x, y
 
     def mm_per_px_at(self, u: float, v: float) -> float:
         """√|det J| of the pixel → field map at (u, v): the local linear scale."""

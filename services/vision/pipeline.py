@@ -98,7 +98,7 @@ def outline(labels: np.ndarray, blob: Blob, origin: tuple[int, int]) -> np.ndarr
     """The blob's outer contour, simplified to CONTOUR_TOLERANCE_PX, full-image pixels."""
     u0, v0, u1, v1 = blob.rect
     du, dv = origin
-    one = (labels[v0 - dv:v1 - dv, u0 - du:u1 - du] == blob.label).astype(np.uint8)
+    one = cv2.compare(labels[v0 - dv:v1 - dv, u0 - du:u1 - du], blob.label, cv2.CMP_EQ)
     contours, _ = cv2.findContours(one, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     longest = max(contours, key=cv2.contourArea)
     return cv2.approxPolyDP(longest, CONTOUR_TOLERANCE_PX, True).reshape(-1, 2) + np.array([u0, v0])
@@ -244,13 +244,13 @@ class VisionPipeline:
         goals = found.of("goal")
         if goals:
             g = max(goals, key=lambda b: b.area)
-            (gx, gy), = mapping.to_field(np.array([[g.u, g.v]]))
-            goal = Goal(x_mm=float(gx), y_mm=float(gy),
+            gx, gy = mapping.point_to_field(g.u, g.v)
+            goal = Goal(x_mm=gx, y_mm=gy,
                         radius_mm=math.sqrt(g.area / math.pi) * mapping.mm_per_px_at(g.u, g.v))
         obstacles = []
         for b in found.of("obstacle"):
-            (ox, oy), = mapping.to_field(np.array([[b.u, b.v]]))
-            obstacles.append(Obstacle(x_mm=float(ox), y_mm=float(oy),
+            ox, oy = mapping.point_to_field(b.u, b.v)
+            obstacles.append(Obstacle(x_mm=ox, y_mm=oy,
                                       radius_mm=math.sqrt(b.area / math.pi) * mapping.mm_per_px_at(b.u, b.v),
                                       contour_mm=mapping.to_field(b.contour).tolist()))
         return FieldPoses(seq=seq, stamp_ns=stamp_ns, cam=self.cam, robots=robots, goal=goal,
@@ -419,10 +419,10 @@ class VisionPipeline:
         if not predictions:
             return []
         pairs = self._pair_patches(found, width, mapping)
-        centres = mapping.to_field(np.array([p.centre for p in pairs])) if pairs else np.zeros((0, 2))
+        centres = [mapping.point_to_field(*p.centre) for p in pairs]
         rects = []
         for x, y, _, gate_mm in predictions.values():
-            if len(centres) and np.min(np.hypot(centres[:, 0] - x, centres[:, 1] - y)) <= gate_mm:
+            if any(math.hypot(cx - x, cy - y) <= gate_mm for cx, cy in centres):
                 continue
             (u, v), = mapping.to_image(np.array([[x, y]]))
             if not (math.isfinite(u) and math.isfinite(v)):
