@@ -25,6 +25,7 @@ import atexit
 import mmap
 import multiprocessing
 import os
+import time
 
 import cv2
 import numpy as np
@@ -39,7 +40,21 @@ from fieldnav.services.vision.pipeline import VisionPipeline
 # committed only when first drawn on.
 FRAME_SLOTS = 16
 
+# Each side polls the pipe this long before it sleeps on it. A sleeping process
+# takes 15-120 µs to wake on this VM (a round trip through the pipe: 30-250 µs, a
+# fifth of a frame's work), a polling one ~1 µs; a run hands over twice a frame.
+POLL_BEFORE_SLEEP_S = 0.002
+
 _decode_poses = decoder(FieldPoses).decode
+
+
+def _when_readable(conn) -> None:
+    """Returns once conn has data (or is closed): polling first, then sleeping."""
+    deadline = time.perf_counter() + POLL_BEFORE_SLEEP_S
+    while not conn.poll():
+        if time.perf_counter() > deadline:
+            conn.poll(None)
+            return
 
 
 def fork_is_safe() -> bool:
@@ -87,7 +102,7 @@ def _serve(conn, slots: np.ndarray) -> None:
     cv2.setNumThreads(1)
     pipeline, mm_per_px = None, 0.0
     try:
-        while (job := conn.recv()) is not None:
+        while _when_readable(conn) or (job := conn.recv()) is not None:
             if job[0] == "run":
                 _, config, robot_ids, mm_per_px = job
                 pipeline = VisionPipeline(config, robot_ids=robot_ids)
@@ -203,6 +218,7 @@ class ParallelVision:
 
     def _read_oldest(self) -> None:
         ticket, _ = self._sent.pop(0)
+        _when_readable(self._conn)
         self._answers[ticket] = _decode_poses(self._conn.recv_bytes())
 
     def result(self, ticket: int) -> FieldPoses:
