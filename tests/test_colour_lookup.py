@@ -2,8 +2,6 @@
 thresholds (thesis fig. 3.6), for every one of the 2^24 colours."""
 from __future__ import annotations
 
-import re
-
 import cv2
 import numpy as np
 import pytest
@@ -56,28 +54,3 @@ def test_wrong_images_are_refused_with_their_shape():
     with pytest.raises(ValueError, match="out must be a 4x4"):
         classifier.classify(np.zeros((4, 4, 3), np.uint8), out=np.zeros((4, 5), np.uint8))
 
-
-def test_windows_are_packed_into_a_mosaic_with_their_owner_and_classes():
-    classifier = ColourClassifier(DEFAULT_CLASSES)
-    rng = np.random.default_rng(2)
-    image = rng.integers(0, 256, (120, 160, 3), dtype=np.uint8)
-    whole = classifier.classify(image)
-    windows = [(0, 0, 30, 20), (100, 50, 160, 120), (40, 60, 41, 61), (5, 5, 5, 9)]
-    places = [(0, 0), (31, 0), (0, 21), (92, 0)]
-    bits, owner, present = classifier.classify_windows(image, windows, places, (71, 92))
-    covered = np.zeros((71, 92), bool)
-    for k, ((u0, v0, u1, v1), (x, y)) in enumerate(zip(windows, places)):
-        assert np.array_equal(bits[y:y + v1 - v0, x:x + u1 - u0], whole[v0:v1, u0:u1])
-        assert (owner[y:y + v1 - v0, x:x + u1 - u0] == k + 1).all()
-        assert present[k] == int(np.bitwise_or.reduce(whole[v0:v1, u0:u1], axis=None) if u1 > u0 and v1 > v0 else 0)
-        covered[y:y + v1 - v0, x:x + u1 - u0] = True
-    assert not bits[~covered].any() and not owner[~covered].any()
-
-
-@pytest.mark.parametrize("window, place", [((150, 0, 161, 10), (0, 0)), ((-1, 0, 10, 10), (0, 0)),
-                                           ((0, 0, 10, 10), (85, 0))])
-def test_a_window_off_the_image_or_the_mosaic_is_refused_by_name(window, place):
-    classifier = ColourClassifier(DEFAULT_CLASSES)
-    image = np.zeros((120, 160, 3), np.uint8)
-    with pytest.raises(ValueError, match=re.escape(f"window {window} at {place}")):
-        classifier.classify_windows(image, [(0, 0, 5, 5), window], [(0, 0), place], (40, 92))

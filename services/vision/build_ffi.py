@@ -1,4 +1,5 @@
-"""cffi build script: vision's colour lookup kernel (colour_lookup.c) as fieldnav._colour_lookup.
+"""cffi build script: vision's C kernels as fieldnav._vision_kernels: the colour lookup
+(colour_lookup.c) and the connected components of each class in windows (window_components.c).
 
 Run by `pip install` through setup.py (cffi_modules), like the firmware's build.
 """
@@ -13,10 +14,20 @@ CDEF = """
 void colour_lookup(const uint8_t *table, const uint8_t *src, ptrdiff_t src_row_bytes,
                    ptrdiff_t src_pixel_bytes, int width, int height,
                    uint8_t *dst, ptrdiff_t dst_row_bytes);
-int colour_lookup_windows(const uint8_t *table, const uint8_t *image, int image_width, int image_height,
-                          ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows,
-                          uint8_t *bits, uint8_t *owner, int mosaic_width, int mosaic_height,
-                          uint8_t *present);
+
+typedef struct wc_component {
+    int32_t window;
+    int32_t colour_class;
+    int32_t area;
+    int32_t u0, v0, u1, v1;
+    int32_t label;
+    double u, v;
+} wc_component_t;
+
+int window_components(const uint8_t *table, const uint8_t *image, int image_width, int image_height,
+                      ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows,
+                      const int32_t *floor_by_class, int label_class,
+                      int32_t *label_images, wc_component_t *components, int max_components);
 """
 
 
@@ -27,9 +38,9 @@ def _relative(path: Path) -> str:
 ffibuilder = FFI()
 ffibuilder.cdef(CDEF)
 ffibuilder.set_source(
-    "fieldnav._colour_lookup",
-    '#include "colour_lookup.h"',
-    sources=[_relative(HERE / "colour_lookup.c")],
+    "fieldnav._vision_kernels",
+    '#include "colour_lookup.h"\n#include "window_components.h"',
+    sources=[_relative(HERE / "colour_lookup.c"), _relative(HERE / "window_components.c")],
     include_dirs=[_relative(HERE)],
     extra_compile_args=["-std=c99", "-O2", "-Wall", "-Wextra"],
 )

@@ -27,7 +27,7 @@ import functools
 import cv2
 import numpy as np
 
-from fieldnav._colour_lookup import ffi, lib
+from fieldnav._vision_kernels import ffi, lib
 from fieldnav.services.vision.config import HUE_MAX, ColourThreshold
 
 MAX_CLASSES = 8            # one bit each in an 8-bit image
@@ -93,6 +93,11 @@ class ColourClassifier:
         self._table = colour_table(self.thresholds)
         self._table_ptr = ffi.cast("const uint8_t *", self._table.ctypes.data)
 
+    @property
+    def table_pointer(self):
+        """The colour table, for the C kernels (alive as long as this classifier)."""
+        return self._table_ptr
+
     def classify(self, bgr: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Class bits of every pixel of an HxWx3 uint8 image, which may be a strided
         view (a window, or every f-th pixel of every f-th row). ``out``: an HxW uint8
@@ -110,31 +115,6 @@ class ColourClassifier:
             lib.colour_lookup(self._table_ptr, _address(bgr, "const uint8_t *"), bgr.strides[0], bgr.strides[1],
                               width, height, _address(out, "uint8_t *"), out.strides[0])
         return out
-
-    def classify_windows(self, image: np.ndarray, windows: list[tuple[int, int, int, int]],
-                         places: list[tuple[int, int]], shape: tuple[int, int]):
-        """Class bits of many windows of one image, packed into a mosaic of ``shape``:
-        window k = (u0, v0, u1, v1) goes to top-left corner places[k]. Returns the bits
-        (0 between windows), the owner map (k + 1 under window k, 0 between) and, per
-        window, the OR of its bits."""
-        height, width = image.shape[:2]
-        if image.ndim != 3 or image.strides[1:] != (3, 1) or image.dtype != np.uint8:
-            raise ValueError(f"expected an HxWx3 uint8 BGR image with rows of adjacent pixels, "
-                             f"got shape {image.shape} {image.dtype} strides {image.strides}")
-        spec = np.array([(*w, *p) for w, p in zip(windows, places)], np.int32)
-        bits = np.zeros(shape, np.uint8)
-        owner = np.zeros(shape, np.uint8)
-        present = np.zeros(len(spec), np.uint8)
-        failed = lib.colour_lookup_windows(
-            self._table_ptr, _address(image, "const uint8_t *"), width, height, image.strides[0],
-            ffi.from_buffer("int32_t[]", spec), len(spec), ffi.from_buffer("uint8_t[]", bits),
-            ffi.from_buffer("uint8_t[]", owner), shape[1], shape[0], ffi.from_buffer("uint8_t[]", present))
-        if failed < 0:
-            raise ValueError(f"at most 255 windows per mosaic, got {len(spec)}")
-        if failed:
-            raise ValueError(f"window {windows[failed - 1]} at {places[failed - 1]} does not fit "
-                             f"a {width}x{height} image and a {shape[1]}x{shape[0]} mosaic")
-        return bits, owner, present.tolist()
 
     def mask(self, bits: np.ndarray, name: str) -> np.ndarray:
         """Nonzero where class ``name`` matches (what connected components want)."""

@@ -25,8 +25,9 @@ Two strategies give the same answer:
   baseline).
 - ``windowed`` (default): a candidate pass over every f-th pixel of every f-th row
   finds where each colour is; each candidate is then measured at full resolution in
-  a window around it, all classes at once with one lookup table
-  (``colour_classes``). A window whose object runs off its edge grows until the
+  a window around it: every class's connected components in all of a frame's
+  windows in one C call (``window_components``), the pixels' classes from one
+  lookup table (``colour_classes``). A window whose object runs off its edge grows until the
   object fits, so thin or partly seen shapes are measured whole. Goal and obstacles
   are re-detected everywhere every frame, so moving ones are never stale. A tracked
   robot that the candidate pass did not find is sought in a window around its
@@ -44,10 +45,11 @@ import cv2
 import numpy as np
 
 from fieldnav.messages import FieldPoses, Goal, Obstacle
-from fieldnav.services.vision.colour_classes import ColourClassifier
+from fieldnav.services.vision.colour_classes import MAX_CLASSES, ColourClassifier
 from fieldnav.services.vision.config import ColourThreshold, VisionConfig
 from fieldnav.services.vision.field_mapping import mapping_for
 from fieldnav.services.vision.tracker import Detection, RobotTracker
+from fieldnav.services.vision.window_components import ComponentFinder
 
 CONTOUR_TOLERANCE_PX = 1.0   # approxPolyDP: simplified outline within 1 px of the pixels
 WINDOW_PAD_PX = 2            # around a candidate's extent, for blurred edges
@@ -201,6 +203,11 @@ class VisionPipeline:
         a = config.area
         self._min_area = {name: a.min_patch_px for name in self.classifier.names}
         self._min_area.update(goal=a.min_goal_px, obstacle=a.min_obstacle_px)
+        # Components this small still count when they reach a window's edge (it may cut them).
+        self._floor_by_class = [max(1, int(self._min_area[name] * TOUCH_AREA_FRACTION)) for name in self.classifier.names]
+        self._floor_by_class += [1 << 30] * (MAX_CLASSES - len(self._floor_by_class))
+        self._obstacle_class = self.classifier.names.index("obstacle")
+        self._components = ComponentFinder(self.classifier, self._floor_by_class, self._obstacle_class)
         self._id_of = {f"id_{p.robot_id}": p.robot_id for p in config.id_patches}
 
     # --- frame → field -------------------------------------------------------------
@@ -393,7 +400,6 @@ class VisionPipeline:
         # Candidate pass on a sparse grid: pixel j·f + f//2 of each row and column
         # (a strided view, which the classifier reads in place).
         bits = self.classifier.classify(image[offset::f, offset::f])
-        self._coarse = (bits, f, offset)
         # One candidate per region of any class: windows measure every class anyway.
         contours, _ = cv2.findContours(bits, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         pad = f + WINDOW_PAD_PX
@@ -441,7 +447,7 @@ class VisionPipeline:
         step = 2 * f + WINDOW_PAD_PX
         for attempt in range(MAX_WINDOW_GROWTH + 1):
             regrow = []
-            for rect, (found, edge_blobs) in zip(pending, self._measure_mosaic(image, pending)):
+            for rect, (found, edge_blobs) in zip(pending, self._measure_window_set(image, pending)):
                 u0, v0, u1, v1 = rect
                 grown = _clip((u0 - step if u0 > 0 and any(b.rect[0] == u0 for b in edge_blobs) else u0,
                                v0 - step if v0 > 0 and any(b.rect[1] == v0 for b in edge_blobs) else v0,
@@ -469,75 +475,21 @@ class VisionPipeline:
                 total.add(name, blobs)
         return total
 
-    def _coarse_classes(self, rect: Rect) -> int:
-        """The class bits the candidate pass saw inside a window (0 if it saw none)."""
-        bits, f, offset = self._coarse
-        j0, i0 = max(0, (rect[0] - offset + f - 1) // f), max(0, (rect[1] - offset + f - 1) // f)
-        j1, i1 = (rect[2] - offset + f - 1) // f, (rect[3] - offset + f - 1) // f
-        region = bits[i0:i1, j0:j1]
-        return int(np.bitwise_or.reduce(region, axis=None)) if region.size else 0
-
-    def _measure_mosaic(self, image: np.ndarray, rects: list[Rect]) -> list[tuple[Found, list[Blob]]]:
-        """Measure many windows with one connected-components call per class: the
-        windows' class bits are packed side by side into one mosaic, one pixel of no
-        class apart, so no component can join two windows. Returns, per window, its
-        blobs and the components that reach its edges."""
+    def _measure_window_set(self, image: np.ndarray, rects: list[Rect]) -> list[tuple[Found, list[Blob]]]:
+        """Measure non-overlapping windows, all in one call (window_components.c):
+        per window, its blobs and the components that reach its edges."""
         if not rects:
             return []
-        places, shape = _pack(rects, [self._coarse_classes(r) for r in rects])
-        # owner: 1 + window index, 0 in the gaps; present: the classes in each window.
-        bits, owner, present = self.classifier.classify_windows(image, rects, places, shape)
-        boxes = [(x, y, x + u1 - u0, y + v1 - v0) for (u0, v0, u1, v1), (x, y) in zip(rects, places)]
+        components, label_images = self._components.find(image, rects)
         results = [(Found(), []) for _ in rects]
-        offsets = [(u0 - x, v0 - y) for (u0, v0, _, _), (x, y) in zip(rects, places)]
-        for name in self.classifier.names:
-            bit = self.classifier.bit[name]
-            holding = [box for box, p in zip(boxes, present) if p & bit]
-            if not holding:
-                continue
-            # Connected components only over the part of the mosaic holding this class.
-            x0, y0 = min(b[0] for b in holding), min(b[1] for b in holding)
-            x1, y1 = max(b[2] for b in holding), max(b[3] for b in holding)
-            min_area = self._min_area[name]
-            floor = max(1, int(min_area * TOUCH_AREA_FRACTION))
-            blobs, labels = find_blobs(self.classifier.mask(bits[y0:y1, x0:x1], name), floor, (x0, y0),
-                                       with_labels=name == "obstacle")
-            for b in blobs:
-                k = int(owner[b.rect[1], b.rect[0]]) - 1
-                found, edge = results[k]
-                if b.area >= min_area and labels is not None:
-                    b.contour = outline(labels, b, (x0, y0))
-                du, dv = offsets[k]
-                b.u += du
-                b.v += dv
-                b.rect = (b.rect[0] + du, b.rect[1] + dv, b.rect[2] + du, b.rect[3] + dv)
-                if b.contour is not None:
-                    b.contour = b.contour + np.array([du, dv])
-                edge.append(b)
-                if b.area >= min_area:
-                    found.add(name, [b])
+        names = self.classifier.names
+        for k, c, area, u0, v0, u1, v1, label, u, v in components:
+            name = names[c]
+            blob = Blob(area, u, v, (u0, v0, u1, v1), label)
+            found, edge = results[k]
+            edge.append(blob)
+            if area >= self._min_area[name]:
+                if c == self._obstacle_class:
+                    blob.contour = outline(label_images[k], blob, rects[k][:2])
+                found.add(name, [blob])
         return results
-
-
-MOSAIC_MIN_WIDTH_PX = 256  # shelf width for packing windows; wider windows widen it
-
-
-def _pack(rects: list[Rect], groups: list[int]) -> tuple[list[tuple[int, int]], tuple[int, int]]:
-    """Shelf packing, by group and then tallest first: each window's top-left corner in
-    the mosaic and the mosaic's (height, width). Windows keep one empty pixel right of
-    and below them. Each group starts a new shelf, so that windows holding the same
-    classes sit together and each class's connected components cover little else."""
-    sizes = [(r[2] - r[0] + 1, r[3] - r[1] + 1) for r in rects]
-    width = max([MOSAIC_MIN_WIDTH_PX] + [w for w, _ in sizes])
-    places: list[tuple[int, int]] = [(0, 0)] * len(rects)
-    x = y = shelf = 0
-    group = None
-    for k in sorted(range(len(rects)), key=lambda k: (groups[k], -sizes[k][1])):
-        w, h = sizes[k]
-        if x + w > width or (groups[k] != group and x > 0):
-            x, y, shelf = 0, y + shelf, 0
-        group = groups[k]
-        places[k] = (x, y)
-        x += w
-        shelf = max(shelf, h)
-    return places, (y + shelf, width)

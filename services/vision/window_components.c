@@ -1,0 +1,209 @@
+/* Connected components of each colour class in windows of a frame (thesis 3.3.1:
+ * "8-connected components", with area and centroid from the moments).
+ *
+ * Two-pass labelling of runs (horizontal stretches of a class's pixels: a run takes
+ * the label of the runs above it that it touches, joined in a union-find where it
+ * touches several; Rosenfeld & Pfaltz, 1966, on runs as in He et al., 2008), per
+ * class present in a window, straight on the frame:
+ * each pixel's classes come from the colour table (colour_lookup.c), so the windows
+ * need no copying, packing or per-class masks, and a frame's windows cost one call.
+ */
+#include <stdlib.h>
+#include <string.h>
+
+#include "window_components.h"
+
+typedef struct accumulator {
+    int64_t area, sum_u, sum_v;
+    int32_t u0, v0, u1, v1;
+} accumulator_t;
+
+static int32_t root_of(int32_t *parent, int32_t label)
+{
+    while (parent[label] != label) {
+        parent[label] = parent[parent[label]];   /* path halving */
+        label = parent[label];
+    }
+    return label;
+}
+
+/* Joins two provisional labels' sets; returns the set's root (the smaller root). */
+static int32_t join(int32_t *parent, int32_t a, int32_t b)
+{
+    a = root_of(parent, a);
+    b = root_of(parent, b);
+    if (a < b) {
+        parent[b] = a;
+        return a;
+    }
+    parent[a] = b;
+    return b;
+}
+
+/* Scratch for the largest window: class bits, the runs of one class (per row, in
+ * order: first and one-past-last column, provisional label), the row each run
+ * starts, the union-find of provisional labels and, per set, its final label and
+ * running sums. */
+typedef struct scratch {
+    uint8_t *bits;
+    int32_t *run_start, *run_end, *run_label, *row_first, *parent, *final;
+    accumulator_t *sums;
+} scratch_t;
+
+static void release(scratch_t *s)
+{
+    free(s->bits); free(s->run_start); free(s->run_end); free(s->run_label);
+    free(s->row_first); free(s->parent); free(s->final); free(s->sums);
+}
+
+static int reserve(scratch_t *s, ptrdiff_t area, ptrdiff_t rows)
+{
+    /* A row of W pixels holds at most ceil(W / 2) runs. */
+    const size_t runs = (size_t)area / 2 + (size_t)rows + 2;
+    s->bits = malloc((size_t)area + 1);
+    s->run_start = malloc(sizeof(int32_t) * runs);
+    s->run_end = malloc(sizeof(int32_t) * runs);
+    s->run_label = malloc(sizeof(int32_t) * runs);
+    s->row_first = malloc(sizeof(int32_t) * ((size_t)rows + 2));
+    s->parent = malloc(sizeof(int32_t) * runs);
+    s->final = malloc(sizeof(int32_t) * runs);
+    s->sums = malloc(sizeof(accumulator_t) * runs);
+    return s->bits && s->run_start && s->run_end && s->run_label && s->row_first && s->parent && s->final && s->sums;
+}
+
+/* Labels the runs of class bit `bit` in a width x height bits image (8-connected:
+ * a run joins every run of the row above that overlaps it or touches it
+ * diagonally). Returns the number of provisional labels + 1. */
+static int32_t label_runs(scratch_t *s, int width, int height, uint8_t bit)
+{
+    int32_t n_runs = 0, next = 1;
+    for (int v = 0; v < height; v++) {
+        const uint8_t *q = s->bits + (ptrdiff_t)v * width;
+        s->row_first[v] = n_runs;
+        int32_t above = v > 0 ? s->row_first[v - 1] : 0;
+        const int32_t above_end = n_runs;
+        for (int u = 0; u < width;) {
+            if (!(q[u] & bit)) {
+                u++;
+                continue;
+            }
+            const int32_t start = u;
+            while (u < width && (q[u] & bit))
+                u++;
+            const int32_t end = u;
+            /* Runs above that end before this one's diagonal reach cannot touch it, nor any later run. */
+            while (above < above_end && s->run_end[above] < start)
+                above++;
+            int32_t label = 0;
+            for (int32_t a = above; a < above_end && s->run_start[a] <= end; a++)
+                label = label ? (s->run_label[a] == label ? label : join(s->parent, label, s->run_label[a]))
+                              : s->run_label[a];
+            if (!label) {
+                label = next++;
+                s->parent[label] = label;
+            }
+            s->run_start[n_runs] = start;
+            s->run_end[n_runs] = end;
+            s->run_label[n_runs] = label;
+            n_runs++;
+        }
+    }
+    s->row_first[height] = n_runs;
+    return next;
+}
+
+int window_components(const uint8_t *table, const uint8_t *image, int image_width, int image_height,
+                      ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows,
+                      const int32_t *floor_by_class, int label_class,
+                      int32_t *label_images, wc_component_t *components, int max_components)
+{
+    ptrdiff_t largest = 0, tallest = 0;
+    for (int k = 0; k < n_windows; k++) {
+        const int32_t *w = windows + 4 * k;
+        if (w[0] < 0 || w[1] < 0 || w[2] > image_width || w[3] > image_height || w[2] < w[0] || w[3] < w[1])
+            return -(k + 1);
+        const ptrdiff_t area = (ptrdiff_t)(w[2] - w[0]) * (w[3] - w[1]);
+        if (area > largest)
+            largest = area;
+        if (w[3] - w[1] > tallest)
+            tallest = w[3] - w[1];
+    }
+    scratch_t s = {0};
+    if (!reserve(&s, largest, tallest)) {
+        release(&s);
+        return -1000000;
+    }
+
+    int found = 0;
+    ptrdiff_t label_offset = 0;   /* window k's label image follows those of windows 0 .. k-1 */
+    for (int k = 0; k < n_windows; k++) {
+        const int32_t wu0 = windows[4 * k], wv0 = windows[4 * k + 1];
+        const int width = windows[4 * k + 2] - wu0, height = windows[4 * k + 3] - wv0;
+        int32_t *const window_labels = label_images + label_offset;
+        label_offset += (ptrdiff_t)width * height;
+        uint8_t present = 0;
+        for (int v = 0; v < height; v++) {
+            const uint8_t *p = image + (wv0 + v) * image_row_bytes + 3 * (ptrdiff_t)wu0;
+            uint8_t *q = s.bits + (ptrdiff_t)v * width;
+            for (int u = 0; u < width; u++, p += 3) {
+                q[u] = table[(uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16)];
+                present |= q[u];
+            }
+        }
+        for (int c = 0; c < WC_MAX_CLASSES; c++) {
+            const uint8_t bit = (uint8_t)(1u << c);
+            if (!(present & bit))
+                continue;
+            const int32_t next = label_runs(&s, width, height, bit);
+            /* Final labels in the raster order of each set's first run (so of its
+             * first pixel), and the moments, run by run. */
+            memset(s.final, 0, sizeof(int32_t) * (size_t)next);
+            int32_t count = 0;
+            int32_t *label_image = c == label_class ? window_labels : NULL;
+            if (label_image)
+                memset(label_image, 0, sizeof(int32_t) * (size_t)width * (size_t)height);
+            for (int v = 0; v < height; v++) {
+                for (int32_t r = s.row_first[v]; r < s.row_first[v + 1]; r++) {
+                    const int32_t root = root_of(s.parent, s.run_label[r]);
+                    if (!s.final[root]) {
+                        s.final[root] = ++count;
+                        s.sums[count] = (accumulator_t){0, 0, 0, s.run_start[r], v, s.run_end[r] - 1, v};
+                    }
+                    const int32_t f = s.final[root];
+                    const int64_t a = s.run_start[r], b = s.run_end[r], length = b - a;
+                    accumulator_t *sum = &s.sums[f];
+                    sum->area += length;
+                    sum->sum_u += (a + b - 1) * length / 2;   /* a + (a+1) + ... + (b-1) */
+                    sum->sum_v += (int64_t)v * length;
+                    if (a < sum->u0) sum->u0 = (int32_t)a;
+                    if (b - 1 > sum->u1) sum->u1 = (int32_t)(b - 1);
+                    sum->v1 = v;                                /* rows come in order */
+                    if (label_image)
+                        for (int64_t u = a; u < b; u++)
+                            label_image[(ptrdiff_t)v * width + u] = f;
+                }
+            }
+            for (int32_t f = 1; f <= count; f++) {
+                const accumulator_t *sum = &s.sums[f];
+                if (sum->area < floor_by_class[c])
+                    continue;
+                if (found < max_components) {
+                    wc_component_t *out = &components[found];
+                    out->window = k;
+                    out->colour_class = c;
+                    out->area = (int32_t)sum->area;
+                    out->u0 = wu0 + sum->u0;
+                    out->v0 = wv0 + sum->v0;
+                    out->u1 = wu0 + sum->u1 + 1;
+                    out->v1 = wv0 + sum->v1 + 1;
+                    out->label = f;
+                    out->u = wu0 + (double)sum->sum_u / (double)sum->area;
+                    out->v = wv0 + (double)sum->sum_v / (double)sum->area;
+                }
+                found++;
+            }
+        }
+    }
+    release(&s);
+    return found;
+}

@@ -1,0 +1,41 @@
+#ifndef WINDOW_COMPONENTS_H
+#define WINDOW_COMPONENTS_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#define WC_MAX_CLASSES 8
+
+/* One connected component of one colour class inside one window. */
+typedef struct wc_component {
+    int32_t window;                 /* index of its window */
+    int32_t colour_class;           /* its class: bit number in the class bits */
+    int32_t area;                   /* pixels */
+    int32_t u0, v0, u1, v1;         /* bounding box, image pixels, u1 and v1 exclusive */
+    int32_t label;                  /* its label in the window's label image (label classes only) */
+    double u, v;                    /* centroid, image pixels */
+} wc_component_t;
+
+/* The 8-connected components of every colour class in each window of an image.
+ *
+ * Window k is windows[4k .. 4k+3] = u0, v0, u1, v1 (image pixels, exclusive ends).
+ * A pixel's classes are table[B | G << 8 | R << 16]; a pixel belongs to class c's
+ * components when its bit c is set. Components of class c smaller than
+ * floor_by_class[c] pixels are left out. Components are listed window by window,
+ * class by class, each class's in the raster order of their first pixel.
+ *
+ * For class label_class (-1: none), label_images receives the label image of each
+ * window holding it (window k's after those of windows 0 .. k-1, row by row, u1 - u0
+ * wide; label_images has room for all windows' pixels):
+ * label l > 0 on the pixels of that window's l-th component of the class (counting
+ * the small ones too), 0 elsewhere; components carry their label.
+ *
+ * Returns the number of components found (only the first max_components are
+ * written: call again with more room if it is larger), -(k + 1) if window k does not
+ * fit the image, or -1000000 if scratch memory could not be allocated. */
+int window_components(const uint8_t *table, const uint8_t *image, int image_width, int image_height,
+                      ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows,
+                      const int32_t *floor_by_class, int label_class,
+                      int32_t *label_images, wc_component_t *components, int max_components);
+
+#endif

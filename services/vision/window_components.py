@@ -1,0 +1,79 @@
+"""The connected components of each colour class in windows of a frame, in one call
+(window_components.c): the windowed pipeline's measuring step.
+
+Each window is classified with the colour table and labelled per class present in
+it, straight from the frame; for each component of at least its class's floor area
+come its window, class, area, bounding box, centroid and, for one class (the
+obstacles, whose outline is wanted), a label image per window.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from fieldnav._vision_kernels import ffi, lib
+from fieldnav.services.vision.colour_classes import MAX_CLASSES, ColourClassifier
+
+# Laid out as wc_component_t.
+COMPONENT_DTYPE = np.dtype([("window", "i4"), ("colour_class", "i4"), ("area", "i4"), ("u0", "i4"), ("v0", "i4"),
+                            ("u1", "i4"), ("v1", "i4"), ("label", "i4"), ("u", "f8"), ("v", "f8")], align=True)
+assert COMPONENT_DTYPE.itemsize == ffi.sizeof("wc_component_t")
+INITIAL_ROOM = 256       # components there is room for at first; more is made when a frame needs it
+NO_ALLOCATION = -1000000
+
+Component = tuple[int, int, int, int, int, int, int, int, float, float]
+# window, class index, area, u0, v0, u1, v1 (exclusive), label, u, v
+
+
+class ComponentFinder:
+    """Finds the components of every class in windows of frames; keeps its buffers."""
+
+    def __init__(self, classifier: ColourClassifier, floor_by_class: list[int], label_class: int = -1) -> None:
+        """floor_by_class[c]: the smallest area kept for class c; label_class: the class
+        whose label images are wanted (-1: none)."""
+        if len(floor_by_class) != MAX_CLASSES:
+            raise ValueError(f"floor_by_class needs one area per class bit ({MAX_CLASSES}), got {len(floor_by_class)}")
+        self.classifier = classifier
+        self.label_class = label_class
+        self._floors = np.array(floor_by_class, np.int32)
+        self._floors_ptr = ffi.from_buffer("int32_t[]", self._floors)
+        self._out = np.empty(INITIAL_ROOM, COMPONENT_DTYPE)
+        self._labels = np.empty(1, np.int32)
+
+    def find(self, image: np.ndarray, windows: list[tuple[int, int, int, int]]
+             ) -> tuple[list[Component], dict[int, np.ndarray]]:
+        """Components in each window (u0, v0, u1, v1) of an HxWx3 uint8 image: window
+        by window, class by class, each class's in raster order of their first pixel;
+        and, per window holding the label class, its label image."""
+        height, width = image.shape[:2]
+        if image.ndim != 3 or image.shape[2] != 3 or image.strides[1:] != (3, 1) or image.dtype != np.uint8:
+            raise ValueError(f"expected an HxWx3 uint8 BGR image with rows of adjacent pixels, "
+                             f"got shape {image.shape} {image.dtype} strides {image.strides}")
+        sizes = [(u1 - u0, v1 - v0) for u0, v0, u1, v1 in windows]
+        if self.label_class >= 0:
+            pixels = sum(max(0, w) * max(0, h) for w, h in sizes)
+            if pixels > self._labels.size:
+                self._labels = np.empty(pixels, np.int32)
+        spec = np.array(windows, np.int32)
+        while True:
+            found = lib.window_components(
+                self.classifier.table_pointer, ffi.cast("const uint8_t *", image.ctypes.data), width, height,
+                image.strides[0], ffi.from_buffer("int32_t[]", spec), len(windows), self._floors_ptr,
+                self.label_class, ffi.from_buffer("int32_t[]", self._labels),
+                ffi.cast("wc_component_t *", ffi.from_buffer(self._out)), len(self._out))
+            if found == NO_ALLOCATION:
+                raise MemoryError(f"window_components: no scratch memory for windows {windows}")
+            if found < 0:
+                raise ValueError(f"window {windows[-found - 1]} does not fit a {width}x{height} image")
+            if found <= len(self._out):
+                break
+            self._out = np.empty(found, COMPONENT_DTYPE)
+        components = self._out[:found].tolist()
+        images = {}
+        if self.label_class >= 0:
+            offset = 0
+            with_labels = {c[0] for c in components if c[1] == self.label_class}
+            for k, (w, h) in enumerate(sizes):
+                if k in with_labels:
+                    images[k] = self._labels[offset:offset + w * h].reshape(h, w)
+                offset += w * h
+        return components, images

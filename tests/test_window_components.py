@@ -1,0 +1,97 @@
+"""Vision's connected components of each colour class in windows (window_components.c)
+agree with OpenCV's connectedComponentsWithStats on every class, window by window."""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from fieldnav.services.vision.colour_classes import ColourClassifier
+from fieldnav.services.vision.config import ColourThreshold
+from fieldnav.services.vision.window_components import ComponentFinder
+
+
+def components_in_windows(classifier, image, windows, floors, label_class=-1):
+    return ComponentFinder(classifier, floors, label_class).find(image, windows)
+
+# Four classes that overlap in hue, so some pixels carry two classes.
+CLASSES = [("a", ColourThreshold(0, 60, 60, 40)), ("b", ColourThreshold(40, 100, 60, 40)),
+           ("c", ColourThreshold(100, 150, 60, 40)), ("d", ColourThreshold(150, 20, 60, 40))]
+
+
+def speckled_image(rng, height=90, width=120) -> np.ndarray:
+    """Blobs, lines and single pixels of random saturated colours on grey."""
+    image = np.full((height, width, 3), 128, np.uint8)
+    for _ in range(40):
+        hue = int(rng.integers(0, 180))
+        bgr = cv2.cvtColor(np.uint8([[[hue, 255, 220]]]), cv2.COLOR_HSV2BGR)[0, 0].tolist()
+        kind = rng.integers(3)
+        u, v = int(rng.integers(width)), int(rng.integers(height))
+        if kind == 0:
+            cv2.circle(image, (u, v), int(rng.integers(1, 12)), bgr, -1)
+        elif kind == 1:
+            cv2.line(image, (u, v), (int(rng.integers(width)), int(rng.integers(height))), bgr, 1)
+        else:
+            image[v, u] = bgr
+    return image
+
+
+def opencv_components(bits: np.ndarray, bit: int, origin, floor: int) -> list[tuple]:
+    if bits.size == 0:
+        return []
+    n, _, stats, centroids = cv2.connectedComponentsWithStats((bits & bit).astype(np.uint8), connectivity=8)
+    du, dv = origin
+    return sorted((int(s[4]), int(s[0]) + du, int(s[1]) + dv, int(s[0] + s[2]) + du, int(s[1] + s[3]) + dv,
+                   round(c[0] + du, 9), round(c[1] + dv, 9))
+                  for s, c in zip(stats[1:], centroids[1:]) if s[4] >= floor)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_components_of_every_class_in_every_window_match_opencv(seed):
+    rng = np.random.default_rng(seed)
+    image = speckled_image(rng)
+    classifier = ColourClassifier(CLASSES)
+    bits = classifier.classify(image)
+    windows = [(0, 0, 120, 90), (10, 5, 70, 60), (50, 40, 51, 41), (100, 0, 120, 90), (30, 30, 30, 40)]
+    floors = [1, 3, 1, 6, 1, 1, 1, 1]
+    components, label_images = components_in_windows(classifier, image, windows, floors, label_class=1)
+    assert [c[0] for c in components] == sorted(c[0] for c in components)       # window by window
+    for k, (u0, v0, u1, v1) in enumerate(windows):
+        for c in range(len(CLASSES)):
+            mine = sorted((area, a0, b0, a1, b1, round(u, 9), round(v, 9))
+                          for w, cls, area, a0, b0, a1, b1, _, u, v in components if w == k and cls == c)
+            assert mine == opencv_components(bits[v0:v1, u0:u1], 1 << c, (u0, v0), floors[c]), (k, c)
+    # Label images: each class-1 component's pixels carry its label, and nothing else does.
+    for w, cls, area, a0, b0, a1, b1, label, _, _ in components:
+        if cls == 1:
+            u0, v0 = windows[w][:2]
+            labels = label_images[w]
+            assert np.count_nonzero(labels == label) == area
+            assert (bits[v0:v0 + labels.shape[0], u0:u0 + labels.shape[1]][labels == label] & 2).all()
+            ys, xs = np.nonzero(labels == label)
+            assert (xs.min() + u0, ys.min() + v0, xs.max() + u0 + 1, ys.max() + v0 + 1) == (a0, b0, a1, b1)
+
+
+def test_components_come_in_the_raster_order_of_their_first_pixel():
+    classifier = ColourClassifier(CLASSES)
+    image = np.full((20, 20, 3), 128, np.uint8)
+    red = cv2.cvtColor(np.uint8([[[30, 255, 220]]]), cv2.COLOR_HSV2BGR)[0, 0]
+    image[5:10, 12] = red       # first pixel (12, 5)
+    image[2, 15:17] = red       # first pixel (15, 2): earlier in raster order
+    image[5, 3] = red           # (3, 5): before (12, 5) on the same row
+    components, _ = components_in_windows(classifier, image, [(0, 0, 20, 20)], [1] * 8)
+    assert [(c[3], c[4]) for c in components] == [(15, 2), (3, 5), (12, 5)]
+
+
+def test_many_components_are_all_returned():
+    classifier = ColourClassifier(CLASSES)
+    image = np.full((64, 64, 3), 128, np.uint8)
+    image[::2, ::2] = cv2.cvtColor(np.uint8([[[30, 255, 220]]]), cv2.COLOR_HSV2BGR)[0, 0]   # 1024 single pixels
+    components, _ = components_in_windows(classifier, image, [(0, 0, 64, 64)], [1] * 8)
+    assert len(components) == 1024
+
+
+def test_a_window_off_the_image_is_refused_by_name():
+    classifier = ColourClassifier(CLASSES)
+    with pytest.raises(ValueError, match=r"window \(0, 0, 21, 5\) does not fit a 20x20 image"):
+        components_in_windows(classifier, np.zeros((20, 20, 3), np.uint8), [(0, 0, 5, 5), (0, 0, 21, 5)], [1] * 8)
