@@ -22,14 +22,13 @@ from fieldnav.messages import ControllerTrace, FieldPoses
 from fieldnav.outcomes import OscillationCounter, TrapDetector
 from fieldnav.presets import Preset
 from fieldnav.scene import Scene
-from fieldnav.services.field_emu.render import Renderer
 from fieldnav.services.planner.params import ControllerParams
 from fieldnav.services.planner.perception import Perception
 from fieldnav.services.planner.registry import get_navigator, new_state
 from fieldnav.services.radio.packet import encode_frame
 from fieldnav.services.robot_emu.robot import EmulatedRobot
 from fieldnav.services.vision.config import load_vision_config
-from fieldnav.lockstep_vision import make_vision
+from fieldnav.lockstep_vision import cached_renderer, make_vision
 from fieldnav.world import ROBOT_RADIUS_MM, CollisionCounter, clearance_mm
 
 TICK_NS = 10_000_000            # the firmware's 10 ms timer tick
@@ -68,24 +67,6 @@ class RunResult:
         }
 
 
-_RENDERERS: dict = {}          # what a Renderer draws once, kept across runs of the same scene
-RENDERER_CACHE_SIZE = 8
-
-
-def cached_renderer(scene: Scene, marker, seed: int) -> Renderer:
-    """A Renderer for this scene's static content, camera and seed, built once per process.
-
-    Building one (static background, noise bank) costs as much as ~100 frames; the
-    report and ``scenario run all`` run each scene with several variants.
-    """
-    key = (scene.camera, scene.goal, scene.goal_radius_mm, scene.obstacles, marker, seed)
-    renderer = _RENDERERS.pop(key, None) or Renderer(scene, marker, seed=seed)
-    _RENDERERS[key] = renderer                     # most recently used last
-    while len(_RENDERERS) > RENDERER_CACHE_SIZE:
-        _RENDERERS.pop(next(iter(_RENDERERS)))
-    return renderer
-
-
 def perceive_truth(scene: Scene, robot: EmulatedRobot, t_s: float, rng: np.random.Generator,
                    preset: Preset, robot_id: int) -> Perception:
     """Perfect perception (``--truth``), with the preset's pose noise if it has any."""
@@ -114,9 +95,9 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
 
     Only the first robot of the scene is driven and judged. ``record_dir`` writes a run
     folder there (``movie=False`` leaves out the movie, the slowest part of it).
-    ``pipelined`` lets vision work on the other core while the next frame is made,
-    where the preset's vision delay leaves time for it (lockstep_vision.py); the run
-    comes out the same either way.
+    ``pipelined`` lets the camera and vision work on the other core while the runner
+    drives the robot to the next frame, where the preset's vision delay leaves time
+    for it (lockstep_vision.py); the run comes out the same either way.
     """
     wall_start = time.perf_counter()
     rng = np.random.default_rng(seed)
@@ -126,14 +107,13 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
     start = scene.robots[0]
     robot = EmulatedRobot(start.id, start.x_mm, start.y_mm, start.theta_rad)
     camera_scene = replace(scene, camera=replace(scene.camera, noise_sigma=preset.camera_noise_sigma))
-    need_frames = not truth or record_dir is not None
     vision_config = load_vision_config()
-    renderer = cached_renderer(camera_scene, vision_config.marker, seed) if need_frames else None
+    # Vision draws its own frames (lockstep_vision.py); these are the recorder's, the same ones.
+    renderer = cached_renderer(camera_scene, vision_config.marker, seed) if record_dir is not None else None
     frame_period_ns = int(round(1e9 / preset.camera_fps))
     delay_ns = int(round(preset.vision_delay_s * 1e9))
-    vision = None if truth else make_vision(
-        vision_config, [start.id], scene.camera.mm_per_px,
-        (scene.camera.height_px, scene.camera.width_px, 3), pipelined=pipelined and delay_ns >= frame_period_ns)
+    vision = None if truth else make_vision(camera_scene, seed, vision_config, [start.id],
+                                            pipelined=pipelined and delay_ns >= frame_period_ns)
     try:
         return _run(scene, navigator, params, preset, seed, truth, variant_label, record_dir, movie, progress,
                     wall_start, rng, decide, state, start, robot, renderer, vision, frame_period_ns, delay_ns)
@@ -173,9 +153,9 @@ def _run(scene, navigator, params, preset, seed, truth, variant_label, record_di
             t_s = t_ns / 1e9
             frames += 1
             path.append((t_s, robot.x_mm, robot.y_mm, robot.theta_rad))
-            image = None if renderer is None else renderer.render(
-                [robot], t_s, out=None if vision is None else vision.canvas(renderer, renderer.noise_layer(t_s)))
+            poses_now = [(robot.x_mm, robot.y_mm, robot.theta_rad, start.id)]
             if record_dir is not None:
+                image = renderer.render(poses_now, t_s)
                 if recorder is None:
                     from fieldnav.runfolder.recorder import RunRecorder
                     recorder = RunRecorder(record_dir, image.copy(), scene.camera.mm_per_px, preset.camera_fps,
@@ -187,7 +167,7 @@ def _run(scene, navigator, params, preset, seed, truth, variant_label, record_di
             if truth:
                 seen = perceive_truth(scene, robot, t_s, rng, preset, start.id)
             else:
-                seen = vision.submit(image, t_ns, frames)   # a ticket: the poses are read when due
+                seen = vision.submit(poses_now, t_s, t_ns, frames)   # a ticket: the poses are read when due
             heapq.heappush(events, (t_ns + delay_ns, next(order), "perception", (t_ns, seen)))
             next_frame_ns += frame_period_ns
 

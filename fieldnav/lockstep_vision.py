@@ -1,17 +1,18 @@
-"""Vision for the lockstep runner: inline, or pipelined on the other core.
+"""The camera and vision for the lockstep runner: inline, or pipelined on the other core.
 
-In the live system vision is its own process, and the planner gets frame k's poses a
-vision delay after frame k was taken. The lockstep runner keeps that schedule on its
-simulated clock; when the delay is at least one frame period (the ``thesis`` and
-``ssl`` presets) the poses of frame k are not needed before frame k+1 is rendered, so
-a worker process can see frame k while the main process renders the next frame and
-steps the firmware. Frames go through an anonymous shared mapping that the fork
-inherits, drawn there directly by the renderer, poses come back msgpack encoded.
-Each slot remembers which static background (noise layer) it holds, and a frame
-goes to a free slot that holds its own layer, so the renderer restores only the
-windows the slot's last frame drew over. The worker runs the same VisionPipeline on
-the same frames in the same order, so its answers are identical to seeing inline:
-only the wall time changes.
+In the live system the camera and vision are their own processes, and the planner
+gets frame k's poses a vision delay after frame k was taken. The lockstep runner
+keeps that schedule on its simulated clock; when the delay is at least one frame
+period (the ``thesis`` and ``ssl`` presets) the poses of frame k are not needed
+before frame k+1 is taken, so a worker process can draw and see frame k while the
+runner plans, steps the firmware and drives the robot to frame k+1. The runner
+sends the worker the robots' true poses at the frame's instant; the worker renders
+the frame with the same Renderer (the same scene, seed and poses make the same
+frame) and runs the same VisionPipeline on the frames in the same order, so its
+answers are identical to drawing and seeing inline: only the wall time changes.
+
+Frames are drawn on one canvas per noise layer (FrameCanvas), so that a frame
+restores only the windows the canvas's previous frame drew over.
 
 The worker is forked once per process and serves every run after that (a fork
 costs every page either process writes afterwards). Forking is safe only while no
@@ -22,7 +23,6 @@ Zenoh session and no worker yet, vision runs inline.
 from __future__ import annotations
 
 import atexit
-import mmap
 import multiprocessing
 import os
 import time
@@ -31,30 +31,38 @@ import cv2
 import numpy as np
 
 from fieldnav.messages import FieldPoses, decoder, encode
+from fieldnav.scene import Scene
 from fieldnav.services.field_emu.render import FrameCanvas, Renderer
-from fieldnav.services.vision.config import VisionConfig
+from fieldnav.services.vision.config import MarkerConfig, VisionConfig
 from fieldnav.services.vision.pipeline import VisionPipeline
 
-# Shared frame buffers: two per noise layer of the renderer's bank (8), so that a
-# frame nearly always finds a free one holding its layer. Anonymous pages are
-# committed only when first drawn on.
-FRAME_SLOTS = 16
-
+RENDERER_CACHE_SIZE = 8    # scenes whose renderer a process keeps
 # Each side polls the pipe this long before it sleeps on it. A sleeping process
 # takes 15-120 µs to wake on this VM (a round trip through the pipe: 30-250 µs, a
 # fifth of a frame's work), a polling one ~1 µs; a run hands over twice a frame.
 POLL_BEFORE_SLEEP_S = 0.002
 
+Pose = tuple[float, float, float, int]   # x_mm, y_mm, theta_rad, robot id
+
 _decode_poses = decoder(FieldPoses).decode
+_RENDERERS: dict = {}      # what a Renderer draws once, kept across runs of the same scene
+# Frame shape → noise layer → the canvas last drawn with that layer, kept across runs
+# (fresh frame buffers would cost a page fault per 4 KiB on first use).
+_CANVASES: dict[tuple, dict[int, FrameCanvas]] = {}
 
 
-def _when_readable(conn) -> None:
-    """Returns once conn has data (or is closed): polling first, then sleeping."""
-    deadline = time.perf_counter() + POLL_BEFORE_SLEEP_S
-    while not conn.poll():
-        if time.perf_counter() > deadline:
-            conn.poll(None)
-            return
+def cached_renderer(scene: Scene, marker: MarkerConfig, seed: int) -> Renderer:
+    """A Renderer for this scene's static content, camera and seed, built once per process.
+
+    Building one (static background, noise bank) costs as much as ~100 frames; the
+    report and ``scenario run all`` run each scene with several variants.
+    """
+    key = (scene.camera, scene.goal, scene.goal_radius_mm, scene.obstacles, marker, seed)
+    renderer = _RENDERERS.pop(key, None) or Renderer(scene, marker, seed=seed)
+    _RENDERERS[key] = renderer                     # most recently used last
+    while len(_RENDERERS) > RENDERER_CACHE_SIZE:
+        _RENDERERS.pop(next(iter(_RENDERERS)))
+    return renderer
 
 
 def fork_is_safe() -> bool:
@@ -73,20 +81,43 @@ def fork_is_safe() -> bool:
         return False
 
 
-class InlineVision:
-    """Sees each frame when it is submitted."""
+def _when_readable(conn) -> None:
+    """Returns once conn has data (or is closed): polling first, then sleeping."""
+    deadline = time.perf_counter() + POLL_BEFORE_SLEEP_S
+    while not conn.poll():
+        if time.perf_counter() > deadline:
+            conn.poll(None)
+            return
 
-    def __init__(self, config: VisionConfig, robot_ids: list[int], mm_per_px: float, shape: tuple) -> None:
+
+class CameraAndVision:
+    """One run's camera and vision in this process: renders a frame and sees it."""
+
+    def __init__(self, scene: Scene, seed: int, config: VisionConfig, robot_ids: list[int]) -> None:
+        self.renderer = cached_renderer(scene, config.marker, seed)
         self.pipeline = VisionPipeline(config, robot_ids=robot_ids)
-        self.mm_per_px = mm_per_px
-        self._canvas = FrameCanvas(np.empty(shape, np.uint8))   # seen before the next frame is drawn
+        self.mm_per_px = scene.camera.mm_per_px
+        self._canvases_shape = (scene.camera.height_px, scene.camera.width_px, 3)
+        self._canvases = _CANVASES.setdefault(self._canvases_shape, {})
+
+    def see(self, robots: list[Pose], t_s: float, stamp_ns: int, seq: int) -> FieldPoses:
+        layer = self.renderer.noise_layer(t_s)
+        canvas = self._canvases.get(layer)
+        if canvas is None:
+            canvas = self._canvases[layer] = FrameCanvas(np.empty(self._canvases_shape, np.uint8))
+        image = self.renderer.render(robots, t_s, out=canvas)
+        return self.pipeline.process(image, stamp_ns=stamp_ns, seq=seq, mm_per_px=self.mm_per_px)
+
+
+class InlineVision:
+    """Draws and sees each frame when it is submitted."""
+
+    def __init__(self, scene: Scene, seed: int, config: VisionConfig, robot_ids: list[int]) -> None:
+        self._camera = CameraAndVision(scene, seed, config, robot_ids)
         self._answers: dict[int, FieldPoses] = {}
 
-    def canvas(self, renderer: Renderer, layer: int) -> FrameCanvas:
-        return self._canvas
-
-    def submit(self, image: np.ndarray, stamp_ns: int, seq: int) -> int:
-        self._answers[seq] = self.pipeline.process(image, stamp_ns=stamp_ns, seq=seq, mm_per_px=self.mm_per_px)
+    def submit(self, robots: list[Pose], t_s: float, stamp_ns: int, seq: int) -> int:
+        self._answers[seq] = self._camera.see(robots, t_s, stamp_ns, seq)
         return seq
 
     def result(self, ticket: int) -> FieldPoses:
@@ -96,19 +127,20 @@ class InlineVision:
         self._answers.clear()
 
 
-def _serve(conn, slots: np.ndarray) -> None:
-    """The worker: ("run", config, robot_ids, mm_per_px) starts a run with a fresh
-    pipeline; (slot, stamp_ns, seq) sees the frame in that slot; None ends."""
+def _serve(conn) -> None:
+    """The worker: ("run", scene, seed, config, robot_ids) starts a run; (robots, t_s,
+    stamp_ns, seq) draws and sees that frame; None ends."""
     cv2.setNumThreads(1)
-    pipeline, mm_per_px = None, 0.0
+    camera = None
     try:
-        while _when_readable(conn) or (job := conn.recv()) is not None:
+        while True:
+            _when_readable(conn)
+            if (job := conn.recv()) is None:
+                break
             if job[0] == "run":
-                _, config, robot_ids, mm_per_px = job
-                pipeline = VisionPipeline(config, robot_ids=robot_ids)
+                camera = CameraAndVision(*job[1:])
                 continue
-            slot, stamp_ns, seq = job
-            conn.send_bytes(encode(pipeline.process(slots[slot], stamp_ns=stamp_ns, seq=seq, mm_per_px=mm_per_px)))
+            conn.send_bytes(encode(camera.see(*job)))
     except (EOFError, BrokenPipeError):
         pass  # the runner is gone (ended or killed): so is the reason to see
     finally:
@@ -116,23 +148,18 @@ def _serve(conn, slots: np.ndarray) -> None:
 
 
 class VisionWorker:
-    """A forked vision process and its shared frame slots, kept for the runs that follow.
+    """A forked process that draws and sees frames, kept for the runs that follow.
 
     Forking costs more than the fork: afterwards every page either process writes is
     copied first (some 6000 pages, 20 MiB, in the demo scene's run: 15 % of the run's
     time). So one worker serves every run of the process; a run starts it on a fresh
-    pipeline. Colour tables the runner built before the fork come with it.
+    pipeline. Colour tables and renderers the runner built before the fork come with it.
     """
 
-    def __init__(self, shape: tuple) -> None:
-        self.shape = tuple(shape)
+    def __init__(self) -> None:
         context = multiprocessing.get_context("fork")
-        self._memory = mmap.mmap(-1, FRAME_SLOTS * int(np.prod(self.shape)))   # MAP_SHARED | MAP_ANONYMOUS
-        self.slots = np.ndarray((FRAME_SLOTS, *self.shape), dtype=np.uint8, buffer=self._memory)
-        self.canvases = [FrameCanvas(self.slots[k]) for k in range(FRAME_SLOTS)]
         self.conn, child = context.Pipe()
-        self._process = context.Process(target=_serve, name="lockstep-vision", daemon=True,
-                                        args=(child, self.slots))
+        self._process = context.Process(target=_serve, name="lockstep-vision", daemon=True, args=(child,))
         self._process.start()
         child.close()
 
@@ -149,21 +176,18 @@ class VisionWorker:
             self._process.kill()
             self._process.join()
         self.conn.close()
-        del self.slots, self.canvases
-        self._memory.close()
 
 
 _shared: VisionWorker | None = None
 
 
-def shared_worker(shape: tuple) -> VisionWorker | None:
-    """This process's vision worker for frames of this shape; forked on first use, if
-    forking is safe here (None if not)."""
+def shared_worker() -> VisionWorker | None:
+    """This process's vision worker; forked on first use, if forking is safe here (None if not)."""
     global _shared
-    if _shared is not None and (_shared.shape != tuple(shape) or not _shared.alive()):
+    if _shared is not None and not _shared.alive():
         stop_shared_worker()
     if _shared is None and fork_is_safe():
-        _shared = VisionWorker(shape)
+        _shared = VisionWorker()
     return _shared
 
 
@@ -178,46 +202,27 @@ atexit.register(stop_shared_worker)
 
 
 class ParallelVision:
-    """One run's vision on the shared worker; result() waits for a frame's poses when they are due."""
+    """One run's camera and vision on the shared worker; result() waits for a frame's
+    poses when they are due."""
 
-    def __init__(self, worker: VisionWorker, config: VisionConfig, robot_ids: list[int], mm_per_px: float) -> None:
+    def __init__(self, worker: VisionWorker, scene: Scene, seed: int, config: VisionConfig,
+                 robot_ids: list[int]) -> None:
         self._worker = worker
         self._conn = worker.conn
-        self._slots, self._canvases = worker.slots, worker.canvases
-        self._conn.send(("run", config, list(robot_ids), mm_per_px))
-        self._sent: list[tuple[int, int]] = []     # (ticket, slot) whose answers are not read yet, oldest first
+        self._conn.send(("run", scene, seed, config, list(robot_ids)))
+        self._sent: list[int] = []                 # tickets whose answers are not read yet, oldest first
         self._answers: dict[int, FieldPoses] = {}
         self._next_ticket = 0
-        self._next_slot: int | None = None   # the slot canvas() gave out, for submit()
 
-    def canvas(self, renderer: Renderer, layer: int) -> FrameCanvas:
-        """Where to draw the next frame: a free shared-memory slot, one that holds this
-        renderer's background with this noise layer if there is one, so it needs no copy."""
-        self._next_slot = self._free_slot(renderer, layer)
-        return self._canvases[self._next_slot]
-
-    def _free_slot(self, renderer: Renderer | None, layer: int) -> int:
-        while len(self._sent) >= FRAME_SLOTS:      # every slot in use: its oldest frame must be done first
-            self._read_oldest()
-        busy = {slot for _, slot in self._sent}
-        free = [k for k in range(FRAME_SLOTS) if k not in busy]
-        return next((k for k in free if self._canvases[k].holds(renderer, layer)),
-                    next((k for k in free if self._canvases[k].renderer is None), free[0]))
-
-    def submit(self, image: np.ndarray, stamp_ns: int, seq: int) -> int:
-        """Hands a frame to the worker: one drawn on canvas(), or any other (copied in)."""
-        slot = self._next_slot if self._next_slot is not None else self._free_slot(None, -1)
-        self._next_slot = None
-        if not np.shares_memory(image, self._slots[slot]):
-            self._slots[slot][...] = image
-            self._canvases[slot].renderer = None   # holds no known background any more
+    def submit(self, robots: list[Pose], t_s: float, stamp_ns: int, seq: int) -> int:
+        """Hands the frame at t_s (the robots' true poses then) to the worker."""
         ticket, self._next_ticket = self._next_ticket, self._next_ticket + 1
-        self._conn.send((slot, stamp_ns, seq))
-        self._sent.append((ticket, slot))
+        self._conn.send((robots, t_s, stamp_ns, seq))
+        self._sent.append(ticket)
         return ticket
 
     def _read_oldest(self) -> None:
-        ticket, _ = self._sent.pop(0)
+        ticket = self._sent.pop(0)
         _when_readable(self._conn)
         self._answers[ticket] = _decode_poses(self._conn.recv_bytes())
 
@@ -238,10 +243,10 @@ class ParallelVision:
         self._answers.clear()
 
 
-def make_vision(config: VisionConfig, robot_ids: list[int], mm_per_px: float, shape: tuple,
+def make_vision(scene: Scene, seed: int, config: VisionConfig, robot_ids: list[int],
                 pipelined: bool) -> InlineVision | ParallelVision:
-    """Vision for one run; pipelined only where asked for and where a worker exists or
-    forking is safe.
+    """Camera and vision for one run of a scene (whose camera carries the preset's
+    noise); pipelined only where asked for and where a worker exists or forking is safe.
 
     Pipelining sets OpenCV to one thread in this process: the runner's parallelism is
     the second process, and OpenCV's own worker threads would not survive a fork (the
@@ -250,7 +255,7 @@ def make_vision(config: VisionConfig, robot_ids: list[int], mm_per_px: float, sh
     if pipelined:
         cv2.setNumThreads(1)   # also stops the pool threads OpenCV may have started
         VisionPipeline(config, robot_ids=robot_ids)   # builds its colour table before a fork, for the worker
-        worker = shared_worker(shape)
+        worker = shared_worker()
         if worker is not None:
-            return ParallelVision(worker, config, robot_ids, mm_per_px)
-    return InlineVision(config, robot_ids, mm_per_px, shape)
+            return ParallelVision(worker, scene, seed, config, robot_ids)
+    return InlineVision(scene, seed, config, robot_ids)

@@ -115,6 +115,6 @@ def test_vision_stays_inline_where_a_fork_is_unsafe():
     stop_shared_worker()                                  # one forked by an earlier test would be reused
     with Bus("test", BusOptions()):                       # a Zenoh session: its runtime threads run
         assert not fork_is_safe()
-        vision = make_vision(load_vision_config(), [1], 3.0, (480, 640, 3), pipelined=True)
+        vision = make_vision(load_scene(DEMO), 0, load_vision_config(), [1], pipelined=True)
         assert isinstance(vision, InlineVision)
         vision.close()
