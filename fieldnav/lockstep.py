@@ -95,9 +95,9 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
 
     Only the first robot of the scene is driven and judged. ``record_dir`` writes a run
     folder there (``movie=False`` leaves out the movie, the slowest part of it).
-    ``pipelined`` lets the camera and vision work on the other core while the runner
-    drives the robot to the next frame, where the preset's vision delay leaves time
-    for it (lockstep_vision.py); the run comes out the same either way.
+    ``pipelined`` lets vision work on the other core while the runner drives the
+    robot to the next frame, where the preset's vision delay leaves time for it
+    (lockstep_vision.py); the run comes out the same either way.
     """
     wall_start = time.perf_counter()
     rng = np.random.default_rng(seed)
@@ -108,8 +108,8 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
     robot = EmulatedRobot(start.id, start.x_mm, start.y_mm, start.theta_rad)
     camera_scene = replace(scene, camera=replace(scene.camera, noise_sigma=preset.camera_noise_sigma))
     vision_config = load_vision_config()
-    # Vision draws its own frames (lockstep_vision.py); these are the recorder's, the same ones.
-    renderer = cached_renderer(camera_scene, vision_config.marker, seed) if record_dir is not None else None
+    need_frames = not truth or record_dir is not None
+    renderer = cached_renderer(camera_scene, vision_config.marker, seed) if need_frames else None
     frame_period_ns = int(round(1e9 / preset.camera_fps))
     delay_ns = int(round(preset.vision_delay_s * 1e9))
     vision = None if truth else make_vision(camera_scene, seed, vision_config, [start.id],
@@ -153,9 +153,10 @@ def _run(scene, navigator, params, preset, seed, truth, variant_label, record_di
             t_s = t_ns / 1e9
             frames += 1
             path.append((t_s, robot.x_mm, robot.y_mm, robot.theta_rad))
-            poses_now = [(robot.x_mm, robot.y_mm, robot.theta_rad, start.id)]
+            # What moved; vision composes the frame from it (lockstep_vision.py).
+            patches = None if renderer is None else renderer.draw_moving([robot], t_s)
             if record_dir is not None:
-                image = renderer.render(poses_now, t_s)
+                image = renderer.compose(patches)
                 if recorder is None:
                     from fieldnav.runfolder.recorder import RunRecorder
                     recorder = RunRecorder(record_dir, image.copy(), scene.camera.mm_per_px, preset.camera_fps,
@@ -167,7 +168,7 @@ def _run(scene, navigator, params, preset, seed, truth, variant_label, record_di
             if truth:
                 seen = perceive_truth(scene, robot, t_s, rng, preset, start.id)
             else:
-                seen = vision.submit(poses_now, t_s, t_ns, frames)   # a ticket: the poses are read when due
+                seen = vision.submit(patches, t_ns, frames)   # a ticket: the poses are read when due
             heapq.heappush(events, (t_ns + delay_ns, next(order), "perception", (t_ns, seen)))
             next_frame_ns += frame_period_ns
 

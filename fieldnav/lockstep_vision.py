@@ -4,15 +4,15 @@ In the live system the camera and vision are their own processes, and the planne
 gets frame k's poses a vision delay after frame k was taken. The lockstep runner
 keeps that schedule on its simulated clock; when the delay is at least one frame
 period (the ``thesis`` and ``ssl`` presets) the poses of frame k are not needed
-before frame k+1 is taken, so a worker process can draw and see frame k while the
-runner plans, steps the firmware and drives the robot to frame k+1. The runner
-sends the worker the robots' true poses at the frame's instant; the worker renders
-the frame with the same Renderer (the same scene, seed and poses make the same
-frame) and runs the same VisionPipeline on the frames in the same order, so its
-answers are identical to drawing and seeing inline: only the wall time changes.
+before frame k+1 is taken, so a worker process can see frame k while the runner
+plans, steps the firmware and drives the robot to frame k+1.
 
-Frames are drawn on one canvas per noise layer (FrameCanvas), so that a frame
-restores only the windows the canvas's previous frame drew over.
+The runner draws what moved (Renderer.draw_moving: a few small windows); the worker
+composes the frame from them onto its own renderer's static scene (the same scene
+and seed make the same one) and runs the same VisionPipeline on the frames in the
+same order, so its answers are identical to seeing inline: only the wall time
+changes. Frames are composed on one canvas per noise layer (FrameCanvas), so that
+a frame restores only the windows the canvas's previous frame drew over.
 
 The worker is forked once per process and serves every run after that (a fork
 costs every page either process writes afterwards). Forking is safe only while no
@@ -25,6 +25,8 @@ from __future__ import annotations
 import atexit
 import multiprocessing
 import os
+import pickle
+import struct
 import time
 
 import cv2
@@ -32,7 +34,7 @@ import numpy as np
 
 from fieldnav.messages import FieldPoses, decoder, encode
 from fieldnav.scene import Scene
-from fieldnav.services.field_emu.render import FrameCanvas, Renderer
+from fieldnav.services.field_emu.render import FrameCanvas, FramePatches, Renderer
 from fieldnav.services.vision.config import MarkerConfig, VisionConfig
 from fieldnav.services.vision.pipeline import VisionPipeline
 
@@ -42,9 +44,34 @@ RENDERER_CACHE_SIZE = 8    # scenes whose renderer a process keeps
 # fifth of a frame's work), a polling one ~1 µs; a run hands over twice a frame.
 POLL_BEFORE_SLEEP_S = 0.002
 
-Pose = tuple[float, float, float, int]   # x_mm, y_mm, theta_rad, robot id
-
 _decode_poses = decoder(FieldPoses).decode
+
+# Messages to the worker, each one send_bytes: a kind byte, then its body.
+RUN, FRAME, STOP = b"R", b"F", b"S"
+_FRAME_HEAD = struct.Struct("<qqii")     # stamp_ns, seq, noise layer, number of windows
+_WINDOW = struct.Struct("<iiii")         # u0, v0, u1, v1
+
+
+def encode_frame(patches: FramePatches, stamp_ns: int, seq: int) -> bytes:
+    """A frame for the worker: its head, the windows' rectangles, then their pixels
+    (cheaper than pickling the arrays, a fifth of a frame's work)."""
+    parts = [FRAME, _FRAME_HEAD.pack(stamp_ns, seq, patches.layer, len(patches.windows))]
+    parts += [_WINDOW.pack(*rect) for rect, _ in patches.windows]
+    parts += [pixels.data for _, pixels in patches.windows]
+    return b"".join(parts)
+
+
+def decode_frame(message: bytes) -> tuple[FramePatches, int, int]:
+    stamp_ns, seq, layer, count = _FRAME_HEAD.unpack_from(message, 1)
+    at = 1 + _FRAME_HEAD.size
+    rects = [_WINDOW.unpack_from(message, at + k * _WINDOW.size) for k in range(count)]
+    at += count * _WINDOW.size
+    windows = []
+    for u0, v0, u1, v1 in rects:
+        size = (v1 - v0) * (u1 - u0) * 3
+        windows.append(((u0, v0, u1, v1), np.frombuffer(message, np.uint8, size, at).reshape(v1 - v0, u1 - u0, 3)))
+        at += size
+    return FramePatches(layer, windows), stamp_ns, seq
 _RENDERERS: dict = {}      # what a Renderer draws once, kept across runs of the same scene
 # Frame shape → noise layer → the canvas last drawn with that layer, kept across runs
 # (fresh frame buffers would cost a page fault per 4 KiB on first use).
@@ -90,34 +117,33 @@ def _when_readable(conn) -> None:
             return
 
 
-class CameraAndVision:
-    """One run's camera and vision in this process: renders a frame and sees it."""
+class FrameSeer:
+    """One run's vision in this process: composes each frame and sees it."""
 
     def __init__(self, scene: Scene, seed: int, config: VisionConfig, robot_ids: list[int]) -> None:
         self.renderer = cached_renderer(scene, config.marker, seed)
         self.pipeline = VisionPipeline(config, robot_ids=robot_ids)
         self.mm_per_px = scene.camera.mm_per_px
-        self._canvases_shape = (scene.camera.height_px, scene.camera.width_px, 3)
-        self._canvases = _CANVASES.setdefault(self._canvases_shape, {})
+        self._shape = (scene.camera.height_px, scene.camera.width_px, 3)
+        self._canvases = _CANVASES.setdefault(self._shape, {})
 
-    def see(self, robots: list[Pose], t_s: float, stamp_ns: int, seq: int) -> FieldPoses:
-        layer = self.renderer.noise_layer(t_s)
-        canvas = self._canvases.get(layer)
+    def see(self, patches: FramePatches, stamp_ns: int, seq: int) -> FieldPoses:
+        canvas = self._canvases.get(patches.layer)
         if canvas is None:
-            canvas = self._canvases[layer] = FrameCanvas(np.empty(self._canvases_shape, np.uint8))
-        image = self.renderer.render(robots, t_s, out=canvas)
+            canvas = self._canvases[patches.layer] = FrameCanvas(np.empty(self._shape, np.uint8))
+        image = self.renderer.compose(patches, out=canvas)
         return self.pipeline.process(image, stamp_ns=stamp_ns, seq=seq, mm_per_px=self.mm_per_px)
 
 
 class InlineVision:
-    """Draws and sees each frame when it is submitted."""
+    """Sees each frame when it is submitted."""
 
     def __init__(self, scene: Scene, seed: int, config: VisionConfig, robot_ids: list[int]) -> None:
-        self._camera = CameraAndVision(scene, seed, config, robot_ids)
+        self._seer = FrameSeer(scene, seed, config, robot_ids)
         self._answers: dict[int, FieldPoses] = {}
 
-    def submit(self, robots: list[Pose], t_s: float, stamp_ns: int, seq: int) -> int:
-        self._answers[seq] = self._camera.see(robots, t_s, stamp_ns, seq)
+    def submit(self, patches: FramePatches, stamp_ns: int, seq: int) -> int:
+        self._answers[seq] = self._seer.see(patches, stamp_ns, seq)
         return seq
 
     def result(self, ticket: int) -> FieldPoses:
@@ -128,19 +154,21 @@ class InlineVision:
 
 
 def _serve(conn) -> None:
-    """The worker: ("run", scene, seed, config, robot_ids) starts a run; (robots, t_s,
-    stamp_ns, seq) draws and sees that frame; None ends."""
+    """The worker: RUN (scene, seed, config, robot_ids) starts a run; FRAME composes
+    and sees a frame; STOP ends."""
     cv2.setNumThreads(1)
-    camera = None
+    seer = None
     try:
         while True:
             _when_readable(conn)
-            if (job := conn.recv()) is None:
+            message = conn.recv_bytes()
+            kind = message[:1]
+            if kind == FRAME:
+                conn.send_bytes(encode(seer.see(*decode_frame(message))))
+            elif kind == RUN:
+                seer = FrameSeer(*pickle.loads(message[1:]))
+            else:
                 break
-            if job[0] == "run":
-                camera = CameraAndVision(*job[1:])
-                continue
-            conn.send_bytes(encode(camera.see(*job)))
     except (EOFError, BrokenPipeError):
         pass  # the runner is gone (ended or killed): so is the reason to see
     finally:
@@ -148,7 +176,7 @@ def _serve(conn) -> None:
 
 
 class VisionWorker:
-    """A forked process that draws and sees frames, kept for the runs that follow.
+    """A forked process that composes and sees frames, kept for the runs that follow.
 
     Forking costs more than the fork: afterwards every page either process writes is
     copied first (some 6000 pages, 20 MiB, in the demo scene's run: 15 % of the run's
@@ -168,7 +196,7 @@ class VisionWorker:
 
     def close(self) -> None:
         try:
-            self.conn.send(None)
+            self.conn.send_bytes(STOP)
         except OSError:
             pass
         self._process.join(timeout=5)
@@ -202,22 +230,21 @@ atexit.register(stop_shared_worker)
 
 
 class ParallelVision:
-    """One run's camera and vision on the shared worker; result() waits for a frame's
-    poses when they are due."""
+    """One run's vision on the shared worker; result() waits for a frame's poses when they are due."""
 
     def __init__(self, worker: VisionWorker, scene: Scene, seed: int, config: VisionConfig,
                  robot_ids: list[int]) -> None:
         self._worker = worker
         self._conn = worker.conn
-        self._conn.send(("run", scene, seed, config, list(robot_ids)))
+        self._conn.send_bytes(RUN + pickle.dumps((scene, seed, config, list(robot_ids))))
         self._sent: list[int] = []                 # tickets whose answers are not read yet, oldest first
         self._answers: dict[int, FieldPoses] = {}
         self._next_ticket = 0
 
-    def submit(self, robots: list[Pose], t_s: float, stamp_ns: int, seq: int) -> int:
-        """Hands the frame at t_s (the robots' true poses then) to the worker."""
+    def submit(self, patches: FramePatches, stamp_ns: int, seq: int) -> int:
+        """Hands a frame (what moved in it) to the worker."""
         ticket, self._next_ticket = self._next_ticket, self._next_ticket + 1
-        self._conn.send((robots, t_s, stamp_ns, seq))
+        self._conn.send_bytes(encode_frame(patches, stamp_ns, seq))
         self._sent.append(ticket)
         return ticket
 
@@ -245,8 +272,8 @@ class ParallelVision:
 
 def make_vision(scene: Scene, seed: int, config: VisionConfig, robot_ids: list[int],
                 pipelined: bool) -> InlineVision | ParallelVision:
-    """Camera and vision for one run of a scene (whose camera carries the preset's
-    noise); pipelined only where asked for and where a worker exists or forking is safe.
+    """Vision for one run of a scene (whose camera carries the preset's noise);
+    pipelined only where asked for and where a worker exists or forking is safe.
 
     Pipelining sets OpenCV to one thread in this process: the runner's parallelism is
     the second process, and OpenCV's own worker threads would not survive a fork (the

@@ -156,6 +156,14 @@ def expose_into(out: np.ndarray, low: np.ndarray, gain: np.ndarray, noise: np.nd
                _address(out, "uint8_t *"), out.strides[0], width, height)
 
 
+@dataclass
+class FramePatches:
+    """A frame as its difference from the static scene (Renderer.draw_moving)."""
+
+    layer: int                                                    # noise layer of the static scene
+    windows: list[tuple[tuple[int, int, int, int], np.ndarray]]   # (u0, v0, u1, v1), HxWx3 pixels
+
+
 class Renderer:
     """Renders camera frames of one scene; deterministic for a seed."""
 
@@ -359,27 +367,21 @@ class Renderer:
         out: an HxWx3 uint8 array to draw into (e.g. shared memory) instead of a new
         one, or a FrameCanvas, which also saves restoring what has not changed.
         """
+        return self.compose(self.draw_moving(robots, t_s), out)
+
+    def draw_moving(self, robots: Iterable, t_s: float) -> FramePatches:
+        """What the frame at t_s has over the static scene: its noise layer, and a
+        window (lit, blurred and noisy, as the camera sees it) around each moving thing.
+        Composing them onto the static scene (compose) gives the frame; drawing and
+        composing may happen in different processes, on renderers of the same scene."""
         poses = [_pose_of(r) for r in robots]
         items = self._moving_items(poses, [o.at(t_s) for o in self._moving])
         # Obstacles are drawn before robots: a robot that touches an obstacle is on top.
         items.sort(key=lambda item: isinstance(item[1], tuple))
         layer = self.noise_layer(t_s)
-        static = self._static_frames[layer]
-        if out is None:
-            frame = static.copy()
-        elif isinstance(out, FrameCanvas):
-            frame = out.image
-            if out.holds(self, layer):
-                for u0, v0, u1, v1 in out.drawn:
-                    frame[v0:v1, u0:u1] = static[v0:v1, u0:u1]
-            else:
-                np.copyto(frame, static)
-            out.renderer, out.layer, out.drawn = self, layer, [rect for rect, _ in items]
-        else:
-            frame = out
-            np.copyto(frame, static)
         noise = self._noise[layer]
         margin = self._blur_radius_px
+        windows = []
         for (u0, v0, u1, v1), _ in items:
             # Draw with blur context around the window, then keep only the window.
             a0, b0 = max(0, u0 - margin), max(0, v0 - margin)
@@ -391,6 +393,27 @@ class Renderer:
             for pose in (t for t in inside if isinstance(t, tuple)):
                 self._draw_robot(low, (a0, b0), pose)
             blurred = self._blur(low)[v0 - b0:v1 - b0, u0 - a0:u1 - a0]
-            expose_into(frame[v0:v1, u0:u1], blurred, self._gain[v0:v1, u0:u1],
-                        None if noise is None else noise[v0:v1, u0:u1])
+            pixels = np.empty((v1 - v0, u1 - u0, 3), np.uint8)
+            expose_into(pixels, blurred, self._gain[v0:v1, u0:u1], None if noise is None else noise[v0:v1, u0:u1])
+            windows.append(((u0, v0, u1, v1), pixels))
+        return FramePatches(layer, windows)
+
+    def compose(self, patches: FramePatches, out: np.ndarray | FrameCanvas | None = None) -> np.ndarray:
+        """The frame: the static scene with the patches' noise layer, the patches pasted on."""
+        static = self._static_frames[patches.layer]
+        if out is None:
+            frame = static.copy()
+        elif isinstance(out, FrameCanvas):
+            frame = out.image
+            if out.holds(self, patches.layer):
+                for u0, v0, u1, v1 in out.drawn:
+                    frame[v0:v1, u0:u1] = static[v0:v1, u0:u1]
+            else:
+                np.copyto(frame, static)
+            out.renderer, out.layer, out.drawn = self, patches.layer, [rect for rect, _ in patches.windows]
+        else:
+            frame = out
+            np.copyto(frame, static)
+        for (u0, v0, u1, v1), pixels in patches.windows:
+            frame[v0:v1, u0:u1] = pixels
         return frame
