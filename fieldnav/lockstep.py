@@ -108,13 +108,14 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
     robot = EmulatedRobot(start.id, start.x_mm, start.y_mm, start.theta_rad)
     camera_scene = replace(scene, camera=replace(scene.camera, noise_sigma=preset.camera_noise_sigma))
     vision_config = load_vision_config()
-    need_frames = not truth or record_dir is not None
-    renderer = cached_renderer(camera_scene, vision_config.marker, seed) if need_frames else None
     frame_period_ns = int(round(1e9 / preset.camera_fps))
     delay_ns = int(round(preset.vision_delay_s * 1e9))
+    # Vision first: a worker builds its renderer of the scene while this process builds its own.
     vision = None if truth else make_vision(camera_scene, seed, vision_config, [start.id],
                                             pipelined=pipelined and delay_ns >= frame_period_ns)
     try:
+        need_frames = not truth or record_dir is not None
+        renderer = cached_renderer(camera_scene, vision_config.marker, seed) if need_frames else None
         return _run(scene, navigator, params, preset, seed, truth, variant_label, record_dir, movie, progress,
                     wall_start, rng, decide, state, start, robot, renderer, vision, frame_period_ns, delay_ns)
     finally:

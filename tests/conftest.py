@@ -1,9 +1,23 @@
-"""Shared fixtures: Zenoh pinned to loopback with multicast scouting off, on free ports."""
+"""Shared fixtures: Zenoh pinned to loopback with multicast scouting off, on free ports.
+
+The test run keeps its caches (vision's colour tables) in a folder of its own, so it
+neither fills the user's cache with test thresholds nor depends on what is there.
+"""
 from __future__ import annotations
 
+import os
+import shutil
 import socket
+import tempfile
 
 import pytest
+
+_CACHE = tempfile.mkdtemp(prefix="fieldnav-test-cache-")
+os.environ["XDG_CACHE_HOME"] = _CACHE      # before anything builds a table; subprocesses inherit it
+
+
+def pytest_unconfigure(config):
+    shutil.rmtree(_CACHE, ignore_errors=True)
 
 from fieldnav.bus import BusOptions
 

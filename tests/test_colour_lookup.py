@@ -6,7 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from fieldnav.services.vision.colour_classes import ColourClassifier, colour_table
+from fieldnav.services.vision.colour_classes import (ColourClassifier, build_colour_table, colour_table,
+                                                     table_cache_path)
 from fieldnav.services.vision.config import ColourThreshold, load_vision_config
 from fieldnav.services.vision.pipeline import colour_mask
 
@@ -22,7 +23,7 @@ def every_colour() -> np.ndarray:
 
 @pytest.mark.parametrize("classes", [DEFAULT_CLASSES, ODD_CLASSES], ids=["default", "odd"])
 def test_every_colour_gets_the_classes_whose_hsv_thresholds_accept_it(classes):
-    table = colour_table(tuple(t for _, t in classes)).reshape(4096, 4096)
+    table = build_colour_table(tuple(t for _, t in classes)).reshape(4096, 4096)   # the making, not the cache
     hsv = cv2.cvtColor(np.ascontiguousarray(every_colour()), cv2.COLOR_BGR2HSV)
     for k, (name, threshold) in enumerate(classes):
         accepted = colour_mask(hsv, threshold) > 0
@@ -54,3 +55,22 @@ def test_wrong_images_are_refused_with_their_shape():
     with pytest.raises(ValueError, match="out must be a 4x4"):
         classifier.classify(np.zeros((4, 4, 3), np.uint8), out=np.zeros((4, 5), np.uint8))
 
+
+
+def test_tables_are_kept_on_disk_whole_and_rebuilt_when_damaged(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    thresholds = tuple(t for _, t in ODD_CLASSES)
+    colour_table.cache_clear()
+    built = np.array(colour_table(thresholds))
+    path = table_cache_path(thresholds)
+    assert path.is_relative_to(tmp_path) and path.stat().st_size == 1 << 24
+    assert [p.name for p in path.parent.iterdir()] == [path.name]          # no part files left
+    colour_table.cache_clear()
+    mapped = colour_table(thresholds)
+    assert isinstance(mapped, np.memmap) and np.array_equal(mapped, built)
+    path.write_bytes(b"\x00" * 1000)                                        # cut short
+    colour_table.cache_clear()
+    rebuilt = colour_table(thresholds)
+    assert not isinstance(rebuilt, np.memmap) and np.array_equal(rebuilt, built)
+    assert path.stat().st_size == 1 << 24
+    colour_table.cache_clear()

@@ -18,11 +18,17 @@ pixels. Since bits(p) depends on p's BGR colour alone, it is computed once for a
 2^24 colours (OpenCV's own HSV conversion, so nothing about it is re-derived) into a
 16 MiB table, and a frame then costs one lookup per pixel (colour_lookup.c), some
 2.5x cheaper on the windows vision measures. Tables are shared by classifiers with
-the same thresholds.
+the same thresholds, and kept on disk (~/.cache/fieldnav, or $XDG_CACHE_HOME) so that
+a new process maps one in instead of building it.
 """
 from __future__ import annotations
 
 import functools
+import hashlib
+import logging
+import os
+import tempfile
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -33,6 +39,11 @@ from fieldnav.services.vision.config import HUE_MAX, ColourThreshold
 MAX_CLASSES = 8            # one bit each in an 8-bit image
 TABLES_KEPT = 2            # 16 MiB each: a service's current and previous configuration
 TABLE_BLOCK_COLOURS = 1 << 18  # colours converted at a time while building a table
+TABLE_BYTES = 1 << 24
+TABLE_FORMAT = 1               # bump when what a table means changes
+TABLES_ON_DISK = 8             # tables the cache folder keeps (16 MiB each), the newest used
+
+log = logging.getLogger(__name__)
 
 
 def hue_accepts(t: ColourThreshold, hue: np.ndarray) -> np.ndarray:
@@ -63,13 +74,49 @@ def classify_by_hsv(bgr: np.ndarray, tables: tuple[np.ndarray, np.ndarray, np.nd
 
 @functools.lru_cache(maxsize=TABLES_KEPT)
 def colour_table(thresholds: tuple[ColourThreshold, ...]) -> np.ndarray:
-    """Class bits of every BGR colour, indexed by B | G << 8 | R << 16 (~60 ms to build)."""
+    """Class bits of every BGR colour, indexed by B | G << 8 | R << 16: mapped from the
+    disk cache, or built (~60-120 ms) and stored there."""
+    path = table_cache_path(thresholds)
+    try:
+        if path.stat().st_size == TABLE_BYTES:
+            return np.memmap(path, dtype=np.uint8, mode="r", shape=(TABLE_BYTES,))
+    except OSError:
+        pass   # not there (yet), or not readable: build it
+    table = build_colour_table(thresholds)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # Written whole beside its place, then renamed: a reader never sees half a table.
+        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=path.name, suffix=".part", delete=False) as f:
+            f.write(table.data)
+        os.replace(f.name, path)
+        _prune(path.parent)
+    except OSError as exc:
+        log.debug("colour table not cached at %s: %s", path, exc)
+    return table
+
+
+def _prune(folder: Path) -> None:
+    """Leaves the TABLES_ON_DISK most recently made tables (calibration makes new ones)."""
+    tables = sorted(folder.glob("colour-table-*.u8"), key=lambda p: p.stat().st_mtime, reverse=True)
+    for old in tables[TABLES_ON_DISK:]:
+        old.unlink(missing_ok=True)
+
+
+def table_cache_path(thresholds: tuple[ColourThreshold, ...]) -> Path:
+    """Where the table for these thresholds is kept: named by what makes it (the
+    thresholds, OpenCV's version, whose HSV conversion it holds, and the format)."""
+    key = hashlib.sha256(repr((TABLE_FORMAT, cv2.__version__, thresholds)).encode()).hexdigest()[:20]
+    cache = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(cache) / "fieldnav" / f"colour-table-{key}.u8"
+
+
+def build_colour_table(thresholds: tuple[ColourThreshold, ...]) -> np.ndarray:
     tables = channel_tables(thresholds)
-    table = np.empty(1 << 24, np.uint8)
+    table = np.empty(TABLE_BYTES, np.uint8)
     # In blocks of TABLE_BLOCK_COLOURS that stay in cache: 4x faster than all at once.
     # The little-endian bytes of the integers n … n+k-1 are exactly those B, G, R(, 0).
     block = np.arange(TABLE_BLOCK_COLOURS, dtype=np.uint32)
-    for first in range(0, 1 << 24, TABLE_BLOCK_COLOURS):
+    for first in range(0, TABLE_BYTES, TABLE_BLOCK_COLOURS):
         bgra = (block + np.uint32(first)).view(np.uint8).reshape(-1, 4096, 4)
         bits = classify_by_hsv(cv2.cvtColor(bgra, cv2.COLOR_BGRA2BGR), tables)
         table[first:first + TABLE_BLOCK_COLOURS] = bits.reshape(-1)
