@@ -13,6 +13,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 TRAP_WINDOW_S = 20.0        # look at this much recent motion
+TRAP_TRACK_S = 40.0         # ... and at this much of the track for the going-round test: two laps of
+                            # a slow loop (~15 s a lap in the U of trap-escape)
+TRAP_RECENT_S = 10.0        # the going-round test asks this last part of the window whether it is on that track
 TRAP_PROGRESS_MM = 60.0     # the window must bring the robot this much nearer its best goal distance
 TRAP_MIN_PATH_MM = 600.0    # ... while it travelled at least this far (a robot standing still is not looping)
 TRAP_REVISIT_FRACTION = 0.5  # ... and at least this share of the window's positions lie on its own
@@ -31,16 +34,22 @@ class TrapDetector:
     progress_mm: float = TRAP_PROGRESS_MM
     min_path_mm: float = TRAP_MIN_PATH_MM
     revisit_fraction: float = TRAP_REVISIT_FRACTION
-    history: deque = field(default_factory=deque)   # (t_s, goal_gap_mm, path_mm, x_mm, y_mm)
+    track_s: float = TRAP_TRACK_S
+    recent_s: float = TRAP_RECENT_S
+    history: deque = field(default_factory=deque)   # (t_s, goal_gap_mm, path_mm) within the window
+    track: deque = field(default_factory=deque)     # (t_s, x_mm, y_mm) within track_s
     best_before_window_mm: float = math.inf
 
     def update(self, t_s: float, goal_gap_mm: float, path_mm: float,
                x_mm: float = math.nan, y_mm: float = math.nan) -> bool:
         """Whether the robot is trapped now; without a position the going-round test is left out."""
-        self.history.append((t_s, goal_gap_mm, path_mm, x_mm, y_mm))
+        self.history.append((t_s, goal_gap_mm, path_mm))
+        self.track.append((t_s, x_mm, y_mm))
         while self.history and self.history[0][0] < t_s - self.window_s:
             gap = self.history.popleft()[1]
             self.best_before_window_mm = min(self.best_before_window_mm, gap)
+        while self.track and self.track[0][0] < t_s - max(self.track_s, self.window_s):
+            self.track.popleft()
         if not math.isfinite(self.best_before_window_mm):
             return False  # not a full window yet
         best_in_window = min(h[1] for h in self.history)
@@ -50,15 +59,15 @@ class TrapDetector:
         return self.revisit_fraction <= 0.0 or self._revisited() >= self.revisit_fraction
 
     def _revisited(self) -> float:
-        """Share of the recent half of the window's positions that lie on the window's earlier track.
+        """Share of the last recent_s of positions that lie on the track before them.
 
-        The recent half only: a robot that looped and is now getting out is not trapped.
+        The recent part only: a robot that looped and is now getting out is not trapped.
         """
-        track = np.array([(h[0], h[3], h[4]) for h in self.history])
+        track = np.array(self.track)
         if not np.isfinite(track[:, 1:]).all():
             return 1.0  # no positions given: judge by progress alone
         t, xy = track[:, 0], track[:, 1:]
-        recent = t >= t[-1] - self.window_s / 2
+        recent = t >= t[-1] - min(self.recent_s, self.window_s / 2)
         gaps = xy[recent][:, None, :] - xy[None, :, :]
         near = np.hypot(gaps[..., 0], gaps[..., 1]) < REVISIT_RADIUS_MM
         older = t[None, :] < t[recent][:, None] - REVISIT_AGE_S

@@ -209,6 +209,24 @@ def test_trap_detector_flags_a_robot_circling_without_progress():
     assert trapped_at is not None and trapped_at < 30
 
 
+def test_trap_detector_flags_a_slow_loop_whose_laps_outlast_its_window():
+    """Laps of ~16 s (trap-escape's U): a 20 s window never holds a whole earlier lap,
+    so the going-round test looks at TRAP_TRACK_S of track."""
+    def first_flag(trap):
+        path = 0.0
+        for i in range(900):
+            t = i * 0.1
+            path += 12.0                                     # 120 mm/s round a circle of 300 mm
+            a = t * 120.0 / 300.0
+            x, y = 300.0 * math.cos(a), 300.0 * math.sin(a)
+            if trap.update(t, math.hypot(900.0 - x, y) - 30.0, path, x, y):
+                return t
+        return None
+    flagged = first_flag(TrapDetector())
+    assert flagged is not None and flagged < 45
+    assert first_flag(TrapDetector(track_s=20.0)) is None      # what a 20 s track misses
+
+
 def test_trap_detector_leaves_a_robot_that_keeps_getting_nearer_alone():
     trap = TrapDetector()
     for i in range(600):
