@@ -19,7 +19,9 @@ Speed (this runs inside a lockstep simulation that must stay >100x real time):
   are measurable. Only the windows around moving things are redrawn each frame.
   Robots (body and patches) are blended discs with analytic edge coverage, drawn
   straight at output resolution (Renderer._blend_disc). Moving obstacles are
-  painted into the redrawn windows supersampled, like the static ones.
+  painted into the redrawn windows supersampled, like the static ones. A frame is
+  those windows (draw_moving) pasted onto the static scene (compose); the per-pixel
+  blending and exposure are C (render_kernels.c), the same arithmetic as numpy's.
 - Sensor noise: generating 640x480x3 Gaussian samples costs ~20 ms, so a bank of
   ``noise_bank_size`` noise layers is made once from the seed: one field of noise a
   little larger than the frame, each layer a different shifted window of it (so
@@ -112,9 +114,9 @@ def disc_coverage(radius_px: float, fu: int, fv: int) -> np.ndarray:
 
 @dataclass
 class FrameCanvas:
-    """A frame buffer drawn into again and again (a shared-memory slot, say), with what
-    it holds: a renderer that finds its own static scene with the same noise layer in
-    it restores only the windows the last frame drew over, not the whole frame."""
+    """A frame buffer drawn into again and again, with what it holds: a renderer that
+    finds its own static scene with the same noise layer in it restores only the
+    windows the last frame drew over, not the whole frame."""
 
     image: np.ndarray
     renderer: "Renderer | None" = None   # whose static scene the image holds, if any
@@ -364,8 +366,8 @@ class Renderer:
 
         robots: (x_mm, y_mm, theta_rad[, robot_id]) tuples or objects with x_mm, y_mm,
         theta_rad (and robot_id or id); the id picks the robot's id patch, if any.
-        out: an HxWx3 uint8 array to draw into (e.g. shared memory) instead of a new
-        one, or a FrameCanvas, which also saves restoring what has not changed.
+        out: an HxWx3 uint8 array to draw into instead of a new one, or a FrameCanvas,
+        which also saves restoring what has not changed.
         """
         return self.compose(self.draw_moving(robots, t_s), out)
 
