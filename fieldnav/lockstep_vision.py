@@ -26,6 +26,7 @@ import atexit
 import multiprocessing
 import os
 import pickle
+import signal
 import struct
 import time
 
@@ -157,6 +158,9 @@ class InlineVision:
 def _serve(conn) -> None:
     """The worker: RUN (scene, seed, config, robot_ids) starts a run; FRAME composes
     and sees a frame; STOP ends."""
+    # Ctrl-C reaches the whole process group: the runner decides when the worker ends
+    # (it drains the run and stops it at exit), so the worker does not die mid-answer.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     cv2.setNumThreads(1)
     seer = None
     try:

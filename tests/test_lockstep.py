@@ -118,3 +118,19 @@ def test_vision_stays_inline_where_a_fork_is_unsafe():
         vision = make_vision(load_scene(DEMO), 0, load_vision_config(), [1], pipelined=True)
         assert isinstance(vision, InlineVision)
         vision.close()
+
+
+def test_ctrl_c_ends_a_run_of_all_scenarios_cleanly():
+    """Ctrl-C reaches the runner and its vision worker alike: exit 130, no traceback,
+    no process left behind."""
+    import os
+    import signal
+    runner = subprocess.Popen([sys.executable, "-m", "fieldnav", "scenario", "run", "all"], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True, start_new_session=True)
+    assert runner.stdout.readline()                     # the first run is done, the worker up
+    os.killpg(runner.pid, signal.SIGINT)                # as a terminal does
+    out, err = runner.communicate(timeout=30)
+    assert runner.returncode == 130, err
+    assert "Traceback" not in err
+    with pytest.raises(ProcessLookupError):             # the whole group is gone
+        os.killpg(runner.pid, 0)
