@@ -192,7 +192,7 @@ class Renderer:
         self._paint_circle(self._static_low, (0, 0), scene.goal, scene.goal_radius_mm, marker.goal_bgr)
         for obstacle in static:
             self._paint_obstacle(self._static_low, (0, 0), obstacle)
-        static_lit = self._light(self._static_low, self._gain)
+        self._static_lit = self._light(self._static_low, self._gain)
 
         rng = np.random.default_rng(self.seed)
         if cam.noise_sigma > 0:
@@ -203,7 +203,9 @@ class Renderer:
             self._noise = [field[dy:dy + self.height, dx:dx + self.width] for dy, dx in shifts]
         else:
             self._noise = [None]
-        self._static_frames = [self._add_noise(static_lit, n) for n in self._noise]
+        # The static scene with each noise layer, made when first composed on: a
+        # process that only draws what moves (the lockstep runner's) never needs them.
+        self._static_frames: list[np.ndarray | None] = [None] * len(self._noise)
 
     # --- geometry -------------------------------------------------------------------
 
@@ -403,6 +405,8 @@ class Renderer:
     def compose(self, patches: FramePatches, out: np.ndarray | FrameCanvas | None = None) -> np.ndarray:
         """The frame: the static scene with the patches' noise layer, the patches pasted on."""
         static = self._static_frames[patches.layer]
+        if static is None:
+            static = self._static_frames[patches.layer] = self._add_noise(self._static_lit, self._noise[patches.layer])
         if out is None:
             frame = static.copy()
         elif isinstance(out, FrameCanvas):
