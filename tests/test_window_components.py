@@ -95,3 +95,19 @@ def test_a_window_off_the_image_is_refused_by_name():
     classifier = ColourClassifier(CLASSES)
     with pytest.raises(ValueError, match=r"window \(0, 0, 21, 5\) does not fit a 20x20 image"):
         components_in_windows(classifier, np.zeros((20, 20, 3), np.uint8), [(0, 0, 5, 5), (0, 0, 21, 5)], [1] * 8)
+
+
+def test_the_pipeline_sees_a_strided_frame_as_its_contiguous_copy():
+    from fieldnav.scene import parse_scene
+    from fieldnav.services.field_emu.render import Renderer
+    from fieldnav.services.vision.config import load_vision_config
+    from fieldnav.services.vision.pipeline import VisionPipeline
+    config = load_vision_config()
+    scene = parse_scene({"robot": {"id": 1, "x_mm": -300.0, "y_mm": 100.0}, "goal": {"x_mm": 500.0, "y_mm": 0.0},
+                         "obstacles": [{"shape": "circle", "center_mm": [0.0, 0.0], "radius_mm": 120.0}]}, "t")
+    frame = Renderer(scene, config.marker).render([(-300.0, 100.0, 0.5, 1)], 0.0)
+    wide = np.zeros((480, 1280, 3), np.uint8)
+    wide[:, ::2] = frame                                     # every other column: not adjacent pixels
+    strided = VisionPipeline(config).process(wide[:, ::2], 0, 0, 3.0)
+    plain = VisionPipeline(config).process(frame, 0, 0, 3.0)
+    assert strided == plain and not strided.robots[0].missing

@@ -219,6 +219,8 @@ class VisionPipeline:
         from capture until now, added to tracker.predict_latency_s for the prediction."""
         if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
             raise ValueError(f"expected an HxWx3 uint8 BGR image, got shape {image.shape} {image.dtype}")
+        if image.strides[1:] != (3, 1):
+            image = np.ascontiguousarray(image)   # the C kernels read rows of adjacent pixels
         height, width = image.shape[:2]
         calibrated = self.config.geometry.homography is not None
         given = mm_per_px if mm_per_px > 0 else None
