@@ -6,5 +6,5 @@ only because cffi's build hook is configured through setup().
 """
 from setuptools import setup
 
-setup(cffi_modules=["firmware/build_ffi.py:ffibuilder", "services/vision/build_ffi.py:ffibuilder",
-                     "services/field_emu/build_ffi.py:ffibuilder"])
+setup(cffi_modules=["firmware/build_ffi.py:ffibuilder", "services/build_kernels.py:vision_ffi",
+                     "services/build_kernels.py:render_ffi"])
