@@ -186,7 +186,7 @@ class VisionWorker:
     Forking costs more than the fork: afterwards every page either process writes is
     copied first (some 6000 pages, 20 MiB, in the demo scene's run: 15 % of the run's
     time). So one worker serves every run of the process; a run starts it on a fresh
-    pipeline. Colour tables and renderers the runner built before the fork come with it.
+    pipeline. Colour tables it maps from the disk cache (colour_classes.py), as any process does.
     """
 
     def __init__(self) -> None:
@@ -286,7 +286,6 @@ def make_vision(scene: Scene, seed: int, config: VisionConfig, robot_ids: list[i
     """
     if pipelined:
         cv2.setNumThreads(1)   # also stops the pool threads OpenCV may have started
-        VisionPipeline(config, robot_ids=robot_ids)   # builds its colour table before a fork, for the worker
         worker = shared_worker()
         if worker is not None:
             return ParallelVision(worker, scene, seed, config, robot_ids)

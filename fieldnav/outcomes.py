@@ -67,7 +67,7 @@ class TrapDetector:
         if not np.isfinite(track[:, 1:]).all():
             return 1.0  # no positions given: judge by progress alone
         t, xy = track[:, 0], track[:, 1:]
-        recent = t >= t[-1] - min(self.recent_s, self.window_s / 2)
+        recent = t >= t[-1] - self.recent_s
         gaps = xy[recent][:, None, :] - xy[None, :, :]
         near = np.hypot(gaps[..., 0], gaps[..., 1]) < REVISIT_RADIUS_MM
         older = t[None, :] < t[recent][:, None] - REVISIT_AGE_S
