@@ -1,5 +1,5 @@
 import sys
 
-from fieldnav.cli import main
+from fieldnav.apps.cli import main
 
 sys.exit(main())

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import argparse
 
-from fieldnav.bus import Bus, BusOptions, add_bus_arguments
-from fieldnav.lifecycle import setup_logging, stop_event_on_signals
+from fieldnav.core.bus import Bus, BusOptions, add_bus_arguments
+from fieldnav.core.lifecycle import setup_logging, stop_event_on_signals
 
 
 def main(argv: list[str]) -> int:

@@ -19,7 +19,7 @@ os.environ["XDG_CACHE_HOME"] = _CACHE      # before anything builds a table; sub
 def pytest_unconfigure(config):
     shutil.rmtree(_CACHE, ignore_errors=True)
 
-from fieldnav.bus import BusOptions
+from fieldnav.core.bus import BusOptions
 
 
 def free_port() -> int:

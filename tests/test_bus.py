@@ -4,9 +4,9 @@ from __future__ import annotations
 import threading
 import time
 
-from fieldnav.bus import Bus, Latest
-from fieldnav.keys import Keys
-from fieldnav.messages import WheelCommand, encode
+from fieldnav.core.bus import Bus, Latest
+from fieldnav.core.keys import Keys
+from fieldnav.core.messages import WheelCommand, encode
 
 
 def wait_until(predicate, timeout_s=5.0):
@@ -74,7 +74,7 @@ def test_numpy_values_encode_as_plain_msgpack():
     import msgspec
     import numpy as np
 
-    from fieldnav.messages import Obstacle
+    from fieldnav.core.messages import Obstacle
     data = encode(Obstacle(x_mm=np.float64(1.5), y_mm=np.float32(2.0), radius_mm=3.0,
                            contour_mm=np.array([[0.0, 1.0], [2.0, 3.0]])))
     plain = msgspec.msgpack.decode(data)          # any msgpack client reads it by field name

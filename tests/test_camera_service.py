@@ -12,9 +12,9 @@ import cv2
 import numpy as np
 import pytest
 
-from fieldnav.bus import Bus, BusOptions
-from fieldnav.messages import CameraFrame
-from fieldnav.services.field_emu.camera_service import CameraSource, is_live, parse_source
+from fieldnav.core.bus import Bus, BusOptions
+from fieldnav.core.messages import CameraFrame
+from fieldnav.services.camera.service import CameraSource, is_live, parse_source
 
 sys.path.insert(0, str(Path(__file__).parent))
 from conftest import free_port  # noqa: E402

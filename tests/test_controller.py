@@ -12,8 +12,8 @@ import time
 import numpy as np
 import pytest
 
-from fieldnav.messages import ControllerTrace, FieldPoses, Goal, Obstacle, RobotPose, encode
-from fieldnav.scene import parse_scene
+from fieldnav.core.messages import ControllerTrace, FieldPoses, Goal, Obstacle, RobotPose, encode
+from fieldnav.core.scene import parse_scene
 from fieldnav.services.planner import arbitration, layers
 from fieldnav.services.planner.controller import TRACE_FIELDS, NavigatorState, decide
 from fieldnav.services.planner.motion_control import wheel_speeds

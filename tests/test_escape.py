@@ -6,10 +6,10 @@ from pathlib import Path
 
 import numpy as np
 
-from fieldnav.lockstep import run_scenario
-from fieldnav.outcomes import TrapDetector
-from fieldnav.presets import get_preset
-from fieldnav.scene import load_scene
+from fieldnav.sim.lockstep import run_scenario
+from fieldnav.core.outcomes import TrapDetector
+from fieldnav.sim.presets import get_preset
+from fieldnav.core.scene import load_scene
 from fieldnav.services.planner.params import load_params
 
 SCENES = Path(__file__).resolve().parents[1] / "scenes"

@@ -14,15 +14,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from fieldnav.experiments import faithful_variant, run_experiment
-from fieldnav.messages import Obstacle
-from fieldnav.outcomes import TrapDetector
-from fieldnav.lockstep import RunResult
-from fieldnav.report import EXPECTATIONS, matches_thesis, verdict, write_report
-from fieldnav.scenario import main as scenario_main
-from fieldnav.scenario import reported_scenario_names, resolve_scene, scenario_names
+from fieldnav.sim.experiments import faithful_variant, run_experiment
+from fieldnav.core.messages import Obstacle
+from fieldnav.core.outcomes import TrapDetector
+from fieldnav.sim.lockstep import RunResult
+from fieldnav.apps.report import EXPECTATIONS, matches_thesis, verdict, write_report
+from fieldnav.apps.scenario import main as scenario_main
+from fieldnav.apps.scenario import reported_scenario_names, resolve_scene, scenario_names
 from fieldnav.services.planner.perception import Perception
-from fieldnav.variants import VARIANTS
+from fieldnav.sim.variants import VARIANTS
 
 PERCEPTION = [pytest.param(True, id="truth"), pytest.param(False, id="vision")]
 THESIS_SCENARIOS = [n for n in scenario_names() if n.startswith(("exp", "dynamic", "forces"))]

@@ -10,10 +10,10 @@ import sys
 import time
 from pathlib import Path
 
-from fieldnav.bus import Bus, BusOptions, Latest
-from fieldnav.launcher import Launcher
-from fieldnav.messages import LinkStats, RobotTruth
-from fieldnav.topology import load_topology
+from fieldnav.core.bus import Bus, BusOptions, Latest
+from fieldnav.apps.launcher import Launcher
+from fieldnav.core.messages import LinkStats, RobotTruth
+from fieldnav.core.topology import load_topology
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).parent))
@@ -149,13 +149,13 @@ def test_radio_reopens_a_port_that_vanished_and_came_back(tmp_path):
     radio = subprocess.Popen([sys.executable, "-m", "fieldnav", "radio", "--connect", endpoint, "--port", str(link),
                               "--robots", "1", "--stats-hz", "5"], stderr=subprocess.PIPE, text=True)
     master, slave = make_pty()
-    from fieldnav.launcher import endpoint_host_port, wait_for_port
+    from fieldnav.apps.launcher import endpoint_host_port, wait_for_port
     assert wait_for_port(*endpoint_host_port(endpoint), timeout_s=10)
     try:
         stats: Latest[LinkStats] = Latest()
         with Bus("test", BusOptions(connect=[endpoint], mode="client")) as bus:
             bus.subscribe(bus.keys.radio_stats("radio0"), LinkStats, stats.put)
-            from fieldnav.messages import WheelCommand
+            from fieldnav.core.messages import WheelCommand
             pub = bus.publisher(bus.keys.cmd(1))
 
             def drive_for(seconds):
@@ -204,7 +204,7 @@ def test_two_host_topology_runs_as_two_launchers(tmp_path):
                 [sys.executable, "-m", "fieldnav", "up", str(topo), "--host", host,
                  "--run-dir", str(tmp_path / host), "--quiet"], stderr=subprocess.DEVNULL))
             if host == "field-pc":
-                from fieldnav.launcher import endpoint_host_port, wait_for_port
+                from fieldnav.apps.launcher import endpoint_host_port, wait_for_port
                 assert wait_for_port(*endpoint_host_port(f"tcp/127.0.0.1:{port}"), timeout_s=15)
         with Bus("test", BusOptions(connect=[f"tcp/127.0.0.1:{port}"], mode="client")) as bus:
             bus.subscribe(bus.keys.truth(1), RobotTruth, truths.put)

@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fieldnav.lockstep import run_scenario
-from fieldnav.presets import PRESETS, get_preset
-from fieldnav.scene import load_scene
-from fieldnav.variants import variant_setup
+from fieldnav.sim.lockstep import run_scenario
+from fieldnav.sim.presets import PRESETS, get_preset
+from fieldnav.core.scene import load_scene
+from fieldnav.sim.variants import variant_setup
 
 DEMO = Path(__file__).resolve().parents[1] / "scenes" / "demo.toml"
 
@@ -73,11 +73,11 @@ def test_lockstep_benchmark_prints_its_figures():
 PIPELINE_CHECK = r"""
 import json, sys
 import numpy as np
-import fieldnav.lockstep as L
-import fieldnav.lockstep_vision as LV
-from fieldnav.presets import get_preset
-from fieldnav.scene import load_scene
-from fieldnav.variants import variant_setup
+import fieldnav.sim.lockstep as L
+import fieldnav.sim.vision_worker as LV
+from fieldnav.sim.presets import get_preset
+from fieldnav.core.scene import load_scene
+from fieldnav.sim.variants import variant_setup
 used = []
 make = LV.make_vision
 def spy(*a, **k):
@@ -109,8 +109,8 @@ def test_pipelined_vision_gives_the_same_run_as_inline():
 
 
 def test_vision_stays_inline_where_a_fork_is_unsafe():
-    from fieldnav.bus import Bus, BusOptions
-    from fieldnav.lockstep_vision import InlineVision, fork_is_safe, make_vision, stop_shared_worker
+    from fieldnav.core.bus import Bus, BusOptions
+    from fieldnav.sim.vision_worker import InlineVision, fork_is_safe, make_vision, stop_shared_worker
     from fieldnav.services.vision.config import load_vision_config
     stop_shared_worker()                                  # one forked by an earlier test would be reused
     with Bus("test", BusOptions()):                       # a Zenoh session: its runtime threads run

@@ -7,9 +7,9 @@ import sys
 import time
 from pathlib import Path
 
-from fieldnav.bus import Bus, BusOptions, Latest
-from fieldnav.launcher import endpoint_host_port, wait_for_port
-from fieldnav.messages import ControllerTrace, FieldPoses, Goal, Obstacle, RobotPose, WheelCommand
+from fieldnav.core.bus import Bus, BusOptions, Latest
+from fieldnav.apps.launcher import endpoint_host_port, wait_for_port
+from fieldnav.core.messages import ControllerTrace, FieldPoses, Goal, Obstacle, RobotPose, WheelCommand
 from fieldnav.services.planner.main import parse_assignment
 
 sys.path.insert(0, str(Path(__file__).parent))

@@ -1,7 +1,7 @@
 """The radio's scheduling under a fake clock: latest value only, budget, no stale commands."""
 from __future__ import annotations
 
-from fieldnav.messages import WheelCommand
+from fieldnav.core.messages import WheelCommand
 from fieldnav.services.radio.packet import frame_bytes
 from fieldnav.services.radio.scheduler import (CMD_STALE_S, REPEAT_PERIOD_S, REPEAT_WINDOW_S,
                                                LinkScheduler, air_time_s)

@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from fieldnav.scene import parse_scene
+from fieldnav.core.scene import parse_scene
 import cv2
 
 from fieldnav.services.field_emu.render import FrameCanvas, Renderer, blend_onto, expose_into

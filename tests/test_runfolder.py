@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from fieldnav.messages import ControllerTrace
+from fieldnav.core.messages import ControllerTrace
 from fieldnav.runfolder import TRACE_COLUMNS, RunRecorder
 from fieldnav.runfolder import annotate, plots
 from fieldnav.runfolder.field_to_image import FieldToImage

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from fieldnav.topology import TopologyError, command_for, load_topology
+from fieldnav.core.topology import TopologyError, command_for, load_topology
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -79,7 +79,7 @@ def test_missing_file_and_bad_toml(tmp_path):
 
 
 def test_up_overrides_router_listen_and_namespace(tmp_path):
-    from fieldnav.launcher import with_overrides
+    from fieldnav.apps.launcher import with_overrides
     topology = with_overrides(load_topology(REPO / "deploy" / "demo.toml"),
                               "tcp/10.0.0.5:7448", "tcp/0.0.0.0:7448", "teamB")
     router, planner = (next(p for p in topology.processes if p.service == s) for s in ("router", "planner"))

@@ -10,9 +10,9 @@ import cv2
 import numpy as np
 import pytest
 
-from fieldnav.scene import parse_scene
+from fieldnav.core.scene import parse_scene
 from fieldnav.services.field_emu.render import Renderer
-from fieldnav.services.vision import cli
+from fieldnav.services.vision.tools import detect as cli
 from fieldnav.services.vision.config import VisionConfigError, load_vision_config
 from fieldnav.services.vision.pipeline import VisionPipeline
 

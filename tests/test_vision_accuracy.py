@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from fieldnav.services.vision import bench, testset
-from fieldnav.services.vision.accuracy import evaluate, format_table
+from fieldnav.services.vision.tools import bench, testset
+from fieldnav.services.vision.tools.accuracy import evaluate, format_table
 from fieldnav.services.vision.config import load_vision_config
 
 CONFIG = load_vision_config()

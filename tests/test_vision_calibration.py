@@ -13,11 +13,11 @@ import cv2
 import numpy as np
 import pytest
 
-from fieldnav.bus import Bus, BusOptions, Latest
-from fieldnav.messages import CameraFrame, FieldPoses
-from fieldnav.scene import parse_scene
+from fieldnav.core.bus import Bus, BusOptions, Latest
+from fieldnav.core.messages import CameraFrame, FieldPoses
+from fieldnav.core.scene import parse_scene
 from fieldnav.services.field_emu.render import Renderer
-from fieldnav.services.vision import calibrate
+from fieldnav.services.vision.tools import calibrate
 from fieldnav.services.vision.config import MarkerConfig, load_vision_config
 from fieldnav.services.vision.field_mapping import mapping_for
 from fieldnav.services.vision.pipeline import VisionPipeline

@@ -9,9 +9,9 @@ from dataclasses import replace
 
 import pytest
 
-from fieldnav.scene import parse_scene
+from fieldnav.core.scene import parse_scene
 from fieldnav.services.field_emu.render import Renderer
-from fieldnav.services.vision import testset
+from fieldnav.services.vision.tools import testset
 from fieldnav.services.vision.config import default_config_text, load_vision_config, parse_vision_config
 from fieldnav.services.vision.pipeline import VisionPipeline
 
@@ -177,7 +177,7 @@ def test_windowed_tracking_between_whole_image_passes_finds_the_same_poses():
     windows around the previous finds; the poses come out as with a pass every frame."""
     import dataclasses
 
-    from fieldnav.scene import load_scene
+    from fieldnav.core.scene import load_scene
     from fieldnav.services.field_emu.render import Renderer
     from fieldnav.services.vision.config import load_vision_config
     from fieldnav.services.vision.pipeline import VisionPipeline

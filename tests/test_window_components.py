@@ -98,7 +98,7 @@ def test_a_window_off_the_image_is_refused_by_name():
 
 
 def test_the_pipeline_sees_a_strided_frame_as_its_contiguous_copy():
-    from fieldnav.scene import parse_scene
+    from fieldnav.core.scene import parse_scene
     from fieldnav.services.field_emu.render import Renderer
     from fieldnav.services.vision.config import load_vision_config
     from fieldnav.services.vision.pipeline import VisionPipeline

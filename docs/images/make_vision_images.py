@@ -17,9 +17,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from fieldnav.scene import parse_scene
+from fieldnav.core.scene import parse_scene
 from fieldnav.services.field_emu.render import Renderer
-from fieldnav.services.vision import calibrate
+from fieldnav.services.vision.tools import calibrate
 from fieldnav.services.vision.config import MarkerConfig
 
 HERE = Path(__file__).resolve().parent

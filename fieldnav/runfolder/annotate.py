@@ -26,7 +26,7 @@ import math
 import cv2
 import numpy as np
 
-from fieldnav.messages import ControllerTrace
+from fieldnav.core.messages import ControllerTrace
 from fieldnav.runfolder.field_to_image import DRAW_SHIFT, FieldToImage, fixed_length, fixed_point
 from fieldnav.runfolder.text_box import TextLine, draw_text_block, text_block_size
 

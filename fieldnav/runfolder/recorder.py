@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fieldnav.messages import ControllerTrace
+from fieldnav.core.messages import ControllerTrace
 from fieldnav.runfolder import annotate
 from fieldnav.runfolder.field_to_image import FieldToImage
 from fieldnav.runfolder.motion_history import PathSample, render_motion_history

@@ -45,7 +45,7 @@ import cv2
 import numpy as np
 
 from fieldnav._render_kernels import ffi, lib
-from fieldnav.scene import ObstacleShape, Scene
+from fieldnav.core.scene import ObstacleShape, Scene
 from fieldnav.services.vision.config import MarkerConfig
 
 SUPERSAMPLE = 4          # drawing resolution per output pixel, each axis (a power of 2)

@@ -9,11 +9,11 @@ from __future__ import annotations
 import argparse
 import time
 
-from fieldnav.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
-from fieldnav.lifecycle import setup_logging, stop_event_on_signals
-from fieldnav.messages import CameraFrame, RobotTruth
-from fieldnav.scene import load_scene
-from fieldnav.tomlfields import FieldError
+from fieldnav.core.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
+from fieldnav.core.lifecycle import setup_logging, stop_event_on_signals
+from fieldnav.core.messages import CameraFrame, RobotTruth
+from fieldnav.core.scene import load_scene
+from fieldnav.core.tomlfields import FieldError
 from fieldnav.services.field_emu.render import Renderer
 from fieldnav.services.vision.config import load_vision_config
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from fieldnav.messages import ControllerTrace
+from fieldnav.core.messages import ControllerTrace
 
 from . import arbitration, layers
 from .motion_control import wheel_speeds

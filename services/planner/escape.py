@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fieldnav.outcomes import TrapDetector
+from fieldnav.core.outcomes import TrapDetector
 
 from .controller import Decision, NavigatorState, decide
 from .motion_control import wheel_speeds

@@ -8,7 +8,7 @@ import tomllib
 
 import msgspec
 
-from fieldnav.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
+from fieldnav.core.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
 
 SUBSCRIBER_SETTLE_S = 0.5  # time for the new session's route to reach the planner before publishing
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import fieldnav
-from fieldnav.tomlfields import FieldError, Table, load_toml
+from fieldnav.core.tomlfields import FieldError, Table, load_toml
 
 DEFAULT_PARAMS_PATH = Path(fieldnav.__file__).resolve().parent / "data" / "controller.toml"
 

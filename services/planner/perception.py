@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fieldnav.messages import FieldPoses, Obstacle
+from fieldnav.core.messages import FieldPoses, Obstacle
 
 ROBOT_RADIUS_MM = 90.0  # small-size league robots fit a 180 mm circle (thesis 1.2.6.1)
 # Obstacles that come without a contour (other robots, circles from a simple vision
@@ -83,7 +83,7 @@ class Perception:
     robot_theta_rad: float
     goal_xy_mm: tuple[float, float] | None
     goal_radius_mm: float
-    # fieldnav.messages.Obstacle; contour_mm may be any (N, 2) array-like, or empty.
+    # fieldnav.core.messages.Obstacle; contour_mm may be any (N, 2) array-like, or empty.
     obstacles: list[Obstacle]
     robot_radius_mm: float = ROBOT_RADIUS_MM
     # (points (N, 2), x (N,), y (N,), owner index (N,)), built on first use.

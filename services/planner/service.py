@@ -15,13 +15,13 @@ import time
 
 import msgspec
 
-from fieldnav.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
-from fieldnav.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
-from fieldnav.messages import ControllerTrace, FieldPoses, WheelCommand
+from fieldnav.core.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
+from fieldnav.core.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
+from fieldnav.core.messages import ControllerTrace, FieldPoses, WheelCommand
 from fieldnav.services.planner.params import load_params
 from fieldnav.services.planner.perception import Perception
 from fieldnav.services.planner.registry import get_navigator, new_state
-from fieldnav.tomlfields import FieldError
+from fieldnav.core.tomlfields import FieldError
 
 POSES_MAX_AGE_S = 0.5     # poses older than this are stale on arrival and dropped
 POSES_TIMEOUT_S = 0.3     # no poses for this long: command the robots to stop

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from fieldnav.messages import WheelCommand
+from fieldnav.core.messages import WheelCommand
 from fieldnav.services.radio.packet import BITS_PER_SERIAL_BYTE, encode_frame, frame_bytes
 
 CMD_STALE_S = 0.35        # a command older than this (from its camera frame) is never sent

@@ -18,9 +18,9 @@ from collections import deque
 import numpy as np
 import serial
 
-from fieldnav.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
-from fieldnav.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
-from fieldnav.messages import LinkStats, RadioTx, WheelCommand
+from fieldnav.core.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
+from fieldnav.core.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
+from fieldnav.core.messages import LinkStats, RadioTx, WheelCommand
 from fieldnav.services.radio.scheduler import CMD_STALE_S, LinkScheduler
 
 REOPEN_PERIOD_S = 0.5     # how often a vanished port is tried again

@@ -16,10 +16,10 @@ import time
 import tty
 from pathlib import Path
 
-from fieldnav.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
-from fieldnav.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
-from fieldnav.messages import RadioTx, RobotTruth
-from fieldnav.scene import SceneError, load_scene
+from fieldnav.core.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
+from fieldnav.core.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
+from fieldnav.core.messages import RadioTx, RobotTruth
+from fieldnav.core.scene import SceneError, load_scene
 from fieldnav.services.robot_emu.noisy_link import NoisyLink
 from fieldnav.services.robot_emu.robot import EmulatedRobot
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from fieldnav.tomlfields import FieldError, Table, load_toml
+from fieldnav.core.tomlfields import FieldError, Table, load_toml
 
 HUE_MAX = 179  # OpenCV 8-bit HSV: hue is half degrees, 0-179
 

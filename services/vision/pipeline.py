@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from fieldnav.messages import FieldPoses, Goal, Obstacle
+from fieldnav.core.messages import FieldPoses, Goal, Obstacle
 from fieldnav.services.vision.colour_classes import MAX_CLASSES, ColourClassifier
 from fieldnav.services.vision.config import ColourThreshold, VisionConfig
 from fieldnav.services.vision.field_mapping import mapping_for

@@ -14,13 +14,13 @@ import time
 import cv2
 import numpy as np
 
-from fieldnav.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
-from fieldnav.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
-from fieldnav.messages import CameraFrame, FieldPoses
+from fieldnav.core.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
+from fieldnav.core.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
+from fieldnav.core.messages import CameraFrame, FieldPoses
 from fieldnav.services.vision.config import load_vision_config
 from fieldnav.services.vision.config_watch import ConfigWatch
 from fieldnav.services.vision.pipeline import VisionPipeline
-from fieldnav.tomlfields import FieldError
+from fieldnav.core.tomlfields import FieldError
 
 FRAME_MAX_AGE_S = 0.5  # older frames are dropped: their poses would be stale on arrival
 WAIT_PERIOD_S = 0.1    # how often the loop looks at the stop request when no frame comes

@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from fieldnav.messages import RobotPose
+from fieldnav.core.messages import RobotPose
 from fieldnav.services.vision.config import TrackerConfig
 
 NS_PER_S = 1_000_000_000

@@ -19,10 +19,10 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from fieldnav.scene import ObstacleShape
+from fieldnav.core.scene import ObstacleShape
 from fieldnav.services.vision.config import VisionConfig
 from fieldnav.services.vision.pipeline import VisionPipeline
-from fieldnav.services.vision.testset import Case
+from fieldnav.services.vision.tools.testset import Case
 
 MATCH_ROBOT_MM = 60.0            # a detection this close to a true robot is that robot
 MATCH_OBSTACLE_MIN_MM = 15.0

@@ -11,8 +11,8 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from fieldnav.keys import Keys
-from fieldnav.tomlfields import FieldError, Table, load_toml
+from fieldnav.core.keys import Keys
+from fieldnav.core.tomlfields import FieldError, Table, load_toml
 
 
 class TopologyError(FieldError):
@@ -200,7 +200,7 @@ def parse_topology(data: dict, source: Path) -> Topology:
 
     emulated_links = {p.options["link"] for p in processes if p.service == "robot-emu"}
     if scene is not None and emulated_links:
-        from fieldnav.scene import SceneError, load_scene   # only topologies that emulate robots need it
+        from fieldnav.core.scene import SceneError, load_scene   # only topologies that emulate robots need it
         try:
             starts = {r.id for r in load_scene(scene).robots}
         except SceneError as exc:

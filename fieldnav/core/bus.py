@@ -19,10 +19,10 @@ from typing import Callable, Generic, TypeVar
 import msgspec
 import zenoh
 
-from fieldnav.keys import Keys
-from fieldnav.messages import decoder, encode
+from fieldnav.core.keys import Keys
+from fieldnav.core.messages import decoder, encode
 
-log = logging.getLogger("fieldnav.bus")
+log = logging.getLogger("fieldnav.core.bus")
 
 M = TypeVar("M", bound=msgspec.Struct)
 

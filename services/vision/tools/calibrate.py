@@ -32,7 +32,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from fieldnav.services.vision import toml_writer
+from fieldnav.services.vision.tools import toml_writer
 from fieldnav.services.vision.colour_classes import ColourClassifier
 from fieldnav.services.vision.config import (HUE_MAX, VisionConfig, VisionConfigError,
                                              load_vision_config)

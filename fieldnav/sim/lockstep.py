@@ -18,18 +18,18 @@ from typing import Callable
 
 import numpy as np
 
-from fieldnav.messages import ControllerTrace, FieldPoses
-from fieldnav.outcomes import OscillationCounter, TrapDetector
-from fieldnav.presets import Preset
-from fieldnav.scene import Scene
+from fieldnav.core.messages import ControllerTrace, FieldPoses
+from fieldnav.core.outcomes import OscillationCounter, TrapDetector
+from fieldnav.sim.presets import Preset
+from fieldnav.core.scene import Scene
 from fieldnav.services.planner.params import ControllerParams
 from fieldnav.services.planner.perception import Perception
 from fieldnav.services.planner.registry import get_navigator, new_state
 from fieldnav.services.radio.packet import encode_frame
 from fieldnav.services.robot_emu.robot import EmulatedRobot
 from fieldnav.services.vision.config import load_vision_config
-from fieldnav.lockstep_vision import cached_renderer, make_vision
-from fieldnav.world import ROBOT_RADIUS_MM, CollisionCounter, clearance_mm
+from fieldnav.sim.vision_worker import cached_renderer, make_vision
+from fieldnav.core.world import ROBOT_RADIUS_MM, CollisionCounter, clearance_mm
 
 TICK_NS = 10_000_000            # the firmware's 10 ms timer tick
 TICK_S = TICK_NS / 1e9
@@ -97,7 +97,7 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
     folder there (``movie=False`` leaves out the movie, the slowest part of it).
     ``pipelined`` lets vision work on the other core while the runner drives the
     robot to the next frame, where the preset's vision delay leaves time for it
-    (lockstep_vision.py); the run comes out the same either way.
+    (vision_worker.py); the run comes out the same either way.
     """
     wall_start = time.perf_counter()
     rng = np.random.default_rng(seed)
@@ -154,7 +154,7 @@ def _run(scene, navigator, params, preset, seed, truth, variant_label, record_di
             t_s = t_ns / 1e9
             frames += 1
             path.append((t_s, robot.x_mm, robot.y_mm, robot.theta_rad))
-            # What moved; vision composes the frame from it (lockstep_vision.py).
+            # What moved; vision composes the frame from it (vision_worker.py).
             patches = None if renderer is None else renderer.draw_moving([robot], t_s)
             if record_dir is not None:
                 image = renderer.compose(patches)

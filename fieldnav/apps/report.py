@@ -19,12 +19,12 @@ from pathlib import Path
 
 import cv2
 
-from fieldnav.experiments import faithful_variant, run_experiment
-from fieldnav.lockstep import RunResult
+from fieldnav.sim.experiments import faithful_variant, run_experiment
+from fieldnav.sim.lockstep import RunResult
 from fieldnav.runfolder.recorder import MOTION_HISTORY_PNG
-from fieldnav.scenario import reported_scenario_names, scene_dir
-from fieldnav.scene import Scene, load_scene
-from fieldnav.variants import VARIANTS
+from fieldnav.apps.scenario import reported_scenario_names, scene_dir
+from fieldnav.core.scene import Scene, load_scene
+from fieldnav.sim.variants import VARIANTS
 
 REPORT_MD = "report.md"
 IMAGE_DIR = "images"

@@ -11,10 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-from fieldnav.lockstep import RunResult, run_scenario
-from fieldnav.presets import get_preset
-from fieldnav.scene import Scene
-from fieldnav.variants import variant_setup
+from fieldnav.sim.lockstep import RunResult, run_scenario
+from fieldnav.sim.presets import get_preset
+from fieldnav.core.scene import Scene
+from fieldnav.sim.variants import variant_setup
 
 
 @dataclass

@@ -19,8 +19,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from fieldnav.lifecycle import stop_event_on_signals
-from fieldnav.topology import Process, Topology, TopologyError, command_for, load_topology
+from fieldnav.core.lifecycle import stop_event_on_signals
+from fieldnav.core.topology import Process, Topology, TopologyError, command_for, load_topology
 
 STOP_GRACE_S = 5.0          # a child gets this long after SIGTERM before SIGKILL
 ROUTER_READY_TIMEOUT_S = 10.0

@@ -17,10 +17,10 @@ import time
 def lockstep_main(argv: list[str]) -> int:
     import cv2
 
-    from fieldnav.lockstep import run_scenario
-    from fieldnav.presets import PRESETS, get_preset
-    from fieldnav.scenario import resolve_scene
-    from fieldnav.variants import variant_setup
+    from fieldnav.sim.lockstep import run_scenario
+    from fieldnav.sim.presets import PRESETS, get_preset
+    from fieldnav.apps.scenario import resolve_scene
+    from fieldnav.sim.variants import variant_setup
 
     parser = argparse.ArgumentParser(prog="fieldnav bench lockstep",
                                      description="Speed of the lockstep runner against real time.")
@@ -70,7 +70,7 @@ def main(argv: list[str]) -> int:
         print(__doc__)
         return 0
     if argv[0] == "vision":
-        from fieldnav.services.vision.bench import main as vision_main
+        from fieldnav.services.vision.tools.bench import main as vision_main
         return vision_main(argv[1:])
     if argv[0] == "lockstep":
         return lockstep_main(argv[1:])

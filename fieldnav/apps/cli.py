@@ -10,19 +10,19 @@ import sys
 
 # subcommand -> (module:function taking argv and returning an exit code, one-line help)
 SUBCOMMANDS = {
-    "demo": ("fieldnav.demo:main", "run the whole loop in emulation and write a run folder"),
-    "up": ("fieldnav.launcher:main", "start the processes of a topology file (deploy/*.toml)"),
+    "demo": ("fieldnav.apps.demo:main", "run the whole loop in emulation and write a run folder"),
+    "up": ("fieldnav.apps.launcher:main", "start the processes of a topology file (deploy/*.toml)"),
     "router": ("fieldnav.services.router:main", "a Zenoh router for the other processes"),
     "field-emu": ("fieldnav.services.field_emu.service:main", "emulated field and overhead camera"),
-    "camera": ("fieldnav.services.field_emu.camera_service:main", "a real camera through OpenCV"),
+    "camera": ("fieldnav.services.camera.service:main", "a real camera through OpenCV"),
     "robot-emu": ("fieldnav.services.robot_emu.service:main", "emulated robots (firmware C code in the loop)"),
     "vision": ("fieldnav.services.vision.main:main", "vision service, or `vision calibrate` (geometry and colours)"),
     "planner": ("fieldnav.services.planner.main:main", "planner service, or `planner set KEY=VALUE` to tune it live"),
     "radio": ("fieldnav.services.radio.main:main", "radio service, or `radio encode` to print a frame"),
     "firmware": ("fieldnav.services.robot_emu.feed_cli:main", "`firmware feed FILE|-`: run bytes through the parser"),
-    "detect": ("fieldnav.services.vision.cli:main", "detect robots, goal and obstacles in one image"),
-    "scenario": ("fieldnav.scenario:main", "run thesis experiments in the lockstep runner; report"),
-    "bench": ("fieldnav.bench:main", "benchmarks (vision, lockstep runner)"),
+    "detect": ("fieldnav.services.vision.tools.detect:main", "detect robots, goal and obstacles in one image"),
+    "scenario": ("fieldnav.apps.scenario:main", "run thesis experiments in the lockstep runner; report"),
+    "bench": ("fieldnav.apps.bench:main", "benchmarks (vision, lockstep runner)"),
 }
 
 

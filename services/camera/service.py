@@ -24,9 +24,9 @@ from typing import Callable
 import cv2
 import numpy as np
 
-from fieldnav.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
-from fieldnav.lifecycle import setup_logging, stop_event_on_signals
-from fieldnav.messages import CameraFrame
+from fieldnav.core.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
+from fieldnav.core.lifecycle import setup_logging, stop_event_on_signals
+from fieldnav.core.messages import CameraFrame
 
 RETRY_S = 1.0        # a closed or failed source is reopened this often
 WAIT_PERIOD_S = 0.1  # how often the publishing loop looks at the stop request

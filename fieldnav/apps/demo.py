@@ -24,13 +24,13 @@ from pathlib import Path
 
 import numpy as np
 
-from fieldnav.bus import Bus, BusOptions
-from fieldnav.launcher import Launcher
-from fieldnav.messages import CameraFrame, ControllerTrace, FieldPoses, LinkStats, RadioTx, RobotTruth, WheelCommand
+from fieldnav.core.bus import Bus, BusOptions
+from fieldnav.apps.launcher import Launcher
+from fieldnav.core.messages import CameraFrame, ControllerTrace, FieldPoses, LinkStats, RadioTx, RobotTruth, WheelCommand
 from fieldnav.runfolder.recorder import RunRecorder
-from fieldnav.scene import Scene, load_scene
-from fieldnav.topology import TopologyError, load_topology
-from fieldnav.world import ROBOT_RADIUS_MM, CollisionCounter, clearance_mm
+from fieldnav.core.scene import Scene, load_scene
+from fieldnav.core.topology import TopologyError, load_topology
+from fieldnav.core.world import ROBOT_RADIUS_MM, CollisionCounter, clearance_mm
 
 REACH_TOLERANCE_MM = 40.0   # the robot has reached the goal when its body is this close to the goal disc
 STARTUP_TIMEOUT_S = 30.0    # the first ground truth must arrive within this long

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fieldnav.scene import ObstacleShape, Scene, parse_scene
+from fieldnav.core.scene import ObstacleShape, Scene, parse_scene
 from fieldnav.services.field_emu.render import Renderer
 from fieldnav.services.vision.config import MarkerConfig
 

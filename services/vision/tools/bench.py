@@ -20,8 +20,8 @@ import time
 
 import cv2
 
-from fieldnav.services.vision import testset
-from fieldnav.services.vision.accuracy import evaluate, format_table
+from fieldnav.services.vision.tools import testset
+from fieldnav.services.vision.tools.accuracy import evaluate, format_table
 from fieldnav.services.vision.config import VisionConfig, VisionConfigError, load_vision_config
 from fieldnav.services.vision.pipeline import VisionPipeline
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fieldnav.tomlfields import FieldError, Table, load_toml
+from fieldnav.core.tomlfields import FieldError, Table, load_toml
 
 
 class SceneError(FieldError):

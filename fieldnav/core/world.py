@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from fieldnav.scene import ObstacleShape
+from fieldnav.core.scene import ObstacleShape
 
 ROBOT_RADIUS_MM = 90.0  # the robot's body (the dark marker disc), mm
 

@@ -33,8 +33,8 @@ import time
 import cv2
 import numpy as np
 
-from fieldnav.messages import FieldPoses, decoder, encode
-from fieldnav.scene import Scene
+from fieldnav.core.messages import FieldPoses, decoder, encode
+from fieldnav.core.scene import Scene
 from fieldnav.services.field_emu.render import FrameCanvas, FramePatches, Renderer
 from fieldnav.services.vision.config import MarkerConfig, VisionConfig
 from fieldnav.services.vision.pipeline import VisionPipeline

@@ -7,7 +7,7 @@
 A scenario is a scene file in ``scenes/`` (``exp01-…`` to ``exp12-…`` after chapter 4
 of the thesis), or a path to any scene file.  A scene whose ``[extra]`` says
 ``report = false`` (the demo, the multi-robot scene) runs by name but is left out of
-``run all`` and of the report.  A variant is a name of ``fieldnav.variants.VARIANTS``,
+``run all`` and of the report.  A variant is a name of ``fieldnav.sim.variants.VARIANTS``,
 a registered navigator, or a plug-in (``package.module:function``, ``file.py:function``).
 """
 from __future__ import annotations
@@ -19,10 +19,10 @@ import sys
 from importlib import resources
 from pathlib import Path
 
-from fieldnav.presets import PRESETS, get_preset
-from fieldnav.scene import Scene, SceneError, load_scene
+from fieldnav.sim.presets import PRESETS, get_preset
+from fieldnav.core.scene import Scene, SceneError, load_scene
 from fieldnav.services.planner.registry import NavigatorError
-from fieldnav.variants import VARIANTS, variant_setup
+from fieldnav.sim.variants import VARIANTS, variant_setup
 
 
 def scene_dir() -> Path:
@@ -91,7 +91,7 @@ class Progress:
 
 
 def run_one(scene: Scene, variant: str, preset: str, seed: int, truth: bool, out: Path | None, show: bool):
-    from fieldnav.lockstep import run_scenario
+    from fieldnav.sim.lockstep import run_scenario
 
     navigator, params = variant_setup(variant)
     progress = Progress(f"{scene.name} {variant} {preset}", show)
@@ -134,7 +134,7 @@ def main(argv: list[str]) -> int:
         print("\nvariants:", ", ".join(VARIANTS))
         return 0
     if args.command == "report":
-        from fieldnav.report import write_report
+        from fieldnav.apps.report import write_report
         try:
             variants = [check_variant(v) for v in args.variant] if args.variant else None
         except NavigatorError as exc:

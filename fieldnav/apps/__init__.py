@@ -1,0 +1,1 @@
+"""The commands people run: the CLI, demo, launcher, scenarios and report, benchmarks."""

@@ -1,0 +1,1 @@
+"""Simulation: the lockstep runner, its vision worker, realism presets, the navigator variants, experiments."""

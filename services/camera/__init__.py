@@ -1,0 +1,1 @@
+"""A real camera (device index, video file or stream URL) through OpenCV."""

@@ -1,0 +1,1 @@
+"""Vision's tools beside the service: calibration, detection of one image, accuracy test set, benchmarks."""
