@@ -19,7 +19,8 @@ from fieldnav.services.planner.controller import TRACE_FIELDS, NavigatorState, d
 from fieldnav.services.planner.motion_control import wheel_speeds
 from fieldnav.services.planner.obstacle_models import closest_point, pies
 from fieldnav.services.planner.params import ParamsError, load_params
-from fieldnav.services.planner.perception import Perception, circle_outline_mm
+from fieldnav.core.geometry import circle_outline
+from fieldnav.services.planner.perception import Perception
 from fieldnav.services.planner.registry import NavigatorError, get_navigator, list_navigators, new_state
 from fieldnav.services.planner.speed_laws import distance_cos_speed
 
@@ -56,7 +57,7 @@ def run(perception, params, **overrides):
 @pytest.mark.parametrize("model", ["closest_point", "pies", "circles"])
 def test_obstacle_dead_ahead_takes_full_weight_and_turns_90_toward_goal_side(params, model):
     goal_left = (800.0, 300.0)
-    obstacles = [Obstacle(x_mm=250.0, y_mm=0.0, radius_mm=50.0, contour_mm=circle_outline_mm(250.0, 0.0, 50.0))]
+    obstacles = [Obstacle(x_mm=250.0, y_mm=0.0, radius_mm=50.0, contour_mm=circle_outline(250.0, 0.0, 50.0, 10.0))]
     for arb in ("original", "modified"):
         d = run(view(goal_left, obstacles), params, obstacle_model=model, arbitration=arb,
                 goal_distance_rule=False)
@@ -434,7 +435,7 @@ def test_state_records_decisions(params):
 def benchmark_scene():
     obstacles = []
     for i, (x, y) in enumerate([(250, 150), (300, -120), (150, 250), (400, 0), (-300, 100)]):
-        outline = circle_outline_mm(x, y, 60 + 5 * i, spacing_mm=2 * math.pi * (60 + 5 * i) / 100)
+        outline = circle_outline(x, y, 60 + 5 * i, spacing_mm=2 * math.pi * (60 + 5 * i) / 100)
         obstacles.append(Obstacle(x_mm=x, y_mm=y, radius_mm=60 + 5 * i, contour_mm=outline.tolist()))
     return obstacles
 

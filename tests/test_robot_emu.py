@@ -8,7 +8,8 @@ import pytest
 
 from fieldnav.services.radio.packet import encode_frame
 from fieldnav.services.robot_emu.firmware import Firmware, default_config
-from fieldnav.services.robot_emu.kinematics import body_velocity, integrate_arc, wrap_angle
+from fieldnav.core.geometry import wrap_angle
+from fieldnav.services.robot_emu.kinematics import body_velocity, integrate_arc
 from fieldnav.services.robot_emu.motor import MotorParams, WheelDrive
 from fieldnav.services.robot_emu.noisy_link import NoisyLink
 from fieldnav.services.robot_emu.robot import TICK_S, EmulatedRobot, RobotParams
@@ -126,7 +127,7 @@ def test_kinematics_thesis_2_3_1():
         pose = integrate_arc(*pose, s_l / 7, s_r / 7, base)
     assert pose == pytest.approx((radius, radius, math.pi / 2))
     assert integrate_arc(0.0, 0.0, 0.0, s_l, s_r, base) == pytest.approx((radius, radius, math.pi / 2))
-    assert wrap_angle(3 * math.pi) == pytest.approx(-math.pi)
+    assert wrap_angle(3 * math.pi) == pytest.approx(math.pi)
 
 
 def test_robot_drives_a_circle_and_heading_follows_the_wheels():

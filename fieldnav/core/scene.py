@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fieldnav.core.geometry import circle_outline, polygon_area
 from fieldnav.core.tomlfields import FieldError, Table, load_toml
 
 
@@ -58,10 +59,7 @@ class ObstacleShape:
     def outline_mm(self, spacing_mm: float = 10.0) -> np.ndarray:
         """Boundary points (N×2, mm), at most spacing_mm apart."""
         if self.kind == "circle":
-            n = max(12, int(math.ceil(2 * math.pi * self.radius_mm / spacing_mm)))
-            a = np.linspace(0.0, 2 * math.pi, n, endpoint=False)
-            return np.column_stack((self.center_mm[0] + self.radius_mm * np.cos(a),
-                                    self.center_mm[1] + self.radius_mm * np.sin(a)))
+            return circle_outline(self.center_mm[0], self.center_mm[1], self.radius_mm, spacing_mm)
         pts = np.asarray(self.vertices_mm, dtype=float)
         out = []
         for p, q in zip(pts, np.roll(pts, -1, axis=0)):
@@ -129,12 +127,6 @@ def _rotated_rect(cx: float, cy: float, w: float, h: float, angle_rad: float) ->
     return tuple((cx + c * x - s * y, cy + s * x + c * y) for x, y in corners)
 
 
-def _polygon_area(vertices) -> float:
-    pts = np.asarray(vertices, dtype=float)
-    x, y = pts[:, 0], pts[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
-
-
 def _parse_obstacle(t: Table) -> ObstacleShape:
     t.check_known(_OBSTACLE_FIELDS)
     shape = t.string("shape", choices=("circle", "rect", "polygon"))
@@ -154,7 +146,7 @@ def _parse_obstacle(t: Table) -> ObstacleShape:
         verts = _rotated_rect(cx, cy, w, h, math.radians(t.number("angle_deg", 0.0)))
         return ObstacleShape("polygon", (cx, cy), vertices_mm=verts, motion=motion)
     verts = tuple(t.points("points_mm", min_count=3))
-    if abs(_polygon_area(verts)) < 1.0:
+    if abs(polygon_area(verts)) < 1.0:
         raise t.fail(t.name("points_mm"), "polygon has no area (points are collinear or repeated)")
     centroid = tuple(np.mean(np.asarray(verts), axis=0))
     return ObstacleShape("polygon", (float(centroid[0]), float(centroid[1])), vertices_mm=verts, motion=motion)

@@ -12,9 +12,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from fieldnav.core.body import ROBOT_RADIUS_MM
 from fieldnav.core.scene import ObstacleShape
-
-ROBOT_RADIUS_MM = 90.0  # the robot's body (the dark marker disc), mm
 
 
 @functools.lru_cache(maxsize=256)

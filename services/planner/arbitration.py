@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 
-from .perception import wrap_angle
+from fieldnav.core.geometry import wrap_angle
 
 RIGHT_ANGLE_RAD = math.pi / 2
 

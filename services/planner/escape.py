@@ -19,12 +19,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fieldnav.core.geometry import wrap_angle
 from fieldnav.core.outcomes import TrapDetector
 
 from .controller import Decision, NavigatorState, decide
 from .motion_control import wheel_speeds
 from .params import ControllerParams
-from .perception import Perception, wrap_angle
+from .perception import Perception
 from .registry import register
 from .speed_laws import SPEED_LAWS
 

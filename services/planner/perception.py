@@ -16,14 +16,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fieldnav.core.body import ROBOT_RADIUS_MM
+from fieldnav.core.geometry import circle_outline, polygon_area, wrap_angle, wrap_angles
 from fieldnav.core.messages import FieldPoses, Obstacle
 
-ROBOT_RADIUS_MM = 90.0  # small-size league robots fit a 180 mm circle (thesis 1.2.6.1)
 # Obstacles that come without a contour (other robots, circles from a simple vision
 # model) are given a circular outline with points at most this far apart, so that the
 # closest-point and pie models can see them too.
 FALLBACK_OUTLINE_SPACING_MM = 10.0
-MIN_OUTLINE_POINTS = 12  # even a tiny circle keeps a recognisable outline
 
 
 # Bearings this close to 0 (or to ±pi) count as "exactly ahead" ("exactly behind"):
@@ -37,23 +37,6 @@ def side_of(bearing_rad: float, tie_side: float) -> float:
     if abs(bearing_rad) <= DEAD_AHEAD_RAD or abs(bearing_rad) >= math.pi - DEAD_AHEAD_RAD:
         return tie_side
     return 1.0 if bearing_rad > 0.0 else -1.0
-
-
-def wrap_angle(angle_rad: float) -> float:
-    """An angle folded into (-pi, pi]."""
-    return math.pi - (math.pi - angle_rad) % (2.0 * math.pi)
-
-
-def wrap_angles(angles_rad: np.ndarray) -> np.ndarray:
-    """Angles folded into (-pi, pi], element-wise."""
-    return math.pi - np.mod(math.pi - angles_rad, 2.0 * math.pi)
-
-
-def circle_outline_mm(x_mm: float, y_mm: float, radius_mm: float,
-                      spacing_mm: float = FALLBACK_OUTLINE_SPACING_MM) -> np.ndarray:
-    n = max(MIN_OUTLINE_POINTS, int(math.ceil(2.0 * math.pi * radius_mm / spacing_mm)))
-    a = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
-    return np.column_stack((x_mm + radius_mm * np.cos(a), y_mm + radius_mm * np.sin(a)))
 
 
 @dataclass(frozen=True)
@@ -129,7 +112,7 @@ class Perception:
             if shape.kind == "circle":
                 radius = shape.radius_mm
             else:  # the radius of the circle of equal area, as vision would report it
-                radius = math.sqrt(abs(_shoelace_area(np.asarray(shape.vertices_mm, dtype=float))) / math.pi)
+                radius = math.sqrt(abs(polygon_area(shape.vertices_mm)) / math.pi)
             obstacles.append(Obstacle(x_mm=shape.center_mm[0], y_mm=shape.center_mm[1],
                                       radius_mm=radius, contour_mm=outline))
         for other in other_robots:
@@ -160,7 +143,7 @@ class Perception:
             for i, o in enumerate(self.obstacles):
                 contour = _contour_array(o.contour_mm, i)
                 if contour.size == 0:
-                    contour = circle_outline_mm(o.x_mm, o.y_mm, o.radius_mm)
+                    contour = circle_outline(o.x_mm, o.y_mm, o.radius_mm, FALLBACK_OUTLINE_SPACING_MM)
                 else:
                     contour = densified(contour)
                 chunks.append(contour)
@@ -258,7 +241,3 @@ def _pose_of(robot) -> tuple[float, float, float]:
         return float(x), float(y), float(theta)
     return float(robot.x_mm), float(robot.y_mm), float(robot.theta_rad)
 
-
-def _shoelace_area(vertices: np.ndarray) -> float:
-    x, y = vertices[:, 0], vertices[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))

@@ -11,15 +11,12 @@ from __future__ import annotations
 
 import math
 
+from fieldnav.core.geometry import wrap_angle
+
 
 def body_velocity(vl_mm_s: float, vr_mm_s: float, wheel_base_mm: float) -> tuple[float, float]:
     """(v mm/s, ω rad/s) from the wheel velocities (thesis 2.3.1)."""
     return 0.5 * (vr_mm_s + vl_mm_s), (vr_mm_s - vl_mm_s) / wheel_base_mm
-
-
-def wrap_angle(angle_rad: float) -> float:
-    """Angle in [−π, π)."""
-    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def integrate_arc(x_mm: float, y_mm: float, theta_rad: float,

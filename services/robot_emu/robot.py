@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from fieldnav.core.body import WHEEL_BASE_MM
 from fieldnav.services.robot_emu.firmware import TICK_MS, Firmware
 from fieldnav.services.robot_emu.kinematics import integrate_arc
 from fieldnav.services.robot_emu.motor import MotorParams, WheelDrive
@@ -24,7 +25,7 @@ _TICK_ROUNDING = 1e-9
 class RobotParams:
     """The emulated EyeBot (thesis 3.5): geometry, drive, encoders and firmware settings."""
 
-    wheel_base_mm: float = 110.0          # L, distance between the wheels (thesis 2.3.1)
+    wheel_base_mm: float = WHEEL_BASE_MM  # L, distance between the wheels (thesis 2.3.1)
     wheel_radius_mm: float = 25.0
     mass_kg: float = 0.8
     encoder_counts_per_rev: int = 3000    # counts per wheel turn (quadrature, after the gearbox)

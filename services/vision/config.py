@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+from fieldnav.core.body import ROBOT_RADIUS_MM
 from fieldnav.core.tomlfields import FieldError, Table, load_toml
 
 HUE_MAX = 179  # OpenCV 8-bit HSV: hue is half degrees, 0-179
@@ -24,7 +25,7 @@ class VisionConfigError(FieldError):
 class MarkerConfig:
     """How the field is painted: the robot's marker geometry and every object's colour."""
 
-    body_radius_mm: float = 90.0
+    body_radius_mm: float = ROBOT_RADIUS_MM
     patch_offset_mm: float = 40.0
     patch_radius_mm: float = 25.0
     body_bgr: tuple[int, int, int] = (30, 30, 30)

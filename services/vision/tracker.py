@@ -32,15 +32,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from fieldnav.core.geometry import wrap_angle
 from fieldnav.core.messages import RobotPose
 from fieldnav.services.vision.config import TrackerConfig
 
 NS_PER_S = 1_000_000_000
-
-
-def wrap_angle(a: float) -> float:
-    """a in (-π, π]."""
-    return math.atan2(math.sin(a), math.cos(a))
 
 
 @dataclass
