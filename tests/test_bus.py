@@ -30,7 +30,7 @@ def test_good_messages_arrive_and_bad_ones_are_counted(router_options, client_op
     received: Latest[WheelCommand] = Latest()
     with Bus("router", router_options), Bus("rx", client_options) as rx, Bus("tx", client_options) as tx:
         key = rx.keys.cmd(1)
-        rx.subscribe(key, WheelCommand, received.put, max_age_s=1.0)
+        rx.subscribe(key, received.put, max_age_s=1.0)
         time.sleep(0.3)  # let the subscription propagate through the router
         raw = tx.session.declare_publisher(key)
         now = time.time_ns()

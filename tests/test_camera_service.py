@@ -85,7 +85,7 @@ def test_camera_service_publishes_the_file_and_survives_its_end(video):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     received: list[CameraFrame] = []
     with Bus("test", BusOptions(listen=[endpoint], mode="router")) as bus:
-        bus.subscribe(bus.keys.frame("cam3"), CameraFrame, lambda _k, m: received.append(m))
+        bus.subscribe(bus.keys.frame("cam3"), lambda _k, m: received.append(m))
         proc = subprocess.Popen([sys.executable, "-m", "fieldnav", "camera", "--connect", endpoint,
                                  "--source", str(video), "--cam", "cam3", "--fps", "20", "--mm-per-px", "2.5"],
                                 stderr=subprocess.PIPE, text=True)

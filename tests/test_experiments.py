@@ -20,7 +20,7 @@ from fieldnav.core.outcomes import TrapDetector
 from fieldnav.sim.lockstep import RunResult
 from fieldnav.apps.report import EXPECTATIONS, matches_thesis, verdict, write_report
 from fieldnav.apps.scenario import main as scenario_main
-from fieldnav.apps.scenario import reported_scenario_names, resolve_scene, scenario_names
+from fieldnav.sim.experiments import reported_scenario_names, resolve_scene, scenario_names
 from fieldnav.services.planner.perception import Perception
 from fieldnav.sim.variants import VARIANTS
 

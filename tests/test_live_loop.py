@@ -60,7 +60,7 @@ def _kill_while_driving(tmp_path, service: str) -> tuple[float, float, RobotTrut
     latest = lambda: truths.snapshot().get("robot/1/truth")
     with Launcher(topology, tmp_path, echo=False) as launcher, \
             Bus("test", BusOptions(connect=[topology.router], mode="client")) as bus:
-        bus.subscribe(bus.keys.truth(1), RobotTruth, truths.put)
+        bus.subscribe(bus.keys.truth(1), truths.put)
         assert _wait(lambda: (t := latest()) and (t.vl_mm_s + t.vr_mm_s) / 2 > 40, 30.0), \
             "the robot never started driving"
         victim = next(c for c in launcher.children if c.process.service == service)
@@ -154,7 +154,7 @@ def test_radio_reopens_a_port_that_vanished_and_came_back(tmp_path):
     try:
         stats: Latest[LinkStats] = Latest()
         with Bus("test", BusOptions(connect=[endpoint], mode="client")) as bus:
-            bus.subscribe(bus.keys.radio_stats("radio0"), LinkStats, stats.put)
+            bus.subscribe(bus.keys.radio_stats("radio0"), stats.put)
             from fieldnav.core.messages import WheelCommand
             pub = bus.publisher(bus.keys.cmd(1))
 
@@ -207,7 +207,7 @@ def test_two_host_topology_runs_as_two_launchers(tmp_path):
                 from fieldnav.apps.launcher import endpoint_host_port, wait_for_port
                 assert wait_for_port(*endpoint_host_port(f"tcp/127.0.0.1:{port}"), timeout_s=15)
         with Bus("test", BusOptions(connect=[f"tcp/127.0.0.1:{port}"], mode="client")) as bus:
-            bus.subscribe(bus.keys.truth(1), RobotTruth, truths.put)
+            bus.subscribe(bus.keys.truth(1), truths.put)
             moving = lambda: (t := truths.snapshot().get("robot/1/truth")) and (t.vl_mm_s + t.vr_mm_s) / 2 > 40
             assert _wait(moving, 40.0), "the robot never drove: bytes did not cross from the radio to the emulator"
     finally:

@@ -34,8 +34,8 @@ def test_planner_follows_poses_and_takes_parameter_changes_live():
     commands: Latest[WheelCommand] = Latest()
     try:
         with Bus("test", BusOptions(connect=[endpoint], mode="client")) as bus:
-            bus.subscribe(bus.keys.trace(1), ControllerTrace, traces.put)
-            bus.subscribe(bus.keys.cmd(1), WheelCommand, commands.put)
+            bus.subscribe(bus.keys.trace(1), traces.put)
+            bus.subscribe(bus.keys.cmd(1), commands.put)
             poses = bus.publisher(bus.keys.poses())
             obstacle = Obstacle(x_mm=250, y_mm=40, radius_mm=60,
                                 contour_mm=[[250 + 60 * c, 40 + 60 * s] for c, s in

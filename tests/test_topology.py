@@ -5,7 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from fieldnav.core.topology import TopologyError, command_for, load_topology
+from fieldnav.core.processes import command_line as command_for
+from fieldnav.core.topology import TopologyError, load_topology
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -263,7 +263,7 @@ def test_vision_service_reloads_a_changed_config_and_keeps_the_old_one_on_a_brok
     image = Renderer(scene(), CONFIG.marker, seed=6).render([ROBOT], 0.0)
     poses: Latest[FieldPoses] = Latest()
     with Bus("test", BusOptions(listen=[endpoint], mode="router")) as bus:
-        bus.subscribe(bus.keys.poses(), FieldPoses, poses.put)
+        bus.subscribe(bus.keys.poses(), poses.put)
         frames = bus.publisher(bus.keys.frame("cam0"))
         proc = subprocess.Popen([sys.executable, "-m", "fieldnav", "vision", "--connect", endpoint, "--cam", "cam0",
                                  "--robots", "1", "--config", str(config_path)],

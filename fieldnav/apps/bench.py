@@ -19,7 +19,7 @@ def lockstep_main(argv: list[str]) -> int:
 
     from fieldnav.sim.lockstep import run_scenario
     from fieldnav.sim.presets import PRESETS, get_preset
-    from fieldnav.apps.scenario import resolve_scene
+    from fieldnav.sim.experiments import resolve_scene
     from fieldnav.sim.variants import variant_setup
 
     parser = argparse.ArgumentParser(prog="fieldnav bench lockstep",

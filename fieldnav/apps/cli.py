@@ -1,28 +1,36 @@
 """The one command-line program, ``fieldnav``: each subcommand lives in its own module.
 
-Modules are imported only when their subcommand runs, so ``fieldnav --help`` is fast
-and a service does not pay for the others' imports.
+The services' subcommands come from the process table (fieldnav/core/processes.py);
+the tools' are listed here. Modules are imported only when their subcommand runs, so
+``fieldnav --help`` is fast and a service does not pay for the others' imports.
 """
 from __future__ import annotations
 
 import importlib
 import sys
 
-# subcommand -> (module:function taking argv and returning an exit code, one-line help)
-SUBCOMMANDS = {
+from fieldnav.core.processes import PROCESS_KINDS
+
+# Subcommands beyond the services: name -> (module:function taking argv and returning an exit code, help)
+TOOLS = {
     "demo": ("fieldnav.apps.demo:main", "run the whole loop in emulation and write a run folder"),
     "up": ("fieldnav.apps.launcher:main", "start the processes of a topology file (deploy/*.toml)"),
-    "router": ("fieldnav.services.router:main", "a Zenoh router for the other processes"),
-    "field-emu": ("fieldnav.services.field_emu.service:main", "emulated field and overhead camera"),
-    "camera": ("fieldnav.services.camera.service:main", "a real camera through OpenCV"),
-    "robot-emu": ("fieldnav.services.robot_emu.service:main", "emulated robots (firmware C code in the loop)"),
-    "vision": ("fieldnav.services.vision.main:main", "vision service, or `vision calibrate` (geometry and colours)"),
-    "planner": ("fieldnav.services.planner.main:main", "planner service, or `planner set KEY=VALUE` to tune it live"),
-    "radio": ("fieldnav.services.radio.main:main", "radio service, or `radio encode` to print a frame"),
     "firmware": ("fieldnav.services.robot_emu.feed_cli:main", "`firmware feed FILE|-`: run bytes through the parser"),
     "detect": ("fieldnav.services.vision.tools.detect:main", "detect robots, goal and obstacles in one image"),
     "scenario": ("fieldnav.apps.scenario:main", "run thesis experiments in the lockstep runner; report"),
     "bench": ("fieldnav.apps.bench:main", "benchmarks (vision, lockstep runner)"),
+}
+
+# What a service's subcommand does besides running the service.
+_SERVICE_EXTRAS = {
+    "vision": ", or `vision calibrate` (geometry and colours)",
+    "planner": ", or `planner set KEY=VALUE` to tune it live",
+    "radio": ", or `radio encode` to print a frame",
+}
+
+SUBCOMMANDS = {
+    **{k.name: (k.entry, k.summary + _SERVICE_EXTRAS.get(k.name, "")) for k in PROCESS_KINDS},
+    **TOOLS,
 }
 
 

@@ -11,13 +11,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import queue
 import socket
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
 from datetime import datetime
 from importlib import resources
 from pathlib import Path
@@ -28,11 +26,12 @@ from fieldnav.core.bus import Bus, BusOptions
 from fieldnav.apps.launcher import Launcher
 from fieldnav.core.messages import CameraFrame, ControllerTrace, FieldPoses, LinkStats, RadioTx, RobotTruth, WheelCommand
 from fieldnav.runfolder.recorder import RunRecorder
-from fieldnav.core.scene import Scene, load_scene
+from fieldnav.core.outcomes import RobotJudge
+from fieldnav.core.scene import load_scene
+from fieldnav.core.topics import OBSERVER, subscribed_by
 from fieldnav.core.topology import TopologyError, load_topology
-from fieldnav.core.world import ROBOT_RADIUS_MM, CollisionCounter, clearance_mm
+from fieldnav.core.world import clearance_mm
 
-REACH_TOLERANCE_MM = 40.0   # the robot has reached the goal when its body is this close to the goal disc
 STARTUP_TIMEOUT_S = 30.0    # the first ground truth must arrive within this long
 PROGRESS_PERIOD_S = 0.5
 
@@ -73,11 +72,11 @@ class Watcher:
     def on_trace(self, _key: str, trace: ControllerTrace) -> None:
         self.traces.put(trace)
 
-    def on_tx(self, _key: str, tx: RadioTx) -> None:
+    def on_radio_tx(self, _key: str, tx: RadioTx) -> None:
         with self._lock:
             self.tx_first_sent.setdefault(tx.stamp_ns, tx.sent_ns)
 
-    def on_stats(self, _key: str, stats: LinkStats) -> None:
+    def on_radio_stats(self, _key: str, stats: LinkStats) -> None:
         self.stats = stats
 
     def on_poses(self, _key: str, poses: FieldPoses) -> None:
@@ -87,6 +86,13 @@ class Watcher:
     def on_cmd(self, _key: str, command: WheelCommand) -> None:
         with self._lock:
             self.cmd_seen.setdefault(command.stamp_ns, time.time_ns())
+
+    def subscribe(self, bus: Bus) -> None:
+        """Every topic the table lets an observer hear, each instance, to its handler here."""
+        for topic in subscribed_by(OBSERVER):
+            handler = getattr(self, f"on_{topic.name}", None)
+            if handler is not None:
+                bus.subscribe(topic.key(bus.keys.namespace), handler)
 
     def latencies_ms(self, stage: str = "serial") -> np.ndarray:
         """Frame capture to: poses published ("poses"), command published ("cmd"), bytes on the port."""
@@ -110,50 +116,16 @@ def _drain(q: queue.Queue):
             return
 
 
-@dataclass
-class RobotProgress:
-    """One robot's run as the ground truth shows it: path, clearance, collisions, arrival."""
-
-    robot_id: int
-    goal_mm: tuple[float, float]
-    goal_radius_mm: float
-    collisions: CollisionCounter = field(default_factory=CollisionCounter)
-    path_mm: float = 0.0
-    last_xy: tuple[float, float] | None = None
-    reached_s: float | None = None
-    last: RobotTruth | None = None
-
-    def gap_mm(self, x_mm: float, y_mm: float) -> float:
-        """Distance between the robot's body and its goal (thesis 3.3.2: radii subtracted)."""
-        return math.hypot(self.goal_mm[0] - x_mm, self.goal_mm[1] - y_mm) - ROBOT_RADIUS_MM - self.goal_radius_mm
-
-    def update(self, truth: RobotTruth, t_s: float, scene: Scene) -> tuple[float, bool]:
-        if self.last_xy is not None:
-            self.path_mm += math.hypot(truth.x_mm - self.last_xy[0], truth.y_mm - self.last_xy[1])
-        self.last_xy = (truth.x_mm, truth.y_mm)
-        self.last = truth
-        clearance = clearance_mm(scene.obstacles_at(t_s), truth.x_mm, truth.y_mm)
-        touching = self.collisions.update(clearance)
-        if self.reached_s is None and self.gap_mm(truth.x_mm, truth.y_mm) <= REACH_TOLERANCE_MM:
-            self.reached_s = t_s
-        return clearance, touching
-
-    def summary(self) -> dict:
-        clearance = self.collisions.min_clearance_mm
-        return {"id": self.robot_id, "reached": self.reached_s is not None,
-                "time_s": None if self.reached_s is None else round(self.reached_s, 3),
-                "path_mm": round(self.path_mm, 1),
-                "min_clearance_mm": round(clearance, 1) if math.isfinite(clearance) else None,
-                "collisions": self.collisions.collisions,
-                "firmware_link": None if self.last is None else
-                {"frames_ok": self.last.link_frames_ok, "rejected": self.last.link_rejected}}
+def _firmware_link(truth: RobotTruth | None) -> dict | None:
+    """The firmware parser's counters, as the robot's last ground truth reported them."""
+    return None if truth is None else {"frames_ok": truth.link_frames_ok, "rejected": truth.link_rejected}
 
 
 def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, echo: bool) -> dict:
     topology = load_topology(topology_path)
     topology = dataclasses.replace(topology, router=f"tcp/127.0.0.1:{free_tcp_port()}")
     scene = load_scene(topology.scene)
-    robots = {r.id: RobotProgress(r.id, r.goal_mm or scene.goal, 0.0 if r.goal_mm else scene.goal_radius_mm)
+    robots = {r.id: RobotJudge(r.id, r.goal_mm or scene.goal, 0.0 if r.goal_mm else scene.goal_radius_mm)
               for r in topology.robots}
     recorded = topology.robots[0].id       # the robot the movie, trace and plots follow
     limit_s = time_limit_s or scene.time_limit_s
@@ -165,17 +137,11 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
     frames_seen = 0
     recorder = None
     latest_trace = None
+    last_truth: dict[int, RobotTruth] = {}
 
     with Launcher(topology, out_dir, echo=echo) as launcher, \
             Bus("demo", BusOptions(connect=[topology.router], mode="client", namespace=topology.namespace)) as bus:
-        keys = bus.keys
-        bus.subscribe(keys.frame("*"), CameraFrame, watcher.on_frame)
-        bus.subscribe(keys.truth("*"), RobotTruth, watcher.on_truth)
-        bus.subscribe(keys.trace(recorded), ControllerTrace, watcher.on_trace)
-        bus.subscribe(keys.radio_tx("*"), RadioTx, watcher.on_tx)
-        bus.subscribe(keys.radio_stats("*"), LinkStats, watcher.on_stats)
-        bus.subscribe(keys.poses(), FieldPoses, watcher.on_poses)
-        bus.subscribe(keys.cmd(recorded), WheelCommand, watcher.on_cmd)
+        watcher.subscribe(bus)
         started = time.monotonic()
         next_progress = started
         print(f"demo: {scene.name}: {len(launcher.children)} processes on {topology.router}; "
@@ -185,17 +151,21 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
             if launcher.check():
                 break
             for truth in _drain(watcher.truths):
-                progress = robots.get(truth.robot_id)
-                if progress is None:
+                judge = robots.get(truth.robot_id)
+                if judge is None:
                     continue
+                last_truth[truth.robot_id] = truth
                 t0_ns = t0_ns or truth.stamp_ns
                 t_s = (truth.stamp_ns - t0_ns) / 1e9
-                clearance, touching = progress.update(truth, t_s, scene)
+                clearance = clearance_mm(scene.obstacles_at(t_s), truth.x_mm, truth.y_mm)
+                touching = judge.update(t_s, truth.x_mm, truth.y_mm, clearance)
                 if recorder is not None and truth.robot_id == recorded:
                     recorder.add_truth(t_s, truth.x_mm, truth.y_mm, truth.theta_rad,
                                        truth.vl_mm_s, truth.vr_mm_s, clearance, touching)
                 elapsed_s = max(elapsed_s, t_s)
             for trace in _drain(watcher.traces):
+                if trace.robot_id != recorded:
+                    continue
                 latest_trace = trace
                 if recorder is not None and t0_ns is not None:
                     recorder.add_trace((trace.stamp_ns - t0_ns) / 1e9, trace)
@@ -208,13 +178,13 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
                     recorder = RunRecorder(out_dir, image.copy(), frame.mm_per_px or scene.camera.mm_per_px,
                                            topology.rates.camera_fps, goal_mm=robots[recorded].goal_mm,
                                            goal_radius_mm=robots[recorded].goal_radius_mm)
-                last = robots[recorded].last
+                last = last_truth.get(recorded)
                 pose = None if last is None else (last.x_mm, last.y_mm, last.theta_rad)
                 recorder.add_frame(image, (frame.stamp_ns - (t0_ns or frame.stamp_ns)) / 1e9, pose, latest_trace)
             now = time.monotonic()
             if now >= next_progress:
                 gaps = "  ".join(f"robot {p.robot_id}: " + ("there" if p.reached_s is not None else
-                                 f"{p.gap_mm(*p.last_xy):4.0f} mm to go" if p.last_xy else "waiting")
+                                 f"{p.gap_now_mm:4.0f} mm to go" if p.last_xy else "waiting")
                                  for p in robots.values())
                 print(f"demo: t={elapsed_s:5.1f} s  {gaps}  frames {frames_seen}", file=sys.stderr, flush=True)
                 next_progress = now + PROGRESS_PERIOD_S
@@ -227,7 +197,8 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
 
     frame_rate = ((frames_seen - 1) / ((last_frame_ns - first_frame_ns) / 1e9)
                   if frames_seen > 1 and last_frame_ns > first_frame_ns else 0.0)
-    per_robot = [p.summary() for p in robots.values()]
+    per_robot = [{**p.summary(), "firmware_link": _firmware_link(last_truth.get(p.robot_id))}
+                 for p in robots.values()]
     clearances = [r["min_clearance_mm"] for r in per_robot if r["min_clearance_mm"] is not None]
     summary = {
         "scene": scene.name,

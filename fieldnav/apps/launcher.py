@@ -20,7 +20,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from fieldnav.core.lifecycle import stop_event_on_signals
-from fieldnav.core.topology import Process, Topology, TopologyError, command_for, load_topology
+from fieldnav.core.processes import command_line
+from fieldnav.core.topics import topic_of
+from fieldnav.core.topology import Process, Topology, TopologyError, load_topology
 
 STOP_GRACE_S = 5.0          # a child gets this long after SIGTERM before SIGKILL
 ROUTER_READY_TIMEOUT_S = 10.0
@@ -65,6 +67,7 @@ class Child:
     argv: list[str]
     popen: subprocess.Popen
     log_path: Path
+    reported: bool = False        # its exit was reported (or expected, during shutdown)
 
 
 class Launcher:
@@ -95,7 +98,7 @@ class Launcher:
     def start(self) -> None:
         (self.run_dir / "logs").mkdir(parents=True, exist_ok=True)
         for process in self.topology.processes_for(self.host):
-            argv = command_for(self.topology, process, self.run_dir)
+            argv = command_line(self.topology, process, self.run_dir)
             log_path = self.run_dir / "logs" / f"{process.label.replace(':', '-')}.log"
             popen = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL, env=self.env, preexec_fn=_die_with_parent)
@@ -115,7 +118,7 @@ class Launcher:
         exited = []
         for child in self.children:
             code = child.popen.poll()
-            if code is not None and not getattr(child, "reported", False):
+            if code is not None and not child.reported:
                 child.reported = True
                 message = f"{child.process.label} exited unexpectedly with code {code} (log: {child.log_path})"
                 self.failures.append(message)
@@ -181,10 +184,12 @@ def print_plan(topology: Topology, host: str | None, run_dir: Path) -> None:
           f"namespace {topology.namespace or '(none)'}")
     print("\nprocesses:")
     for p in topology.processes_for(host):
-        print(f"  {p.label:<18} host={p.host:<10} {' '.join(command_for(topology, p, run_dir)[3:])}")
+        print(f"  {p.label:<18} host={p.host:<10} {' '.join(command_line(topology, p, run_dir)[3:])}")
     print("\ntopics:")
+    print(f"  {'key':<28} {'message':<16} {'publisher':<18} {'rate':<12} subscribers (roles)")
     for key, publisher, rate in topology.topics():
-        print(f"  {key:<28} {publisher:<18} {rate}")
+        topic = topic_of(key, topology.namespace)
+        print(f"  {key:<28} {topic.message.__name__:<16} {publisher:<18} {rate:<12} {', '.join(topic.subscribers)}")
 
 
 def main(argv: list[str]) -> int:

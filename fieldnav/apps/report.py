@@ -19,10 +19,9 @@ from pathlib import Path
 
 import cv2
 
-from fieldnav.sim.experiments import faithful_variant, run_experiment
+from fieldnav.sim.experiments import faithful_variant, reported_scenario_names, run_experiment, scene_dir
 from fieldnav.sim.lockstep import RunResult
 from fieldnav.runfolder.recorder import MOTION_HISTORY_PNG
-from fieldnav.apps.scenario import reported_scenario_names, scene_dir
 from fieldnav.core.scene import Scene, load_scene
 from fieldnav.sim.variants import VARIANTS
 

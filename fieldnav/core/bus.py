@@ -21,6 +21,7 @@ import zenoh
 
 from fieldnav.core.keys import Keys
 from fieldnav.core.messages import decoder, encode
+from fieldnav.core.topics import topic_of
 
 log = logging.getLogger("fieldnav.core.bus")
 
@@ -102,10 +103,11 @@ class DropLog:
 
 
 class Publisher(Generic[M]):
-    """Publishes one message type on one key, numbering messages with ``seq``."""
+    """Publishes the topic table's message type on one key, numbering messages with ``seq``."""
 
-    def __init__(self, session: zenoh.Session, key: str, *, express: bool = False) -> None:
+    def __init__(self, session: zenoh.Session, key: str, message_type: type[M], *, express: bool = False) -> None:
         self.key = key
+        self.message_type = message_type
         self._pub = session.declare_publisher(key, express=express)
         self.seq = 0
 
@@ -113,7 +115,9 @@ class Publisher(Generic[M]):
         self.seq += 1
         return self.seq
 
-    def put(self, message: msgspec.Struct) -> None:
+    def put(self, message: M) -> None:
+        if type(message) is not self.message_type:
+            raise TypeError(f"{self.key} carries {self.message_type.__name__}, not {type(message).__name__}")
         self._pub.put(encode(message))
 
 
@@ -156,16 +160,22 @@ class Bus:
             raise RuntimeError("bus is not open")
         return self._session
 
-    def publisher(self, key: str, *, express: bool = False) -> Publisher:
-        return Publisher(self.session, key, express=express)
+    def message_type(self, key: str) -> type[msgspec.Struct]:
+        """What the topic table says ``key`` carries (KeyError-like UnknownTopic if nothing)."""
+        return topic_of(key, self.keys.namespace).message
 
-    def subscribe(self, key: str, message_type: type[M], on_message: Callable[[str, M], None], *,
+    def publisher(self, key: str, *, express: bool = False) -> Publisher:
+        return Publisher(self.session, key, self.message_type(key), express=express)
+
+    def subscribe(self, key: str, on_message: Callable[[str, M], None], *,
                   max_age_s: float | None = None, clock_ns: Callable[[], int] = time.time_ns) -> None:
-        """Calls on_message(key, message) for every good message on key (may be a wildcard).
+        """Calls on_message(key, message) for every good message on key (may be a wildcard),
+        decoded as the type the topic table gives for that key.
 
         Drops, with a counted reason: undecodable bytes, messages flagged invalid, and
         messages whose stamp_ns is older than max_age_s by the clock passed in.
         """
+        message_type = self.message_type(key)
         decode = decoder(message_type).decode
         max_age_ns = None if max_age_s is None else int(max_age_s * 1e9)
 

@@ -1,48 +1,58 @@
-"""Every Zenoh key expression, in one place (DESIGN.md §2).
+"""Key expressions under one namespace, built from the topic table (topics.py).
 
 Each key sits under an optional namespace (``--ns NAME`` gives ``NAME/field/poses``),
-so several fields or teams can share one Zenoh network.
+so several fields or teams can share one Zenoh network (DESIGN.md §2).
 """
 from __future__ import annotations
 
+from fieldnav.core.topics import BY_NAME
+
+_WILDCARD_CHARS = "*$?#"
+
+
+def check_namespace(namespace: str) -> str:
+    """The namespace without outer slashes; ValueError for one no key can sit under."""
+    namespace = namespace.strip("/")
+    if any(c in namespace for c in _WILDCARD_CHARS):
+        raise ValueError(f"namespace {namespace!r} may not contain wildcards or '$', '?', '#'")
+    if namespace and any(not part for part in namespace.split("/")):
+        raise ValueError(f"namespace {namespace!r} has an empty segment ('//')")
+    return namespace
+
 
 class Keys:
-    """Key expressions under one namespace."""
+    """Key expressions under one namespace; ``"*"`` for an id or name means every one."""
 
     def __init__(self, namespace: str = "") -> None:
-        namespace = namespace.strip("/")
-        if any(c in namespace for c in "*$?#"):
-            raise ValueError(f"namespace {namespace!r} may not contain wildcards")
-        self.namespace = namespace
-        self._prefix = f"{namespace}/" if namespace else ""
+        self.namespace = check_namespace(namespace)
 
-    def _key(self, suffix: str) -> str:
-        return self._prefix + suffix
+    def of(self, topic: str, **values: object) -> str:
+        return BY_NAME[topic].key(self.namespace, **values)
 
     def poses(self) -> str:
-        return self._key("field/poses")
+        return self.of("poses")
 
     def cmd(self, robot_id: int | str) -> str:
-        return self._key(f"robot/{robot_id}/cmd")
+        return self.of("cmd", robot=robot_id)
 
     def truth(self, robot_id: int | str) -> str:
-        return self._key(f"robot/{robot_id}/truth")
+        return self.of("truth", robot=robot_id)
 
     def trace(self, robot_id: int | str) -> str:
-        return self._key(f"robot/{robot_id}/trace")
+        return self.of("trace", robot=robot_id)
 
     def frame(self, cam: str) -> str:
-        return self._key(f"camera/{cam}/frame")
+        return self.of("frame", cam=cam)
 
     def radio_tx(self, link: str) -> str:
-        return self._key(f"radio/{link}/tx")
+        return self.of("radio_tx", link=link)
 
     def radio_stats(self, link: str) -> str:
-        return self._key(f"radio/{link}/stats")
+        return self.of("radio_stats", link=link)
 
-    def params(self, service: str) -> str:
-        """Live parameter updates for a service (the thesis's control dialog)."""
-        return self._key(f"params/{service}")
+    def params(self) -> str:
+        """Live parameter changes for the planner (the thesis's control dialog)."""
+        return self.of("params")
 
     @staticmethod
     def robot_id_of(key: str) -> int:

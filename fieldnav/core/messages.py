@@ -170,15 +170,15 @@ class LinkStats(msgspec.Struct, kw_only=True):
     latency_ms_p99: float = 0.0
 
 
-MESSAGE_TYPES = (
-    CameraFrame,
-    FieldPoses,
-    WheelCommand,
-    ControllerTrace,
-    RobotTruth,
-    RadioTx,
-    LinkStats,
-)
+class ParamsChange(msgspec.Struct, kw_only=True):
+    """Live changes of the planner's parameters (key ``params/planner``): the thesis's
+    control dialog. ``values`` maps parameter names (fieldnav/data/controller.toml) to
+    new values; a ``navigator`` entry switches the navigator itself."""
+
+    seq: int
+    stamp_ns: int
+    values: dict[str, bool | int | float | str] = msgspec.field(default_factory=dict)
+
 
 def _encode_extra(value):
     """numpy scalars and arrays, which OpenCV and numpy code hands back, as plain msgpack."""

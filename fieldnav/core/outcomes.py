@@ -12,6 +12,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fieldnav.core.body import ROBOT_RADIUS_MM
+from fieldnav.core.world import CollisionCounter
+
+REACH_TOLERANCE_MM = 40.0   # the robot has reached its goal when its body is this close to the goal disc
 TRAP_WINDOW_S = 20.0        # look at this much recent motion
 TRAP_TRACK_S = 40.0         # ... and at this much of the track for the going-round test: two laps of
                             # a slow loop (~15 s a lap in the U of trap-escape)
@@ -91,3 +95,53 @@ class OscillationCounter:
 
     def per_metre(self, path_mm: float) -> float:
         return self.changes / (path_mm / 1000.0) if path_mm > 1.0 else 0.0
+
+
+@dataclass
+class RobotJudge:
+    """One robot's run as its ground truth shows it: path, clearance, collisions, arrival, traps.
+
+    The lockstep runner and ``fieldnav demo`` judge with this one class. The goal gap
+    is measured between the robot's body and the goal disc (thesis 3.3.2: radii
+    subtracted).
+    """
+
+    robot_id: int
+    goal_mm: tuple[float, float]
+    goal_radius_mm: float
+    last_xy: tuple[float, float] | None = None     # the start, when known before the first update
+    collisions: CollisionCounter = field(default_factory=CollisionCounter)
+    trap: TrapDetector = field(default_factory=TrapDetector)
+    path_mm: float = 0.0
+    gap_now_mm: float = math.inf
+    reached_s: float | None = None
+
+    def __post_init__(self) -> None:
+        self._reach_mm = ROBOT_RADIUS_MM + self.goal_radius_mm
+
+    def gap_mm(self, x_mm: float, y_mm: float) -> float:
+        return math.hypot(self.goal_mm[0] - x_mm, self.goal_mm[1] - y_mm) - self._reach_mm
+
+    def update(self, t_s: float, x_mm: float, y_mm: float, clearance_mm: float) -> bool:
+        """Takes one true position and its clearance; whether the robot touches an obstacle now."""
+        if self.last_xy is not None:
+            self.path_mm += math.hypot(x_mm - self.last_xy[0], y_mm - self.last_xy[1])
+        self.last_xy = (x_mm, y_mm)
+        touching = self.collisions.update(clearance_mm)
+        self.gap_now_mm = self.gap_mm(x_mm, y_mm)
+        if self.reached_s is None and self.gap_now_mm <= REACH_TOLERANCE_MM:
+            self.reached_s = t_s
+        return touching
+
+    def trapped(self, t_s: float) -> bool:
+        """The trap detector's verdict at t_s (ask at a steady pace, e.g. every 100 ms)."""
+        x, y = self.last_xy if self.last_xy is not None else (math.nan, math.nan)
+        return self.trap.update(t_s, self.gap_now_mm, self.path_mm, x, y)
+
+    def summary(self) -> dict:
+        clearance = self.collisions.min_clearance_mm
+        return {"id": self.robot_id, "reached": self.reached_s is not None,
+                "time_s": None if self.reached_s is None else round(self.reached_s, 3),
+                "path_mm": round(self.path_mm, 1),
+                "min_clearance_mm": round(clearance, 1) if math.isfinite(clearance) else None,
+                "collisions": self.collisions.collisions}

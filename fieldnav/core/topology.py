@@ -7,31 +7,17 @@ explicit command-line flags here, so each service also runs alone with the same 
 """
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from fieldnav.core.keys import Keys
+from fieldnav.core.processes import KINDS
 from fieldnav.core.tomlfields import FieldError, Table, load_toml
+from fieldnav.core.topics import published_by
 
 
 class TopologyError(FieldError):
     """A topology file is malformed; the message names the file and the field."""
-
-
-# The services a topology may name, and what each one is (the process list, in one place).
-SERVICES = {
-    "router": "Zenoh router every other process connects to",
-    "field-emu": "emulated field and overhead camera: renders the scene with the robots' ground truth",
-    "camera": "a real camera (device index, video file or stream URL) through OpenCV",
-    "robot-emu": "emulated robots of one radio link: firmware C code, motors, kinematics",
-    "vision": "finds robots, goal and obstacles in camera frames",
-    "planner": "the layered potential-field controller: poses in, wheel commands out",
-    "radio": "frames commands into radio packets on a serial port",
-}
-
-# Start order: the router first, then whatever owns a serial port before its users.
-_START_ORDER = ["router", "robot-emu", "field-emu", "camera", "vision", "planner", "radio"]
 
 
 @dataclass(frozen=True)
@@ -90,40 +76,35 @@ class Topology:
 
     def processes_for(self, host: str | None) -> list[Process]:
         chosen = [p for p in self.processes if host is None or p.host == host]
-        return sorted(chosen, key=lambda p: _START_ORDER.index(p.service))
+        return sorted(chosen, key=lambda p: KINDS[p.service].start_rank)
+
+    def rate_text(self, rate: str) -> str:
+        """A topic's nominal rate as this topology sets it: a [rates] field in Hz, else as written."""
+        if rate in Rates.__dataclass_fields__:
+            hz = getattr(self.rates, rate)
+            return f"≤ {hz:g} Hz" if rate.endswith("max_hz") else f"{hz:g} Hz"
+        return rate
 
     def topics(self) -> list[tuple[str, str, str]]:
-        """(key, publisher, rate) for every key the processes publish."""
+        """(key, publisher, rate) for every key the processes publish: the topic table's rows
+        for each process's role, with its own instances of the rows' placeholders."""
         keys = Keys(self.namespace)
         rows = []
         for p in self.processes:
-            if p.service in ("field-emu", "camera"):
-                rows.append((keys.frame(p.options.get("cam", "cam0")), p.label, f"{self.rates.camera_fps:g} Hz"))
-            elif p.service == "vision":
-                rows.append((keys.poses(), p.label, "per frame"))
-            elif p.service == "planner":
-                for rid in p.options.get("robots") or [r.id for r in self.robots]:
-                    rows.append((keys.cmd(rid), p.label, "per poses"))
-                    rows.append((keys.trace(rid), p.label, "per poses"))
-            elif p.service == "robot-emu":
-                for rid in self.robots_on(p.options["link"]):
-                    rows.append((keys.truth(rid), p.label, f"{self.rates.truth_hz:g} Hz"))
-            elif p.service == "radio":
-                link = p.options["link"]
-                rows.append((keys.radio_tx(link), p.label, f"≤ {self.rates.radio_max_hz:g} Hz"))
-                rows.append((keys.radio_stats(link), p.label, f"{self.rates.stats_hz:g} Hz"))
+            kind = KINDS[p.service]
+            instances = kind.instances(self, p)
+            for topic in published_by(kind.role):
+                for values in _combinations(topic.placeholders, instances):
+                    rows.append((topic.key(keys.namespace, **values), p.label, self.rate_text(topic.rate)))
         return rows
 
 
-_PROCESS_FIELDS = {
-    "router": {"listen"},
-    "field-emu": {"cam", "scene", "seed", "config"},
-    "camera": {"cam", "source", "mm_per_px"},
-    "robot-emu": {"link", "seed"},
-    "vision": {"cam", "config"},
-    "planner": {"robots", "navigator", "params"},
-    "radio": {"link"},
-}
+def _combinations(placeholders: tuple[str, ...], instances: dict[str, list[str]]) -> list[dict[str, str]]:
+    """Every assignment of a process's instances to a topic's placeholders."""
+    combos: list[dict[str, str]] = [{}]
+    for name in placeholders:
+        combos = [{**c, name: value} for c in combos for value in instances.get(name, ["*"])]
+    return combos
 
 
 def parse_topology(data: dict, source: Path) -> Topology:
@@ -167,13 +148,14 @@ def parse_topology(data: dict, source: Path) -> Topology:
 
     processes = []
     for t in top.tables("processes"):
-        service = t.string("service", choices=tuple(SERVICES))
-        t.check_known({"service", "host"} | _PROCESS_FIELDS[service])
+        service = t.string("service", choices=tuple(KINDS))
+        kind = KINDS[service]
+        t.check_known({"service", "host", *kind.fields})
         host = t.string("host", next(iter(hosts)))
         if host not in hosts:
             raise t.fail(t.name("host"), f"no host named {host!r} in [hosts] ({', '.join(hosts)})")
         options = {k: v for k, v in t.data.items() if k not in ("service", "host")}
-        if service in ("robot-emu", "radio"):
+        if kind.needs_link:
             link = t.string("link")
             if link not in links:
                 raise t.fail(t.name("link"), f"no link named {link!r}")
@@ -184,7 +166,7 @@ def parse_topology(data: dict, source: Path) -> Topology:
             unknown = [i for i in ids if i not in {r.id for r in robots}]
             if unknown:
                 raise t.fail(t.name("robots"), f"robot {unknown[0]} is not in [[robots]]")
-        for path_field in ("scene", "config", "params"):
+        for path_field in kind.path_fields:
             if path_field in options:
                 options[path_field] = str((base / t.string(path_field)).resolve())
         processes.append(Process(service, host, options, t.where))
@@ -194,7 +176,7 @@ def parse_topology(data: dict, source: Path) -> Topology:
         scene = (base / top.string("scene")).resolve()
         if not scene.exists():
             raise top.fail("scene", f"file not found: {scene}")
-    needs_scene = [p for p in processes if p.service in ("field-emu", "robot-emu") and "scene" not in p.options]
+    needs_scene = [p for p in processes if KINDS[p.service].needs_scene and "scene" not in p.options]
     if needs_scene and scene is None:
         raise top.fail(needs_scene[0].where, f"{needs_scene[0].service} needs a scene (top-level scene = ...)")
 
@@ -231,60 +213,3 @@ def parse_topology(data: dict, source: Path) -> Topology:
 def load_topology(path: str | Path) -> Topology:
     path = Path(path)
     return parse_topology(load_toml(path, TopologyError), path)
-
-
-def pty_path(run_dir: Path, link: str) -> Path:
-    return run_dir / f"{link}.pty"
-
-
-def command_for(topology: Topology, process: Process, run_dir: Path) -> list[str]:
-    """The command line that starts one process of the topology."""
-    o = process.options
-    argv = [sys.executable, "-m", "fieldnav", process.service]
-    if topology.namespace:
-        argv += ["--ns", topology.namespace]
-    if process.service == "router":
-        argv += ["--listen", o.get("listen", topology.router)]
-    else:
-        argv += ["--connect", topology.router]
-    robots_all = ",".join(str(r.id) for r in topology.robots)
-    if process.service == "field-emu":
-        argv += ["--scene", o.get("scene", str(topology.scene)), "--cam", o.get("cam", "cam0"),
-                 "--fps", f"{topology.rates.camera_fps:g}", "--seed", str(o.get("seed", 0))]
-        if "config" in o:
-            argv += ["--config", o["config"]]
-    elif process.service == "camera":
-        argv += ["--source", str(o["source"]), "--cam", o.get("cam", "cam0"),
-                 "--fps", f"{topology.rates.camera_fps:g}"]
-        if "mm_per_px" in o:
-            argv += ["--mm-per-px", str(o["mm_per_px"])]
-    elif process.service == "robot-emu":
-        link = topology.links[o["link"]]
-        ids = ",".join(str(i) for i in topology.robots_on(link.name))
-        argv += ["--scene", o.get("scene", str(topology.scene)), "--link", link.name, "--robots", ids,
-                 "--truth-hz", f"{topology.rates.truth_hz:g}", "--seed", str(o.get("seed", 0)),
-                 "--bit-flip-rate", f"{link.bit_flip_rate:g}", "--drop-rate", f"{link.drop_rate:g}",
-                 "--truncate-rate", f"{link.truncate_rate:g}"]
-        if link.port == "pty":
-            argv += ["--pty", str(pty_path(run_dir, link.name))]
-        else:
-            argv += ["--from-zenoh"]
-    elif process.service == "vision":
-        argv += ["--cam", o.get("cam", "cam0"), "--robots", robots_all]
-        if "config" in o:
-            argv += ["--config", o["config"]]
-    elif process.service == "planner":
-        ids = ",".join(str(i) for i in (o.get("robots") or [r.id for r in topology.robots]))
-        argv += ["--robots", ids, "--navigator", o.get("navigator", "layered")]
-        for robot in topology.robots:
-            if robot.goal_mm is not None and str(robot.id) in ids.split(","):
-                argv += ["--goal", f"{robot.id}={robot.goal_mm[0]:g},{robot.goal_mm[1]:g}"]
-        if "params" in o:
-            argv += ["--params", o["params"]]
-    elif process.service == "radio":
-        link = topology.links[o["link"]]
-        port = str(pty_path(run_dir, link.name)) if link.port == "pty" else link.port
-        argv += ["--link", link.name, "--port", port, "--baud", str(link.baud),
-                 "--robots", ",".join(str(i) for i in topology.robots_on(link.name)),
-                 "--max-hz", f"{topology.rates.radio_max_hz:g}", "--stats-hz", f"{topology.rates.stats_hz:g}"]
-    return argv

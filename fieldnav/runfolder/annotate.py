@@ -56,8 +56,6 @@ OBSTACLE_POINT_RADIUS_PX = 4
 TEXT_ORIGIN_PX = (6, 6)   # the text block's corner, away from the image edges
 
 # The planner's defaults (fieldnav/data/controller.toml); pass its actual parameters.
-DEFAULT_SENSOR_RANGE_MM = 350.0               # from the robot's centre
-DEFAULT_SENSOR_HALF_ANGLE_RAD = math.pi / 2   # the half-disc ahead (thesis figure 2.2)
 
 
 def _arrow(image: np.ndarray, start: tuple[float, float], angle_rad: float, length_px: float,
@@ -133,8 +131,7 @@ def _text_lines(t_s: float | None, pose_seen: bool, trace: ControllerTrace | Non
 def draw_controller_overlay(image: np.ndarray, mapping: FieldToImage,
                             pose: tuple[float, float, float] | None,
                             trace: ControllerTrace | None, *, t_s: float | None = None,
-                            sensor_range_mm: float = DEFAULT_SENSOR_RANGE_MM,
-                            sensor_half_angle_rad: float = DEFAULT_SENSOR_HALF_ANGLE_RAD) -> np.ndarray:
+                            sensor_range_mm: float, sensor_half_angle_rad: float) -> np.ndarray:
     """Draw figure 3.17's overlay on a BGR uint8 image in place and return it.
 
     pose is (x_mm, y_mm, theta_rad) in the field frame, or None when the robot was

@@ -36,6 +36,7 @@ from fieldnav.runfolder.field_to_image import FieldToImage
 from fieldnav.runfolder.motion_history import PathSample, render_motion_history
 from fieldnav.runfolder.movie import MovieWriter
 from fieldnav.runfolder.plots import Panel, Series, render_figure, write_png
+from fieldnav.services.planner.params import load_params
 
 MOTION_HISTORY_PNG = "motion_history.png"
 MOVIE_STEM = "movie"  # + ".avi" (or ".mp4" where MJPG is unavailable)
@@ -109,8 +110,7 @@ class RunRecorder:
 
     def __init__(self, folder: Path, first_frame: np.ndarray, mm_per_px: float, fps: float, *,
                  goal_mm: tuple[float, float] | None = None, goal_radius_mm: float = 0.0,
-                 sensor_range_mm: float = annotate.DEFAULT_SENSOR_RANGE_MM,
-                 sensor_half_angle_rad: float = annotate.DEFAULT_SENSOR_HALF_ANGLE_RAD,
+                 sensor_range_mm: float | None = None, sensor_half_angle_rad: float | None = None,
                  movie: bool = True) -> None:
         _check_bgr("RunRecorder first_frame", first_frame)
         if not (isinstance(fps, (int, float)) and fps > 0 and math.isfinite(fps)):
@@ -122,6 +122,11 @@ class RunRecorder:
         self.fps = float(fps)
         self.goal_mm = goal_mm
         self.goal_radius_mm = goal_radius_mm
+        if sensor_range_mm is None or sensor_half_angle_rad is None:   # the controller's packaged defaults
+            defaults = load_params()
+            sensor_range_mm = defaults.sensor_range_mm if sensor_range_mm is None else sensor_range_mm
+            sensor_half_angle_rad = (defaults.sensor_half_angle_rad if sensor_half_angle_rad is None
+                                     else sensor_half_angle_rad)
         self.sensor_range_mm = sensor_range_mm
         self.sensor_half_angle_rad = sensor_half_angle_rad
         self._movie_wanted = movie

@@ -7,14 +7,49 @@ camera frame, from the lockstep runner's result.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from fieldnav.sim.lockstep import RunResult, run_scenario
 from fieldnav.sim.presets import get_preset
-from fieldnav.core.scene import Scene
+from fieldnav.core.scene import Scene, SceneError, load_scene
 from fieldnav.sim.variants import variant_setup
+
+
+def scene_dir() -> Path:
+    return Path(str(resources.files("fieldnav.scenes")))
+
+
+def scenario_names() -> list[str]:
+    """Every scene file in ``scenes/``, by name."""
+    return sorted(p.stem for p in scene_dir().glob("*.toml"))
+
+
+def is_reported(scene: Scene) -> bool:
+    """Whether ``run all`` and the report include this scene (``[extra] report``, default true)."""
+    flag = scene.extra.get("report", True)
+    if not isinstance(flag, bool):
+        raise SceneError(f"{scene.source}: extra.report: expected true or false, got {flag!r}")
+    return flag
+
+
+def reported_scenario_names() -> list[str]:
+    """The scenarios of ``run all`` and the report: every scene not marked ``report = false``."""
+    return [n for n in scenario_names() if is_reported(load_scene(scene_dir() / f"{n}.toml"))]
+
+
+def resolve_scene(name: str) -> Scene:
+    path = Path(name)
+    if path.suffix == ".toml" and path.exists():
+        return load_scene(path)
+    candidates = [n for n in scenario_names() if n == name or n.startswith(name + "-")]
+    if len(candidates) != 1:
+        known = ", ".join(scenario_names())
+        problem = "matches several scenarios" if candidates else "is not a scenario"
+        raise SceneError(f"{name!r} {problem} (scenarios: {known})")
+    return load_scene(scene_dir() / f"{candidates[0]}.toml")
 
 
 @dataclass

@@ -19,22 +19,24 @@ from typing import Callable
 import numpy as np
 
 from fieldnav.core.messages import ControllerTrace, FieldPoses
-from fieldnav.core.outcomes import OscillationCounter, TrapDetector
-from fieldnav.sim.presets import Preset
+from fieldnav.core.outcomes import OscillationCounter, RobotJudge
 from fieldnav.core.scene import Scene
+from fieldnav.core.topology import Rates
+from fieldnav.core.world import clearance_mm
 from fieldnav.services.planner.params import ControllerParams
 from fieldnav.services.planner.perception import Perception
+from fieldnav.services.planner.planning import perceive, plan_robot
 from fieldnav.services.planner.registry import get_navigator, new_state
-from fieldnav.services.radio.packet import encode_frame
+from fieldnav.services.radio.scheduler import LinkScheduler, air_time_s
+from fieldnav.services.robot_emu.firmware import TICK_MS
 from fieldnav.services.robot_emu.robot import EmulatedRobot
 from fieldnav.services.vision.config import load_vision_config
+from fieldnav.sim.presets import Preset
 from fieldnav.sim.vision_worker import cached_renderer, make_vision
-from fieldnav.core.world import ROBOT_RADIUS_MM, CollisionCounter, clearance_mm
 
-TICK_NS = 10_000_000            # the firmware's 10 ms timer tick
+TICK_NS = TICK_MS * 1_000_000     # the firmware's timer tick, from its C code
 TICK_S = TICK_NS / 1e9
-REACH_TOLERANCE_MM = 40.0       # body within this of the goal disc counts as reached
-BITS_PER_BYTE = 10              # 8N1 on the radio's UART
+TRAP_CHECK_NS = 100_000_000       # the trap judge is asked every 100 ms of simulated time
 
 
 @dataclass
@@ -68,12 +70,11 @@ class RunResult:
 
 
 def perceive_truth(scene: Scene, robot: EmulatedRobot, t_s: float, rng: np.random.Generator,
-                   preset: Preset, robot_id: int) -> Perception:
+                   preset: Preset) -> Perception:
     """Perfect perception (``--truth``), with the preset's pose noise if it has any."""
-    state = robot
-    x = state.x_mm + rng.normal(0.0, preset.position_sigma_mm) if preset.position_sigma_mm else state.x_mm
-    y = state.y_mm + rng.normal(0.0, preset.position_sigma_mm) if preset.position_sigma_mm else state.y_mm
-    th = state.theta_rad + rng.normal(0.0, preset.heading_sigma_rad) if preset.heading_sigma_rad else state.theta_rad
+    x = robot.x_mm + rng.normal(0.0, preset.position_sigma_mm) if preset.position_sigma_mm else robot.x_mm
+    y = robot.y_mm + rng.normal(0.0, preset.position_sigma_mm) if preset.position_sigma_mm else robot.y_mm
+    th = robot.theta_rad + rng.normal(0.0, preset.heading_sigma_rad) if preset.heading_sigma_rad else robot.theta_rad
     return Perception.from_scene(scene, (x, y, th), t_s)
 
 
@@ -85,6 +86,39 @@ def add_pose_noise(poses: FieldPoses, rng: np.random.Generator, preset: Preset) 
         robot.y_mm += rng.normal(0.0, preset.position_sigma_mm)
         robot.theta_rad += rng.normal(0.0, preset.heading_sigma_rad)
     return poses
+
+
+@dataclass
+class LockstepWorld:
+    """Everything one run steps: the scene and its judge, the robot, the planner's and the
+    radio's state, the camera and vision, the clock and the queue of what is due."""
+
+    scene: Scene
+    preset: Preset
+    params: ControllerParams
+    navigator: Callable
+    truth: bool
+    rng: np.random.Generator
+    robot: EmulatedRobot
+    judge: RobotJudge
+    radio: LinkScheduler
+    renderer: object | None              # draws what moves (None: no frames needed)
+    vision: object | None                # sees the frames (None with --truth)
+    frame_period_ns: int
+    delay_ns: int
+    state: object = field(default_factory=new_state)
+    oscillation: OscillationCounter = field(default_factory=OscillationCounter)
+    events: list = field(default_factory=list)      # heap of (time_ns, order, kind, payload)
+    order: itertools.count = field(default_factory=itertools.count)
+    t_ns: int = 0
+    next_frame_ns: int = 0
+    frames: int = 0
+    path: list = field(default_factory=list)        # (t_s, x_mm, y_mm, theta_rad) at every camera frame
+    latest_trace: ControllerTrace | None = None
+    recorder: object | None = None
+
+    def due(self, time_ns: int, kind: str, payload) -> None:
+        heapq.heappush(self.events, (time_ns, next(self.order), kind, payload))
 
 
 def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerParams, preset: Preset,
@@ -100,12 +134,8 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
     (vision_worker.py); the run comes out the same either way.
     """
     wall_start = time.perf_counter()
-    rng = np.random.default_rng(seed)
     params = params.replace(max_speed_mm_s=min(params.max_speed_mm_s, preset.top_speed_mm_s))
-    decide = get_navigator(navigator)
-    state = new_state()
     start = scene.robots[0]
-    robot = EmulatedRobot(start.id, start.x_mm, start.y_mm, start.theta_rad)
     camera_scene = replace(scene, camera=replace(scene.camera, noise_sigma=preset.camera_noise_sigma))
     vision_config = load_vision_config()
     frame_period_ns = int(round(1e9 / preset.camera_fps))
@@ -115,123 +145,118 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
                                             pipelined=pipelined and delay_ns >= frame_period_ns)
     try:
         need_frames = not truth or record_dir is not None
-        renderer = cached_renderer(camera_scene, vision_config.marker, seed) if need_frames else None
-        return _run(scene, navigator, params, preset, seed, truth, variant_label, record_dir, movie, progress,
-                    wall_start, rng, decide, state, start, robot, renderer, vision, frame_period_ns, delay_ns)
+        world = LockstepWorld(
+            scene=scene, preset=preset, params=params, navigator=get_navigator(navigator), truth=truth,
+            rng=np.random.default_rng(seed), robot=EmulatedRobot(start.id, start.x_mm, start.y_mm, start.theta_rad),
+            judge=RobotJudge(start.id, scene.goal, scene.goal_radius_mm, last_xy=(start.x_mm, start.y_mm)),
+            radio=LinkScheduler([start.id], baud=preset.baud, max_hz=Rates().radio_max_hz),
+            renderer=cached_renderer(camera_scene, vision_config.marker, seed) if need_frames else None,
+            vision=vision, frame_period_ns=frame_period_ns, delay_ns=delay_ns)
+        outcome = _run(world, record_dir, movie, progress)
+        result = RunResult(
+            scenario=scene.name, variant=variant_label or navigator, preset=preset.name, seed=seed,
+            outcome=outcome, time_s=world.t_ns / 1e9, path_mm=world.judge.path_mm,
+            min_clearance_mm=world.judge.collisions.min_clearance_mm,
+            oscillations_per_m=world.oscillation.per_metre(world.judge.path_mm), frames=world.frames,
+            wall_s=time.perf_counter() - wall_start, path=np.array(world.path).reshape(-1, 4))
+        if world.recorder is not None:
+            world.recorder.finish(result.as_dict())
+        return result
     finally:
         if vision is not None:
             vision.close()
 
 
-def _run(scene, navigator, params, preset, seed, truth, variant_label, record_dir, movie, progress,
-         wall_start, rng, decide, state, start, robot, renderer, vision, frame_period_ns, delay_ns) -> RunResult:
-    recorder = None
+def _camera_frame(w: LockstepWorld, record_dir: Path | None, movie: bool) -> None:
+    """A camera frame at this instant: what the world looks like now, seen after the vision delay."""
+    t_s = w.t_ns / 1e9
+    w.frames += 1
+    robot = w.robot
+    w.path.append((t_s, robot.x_mm, robot.y_mm, robot.theta_rad))
+    # What moved; vision composes the frame from it (vision_worker.py).
+    patches = None if w.renderer is None else w.renderer.draw_moving([robot], t_s)
+    if record_dir is not None:
+        image = w.renderer.compose(patches)
+        if w.recorder is None:
+            from fieldnav.runfolder.recorder import RunRecorder
+            w.recorder = RunRecorder(record_dir, image.copy(), w.scene.camera.mm_per_px, w.preset.camera_fps,
+                                     goal_mm=w.scene.goal, goal_radius_mm=w.scene.goal_radius_mm,
+                                     sensor_range_mm=w.params.sensor_range_mm,
+                                     sensor_half_angle_rad=w.params.sensor_half_angle_rad, movie=movie)
+        w.recorder.add_frame(image, t_s, (robot.x_mm, robot.y_mm, robot.theta_rad), w.latest_trace)
+    if w.truth:
+        seen = perceive_truth(w.scene, robot, t_s, w.rng, w.preset)
+    else:
+        seen = w.vision.submit(patches, w.t_ns, w.frames)   # a ticket: the poses are read when due
+    w.due(w.t_ns + w.delay_ns, "perception", (w.t_ns, seen))
+    w.next_frame_ns += w.frame_period_ns
+
+
+def _plan(w: LockstepWorld, stamp_ns: int, seen) -> None:
+    """Poses reach the planner: the same planning step as the live service, its command to the radio."""
+    robot_id = w.robot.robot_id
+    if w.truth:
+        perception = seen
+    else:
+        perception = perceive(add_pose_noise(w.vision.result(seen), w.rng, w.preset), robot_id)
+    command, trace = plan_robot(w.navigator, w.params, w.state, perception, robot_id, w.frames, stamp_ns)
+    if trace is not None:
+        w.latest_trace = trace
+        if w.recorder is not None:
+            w.recorder.add_trace(stamp_ns / 1e9, trace)
+    w.radio.offer(command, w.t_ns / 1e9)
+
+
+def _transmit(w: LockstepWorld) -> None:
+    """The radio's link scheduler, as the live radio runs it: a frame when the channel is free."""
+    now_s = w.t_ns / 1e9
+    frame = w.radio.next_frame(now_s, w.t_ns)
+    if frame is None:
+        return
+    w.radio.sent(frame, now_s)
+    if w.preset.command_loss and w.rng.random() < w.preset.command_loss:
+        return  # lost on the air
+    w.due(w.t_ns + int(air_time_s(len(frame.data), w.preset.baud) * 1e9), "bytes", frame.data)
+
+
+def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
+         progress: Callable[[float, float], None] | None) -> str:
+    scene, robot, judge = w.scene, w.robot, w.judge
     limit_ns = int(scene.time_limit_s * 1e9)
-    events: list = []                      # (time_ns, order, kind, payload)
-    order = itertools.count()
-    collisions = CollisionCounter()
-    trap = TrapDetector()
-    oscillation = OscillationCounter()
-    path_mm = 0.0
-    last_xy = (start.x_mm, start.y_mm)
-    frames = 0
-    path: list[tuple[float, float, float, float]] = []
-    radio_seq = 0
-    outcome = "timeout"
-    latest_trace: ControllerTrace | None = None
-    next_frame_ns = 0
-    t_ns = 0
-    wheel_base_mm = params.wheel_base_mm
-    # Hoisted out of the 10 ms loop: the goal, and the obstacles if none of them moves.
+    wheel_base_mm = w.params.wheel_base_mm
+    # Hoisted out of the 10 ms loop: the obstacles, if none of them moves.
     moving = any(o.motion is not None for o in scene.obstacles)
     static_obstacles = scene.obstacles
-    goal_x, goal_y = scene.goal
-    goal_reach_mm = ROBOT_RADIUS_MM + scene.goal_radius_mm       # gap = centre distance minus both radii
-
-    while t_ns <= limit_ns:
-        # 1. Camera frame at this instant: what the world looks like now.
-        if t_ns >= next_frame_ns:
-            t_s = t_ns / 1e9
-            frames += 1
-            path.append((t_s, robot.x_mm, robot.y_mm, robot.theta_rad))
-            # What moved; vision composes the frame from it (vision_worker.py).
-            patches = None if renderer is None else renderer.draw_moving([robot], t_s)
-            if record_dir is not None:
-                image = renderer.compose(patches)
-                if recorder is None:
-                    from fieldnav.runfolder.recorder import RunRecorder
-                    recorder = RunRecorder(record_dir, image.copy(), scene.camera.mm_per_px, preset.camera_fps,
-                                           goal_mm=scene.goal, goal_radius_mm=scene.goal_radius_mm,
-                                           sensor_range_mm=params.sensor_range_mm,
-                                           sensor_half_angle_rad=params.sensor_half_angle_rad, movie=movie)
-                s = robot
-                recorder.add_frame(image, t_s, (s.x_mm, s.y_mm, s.theta_rad), latest_trace)
-            if truth:
-                seen = perceive_truth(scene, robot, t_s, rng, preset, start.id)
-            else:
-                seen = vision.submit(patches, t_ns, frames)   # a ticket: the poses are read when due
-            heapq.heappush(events, (t_ns + delay_ns, next(order), "perception", (t_ns, seen)))
-            next_frame_ns += frame_period_ns
-
-        # 2. Whatever is due: poses reach the planner, radio bytes reach the robot.
-        while events and events[0][0] <= t_ns:
-            _, _, kind, payload = heapq.heappop(events)
+    while w.t_ns <= limit_ns:
+        if w.t_ns >= w.next_frame_ns:
+            _camera_frame(w, record_dir, movie)
+        # Whatever is due: poses reach the planner, radio bytes reach the robot.
+        while w.events and w.events[0][0] <= w.t_ns:
+            _, _, kind, payload = heapq.heappop(w.events)
             if kind == "perception":
-                stamp_ns, perception = payload
-                if not truth:
-                    perception = Perception.from_poses(add_pose_noise(vision.result(perception), rng, preset),
-                                                       start.id)
-                if perception is None:
-                    command = (start.id, 0.0, 0.0, "stop")
-                else:
-                    decision = decide(perception, params, state, stamp_ns / 1e9)
-                    command = (start.id, decision.vl_mm_s, decision.vr_mm_s, decision.ctrl)
-                    latest_trace = ControllerTrace(seq=frames, stamp_ns=stamp_ns, robot_id=start.id,
-                                                   **decision.trace)
-                    if recorder is not None:
-                        recorder.add_trace(stamp_ns / 1e9, latest_trace)
-                radio_seq = (radio_seq + 1) & 0xFF
-                data = encode_frame([command], radio_seq)
-                if preset.command_loss and rng.random() < preset.command_loss:
-                    continue  # lost on the air
-                air_ns = int(len(data) * BITS_PER_BYTE / preset.baud * 1e9)
-                heapq.heappush(events, (t_ns + air_ns, next(order), "bytes", data))
-            elif kind == "bytes":
+                _plan(w, *payload)
+            else:
                 robot.feed(payload)
-
-        # 3. One firmware tick: PI loop, motors, kinematics.
+        if w.radio.pending:
+            _transmit(w)
+        # One firmware tick: PI loop, motors, kinematics; then the judge.
         robot.step(TICK_S)
-        t_ns += TICK_NS
+        w.t_ns += TICK_NS
         x, y = robot.x_mm, robot.y_mm
-        path_mm += math.hypot(x - last_xy[0], y - last_xy[1])
-        last_xy = (x, y)
-        t_s = t_ns / 1e9
+        t_s = w.t_ns / 1e9
         clearance = clearance_mm(scene.obstacles_at(t_s) if moving else static_obstacles, x, y)
-        touching = collisions.update(clearance)
+        touching = judge.update(t_s, x, y, clearance)
         vl, vr = robot.measured_wheels_mm_s()
-        oscillation.update((vr - vl) / wheel_base_mm)
-        if recorder is not None:
-            recorder.add_truth(t_s, x, y, robot.theta_rad, vl, vr, clearance, touching)
-        gap = math.hypot(goal_x - x, goal_y - y) - goal_reach_mm
+        w.oscillation.update((vr - vl) / wheel_base_mm)
+        if w.recorder is not None:
+            w.recorder.add_truth(t_s, x, y, robot.theta_rad, vl, vr, clearance, touching)
         if touching:
-            outcome = "collided"
-            break
-        if gap <= REACH_TOLERANCE_MM:
-            outcome = "reached"
-            break
-        if t_ns % 100_000_000 == 0:
-            if trap.update(t_s, gap, path_mm, x, y):
-                outcome = "trapped"
-                break
+            return "collided"
+        if judge.reached_s is not None:
+            return "reached"
+        if w.t_ns % TRAP_CHECK_NS == 0:
+            if judge.trapped(t_s):
+                return "trapped"
             if progress is not None:
                 progress(t_s, scene.time_limit_s)
-
-    result = RunResult(
-        scenario=scene.name, variant=variant_label or navigator, preset=preset.name, seed=seed,
-        outcome=outcome, time_s=t_ns / 1e9, path_mm=path_mm, min_clearance_mm=collisions.min_clearance_mm,
-        oscillations_per_m=oscillation.per_metre(path_mm), frames=frames,
-        wall_s=time.perf_counter() - wall_start, path=np.array(path).reshape(-1, 4),
-    )
-    if recorder is not None:
-        recorder.finish(result.as_dict())
-    return result
+    return "timeout"

@@ -42,7 +42,7 @@ def main(argv: list[str]) -> int:
     stop = stop_event_on_signals()
     truths: Latest[RobotTruth] = Latest()
     with Bus("field-emu", BusOptions.from_args(args)) as bus:
-        bus.subscribe(bus.keys.truth("*"), RobotTruth, truths.put, max_age_s=TRUTH_MAX_AGE_S)
+        bus.subscribe(bus.keys.truth("*"), truths.put, max_age_s=TRUTH_MAX_AGE_S)
         frames = bus.publisher(bus.keys.frame(args.cam))
         log.info("rendering %s at %g fps onto %s", scene.name, fps, frames.key)
         period_s = 1.0 / fps

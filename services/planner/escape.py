@@ -26,7 +26,6 @@ from .controller import Decision, NavigatorState, decide
 from .motion_control import wheel_speeds
 from .params import ControllerParams
 from .perception import Perception
-from .registry import register
 from .speed_laws import SPEED_LAWS
 
 FOLLOW_GAP_MM = 70.0           # keep the robot's edge this far from the wall it follows
@@ -88,7 +87,6 @@ def follow_boundary(perception: Perception, params: ControllerParams, points: np
     return wrap_angle(heading - perception.robot_theta_rad), gap
 
 
-@register("escape")
 def escape(perception: Perception, params: ControllerParams, state: NavigatorState, now_s: float) -> Decision:
     """The layered controller (every part from the parameters), escaping traps by boundary following."""
     memory: EscapeMemory = state.memory.setdefault("escape", EscapeMemory())

@@ -6,9 +6,8 @@ import sys
 import time
 import tomllib
 
-import msgspec
-
 from fieldnav.core.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
+from fieldnav.core.messages import ParamsChange
 
 SUBSCRIBER_SETTLE_S = 0.5  # time for the new session's route to reach the planner before publishing
 
@@ -39,10 +38,10 @@ def set_main(argv: list[str]) -> int:
         print(f"fieldnav planner set: {exc}", file=sys.stderr)
         return 2
     with Bus("planner-set", BusOptions.from_args(args)) as bus:
-        publisher = bus.session.declare_publisher(bus.keys.params("planner"))
+        publisher = bus.publisher(bus.keys.params())
         time.sleep(SUBSCRIBER_SETTLE_S)
-        publisher.put(msgspec.msgpack.encode(change))
-    print(f"sent {change} on {bus.keys.params('planner')}")
+        publisher.put(ParamsChange(seq=publisher.next_seq(), stamp_ns=time.time_ns(), values=change))
+    print(f"sent {change} on {bus.keys.params()}")
     return 0
 
 

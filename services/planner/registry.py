@@ -27,6 +27,7 @@ from typing import Callable
 
 from .classical import classical
 from .controller import Decision, NavigatorState, Variant, decide, decide_variant
+from .escape import escape
 from .params import ControllerParams
 from .perception import Perception
 
@@ -111,4 +112,4 @@ register("thesis")(_preset(Variant("thesis", "pies", "modified", True, "distance
 register("closest_point")(_preset(Variant("closest_point", "closest_point", "modified", True, "distance_cos")))
 register("original")(_preset(Variant("original", "circles", "original", False, "constant")))
 register("classical")(classical)
-from . import escape  # noqa: E402,F401  (registers "escape": the layered controller with trap escape)
+register("escape")(escape)   # the layered controller with trap detection and boundary following

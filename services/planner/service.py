@@ -4,7 +4,7 @@ A thin shell around the navigator: it builds each robot's perception from the
 newest poses, calls the navigator with the frame's time as the clock, and carries
 the frame's ``stamp_ns`` onto the command. A robot that vision lost, or poses that
 stop coming, get a stop command. Parameters can be changed live by publishing a
-msgpack map of overrides on ``params/planner`` (the thesis's control dialog), e.g.
+``ParamsChange`` on ``params/planner`` (the thesis's control dialog), e.g.
 with ``fieldnav planner set obstacle_model=circles``; a ``navigator`` entry switches
 the navigator itself.
 """
@@ -13,13 +13,11 @@ from __future__ import annotations
 import argparse
 import time
 
-import msgspec
-
 from fieldnav.core.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
 from fieldnav.core.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
-from fieldnav.core.messages import ControllerTrace, FieldPoses, WheelCommand
+from fieldnav.core.messages import FieldPoses, ParamsChange
 from fieldnav.services.planner.params import load_params
-from fieldnav.services.planner.perception import Perception
+from fieldnav.services.planner.planning import perceive, plan_robot, stop_command
 from fieldnav.services.planner.registry import get_navigator, new_state
 from fieldnav.core.tomlfields import FieldError
 
@@ -36,25 +34,6 @@ def parse_goal(text: str) -> tuple[int, tuple[float, float]]:
         return int(robot), (float(x), float(y))
     except ValueError:
         raise ValueError(f"--goal: expected ID=X_MM,Y_MM, got {text!r}") from None
-
-
-def plan_robot(navigator, params, state, poses: FieldPoses, robot_id: int, seq: int,
-               goal_mm: tuple[float, float] | None = None):
-    """One decision for one robot: (WheelCommand, ControllerTrace | None).
-
-    goal_mm, when given, replaces the goal vision saw: each robot of a team gets its own target.
-    """
-    perception = Perception.from_poses(poses, robot_id)
-    if perception is not None and goal_mm is not None:
-        perception.goal_xy_mm, perception.goal_radius_mm = goal_mm, 0.0
-    if perception is None:
-        return WheelCommand(seq=seq, stamp_ns=poses.stamp_ns, robot_id=robot_id,
-                            vl_mm_s=0.0, vr_mm_s=0.0, ctrl="stop"), None
-    decision = navigator(perception, params, state, poses.stamp_ns / 1e9)
-    command = WheelCommand(seq=seq, stamp_ns=poses.stamp_ns, robot_id=robot_id,
-                           vl_mm_s=decision.vl_mm_s, vr_mm_s=decision.vr_mm_s, ctrl=decision.ctrl)
-    trace = ControllerTrace(seq=seq, stamp_ns=poses.stamp_ns, robot_id=robot_id, **decision.trace)
-    return command, trace
 
 
 def main(argv: list[str]) -> int:
@@ -83,18 +62,13 @@ def main(argv: list[str]) -> int:
     latest: Latest[FieldPoses] = Latest()
     overrides: Latest[dict] = Latest()
     with Bus("planner", BusOptions.from_args(args)) as bus:
-        bus.subscribe(bus.keys.poses(), FieldPoses, latest.put, max_age_s=POSES_MAX_AGE_S)
+        bus.subscribe(bus.keys.poses(), latest.put, max_age_s=POSES_MAX_AGE_S)
 
-        def on_params(sample) -> None:
-            try:
-                change = msgspec.msgpack.decode(sample.payload.to_bytes(), type=dict)
-            except msgspec.DecodeError as exc:
-                bus.drops.drop(str(sample.key_expr), f"undecodable parameter map: {exc}")
-                return
-            overrides.put("params", change)
+        def on_params(key: str, change: ParamsChange) -> None:
+            overrides.put(key, change.values)
             latest.updated.set()
 
-        bus.session.declare_subscriber(bus.keys.params("planner"), on_params)
+        bus.subscribe(bus.keys.params(), on_params)
         cmd_pubs = {rid: bus.publisher(bus.keys.cmd(rid), express=True) for rid in robot_ids}
         trace_pubs = {rid: bus.publisher(bus.keys.trace(rid)) for rid in robot_ids}
         log.info("driving robots %s with navigator %s", robot_ids, args.navigator)
@@ -117,8 +91,7 @@ def main(argv: list[str]) -> int:
                     log.warning("no poses for %.0f ms: stopping robots", POSES_TIMEOUT_S * 1e3)
                     for rid in robot_ids:
                         pub = cmd_pubs[rid]
-                        pub.put(WheelCommand(seq=pub.next_seq(), stamp_ns=time.time_ns(), robot_id=rid,
-                                             vl_mm_s=0.0, vr_mm_s=0.0, ctrl="stop"))
+                        pub.put(stop_command(rid, pub.next_seq(), time.time_ns()))
                     stopped_for_timeout = True
                 continue
             last_poses = time.monotonic()
@@ -127,11 +100,11 @@ def main(argv: list[str]) -> int:
             for rid in robot_ids:
                 seq = cmd_pubs[rid].next_seq()
                 try:
-                    command, trace = plan_robot(navigator, params, states[rid], poses, rid, seq, goals.get(rid))
+                    command, trace = plan_robot(navigator, params, states[rid], perceive(poses, rid, goals.get(rid)),
+                                                rid, seq, poses.stamp_ns)
                 except ValueError as exc:   # e.g. a malformed obstacle contour: stop rather than guess
                     bus.drops.drop(bus.keys.poses(), f"cannot plan robot {rid}: {exc}")
-                    command, trace = WheelCommand(seq=seq, stamp_ns=poses.stamp_ns, robot_id=rid,
-                                                  vl_mm_s=0.0, vr_mm_s=0.0, ctrl="stop"), None
+                    command, trace = stop_command(rid, seq, poses.stamp_ns), None
                 cmd_pubs[rid].put(command)
                 if trace is not None:
                     trace_pubs[rid].put(trace)

@@ -21,6 +21,7 @@ import serial
 from fieldnav.core.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
 from fieldnav.core.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
 from fieldnav.core.messages import LinkStats, RadioTx, WheelCommand
+from fieldnav.core.topology import Rates
 from fieldnav.services.radio.scheduler import CMD_STALE_S, LinkScheduler
 
 REOPEN_PERIOD_S = 0.5     # how often a vanished port is tried again
@@ -78,7 +79,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--port", required=True, help="serial device, pseudo-terminal path or pyserial URL")
     parser.add_argument("--baud", type=int, default=9600)
     add_robots_argument(parser, "robot ids on this link (default: 1)")
-    parser.add_argument("--max-hz", type=float, default=50.0, help="frames per second at most")
+    parser.add_argument("--max-hz", type=float, default=Rates().radio_max_hz,
+                        help="frames per second at most (default: %(default)g)")
     parser.add_argument("--stats-hz", type=float, default=1.0, help="link statistics per second")
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
@@ -101,7 +103,7 @@ def main(argv: list[str]) -> int:
                 scheduler.offer(command, time.monotonic())
             arrived.set()
 
-        bus.subscribe(bus.keys.cmd("*"), WheelCommand, on_command, max_age_s=CMD_STALE_S)
+        bus.subscribe(bus.keys.cmd("*"), on_command, max_age_s=CMD_STALE_S)
         tx = bus.publisher(bus.keys.radio_tx(args.link))
         stats = bus.publisher(bus.keys.radio_stats(args.link))
         log.info("link %s for robots %s on %s; one frame every %.1f ms at most",

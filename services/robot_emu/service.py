@@ -127,7 +127,7 @@ def main(argv: list[str]) -> int:
     with Bus(f"robot-emu:{args.link}", BusOptions.from_args(args)) as bus:
         if args.from_zenoh:
             air = ZenohAir()
-            bus.subscribe(bus.keys.radio_tx(args.link), RadioTx, air.on_tx)
+            bus.subscribe(bus.keys.radio_tx(args.link), air.on_tx)
             log.info("reading link %s from %s", args.link, bus.keys.radio_tx(args.link))
         else:
             air = PseudoTerminal(Path(args.pty or f"/tmp/fieldnav-{args.link}.pty"))

@@ -57,7 +57,7 @@ def main(argv: list[str]) -> int:
     stop = stop_event_on_signals()
     frames: Latest[CameraFrame] = Latest()
     with Bus("vision", BusOptions.from_args(args)) as bus:
-        bus.subscribe(bus.keys.frame(args.cam), CameraFrame, frames.put, max_age_s=FRAME_MAX_AGE_S)
+        bus.subscribe(bus.keys.frame(args.cam), frames.put, max_age_s=FRAME_MAX_AGE_S)
         poses = bus.publisher(bus.keys.poses())
         log.info("watching %s for robots %s", bus.keys.frame(args.cam), robot_ids)
         while not stop.is_set():

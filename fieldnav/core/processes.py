@@ -1,0 +1,158 @@
+"""The process table: every kind of process a topology may run, declared once.
+
+One entry per kind (openpilot's ``process_config.py`` is the model): the module that
+runs it, its place in the start order, the topology fields it takes, how its command
+line is built from the topology, its role on the bus (the topic table, ``topics.py``,
+says what each role publishes and subscribes) and which instances of its topics'
+``{placeholders}`` it serves. ``fieldnav up``, ``up --print``, the launcher, the
+``fieldnav`` command list and the topology checks all read this table.
+
+Adding a service is one entry here (and its topics' rows in ``topics.py``): e.g.
+
+    ProcessKind("ball-emu", "fieldnav.services.ball_emu.service:main",
+                "emulated ball", role="ball-emu", start_rank=35,
+                fields=("scene",), path_fields=("scene",), needs_scene=True,
+                flags=lambda topo, p, run_dir: ["--scene", p.options.get("scene", str(topo.scene))])
+
+Command-line builders receive the topology, the process and the run folder; they
+return the service's own flags (the bus flags, ``--connect``/``--listen``/``--ns``,
+are added by ``command_line`` for every kind alike).
+"""
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Callable
+
+if TYPE_CHECKING:   # the topology module reads this table; these names are for annotations only
+    from fieldnav.core.topology import Process, Topology
+
+Flags = Callable[["Topology", "Process", Path], list[str]]
+Instances = Callable[["Topology", "Process"], dict[str, list[str]]]
+
+
+@dataclass(frozen=True)
+class ProcessKind:
+    name: str                          # the topology's service = "...", and the fieldnav subcommand
+    entry: str                         # module:function taking argv, returning an exit code
+    summary: str
+    role: str                          # who it is on the bus (topics.py publishers / subscribers)
+    start_rank: int                    # lower starts first: the router, then serial-port owners, ...
+    fields: tuple[str, ...] = ()       # topology fields of its [[processes]] entry, besides service and host
+    path_fields: tuple[str, ...] = ()  # of those, file paths relative to the topology file
+    needs_link: bool = False           # its `link` field must name a [[links]] entry
+    needs_scene: bool = False          # it needs the topology's (or its own) scene file
+    flags: Flags = lambda topology, process, run_dir: []
+    instances: Instances = lambda topology, process: {}
+
+
+def pty_path(run_dir: Path, link: str) -> Path:
+    """Where an emulated link's pseudo-terminal is linked: the radio opens it, the robot holds it."""
+    return run_dir / f"{link}.pty"
+
+
+def _ids(ids) -> str:
+    return ",".join(str(i) for i in ids)
+
+
+def _planner_robots(topology: "Topology", process: "Process") -> list[int]:
+    return process.options.get("robots") or [r.id for r in topology.robots]
+
+
+def _field_emu_flags(topology, process, run_dir):
+    o = process.options
+    flags = ["--scene", o.get("scene", str(topology.scene)), "--cam", o.get("cam", "cam0"),
+             "--fps", f"{topology.rates.camera_fps:g}", "--seed", str(o.get("seed", 0))]
+    return flags + (["--config", o["config"]] if "config" in o else [])
+
+
+def _camera_flags(topology, process, run_dir):
+    o = process.options
+    flags = ["--source", str(o["source"]), "--cam", o.get("cam", "cam0"), "--fps", f"{topology.rates.camera_fps:g}"]
+    return flags + (["--mm-per-px", str(o["mm_per_px"])] if "mm_per_px" in o else [])
+
+
+def _robot_emu_flags(topology, process, run_dir):
+    o = process.options
+    link = topology.links[o["link"]]
+    flags = ["--scene", o.get("scene", str(topology.scene)), "--link", link.name,
+             "--robots", _ids(topology.robots_on(link.name)),
+             "--truth-hz", f"{topology.rates.truth_hz:g}", "--seed", str(o.get("seed", 0)),
+             "--bit-flip-rate", f"{link.bit_flip_rate:g}", "--drop-rate", f"{link.drop_rate:g}",
+             "--truncate-rate", f"{link.truncate_rate:g}"]
+    return flags + (["--pty", str(pty_path(run_dir, link.name))] if link.port == "pty" else ["--from-zenoh"])
+
+
+def _vision_flags(topology, process, run_dir):
+    o = process.options
+    flags = ["--cam", o.get("cam", "cam0"), "--robots", _ids(r.id for r in topology.robots)]
+    return flags + (["--config", o["config"]] if "config" in o else [])
+
+
+def _planner_flags(topology, process, run_dir):
+    o = process.options
+    ids = _planner_robots(topology, process)
+    flags = ["--robots", _ids(ids), "--navigator", o.get("navigator", "layered")]
+    for robot in topology.robots:
+        if robot.goal_mm is not None and robot.id in ids:
+            flags += ["--goal", f"{robot.id}={robot.goal_mm[0]:g},{robot.goal_mm[1]:g}"]
+    return flags + (["--params", o["params"]] if "params" in o else [])
+
+
+def _radio_flags(topology, process, run_dir):
+    link = topology.links[process.options["link"]]
+    port = str(pty_path(run_dir, link.name)) if link.port == "pty" else link.port
+    return ["--link", link.name, "--port", port, "--baud", str(link.baud),
+            "--robots", _ids(topology.robots_on(link.name)),
+            "--max-hz", f"{topology.rates.radio_max_hz:g}", "--stats-hz", f"{topology.rates.stats_hz:g}"]
+
+
+def _cam(topology, process):
+    return {"cam": [process.options.get("cam", "cam0")]}
+
+
+PROCESS_KINDS: tuple[ProcessKind, ...] = (
+    ProcessKind("router", "fieldnav.services.router:main", "a Zenoh router every other process connects to",
+                role="router", start_rank=0, fields=("listen",)),
+    ProcessKind("robot-emu", "fieldnav.services.robot_emu.service:main",
+                "emulated robots of one radio link: firmware C code, motors, kinematics",
+                role="robot-emu", start_rank=10, fields=("link", "seed"), needs_link=True, needs_scene=True,
+                flags=_robot_emu_flags,
+                instances=lambda t, p: {"robot": [str(i) for i in t.robots_on(p.options["link"])],
+                                        "link": [p.options["link"]]}),
+    ProcessKind("field-emu", "fieldnav.services.field_emu.service:main",
+                "emulated field and overhead camera: renders the scene with the robots' ground truth",
+                role="field-emu", start_rank=20, fields=("cam", "scene", "seed", "config"),
+                path_fields=("scene", "config"), needs_scene=True, flags=_field_emu_flags, instances=_cam),
+    ProcessKind("camera", "fieldnav.services.camera.service:main",
+                "a real camera (device index, video file or stream URL) through OpenCV",
+                role="camera", start_rank=30, fields=("cam", "source", "mm_per_px"), flags=_camera_flags,
+                instances=_cam),
+    ProcessKind("vision", "fieldnav.services.vision.main:main", "finds robots, goal and obstacles in camera frames",
+                role="vision", start_rank=40, fields=("cam", "config"), path_fields=("config",),
+                flags=_vision_flags, instances=_cam),
+    ProcessKind("planner", "fieldnav.services.planner.main:main",
+                "the layered potential-field controller: poses in, wheel commands out",
+                role="planner", start_rank=50, fields=("robots", "navigator", "params"), path_fields=("params",),
+                flags=_planner_flags,
+                instances=lambda t, p: {"robot": [str(i) for i in _planner_robots(t, p)]}),
+    ProcessKind("radio", "fieldnav.services.radio.main:main", "frames commands into radio packets on a serial port",
+                role="radio", start_rank=60, fields=("link",), needs_link=True, flags=_radio_flags,
+                instances=lambda t, p: {"link": [p.options["link"]]}),
+)
+
+KINDS: dict[str, ProcessKind] = {k.name: k for k in PROCESS_KINDS}
+
+
+def command_line(topology: "Topology", process: "Process", run_dir: Path) -> list[str]:
+    """The command line that starts one process of the topology."""
+    kind = KINDS[process.service]
+    argv = [sys.executable, "-m", "fieldnav", kind.name]
+    if topology.namespace:
+        argv += ["--ns", topology.namespace]
+    if kind.name == "router":
+        argv += ["--listen", process.options.get("listen", topology.router)]
+    else:
+        argv += ["--connect", topology.router]
+    return argv + kind.flags(topology, process, run_dir)
