@@ -2,9 +2,10 @@
 vision's colour lookup and the emulated camera's pixel kernels.
 
 Everything else about the package is declared in pyproject.toml; this file exists
-only because cffi's build hook is configured through setup().
+only because cffi's build hook is configured through setup(). The build scripts live
+in native_build/, which is not a package: they run at build time only.
 """
 from setuptools import setup
 
-setup(cffi_modules=["firmware/build_ffi.py:ffibuilder", "services/build_kernels.py:vision_ffi",
-                     "services/build_kernels.py:render_ffi"])
+setup(cffi_modules=["native_build/firmware.py:ffibuilder", "native_build/kernels.py:vision_ffi",
+                    "native_build/kernels.py:render_ffi"])

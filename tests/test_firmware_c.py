@@ -1,6 +1,12 @@
-"""Compile the firmware's C unit tests with gcc (warnings are errors) and run them."""
+"""Checks of the firmware's C sources that the C unit tests do not make.
+
+The C unit tests themselves run once, with their own runner: `make -C firmware test`
+(the README's test command), which also compile-checks the robot's HAL against the
+RoBIOS stub. The source lists are firmware/sources.mk, the Makefile's own.
+"""
 from __future__ import annotations
 
+import importlib.util
 import re
 import shutil
 import subprocess
@@ -9,36 +15,34 @@ from pathlib import Path
 import pytest
 
 FIRMWARE = Path(__file__).resolve().parents[1] / "firmware"
-FIRMWARE_SOURCES = ["src/crc16.c", "src/protocol.c", "src/pi.c", "src/firmware.c", "host/hal_host.c"]
-TEST_SOURCES = sorted(str(p.relative_to(FIRMWARE)) for p in (FIRMWARE / "tests").glob("*.c"))
-CFLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic"]
-
-pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 
 
-def _compile(out: Path, sources: list[str], extra: list[str] = ()) -> subprocess.CompletedProcess:
-    return subprocess.run(["gcc", *CFLAGS, *extra, "-Iinclude", "-Itests", "-o", str(out),
-                           *sources, "-lm"], cwd=FIRMWARE, capture_output=True, text=True)
+def _load_cbuild():
+    """native_build/cbuild.py, the build scripts' helper (not an installed module)."""
+    path = Path(__file__).resolve().parents[1] / "native_build" / "cbuild.py"
+    spec = importlib.util.spec_from_file_location("native_build_cbuild", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
-def test_c_unit_tests_pass(tmp_path):
-    binary = tmp_path / "firmware_tests"
-    built = _compile(binary, FIRMWARE_SOURCES + TEST_SOURCES)
-    assert built.returncode == 0, built.stderr
-    assert built.stderr == "", built.stderr
-    run = subprocess.run([str(binary)], capture_output=True, text=True, timeout=30)
-    print(run.stdout)
-    last = run.stdout.strip().splitlines()[-1]
-    match = re.fullmatch(r"(\d+) passed, (\d+) failed", last)
-    assert match, last
-    passed, failed = int(match[1]), int(match[2])
-    assert failed == 0, run.stdout
-    assert passed >= 30
-    assert run.returncode == 0
+SOURCES = _load_cbuild().make_lists(FIRMWARE / "sources.mk")   # as the cffi build reads it
+FIRMWARE_SOURCES = SOURCES["FIRMWARE_SOURCES"]
+
+needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 
 
+def test_source_lists_name_every_c_file_once():
+    listed = FIRMWARE_SOURCES + SOURCES["ROBIOS_SOURCES"] + SOURCES["TEST_SOURCES"]
+    assert len(set(listed)) == len(listed), listed
+    on_disk = {str(p.relative_to(FIRMWARE)) for folder in ("src", "host", "robios", "tests")
+               for p in (FIRMWARE / folder).glob("*.c")}
+    assert set(listed) == on_disk
+
+
+@needs_gcc
 def test_firmware_sources_compile_clean_without_optimisation(tmp_path):
-    # -O0 and -O2 warn about different things; the robot build uses its own flags.
+    # -O0 and -O2 (make test) warn about different things; the robot build uses its own flags.
     objects = []
     for source in FIRMWARE_SOURCES:
         obj = tmp_path / (Path(source).stem + ".o")
