@@ -18,7 +18,9 @@ from typing import Literal
 import msgspec
 
 # Command control meanings shared by planner, radio packet and firmware
-# (thesis 3.4: "the control byte can ask the robot program to stop").
+# (thesis 3.4: "the control byte can ask the robot program to stop"): the modes of
+# enum proto_mode in firmware/include/protocol.h but the reserved one
+# (tests/test_firmware_constants.py checks that they agree).
 Ctrl = Literal["drive", "stop", "exit"]
 
 

@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from typing import Iterable, Sequence
 
+from fieldnav._firmware import lib as _firmware
+
 PREAMBLE = b"\x55\x55\x55\x55"   # 4 bytes = 4.2 ms at 9600 baud: > 3 ms for the data slicer
 SYNC = b"\xff\xff"               # lets the receiving UART lock onto byte boundaries
 START_BYTE = 0x01
@@ -19,9 +21,10 @@ MAX_ROBOTS_PER_FRAME = 11
 BITS_PER_SERIAL_BYTE = 10        # 8N1: start bit, 8 data bits, stop bit
 DEFAULT_BAUD = 9600
 
-CTRL_MODES = {"drive": 0, "stop": 1, "exit": 2}
-CTRL_NAMES = {code: name for name, code in CTRL_MODES.items()}
-CTRL_CM_PER_S = 0x80             # CTRL bit 7: VL and VR are in cm/s, else mm/s
+# CTRL bits 1..0, whose codes the robot's header defines (enum proto_mode in
+# firmware/include/protocol.h); PROTO_RESERVED is never sent.
+CTRL_MODES = {"drive": _firmware.PROTO_DRIVE, "stop": _firmware.PROTO_STOP, "exit": _firmware.PROTO_EXIT}
+CTRL_CM_PER_S = _firmware.PROTO_CTRL_CM_PER_S   # CTRL bit 7: VL and VR are in cm/s, else mm/s
 VELOCITY_BYTE_LIMIT = 127        # ±127 in either unit; -128 is never sent
 
 CRC16_POLY = 0x1021

@@ -15,7 +15,10 @@ lib = _firmware.lib
 TICK_MS = lib.FW_TICK_MS                      # the firmware's timer period
 DEFAULT_CMD_TIMEOUT_MS = lib.FW_CMD_TIMEOUT_MS
 MAX_COMMANDS_PER_FRAME = lib.PROTO_MAX_ENTRIES
-MODE_NAMES = {0: "drive", 1: "stop", 2: "exit", 3: "reserved"}
+# CTRL mode code -> name, from enum proto_mode in firmware/include/protocol.h:
+# PROTO_DRIVE -> "drive", ..., PROTO_RESERVED -> "reserved".
+MODE_NAMES = {code: name.removeprefix("PROTO_").lower()
+              for code, name in ffi.typeof("enum proto_mode").elements.items()}
 COUNTER_NAMES = ("frames_ok", "bad_crc", "bad_length", "bad_count", "truncated", "bytes_skipped",
                  "no_entry_for_me", "bad_ctrl", "commands_ok", "feed_overflow")
 LEFT, RIGHT = lib.HAL_LEFT, lib.HAL_RIGHT
