@@ -6,8 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from fieldnav.services.vision.colour_classes import (ColourClassifier, build_colour_table, colour_table,
-                                                     table_cache_path)
+from fieldnav.services.vision.colour_classes import (TABLE_BYTES, ColourClassifier, build_colour_table,
+                                                     colour_table, table_cache_path, table_colours)
 from fieldnav.services.vision.config import ColourThreshold, load_vision_config
 from fieldnav.services.vision.pipeline import colour_mask
 
@@ -18,7 +18,7 @@ ODD_CLASSES = [("wrap", ColourThreshold(175, 3, 0, 0)), ("bright", ColourThresho
 
 
 def every_colour() -> np.ndarray:
-    return np.arange(1 << 24, dtype=np.uint32).view(np.uint8).reshape(4096, 4096, 4)[:, :, :3]
+    return table_colours(0, TABLE_BYTES)[:, :, :3]
 
 
 @pytest.mark.parametrize("classes", [DEFAULT_CLASSES, ODD_CLASSES], ids=["default", "odd"])

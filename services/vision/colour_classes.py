@@ -74,8 +74,8 @@ def classify_by_hsv(bgr: np.ndarray, tables: tuple[np.ndarray, np.ndarray, np.nd
 
 @functools.lru_cache(maxsize=TABLES_KEPT)
 def colour_table(thresholds: tuple[ColourThreshold, ...]) -> np.ndarray:
-    """Class bits of every BGR colour, indexed by B | G << 8 | R << 16: mapped from the
-    disk cache, or built (~60-120 ms) and stored there."""
+    """Class bits of every BGR colour, indexed by B | G << 8 | R << 16 (table_colours):
+    mapped from the disk cache, or built (~60-120 ms) and stored there."""
     path = table_cache_path(thresholds)
     try:
         if path.stat().st_size == TABLE_BYTES:
@@ -110,14 +110,19 @@ def table_cache_path(thresholds: tuple[ColourThreshold, ...]) -> Path:
     return Path(cache) / "fieldnav" / f"colour-table-{key}.u8"
 
 
+def table_colours(first: int, count: int) -> np.ndarray:
+    """The colours of table entries first … first + count - 1 as BGRA pixels (A = 0),
+    4096 a row (count a multiple of 4096). Entry B | G << 8 | R << 16 (the kernels'
+    colour_index.h) is the colour of its index's little-endian bytes."""
+    return np.arange(first, first + count, dtype="<u4").view(np.uint8).reshape(-1, 4096, 4)
+
+
 def build_colour_table(thresholds: tuple[ColourThreshold, ...]) -> np.ndarray:
     tables = channel_tables(thresholds)
     table = np.empty(TABLE_BYTES, np.uint8)
     # In blocks of TABLE_BLOCK_COLOURS that stay in cache: 4x faster than all at once.
-    # The little-endian bytes of the integers n … n+k-1 are exactly those B, G, R(, 0).
-    block = np.arange(TABLE_BLOCK_COLOURS, dtype=np.uint32)
     for first in range(0, TABLE_BYTES, TABLE_BLOCK_COLOURS):
-        bgra = (block + np.uint32(first)).view(np.uint8).reshape(-1, 4096, 4)
+        bgra = table_colours(first, TABLE_BLOCK_COLOURS)
         bits = classify_by_hsv(cv2.cvtColor(bgra, cv2.COLOR_BGRA2BGR), tables)
         table[first:first + TABLE_BLOCK_COLOURS] = bits.reshape(-1)
     table.flags.writeable = False

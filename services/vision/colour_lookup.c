@@ -8,6 +8,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "colour_index.h"
 #include "colour_lookup.h"
 
 void colour_lookup(const uint8_t *table, const uint8_t *src, ptrdiff_t src_row_bytes,
@@ -18,7 +19,7 @@ void colour_lookup(const uint8_t *table, const uint8_t *src, ptrdiff_t src_row_b
         const uint8_t *p = src + v * src_row_bytes;
         uint8_t *q = dst + v * dst_row_bytes;
         for (int u = 0; u < width; u++, p += src_pixel_bytes)
-            q[u] = table[(uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16)];
+            q[u] = table[colour_index(p)];
     }
 }
 

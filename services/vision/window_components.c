@@ -11,6 +11,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "colour_index.h"
 #include "window_components.h"
 
 typedef struct accumulator {
@@ -146,7 +147,7 @@ int window_components(const uint8_t *table, const uint8_t *image, int image_widt
             const uint8_t *p = image + (wv0 + v) * image_row_bytes + 3 * (ptrdiff_t)wu0;
             uint8_t *q = s.bits + (ptrdiff_t)v * width;
             for (int u = 0; u < width; u++, p += 3) {
-                q[u] = table[(uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16)];
+                q[u] = table[colour_index(p)];
                 present |= q[u];
             }
         }
