@@ -249,7 +249,8 @@ def test_overlay_arrows_turn_counter_clockwise():
     image = np.full((H, W, 3), FLOOR_GREY, np.uint8)
     trace = ControllerTrace(seq=0, stamp_ns=0, robot_id=0, theta_ref_rad=math.pi / 2,
                             theta_dtg_rad=-math.pi / 2, theta_oa_rad=math.pi)
-    annotate.draw_controller_overlay(image, MAPPING, (0.0, 0.0, 0.0), trace, sensor_range_mm=150.0)
+    annotate.draw_controller_overlay(image, MAPPING, (0.0, 0.0, 0.0), trace, sensor_range_mm=150.0,
+                                     sensor_half_angle_rad=math.pi / 2)
     u, v = (int(round(c)) for c in MAPPING.pixel(0.0, 0.0))
 
     def near(colour, du, dv):
@@ -265,7 +266,8 @@ def test_overlay_arrows_turn_counter_clockwise():
 
 def test_overlay_without_pose_or_trace_only_writes_text():
     image = np.full((H, W, 3), FLOOR_GREY, np.uint8)
-    annotate.draw_controller_overlay(image, MAPPING, None, None, t_s=1.0)
+    annotate.draw_controller_overlay(image, MAPPING, None, None, t_s=1.0, sensor_range_mm=350.0,
+                                     sensor_half_angle_rad=math.pi / 2)
     assert (image[H // 2:, :] == FLOOR_GREY).all()
     assert image[:40, :100].mean() < FLOOR_GREY - 40
 

@@ -21,9 +21,9 @@ from fieldnav.core.lifecycle import add_robots_argument, setup_logging, stop_eve
 from fieldnav.core.messages import RadioTx, RobotTruth
 from fieldnav.core.scene import SceneError, load_scene
 from fieldnav.services.robot_emu.noisy_link import NoisyLink
-from fieldnav.services.robot_emu.robot import EmulatedRobot
+from fieldnav.services.robot_emu.robot import TICK_S, EmulatedRobot  # the firmware's timer period (thesis 3.6.2)
 
-TICK_S = 0.010  # the firmware's timer period (thesis 3.6.2: PI loop every 10 ms)
+
 READ_CHUNK_BYTES = 4096
 REJECTION_COUNTERS = ("bad_crc", "bad_length", "bad_count", "truncated", "bad_ctrl")
 
