@@ -47,7 +47,7 @@ def test_a_detour_away_from_the_goal_is_not_trapped():
 def run(scene_name, navigator, truth=True, **params):
     scene = load_scene(SCENES / f"{scene_name}.toml")
     return run_scenario(scene, navigator=navigator, params=load_params().replace(**params),
-                        preset=get_preset("thesis"), truth=truth)
+                        preset=get_preset("thesis-lab"), truth=truth)
 
 
 def test_thesis_controller_loops_in_the_u_for_ever():

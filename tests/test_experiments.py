@@ -1,6 +1,6 @@
 """The thesis's chapter-4 outcomes, pinned for each experiment's faithful variant.
 
-Every run is the lockstep runner under the `thesis` preset (10 fps, 100 ms delay,
+Every run is the lockstep runner under the `thesis-lab` preset (10 fps, 100 ms delay,
 13 cm/s, 9600 baud), with perfect perception (truth) and through vision on the
 rendered frames.  Known failures of the method (the gaps of a discrete arc, the graze
 near a sharp edge, the goal too near an obstacle, the U trap) are tests of that failure.
@@ -261,7 +261,7 @@ def test_report_has_a_row_per_scenario_and_links_its_images(tmp_path):
 
 def test_report_says_where_the_faithful_variant_differs_and_why():
     scene = resolve_scene("exp12-u-trap")
-    collided = RunResult("exp12-u-trap", "closest_point", "thesis", 0, "collided", 12.0, 900.0, -1.0, 0.0, 120, 0.1)
+    collided = RunResult("exp12-u-trap", "closest_point", "thesis-lab", 0, "collided", 12.0, 900.0, -1.0, 0.0, 120, 0.1)
     assert verdict(scene, collided).startswith("**differs**: `closest_point` collided, the thesis trapped.")
     assert verdict(scene, replace(collided, outcome="trapped")) == "as the thesis"
 

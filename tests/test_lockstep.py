@@ -17,7 +17,7 @@ from fieldnav.sim.variants import variant_setup
 DEMO = Path(__file__).resolve().parents[1] / "scenes" / "demo.toml"
 
 
-def run(preset="thesis", seed=0, truth=False, **kw):
+def run(preset="thesis-lab", seed=0, truth=False, **kw):
     navigator, params = variant_setup("thesis")
     return run_scenario(load_scene(DEMO), navigator=navigator, params=params, preset=get_preset(preset),
                         seed=seed, truth=truth, **kw)
@@ -48,7 +48,7 @@ def test_vision_and_truth_agree_on_the_demo():
 
 
 def test_unknown_preset_is_refused_by_name():
-    with pytest.raises(ValueError, match="unknown preset 'fast' \\(presets: ideal, thesis, ssl\\)"):
+    with pytest.raises(ValueError, match="unknown preset 'fast' \\(presets: ideal, thesis-lab, ssl\\)"):
         get_preset("fast")
 
 
@@ -85,7 +85,7 @@ def spy(*a, **k):
 L.make_vision = spy
 navigator, params = variant_setup("thesis")
 out = {}
-for preset in ("thesis", "ssl"):
+for preset in ("thesis-lab", "ssl"):
     runs = [L.run_scenario(load_scene(sys.argv[1]), navigator=navigator, params=params,
                            preset=get_preset(preset), seed=4, pipelined=p) for p in (False, True)]
     out[preset] = {"same": bool(np.array_equal(runs[0].path, runs[1].path)) and runs[0].outcome == runs[1].outcome,
@@ -104,7 +104,7 @@ def test_pipelined_vision_gives_the_same_run_as_inline():
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout)
     assert result["used"] == ["InlineVision", "ParallelVision"] * 2
-    assert result["thesis"] == {"same": True, "outcome": "reached"}
+    assert result["thesis-lab"] == {"same": True, "outcome": "reached"}
     assert result["ssl"] == {"same": True, "outcome": "reached"}
 
 

@@ -25,7 +25,7 @@ def lockstep_main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fieldnav bench lockstep",
                                      description="Speed of the lockstep runner against real time.")
     parser.add_argument("--scenario", default="scenes/demo.toml", help="scenario name or scene file")
-    parser.add_argument("--preset", default="thesis", choices=sorted(PRESETS))
+    parser.add_argument("--preset", default="thesis-lab", choices=sorted(PRESETS))
     parser.add_argument("--variant", default="thesis")
     parser.add_argument("--repeat", type=int, default=3, help="runs per mode; the best is reported")
     parser.add_argument("--json", action="store_true")

@@ -63,7 +63,7 @@ def verdict(scene: Scene, faithful: RunResult) -> str:
     return f"**differs**: `{faithful.variant}` {faithful.outcome}, the thesis {expect}. {why}"
 
 
-def write_report(out_dir: Path, preset: str = "thesis", truth: bool = False,
+def write_report(out_dir: Path, preset: str = "thesis-lab", truth: bool = False,
                  scenarios: list[str] | None = None, variants: list[str] | None = None) -> Path:
     """Runs every scenario × every variant; writes out_dir/report.md and out_dir/images/*.jpg.
 

@@ -80,14 +80,14 @@ def main(argv: list[str]) -> int:
     run.add_argument("--variant", default=None, help=f"controller variant ({', '.join(VARIANTS)}), a navigator "
                                                      "name, or a plug-in module:function / file.py:function; "
                                                      "default: the scenario's own")
-    run.add_argument("--preset", default="thesis", choices=sorted(PRESETS))
+    run.add_argument("--preset", default="thesis-lab", choices=sorted(PRESETS))
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--truth", action="store_true", help="bypass vision: perfect perception")
     run.add_argument("--json", action="store_true", help="print one JSON object per run (default: a table row)")
     run.add_argument("--out", help="write a run folder per run under this folder")
     report = sub.add_parser("report", help="write the scenario x variant table (Markdown with images)")
     report.add_argument("--out", default="docs/report", help="folder for report.md and its images")
-    report.add_argument("--preset", default="thesis", choices=sorted(PRESETS))
+    report.add_argument("--preset", default="thesis-lab", choices=sorted(PRESETS))
     report.add_argument("--truth", action="store_true", help="bypass vision")
     report.add_argument("--variant", action="append", default=None,
                         help="a column (repeatable; variant, navigator name or plug-in); default: every variant")

@@ -71,7 +71,7 @@ def faithful_variant(scene: Scene) -> str:
     return str(scene.extra.get("variant", "thesis"))
 
 
-def run_experiment(scene: Scene, variant: str | None = None, *, preset: str = "thesis",
+def run_experiment(scene: Scene, variant: str | None = None, *, preset: str = "thesis-lab",
                    truth: bool = False, seed: int = 0, record_dir: Path | None = None) -> ExperimentRun:
     """Runs ``scene`` with ``variant`` (default: the scene's faithful one) in the lockstep runner."""
     variant = variant or faithful_variant(scene)

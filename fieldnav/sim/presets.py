@@ -1,7 +1,7 @@
 """Realism presets for the lockstep runner: how good the camera, vision and radio are.
 
 - ``ideal``: no delay, no noise, no loss — what a simulation without realism shows.
-- ``thesis``: the thesis's setup (4.1): 10 fps with 100 ms sampling, the robot kept
+- ``thesis-lab``: the thesis's lab setup (4.1): 10 fps with 100 ms sampling, the robot kept
   at 13 cm/s because of that delay, a low-quality noisy camera, a 9600-baud radio.
 - ``ssl``: a RoboCup small-size league setup as ER-Force's simulator models it:
   60 fps, 35 ms vision delay, position σ 1.3 mm, heading σ 0.01 rad, 3 % command loss.
@@ -28,7 +28,7 @@ PRESETS = {
     "ideal": Preset("ideal", camera_fps=10.0, vision_delay_s=0.0, camera_noise_sigma=0.0,
                     position_sigma_mm=0.0, heading_sigma_rad=0.0, command_loss=0.0,
                     top_speed_mm_s=130.0, baud=115200),
-    "thesis": Preset("thesis", camera_fps=10.0, vision_delay_s=0.100, camera_noise_sigma=3.0,
+    "thesis-lab": Preset("thesis-lab", camera_fps=10.0, vision_delay_s=0.100, camera_noise_sigma=3.0,
                      position_sigma_mm=0.0, heading_sigma_rad=0.0, command_loss=0.0,
                      top_speed_mm_s=130.0, baud=9600),
     "ssl": Preset("ssl", camera_fps=60.0, vision_delay_s=0.035, camera_noise_sigma=2.0,

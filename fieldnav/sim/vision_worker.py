@@ -3,7 +3,7 @@
 In the live system the camera and vision are their own processes, and the planner
 gets frame k's poses a vision delay after frame k was taken. The lockstep runner
 keeps that schedule on its simulated clock; when the delay is at least one frame
-period (the ``thesis`` and ``ssl`` presets) the poses of frame k are not needed
+period (the ``thesis-lab`` and ``ssl`` presets) the poses of frame k are not needed
 before frame k+1 is taken, so a worker process can see frame k while the runner
 plans, steps the firmware and drives the robot to frame k+1.
 

@@ -16,12 +16,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .layers import oa_turn_magnitudes
-from .params import ControllerParams
 from .perception import DEAD_AHEAD_RAD, Perception, side_of
+
+if TYPE_CHECKING:   # params.py takes its choices of model and law from the tables here
+    from .params import ControllerParams
 
 
 @dataclass(frozen=True)

@@ -17,11 +17,12 @@ from pathlib import Path
 import fieldnav
 from fieldnav.core.tomlfields import FieldError, Table, load_toml
 
+from .obstacle_models import OBSTACLE_MODELS
+from .speed_laws import SPEED_LAWS
+
 DEFAULT_PARAMS_PATH = Path(fieldnav.__file__).resolve().parent / "data" / "controller.toml"
 
-OBSTACLE_MODELS = ("circles", "closest_point", "pies")
 ARBITRATIONS = ("original", "modified")
-SPEED_LAWS = ("constant", "distance", "distance_cos")
 
 
 class ParamsError(FieldError):
@@ -88,11 +89,11 @@ class ControllerParams:
 def _params_from_table(t: Table) -> ControllerParams:
     t.check_known({f.name for f in dataclasses.fields(ControllerParams)})
     p = ControllerParams(
-        obstacle_model=t.string("obstacle_model", choices=OBSTACLE_MODELS),
+        obstacle_model=t.string("obstacle_model", choices=tuple(OBSTACLE_MODELS)),
         arbitration=t.string("arbitration", choices=ARBITRATIONS),
         goal_distance_rule=t.boolean("goal_distance_rule"),
         weight_exponent=t.number("weight_exponent", positive=True, max=10.0),
-        speed_law=t.string("speed_law", choices=SPEED_LAWS),
+        speed_law=t.string("speed_law", choices=tuple(SPEED_LAWS)),
         repulsion_a_mm2=t.number("repulsion_a_mm2", positive=True),
         attraction_b_per_mm2=t.number("attraction_b_per_mm2", positive=True),
         oa_gain=t.number("oa_gain", positive=True),

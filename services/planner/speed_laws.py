@@ -11,8 +11,10 @@ law is then held within [V_min, V_max].
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
-from .params import ControllerParams
+if TYPE_CHECKING:   # params.py takes its choices of model and law from the tables here
+    from .params import ControllerParams
 
 
 def _clamp(v: float, params: ControllerParams) -> float:

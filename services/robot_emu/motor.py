@@ -82,13 +82,6 @@ class WheelDrive:
     def time_constant_s(self) -> float:
         return self._time_constant_s
 
-    def steady_speed_rad_s(self, duty_pct: float) -> float:
-        """Speed the wheel settles at under a constant duty (0 if it cannot break away)."""
-        drive = self._gain * duty_pct * self._volts_per_pct
-        if abs(drive) <= self._static:
-            return 0.0
-        return (drive - math.copysign(self._coulomb, drive)) / self._damping
-
     def advance(self, duty_pct: float) -> float:
         """Advance one tick at constant duty; returns the wheel's turn in rad."""
         drive = self._gain * duty_pct * self._volts_per_pct
