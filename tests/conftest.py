@@ -2,6 +2,10 @@
 
 The test run keeps its caches (vision's colour tables) in a folder of its own, so it
 neither fills the user's cache with test thresholds nor depends on what is there.
+
+Every test is in exactly one group (tests/README.md): ``integration`` (starts processes,
+Zenoh sessions or ptys), ``benchmark`` (exercises a benchmark), else ``unit``. The groups
+come from the tables below, or from a marker the test carries itself.
 """
 from __future__ import annotations
 
@@ -9,6 +13,7 @@ import os
 import shutil
 import socket
 import tempfile
+from pathlib import Path
 
 import pytest
 
@@ -21,15 +26,68 @@ def pytest_unconfigure(config):
 
 from fieldnav.core.bus import BusOptions
 
+GROUPS = ("unit", "integration", "benchmark")
+ALL = "*"
+
+# file -> the tests that start processes, Zenoh sessions or ptys (ALL: every test in the file).
+INTEGRATION: dict[str, object] = {
+    "test_live_loop.py": ALL,
+    "test_firmware_c.py": ALL,                    # compiles and runs the C unit tests with gcc
+    "test_bus.py": {"test_good_messages_arrive_and_bad_ones_are_counted", "test_session_closes_without_hanging"},
+    "test_camera_service.py": {"test_camera_service_publishes_the_file_and_survives_its_end"},
+    "test_planner_service.py": {"test_planner_follows_poses_and_takes_parameter_changes_live"},
+    "test_vision_calibration.py": {
+        "test_vision_service_reloads_a_changed_config_and_keeps_the_old_one_on_a_broken_file"},
+    "test_lockstep.py": {"test_pipelined_vision_gives_the_same_run_as_inline",
+                         "test_vision_stays_inline_where_a_fork_is_unsafe",
+                         "test_ctrl_c_ends_a_run_of_all_scenarios_cleanly"},
+    "test_experiments.py": {"test_report_has_a_row_per_scenario_and_links_its_images"},  # every scenario, end to end
+}
+
+# file -> the tests that time something or run a `fieldnav bench` command.
+BENCHMARK: dict[str, object] = {
+    "test_bench.py": ALL,
+    "test_lockstep.py": {"test_lockstep_benchmark_prints_its_figures"},
+    "test_vision.py": {"test_pipeline_speed_is_printed"},     # only prints; `fieldnav bench vision` measures it
+}
+
+
+def _listed(table: dict[str, object], item: pytest.Item) -> bool:
+    names = table.get(Path(str(item.fspath)).name)
+    return names == ALL or (names is not None and item.originalname in names)
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if any(item.get_closest_marker(group) for group in GROUPS):
+            continue
+        if _listed(BENCHMARK, item):
+            item.add_marker(pytest.mark.benchmark)
+        elif _listed(INTEGRATION, item):
+            item.add_marker(pytest.mark.integration)
+        else:
+            item.add_marker(pytest.mark.unit)
+
 
 def free_port() -> int:
+    """A TCP port on loopback that was free a moment ago.
+
+    Tests take the ``free_port`` fixture; this plain function stays importable for
+    tests/test_vision_calibration.py, which still does ``from conftest import free_port``.
+    """
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
 
 
+@pytest.fixture(name="free_port")
+def free_port_fixture():
+    """Call it for each port a test needs: ``endpoint = f"tcp/127.0.0.1:{free_port()}"``."""
+    return free_port
+
+
 @pytest.fixture
-def loopback_endpoint() -> str:
+def loopback_endpoint(free_port) -> str:
     return f"tcp/127.0.0.1:{free_port()}"
 
 

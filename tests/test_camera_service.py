@@ -16,9 +16,6 @@ from fieldnav.core.bus import Bus, BusOptions
 from fieldnav.core.messages import CameraFrame
 from fieldnav.services.camera.service import CameraSource, is_live, parse_source
 
-sys.path.insert(0, str(Path(__file__).parent))
-from conftest import free_port  # noqa: E402
-
 W, H, N_FRAMES = 64, 48, 5
 
 
@@ -81,7 +78,7 @@ def test_source_kinds():
     assert is_live(0) and is_live("rtsp://cam.local/stream") and not is_live("clip.avi")
 
 
-def test_camera_service_publishes_the_file_and_survives_its_end(video):
+def test_camera_service_publishes_the_file_and_survives_its_end(video, free_port):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     received: list[CameraFrame] = []
     with Bus("test", BusOptions(listen=[endpoint], mode="router")) as bus:

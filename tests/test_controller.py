@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import math
 import textwrap
-import time
 
 import numpy as np
 import pytest
@@ -427,31 +426,6 @@ def test_state_records_decisions(params):
     for t in (0.0, 0.1, 0.2):
         decide(view((800.0, 0.0), []), params, state, t)
     assert state.decisions == 3 and state.last_decision_s == 0.2
-
-
-# --- Benchmark (prints; no timing assertions) ------------------------------------------
-
-def benchmark_scene():
-    obstacles = []
-    for i, (x, y) in enumerate([(250, 150), (300, -120), (150, 250), (400, 0), (-300, 100)]):
-        outline = circle_outline_mm(x, y, 60 + 5 * i, spacing_mm=2 * math.pi * (60 + 5 * i) / 100)
-        obstacles.append(Obstacle(x_mm=x, y_mm=y, radius_mm=60 + 5 * i, contour_mm=outline.tolist()))
-    return obstacles
-
-
-def test_benchmark_decide_per_navigator(params):
-    obstacles = benchmark_scene()
-    assert sum(len(o.contour_mm) for o in obstacles) == 500
-    state = NavigatorState()
-    for name in list_navigators():
-        navigator = get_navigator(name)
-        n = 300
-        t0 = time.perf_counter()
-        for i in range(n):
-            p = view((800.0, 50.0), obstacles, theta=0.01 * i)  # fresh perception: includes list->array
-            navigator(p, params, state, i * 0.1)
-        us = (time.perf_counter() - t0) / n * 1e6
-        print(f"\n  decide[{name}] 5 obstacles x 100 points: {us:.0f} us per call (incl. new Perception)")
 
 
 def test_malformed_contour_is_a_clear_error():

@@ -16,8 +16,6 @@ from fieldnav.core.messages import LinkStats, RobotTruth
 from fieldnav.core.topology import load_topology
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(Path(__file__).parent))
-from conftest import free_port  # noqa: E402
 
 
 def test_demo_reaches_the_goal_without_collision(tmp_path):
@@ -38,9 +36,9 @@ def test_demo_reaches_the_goal_without_collision(tmp_path):
           f"capture->serial median {latency['median']} ms p99 {latency['p99']} ms")
 
 
-def _demo_topology(tmp_path):
+def _demo_topology(port: int):
     topology = load_topology(REPO / "deploy" / "demo.toml")
-    return dataclasses.replace(topology, router=f"tcp/127.0.0.1:{free_port()}")
+    return dataclasses.replace(topology, router=f"tcp/127.0.0.1:{port}")
 
 
 def _wait(predicate, timeout_s):
@@ -53,9 +51,9 @@ def _wait(predicate, timeout_s):
     return None
 
 
-def _kill_while_driving(tmp_path, service: str) -> tuple[float, float, RobotTruth | None]:
+def _kill_while_driving(tmp_path, port: int, service: str) -> tuple[float, float, RobotTruth | None]:
     """Drive the demo, SIGKILL one service; (s to failsafe, s to standstill, last truth)."""
-    topology = _demo_topology(tmp_path)
+    topology = _demo_topology(port)
     truths: Latest[RobotTruth] = Latest()
     latest = lambda: truths.snapshot().get("robot/1/truth")
     with Launcher(topology, tmp_path, echo=False) as launcher, \
@@ -75,17 +73,17 @@ def _kill_while_driving(tmp_path, service: str) -> tuple[float, float, RobotTrut
     return failsafe_s, halted_s, halted
 
 
-def test_killing_the_planner_stops_the_robot_by_the_firmware_failsafe(tmp_path):
-    failsafe_s, halted_s, _ = _kill_while_driving(tmp_path, "planner")
+def test_killing_the_planner_stops_the_robot_by_the_firmware_failsafe(tmp_path, free_port):
+    failsafe_s, halted_s, _ = _kill_while_driving(tmp_path, free_port(), "planner")
     print(f"\nplanner killed: failsafe after {failsafe_s * 1e3:.0f} ms, wheels still after {halted_s * 1e3:.0f} ms")
 
 
-def test_killing_the_radio_stops_the_robot_by_the_firmware_failsafe(tmp_path):
-    failsafe_s, halted_s, _ = _kill_while_driving(tmp_path, "radio")
+def test_killing_the_radio_stops_the_robot_by_the_firmware_failsafe(tmp_path, free_port):
+    failsafe_s, halted_s, _ = _kill_while_driving(tmp_path, free_port(), "radio")
     print(f"\nradio killed: failsafe after {failsafe_s * 1e3:.0f} ms, wheels still after {halted_s * 1e3:.0f} ms")
 
 
-def test_up_stops_every_child_on_sigterm(tmp_path):
+def test_up_stops_every_child_on_sigterm(tmp_path, free_port):
     topo = tmp_path / "t.toml"
     text = (REPO / "deploy" / "demo.toml").read_text().replace("tcp/127.0.0.1:7447", f"tcp/127.0.0.1:{free_port()}")
     topo.write_text(text.replace('scene = "../scenes/demo.toml"', f'scene = "{REPO / "scenes" / "demo.toml"}"'))
@@ -117,7 +115,7 @@ def _state(pid: int) -> str:
         return "gone"
 
 
-def test_radio_reopens_a_port_that_vanished_and_came_back(tmp_path):
+def test_radio_reopens_a_port_that_vanished_and_came_back(tmp_path, free_port):
     """The radio writes to a pty path that disappears and reappears; frames flow again."""
     import pty
     import tty
@@ -187,7 +185,7 @@ def test_radio_reopens_a_port_that_vanished_and_came_back(tmp_path):
     assert radio_log.count("open at 9600 baud") >= 2
 
 
-def test_two_host_topology_runs_as_two_launchers(tmp_path):
+def test_two_host_topology_runs_as_two_launchers(tmp_path, free_port):
     """deploy/two-hosts.toml split over two `fieldnav up --host` launchers (both on loopback here):
     the robot emulator gets its bytes over Zenoh from radio/radio0/tx, and the robot drives."""
     port = free_port()
@@ -253,7 +251,7 @@ def test_three_robots_on_one_radio_link_reach_their_own_targets(tmp_path):
     assert len({r["firmware_link"]["frames_ok"] for r in summary["robots"]}) == 1
 
 
-def test_up_reports_a_process_that_exits_unexpectedly(tmp_path):
+def test_up_reports_a_process_that_exits_unexpectedly(tmp_path, free_port):
     topo = tmp_path / "t.toml"
     text = (REPO / "deploy" / "demo.toml").read_text().replace("tcp/127.0.0.1:7447", f"tcp/127.0.0.1:{free_port()}")
     text = text.replace('scene = "../scenes/demo.toml"', f'scene = "{REPO / "scenes" / "demo.toml"}"')

@@ -5,15 +5,11 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 from fieldnav.core.bus import Bus, BusOptions, Latest
 from fieldnav.apps.launcher import endpoint_host_port, wait_for_port
 from fieldnav.core.messages import ControllerTrace, FieldPoses, Goal, Obstacle, RobotPose, WheelCommand
 from fieldnav.services.planner.main import parse_assignment
-
-sys.path.insert(0, str(Path(__file__).parent))
-from conftest import free_port  # noqa: E402
 
 
 def test_assignments_parse_as_toml_values():
@@ -23,7 +19,7 @@ def test_assignments_parse_as_toml_values():
     assert parse_assignment('navigator="classical"') == ("navigator", "classical")
 
 
-def test_planner_follows_poses_and_takes_parameter_changes_live():
+def test_planner_follows_poses_and_takes_parameter_changes_live(free_port):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     fieldnav = [sys.executable, "-m", "fieldnav"]
     router = subprocess.Popen(fieldnav + ["router", "--listen", endpoint], stderr=subprocess.DEVNULL)

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -166,13 +165,3 @@ def test_brightness_gradient_vignette_and_blur_change_pixels():
         g = img[:, :, 1].astype(int)
         return int(np.count_nonzero((g > 60) & (g < 180)))
     assert intermediate(blurred) > 1.5 * intermediate(plain)
-
-
-def test_render_speed_is_printed():
-    r = Renderer(make_scene(noise_sigma=3.0), MARKER, seed=3)
-    n = 200
-    start = time.perf_counter()
-    for i in range(n):
-        r.render([(ROBOT[0] + i, ROBOT[1], 0.01 * i)], 0.1 * i)
-    ms = (time.perf_counter() - start) / n * 1e3
-    print(f"\nrender 640x480, one robot + one moving obstacle: {ms:.3f} ms/frame")

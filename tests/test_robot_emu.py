@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import pytest
 
@@ -255,17 +254,3 @@ def test_emulated_robot_over_a_noisy_link_still_drives():
         robot.step(TICK_S)
     assert robot.x_mm == pytest.approx(190.0, abs=20.0)
     assert robot.counters()["frames_ok"] >= 15
-
-
-def test_benchmark_python_cost_per_tick():
-    robot = EmulatedRobot(1)
-    frame = encode_frame([(1, 100, 60, "drive")], seq=0)
-    n_ticks = 20000
-    start = time.perf_counter()
-    for _ in range(n_ticks // COMMAND_PERIOD_TICKS):
-        robot.feed(frame)
-        robot.step(TICK_S * COMMAND_PERIOD_TICKS)
-    elapsed = time.perf_counter() - start
-    print(f"\nEmulatedRobot.step: {elapsed / n_ticks * 1e6:.2f} µs per 10 ms tick while driving "
-          f"(feed every 10 ticks included; target < 20 µs)")
-    assert robot.time_s == pytest.approx(n_ticks * TICK_S)

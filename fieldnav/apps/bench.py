@@ -2,9 +2,13 @@
 
     fieldnav bench vision [...]     vision pipeline against the straightforward full-frame one
     fieldnav bench lockstep [...]   the lockstep runner's speed against real time
+    fieldnav bench render [...]     the emulated camera: ms per rendered frame
+    fieldnav bench planner [...]    one control decision per navigator: us per call
+    fieldnav bench emulator [...]   the robot emulator (C firmware + motor models): us per 10 ms tick
 
-Figures are ratios to a baseline measured in the same run, so they mean the same on
-a faster or a busier machine.
+Figures of vision and lockstep are ratios to a baseline measured in the same run, so
+they mean the same on a faster or a busier machine; render, planner and emulator give
+plain times per call (the best of --repeat runs), to compare runs on one machine.
 """
 from __future__ import annotations
 
@@ -65,6 +69,124 @@ def lockstep_main(argv: list[str]) -> int:
     return 0
 
 
+def _best_per_call(call, n: int, repeat: int) -> float:
+    """Seconds per call of call(i) for i in range(n), the best of repeat runs."""
+    best = float("inf")
+    for _ in range(max(1, repeat)):
+        started = time.perf_counter()
+        for i in range(n):
+            call(i)
+        best = min(best, (time.perf_counter() - started) / n)
+    return best
+
+
+def _report(rows: list[dict], as_json: bool, line) -> None:
+    for row in rows:
+        print(json.dumps(row) if as_json else line(row))
+
+
+def _micro_parser(name: str, description: str, n: int) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=f"fieldnav bench {name}", description=description)
+    parser.add_argument("-n", type=int, default=n, help=f"calls per run (default {n})")
+    parser.add_argument("--repeat", type=int, default=3, help="runs; the best is reported")
+    parser.add_argument("--json", action="store_true")
+    return parser
+
+
+def render_main(argv: list[str]) -> int:
+    from fieldnav.apps.scenario import resolve_scene
+    from fieldnav.core.scene import SceneError
+    from fieldnav.services.field_emu.render import Renderer
+    from fieldnav.services.vision.config import load_vision_config
+
+    parser = _micro_parser("render", "Milliseconds per frame of the emulated overhead camera.", 200)
+    parser.add_argument("--scenario", default="demo", help="scenario name or scene file")
+    args = parser.parse_args(argv)
+    try:
+        scene = resolve_scene(args.scenario)
+    except SceneError as exc:
+        print(f"fieldnav bench render: {exc}", file=sys.stderr)
+        return 2
+    renderer = Renderer(scene, load_vision_config().marker, seed=3)
+    start = scene.robots[0]
+    # The robot moves a millimetre and turns a little each frame; moving obstacles move with time.
+    seconds = _best_per_call(lambda i: renderer.render([(start.x_mm + i, start.y_mm, start.theta_rad + 0.01 * i)],
+                                                       0.1 * i), args.n, args.repeat)
+    camera = scene.camera
+    _report([{"benchmark": "render", "scenario": scene.name, "width_px": camera.width_px,
+              "height_px": camera.height_px, "obstacles": len(scene.obstacles), "frames": args.n,
+              "ms_per_frame": round(seconds * 1e3, 3)}], args.json,
+            lambda r: f"render {r['width_px']}x{r['height_px']}, {r['scenario']} ({r['obstacles']} obstacles): "
+                      f"{r['ms_per_frame']} ms/frame")
+    return 0
+
+
+def _planner_scene():
+    """Five obstacles of 100 outline points each around a goal 800 mm ahead."""
+    import math
+
+    from fieldnav.core.messages import Obstacle
+    from fieldnav.services.planner.perception import circle_outline_mm
+
+    obstacles = []
+    for i, (x, y) in enumerate([(250, 150), (300, -120), (150, 250), (400, 0), (-300, 100)]):
+        radius = 60 + 5 * i
+        outline = circle_outline_mm(x, y, radius, spacing_mm=2 * math.pi * radius / 100)
+        obstacles.append(Obstacle(x_mm=x, y_mm=y, radius_mm=radius, contour_mm=outline.tolist()))
+    return obstacles
+
+
+def planner_main(argv: list[str]) -> int:
+    from fieldnav.services.planner.controller import NavigatorState
+    from fieldnav.services.planner.params import load_params
+    from fieldnav.services.planner.perception import Perception
+    from fieldnav.services.planner.registry import get_navigator, list_navigators
+
+    parser = _micro_parser("planner", "Microseconds per control decision, for each navigator, with a new "
+                                      "Perception each call (5 obstacles x 100 outline points).", 300)
+    args = parser.parse_args(argv)
+    obstacles, params = _planner_scene(), load_params()
+
+    def perception(i: int) -> Perception:
+        return Perception(robot_xy_mm=(0.0, 0.0), robot_theta_rad=0.01 * i, goal_xy_mm=(800.0, 50.0),
+                          goal_radius_mm=30.0, obstacles=obstacles, robot_radius_mm=90.0)
+
+    rows = []
+    for name in list_navigators():
+        navigator, state = get_navigator(name), NavigatorState()
+        seconds = _best_per_call(lambda i: navigator(perception(i), params, state, i * 0.1), args.n, args.repeat)
+        rows.append({"benchmark": "planner", "navigator": name,
+                     "outline_points": sum(len(o.contour_mm) for o in obstacles), "calls": args.n,
+                     "us_per_call": round(seconds * 1e6, 1)})
+    _report(rows, args.json, lambda r: f"decide[{r['navigator']}] 5 obstacles x 100 points: "
+                                       f"{r['us_per_call']:.0f} us per call (incl. new Perception)")
+    return 0
+
+
+def emulator_main(argv: list[str]) -> int:
+    from fieldnav.services.radio.packet import encode_frame
+    from fieldnav.services.robot_emu.robot import TICK_S, EmulatedRobot
+
+    ticks_per_command = 10                     # the planner sends at 10 Hz
+    parser = _micro_parser("emulator", "Microseconds per 10 ms tick of EmulatedRobot.step while driving "
+                                       "(the C firmware and the motor models; a command every 10 ticks).", 2000)
+    args = parser.parse_args(argv)
+    frame = encode_frame([(1, 100, 60, "drive")], seq=0)
+    best = float("inf")
+    for _ in range(max(1, args.repeat)):
+        robot = EmulatedRobot(1)
+        seconds = _best_per_call(lambda i: (robot.feed(frame), robot.step(TICK_S * ticks_per_command)),
+                                 args.n, 1)
+        best = min(best, seconds / ticks_per_command)
+    _report([{"benchmark": "emulator", "ticks": args.n * ticks_per_command, "us_per_tick": round(best * 1e6, 2)}],
+            args.json, lambda r: f"EmulatedRobot.step: {r['us_per_tick']} us per 10 ms tick while driving "
+                                 f"(feed every 10 ticks included; target < 20 us)")
+    return 0
+
+
+MICRO = {"render": render_main, "planner": planner_main, "emulator": emulator_main}
+
+
 def main(argv: list[str]) -> int:
     if not argv or argv[0] in ("-h", "--help"):
         print(__doc__)
@@ -74,5 +196,7 @@ def main(argv: list[str]) -> int:
         return vision_main(argv[1:])
     if argv[0] == "lockstep":
         return lockstep_main(argv[1:])
-    print(f"fieldnav bench: unknown benchmark {argv[0]!r} (vision, lockstep)", file=sys.stderr)
+    if argv[0] in MICRO:
+        return MICRO[argv[0]](argv[1:])
+    print(f"fieldnav bench: unknown benchmark {argv[0]!r} (vision, lockstep, {', '.join(MICRO)})", file=sys.stderr)
     return 2
