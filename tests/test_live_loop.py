@@ -73,14 +73,26 @@ def _kill_while_driving(tmp_path, port: int, service: str) -> tuple[float, float
     return failsafe_s, halted_s, halted
 
 
+# The failsafe trips 250 ms after the last command (FW_CMD_TIMEOUT_MS) and the wheels stop
+# ~100 ms later: ~0.3-0.45 s after the kill here. A loaded machine adds delay on the way; the
+# bound still tells a working failsafe from one four times too slow (1000 ms), which stops the
+# wheels ~1.05 s after the kill (seen) and no sooner than ~0.98 s (the last command may be
+# up to one 100 ms period old when its sender dies).
+STOPPED_WITHIN_S = 0.9
+
+
 def test_killing_the_planner_stops_the_robot_by_the_firmware_failsafe(tmp_path, free_port):
     failsafe_s, halted_s, _ = _kill_while_driving(tmp_path, free_port(), "planner")
-    print(f"\nplanner killed: failsafe after {failsafe_s * 1e3:.0f} ms, wheels still after {halted_s * 1e3:.0f} ms")
+    times = f"planner killed: failsafe after {failsafe_s * 1e3:.0f} ms, wheels still after {halted_s * 1e3:.0f} ms"
+    print(f"\n{times}")
+    assert failsafe_s < STOPPED_WITHIN_S and halted_s < STOPPED_WITHIN_S, times
 
 
 def test_killing_the_radio_stops_the_robot_by_the_firmware_failsafe(tmp_path, free_port):
     failsafe_s, halted_s, _ = _kill_while_driving(tmp_path, free_port(), "radio")
-    print(f"\nradio killed: failsafe after {failsafe_s * 1e3:.0f} ms, wheels still after {halted_s * 1e3:.0f} ms")
+    times = f"radio killed: failsafe after {failsafe_s * 1e3:.0f} ms, wheels still after {halted_s * 1e3:.0f} ms"
+    print(f"\n{times}")
+    assert failsafe_s < STOPPED_WITHIN_S and halted_s < STOPPED_WITHIN_S, times
 
 
 def test_up_stops_every_child_on_sigterm(tmp_path, free_port):

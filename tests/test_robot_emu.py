@@ -6,7 +6,7 @@ import math
 import pytest
 
 from fieldnav.services.radio.packet import encode_frame
-from fieldnav.services.robot_emu.firmware import Firmware, default_config
+from fieldnav.services.robot_emu.firmware import TICK_MS, Firmware, default_config
 from fieldnav.services.robot_emu.kinematics import body_velocity, integrate_arc, wrap_angle
 from fieldnav.services.robot_emu.motor import MotorParams, WheelDrive
 from fieldnav.services.robot_emu.noisy_link import NoisyLink
@@ -254,3 +254,48 @@ def test_emulated_robot_over_a_noisy_link_still_drives():
         robot.step(TICK_S)
     assert robot.x_mm == pytest.approx(190.0, abs=20.0)
     assert robot.counters()["frames_ok"] >= 15
+
+
+# --- Pinned to documented values, not to the emulator's own parameters --------------------
+
+DOCUMENTED_WHEEL_BASE_MM = 110.0        # L, thesis 2.3.1 (the robot the controller is tuned for)
+DOCUMENTED_CMD_TIMEOUT_MS = 250         # FW_CMD_TIMEOUT_MS, firmware/PROTOCOL.md
+
+
+def test_turn_rate_is_that_of_the_documented_wheel_base():
+    """Spinning on the spot at ±50 mm/s turns at (V_R − V_L)/L with L = 110 mm, over 1 s of emulation."""
+    robot = EmulatedRobot(1, x_mm=0.0, y_mm=0.0, theta_rad=0.0)
+    drive(robot, -50, 50, 0.5)                                     # past the start-up transient
+    theta0, t0 = robot.theta_rad, robot.time_s
+    drive(robot, -50, 50, 1.0)
+    rate = wrap_angle(robot.theta_rad - theta0) / (robot.time_s - t0)
+    assert rate == pytest.approx(100.0 / DOCUMENTED_WHEEL_BASE_MM, rel=0.05)
+    assert math.hypot(robot.x_mm, robot.y_mm) < 1.0                # on the spot
+
+
+def test_controller_and_emulator_agree_on_the_wheel_base():
+    from fieldnav.services.planner.params import load_params
+    assert load_params().wheel_base_mm == RobotParams().wheel_base_mm == DOCUMENTED_WHEEL_BASE_MM
+
+
+def _failsafe_trip_ms(firmware: Firmware, command_at_ms: int) -> int:
+    """Feed one command at command_at_ms on the simulated clock, run 10 ms ticks; ms until the failsafe."""
+    firmware.set_clock_ms(command_at_ms)
+    firmware.rx(encode_frame([(firmware.addr, 100, 100, "drive")], seq=command_at_ms // 10 % 256))
+    for clock_ms in range(command_at_ms + TICK_MS, command_at_ms + 2000, TICK_MS):
+        firmware.tick(clock_ms, 0, 0)
+        if firmware.failsafe:
+            assert firmware.ref_mm_s() == (0.0, 0.0)
+            return clock_ms - command_at_ms
+        assert firmware.ref_mm_s() == (100.0, 100.0)
+    raise AssertionError("the failsafe never tripped")
+
+
+@pytest.mark.parametrize("make", [lambda: Firmware(1), lambda: EmulatedRobot(1).firmware],
+                         ids=["firmware-default", "emulator-default"])
+def test_failsafe_trips_250_to_300_ms_after_the_last_command(make):
+    """On the simulated clock, through the C firmware: not before 250 ms of silence, and by the
+    tick after it (10 ms ticks; 300 ms allows for a late tick), again after a fresh command."""
+    firmware = make()
+    assert DOCUMENTED_CMD_TIMEOUT_MS <= _failsafe_trip_ms(firmware, 0) <= 300
+    assert DOCUMENTED_CMD_TIMEOUT_MS <= _failsafe_trip_ms(firmware, 5000) <= 300
