@@ -208,6 +208,22 @@ def test_goal_distance_rule_switches_oa_off_when_goal_is_nearer(params):
     assert nearer.trace["weight_oa"] > 0.9
 
 
+@pytest.mark.parametrize("model", ["closest_point", "pies", "circles"])
+def test_goal_distance_rule_measures_both_distances_from_the_robots_edge(params, model):
+    """Robot radius 90 mm, goal 300 mm ahead with radius 30: the goal's edge is 180 mm from the
+    robot's edge (270 from its centre). Measured from the centre on one side only, the rule
+    would give the other answer in each case (thesis 2.5.1, figure 2.12)."""
+    p = dict(goal_distance_rule=True, arbitration="modified", obstacle_model=model)
+    # Obstacle 220 mm from the robot's edge (310 from its centre): the goal is nearer, OA is off.
+    # (The goal from the centre, 270 mm, would not be nearer.)
+    behind = run(view((300.0, 0.0), [at_bearing(5, ROBOT_R + 220)]), params, **p)
+    assert behind.trace["weight_oa"] == 0.0
+    # Obstacle 150 mm from the robot's edge (240 from its centre): the obstacle is nearer, OA stays.
+    # (The obstacle from the centre, 240 mm, would be farther than the goal's 180.)
+    before = run(view((300.0, 0.0), [at_bearing(5, ROBOT_R + 150)]), params, **p)
+    assert before.trace["weight_oa"] > 0.9
+
+
 def test_squared_weights_follow_the_printed_equation(params):
     scene = view((1000.0, 0.0), [at_bearing(45, 200)])
     d1 = run(scene, params, arbitration="original", weight_exponent=1.0, obstacle_model="closest_point")
