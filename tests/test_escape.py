@@ -69,3 +69,17 @@ def test_escape_navigator_drives_like_the_layered_one_when_not_trapped():
     escaping = run("demo", "escape")
     assert plain.outcome == escaping.outcome == "reached"
     assert abs(plain.time_s - escaping.time_s) < 0.05
+
+
+def jitter(n, amplitude_mm=1.0):
+    """A robot that stays put but for ±amplitude_mm of jitter: 2 mm of path a step, 400 mm per 20 s window."""
+    return [(amplitude_mm * (-1) ** i, 0.0) for i in range(n)]
+
+
+def test_a_robot_that_barely_moves_is_not_trapped():
+    """Standing still or jittering in place makes no progress and stays on its own track, yet it
+    is not going round in circles: the minimum travel per window (TRAP_MIN_PATH_MM) says so."""
+    assert feed(TrapDetector(), [(0.0, 0.0)] * 600) is None
+    assert feed(TrapDetector(), jitter(600)) is None
+    # The same jitter, large enough to cover the minimum travel in a window, is a loop in place.
+    assert feed(TrapDetector(), jitter(600, amplitude_mm=4.0)) is not None
