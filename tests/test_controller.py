@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import math
 import textwrap
-import time
 
 import numpy as np
 import pytest
@@ -208,6 +207,22 @@ def test_goal_distance_rule_switches_oa_off_when_goal_is_nearer(params):
     # The obstacle nearer than the goal: the rule does not apply.
     nearer = run(view((600.0, 0.0), [at_bearing(5, 300)]), params, goal_distance_rule=True)
     assert nearer.trace["weight_oa"] > 0.9
+
+
+@pytest.mark.parametrize("model", ["closest_point", "pies", "circles"])
+def test_goal_distance_rule_measures_both_distances_from_the_robots_edge(params, model):
+    """Robot radius 90 mm, goal 300 mm ahead with radius 30: the goal's edge is 180 mm from the
+    robot's edge (270 from its centre). Measured from the centre on one side only, the rule
+    would give the other answer in each case (thesis 2.5.1, figure 2.12)."""
+    p = dict(goal_distance_rule=True, arbitration="modified", obstacle_model=model)
+    # Obstacle 220 mm from the robot's edge (310 from its centre): the goal is nearer, OA is off.
+    # (The goal from the centre, 270 mm, would not be nearer.)
+    behind = run(view((300.0, 0.0), [at_bearing(5, ROBOT_R + 220)]), params, **p)
+    assert behind.trace["weight_oa"] == 0.0
+    # Obstacle 150 mm from the robot's edge (240 from its centre): the obstacle is nearer, OA stays.
+    # (The obstacle from the centre, 240 mm, would be farther than the goal's 180.)
+    before = run(view((300.0, 0.0), [at_bearing(5, ROBOT_R + 150)]), params, **p)
+    assert before.trace["weight_oa"] > 0.9
 
 
 def test_squared_weights_follow_the_printed_equation(params):
@@ -428,31 +443,6 @@ def test_state_records_decisions(params):
     for t in (0.0, 0.1, 0.2):
         decide(view((800.0, 0.0), []), params, state, t)
     assert state.decisions == 3 and state.last_decision_s == 0.2
-
-
-# --- Benchmark (prints; no timing assertions) ------------------------------------------
-
-def benchmark_scene():
-    obstacles = []
-    for i, (x, y) in enumerate([(250, 150), (300, -120), (150, 250), (400, 0), (-300, 100)]):
-        outline = circle_outline(x, y, 60 + 5 * i, spacing_mm=2 * math.pi * (60 + 5 * i) / 100)
-        obstacles.append(Obstacle(x_mm=x, y_mm=y, radius_mm=60 + 5 * i, contour_mm=outline.tolist()))
-    return obstacles
-
-
-def test_benchmark_decide_per_navigator(params):
-    obstacles = benchmark_scene()
-    assert sum(len(o.contour_mm) for o in obstacles) == 500
-    state = NavigatorState()
-    for name in list_navigators():
-        navigator = get_navigator(name)
-        n = 300
-        t0 = time.perf_counter()
-        for i in range(n):
-            p = view((800.0, 50.0), obstacles, theta=0.01 * i)  # fresh perception: includes list->array
-            navigator(p, params, state, i * 0.1)
-        us = (time.perf_counter() - t0) / n * 1e6
-        print(f"\n  decide[{name}] 5 obstacles x 100 points: {us:.0f} us per call (incl. new Perception)")
 
 
 def test_malformed_contour_is_a_clear_error():

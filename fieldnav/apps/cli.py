@@ -18,7 +18,7 @@ TOOLS = {
     "firmware": ("fieldnav.services.robot_emu.feed_cli:main", "`firmware feed FILE|-`: run bytes through the parser"),
     "detect": ("fieldnav.services.vision.tools.detect:main", "detect robots, goal and obstacles in one image"),
     "scenario": ("fieldnav.apps.scenario:main", "run thesis experiments in the lockstep runner; report"),
-    "bench": ("fieldnav.apps.bench:main", "benchmarks (vision, lockstep runner)"),
+    "bench": ("fieldnav.apps.bench:main", "benchmarks (vision, lockstep, render, planner, emulator)"),
 }
 
 # What a service's subcommand does besides running the service.
