@@ -54,6 +54,15 @@ class Keys:
         """Live parameter changes for the planner (the thesis's control dialog)."""
         return self.of("params")
 
+    def vision_params(self) -> str:
+        return self.of("vision_params")
+
+    def halt(self) -> str:
+        return self.of("halt")
+
+    def goal(self, robot_id: int | str) -> str:
+        return self.of("goal", robot=robot_id)
+
     @staticmethod
     def robot_id_of(key: str) -> int:
         """The robot id in ``.../robot/<id>/...``; raises ValueError if there is none."""

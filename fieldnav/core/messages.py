@@ -173,13 +173,46 @@ class LinkStats(msgspec.Struct, kw_only=True):
 
 
 class ParamsChange(msgspec.Struct, kw_only=True):
-    """Live changes of the planner's parameters (key ``params/planner``): the thesis's
-    control dialog. ``values`` maps parameter names (fieldnav/data/controller.toml) to
-    new values; a ``navigator`` entry switches the navigator itself."""
+    """A request to change a service's parameters live (keys ``params/<service>``): the
+    thesis's control dialogs. For the planner, ``values`` maps parameter names
+    (fieldnav/data/controller.toml) to new values and a ``navigator`` entry switches the
+    navigator; for vision, threshold names (fieldnav/data/vision.toml). Sent as a Zenoh
+    query; the service replies with a ``ParamsAnswer``."""
 
     seq: int
     stamp_ns: int
     values: dict[str, bool | int | float | str] = msgspec.field(default_factory=dict)
+
+
+class ParamsAnswer(msgspec.Struct, kw_only=True):
+    """A service's reply to a ``ParamsChange``: applied as a whole, or rejected with the reason."""
+
+    seq: int                 # the request's seq
+    stamp_ns: int
+    service: str
+    applied: bool
+    reason: str = ""         # why not, naming the parameter, when rejected
+    values: dict[str, bool | int | float | str] = msgspec.field(default_factory=dict)   # what is in force now
+
+
+class HaltRequest(msgspec.Struct, kw_only=True):
+    """Operator's stop (key ``control/halt``): ``halt`` true stops the robots and keeps them
+    stopped until a request with ``halt`` false resumes them. No ids: every robot."""
+
+    seq: int
+    stamp_ns: int
+    halt: bool = True
+    robot_ids: list[int] = msgspec.field(default_factory=list)
+
+
+class GoalRequest(msgspec.Struct, kw_only=True):
+    """A new target for one robot (key ``robot/<id>/goal``), set by the console or a script."""
+
+    seq: int
+    stamp_ns: int
+    robot_id: int
+    x_mm: float
+    y_mm: float
 
 
 def _encode_extra(value):

@@ -36,6 +36,9 @@ class Topic:
     publishers: tuple[str, ...]      # roles that may publish it
     subscribers: tuple[str, ...]     # roles that may subscribe to it
     summary: str
+    # A query key instead of a stream: publishers send `message` as a Zenoh query,
+    # subscribers declare the queryable and answer with `reply`.
+    reply: type[msgspec.Struct] | None = None
 
     @property
     def placeholders(self) -> tuple[str, ...]:
@@ -79,8 +82,17 @@ TOPICS: tuple[Topic, ...] = (
           ("radio",), (OBSERVER, OPERATOR),
           "radio link statistics"),
     Topic("params", "params/planner", m.ParamsChange, "on demand",
+          (OPERATOR,), ("planner",),
+          "live changes of the planner's parameters or navigator (query; answered)", reply=m.ParamsAnswer),
+    Topic("vision_params", "params/vision", m.ParamsChange, "on demand",
+          (OPERATOR,), ("vision",),
+          "live changes of vision's thresholds (query; answered)", reply=m.ParamsAnswer),
+    Topic("halt", "control/halt", m.HaltRequest, "on demand",
+          (OPERATOR,), ("planner", "radio", OBSERVER),
+          "the operator's stop and resume"),
+    Topic("goal", "robot/{robot}/goal", m.GoalRequest, "on demand",
           (OPERATOR,), ("planner", OBSERVER),
-          "live changes of the planner's parameters or navigator"),
+          "a new target for one robot"),
 )
 
 BY_NAME: dict[str, Topic] = {t.name: t for t in TOPICS}
