@@ -10,14 +10,21 @@ Two cameras (DESIGN.md §2):
   model, from ``cv2.calibrateCamera``) is removed from the pixel first, then a plane
   homography maps the undistorted pixel to the floor (Hartley & Zisserman,
   "Multiple View Geometry", §4.1: x ~ H·u in homogeneous coordinates).
+
+The pipeline's last stage (after ``stages/``) is here too: ``LearnedScale`` (the
+uncalibrated camera's scale from the robots' patch spacing), and robots (patch
+pairs), goal and obstacles (blobs) from pixels into field millimetres
+(``pair_poses``, ``goal_in_field``, ``obstacles_in_field``).
 """
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import cv2
 import numpy as np
 
+from fieldnav.core.messages import Goal, Obstacle
 from fieldnav.services.vision.config import Geometry
 
 
@@ -95,3 +102,48 @@ def mapping_for(geometry: Geometry, width: int, height: int, mm_per_px: float | 
     if geometry.homography is not None:
         return Projective(width, height, geometry)
     return Orthographic(width, height, mm_per_px) if mm_per_px else None
+
+
+class LearnedScale:
+    """mm per pixel measured from the robots: the nominal patch spacing over each
+    pair's measured one, the median over the last `frames` frames' pairs (thesis 3.3.1)."""
+
+    def __init__(self, frames: int):
+        self._estimates: deque[float] = deque(maxlen=frames)
+
+    def add(self, spacings_px, spacing_mm: float) -> None:
+        self._estimates.extend(spacing_mm / d for d in spacings_px if d > 0)
+
+    def value(self) -> float | None:
+        """None until a pair has been seen."""
+        if not self._estimates:
+            return None
+        return float(np.median(self._estimates))
+
+
+def pair_poses(pairs, mapping) -> list[tuple[float, float, float]]:
+    """Robots in the field, (x_mm, y_mm, theta_rad) per pair (rear and front patch
+    blobs with u, v): centre = midpoint of the mapped patches, heading = rear → front."""
+    ends = mapping.to_field(np.array([(b.u, b.v) for p in pairs for b in (p.rear, p.front)])).reshape(-1, 4)
+    return [((rx + fx) / 2.0, (ry + fy) / 2.0, math.atan2(fy - ry, fx - rx)) for rx, ry, fx, fy in ends.tolist()]
+
+
+def goal_in_field(blobs, mapping) -> Goal | None:
+    """The largest blob (area px, centroid u, v) as the goal, radius area-equivalent."""
+    if not blobs:
+        return None
+    g = max(blobs, key=lambda b: b.area)
+    gx, gy = mapping.point_to_field(g.u, g.v)
+    return Goal(x_mm=gx, y_mm=gy, radius_mm=math.sqrt(g.area / math.pi) * mapping.mm_per_px_at(g.u, g.v))
+
+
+def obstacles_in_field(blobs, mapping) -> list[Obstacle]:
+    """Each blob (area px, centroid u, v, outline contour px) as an obstacle: centroid,
+    area-equivalent radius and outline in field mm."""
+    obstacles = []
+    for b in blobs:
+        ox, oy = mapping.point_to_field(b.u, b.v)
+        obstacles.append(Obstacle(x_mm=ox, y_mm=oy,
+                                  radius_mm=math.sqrt(b.area / math.pi) * mapping.mm_per_px_at(b.u, b.v),
+                                  contour_mm=mapping.to_field(b.contour).tolist()))
+    return obstacles

@@ -1,0 +1,75 @@
+"""Stage 1, candidates: where to look. Rectangles (full-image pixels, not yet clipped
+to the image) around what may be an object, from three sources:
+
+- ``candidate_rects``: the whole-image pass on a sparse grid (every f-th pixel of
+  every f-th row, ``coarse_factor``), one rectangle per region of any class;
+- ``tracked_rects``: around each blob found in the last frame;
+- ``predicted_robot_rects``: around tracked robots' predicted positions that no
+  pair found this frame lies near (thesis 3.3.1: a circle whose radius follows
+  from top speed).
+"""
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from fieldnav.services.vision.colour_classes import ColourClassifier
+from fieldnav.services.vision.config import MarkerConfig, SearchConfig
+from fieldnav.services.vision.stages.blobs import WINDOW_PAD_PX, Found, Rect
+from fieldnav.services.vision.stages.pairing import PatchPair
+
+
+def coarse_factor(search: SearchConfig, marker: MarkerConfig, mapping) -> int:
+    """The candidate grid's step f: as coarse as the configuration allows while a
+    patch still covers a grid pixel (mapping None: the scale is not known yet)."""
+    if mapping is None:
+        return min(search.coarse_factor, search.coarse_factor_unknown_scale)
+    patch_radius_px = marker.patch_radius_mm / mapping.mm_per_px
+    return max(1, min(search.coarse_factor, int(patch_radius_px / search.coarse_min_patch_radius_px)))
+
+
+def candidate_rects(classifier: ColourClassifier, image: np.ndarray, f: int) -> list[Rect]:
+    """One rectangle per 8-connected region of grid pixels of any class, padded to hold
+    everything of the object that the grid pixels between them may have missed."""
+    offset = f // 2
+    # Candidate pass on a sparse grid: pixel j·f + f//2 of each row and column
+    # (a strided view, which the classifier reads in place).
+    bits = classifier.classify(image[offset::f, offset::f])
+    # One candidate per region of any class: windows measure every class anyway.
+    contours, _ = cv2.findContours(bits, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    pad = f + WINDOW_PAD_PX
+    rects = []
+    for contour in contours:
+        j, i, w, h = cv2.boundingRect(contour)
+        # Sparse pixel j is full pixel offset + j·f; the object may reach up to
+        # f - 1 pixels beyond the outermost sparse pixels that saw it.
+        rects.append((offset + j * f - pad, offset + i * f - pad,
+                      offset + (j + w - 1) * f + pad + 1, offset + (i + h - 1) * f + pad + 1))
+    return rects
+
+
+def tracked_rects(previous: Found, pad_px: int) -> list[Rect]:
+    """Each blob of the last frame's finds, pad_px larger on every side."""
+    return [(b.rect[0] - pad_px, b.rect[1] - pad_px, b.rect[2] + pad_px, b.rect[3] + pad_px)
+            for blobs in previous.blobs.values() for b in blobs]
+
+
+def predicted_robot_rects(predictions: dict[int, tuple[float, float, float, float]], pairs: list[PatchPair],
+                          mapping, body_radius_mm: float, width: int) -> list[Rect]:
+    """Squares around each prediction (x_mm, y_mm, theta, gate_mm) with no pair's
+    centre inside its gate, reaching the gate plus a robot's body (at most the image
+    width)."""
+    centres = [mapping.point_to_field(*p.centre) for p in pairs]
+    rects = []
+    for x, y, _, gate_mm in predictions.values():
+        if any(math.hypot(cx - x, cy - y) <= gate_mm for cx, cy in centres):
+            continue
+        (u, v), = mapping.to_image(np.array([[x, y]]))
+        if not (math.isfinite(u) and math.isfinite(v)):
+            continue
+        reach = int(math.ceil((gate_mm + body_radius_mm) / mapping.mm_per_px_at(u, v)))
+        reach = min(reach, width)
+        rects.append((int(u) - reach, int(v) - reach, int(u) + reach + 1, int(v) + reach + 1))
+    return rects

@@ -1,0 +1,117 @@
+"""Stage 3, components: each colour class's 8-connected components, with area,
+centroid and extent (thesis 3.3.1), and the obstacles' outlines (3.3.3).
+
+- ``WindowComponents.measure``: in windows of a frame, all in one C call
+  (``window_components``), the pixels' classes from one lookup table
+  (``colour_classes``). Per window: the blobs of at least their class's minimum
+  area, and every component of at least TOUCH_AREA_FRACTION of it (windows use
+  those to see whether something runs off their edge).
+- ``full_frame_blobs``: the straightforward baseline: HSV of the whole image, one
+  ``inRange`` mask per class (``colour_mask``), OpenCV's connected components on
+  each (``find_blobs``).
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from fieldnav.services.vision.colour_classes import MAX_CLASSES, ColourClassifier
+from fieldnav.services.vision.config import AreaThresholds, ColourThreshold
+from fieldnav.services.vision.stages.blobs import Blob, Found, Rect
+from fieldnav.services.vision.window_components import ComponentFinder
+
+CONTOUR_TOLERANCE_PX = 1.0   # approxPolyDP: simplified outline within 1 px of the pixels
+TOUCH_AREA_FRACTION = 0.25   # a component this fraction of its class's min area, cut by a window edge, grows it
+OUTLINED = "obstacle"        # the class whose outlines are wanted
+
+
+def min_areas(area: AreaThresholds, names: list[str]) -> dict[str, int]:
+    """Smallest blob area (px) per class: patches (and id patches), goal, obstacles."""
+    min_area = {name: area.min_patch_px for name in names}
+    min_area.update(goal=area.min_goal_px, obstacle=area.min_obstacle_px)
+    return min_area
+
+
+def outline(labels: np.ndarray, blob: Blob, origin: tuple[int, int]) -> np.ndarray:
+    """The blob's outer contour, simplified to CONTOUR_TOLERANCE_PX, full-image pixels.
+    labels: a label image whose pixel (0, 0) is full-image pixel origin."""
+    u0, v0, u1, v1 = blob.rect
+    du, dv = origin
+    one = cv2.compare(labels[v0 - dv:v1 - dv, u0 - du:u1 - du], blob.label, cv2.CMP_EQ)
+    contours, _ = cv2.findContours(one, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    longest = max(contours, key=cv2.contourArea)
+    return cv2.approxPolyDP(longest, CONTOUR_TOLERANCE_PX, True).reshape(-1, 2) + np.array([u0, v0])
+
+
+class WindowComponents:
+    """Frame and non-overlapping windows → per window, its blobs and the components
+    that may reach its edges. Keeps the C kernel's buffers between frames."""
+
+    def __init__(self, classifier: ColourClassifier, min_area: dict[str, int]):
+        self.names = classifier.names
+        self.min_area = min_area
+        # Components this small still count when they reach a window's edge (it may cut them).
+        floors = [max(1, int(min_area[name] * TOUCH_AREA_FRACTION)) for name in self.names]
+        floors += [1 << 30] * (MAX_CLASSES - len(floors))
+        self.outlined_class = self.names.index(OUTLINED)
+        self._finder = ComponentFinder(classifier, floors, self.outlined_class)
+
+    def measure(self, image: np.ndarray, rects: list[Rect]) -> list[tuple[Found, list[Blob]]]:
+        """Measure non-overlapping windows inside the image, all in one call
+        (window_components.c): per window, its blobs (obstacles outlined) and every
+        component of at least its class's floor area."""
+        if not rects:
+            return []
+        components, label_images = self._finder.find(image, rects)
+        results = [(Found(), []) for _ in rects]
+        names = self.names
+        for k, c, area, u0, v0, u1, v1, label, u, v in components:
+            name = names[c]
+            blob = Blob(area, u, v, (u0, v0, u1, v1), label)
+            found, edge = results[k]
+            edge.append(blob)
+            if area >= self.min_area[name]:
+                if c == self.outlined_class:
+                    blob.contour = outline(label_images[k], blob, rects[k][:2])
+                found.add(name, [blob])
+        return results
+
+
+# --- the full-frame baseline -----------------------------------------------------------
+
+def colour_mask(hsv: np.ndarray, t: ColourThreshold) -> np.ndarray:
+    """Pixels of one colour class (thesis fig. 3.6: hue AND saturation), uint8 0/255."""
+    if not t.wraps:
+        return cv2.inRange(hsv, (t.hue_min, t.sat_min, t.val_min), (t.hue_max, 255, 255))
+    low = cv2.inRange(hsv, (0, t.sat_min, t.val_min), (t.hue_max, 255, 255))
+    high = cv2.inRange(hsv, (t.hue_min, t.sat_min, t.val_min), (179, 255, 255))
+    return cv2.bitwise_or(low, high)
+
+
+def find_blobs(mask: np.ndarray, min_area: int, origin: tuple[int, int] = (0, 0),
+               with_labels: bool = False) -> tuple[list[Blob], np.ndarray | None]:
+    """Connected components of a mask with area >= min_area (thesis 3.3.1)."""
+    h, w = mask.shape
+    # 16-bit labels halve the cost; 8-connected components number at most ⌈w/2⌉·⌈h/2⌉.
+    ltype = cv2.CV_16U if ((w + 1) // 2) * ((h + 1) // 2) < 65535 else cv2.CV_32S
+    n, labels, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=ltype)
+    du, dv = origin
+    blobs = []
+    keep = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= min_area) + 1
+    for i, (x, y, bw, bh, area), (cu, cv) in zip(keep.tolist(), stats[keep].tolist(), centroids[keep].tolist()):
+        blobs.append(Blob(area, cu + du, cv + dv, (x + du, y + dv, x + bw + du, y + bh + dv), i))
+    return blobs, (labels if with_labels else None)
+
+
+def full_frame_blobs(image: np.ndarray, thresholds: list[tuple[str, ColourThreshold]],
+                     min_area: dict[str, int]) -> Found:
+    """Every class over the whole BGR image: blobs of at least min_area, obstacles outlined."""
+    hsv = cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
+    found = Found()
+    for name, t in thresholds:
+        blobs, labels = find_blobs(colour_mask(hsv, t), min_area[name], with_labels=name == OUTLINED)
+        if labels is not None:
+            for b in blobs:
+                b.contour = outline(labels, b, (0, 0))
+        found.add(name, blobs)
+    return found

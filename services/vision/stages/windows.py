@@ -1,0 +1,99 @@
+"""Stage 2, windows: candidate rectangles → measured windows.
+
+``window_rects`` clips the rectangles to the image, drops those left empty and
+merges overlapping ones, so that each pixel is measured once. ``measure_windows``
+measures them (with the ``measure`` it is given: stage 3's components, or anything
+with its signature) and grows every window in which a component reaches an edge
+that is not the image's, until the objects fit (at most MAX_WINDOW_GROWTH times),
+merging grown windows with any they now meet; what the final windows hold is the
+frame's ``Found``.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+from fieldnav.services.vision.stages.blobs import WINDOW_PAD_PX, Blob, Found, Rect, clip, overlap
+
+MAX_WINDOW_GROWTH = 8   # times a window may grow to hold its whole object
+
+# Measures non-overlapping windows inside the image: per window, its blobs and every
+# component kept for the edge test (also those too small to be blobs).
+Measure = Callable[[list[Rect]], list[tuple[Found, list[Blob]]]]
+
+
+def merge_rects(rects: list[Rect]) -> list[Rect]:
+    """Union overlapping rectangles until none overlap, so each pixel is measured once.
+    A sweep along u finds the overlapping pairs; each round joins whole groups."""
+    rects = list(rects)
+    while True:
+        parent = list(range(len(rects)))
+
+        def root(i: int) -> int:
+            while parent[i] != i:
+                parent[i] = parent[parent[i]]
+                i = parent[i]
+            return i
+
+        order = sorted(range(len(rects)), key=lambda k: rects[k][0])
+        joined = False
+        for n, a in enumerate(order):
+            a0, b0, a1, b1 = rects[a]
+            for b in order[n + 1:]:
+                c0, d0, _, d1 = rects[b]
+                if c0 >= a1:
+                    break  # sorted by u0: no later rectangle reaches back over a
+                if d0 < b1 and b0 < d1:
+                    parent[root(b)] = root(a)
+                    joined = True
+        if not joined:
+            return rects
+        groups: dict[int, Rect] = {}
+        for k, r in enumerate(rects):
+            g = root(k)
+            q = groups.get(g, r)
+            groups[g] = (min(q[0], r[0]), min(q[1], r[1]), max(q[2], r[2]), max(q[3], r[3]))
+        rects = list(groups.values())
+
+
+def window_rects(rects: list[Rect], width: int, height: int) -> list[Rect]:
+    """The rectangles as windows of a width × height image: clipped to it, empty ones
+    dropped, overlapping ones merged."""
+    return merge_rects([r for r in (clip(r, width, height) for r in rects) if r[0] < r[2] and r[1] < r[3]])
+
+
+def measure_windows(measure: Measure, rects: list[Rect], width: int, height: int, f: int) -> Found:
+    """Measure every class in each window; a window with a component cut by its
+    edge grows on that side (by 2f + WINDOW_PAD_PX, f the candidate grid's step) and
+    is measured again (merged with any it now meets)."""
+    pending = window_rects(rects, width, height)
+    done: dict[Rect, Found] = {}
+    step = 2 * f + WINDOW_PAD_PX
+    for attempt in range(MAX_WINDOW_GROWTH + 1):
+        regrow = []
+        for rect, (found, edge_blobs) in zip(pending, measure(pending)):
+            u0, v0, u1, v1 = rect
+            grown = clip((u0 - step if u0 > 0 and any(b.rect[0] == u0 for b in edge_blobs) else u0,
+                          v0 - step if v0 > 0 and any(b.rect[1] == v0 for b in edge_blobs) else v0,
+                          u1 + step if u1 < width and any(b.rect[2] == u1 for b in edge_blobs) else u1,
+                          v1 + step if v1 < height and any(b.rect[3] == v1 for b in edge_blobs) else v1),
+                         width, height)
+            if grown != rect and attempt < MAX_WINDOW_GROWTH:
+                regrow.append(grown)
+            else:
+                done[rect] = found
+        if not regrow:
+            break
+        # Grown windows may now meet finished ones: measure their union again.
+        pending = merge_rects(regrow)
+        while True:
+            absorbed = [d for d in done if any(overlap(d, p) for p in pending)]
+            if not absorbed:
+                break
+            for d in absorbed:
+                del done[d]
+            pending = merge_rects(pending + absorbed)
+    total = Found()
+    for found in done.values():
+        for name, blobs in found.blobs.items():
+            total.add(name, blobs)
+    return total
