@@ -1,0 +1,256 @@
+"""Each stage of the vision pipeline (services/vision/stages/, field_mapping) alone, on
+small synthetic inputs: candidates → windows → components → pairing → field mapping."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fieldnav.services.vision.colour_classes import ColourClassifier
+from fieldnav.services.vision.config import AreaThresholds, load_vision_config
+from fieldnav.services.vision.field_mapping import (LearnedScale, Orthographic, goal_in_field, obstacles_in_field,
+                                                    pair_poses)
+from fieldnav.services.vision.stages.blobs import WINDOW_PAD_PX, Blob, Found
+from fieldnav.services.vision.stages.candidates import (candidate_rects, coarse_factor, predicted_robot_rects,
+                                                        tracked_rects)
+from fieldnav.services.vision.stages.components import WindowComponents, full_frame_blobs, min_areas
+from fieldnav.services.vision.stages.pairing import PatchPair, confidence, name_pairs, pair_patches
+from fieldnav.services.vision.stages.windows import MAX_WINDOW_GROWTH, measure_windows, merge_rects, window_rects
+
+CONFIG = load_vision_config()
+MARKER = CONFIG.marker
+GREY = (200, 200, 200)
+MM_PER_PX = 3.0
+
+
+@pytest.fixture(scope="module")
+def classifier():
+    return ColourClassifier(CONFIG.colour_classes())
+
+
+def blank(width=100, height=80) -> np.ndarray:
+    return np.full((height, width, 3), GREY, np.uint8)
+
+
+def blob(u, v, area=100, half=5) -> Blob:
+    return Blob(area, float(u), float(v), (int(u) - half, int(v) - half, int(u) + half + 1, int(v) + half + 1))
+
+
+# --- candidates -------------------------------------------------------------------------
+
+def test_candidates_finds_the_grid_cells_of_a_drawn_patch(classifier):
+    image = blank()
+    image[20:33, 30:47] = MARKER.rear_patch_bgr   # columns 30..46, rows 20..32
+    f = 5
+    # Grid pixels are 2, 7, 12, ...: the patch holds columns 32, 37, 42 (j = 6..8) and
+    # rows 22, 27, 32 (i = 4..6); the rectangle reaches f + pad beyond them.
+    pad = f + WINDOW_PAD_PX
+    assert candidate_rects(classifier, image, f) == [(32 - pad, 22 - pad, 42 + pad + 1, 32 + pad + 1)]
+    u0, v0, u1, v1 = candidate_rects(classifier, image, f)[0]
+    assert u0 <= 30 and v0 <= 20 and u1 >= 47 and v1 >= 33   # holds the whole patch
+    assert candidate_rects(classifier, blank(), f) == []
+
+
+def test_candidates_one_rectangle_per_region_of_any_class(classifier):
+    image = blank()
+    image[10:20, 10:20] = MARKER.rear_patch_bgr
+    image[10:20, 20:30] = MARKER.front_patch_bgr   # touching the green one: one region
+    image[60:70, 70:80] = MARKER.obstacle_bgr
+    rects = sorted(candidate_rects(classifier, image, 5))
+    assert len(rects) == 2
+    assert rects[0][0] <= 10 and rects[0][2] >= 30 and rects[1][0] <= 70 and rects[1][3] >= 70
+
+
+def test_candidate_grid_follows_the_patch_size():
+    s = CONFIG.search
+    assert coarse_factor(s, MARKER, None) == min(s.coarse_factor, s.coarse_factor_unknown_scale)
+    # 25 mm patches: 8.3 px at 3 mm/px, 16.7 px at 1.5 mm/px; a disc of radius > f/√2 holds a grid pixel.
+    for scale in (3.0, 1.5, 6.0):
+        f = coarse_factor(s, MARKER, Orthographic(640, 480, scale))
+        assert 1 <= f <= s.coarse_factor and MARKER.patch_radius_mm / scale > f / math.sqrt(2)
+
+
+def test_tracked_and_predicted_windows():
+    previous = Found({"goal": [blob(50, 40)], "obstacle": [blob(10, 10)]})
+    assert tracked_rects(previous, 3) == [(42, 32, 59, 49), (2, 2, 19, 19)]
+    mapping = Orthographic(640, 480, MM_PER_PX)
+    pair = PatchPair(blob(300, 240), blob(340, 240))                       # centre (320, 240): field (0, 0)
+    predictions = {1: (0.0, 0.0, 0.0, 50.0), 2: (300.0, -150.0, 0.0, 60.0)}  # 1 is found, 2 is not
+    (rect,) = predicted_robot_rects(predictions, [pair], mapping, MARKER.body_radius_mm, 640)
+    reach = math.ceil((60.0 + MARKER.body_radius_mm) / MM_PER_PX)
+    assert rect == (420 - reach, 290 - reach, 420 + reach + 1, 290 + reach + 1)   # field (300, -150) is pixel (420, 290)
+
+
+# --- windows ----------------------------------------------------------------------------
+
+def test_windows_merge_overlapping_candidates_and_refuse_those_that_do_not_fit():
+    assert merge_rects([(0, 0, 10, 10), (5, 5, 15, 15), (30, 30, 40, 40)]) == [(0, 0, 15, 15), (30, 30, 40, 40)]
+    assert merge_rects([(0, 0, 10, 10), (10, 0, 20, 10)]) == [(0, 0, 10, 10), (10, 0, 20, 10)]   # touching only
+    # a chain: c meets only the union of a and b
+    assert merge_rects([(0, 0, 10, 10), (8, 0, 20, 4), (15, 3, 30, 9)]) == [(0, 0, 30, 10)]
+    rects = [(-5, -5, 10, 10), (95, 70, 120, 90),   # cut by the image's edges: clipped
+             (200, 0, 220, 10), (-30, 0, -10, 10),   # wholly outside: refused
+             (20, 20, 20, 30)]                       # empty: refused
+    assert window_rects(rects, 100, 80) == [(0, 0, 10, 10), (95, 70, 100, 80)]
+
+
+def test_windows_grow_until_the_object_fits():
+    width, height, f = 100, 80, 2
+    step = 2 * f + WINDOW_PAD_PX
+    thing = (30, 20, 55, 40)   # an object's extent; the windows see the part of it inside them
+    seen = []
+
+    def measure(windows):
+        seen.append(list(windows))
+        out = []
+        for u0, v0, u1, v1 in windows:
+            cut = (max(u0, thing[0]), max(v0, thing[1]), min(u1, thing[2]), min(v1, thing[3]))
+            b = Blob(1, 0.0, 0.0, cut)
+            out.append((Found({"obstacle": [b]}), [b]))
+        return out
+
+    found = measure_windows(measure, [(25, 15, 45, 45)], width, height, f)
+    assert seen[0] == [(25, 15, 45, 45)]
+    assert seen[1] == [(25, 15, 45 + step, 45)]          # grew on the side the object ran off
+    final = seen[-1][0]
+    assert final[2] >= thing[2] and found.of("obstacle")[0].rect == thing
+    # An object running off the image: the window stops at the image's edge.
+    thing = (70, 0, 100, 40)
+    found = measure_windows(measure, [(80, 10, 90, 20)], width, height, f)
+    assert found.of("obstacle")[0].rect == thing
+    u0, v0, u1, v1 = seen[-1][0]
+    assert v0 == 0 and u1 == width and u0 < thing[0] and v1 > thing[3]
+
+
+def test_windows_stop_growing_after_max_growth():
+    calls = []
+
+    def measure(windows):   # something always at every edge: never fits
+        calls.append(windows)
+        return [(Found(), [Blob(1, 0.0, 0.0, w)]) for w in windows]
+
+    measure_windows(measure, [(500, 500, 510, 510)], 2000, 2000, 1)
+    assert len(calls) == MAX_WINDOW_GROWTH + 1
+
+
+# --- components -------------------------------------------------------------------------
+
+def tiny_image() -> np.ndarray:
+    image = np.full((16, 24, 3), GREY, np.uint8)
+    image[2:5, 3:7] = MARKER.rear_patch_bgr      # 12 px, centroid (4.5, 3)
+    image[10:14, 15:21] = MARKER.obstacle_bgr    # 24 px, centroid (17.5, 11.5)
+    image[12, 2] = MARKER.front_patch_bgr        # 1 px: below every floor
+    image[8, 10:12] = MARKER.goal_bgr            # 2 px: a blob only if min_goal_px <= 2
+    return image
+
+
+def test_components_on_a_tiny_image(classifier):
+    min_area = min_areas(AreaThresholds(min_patch_px=8, min_goal_px=3, min_obstacle_px=20), classifier.names)
+    components = WindowComponents(classifier, min_area)
+    ((found, edge),) = components.measure(tiny_image(), [(0, 0, 24, 16)])
+    (rear,) = found.of("rear_patch")
+    assert (rear.area, rear.u, rear.v, rear.rect) == (12, 4.5, 3.0, (3, 2, 7, 5))
+    (obstacle,) = found.of("obstacle")
+    assert (obstacle.area, obstacle.u, obstacle.v, obstacle.rect) == (24, 17.5, 11.5, (15, 10, 21, 14))
+    assert sorted(map(tuple, obstacle.contour.tolist())) == [(15, 10), (15, 13), (20, 10), (20, 13)]
+    assert found.of("front_patch") == [] and found.of("goal") == []
+    # The edge test also sees the 2 px goal (floor: a quarter of 3 px, at least 1), not the 1 px front patch
+    # (floor 2).
+    assert sorted(b.area for b in edge) == [2, 12, 24]
+    # Two windows: each measured in its own coordinates, still reported in the image's.
+    found_a, found_b = (f for f, _ in components.measure(tiny_image(), [(0, 0, 12, 8), (12, 8, 24, 16)]))
+    assert found_a.of("rear_patch")[0].rect == (3, 2, 7, 5) and found_b.of("obstacle")[0].rect == (15, 10, 21, 14)
+
+
+def test_components_window_and_full_frame_agree(classifier):
+    min_area = min_areas(AreaThresholds(min_patch_px=8, min_goal_px=2, min_obstacle_px=20), classifier.names)
+    ((windowed, _),) = WindowComponents(classifier, min_area).measure(tiny_image(), [(0, 0, 24, 16)])
+    full = full_frame_blobs(tiny_image(), CONFIG.colour_classes(), min_area)
+    for name in ("rear_patch", "front_patch", "goal", "obstacle"):
+        a, b = windowed.of(name), full.of(name)
+        assert [(x.area, x.u, x.v, x.rect) for x in a] == [(x.area, x.u, x.v, x.rect) for x in b], name
+    assert np.array_equal(windowed.of("obstacle")[0].contour, full.of("obstacle")[0].contour)
+
+
+def test_components_refuse_a_window_that_does_not_fit(classifier):
+    components = WindowComponents(classifier, min_areas(CONFIG.area, classifier.names))
+    with pytest.raises(ValueError, match="does not fit"):
+        components.measure(tiny_image(), [(0, 0, 30, 16)])
+
+
+# --- pairing ----------------------------------------------------------------------------
+
+def marker_pair(u, v, theta, spacing_px, area=220):
+    """Rear and front patch blobs of a robot at pixel (u, v) heading theta in the field
+    frame (image v runs down, field y up)."""
+    du, dv = spacing_px / 2 * math.cos(theta), -spacing_px / 2 * math.sin(theta)
+    return blob(u - du, v - dv, area), blob(u + du, v + dv, area)
+
+
+def test_pairing_makes_a_pose_with_the_right_heading():
+    mapping = Orthographic(640, 480, MM_PER_PX)
+    nominal_px = MARKER.patch_spacing_mm / MM_PER_PX
+    theta = 0.7
+    rear, front = marker_pair(400.0, 200.0, theta, nominal_px)
+    (pair,) = pair_patches([rear], [front], 0.08 * 640, mapping, MARKER, 0.3)
+    assert pair.rear is rear and pair.front is front
+    ((x, y, heading),) = pair_poses([pair], mapping)
+    assert (x, y) == pytest.approx(((400 - 320) * MM_PER_PX, (240 - 200) * MM_PER_PX))
+    assert heading == pytest.approx(theta)
+    assert confidence(pair, mapping, MARKER, 0.3) > 0.9
+    # Backwards (front patch behind): heading turned round.
+    ((_, _, back),) = pair_poses(pair_patches([front], [rear], 0.08 * 640, mapping, MARKER, 0.3), mapping)
+    assert back == pytest.approx(theta - math.pi)
+
+
+def test_pairing_rejects_a_pair_at_the_wrong_spacing():
+    mapping = Orthographic(640, 480, MM_PER_PX)
+    nominal_px = MARKER.patch_spacing_mm / MM_PER_PX
+    rear, front = marker_pair(300.0, 200.0, 0.0, 1.5 * nominal_px)   # 50 % off, tolerance 30 %
+    assert pair_patches([rear], [front], 0.08 * 640, mapping, MARKER, 0.3) == []
+    # Without a scale the spacing cannot be judged: the nearest front patch in the window.
+    (pair,) = pair_patches([rear], [front], 0.08 * 640, None, MARKER, 0.3)
+    assert confidence(pair, None, MARKER, 0.3) == 1.0
+    # Outside the window (0.08 × 640 = 51.2 px along u) nothing pairs either way.
+    far = blob(300.0 + 60.0, 200.0)
+    assert pair_patches([rear], [far], 0.08 * 640, None, MARKER, 0.3) == []
+
+
+def test_pairing_takes_the_best_spacing_first_and_each_patch_once():
+    mapping = Orthographic(640, 480, MM_PER_PX)
+    nominal_px = MARKER.patch_spacing_mm / MM_PER_PX
+    rear = blob(300.0, 200.0)
+    near, good = blob(300.0 + 0.8 * nominal_px, 200.0), blob(300.0, 200.0 + nominal_px)
+    (pair,) = pair_patches([rear], [near, good], 0.08 * 640, mapping, MARKER, 0.3)
+    assert pair.front is good
+    other_rear = blob(300.0 + 0.8 * nominal_px - nominal_px, 200.0)   # exactly nominal to `near`
+    pairs = pair_patches([rear, other_rear], [near, good], 0.08 * 640, mapping, MARKER, 0.3)
+    assert {(id(p.rear), id(p.front)) for p in pairs} == {(id(rear), id(good)), (id(other_rear), id(near))}
+
+
+def test_id_patches_name_the_pair_whose_body_they_lie_on():
+    mapping = Orthographic(640, 480, MM_PER_PX)
+    a = PatchPair(*marker_pair(200.0, 200.0, 0.0, 26.7))
+    b = PatchPair(*marker_pair(400.0, 200.0, 0.0, 26.7))
+    name_pairs([a, b], [("id_7", [blob(405.0, 190.0)]), ("id_8", [blob(300.0, 200.0)])], mapping, MARKER)
+    assert b.id_name == "id_7" and a.id_name is None   # id_8 lies on neither body (30 px reach)
+
+
+# --- field mapping ----------------------------------------------------------------------
+
+def test_field_mapping_of_goal_obstacles_and_the_learned_scale():
+    mapping = Orthographic(640, 480, 2.0)
+    assert goal_in_field([], mapping) is None
+    goal = goal_in_field([Blob(50, 10.0, 10.0, (0, 0, 1, 1)), Blob(314, 330.0, 230.0, (0, 0, 1, 1))], mapping)
+    assert (goal.x_mm, goal.y_mm) == (20.0, 20.0) and goal.radius_mm == pytest.approx(2.0 * math.sqrt(314 / math.pi))
+    square = Blob(100, 325.0, 245.0, (320, 240, 330, 250),
+                  contour=np.array([[320, 240], [320, 249], [329, 249], [329, 240]]))
+    (obstacle,) = obstacles_in_field([square], mapping)
+    assert (obstacle.x_mm, obstacle.y_mm) == (10.0, -10.0)
+    assert obstacle.contour_mm == [[0.0, 0.0], [0.0, -18.0], [18.0, -18.0], [18.0, 0.0]]
+    scale = LearnedScale(frames=3)
+    assert scale.value() is None
+    scale.add([40.0, 0.0], 80.0)         # a zero spacing is no estimate
+    scale.add([20.0, 16.0, 32.0], 80.0)  # the oldest falls out: median of 4, 5, 2.5
+    assert scale.value() == 4.0
