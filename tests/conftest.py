@@ -48,7 +48,6 @@ INTEGRATION: dict[str, object] = {
 BENCHMARK: dict[str, object] = {
     "test_bench.py": ALL,
     "test_lockstep.py": {"test_lockstep_benchmark_prints_its_figures"},
-    "test_vision.py": {"test_pipeline_speed_is_printed"},     # only prints; `fieldnav bench vision` measures it
 }
 
 
@@ -69,12 +68,8 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.unit)
 
 
-def free_port() -> int:
-    """A TCP port on loopback that was free a moment ago.
-
-    Tests take the ``free_port`` fixture; this plain function stays importable for
-    tests/test_vision_calibration.py, which still does ``from conftest import free_port``.
-    """
+def _free_port() -> int:
+    """A TCP port on loopback that was free a moment ago."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
@@ -83,7 +78,7 @@ def free_port() -> int:
 @pytest.fixture(name="free_port")
 def free_port_fixture():
     """Call it for each port a test needs: ``endpoint = f"tcp/127.0.0.1:{free_port()}"``."""
-    return free_port
+    return _free_port
 
 
 @pytest.fixture

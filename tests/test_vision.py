@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 import zlib
 
 import cv2
@@ -196,20 +195,6 @@ def test_windowed_and_full_frame_strategies_agree():
     key = lambda o: (o.x_mm, o.y_mm, o.radius_mm, len(o.contour_mm))
     assert same([v for o in sorted(map(key, a.obstacles)) for v in o],
                 [v for o in sorted(map(key, b.obstacles)) for v in o])
-
-
-def test_pipeline_speed_is_printed():
-    renderer = Renderer(make_scene({"noise_sigma": 3.0}), CONFIG.marker, seed=4)
-    frames = [renderer.render([(-500.0 + 5 * i, -300.0, 0.02 * i)], 0.1 * i) for i in range(50)]
-    figures = {}
-    for strategy in ("full_frame", "windowed"):
-        pipeline = VisionPipeline(CONFIG, strategy=strategy)
-        start = time.perf_counter()
-        for i, f in enumerate(frames):
-            pipeline.process(f, i * 100_000_000, i, MM_PER_PX)
-        figures[strategy] = (time.perf_counter() - start) / len(frames) * 1e3
-    print(f"\nvision 640x480, robot + goal + 3 obstacles: full_frame {figures['full_frame']:.3f} ms/frame, "
-          f"windowed {figures['windowed']:.3f} ms/frame ({figures['full_frame'] / figures['windowed']:.1f}x)")
 
 
 # --- command line and configuration ---------------------------------------------------

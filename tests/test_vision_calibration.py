@@ -22,8 +22,6 @@ from fieldnav.services.vision.config import MarkerConfig, load_vision_config
 from fieldnav.services.vision.field_mapping import mapping_for
 from fieldnav.services.vision.pipeline import VisionPipeline
 
-sys.path.insert(0, str(Path(__file__).parent))
-from conftest import free_port  # noqa: E402
 
 CONFIG = load_vision_config()
 MM_PER_PX = 3.0
@@ -256,7 +254,7 @@ def test_labels_image_and_bad_input(tmp_path, capsys):
 
 # --- the running service reloads its configuration ------------------------------------------
 
-def test_vision_service_reloads_a_changed_config_and_keeps_the_old_one_on_a_broken_file(tmp_path):
+def test_vision_service_reloads_a_changed_config_and_keeps_the_old_one_on_a_broken_file(tmp_path, free_port):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     config_path = tmp_path / "live.toml"
     config_path.write_text("[area]\nmin_obstacle_px = 30\n")
