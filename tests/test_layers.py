@@ -1,6 +1,6 @@
 """The floors of the code (docs/architecture.md): imports only go down, and no file imports itself round.
 
-core (messages, keys, tables, bus, scenes)  <  services  <  runfolder  <  sim  <  apps
+core (messages, keys, tables, bus, scenes)  <  runfolder  <  services  <  sim  <  apps
 
 Read from the source with ``ast``, so a lazy import inside a function counts too.
 """
@@ -16,7 +16,7 @@ pytestmark = pytest.mark.unit
 REPO = Path(__file__).resolve().parents[1]
 # Where each installed package's source lives (pyproject.toml's package-dir).
 SOURCE_ROOTS = {"fieldnav": REPO / "fieldnav", "fieldnav.services": REPO / "services"}
-FLOORS = ["fieldnav.core", "fieldnav.services", "fieldnav.runfolder", "fieldnav.sim", "fieldnav.apps"]
+FLOORS = ["fieldnav.core", "fieldnav.runfolder", "fieldnav.services", "fieldnav.sim", "fieldnav.apps"]
 
 
 def floor_of(module: str) -> int | None:

@@ -26,6 +26,7 @@ from fieldnav.core.bus import Bus, BusOptions
 from fieldnav.apps.launcher import Launcher
 from fieldnav.core.messages import CameraFrame, ControllerTrace, FieldPoses, LinkStats, RadioTx, RobotTruth, WheelCommand
 from fieldnav.runfolder.recorder import RunRecorder
+from fieldnav.services.planner.params import ControllerParams, load_params
 from fieldnav.core.outcomes import RobotJudge
 from fieldnav.core.scene import load_scene
 from fieldnav.core.topics import OBSERVER, subscribed_by
@@ -116,6 +117,12 @@ def _drain(q: queue.Queue):
             return
 
 
+def planner_params(topology) -> ControllerParams:
+    """The controller parameters the topology's planner runs with (for the overlay's sensor range)."""
+    planner = next((p for p in topology.processes if p.service == "planner"), None)
+    return load_params(planner.options.get("params") if planner is not None else None)
+
+
 def _firmware_link(truth: RobotTruth | None) -> dict | None:
     """The firmware parser's counters, as the robot's last ground truth reported them."""
     return None if truth is None else {"frames_ok": truth.link_frames_ok, "rejected": truth.link_rejected}
@@ -129,6 +136,7 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
               for r in topology.robots}
     recorded = topology.robots[0].id       # the robot the movie, trace and plots follow
     limit_s = time_limit_s or scene.time_limit_s
+    params = planner_params(topology)
     out_dir.mkdir(parents=True, exist_ok=True)
     watcher = Watcher()
     t0_ns = None
@@ -177,7 +185,9 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
                 if recorder is None:
                     recorder = RunRecorder(out_dir, image.copy(), frame.mm_per_px or scene.camera.mm_per_px,
                                            topology.rates.camera_fps, goal_mm=robots[recorded].goal_mm,
-                                           goal_radius_mm=robots[recorded].goal_radius_mm)
+                                           goal_radius_mm=robots[recorded].goal_radius_mm,
+                                           sensor_range_mm=params.sensor_range_mm,
+                                           sensor_half_angle_rad=params.sensor_half_angle_rad)
                 last = last_truth.get(recorded)
                 pose = None if last is None else (last.x_mm, last.y_mm, last.theta_rad)
                 recorder.add_frame(image, (frame.stamp_ns - (t0_ns or frame.stamp_ns)) / 1e9, pose, latest_trace)

@@ -26,6 +26,7 @@ import math
 import cv2
 import numpy as np
 
+from fieldnav.core.body import ROBOT_RADIUS_MM
 from fieldnav.core.messages import ControllerTrace
 from fieldnav.runfolder.field_to_image import DRAW_SHIFT, FieldToImage, fixed_length, fixed_point
 from fieldnav.runfolder.text_box import TextLine, draw_text_block, text_block_size
@@ -131,17 +132,21 @@ def _text_lines(t_s: float | None, pose_seen: bool, trace: ControllerTrace | Non
 def draw_controller_overlay(image: np.ndarray, mapping: FieldToImage,
                             pose: tuple[float, float, float] | None,
                             trace: ControllerTrace | None, *, t_s: float | None = None,
-                            sensor_range_mm: float, sensor_half_angle_rad: float) -> np.ndarray:
+                            sensor_range_mm: float | None = None,
+                            sensor_half_angle_rad: float | None = None) -> np.ndarray:
     """Draw figure 3.17's overlay on a BGR uint8 image in place and return it.
 
     pose is (x_mm, y_mm, theta_rad) in the field frame, or None when the robot was
     not seen; then only the text block (and the obstacle point, if any) is drawn.
+    The sensor's half-disc is drawn when its range and half-angle are given (the
+    controller's parameters: the caller knows which ones were in force).
     """
     robot_px = None
     if pose is not None and all(math.isfinite(v) for v in pose):
         x_mm, y_mm, heading = pose
         robot_px = mapping.pixel(x_mm, y_mm)
-        _sensor_range(image, robot_px, heading, mapping.length_px(sensor_range_mm), sensor_half_angle_rad)
+        if sensor_range_mm is not None and sensor_half_angle_rad is not None:
+            _sensor_range(image, robot_px, heading, mapping.length_px(sensor_range_mm), sensor_half_angle_rad)
     if trace is not None and trace.obs_point_mm is not None and len(trace.obs_point_mm) >= 2:
         ox, oy = trace.obs_point_mm[0], trace.obs_point_mm[1]
         if math.isfinite(ox) and math.isfinite(oy):
@@ -157,7 +162,8 @@ def draw_controller_overlay(image: np.ndarray, mapping: FieldToImage,
                     _arrow(image, robot_px, heading + angle, length, colour)
         _arrow(image, robot_px, heading, HEADING_ARROW_PX, HEADING_BGR)
     lines = _text_lines(t_s, robot_px is not None, trace)
-    draw_text_block(image, lines, _text_origin(image, lines, robot_px, mapping.length_px(sensor_range_mm)))
+    keep_clear_mm = ROBOT_RADIUS_MM if sensor_range_mm is None else sensor_range_mm
+    draw_text_block(image, lines, _text_origin(image, lines, robot_px, mapping.length_px(keep_clear_mm)))
     return image
 
 

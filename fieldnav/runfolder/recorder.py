@@ -36,7 +36,6 @@ from fieldnav.runfolder.field_to_image import FieldToImage
 from fieldnav.runfolder.motion_history import PathSample, render_motion_history
 from fieldnav.runfolder.movie import MovieWriter
 from fieldnav.runfolder.plots import Panel, Series, render_figure, write_png
-from fieldnav.services.planner.params import load_params
 
 MOTION_HISTORY_PNG = "motion_history.png"
 MOVIE_STEM = "movie"  # + ".avi" (or ".mp4" where MJPG is unavailable)
@@ -122,11 +121,6 @@ class RunRecorder:
         self.fps = float(fps)
         self.goal_mm = goal_mm
         self.goal_radius_mm = goal_radius_mm
-        if sensor_range_mm is None or sensor_half_angle_rad is None:   # the controller's packaged defaults
-            defaults = load_params()
-            sensor_range_mm = defaults.sensor_range_mm if sensor_range_mm is None else sensor_range_mm
-            sensor_half_angle_rad = (defaults.sensor_half_angle_rad if sensor_half_angle_rad is None
-                                     else sensor_half_angle_rad)
         self.sensor_range_mm = sensor_range_mm
         self.sensor_half_angle_rad = sensor_half_angle_rad
         self._movie_wanted = movie
