@@ -75,6 +75,7 @@ class RobotStart:
     x_mm: float
     y_mm: float
     theta_rad: float
+    goal_mm: tuple[float, float] | None = None   # its own target; None: the orange goal vision sees
 
 
 @dataclass(frozen=True)
@@ -99,7 +100,7 @@ class Scene:
     description: str
     camera: CameraModel
     robots: tuple[RobotStart, ...]
-    goal: tuple[float, float]
+    goal: tuple[float, float] | None           # the orange goal vision sees (None: every robot has its own)
     goal_radius_mm: float
     obstacles: tuple[ObstacleShape, ...]
     time_limit_s: float = 60.0
@@ -115,6 +116,12 @@ class Scene:
 
     def obstacles_at(self, t_s: float) -> tuple[ObstacleShape, ...]:
         return tuple(o.at(t_s) for o in self.obstacles)
+
+    def target_of(self, robot: RobotStart) -> tuple[tuple[float, float], float]:
+        """(point, radius mm) a robot drives to: its own goal (a point), or the orange goal disc."""
+        if robot.goal_mm is not None:
+            return robot.goal_mm, 0.0
+        return self.goal, self.goal_radius_mm
 
 
 _OBSTACLE_FIELDS = {"shape", "center_mm", "radius_mm", "size_mm", "angle_deg", "points_mm",
@@ -182,21 +189,24 @@ def parse_scene(data: dict, source: str) -> Scene:
     robot_tables = top.tables("robots") if top.has("robots") else [top.table("robot")]
     robots = []
     for r in robot_tables:
-        r.check_known({"id", "x_mm", "y_mm", "theta_deg"})
+        r.check_known({"id", "x_mm", "y_mm", "theta_deg", "goal_mm"})
         robots.append(RobotStart(r.integer("id", len(robots) + 1, min=0, max=250),
                                  r.number("x_mm"), r.number("y_mm"),
-                                 math.radians(r.number("theta_deg", 0.0))))
+                                 math.radians(r.number("theta_deg", 0.0)),
+                                 r.point("goal_mm") if r.has("goal_mm") else None))
     ids = [r.id for r in robots]
     if len(set(ids)) != len(ids):
         raise top.fail("robots", f"robot ids must be unique, got {ids}")
-    g = top.table("goal")
+    if not top.has("goal") and any(r.goal_mm is None for r in robots):
+        raise top.fail("goal", "missing: a [goal] table is needed unless every robot has its own goal_mm")
+    g = top.table("goal", {})
     g.check_known({"x_mm", "y_mm", "radius_mm"})
     scene = Scene(
         name=top.string("name", Path(source).stem),
         description=top.string("description", ""),
         camera=camera,
         robots=tuple(robots),
-        goal=(g.number("x_mm"), g.number("y_mm")),
+        goal=(g.number("x_mm"), g.number("y_mm")) if top.has("goal") else None,
         goal_radius_mm=g.number("radius_mm", 30.0, positive=True),
         obstacles=tuple(_parse_obstacle(o) for o in top.tables("obstacles")),
         time_limit_s=top.number("time_limit_s", 60.0, positive=True),
@@ -205,7 +215,10 @@ def parse_scene(data: dict, source: str) -> Scene:
         extra=top.data.get("extra", {}),
     )
     half_w, half_h = (s / 2 for s in scene.field_size_mm)
-    for name, (x, y) in [("goal", scene.goal)] + [(f"robots[{i}]", (r.x_mm, r.y_mm)) for i, r in enumerate(robots)]:
+    points = ([("goal", scene.goal)] if scene.goal is not None else [])
+    points += [(f"robots[{i}]", (r.x_mm, r.y_mm)) for i, r in enumerate(robots)]
+    points += [(f"robots[{i}].goal_mm", r.goal_mm) for i, r in enumerate(robots) if r.goal_mm is not None]
+    for name, (x, y) in points:
         if abs(x) > half_w or abs(y) > half_h:
             raise top.fail(name, f"({x:g}, {y:g}) mm lies outside the camera's view "
                                  f"(±{half_w:g} × ±{half_h:g} mm)")

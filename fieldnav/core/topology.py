@@ -7,11 +7,12 @@ explicit command-line flags here, so each service also runs alone with the same 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from fieldnav.core.keys import Keys
 from fieldnav.core.processes import KINDS
+from fieldnav.core.scene import SceneError, load_scene
 from fieldnav.core.tomlfields import FieldError, Table, load_toml
 from fieldnav.core.topics import published_by
 
@@ -181,12 +182,15 @@ def parse_topology(data: dict, source: Path) -> Topology:
         raise top.fail(needs_scene[0].where, f"{needs_scene[0].service} needs a scene (top-level scene = ...)")
 
     emulated_links = {p.options["link"] for p in processes if p.service == "robot-emu"}
-    if scene is not None and emulated_links:
-        from fieldnav.core.scene import SceneError, load_scene   # only topologies that emulate robots need it
+    if scene is not None:
         try:
-            starts = {r.id for r in load_scene(scene).robots}
+            scene_robots = {r.id: r for r in load_scene(scene).robots}
         except SceneError as exc:
             raise top.fail("scene", str(exc)) from None
+        # A robot's target: the topology's goal_mm, else its own in the scene, else the goal vision sees.
+        robots = [robot if robot.goal_mm is not None or robot.id not in scene_robots
+                  else replace(robot, goal_mm=scene_robots[robot.id].goal_mm) for robot in robots]
+        starts = set(scene_robots)
         for i, robot in enumerate(robots):
             if robot.link in emulated_links and robot.id not in starts:
                 raise top.fail(f"robots[{i}].id", f"robot {robot.id} is emulated but {scene.name} has no start "

@@ -20,12 +20,13 @@ import numpy as np
 
 from fieldnav.core.messages import ControllerTrace, FieldPoses
 from fieldnav.core.outcomes import OscillationCounter, RobotJudge
-from fieldnav.core.scene import Scene
+from fieldnav.core.body import ROBOT_RADIUS_MM
+from fieldnav.core.scene import RobotStart, Scene
 from fieldnav.core.topology import Rates
 from fieldnav.core.world import clearance_mm
 from fieldnav.services.planner.params import ControllerParams
 from fieldnav.services.planner.perception import Perception
-from fieldnav.services.planner.planning import perceive, plan_robot
+from fieldnav.services.planner.planning import perceive, plan_robot, with_goal
 from fieldnav.services.planner.registry import get_navigator, new_state
 from fieldnav.services.radio.scheduler import LinkScheduler, air_time_s
 from fieldnav.services.robot_emu.firmware import TICK_MS
@@ -40,20 +41,37 @@ TRAP_CHECK_NS = 100_000_000       # the trap judge is asked every 100 ms of simu
 
 
 @dataclass
+class RobotResult:
+    """One robot's part of a run."""
+
+    id: int
+    outcome: str                 # reached | collided | trapped | timeout | unfinished (the run ended for another)
+    time_s: float                # when it reached, or when the run ended
+    path_mm: float
+    min_clearance_mm: float
+
+    def as_dict(self) -> dict:
+        return {"id": self.id, "outcome": self.outcome, "time_s": round(self.time_s, 2),
+                "path_mm": round(self.path_mm, 1),
+                "min_clearance_mm": round(self.min_clearance_mm, 1) if math.isfinite(self.min_clearance_mm) else None}
+
+
+@dataclass
 class RunResult:
     scenario: str
     variant: str
     preset: str
     seed: int
-    outcome: str                 # reached | collided | trapped | timeout
+    outcome: str                 # reached (every robot) | collided | trapped | timeout
     time_s: float
-    path_mm: float
-    min_clearance_mm: float
+    path_mm: float               # every robot's together
+    min_clearance_mm: float      # the least of any robot's
     oscillations_per_m: float
     frames: int
     wall_s: float
-    # (N, 4): t_s, x_mm, y_mm, theta_rad of the true pose at every camera frame.
+    # (N, 4): t_s, x_mm, y_mm, theta_rad of the first robot's true pose at every camera frame.
     path: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    robots: list[RobotResult] = field(default_factory=list)
 
     @property
     def speedup(self) -> float:
@@ -66,16 +84,18 @@ class RunResult:
             "min_clearance_mm": round(self.min_clearance_mm, 1) if math.isfinite(self.min_clearance_mm) else None,
             "oscillations_per_m": round(self.oscillations_per_m, 3),
             "frames": self.frames, "wall_s": round(self.wall_s, 3), "speedup": round(self.speedup, 1),
+            "robots": [r.as_dict() for r in self.robots],
         }
 
 
-def perceive_truth(scene: Scene, robot: EmulatedRobot, t_s: float, rng: np.random.Generator,
-                   preset: Preset) -> Perception:
-    """Perfect perception (``--truth``), with the preset's pose noise if it has any."""
+def perceive_truth(scene: Scene, robot: EmulatedRobot, others: list[EmulatedRobot], t_s: float,
+                   rng: np.random.Generator, preset: Preset) -> Perception:
+    """Perfect perception (``--truth``), with the preset's pose noise if it has any; the other
+    robots are circular obstacles where they truly are."""
     x = robot.x_mm + rng.normal(0.0, preset.position_sigma_mm) if preset.position_sigma_mm else robot.x_mm
     y = robot.y_mm + rng.normal(0.0, preset.position_sigma_mm) if preset.position_sigma_mm else robot.y_mm
     th = robot.theta_rad + rng.normal(0.0, preset.heading_sigma_rad) if preset.heading_sigma_rad else robot.theta_rad
-    return Perception.from_scene(scene, (x, y, th), t_s)
+    return Perception.from_scene(scene, (x, y, th), t_s, other_robots=[(o.x_mm, o.y_mm, o.theta_rad) for o in others])
 
 
 def add_pose_noise(poses: FieldPoses, rng: np.random.Generator, preset: Preset) -> FieldPoses:
@@ -89,9 +109,22 @@ def add_pose_noise(poses: FieldPoses, rng: np.random.Generator, preset: Preset) 
 
 
 @dataclass
+class RunRobot:
+    """One robot of the run: its emulation, its planner's memory and its judge."""
+
+    start: RobotStart
+    emulated: EmulatedRobot
+    judge: RobotJudge
+    state: object = field(default_factory=new_state)
+    oscillation: OscillationCounter = field(default_factory=OscillationCounter)
+    latest_trace: ControllerTrace | None = None
+    outcome: str | None = None
+
+
+@dataclass
 class LockstepWorld:
-    """Everything one run steps: the scene and its judge, the robot, the planner's and the
-    radio's state, the camera and vision, the clock and the queue of what is due."""
+    """Everything one run steps: the scene, its robots, the radio's state, the camera and
+    vision, the clock and the queue of what is due."""
 
     scene: Scene
     preset: Preset
@@ -99,22 +132,18 @@ class LockstepWorld:
     navigator: Callable
     truth: bool
     rng: np.random.Generator
-    robot: EmulatedRobot
-    judge: RobotJudge
-    radio: LinkScheduler
+    robots: list[RunRobot]
+    radio: LinkScheduler                 # one link carries every robot's commands
     renderer: object | None              # draws what moves (None: no frames needed)
     vision: object | None                # sees the frames (None with --truth)
     frame_period_ns: int
     delay_ns: int
-    state: object = field(default_factory=new_state)
-    oscillation: OscillationCounter = field(default_factory=OscillationCounter)
     events: list = field(default_factory=list)      # heap of (time_ns, order, kind, payload)
     order: itertools.count = field(default_factory=itertools.count)
     t_ns: int = 0
     next_frame_ns: int = 0
     frames: int = 0
-    path: list = field(default_factory=list)        # (t_s, x_mm, y_mm, theta_rad) at every camera frame
-    latest_trace: ControllerTrace | None = None
+    path: list = field(default_factory=list)        # (t_s, x_mm, y_mm, theta_rad) of the first robot, per frame
     recorder: object | None = None
 
     def due(self, time_ns: int, kind: str, payload) -> None:
@@ -125,67 +154,83 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
                  seed: int = 0, truth: bool = False, variant_label: str | None = None,
                  record_dir: Path | None = None, movie: bool = True, pipelined: bool = True,
                  progress: Callable[[float, float], None] | None = None) -> RunResult:
-    """Runs one scene until the robot reaches the goal, collides, is trapped or times out.
+    """Runs one scene until every robot reaches its goal, one collides or is trapped, or time runs out.
 
-    Only the first robot of the scene is driven and judged. ``record_dir`` writes a run
-    folder there (``movie=False`` leaves out the movie, the slowest part of it).
+    Every robot of the scene is driven by the same navigator through the same pure
+    steps as the live services; each is the others' moving obstacle, and a robot
+    touching another is a collision. ``record_dir`` writes a run folder there for the
+    first robot (``movie=False`` leaves out the movie, the slowest part of it).
     ``pipelined`` lets vision work on the other core while the runner drives the
-    robot to the next frame, where the preset's vision delay leaves time for it
+    robots to the next frame, where the preset's vision delay leaves time for it
     (vision_worker.py); the run comes out the same either way.
     """
     wall_start = time.perf_counter()
     params = params.replace(max_speed_mm_s=min(params.max_speed_mm_s, preset.top_speed_mm_s))
-    start = scene.robots[0]
+    ids = [r.id for r in scene.robots]
     camera_scene = replace(scene, camera=replace(scene.camera, noise_sigma=preset.camera_noise_sigma))
     vision_config = load_vision_config()
     frame_period_ns = int(round(1e9 / preset.camera_fps))
     delay_ns = int(round(preset.vision_delay_s * 1e9))
     # Vision first: a worker builds its renderer of the scene while this process builds its own.
-    vision = None if truth else make_vision(camera_scene, seed, vision_config, [start.id],
+    vision = None if truth else make_vision(camera_scene, seed, vision_config, ids,
                                             pipelined=pipelined and delay_ns >= frame_period_ns)
     try:
         need_frames = not truth or record_dir is not None
+        robots = [RunRobot(start, EmulatedRobot(start.id, start.x_mm, start.y_mm, start.theta_rad),
+                           RobotJudge(start.id, *scene.target_of(start), last_xy=(start.x_mm, start.y_mm)))
+                  for start in scene.robots]
         world = LockstepWorld(
             scene=scene, preset=preset, params=params, navigator=get_navigator(navigator), truth=truth,
-            rng=np.random.default_rng(seed), robot=EmulatedRobot(start.id, start.x_mm, start.y_mm, start.theta_rad),
-            judge=RobotJudge(start.id, scene.goal, scene.goal_radius_mm, last_xy=(start.x_mm, start.y_mm)),
-            radio=LinkScheduler([start.id], baud=preset.baud, max_hz=Rates().radio_max_hz),
+            rng=np.random.default_rng(seed), robots=robots,
+            radio=LinkScheduler(ids, baud=preset.baud, max_hz=Rates().radio_max_hz),
             renderer=cached_renderer(camera_scene, vision_config.marker, seed) if need_frames else None,
             vision=vision, frame_period_ns=frame_period_ns, delay_ns=delay_ns)
         outcome = _run(world, record_dir, movie, progress)
-        result = RunResult(
-            scenario=scene.name, variant=variant_label or navigator, preset=preset.name, seed=seed,
-            outcome=outcome, time_s=world.t_ns / 1e9, path_mm=world.judge.path_mm,
-            min_clearance_mm=world.judge.collisions.min_clearance_mm,
-            oscillations_per_m=world.oscillation.per_metre(world.judge.path_mm), frames=world.frames,
-            wall_s=time.perf_counter() - wall_start, path=np.array(world.path).reshape(-1, 4))
-        if world.recorder is not None:
-            world.recorder.finish(result.as_dict())
-        return result
+        return _result(world, outcome, variant_label or navigator, seed, wall_start)
     finally:
         if vision is not None:
             vision.close()
+
+
+def _result(w: LockstepWorld, outcome: str, variant: str, seed: int, wall_start: float) -> RunResult:
+    end_s = w.t_ns / 1e9
+    per_robot = [RobotResult(r.start.id, r.outcome or ("timeout" if outcome == "timeout" else "unfinished"),
+                             r.judge.reached_s if r.judge.reached_s is not None else end_s,
+                             r.judge.path_mm, r.judge.collisions.min_clearance_mm) for r in w.robots]
+    path_mm = sum(r.judge.path_mm for r in w.robots)
+    turns = sum(r.oscillation.changes for r in w.robots)
+    result = RunResult(
+        scenario=w.scene.name, variant=variant, preset=w.preset.name, seed=seed, outcome=outcome,
+        time_s=end_s, path_mm=path_mm, min_clearance_mm=min(r.min_clearance_mm for r in per_robot),
+        oscillations_per_m=turns / (path_mm / 1000.0) if path_mm > 1.0 else 0.0, frames=w.frames,
+        wall_s=time.perf_counter() - wall_start, path=np.array(w.path).reshape(-1, 4), robots=per_robot)
+    if w.recorder is not None:
+        w.recorder.finish(result.as_dict())
+    return result
 
 
 def _camera_frame(w: LockstepWorld, record_dir: Path | None, movie: bool) -> None:
     """A camera frame at this instant: what the world looks like now, seen after the vision delay."""
     t_s = w.t_ns / 1e9
     w.frames += 1
-    robot = w.robot
-    w.path.append((t_s, robot.x_mm, robot.y_mm, robot.theta_rad))
+    emulated = [r.emulated for r in w.robots]
+    first = emulated[0]
+    w.path.append((t_s, first.x_mm, first.y_mm, first.theta_rad))
     # What moved; vision composes the frame from it (vision_worker.py).
-    patches = None if w.renderer is None else w.renderer.draw_moving([robot], t_s)
+    patches = None if w.renderer is None else w.renderer.draw_moving(emulated, t_s)
     if record_dir is not None:
         image = w.renderer.compose(patches)
         if w.recorder is None:
             from fieldnav.runfolder.recorder import RunRecorder
+            goal_mm, goal_radius_mm = w.scene.target_of(w.robots[0].start)
             w.recorder = RunRecorder(record_dir, image.copy(), w.scene.camera.mm_per_px, w.preset.camera_fps,
-                                     goal_mm=w.scene.goal, goal_radius_mm=w.scene.goal_radius_mm,
+                                     goal_mm=goal_mm, goal_radius_mm=goal_radius_mm,
                                      sensor_range_mm=w.params.sensor_range_mm,
                                      sensor_half_angle_rad=w.params.sensor_half_angle_rad, movie=movie)
-        w.recorder.add_frame(image, t_s, (robot.x_mm, robot.y_mm, robot.theta_rad), w.latest_trace)
+        w.recorder.add_frame(image, t_s, (first.x_mm, first.y_mm, first.theta_rad), w.robots[0].latest_trace)
     if w.truth:
-        seen = perceive_truth(w.scene, robot, t_s, w.rng, w.preset)
+        seen = [perceive_truth(w.scene, r, [o for o in emulated if o is not r], t_s, w.rng, w.preset)
+                for r in emulated]
     else:
         seen = w.vision.submit(patches, w.t_ns, w.frames)   # a ticket: the poses are read when due
     w.due(w.t_ns + w.delay_ns, "perception", (w.t_ns, seen))
@@ -193,18 +238,17 @@ def _camera_frame(w: LockstepWorld, record_dir: Path | None, movie: bool) -> Non
 
 
 def _plan(w: LockstepWorld, stamp_ns: int, seen) -> None:
-    """Poses reach the planner: the same planning step as the live service, its command to the radio."""
-    robot_id = w.robot.robot_id
-    if w.truth:
-        perception = seen
-    else:
-        perception = perceive(add_pose_noise(w.vision.result(seen), w.rng, w.preset), robot_id)
-    command, trace = plan_robot(w.navigator, w.params, w.state, perception, robot_id, w.frames, stamp_ns)
-    if trace is not None:
-        w.latest_trace = trace
-        if w.recorder is not None:
-            w.recorder.add_trace(stamp_ns / 1e9, trace)
-    w.radio.offer(command, w.t_ns / 1e9)
+    """Poses reach the planner: the same planning step as the live service, the commands to the radio."""
+    poses = None if w.truth else add_pose_noise(w.vision.result(seen), w.rng, w.preset)
+    for i, robot in enumerate(w.robots):
+        robot_id, goal_mm = robot.start.id, robot.start.goal_mm
+        perception = with_goal(seen[i], goal_mm) if w.truth else perceive(poses, robot_id, goal_mm)
+        command, trace = plan_robot(w.navigator, w.params, robot.state, perception, robot_id, w.frames, stamp_ns)
+        if trace is not None:
+            robot.latest_trace = trace
+            if w.recorder is not None and i == 0:
+                w.recorder.add_trace(stamp_ns / 1e9, trace)
+        w.radio.offer(command, w.t_ns / 1e9)
 
 
 def _transmit(w: LockstepWorld) -> None:
@@ -219,9 +263,17 @@ def _transmit(w: LockstepWorld) -> None:
     w.due(w.t_ns + int(air_time_s(len(frame.data), w.preset.baud) * 1e9), "bytes", frame.data)
 
 
+def robot_gap_mm(robot: EmulatedRobot, others: list[EmulatedRobot]) -> float:
+    """Gap between a robot's body and the nearest other robot's (negative: touching)."""
+    return min((math.hypot(o.x_mm - robot.x_mm, o.y_mm - robot.y_mm) for o in others),
+               default=math.inf) - 2.0 * ROBOT_RADIUS_MM
+
+
 def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
          progress: Callable[[float, float], None] | None) -> str:
-    scene, robot, judge = w.scene, w.robot, w.judge
+    scene, robots = w.scene, w.robots
+    emulated = [r.emulated for r in robots]
+    others = [[o for o in emulated if o is not r] for r in emulated]
     limit_ns = int(scene.time_limit_s * 1e9)
     wheel_base_mm = w.params.wheel_base_mm
     # Hoisted out of the 10 ms loop: the obstacles, if none of them moves.
@@ -230,33 +282,52 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
     while w.t_ns <= limit_ns:
         if w.t_ns >= w.next_frame_ns:
             _camera_frame(w, record_dir, movie)
-        # Whatever is due: poses reach the planner, radio bytes reach the robot.
+        # Whatever is due: poses reach the planner, radio bytes reach the robots.
         while w.events and w.events[0][0] <= w.t_ns:
             _, _, kind, payload = heapq.heappop(w.events)
             if kind == "perception":
                 _plan(w, *payload)
             else:
-                robot.feed(payload)
+                for robot in emulated:
+                    robot.feed(payload)
         if w.radio.pending:
             _transmit(w)
-        # One firmware tick: PI loop, motors, kinematics; then the judge.
-        robot.step(TICK_S)
+        # One firmware tick for each robot: PI loop, motors, kinematics; then the judge.
+        for robot in emulated:
+            robot.step(TICK_S)
         w.t_ns += TICK_NS
-        x, y = robot.x_mm, robot.y_mm
         t_s = w.t_ns / 1e9
-        clearance = clearance_mm(scene.obstacles_at(t_s) if moving else static_obstacles, x, y)
-        touching = judge.update(t_s, x, y, clearance)
-        vl, vr = robot.measured_wheels_mm_s()
-        w.oscillation.update((vr - vl) / wheel_base_mm)
-        if w.recorder is not None:
-            w.recorder.add_truth(t_s, x, y, robot.theta_rad, vl, vr, clearance, touching)
-        if touching:
+        obstacles = scene.obstacles_at(t_s) if moving else static_obstacles
+        touched = False
+        for i, run_robot in enumerate(robots):
+            robot = run_robot.emulated
+            x, y = robot.x_mm, robot.y_mm
+            clearance = clearance_mm(obstacles, x, y)
+            if others[i]:
+                clearance = min(clearance, robot_gap_mm(robot, others[i]))
+            touching = run_robot.judge.update(t_s, x, y, clearance)
+            vl, vr = robot.measured_wheels_mm_s()
+            run_robot.oscillation.update((vr - vl) / wheel_base_mm)
+            if w.recorder is not None and i == 0:
+                w.recorder.add_truth(t_s, x, y, robot.theta_rad, vl, vr, clearance, touching)
+            if touching:
+                run_robot.outcome = "collided"
+                touched = True
+            elif run_robot.outcome is None and run_robot.judge.reached_s is not None:
+                run_robot.outcome = "reached"
+        if touched:
             return "collided"
-        if judge.reached_s is not None:
+        if all(r.outcome == "reached" for r in robots):
             return "reached"
         if w.t_ns % TRAP_CHECK_NS == 0:
-            if judge.trapped(t_s):
+            trapped = [r for r in robots if r.outcome is None and r.judge.trapped(t_s)]
+            if trapped:
+                for r in trapped:
+                    r.outcome = "trapped"
                 return "trapped"
             if progress is not None:
                 progress(t_s, scene.time_limit_s)
+    for r in robots:
+        if r.outcome is None:
+            r.outcome = "timeout"
     return "timeout"

@@ -189,7 +189,8 @@ class Renderer:
         # are drawn on. Each shape is supersampled in its own bounding box only.
         self._static_low = np.empty((self.height, self.width, 3), np.uint8)
         self._static_low[:] = cam.floor_bgr
-        self._paint_circle(self._static_low, (0, 0), scene.goal, scene.goal_radius_mm, marker.goal_bgr)
+        if scene.goal is not None:
+            self._paint_circle(self._static_low, (0, 0), scene.goal, scene.goal_radius_mm, marker.goal_bgr)
         for obstacle in static:
             self._paint_obstacle(self._static_low, (0, 0), obstacle)
         self._static_lit = self._light(self._static_low, self._gain)

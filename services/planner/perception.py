@@ -118,8 +118,9 @@ class Perception:
         for other in other_robots:
             ox, oy, _ = _pose_of(other)
             obstacles.append(Obstacle(x_mm=ox, y_mm=oy, radius_mm=robot_radius_mm))
-        return cls(robot_xy_mm=(x, y), robot_theta_rad=theta, goal_xy_mm=tuple(scene.goal),
-                   goal_radius_mm=scene.goal_radius_mm, obstacles=obstacles,
+        return cls(robot_xy_mm=(x, y), robot_theta_rad=theta,
+                   goal_xy_mm=None if scene.goal is None else tuple(scene.goal),
+                   goal_radius_mm=0.0 if scene.goal is None else scene.goal_radius_mm, obstacles=obstacles,
                    robot_radius_mm=robot_radius_mm)
 
     # --- the goal in the robot's frame (thesis 3.3.2) ----------------------------

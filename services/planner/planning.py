@@ -14,7 +14,11 @@ from fieldnav.services.planner.perception import Perception
 def perceive(poses: FieldPoses, robot_id: int, goal_mm: tuple[float, float] | None = None) -> Perception | None:
     """This robot's view of one vision frame; ``goal_mm`` replaces the goal vision saw
     (each robot of a team gets its own target). None when the robot is not in the frame."""
-    perception = Perception.from_poses(poses, robot_id)
+    return with_goal(Perception.from_poses(poses, robot_id), goal_mm)
+
+
+def with_goal(perception: Perception | None, goal_mm: tuple[float, float] | None) -> Perception | None:
+    """The perception with the robot's own target (a point) instead of the seen goal, if it has one."""
     if perception is not None and goal_mm is not None:
         perception.goal_xy_mm, perception.goal_radius_mm = goal_mm, 0.0
     return perception
