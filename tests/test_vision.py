@@ -246,3 +246,28 @@ def test_user_config_overrides_one_field_and_bad_fields_name_file_and_field(tmp_
         load_vision_config(unknown)
     with pytest.raises(VisionConfigError, match="missing.toml: file not found"):
         load_vision_config(tmp_path / "missing.toml")
+
+
+# --- a team in one image ------------------------------------------------------------------
+
+TEAM_POSES = [(-600.0 + 280.0 * (k % 5), 450.0 - 300.0 * (k // 5), 0.3 * k) for k in range(11)]
+
+
+@pytest.mark.parametrize("n", [1, 4, 11])
+def test_detect_reports_every_robot_in_field_order(tmp_path, capsys, n):
+    path = tmp_path / "team.png"
+    cv2.imwrite(str(path), Renderer(make_scene({}, obstacles=False), CONFIG.marker).render(TEAM_POSES[:n], 0.0))
+    assert cli.main([str(path), "--mm-per-px", "3", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [r["id"] for r in out["robots"]] == list(range(1, n + 1)) and out["missing"] == []
+    for robot, (x, y, theta) in zip(out["robots"], TEAM_POSES[:n]):   # the poses are listed in field order
+        assert (robot["x_mm"], robot["y_mm"]) == (pytest.approx(x, abs=2.0), pytest.approx(y, abs=2.0))
+        assert math.cos(robot["theta_rad"] - theta) > 0.999
+
+
+def test_detect_names_the_expected_ids_and_says_which_are_missing(tmp_path, capsys):
+    path = tmp_path / "three.png"
+    cv2.imwrite(str(path), Renderer(make_scene({}, obstacles=False), CONFIG.marker).render(TEAM_POSES[:3], 0.0))
+    assert cli.main([str(path), "--mm-per-px", "3", "--robots", "7,8,9,10", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [r["id"] for r in out["robots"]] == [7, 8, 9] and out["missing"] == [10]
