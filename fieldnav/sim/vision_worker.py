@@ -125,6 +125,11 @@ class FrameSeer:
     def __init__(self, scene: Scene, seed: int, config: VisionConfig, robot_ids: list[int]) -> None:
         self.renderer = cached_renderer(scene, config.marker, seed)
         self.pipeline = VisionPipeline(config, robot_ids=robot_ids)
+        # The robots start where the scene puts them (thesis 3.3.1: "knowing the initial positions
+        # of all robots"): the first frame binds each id to its robot, patches or not.
+        for start in scene.robots:
+            if start.id in robot_ids:
+                self.pipeline.tracker.seed(start.id, start.x_mm, start.y_mm, start.theta_rad, stamp_ns=0)
         self.mm_per_px = scene.camera.mm_per_px
         self._shape = (scene.camera.height_px, scene.camera.width_px, 3)
         self._canvases = _CANVASES.setdefault(self._shape, {})
