@@ -21,7 +21,7 @@ from fieldnav.services.planner.params import ParamsError, load_params
 from fieldnav.core.geometry import circle_outline
 from fieldnav.services.planner.perception import Perception
 from fieldnav.services.planner.registry import NavigatorError, get_navigator, list_navigators, new_state
-from fieldnav.services.planner.speed_laws import distance_cos_speed
+from fieldnav.services.planner.speed_laws import distance_cos_speed, proximity_speed_cap
 
 DEG = math.pi / 180
 ROBOT_R = 90.0
@@ -480,3 +480,17 @@ def test_proximity_ranges_are_validated(params):
         params.replace(proximity_full_mm=100.0, proximity_none_mm=50.0)
     with pytest.raises(ParamsError, match="slowdown_full_mm: must be > slowdown_stop_mm"):
         params.replace(slowdown_stop_mm=100.0, slowdown_full_mm=50.0)
+
+
+def test_sliding_along_a_wall_is_slowed_by_the_nearest_point_not_the_pie_representative(params):
+    """A wall 10 mm from the body along the whole left side: the pie model steers by a
+    representative point far ahead, but the proximity floor and the speed cap must read
+    the nearest point (a wall slid along at full speed is soon touched)."""
+    wall_y = 90.0 + 10.0
+    outline = [[x, wall_y + dy] for x in range(-400, 1201, 10) for dy in (0.0, 40.0)]
+    wall = Obstacle(x_mm=400.0, y_mm=wall_y + 20.0, radius_mm=400.0, contour_mm=outline)
+    pies = params.replace(obstacle_model="pies", max_speed_mm_s=130.0)
+    d = get_navigator("layered")(view((1500.0, 60.0), [wall]), pies, new_state(), 0.0)
+    assert d.trace["obs_dist_mm"] > 10.0 + 1.0            # the representative is not the nearest point
+    assert d.trace["v_mm_s"] <= proximity_speed_cap(10.0, pies) + 1e-6
+    assert d.trace["weight_oa"] >= arbitration.proximity_floor(10.0, pies.proximity_full_mm, pies.proximity_none_mm)

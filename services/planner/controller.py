@@ -120,7 +120,10 @@ def decide_variant(perception: Perception, params: ControllerParams, state: Navi
             weight_oa = arbitration.original_weight(view.bearing_rad)
         else:
             weight_oa = arbitration.modified_weight(view.bearing_rad, goal_bearing)
-        weight_oa = max(weight_oa, arbitration.proximity_floor(view.distance_mm, params.proximity_full_mm,
+        # The proximity terms guard the body against the nearest point sensed, whatever point
+        # the model steers by: the pie model's representative can lie far beyond a wall the
+        # robot is sliding along.
+        weight_oa = max(weight_oa, arbitration.proximity_floor(view.nearest_distance_mm, params.proximity_full_mm,
                                                                params.proximity_none_mm))
         goal_edge_distance = r - perception.robot_radius_mm
         if variant.goal_distance_rule and arbitration.goal_is_nearer(goal_edge_distance, view.nearest_distance_mm):
@@ -132,7 +135,7 @@ def decide_variant(perception: Perception, params: ControllerParams, state: Navi
     # 6. Speed law (2.5.2) and motion control (2.4.4).
     v = SPEED_LAWS[variant.speed_law](r, theta_ref, params)
     if view is not None:
-        v = min(v, proximity_speed_cap(view.distance_mm, params))
+        v = min(v, proximity_speed_cap(view.nearest_distance_mm, params))
     vl, vr = wheel_speeds(v, theta_ref, params)
     trace.update(weight_oa=weight_oa, weight_gtr=1.0 - weight_oa, theta_ref_rad=theta_ref,
                  v_mm_s=v, vl_mm_s=vl, vr_mm_s=vr)
