@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
+import socket
 import threading
 import time
 from collections import Counter
@@ -28,6 +30,35 @@ log = logging.getLogger("fieldnav.core.bus")
 M = TypeVar("M", bound=msgspec.Struct)
 
 DROP_LOG_INTERVAL_S = 2.0  # at most one log line per key and reason this often
+
+# Every session declares a liveliness token ``<ns>/@alive/<role>/<label>/<host>/<pid>``;
+# Zenoh drops it when the session closes or its process dies, so `fieldnav status`
+# sees who is alive without anyone publishing a heartbeat. ``@alive`` is a verbatim
+# chunk: no ``*``/``**`` on the data keys ever matches it. The launcher passes each
+# child its role, label and host in these variables (a process started by hand
+# falls back to its service name and the machine's host name).
+ALIVE = "@alive"
+ENV_ROLE, ENV_LABEL, ENV_HOST = "FIELDNAV_ROLE", "FIELDNAV_LABEL", "FIELDNAV_HOST"
+
+
+def _chunk(text: str) -> str:
+    """One key chunk: no '/', nor characters Zenoh reserves for wildcards."""
+    return "".join("_" if c in "/*$?#@" else c for c in text) or "_"
+
+
+def alive_key(namespace: str, role: str, label: str, host: str, pid: int) -> str:
+    key = "/".join([ALIVE, _chunk(role), _chunk(label), _chunk(host), str(pid)])
+    return f"{namespace}/{key}" if namespace else key
+
+
+def alive_fields(key: str, namespace: str = "") -> dict | None:
+    """{role, label, host, pid} of a liveliness key, or None if it is not one."""
+    parts = key.split("/")
+    start = len(namespace.split("/")) if namespace else 0
+    rest = parts[start:]
+    if len(rest) != 5 or rest[0] != ALIVE:
+        return None
+    return {"role": rest[1], "label": rest[2], "host": rest[3], "pid": int(rest[4]) if rest[4].isdigit() else 0}
 
 
 @dataclass
@@ -124,13 +155,16 @@ class Publisher(Generic[M]):
 class Bus:
     """One Zenoh session for one service, with its key namespace and drop counters."""
 
-    def __init__(self, service: str, options: BusOptions) -> None:
+    def __init__(self, service: str, options: BusOptions, *, label: str | None = None,
+                 host: str | None = None) -> None:
         self.service = service
+        self._identity = (label, host)   # for the liveliness token; else from the environment
         self.options = options
         self.keys = Keys(options.namespace)
         self.drops = DropLog(service)
         self._session: zenoh.Session | None = None
         self._subscribers: list = []
+        self._alive_token = None
 
     def __enter__(self) -> "Bus":
         try:
@@ -138,6 +172,14 @@ class Bus:
         except zenoh.ZError as exc:
             raise RuntimeError(f"{self.service}: cannot open a Zenoh session "
                                f"(connect={self.options.connect}, listen={self.options.listen}): {exc}") from None
+        self.alive_key = alive_key(self.keys.namespace, os.environ.get(ENV_ROLE) or self.service.split(":")[0],
+                                   self._identity[0] or os.environ.get(ENV_LABEL) or self.service,
+                                   self._identity[1] or os.environ.get(ENV_HOST) or socket.gethostname(),
+                                   os.getpid())
+        try:
+            self._alive_token = self._session.liveliness().declare_token(self.alive_key)
+        except zenoh.ZError as exc:   # status cannot see this process; the process still works
+            log.warning("%s: no liveliness token on %s: %s", self.service, self.alive_key, exc)
         return self
 
     def __exit__(self, *exc) -> None:
@@ -151,6 +193,12 @@ class Bus:
                 except Exception:  # the session may already be gone; closing matters more
                     pass
             self._subscribers.clear()
+            if self._alive_token is not None:
+                try:
+                    self._alive_token.undeclare()
+                except Exception:
+                    pass
+                self._alive_token = None
             self._session.close()
             self._session = None
 

@@ -215,6 +215,29 @@ class GoalRequest(msgspec.Struct, kw_only=True):
     y_mm: float
 
 
+class ProcessState(msgspec.Struct, kw_only=True):
+    """One child of a launcher, as ``fieldnav status`` shows it."""
+
+    label: str                  # "vision:cam0"
+    role: str                   # its role in the topic table
+    pid: int
+    running: bool
+    restarts: int = 0
+    last_exit_code: int | None = None   # negative: killed by that signal
+    last_error: str = ""        # the child's last output line before it last failed
+    keys: list[str] = msgspec.field(default_factory=list)   # what it publishes (the topology's topics)
+
+
+class LauncherStatus(msgspec.Struct, kw_only=True):
+    """What one ``fieldnav up`` supervises (key ``up/<host>/status``)."""
+
+    seq: int
+    stamp_ns: int
+    host: str
+    topology: str
+    processes: list[ProcessState] = msgspec.field(default_factory=list)
+
+
 def _encode_extra(value):
     """numpy scalars and arrays, which OpenCV and numpy code hands back, as plain msgpack."""
     tolist = getattr(value, "tolist", None)

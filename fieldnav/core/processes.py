@@ -28,6 +28,14 @@ from typing import TYPE_CHECKING, Callable
 if TYPE_CHECKING:   # the topology module reads this table; these names are for annotations only
     from fieldnav.core.topology import Process, Topology
 
+# Fields every [[processes]] entry may carry, whatever its service: how the launcher
+# supervises it. restart: "always" (any exit), "on-failure" (non-zero exit or a signal),
+# "never"; max_restarts: restarts after which a process that keeps exiting is left down.
+RESTART_POLICIES = ("always", "on-failure", "never")
+COMMON_FIELDS = ("service", "host", "restart", "max_restarts")
+DEFAULT_RESTART = "on-failure"
+DEFAULT_MAX_RESTARTS = 5
+
 Flags = Callable[["Topology", "Process", Path], list[str]]
 Instances = Callable[["Topology", "Process"], dict[str, list[str]]]
 

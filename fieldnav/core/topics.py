@@ -9,8 +9,8 @@ tools that build on them.
 A pattern's ``{placeholders}`` stand for one key segment each: ``{robot}`` a robot
 id, ``{cam}`` a camera name, ``{link}`` a radio link name. Roles are the process
 kinds of the process table (``processes.py``) plus ``operator`` (whoever tunes and
-stops the system: ``fieldnav planner set``, the console) and ``observer`` (tools that
-only listen: the demo's watcher, recorders).
+stops the system: ``fieldnav planner set``, the console), ``observer`` (tools that
+only listen: the demo's watcher, recorders) and ``launcher`` (``fieldnav up``).
 
 Adding a topic is one row here, and a message Struct in ``messages.py``.
 """
@@ -25,6 +25,7 @@ from fieldnav.core import messages as m
 
 OPERATOR = "operator"
 OBSERVER = "observer"
+LAUNCHER = "launcher"   # `fieldnav up`, reporting on the processes it supervises
 
 
 @dataclass(frozen=True)
@@ -93,6 +94,9 @@ TOPICS: tuple[Topic, ...] = (
     Topic("goal", "robot/{robot}/goal", m.GoalRequest, "on demand",
           (OPERATOR,), ("planner", OBSERVER),
           "a new target for one robot"),
+    Topic("up_status", "up/{host}/status", m.LauncherStatus, "1 Hz",
+          (LAUNCHER,), (OBSERVER, OPERATOR),
+          "one launcher's children: running, restarts, last error"),
 )
 
 BY_NAME: dict[str, Topic] = {t.name: t for t in TOPICS}

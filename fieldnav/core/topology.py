@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from fieldnav.core.keys import Keys
-from fieldnav.core.processes import KINDS
+from fieldnav.core.processes import COMMON_FIELDS, DEFAULT_MAX_RESTARTS, DEFAULT_RESTART, KINDS, RESTART_POLICIES
 from fieldnav.core.tomlfields import FieldError, Table, load_toml
 from fieldnav.core.topics import published_by
 
@@ -51,6 +51,8 @@ class Process:
     host: str
     options: dict
     where: str                    # "processes[3]", for messages
+    restart: str = DEFAULT_RESTART            # when the launcher restarts it (processes.RESTART_POLICIES)
+    max_restarts: int = DEFAULT_MAX_RESTARTS  # restarts before a process that keeps exiting is left down
 
     @property
     def label(self) -> str:
@@ -150,11 +152,13 @@ def parse_topology(data: dict, source: Path) -> Topology:
     for t in top.tables("processes"):
         service = t.string("service", choices=tuple(KINDS))
         kind = KINDS[service]
-        t.check_known({"service", "host", *kind.fields})
+        t.check_known({*COMMON_FIELDS, *kind.fields})
         host = t.string("host", next(iter(hosts)))
         if host not in hosts:
             raise t.fail(t.name("host"), f"no host named {host!r} in [hosts] ({', '.join(hosts)})")
-        options = {k: v for k, v in t.data.items() if k not in ("service", "host")}
+        restart = t.string("restart", DEFAULT_RESTART, choices=RESTART_POLICIES)
+        max_restarts = t.integer("max_restarts", DEFAULT_MAX_RESTARTS, min=0, max=1000)
+        options = {k: v for k, v in t.data.items() if k not in COMMON_FIELDS}
         if kind.needs_link:
             link = t.string("link")
             if link not in links:
@@ -169,7 +173,7 @@ def parse_topology(data: dict, source: Path) -> Topology:
         for path_field in kind.path_fields:
             if path_field in options:
                 options[path_field] = str((base / t.string(path_field)).resolve())
-        processes.append(Process(service, host, options, t.where))
+        processes.append(Process(service, host, options, t.where, restart, max_restarts))
 
     scene = None
     if top.has("scene"):
