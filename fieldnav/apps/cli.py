@@ -15,6 +15,7 @@ from fieldnav.core.processes import PROCESS_KINDS
 TOOLS = {
     "demo": ("fieldnav.apps.demo:main", "run the whole loop in emulation and write a run folder"),
     "up": ("fieldnav.apps.launcher:main", "start the processes of a topology file (deploy/*.toml)"),
+    "status": ("fieldnav.apps.status:main", "list the processes on the bus: alive, topic rates, restarts"),
     "firmware": ("fieldnav.services.robot_emu.feed_cli:main", "`firmware feed FILE|-`: run bytes through the parser"),
     "detect": ("fieldnav.services.vision.tools.detect:main", "detect robots, goal and obstacles in one image"),
     "scenario": ("fieldnav.apps.scenario:main", "run thesis experiments in the lockstep runner; report"),

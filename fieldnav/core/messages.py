@@ -220,6 +220,7 @@ class ProcessState(msgspec.Struct, kw_only=True):
 
     label: str                  # "vision:cam0"
     role: str                   # its role in the topic table
+    host: str                   # the topology's host it runs on
     pid: int
     running: bool
     restarts: int = 0
