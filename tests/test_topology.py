@@ -90,3 +90,71 @@ def test_up_overrides_router_listen_and_namespace(tmp_path):
     assert argv[argv.index("--ns") + 1] == "teamB"
     with pytest.raises(TopologyError, match="not of the form tcp/HOST:PORT"):
         with_overrides(topology, "10.0.0.5", None, None)
+
+
+def test_restart_policy_fields_default_and_are_checked(tmp_path):
+    topology = load_topology(write(tmp_path, BASE + '[[processes]]\nservice = "planner"\n'
+                                   '[[processes]]\nservice = "radio"\nlink = "radio0"\nrestart = "always"\n'
+                                   'max_restarts = 2\n'))
+    planner, radio = topology.processes
+    assert (planner.restart, planner.max_restarts) == ("on-failure", 5)
+    assert (radio.restart, radio.max_restarts) == ("always", 2)
+    assert "restart" not in radio.options and "--restart" not in command_for(topology, radio, tmp_path)
+    with pytest.raises(TopologyError, match=r"processes\[0\]\.restart"):
+        load_topology(write(tmp_path, BASE + '[[processes]]\nservice = "planner"\nrestart = "sometimes"\n'))
+    with pytest.raises(TopologyError, match=r"processes\[0\]\.max_restarts"):
+        load_topology(write(tmp_path, BASE + '[[processes]]\nservice = "planner"\nmax_restarts = -1\n'))
+
+
+def test_restart_back_off_doubles_to_its_cap():
+    from fieldnav.apps.launcher import backoff_s, should_restart
+    assert [backoff_s(n) for n in range(1, 8)] == [0.5, 1.0, 2.0, 4.0, 8.0, 8.0, 8.0]
+    assert should_restart("always", 0) and should_restart("on-failure", -9)
+    assert not should_restart("on-failure", 0) and not should_restart("never", 1)
+
+
+def test_up_connect_alone_starts_no_router(tmp_path, capsys):
+    from fieldnav.apps.launcher import main, with_overrides
+    topology = with_overrides(load_topology(REPO / "deploy" / "demo.toml"), "tcp/10.0.0.5:7448", None, None)
+    assert "router" not in [p.service for p in topology.processes]
+    assert main([str(REPO / "deploy" / "demo.toml"), "--connect", "tcp/10.0.0.5:7448", "--print"]) == 0
+    plan = capsys.readouterr().out.split("\ntopics:")[0]
+    assert "--listen" not in plan and " router " not in plan
+    # --listen too: this host runs the router, listening there.
+    topology = with_overrides(load_topology(REPO / "deploy" / "demo.toml"), "tcp/10.0.0.5:7448",
+                              "tcp/0.0.0.0:7448", None)
+    assert "router" in [p.service for p in topology.processes]
+
+
+@pytest.mark.parametrize("what, args, message", [
+    ("binary", [], "not a text file"),
+    ("folder", [], "is a folder"),
+    ("demo", ["--ns", "a/*"], "--ns: namespace 'a/*' may not contain wildcards"),
+    ("demo", ["--ns", "a//b"], "--ns: namespace 'a//b' has an empty segment"),
+])
+def test_up_names_a_bad_file_or_namespace_in_one_line(tmp_path, capsys, what, args, message):
+    from fieldnav.apps.launcher import main
+    path = {"binary": tmp_path / "x.toml", "folder": tmp_path, "demo": REPO / "deploy" / "demo.toml"}[what]
+    if what == "binary":
+        path.write_bytes(bytes(range(256)))
+    assert main([str(path), *args, "--print"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_up_and_demo_take_the_same_run_folder_option(monkeypatch):
+    import argparse
+    from fieldnav.apps import demo, launcher
+    parsed = []
+    original = argparse.ArgumentParser.parse_args
+
+    def parse_and_stop(self, argv=None, namespace=None):   # the options only; run nothing
+        parsed.append(original(self, argv, namespace))
+        raise SystemExit(0)
+
+    monkeypatch.setattr(argparse.ArgumentParser, "parse_args", parse_and_stop)
+    for module, extra in ((demo, []), (launcher, ["deploy/demo.toml"])):
+        for flag in ("--out", "--run-dir"):    # both spell it --out, with --run-dir as its alias
+            with pytest.raises(SystemExit):
+                module.main([*extra, flag, "/tmp/x"])
+    assert [a.out for a in parsed] == ["/tmp/x"] * 4

@@ -12,6 +12,7 @@ import argparse
 import dataclasses
 import json
 import queue
+import signal
 import socket
 import sys
 import threading
@@ -138,6 +139,12 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
     recorder = None
     latest_trace = None
     last_truth: dict[int, RobotTruth] = {}
+    # Ctrl-C or SIGTERM ends the run like the time limit does, so the run folder is still
+    # complete (summary, plots, a closed movie) and says it was interrupted.
+    interrupt = threading.Event()
+    previous = ({sig: signal.signal(sig, lambda _signum, _frame: interrupt.set())
+                 for sig in (signal.SIGINT, signal.SIGTERM)}
+                if threading.current_thread() is threading.main_thread() else {})
 
     with Launcher(topology, out_dir, echo=echo) as launcher, \
             Bus("demo", BusOptions(connect=[topology.router], mode="client", namespace=topology.namespace)) as bus:
@@ -146,7 +153,7 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
         next_progress = started
         print(f"demo: {scene.name}: {len(launcher.children)} processes on {topology.router}; "
               f"run folder {out_dir}", file=sys.stderr, flush=True)
-        while True:
+        while not interrupt.is_set():
             time.sleep(0.02)
             if launcher.check():
                 break
@@ -194,6 +201,8 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
                 launcher.failures.append(f"no ground truth from the robot emulator within {STARTUP_TIMEOUT_S:g} s")
                 break
         failures = list(launcher.failures)
+    for sig, handler in previous.items():
+        signal.signal(sig, handler)
 
     frame_rate = ((frames_seen - 1) / ((last_frame_ns - first_frame_ns) / 1e9)
                   if frames_seen > 1 and last_frame_ns > first_frame_ns else 0.0)
@@ -202,6 +211,7 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
     clearances = [r["min_clearance_mm"] for r in per_robot if r["min_clearance_mm"] is not None]
     summary = {
         "scene": scene.name,
+        "interrupted": interrupt.is_set(),
         "reached": all(r["reached"] for r in per_robot),
         "time_s": round(max((p.reached_s for p in robots.values() if p.reached_s is not None), default=elapsed_s)
                         if all(r["reached"] for r in per_robot) else elapsed_s, 3),
@@ -229,7 +239,8 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fieldnav demo", description=__doc__.splitlines()[0])
     parser.add_argument("--topology", help="topology file (default: the packaged deploy/demo.toml)")
-    parser.add_argument("--out", help="run folder (default: runs/demo-<date-time>)")
+    parser.add_argument("--out", "--run-dir", dest="out", metavar="DIR",
+                        help="run folder (default: runs/demo-<date-time>)")
     parser.add_argument("--time-limit", type=float, help="seconds (default: the scene's time_limit_s)")
     parser.add_argument("--verbose", action="store_true", help="echo every process's log lines")
     args = parser.parse_args(argv)
@@ -244,6 +255,9 @@ def main(argv: list[str]) -> int:
     print(f"run folder: {out}")
     for failure in summary["failures"]:
         print(f"fieldnav demo: {failure}", file=sys.stderr)
+    if summary["interrupted"]:
+        print("fieldnav demo: interrupted; the run folder holds what was recorded", file=sys.stderr)
+        return 130
     ok = summary["reached"] and summary["collisions"] == 0 and not summary["failures"]
     if not summary["reached"]:
         print("fieldnav demo: the robot did not reach the goal", file=sys.stderr)
