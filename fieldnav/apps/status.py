@@ -24,7 +24,7 @@ from fieldnav.core.messages import LauncherStatus, decoder
 from fieldnav.core.topics import BY_NAME, published_by
 
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
-WINDOW_S = 1.5              # long enough to hear the launchers' 1 Hz status at least once
+WINDOW_S = 2.0              # long enough to hear the launchers' 1 Hz status at least once
 LIVELINESS_TIMEOUT_S = 1.0
 
 
