@@ -1,0 +1,132 @@
+"""The control plane's client side, and the answering side the services share.
+
+The operator (``fieldnav planner set``, ``fieldnav vision set``, the console, scripts)
+tunes, stops and redirects the system through four rows of the topic table
+(fieldnav/core/topics.py): ``params/planner`` and ``params/vision`` are Zenoh queries
+carrying a ``ParamsChange`` answered with a ``ParamsAnswer``; ``control/halt`` carries
+a ``HaltRequest``; ``robot/<id>/goal`` a ``GoalRequest``. Keys come from the topic
+table through ``Keys`` (``bus.keys.params()``, ``.vision_params()``, ``.halt()``,
+``.goal(id)``), so a namespace is honoured.
+
+Client API (``session`` is a ``zenoh.Session`` or a ``fieldnav.core.bus.Bus``)::
+
+    ask_params(session, key, values, timeout_s=2.0) -> ParamsAnswer | None
+        Send ``values`` (e.g. {"max_speed_mm_s": 80} or {"navigator": "classical"})
+        as a query on ``key`` and return the first well-formed answer, or None when
+        nothing answered within ``timeout_s``. Never raises for a missing or
+        malformed answer; ``answer.applied`` says whether the change is in force,
+        ``answer.reason`` why not (naming the parameter), ``answer.values`` what is
+        in force now. Blocks up to ``timeout_s``: call it off a GUI's event loop.
+
+    send_halt(session, key, halt=True, robot_ids=()) -> HaltRequest
+        Stop (halt=True) or resume (halt=False) the robots in ``robot_ids``, or every
+        robot when it is empty. Planner and radio keep a halted robot stopped until
+        a resume for it (or a resume of all) arrives. Returns what was sent.
+
+    send_goal(session, key, robot_id, x_mm, y_mm) -> GoalRequest
+        A new target for one robot, in field millimetres (origin at the field
+        centre); the planner follows the newest one per robot. Goals outside
+        ±GOAL_LIMIT_MM are refused by the planner (counted drop, logged).
+
+Service side::
+
+    declare_params_queryable(bus, key, handle) -> queryable
+        Answer every ``ParamsChange`` on ``key`` with ``handle(change)`` (a
+        ParamsAnswer). Undecodable queries get a rejected answer naming the problem,
+        and an exception in ``handle`` becomes a rejected answer, never the end of
+        the service.
+
+Keep the returned queryable (or rely on ``Bus.close`` undeclaring it) for as long as
+the service answers.
+"""
+from __future__ import annotations
+
+import itertools
+import logging
+import time
+from typing import Callable, Iterable
+
+import msgspec
+import zenoh
+
+from fieldnav.core.messages import GoalRequest, HaltRequest, ParamsAnswer, ParamsChange, decoder, encode
+
+log = logging.getLogger("fieldnav.core.control")
+
+DEFAULT_TIMEOUT_S = 2.0       # a planner answers in a few ms; this covers a loaded machine
+GOAL_LIMIT_MM = 10_000.0      # |x|, |y| of a goal request: the field is a few metres, 10 m is surely a typo
+
+_seq = itertools.count(1)     # per-process counter for the requests this module sends
+_answer_decoder = decoder(ParamsAnswer)
+_change_decoder = decoder(ParamsChange)
+
+
+def _session(session) -> zenoh.Session:
+    """A Bus or a bare zenoh.Session, as a zenoh.Session."""
+    return getattr(session, "session", session)
+
+
+def ask_params(session, key: str, values: dict, timeout_s: float = DEFAULT_TIMEOUT_S) -> ParamsAnswer | None:
+    """The service's answer to a parameter change, or None when none came within timeout_s."""
+    change = ParamsChange(seq=next(_seq), stamp_ns=time.time_ns(), values=dict(values))
+    replies = _session(session).get(key, payload=encode(change), timeout=timeout_s)
+    for reply in replies:
+        if reply.ok is None:
+            log.warning("error reply on %s: %s", key, reply.err.payload.to_string() if reply.err else "?")
+            continue
+        try:
+            return _answer_decoder.decode(reply.ok.payload.to_bytes())
+        except (msgspec.DecodeError, msgspec.ValidationError) as exc:
+            log.warning("undecodable answer on %s: %s", key, exc)
+    return None
+
+
+def send_halt(session, key: str, halt: bool = True, robot_ids: Iterable[int] = ()) -> HaltRequest:
+    """Publish a stop (halt=True) or resume (halt=False) for robot_ids, or for every robot."""
+    request = HaltRequest(seq=next(_seq), stamp_ns=time.time_ns(), halt=bool(halt),
+                          robot_ids=[int(r) for r in robot_ids])
+    # express: a stop must not wait in a batch behind other samples
+    _session(session).put(key, encode(request), express=True, priority=zenoh.Priority.INTERACTIVE_HIGH)
+    return request
+
+
+def send_goal(session, key: str, robot_id: int, x_mm: float, y_mm: float) -> GoalRequest:
+    """Publish a new target for one robot (field mm)."""
+    request = GoalRequest(seq=next(_seq), stamp_ns=time.time_ns(), robot_id=int(robot_id),
+                          x_mm=float(x_mm), y_mm=float(y_mm))
+    _session(session).put(key, encode(request), express=True)
+    return request
+
+
+def rejected(change_seq: int, service: str, reason: str, values: dict) -> ParamsAnswer:
+    return ParamsAnswer(seq=change_seq, stamp_ns=time.time_ns(), service=service, applied=False,
+                        reason=reason, values=dict(values))
+
+
+def declare_params_queryable(bus, key: str, handle: Callable[[ParamsChange], ParamsAnswer],
+                             current: Callable[[], dict] = dict):
+    """Answer ParamsChange queries on key with handle(change); ``current()`` gives the
+    values in force for answers to queries that never reached ``handle``."""
+    service = getattr(bus, "service", "service")
+
+    def on_query(query: zenoh.Query) -> None:
+        try:
+            payload = query.payload
+            if payload is None:
+                answer = rejected(0, service, "the query carried no ParamsChange", current())
+            else:
+                try:
+                    change = _change_decoder.decode(payload.to_bytes())
+                except (msgspec.DecodeError, msgspec.ValidationError) as exc:
+                    answer = rejected(0, service, f"undecodable ParamsChange: {exc}", current())
+                else:
+                    try:
+                        answer = handle(change)
+                    except Exception as exc:  # a change must never end the service
+                        log.exception("%s: handling %s failed", service, change.values)
+                        answer = rejected(change.seq, service, f"internal error: {exc!r}", current())
+            query.reply(query.key_expr, encode(answer))
+        except Exception:  # the reply itself failed (client gone): log, keep serving
+            log.exception("%s: cannot answer the query on %s", service, key)
+
+    return _session(bus).declare_queryable(key, on_query)
