@@ -28,6 +28,10 @@ Client API (``session`` is a ``zenoh.Session`` or a ``fieldnav.core.bus.Bus``)::
         centre); the planner follows the newest one per robot. Goals outside
         ±GOAL_LIMIT_MM are refused by the planner (counted drop, logged).
 
+CLI: ``set_command(argv, service=..., topic=..., example=...)`` is ``fieldnav planner
+set`` and ``fieldnav vision set``; ``parse_assignment("k=v")`` reads one KEY=VALUE (TOML
+values, bare words as strings).
+
 Service side::
 
     declare_params_queryable(bus, key, handle) -> queryable
@@ -41,9 +45,12 @@ the service answers.
 """
 from __future__ import annotations
 
+import argparse
 import itertools
 import logging
+import sys
 import time
+import tomllib
 from typing import Callable, Iterable
 
 import msgspec
@@ -130,3 +137,88 @@ def declare_params_queryable(bus, key: str, handle: Callable[[ParamsChange], Par
             log.exception("%s: cannot answer the query on %s", service, key)
 
     return _session(bus).declare_queryable(key, on_query)
+
+
+class HaltState:
+    """Which of one service's robots are halted: pure, shared by planner and radio.
+
+    A halt with no ids halts every robot; with ids, those (others are untouched). A
+    resume with no ids resumes every robot; with ids, those. Ids this service does not
+    drive are ignored.
+    """
+
+    def __init__(self, robot_ids: Iterable[int]) -> None:
+        self.robot_ids = tuple(robot_ids)
+        self.halted: set[int] = set()
+
+    def apply(self, request: HaltRequest) -> set[int]:
+        """Take a request; returns the robots it halted that were not halted before."""
+        targets = set(self.robot_ids) if not request.robot_ids else set(request.robot_ids) & set(self.robot_ids)
+        if request.halt:
+            newly = targets - self.halted
+            self.halted |= targets
+            return newly
+        self.halted -= targets
+        return set()
+
+    def is_halted(self, robot_id: int) -> bool:
+        return robot_id in self.halted
+
+
+def parse_assignment(text: str) -> tuple[str, object]:
+    """``max_speed_mm_s=100`` -> ('max_speed_mm_s', 100); values are TOML, bare words are strings."""
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip():
+        raise ValueError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        parsed = tomllib.loads(f"v = {value.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value.strip()
+    return name.strip(), parsed
+
+
+def format_values(values: dict) -> str:
+    return "\n".join(f"{name} = {value!r}" for name, value in sorted(values.items()))
+
+
+def set_command(argv: list[str], *, service: str, topic: str, example: str) -> int:
+    """``fieldnav <service> set KEY=VALUE ... --connect E``: ask, print the answer.
+
+    Exit 0 only when the change was applied (the values in force are printed); else one
+    line on stderr and exit 1 (refused, or nothing answered) or 2 (usage, no route)."""
+    from fieldnav.core.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
+
+    prog = f"fieldnav {service} set"
+    parser = argparse.ArgumentParser(prog=prog, description=f"Change {service} parameters live (answered).")
+    parser.add_argument("assignments", nargs="+", metavar="KEY=VALUE", help=f"e.g. {example}")
+    parser.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT_S, metavar="S",
+                        help="seconds to wait for the answer (default: %(default)g)")
+    add_bus_arguments(parser)
+    args = parser.parse_args(argv)
+    resolve_mode(args)
+    try:
+        change = dict(parse_assignment(a) for a in args.assignments)
+    except ValueError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 2
+    if not args.connect and not args.scouting:
+        print(f"{prog}: no --connect ENDPOINT given and scouting is off: there is no {service} to ask",
+              file=sys.stderr)
+        return 2
+    logging.getLogger("zenoh").setLevel(logging.ERROR)
+    try:
+        with Bus(f"{service}-set", BusOptions.from_args(args)) as bus:
+            key = bus.keys.of(topic)
+            answer = ask_params(bus, key, change, args.timeout)
+    except RuntimeError as exc:
+        print(f"{prog}: {str(exc).split('!')[0]}", file=sys.stderr)
+        return 2
+    if answer is None:
+        print(f"{prog}: no {service} answered on {key} within {args.timeout:g} s", file=sys.stderr)
+        return 1
+    if not answer.applied:
+        print(f"{prog}: refused: {answer.reason}", file=sys.stderr)
+        return 1
+    print(f"applied on {key}: {change}")
+    print(format_values(answer.values))
+    return 0

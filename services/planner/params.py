@@ -138,3 +138,12 @@ def load_params(path: str | Path | None = None) -> ControllerParams:
         return defaults
     data = load_toml(path, ParamsError)
     return _params_from_table(Table({**defaults.as_dict(), **data}, str(path), error=ParamsError))
+
+
+FIELD_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(ControllerParams))
+
+
+def changed(params: ControllerParams, overrides: dict, source: str) -> ControllerParams:
+    """``params`` with ``overrides`` laid over it, validated as a whole like a file; a bad
+    value raises ParamsError as ``source: field: problem``."""
+    return _params_from_table(Table({**params.as_dict(), **overrides}, source, error=ParamsError))

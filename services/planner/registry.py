@@ -59,6 +59,11 @@ def list_navigators() -> list[str]:
     return sorted(_NAVIGATORS)
 
 
+def is_registered(name: str) -> bool:
+    """Whether ``name`` is a registered navigator (never loads anything)."""
+    return name in _NAVIGATORS
+
+
 def get_navigator(name: str) -> Navigator:
     """A built-in or registered navigator by name, or a plug-in given as ``module:function``."""
     if name in _NAVIGATORS:

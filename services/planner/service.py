@@ -3,19 +3,23 @@
 A thin shell around the navigator: it builds each robot's perception from the
 newest poses, calls the navigator with the frame's time as the clock, and carries
 the frame's ``stamp_ns`` onto the command. A robot that vision lost, or poses that
-stop coming, get a stop command. Parameters can be changed live by publishing a
-``ParamsChange`` on ``params/planner`` (the thesis's control dialog), e.g.
-with ``fieldnav planner set obstacle_model=circles``; a ``navigator`` entry switches
-the navigator itself.
+stop coming, get a stop command. The control plane (services/planner/control.py):
+parameters change live through a ``ParamsChange`` query on ``params/planner``, answered
+(the thesis's control dialog; ``fieldnav planner set obstacle_model=circles``); a
+``control/halt`` stops robots at once and on every frame until resumed; a
+``robot/<id>/goal`` replaces that robot's goal.
 """
 from __future__ import annotations
 
 import argparse
+import threading
 import time
 
 from fieldnav.core.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
 from fieldnav.core.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
-from fieldnav.core.messages import FieldPoses, ParamsChange
+from fieldnav.core.control import HaltState, declare_params_queryable
+from fieldnav.core.messages import FieldPoses, GoalRequest, HaltRequest, ParamsChange
+from fieldnav.services.planner.control import PlannerSettings, answer_change, goal_problem, robot_wheel_limit_mm_s
 from fieldnav.services.planner.params import load_params
 from fieldnav.services.planner.planning import perceive, plan_robot, stop_command
 from fieldnav.services.planner.registry import get_navigator, new_state
@@ -56,57 +60,94 @@ def main(argv: list[str]) -> int:
     except (FieldError, ValueError, LookupError) as exc:
         log.error("%s", exc)
         return 2
-    robot_ids = args.robots
+    robot_ids = tuple(args.robots)
     states = {rid: new_state() for rid in robot_ids}
     stop = stop_event_on_signals()
     latest: Latest[FieldPoses] = Latest()
-    overrides: Latest[dict] = Latest()
+    # Written by Zenoh's threads, read by the loop: one lock, each value swapped whole.
+    lock = threading.Lock()
+    settings = PlannerSettings(params, args.navigator, navigator)
+    wheel_limit = robot_wheel_limit_mm_s(params)
+    halts = HaltState(robot_ids)
     with Bus("planner", BusOptions.from_args(args)) as bus:
         bus.subscribe(bus.keys.poses(), latest.put, max_age_s=POSES_MAX_AGE_S)
-
-        def on_params(key: str, change: ParamsChange) -> None:
-            overrides.put(key, change.values)
-            latest.updated.set()
-
-        bus.subscribe(bus.keys.params(), on_params)
         cmd_pubs = {rid: bus.publisher(bus.keys.cmd(rid), express=True) for rid in robot_ids}
         trace_pubs = {rid: bus.publisher(bus.keys.trace(rid)) for rid in robot_ids}
-        log.info("driving robots %s with navigator %s", robot_ids, args.navigator)
+        publish_lock = threading.Lock()   # commands go out from the loop and from the halt handler
+
+        def send_stop(rid: int, stamp_ns: int) -> None:
+            with publish_lock:
+                pub = cmd_pubs[rid]
+                pub.put(stop_command(rid, pub.next_seq(), stamp_ns))
+
+        def on_params(change: ParamsChange):
+            nonlocal settings
+            with lock:
+                settings, answer = answer_change(settings, change.seq, change.values, wheel_limit, time.time_ns())
+            if answer.applied:
+                log.info("parameters changed: %s", change.values or "nothing")
+            else:
+                log.warning("refused parameter change %s: %s", change.values, answer.reason)
+            return answer
+
+        def on_halt(key: str, request: HaltRequest) -> None:
+            with lock:
+                newly = halts.apply(request)
+                halted = sorted(halts.halted)
+            for rid in newly:   # at once, not at the next frame
+                send_stop(rid, time.time_ns())
+            log.info("%s %s; halted now: %s", "halt" if request.halt else "resume",
+                     request.robot_ids or "all", halted or "none")
+
+        def on_goal(key: str, request: GoalRequest) -> None:
+            problem = goal_problem(request, bus.keys.robot_id_of(key), robot_ids)
+            if problem is not None:
+                bus.drops.drop(key, f"goal refused: {problem}")
+                return
+            with lock:
+                goals[request.robot_id] = (request.x_mm, request.y_mm)
+            log.info("robot %d: new goal (%.0f, %.0f) mm", request.robot_id, request.x_mm, request.y_mm)
+
+        declare_params_queryable(bus, bus.keys.params(), on_params, lambda: settings.values())
+        bus.subscribe(bus.keys.halt(), on_halt)
+        bus.subscribe(bus.keys.goal("*"), on_goal)
+        log.info("driving robots %s with navigator %s", list(robot_ids), args.navigator)
         last_poses = time.monotonic()
         stopped_for_timeout = False
         while not stop.is_set():
             latest.updated.wait(WAIT_PERIOD_S)
-            for change in overrides.take_fresh().values():
-                try:
-                    change = dict(change)
-                    new_navigator = get_navigator(change.pop("navigator")) if "navigator" in change else navigator
-                    params = params.replace(**change) if change else params
-                    navigator = new_navigator
-                    log.info("parameters changed: %s", change or "navigator only")
-                except (ValueError, TypeError, LookupError) as exc:
-                    log.warning("rejected parameter change %s: %s", change, exc)
             fresh = latest.take_fresh()
             if not fresh:
                 if time.monotonic() - last_poses > POSES_TIMEOUT_S and not stopped_for_timeout:
                     log.warning("no poses for %.0f ms: stopping robots", POSES_TIMEOUT_S * 1e3)
                     for rid in robot_ids:
-                        pub = cmd_pubs[rid]
-                        pub.put(stop_command(rid, pub.next_seq(), time.time_ns()))
+                        send_stop(rid, time.time_ns())
                     stopped_for_timeout = True
                 continue
             last_poses = time.monotonic()
             stopped_for_timeout = False
             poses = next(iter(fresh.values()))
+            with lock:
+                now = settings
+                halted = set(halts.halted)
+                frame_goals = dict(goals)
             for rid in robot_ids:
-                seq = cmd_pubs[rid].next_seq()
+                if rid in halted:
+                    send_stop(rid, poses.stamp_ns)
+                    continue
                 try:
-                    command, trace = plan_robot(navigator, params, states[rid], perceive(poses, rid, goals.get(rid)),
-                                                rid, seq, poses.stamp_ns)
+                    command, trace = plan_robot(now.navigator, now.params, states[rid],
+                                                perceive(poses, rid, frame_goals.get(rid)), rid, 0, poses.stamp_ns)
                 except ValueError as exc:   # e.g. a malformed obstacle contour: stop rather than guess
                     bus.drops.drop(bus.keys.poses(), f"cannot plan robot {rid}: {exc}")
-                    command, trace = stop_command(rid, seq, poses.stamp_ns), None
-                cmd_pubs[rid].put(command)
+                    command, trace = stop_command(rid, 0, poses.stamp_ns), None
+                with publish_lock:
+                    if halts.is_halted(rid):    # halted while planning: the stop already went out
+                        continue
+                    command.seq = cmd_pubs[rid].next_seq()
+                    cmd_pubs[rid].put(command)
                 if trace is not None:
+                    trace.seq = command.seq
                     trace_pubs[rid].put(trace)
     log.info("stopped")
     return 0

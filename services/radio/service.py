@@ -5,7 +5,9 @@ stops, the radio goes quiet and the firmware's failsafe stops the wheels. Frames
 carry every robot of the link with a fresh command, and are spaced so that the
 link's air time (9600 baud) is never oversubscribed. A port that vanishes is
 reopened when it comes back. The bytes sent go out on ``radio/<link>/tx``, link
-statistics on ``radio/<link>/stats``.
+statistics on ``radio/<link>/stats``. A ``control/halt`` (defence in depth behind the
+planner's) sends stop for the halted robots at once and refuses their drive commands
+until they are resumed.
 """
 from __future__ import annotations
 
@@ -19,8 +21,9 @@ import numpy as np
 import serial
 
 from fieldnav.core.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
+from fieldnav.core.control import HaltState
 from fieldnav.core.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
-from fieldnav.core.messages import LinkStats, RadioTx, WheelCommand
+from fieldnav.core.messages import HaltRequest, LinkStats, RadioTx, WheelCommand
 from fieldnav.core.topology import Rates
 from fieldnav.services.radio.scheduler import CMD_STALE_S, LinkScheduler
 
@@ -73,6 +76,11 @@ class SerialPort:
             self.handle = None
 
 
+def halt_stop(robot_id: int) -> WheelCommand:
+    """The stop the radio sends by itself for a halted robot (seq 0: not the planner's)."""
+    return WheelCommand(seq=0, stamp_ns=time.time_ns(), robot_id=robot_id, vl_mm_s=0.0, vr_mm_s=0.0, ctrl="stop")
+
+
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fieldnav radio", description=__doc__.splitlines()[0])
     parser.add_argument("--link", default="radio0", help="link name (keys radio/<link>/...)")
@@ -93,6 +101,14 @@ def main(argv: list[str]) -> int:
     arrived = threading.Event()
     port = SerialPort(args.port, args.baud, log)
     latencies_ms: deque[float] = deque(maxlen=LATENCY_WINDOW)
+    halts = HaltState(robot_ids)
+
+    def on_halt(request: HaltRequest) -> None:
+        with lock:
+            for rid in sorted(halts.apply(request)):
+                scheduler.offer(halt_stop(rid), time.monotonic())
+        arrived.set()
+
     with Bus(f"radio:{args.link}", BusOptions.from_args(args)) as bus:
 
         def on_command(key: str, command: WheelCommand) -> None:
@@ -100,10 +116,18 @@ def main(argv: list[str]) -> int:
                 bus.drops.drop(key, f"robot_id {command.robot_id} does not match the key")
                 return
             with lock:
-                scheduler.offer(command, time.monotonic())
+                if command.ctrl == "drive" and halts.is_halted(command.robot_id):
+                    refused = True
+                else:
+                    refused = False
+                    scheduler.offer(command, time.monotonic())
+            if refused:
+                bus.drops.drop(key, f"robot {command.robot_id} is halted: drive refused")
+                return
             arrived.set()
 
         bus.subscribe(bus.keys.cmd("*"), on_command, max_age_s=CMD_STALE_S)
+        bus.subscribe(bus.keys.halt(), lambda key, request: on_halt(request))
         tx = bus.publisher(bus.keys.radio_tx(args.link))
         stats = bus.publisher(bus.keys.radio_stats(args.link))
         log.info("link %s for robots %s on %s; one frame every %.1f ms at most",

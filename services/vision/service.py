@@ -5,6 +5,8 @@ replaces any waiting frame, so vision never works through a backlog. A changed
 ``--config`` file is reloaded between frames (a broken one is logged and the
 previous configuration kept). With tracker.predict_latency_s > 0, poses are also
 predicted forward by the latency measured from the frame's capture to publication.
+Thresholds also change live through a ``ParamsChange`` query on ``params/vision``
+(``fieldnav vision set goal.hue_min=10``), answered, in force from the next frame.
 """
 from __future__ import annotations
 
@@ -14,11 +16,13 @@ import time
 import cv2
 import numpy as np
 
+from fieldnav.core.control import declare_params_queryable
 from fieldnav.core.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
 from fieldnav.core.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
 from fieldnav.core.messages import CameraFrame, FieldPoses
 from fieldnav.services.vision.config import load_vision_config
 from fieldnav.services.vision.config_watch import ConfigWatch
+from fieldnav.services.vision.live_config import LiveConfig
 from fieldnav.services.vision.pipeline import VisionPipeline
 from fieldnav.core.tomlfields import FieldError
 
@@ -32,6 +36,22 @@ def frame_image(frame: CameraFrame) -> np.ndarray:
         raise ValueError(f"frame {frame.seq}: expected bgr8 {frame.width}x{frame.height} "
                          f"({expected} bytes), got {frame.encoding} with {len(frame.data)} bytes")
     return np.frombuffer(frame.data, dtype=np.uint8).reshape(frame.height, frame.width, 3)
+
+
+def serve_live_config(bus: Bus, config, log) -> LiveConfig:
+    """Answer threshold changes on params/vision; the loop takes them between frames."""
+    live = LiveConfig(config)
+
+    def on_change(change):
+        answer = live.answer(change, time.time_ns())
+        if answer.applied:
+            log.info("thresholds changed: %s", change.values)
+        else:
+            log.warning("refused threshold change %s: %s", change.values, answer.reason)
+        return answer
+
+    declare_params_queryable(bus, bus.keys.vision_params(), on_change, live.values)
+    return live
 
 
 def main(argv: list[str]) -> int:
@@ -59,6 +79,7 @@ def main(argv: list[str]) -> int:
     with Bus("vision", BusOptions.from_args(args)) as bus:
         bus.subscribe(bus.keys.frame(args.cam), frames.put, max_age_s=FRAME_MAX_AGE_S)
         poses = bus.publisher(bus.keys.poses())
+        live = serve_live_config(bus, config, log)
         log.info("watching %s for robots %s", bus.keys.frame(args.cam), robot_ids)
         while not stop.is_set():
             if not frames.updated.wait(WAIT_PERIOD_S):
@@ -67,9 +88,12 @@ def main(argv: list[str]) -> int:
                 new_config, error = watch.poll()
                 if new_config is not None:
                     pipeline.set_config(new_config)
+                    live.reloaded(new_config)
                     log.info("reloaded %s", watch.path)
                 elif error is not None:
                     log.error("%s", error)
+            if (live_config := live.take()) is not None:
+                pipeline.set_config(live_config)
             for key, frame in frames.take_fresh().items():
                 try:
                     image = frame_image(frame)
