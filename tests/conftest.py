@@ -41,6 +41,10 @@ INTEGRATION: dict[str, object] = {
     "test_lockstep.py": {"test_pipelined_vision_gives_the_same_run_as_inline",
                          "test_vision_stays_inline_where_a_fork_is_unsafe",
                          "test_ctrl_c_ends_a_run_of_all_scenarios_cleanly"},
+    "test_control_plane.py": {"test_planner_set_changes_the_commands_and_refuses_bad_changes",
+                              "test_halt_stops_at_once_and_holds_until_resumed",
+                              "test_a_goal_request_redirects_the_robot", "test_vision_set_changes_thresholds",
+                              "test_planner_set_without_a_planner_says_so"},
     "test_experiments.py": {"test_report_has_a_row_per_scenario_and_links_its_images"},  # every scenario, end to end
 }
 

@@ -69,7 +69,7 @@ def test_planner_follows_poses_and_takes_parameter_changes_live(free_port):
             assert publish_until(lambda: "circles" in trace_of().variant)
             bad = subprocess.run(fieldnav + ["planner", "set", "--connect", endpoint, "no_such_gain=3"],
                                  capture_output=True, text=True, timeout=20)
-            assert bad.returncode == 0
+            assert bad.returncode == 1 and "unknown parameter no_such_gain" in bad.stderr, bad.stderr
             assert publish_until(lambda: False, timeout_s=1.0) is False   # keeps planning meanwhile
             assert "circles" in trace_of().variant
     finally:
@@ -79,5 +79,5 @@ def test_planner_follows_poses_and_takes_parameter_changes_live(free_port):
         router.wait(timeout=10)
     assert planner.returncode == 0
     assert "parameters changed" in log
-    assert "rejected parameter change {'no_such_gain': 3}" in log
+    assert "refused parameter change {'no_such_gain': 3}" in log
     assert "cannot plan robot 1: obstacles[0].contour_mm" in log
