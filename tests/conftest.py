@@ -44,7 +44,8 @@ INTEGRATION: dict[str, object] = {
     "test_control_plane.py": {"test_planner_set_changes_the_commands_and_refuses_bad_changes",
                               "test_halt_stops_at_once_and_holds_until_resumed",
                               "test_a_goal_request_redirects_the_robot", "test_vision_set_changes_thresholds",
-                              "test_planner_set_without_a_planner_says_so"},
+                              "test_planner_set_without_a_planner_says_so",
+                              "test_the_radio_stops_a_halted_robot_and_refuses_its_drive_commands"},
     "test_experiments.py": {"test_report_has_a_row_per_scenario_and_links_its_images"},  # every scenario, end to end
 }
 

@@ -178,6 +178,17 @@ def test_halt_stops_at_once_and_holds_until_resumed(demo):
     assert not truth().failsafe                                  # stopped by commands, not by silence
     control.send_halt(bus, bus.keys.halt(), False)
     assert _wait(lambda: (t := truth()) and _speed(t) > 30, 5.0), "the robot did not drive on after resume"
+    latencies = [latency_s]
+    for robot_ids in ([], [1]):        # a halt of every robot, then of this one again
+        assert _wait(lambda: (t := truth()) and _speed(t) > 40, 10.0)
+        sent = time.monotonic()
+        control.send_halt(bus, bus.keys.halt(), True, robot_ids)
+        assert _wait(lambda: (t := truth()) and abs(t.vl_mm_s) < STILL_MM_S and abs(t.vr_mm_s) < STILL_MM_S, 5.0)
+        latencies.append(time.monotonic() - sent)
+        control.send_halt(bus, bus.keys.halt(), False, robot_ids)
+    print(f"halt latencies (request -> wheels < {STILL_MM_S:g} mm/s): "
+          f"{', '.join(f'{x * 1e3:.0f}' for x in latencies)} ms")
+    assert max(latencies) < HALT_BOUND_S
 
 
 def test_a_goal_request_redirects_the_robot(demo):
@@ -201,6 +212,15 @@ def test_vision_set_changes_thresholds(demo):
     assert bad.returncode == 1 and "goal.hue_min: must be <= 179" in bad.stderr, bad.stderr
     answer = control.ask_params(bus, bus.keys.vision_params(), {}, 5.0)
     assert answer.applied and answer.values["goal.sat_min"] == 80 and answer.values["goal.hue_min"] == 9
+    # The thresholds are the ones in use: a hue band with no orange in it loses the goal.
+    poses = Latest()
+    bus.subscribe(bus.keys.poses(), poses.put)
+    goal_seen = lambda: (p := poses.take_fresh().get("field/poses")) and p.goal is not None
+    assert _wait(goal_seen, 5.0)
+    assert control.ask_params(bus, bus.keys.vision_params(), {"goal.hue_min": 100, "goal.hue_max": 101}, 5.0).applied
+    assert _wait(lambda: (p := poses.take_fresh().get("field/poses")) and p.goal is None, 5.0)
+    assert control.ask_params(bus, bus.keys.vision_params(), {"goal.hue_min": 9, "goal.hue_max": 26}, 5.0).applied
+    assert _wait(goal_seen, 5.0)
     assert launcher.check() == []
 
 
@@ -220,3 +240,66 @@ def test_planner_set_without_a_planner_says_so(free_port):
         router.wait(timeout=10)
     print(f"\nno planner -> exit {silent.returncode}: {silent.stderr.strip()}")
     assert silent.returncode == 1 and "no planner answered on params/planner" in silent.stderr
+
+
+def test_the_radio_stops_a_halted_robot_and_refuses_its_drive_commands(tmp_path, free_port):
+    """Defence in depth: with no planner at all, a halt still reaches the air at once."""
+    import os
+    import pty
+    import tty
+
+    from fieldnav.core.messages import RadioTx
+    from fieldnav.services.radio.packet import CTRL_MODES, PREAMBLE, SYNC
+
+    entry_at = len(PREAMBLE) + len(SYNC) + 1 + 1 + 2     # start byte, length, seq, n_robots
+    ctrl_of = lambda tx: next(name for name, code in CTRL_MODES.items() if tx.data[entry_at + 1] & 0x03 == code)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    master, slave = pty.openpty()
+    tty.setraw(slave)
+    os.set_blocking(master, False)
+    link = tmp_path / "radio0.pty"
+    link.symlink_to(os.ttyname(slave))
+    router = subprocess.Popen(FIELDNAV + ["router", "--listen", endpoint], stderr=subprocess.DEVNULL)
+    radio = subprocess.Popen(FIELDNAV + ["radio", "--connect", endpoint, "--port", str(link), "--robots", "1"],
+                             stderr=subprocess.PIPE, text=True)
+    frames: list[tuple[float, str]] = []
+    try:
+        assert wait_for_port(*endpoint_host_port(endpoint), timeout_s=10)
+        with Bus("test", BusOptions(connect=[endpoint], mode="client")) as bus:
+            bus.subscribe(bus.keys.radio_tx("radio0"), lambda k, tx: frames.append((time.monotonic(), ctrl_of(tx))))
+            pub = bus.publisher(bus.keys.cmd(1))
+
+            def drive_for(seconds):
+                end = time.monotonic() + seconds
+                while time.monotonic() < end:
+                    pub.put(WheelCommand(seq=pub.next_seq(), stamp_ns=time.time_ns(), robot_id=1,
+                                         vl_mm_s=80, vr_mm_s=80))
+                    try:
+                        os.read(master, 65536)       # drain the pty, as a robot would
+                    except BlockingIOError:
+                        pass
+                    time.sleep(0.05)
+
+            drive_for(1.5)
+            assert frames and frames[-1][1] == "drive"
+            halted = time.monotonic()
+            control.send_halt(bus, bus.keys.halt(), True, [1])
+            drive_for(1.5)
+            after = [ctrl for t, ctrl in frames if t > halted + 0.1]   # a frame may already have been under way
+            first_stop = next((t for t, ctrl in frames if t > halted and ctrl == "stop"), None)
+            print(f"\nradio: stop on the air {(first_stop - halted) * 1e3:.0f} ms after the halt")
+            assert first_stop is not None and first_stop - halted < HALT_BOUND_S
+            assert "drive" not in after, after
+            resumed = time.monotonic()
+            control.send_halt(bus, bus.keys.halt(), False)
+            drive_for(1.0)
+            assert "drive" in [ctrl for t, ctrl in frames if t > resumed]
+    finally:
+        radio.send_signal(signal.SIGTERM)
+        log = radio.communicate(timeout=10)[1]
+        router.send_signal(signal.SIGTERM)
+        router.wait(timeout=10)
+        os.close(master)
+        os.close(slave)
+    assert radio.returncode == 0
+    assert "robot 1 is halted: drive refused" in log
