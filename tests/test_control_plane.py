@@ -248,7 +248,6 @@ def test_the_radio_stops_a_halted_robot_and_refuses_its_drive_commands(tmp_path,
     import pty
     import tty
 
-    from fieldnav.core.messages import RadioTx
     from fieldnav.services.radio.packet import CTRL_MODES, PREAMBLE, SYNC
 
     entry_at = len(PREAMBLE) + len(SYNC) + 1 + 1 + 2     # start byte, length, seq, n_robots
