@@ -22,6 +22,10 @@ Client API (``session`` is a ``zenoh.Session`` or a ``fieldnav.core.bus.Bus``)::
         Stop (halt=True) or resume (halt=False) the robots in ``robot_ids``, or every
         robot when it is empty. Planner and radio keep a halted robot stopped until
         a resume for it (or a resume of all) arrives. Returns what was sent.
+        A halt is a sample, not a state kept on the bus: a planner or radio that
+        (re)starts later has not seen it. Requests are idempotent, so a client that
+        holds robots halted should repeat its halt (e.g. once a second) until it
+        resumes them.
 
     send_goal(session, key, robot_id, x_mm, y_mm) -> GoalRequest
         A new target for one robot, in field millimetres (origin at the field
@@ -210,8 +214,9 @@ def set_command(argv: list[str], *, service: str, topic: str, example: str) -> i
         with Bus(f"{service}-set", BusOptions.from_args(args)) as bus:
             key = bus.keys.of(topic)
             answer = ask_params(bus, key, change, args.timeout)
-    except RuntimeError as exc:
-        print(f"{prog}: {str(exc).split('!')[0]}", file=sys.stderr)
+    except RuntimeError as exc:   # Bus's one-line "cannot open a Zenoh session (...): why"
+        why = str(exc).rpartition("): ")[2].split("!")[0]
+        print(f"{prog}: cannot reach {', '.join(args.connect or ['a peer'])}: {why}", file=sys.stderr)
         return 2
     if answer is None:
         print(f"{prog}: no {service} answered on {key} within {args.timeout:g} s", file=sys.stderr)

@@ -110,7 +110,8 @@ def main(argv: list[str]) -> int:
 
         declare_params_queryable(bus, bus.keys.params(), on_params, lambda: settings.values())
         bus.subscribe(bus.keys.halt(), on_halt)
-        bus.subscribe(bus.keys.goal("*"), on_goal)
+        for rid in robot_ids:   # only ours: another planner's robots are not our business
+            bus.subscribe(bus.keys.goal(rid), on_goal)
         log.info("driving robots %s with navigator %s", list(robot_ids), args.navigator)
         last_poses = time.monotonic()
         stopped_for_timeout = False
