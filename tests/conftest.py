@@ -82,7 +82,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture(name="free_port")
+@pytest.fixture(name="free_port", scope="session")
 def free_port_fixture():
     """Call it for each port a test needs: ``endpoint = f"tcp/127.0.0.1:{free_port()}"``."""
     return _free_port

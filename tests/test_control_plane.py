@@ -100,8 +100,7 @@ def _set(service: str, endpoint: str, *assignments: str) -> subprocess.Completed
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory):
-    from conftest import free_port
+def demo(tmp_path_factory, free_port):
     topology = load_topology(REPO / "deploy" / "demo.toml")
     topology = dataclasses.replace(topology, router=f"tcp/127.0.0.1:{free_port()}")
     run_dir = tmp_path_factory.mktemp("control")
