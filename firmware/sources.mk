@@ -3,7 +3,7 @@
 # read. Plain `NAME = words` lines; $(NAME) refers to an earlier list.
 
 # The firmware itself, the same for the robot and the host.
-CORE_SOURCES = src/crc16.c src/protocol.c src/pi.c src/firmware.c
+CORE_SOURCES = src/crc24.c src/protocol.c src/pi.c src/firmware.c
 # The host HAL and the emulator's one-call tick (software in the loop).
 HOST_SOURCES = host/hal_host.c host/fw_host.c
 FIRMWARE_SOURCES = $(CORE_SOURCES) $(HOST_SOURCES)

@@ -17,6 +17,10 @@
 #define FW_TICK_MS 10                    /* timer interrupt period (thesis 3.5) */
 #define FW_CMD_TIMEOUT_MS 250            /* wheels stop this long after the last valid command */
 #define FW_RX_IDLE_TICKS 2               /* an open frame silent for this many ticks was cut short */
+/* An exit is obeyed only when the same exit entry comes in two frames with consecutive
+ * SEQ at most this far apart, so that no single frame, however corrupted, ends the
+ * program (PROTOCOL.md, "Exit needs two frames"). The radio sends the pair back to back. */
+#define FW_EXIT_CONFIRM_MS 100
 /* PI gains, duty % per (mm/s) and duty % per (mm/s·s); tuned on the emulated robot
  * (services/robot_emu/robot.py RobotParams, tests/test_robot_emu.py step response). */
 #define FW_KP_PCT_PER_MM_S 0.06f
@@ -47,12 +51,12 @@ typedef struct fw_counters {
     uint32_t frames_ok;
     uint32_t bad_crc;
     uint32_t bad_length;
-    uint32_t bad_count;
     uint32_t truncated;
     uint32_t bytes_skipped;
     uint32_t no_entry_for_me;
     uint32_t bad_ctrl;
     uint32_t commands_ok;         /* valid entries for this robot */
+    uint32_t exit_unconfirmed;    /* exit entries that did not (yet) confirm an earlier one */
     uint32_t feed_overflow;       /* fw_feed commands that did not fit the caller's array */
 } fw_counters_t;
 
@@ -67,6 +71,10 @@ typedef struct fw_state {
     volatile int16_t pending_vl_mm_s, pending_vr_mm_s;
     volatile uint32_t last_cmd_ms;
     volatile uint8_t have_cmd;
+    /* The first exit of a pair, waiting for its confirmation (serial side only). */
+    uint8_t exit_armed, exit_seq;
+    proto_entry_t exit_entry;
+    uint32_t exit_ms;
     /* Tick side. */
     int32_t last_count[HAL_WHEELS];
     uint8_t have_counts;
@@ -76,7 +84,7 @@ typedef struct fw_state {
     uint8_t failsafe;
     uint8_t running;
     volatile uint8_t ticks_since_rx;  /* ticks since the last received byte, saturating */
-    uint32_t no_entry_for_me, bad_ctrl, commands_ok, feed_overflow;
+    uint32_t no_entry_for_me, bad_ctrl, commands_ok, exit_unconfirmed, feed_overflow;
 } fw_state_t;
 
 void fw_default_config(fw_config_t *config);

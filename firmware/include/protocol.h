@@ -13,11 +13,12 @@
 #define PROTO_SYNC_BYTE 0xFFu
 #define PROTO_START_BYTE 0x01u
 #define PROTO_MAX_ENTRIES 11
-#define PROTO_HEADER_BYTES 2            /* SEQ, COUNT */
+#define PROTO_HEADER_BYTES 1            /* SEQ; the entry count follows from LEN */
 #define PROTO_ENTRY_BYTES 4             /* ADDR, CTRL, VL, VR */
 #define PROTO_MAX_BODY_BYTES (PROTO_HEADER_BYTES + PROTO_MAX_ENTRIES * PROTO_ENTRY_BYTES)
-/* What follows the start byte: LEN, body, CRC high, CRC low. */
-#define PROTO_MAX_CANDIDATE_BYTES (1 + PROTO_MAX_BODY_BYTES + 2)
+#define PROTO_CHECK_BYTES 3             /* CRC-24 (crc24.h), high byte first */
+/* What follows the start byte: LEN, body, check. */
+#define PROTO_MAX_CANDIDATE_BYTES (1 + PROTO_MAX_BODY_BYTES + PROTO_CHECK_BYTES)
 
 #define PROTO_CTRL_MODE_MASK 0x03u
 #define PROTO_CTRL_CM_PER_S 0x80u
@@ -40,7 +41,6 @@ typedef struct proto_counters {
     uint32_t frames_ok;
     uint32_t bad_crc;
     uint32_t bad_length;
-    uint32_t bad_count;
     uint32_t truncated;
     uint32_t bytes_skipped;
 } proto_counters_t;
@@ -51,7 +51,7 @@ typedef void (*proto_frame_sink)(const proto_frame_t *frame, void *context);
 #define PROTO_PENDING_BYTES (PROTO_MAX_CANDIDATE_BYTES + 2)
 
 typedef struct proto_parser {
-    enum { PROTO_HUNT, PROTO_LEN, PROTO_BODY, PROTO_CRC_HI, PROTO_CRC_LO } state;
+    enum { PROTO_HUNT, PROTO_LEN, PROTO_BODY, PROTO_CHECK } state;
     int previous_was_sync;
     uint8_t candidate[PROTO_MAX_CANDIDATE_BYTES];
     unsigned candidate_len;
@@ -71,7 +71,7 @@ void proto_push(proto_parser_t *parser, uint8_t byte, proto_frame_sink sink, voi
  * truncated) and rescan its bytes, which may hold a complete frame. */
 void proto_flush(proto_parser_t *parser, proto_frame_sink sink, void *context);
 
-/* 1 while a frame is open (its start byte was seen, its CRC not yet). */
+/* 1 while a frame is open (its start byte was seen, its check not yet). */
 int proto_in_frame(const proto_parser_t *parser);
 
 /* Wheel velocity of an entry in mm/s, whatever unit it was sent in. */

@@ -46,6 +46,16 @@ typedef struct feed_sink {
     size_t max_out, written;
 } feed_sink_t;
 
+/* Whether this exit entry is the second of a pair: the same entry as the armed one, in
+ * the frame with the next SEQ, within FW_EXIT_CONFIRM_MS. */
+static int exit_confirms(const fw_state_t *fw, uint8_t seq, const proto_entry_t *entry)
+{
+    return fw->exit_armed && seq == (uint8_t)(fw->exit_seq + 1u)
+        && entry->ctrl == fw->exit_entry.ctrl && entry->vl == fw->exit_entry.vl
+        && entry->vr == fw->exit_entry.vr
+        && hal_clock_ms(fw->hal) - fw->exit_ms <= FW_EXIT_CONFIRM_MS;
+}
+
 static void act_on_frame(fw_state_t *fw, const proto_frame_t *frame)
 {
     unsigned i;
@@ -58,6 +68,18 @@ static void act_on_frame(fw_state_t *fw, const proto_frame_t *frame)
         if (mode == PROTO_RESERVED) {
             fw->bad_ctrl++;
             return;
+        }
+        if (mode == PROTO_EXIT && !exit_confirms(fw, frame->seq, entry)) {
+            /* The first of a pair, or a lone (maybe corrupted) exit: hold the wheels,
+             * keep the program running, and wait for the second. */
+            fw->exit_armed = 1;
+            fw->exit_seq = frame->seq;
+            fw->exit_entry = *entry;
+            fw->exit_ms = hal_clock_ms(fw->hal);
+            fw->exit_unconfirmed++;
+            mode = PROTO_STOP;
+        } else {
+            fw->exit_armed = 0;
         }
         fw->pending_mode = mode;
         fw->pending_vl_mm_s = proto_velocity_mm_s(entry->ctrl, entry->vl);
@@ -277,11 +299,11 @@ void fw_get_counters(const fw_state_t *fw, fw_counters_t *out)
     out->frames_ok = fw->parser.counters.frames_ok;
     out->bad_crc = fw->parser.counters.bad_crc;
     out->bad_length = fw->parser.counters.bad_length;
-    out->bad_count = fw->parser.counters.bad_count;
     out->truncated = fw->parser.counters.truncated;
     out->bytes_skipped = fw->parser.counters.bytes_skipped;
     out->no_entry_for_me = fw->no_entry_for_me;
     out->bad_ctrl = fw->bad_ctrl;
     out->commands_ok = fw->commands_ok;
+    out->exit_unconfirmed = fw->exit_unconfirmed;
     out->feed_overflow = fw->feed_overflow;
 }

@@ -1,4 +1,4 @@
-/* Radio frame parser (PROTOCOL.md): hunt for 0xFF 0x01, then LEN, body, CRC.
+/* Radio frame parser (PROTOCOL.md): hunt for 0xFF 0x01, then LEN, body, CRC-24.
  *
  * Bytes go through a small pending queue. A rejected candidate's bytes (everything
  * after its start byte) are put back at the front of that queue and scanned again,
@@ -7,7 +7,7 @@
  * length). The queue never holds more than one candidate plus one byte.
  */
 #include <string.h>
-#include "crc16.h"
+#include "crc24.h"
 #include "protocol.h"
 
 void proto_init(proto_parser_t *parser)
@@ -69,7 +69,7 @@ static void accept(proto_parser_t *p, proto_frame_sink sink, void *context)
     const uint8_t *body = &p->candidate[1];
     unsigned i;
     frame.seq = body[0];
-    frame.count = body[1];
+    frame.count = (uint8_t)((p->body_len - PROTO_HEADER_BYTES) / PROTO_ENTRY_BYTES);
     for (i = 0; i < frame.count; i++) {
         const uint8_t *entry = &body[PROTO_HEADER_BYTES + i * PROTO_ENTRY_BYTES];
         frame.entries[i].addr = entry[0];
@@ -98,11 +98,14 @@ static void hunt(proto_parser_t *p, uint8_t byte)
         p->counters.bytes_skipped++;
 }
 
+static uint32_t received_check(const proto_parser_t *p)
+{
+    const uint8_t *check = &p->candidate[1 + p->body_len];
+    return ((uint32_t)check[0] << 16) | ((uint32_t)check[1] << 8) | check[2];
+}
+
 static void step(proto_parser_t *p, uint8_t byte, proto_frame_sink sink, void *context)
 {
-    unsigned body_index;
-    uint16_t received_crc;
-
     if (p->state == PROTO_HUNT) {
         hunt(p, byte);
         return;
@@ -118,24 +121,14 @@ static void step(proto_parser_t *p, uint8_t byte, proto_frame_sink sink, void *c
         p->state = PROTO_BODY;
         return;
     case PROTO_BODY:
-        body_index = p->candidate_len - 2;
-        if (body_index == 1) {
-            unsigned count = byte;
-            if (count < 1 || count > PROTO_MAX_ENTRIES
-                || p->body_len != PROTO_HEADER_BYTES + count * PROTO_ENTRY_BYTES) {
-                reject(p, &p->counters.bad_count);
-                return;
-            }
-        }
-        if (body_index + 1 == p->body_len)
-            p->state = PROTO_CRC_HI;
+        if (p->candidate_len == 1u + p->body_len)
+            p->state = PROTO_CHECK;
         return;
-    case PROTO_CRC_HI:
-        p->state = PROTO_CRC_LO;
-        return;
-    case PROTO_CRC_LO:
-        received_crc = (uint16_t)((p->candidate[1 + p->body_len] << 8) | byte);
-        if (crc16(p->candidate, 1u + p->body_len) != received_crc) {
+    case PROTO_CHECK:
+        if (p->candidate_len < 1u + p->body_len + PROTO_CHECK_BYTES)
+            return;
+        /* The check covers LEN and the body. */
+        if (crc24(p->candidate, 1u + p->body_len) != received_check(p)) {
             reject(p, &p->counters.bad_crc);
             return;
         }

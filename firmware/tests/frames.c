@@ -1,26 +1,26 @@
-#include "crc16.h"
+#include "crc24.h"
 #include "frames.h"
 
 size_t make_frame(uint8_t *out, uint8_t seq, const proto_entry_t *entries, unsigned count)
 {
     size_t n = 0;
     unsigned i;
-    uint16_t crc;
+    uint32_t crc;
     size_t len_at;
     out[n++] = 0x55; out[n++] = 0x55; out[n++] = 0x55; out[n++] = 0x55;
     out[n++] = 0xFF; out[n++] = 0xFF; out[n++] = 0x01;
     len_at = n;
-    out[n++] = (uint8_t)(2 + 4 * count);
+    out[n++] = (uint8_t)(1 + 4 * count);
     out[n++] = seq;
-    out[n++] = (uint8_t)count;
     for (i = 0; i < count; i++) {
         out[n++] = entries[i].addr;
         out[n++] = entries[i].ctrl;
         out[n++] = (uint8_t)entries[i].vl;
         out[n++] = (uint8_t)entries[i].vr;
     }
-    crc = crc16(&out[len_at], n - len_at);
-    out[n++] = (uint8_t)(crc >> 8);
+    crc = crc24(&out[len_at], n - len_at);
+    out[n++] = (uint8_t)(crc >> 16);
+    out[n++] = (uint8_t)((crc >> 8) & 0xFF);
     out[n++] = (uint8_t)(crc & 0xFF);
     return n;
 }

@@ -26,7 +26,7 @@ static void send_drive(robot_t *r, uint8_t addr, int8_t vl, int8_t vr)
         fw_rx_byte(&r->fw, buf[i]);
 }
 
-static void send_ctrl(robot_t *r, uint8_t addr, uint8_t ctrl)
+static void send_ctrl_seq(robot_t *r, uint8_t addr, uint8_t ctrl, uint8_t seq)
 {
     uint8_t buf[TEST_FRAME_MAX_BYTES];
     proto_entry_t entry;
@@ -35,9 +35,14 @@ static void send_ctrl(robot_t *r, uint8_t addr, uint8_t ctrl)
     entry.ctrl = ctrl;
     entry.vl = 50;
     entry.vr = 50;
-    n = make_frame(buf, 0, &entry, 1);
+    n = make_frame(buf, seq, &entry, 1);
     for (i = 0; i < n; i++)
         fw_rx_byte(&r->fw, buf[i]);
+}
+
+static void send_ctrl(robot_t *r, uint8_t addr, uint8_t ctrl)
+{
+    send_ctrl_seq(r, addr, ctrl, 0);
 }
 
 /* Advance the fake clock by one tick and run the timer task. */
@@ -151,17 +156,24 @@ void test_fw_stop_zeroes_wheels(void)
     CHECK(!fw_failsafe(&r.fw));
 }
 
+/* Drive at 100 mm/s for a few ticks, so that a stop or exit shows. */
+static void start_driving(robot_t *r)
+{
+    int k;
+    start(r, 1, 250);
+    send_drive(r, 1, 100, 100);
+    for (k = 0; k < 5; k++)
+        tick(r);
+}
+
 void test_fw_exit_stops_program(void)
 {
     robot_t r;
     fw_counters_t counters;
-    int k;
-    start(&r, 1, 250);
-    send_drive(&r, 1, 100, 100);
-    for (k = 0; k < 5; k++)
-        tick(&r);
+    start_driving(&r);
     CHECK(hal_host_duty(&r.hal, HAL_LEFT) > 0);
-    send_ctrl(&r, 1, PROTO_EXIT);
+    send_ctrl_seq(&r, 1, PROTO_EXIT, 255);
+    send_ctrl_seq(&r, 1, PROTO_EXIT, 0);       /* the next SEQ, wrapped */
     tick(&r);
     CHECK(!fw_running(&r.fw));
     CHECK(hal_host_duty(&r.hal, HAL_LEFT) == 0 && hal_host_duty(&r.hal, HAL_RIGHT) == 0);
@@ -170,8 +182,72 @@ void test_fw_exit_stops_program(void)
     send_drive(&r, 1, 100, 100);
     tick(&r);
     fw_get_counters(&r.fw, &counters);
-    CHECK(counters.frames_ok == 2);
+    CHECK(counters.frames_ok == 3);
+    CHECK(counters.exit_unconfirmed == 1);
     CHECK(hal_host_duty(&r.hal, HAL_LEFT) == 0);
+}
+
+void test_fw_single_exit_only_stops_wheels(void)
+{
+    robot_t r;
+    int k;
+    start_driving(&r);
+    send_ctrl_seq(&r, 1, PROTO_EXIT, 5);
+    for (k = 0; k < 30; k++)
+        tick(&r);
+    CHECK(fw_running(&r.fw));
+    CHECK(!r.hal.released);
+    CHECK(fw_ref_mm_s(&r.fw, HAL_LEFT) == 0.0f && fw_ref_mm_s(&r.fw, HAL_RIGHT) == 0.0f);
+    /* Still listening: a drive command is obeyed. */
+    send_drive(&r, 1, 60, 60);
+    tick(&r);
+    CHECK_NEAR(fw_ref_mm_s(&r.fw, HAL_LEFT), 60.0, 1e-6);
+}
+
+void test_fw_exit_pair_needs_consecutive_seq(void)
+{
+    robot_t r;
+    start_driving(&r);
+    send_ctrl_seq(&r, 1, PROTO_EXIT, 5);
+    send_ctrl_seq(&r, 1, PROTO_EXIT, 5);       /* a repeat of the same frame */
+    send_ctrl_seq(&r, 1, PROTO_EXIT, 7);       /* a gap */
+    tick(&r);
+    CHECK(fw_running(&r.fw));
+    send_ctrl_seq(&r, 1, PROTO_EXIT, 8);       /* confirms 7 */
+    tick(&r);
+    CHECK(!fw_running(&r.fw));
+}
+
+void test_fw_exit_pair_needs_100_ms(void)
+{
+    robot_t r;
+    start_driving(&r);
+    send_ctrl_seq(&r, 1, PROTO_EXIT, 5);
+    hal_host_set_clock_ms(&r.hal, r.hal.clock_ms + FW_EXIT_CONFIRM_MS + 1);
+    send_ctrl_seq(&r, 1, PROTO_EXIT, 6);       /* too late: arms again instead */
+    tick(&r);
+    CHECK(fw_running(&r.fw));
+    hal_host_set_clock_ms(&r.hal, r.hal.clock_ms + FW_EXIT_CONFIRM_MS - FW_TICK_MS);
+    send_ctrl_seq(&r, 1, PROTO_EXIT, 7);       /* 100 ms after 6 */
+    tick(&r);
+    CHECK(!fw_running(&r.fw));
+}
+
+void test_fw_exit_pair_broken_by_other_command(void)
+{
+    robot_t r;
+    uint8_t buf[TEST_FRAME_MAX_BYTES];
+    proto_entry_t entry = {1, PROTO_EXIT, 0, 0};
+    size_t n, i;
+    start_driving(&r);
+    send_ctrl_seq(&r, 1, PROTO_EXIT, 5);
+    send_ctrl_seq(&r, 1, PROTO_DRIVE, 6);
+    send_ctrl_seq(&r, 1, PROTO_EXIT, 7);       /* the drive disarmed 5; this arms */
+    n = make_frame(buf, 8, &entry, 1);         /* an exit entry other than 7's (VL, VR 0) */
+    for (i = 0; i < n; i++)
+        fw_rx_byte(&r.fw, buf[i]);
+    tick(&r);
+    CHECK(fw_running(&r.fw));
 }
 
 void test_fw_reserved_mode_ignored(void)

@@ -1,7 +1,7 @@
 /* Parser tests: decoding, every rejection kind, and resynchronisation by rescan. */
 #include <string.h>
 #include "check.h"
-#include "crc16.h"
+#include "crc24.h"
 #include "frames.h"
 #include "protocol.h"
 #include "tests.h"
@@ -28,8 +28,10 @@ static void push_all(proto_parser_t *p, const uint8_t *data, size_t n, collected
 
 void test_crc_check_value(void)
 {
-    /* The standard check value of CRC-16/CCITT-FALSE. */
-    CHECK(crc16((const uint8_t *)"123456789", 9) == 0x29B1);
+    /* The check value of "123456789", also worked out by polynomial division in
+     * tests/test_packet.py. */
+    CHECK(crc24((const uint8_t *)"123456789", 9) == 0x74A079u);
+    CHECK(crc24((const uint8_t *)"", 0) == CRC24_INIT);
 }
 
 void test_valid_frame_accepted(void)
@@ -48,7 +50,7 @@ void test_valid_frame_accepted(void)
     CHECK(c.frames[0].entries[0].vr == -50);
     CHECK(p.counters.frames_ok == 1);
     CHECK(p.counters.bytes_skipped == 0);
-    CHECK(p.counters.bad_crc + p.counters.bad_length + p.counters.bad_count == 0);
+    CHECK(p.counters.bad_crc + p.counters.bad_length == 0);
 }
 
 void test_cm_per_s_unit(void)
@@ -65,7 +67,7 @@ void test_bad_crc_rejected_then_next_accepted(void)
     collected_t c = {0};
     size_t n = make_drive_frame(buf, 1, 1, 10, 10);
     size_t m = make_drive_frame(buf + n, 2, 1, 20, 20);
-    buf[n - 3] ^= 0x04;       /* a velocity byte of the first frame */
+    buf[n - 4] ^= 0x04;       /* VR of the first frame */
     proto_init(&p);
     push_all(&p, buf, n + m, &c);
     CHECK(c.n == 1);
@@ -75,7 +77,7 @@ void test_bad_crc_rejected_then_next_accepted(void)
 
 void test_bad_lengths_rejected(void)
 {
-    static const uint8_t lengths[] = {0, 1, 5, 7, 47, 50, 255};
+    static const uint8_t lengths[] = {0, 1, 4, 6, 7, 8, 46, 49, 255};
     unsigned i;
     for (i = 0; i < sizeof lengths; i++) {
         uint8_t buf[TEST_FRAME_MAX_BYTES];
@@ -91,26 +93,47 @@ void test_bad_lengths_rejected(void)
     }
 }
 
-void test_count_mismatch_rejected(void)
+void test_len_gives_entry_count(void)
 {
-    static const uint8_t counts[] = {0, 2, 12, 200};
-    unsigned i;
-    for (i = 0; i < sizeof counts; i++) {
-        uint8_t buf[TEST_FRAME_MAX_BYTES];
+    uint8_t buf[TEST_FRAME_MAX_BYTES];
+    proto_entry_t entries[3] = {{1, 0, 1, 1}, {2, 0, 2, 2}, {3, 0, 3, 3}};
+    proto_parser_t p;
+    collected_t c = {0};
+    size_t n = make_frame(buf, 4, entries, 3);
+    CHECK(buf[7] == 13);
+    proto_init(&p);
+    push_all(&p, buf, n, &c);
+    CHECK(c.n == 1);
+    CHECK(c.n == 1 && c.frames[0].count == 3 && c.frames[0].entries[2].vr == 3);
+}
+
+void test_every_single_bit_flip_rejected(void)
+{
+    /* HD >= 6 for this length: no flip of 1 bit in LEN..check passes (a LEN flip to
+     * another valid length reads other bytes, rejected here by the check as well). */
+    uint8_t frame[TEST_FRAME_MAX_BYTES], buf[2 * TEST_FRAME_MAX_BYTES];
+    proto_entry_t entries[5] = {{1, 0, 10, -10}, {2, 1, 0, 0}, {3, 0x80, 20, 20}, {4, 2, 0, 0}, {5, 0, 7, 7}};
+    size_t n = make_frame(frame, 9, entries, 5);
+    size_t m, bit, accepted = 0, next;
+    for (bit = 8 * 7; bit < 8 * n; bit++) {
         proto_parser_t p;
         collected_t c = {0};
-        size_t n = make_drive_frame(buf, 1, 1, 10, 10);
-        buf[9] = counts[i];
+        memcpy(buf, frame, n);
+        buf[bit / 8] ^= (uint8_t)(1u << (bit % 8));
+        next = make_drive_frame(buf + n, 10, 1, 1, 1);
+        m = n + next;
         proto_init(&p);
-        push_all(&p, buf, n, &c);
-        CHECK(c.n == 0);
-        CHECK(p.counters.bad_count == 1);
+        push_all(&p, buf, m, &c);
+        proto_flush(&p, collect, &c);
+        accepted += c.n;
+        CHECK(c.n == 1 && c.frames[0].seq == 10);
     }
+    CHECK(accepted == 8 * (n - 7));
 }
 
 void test_corrupted_len_costs_one_frame(void)
 {
-    /* LEN of the first frame says 46: skipping the claimed length would swallow the
+    /* LEN of the first frame says 45: skipping the claimed length would swallow the
      * next two frames; rescanning loses only the corrupted one. */
     uint8_t buf[4 * TEST_FRAME_MAX_BYTES];
     proto_parser_t p;
@@ -119,8 +142,7 @@ void test_corrupted_len_costs_one_frame(void)
     unsigned k;
     for (k = 0; k < 4; k++)
         n += make_drive_frame(buf + n, (uint8_t)k, 1, 10, 10);
-    buf[7] = 46;
-    buf[9] = 11;      /* COUNT corrupted to agree, so only the CRC can tell */
+    buf[7] = 45;      /* a valid length, so only the check can tell */
     proto_init(&p);
     push_all(&p, buf, n, &c);
     CHECK(c.n == 3);
@@ -137,13 +159,12 @@ void test_frame_hidden_in_false_start_found(void)
     size_t n = 0;
     buf[n++] = 0xFF;
     buf[n++] = 0x01;
-    buf[n++] = 46;
+    buf[n++] = 45;    /* a valid LEN */
     buf[n++] = 9;     /* SEQ */
-    buf[n++] = 11;    /* COUNT agrees with LEN 46 */
     n += make_drive_frame(buf + n, 5, 1, -30, 30);
     proto_init(&p);
     push_all(&p, buf, n, &c);
-    /* The bogus candidate is still waiting for its 46 bytes; finish it with garbage. */
+    /* The bogus candidate is still waiting for its bytes; finish it with garbage. */
     {
         uint8_t tail[40];
         memset(tail, 0x00, sizeof tail);
@@ -220,14 +241,14 @@ void test_truncated_frame_then_valid_frame(void)
 
 void test_flush_releases_swallowed_frame(void)
 {
-    /* A 4-entry frame cut after its COUNT byte: its claimed 18 body bytes swallow the
+    /* A 4-entry frame cut after its SEQ byte: its claimed 17 body bytes swallow the
      * whole next frame, which only an idle line (flush) can give back. */
     uint8_t buf[3 * TEST_FRAME_MAX_BYTES];
     proto_entry_t entries[4] = {{1, 0, 1, 1}, {2, 0, 2, 2}, {3, 0, 3, 3}, {4, 0, 4, 4}};
     proto_parser_t p;
     collected_t c = {0};
     size_t n = make_frame(buf, 1, entries, 4);
-    n = 10;                                   /* keep preamble, sync, start, LEN, SEQ, COUNT */
+    n = 9;                                    /* keep preamble, sync, start, LEN, SEQ */
     n += make_drive_frame(buf + n, 2, 1, 5, 5);
     proto_init(&p);
     push_all(&p, buf, n, &c);
