@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from fieldnav.core.messages import WheelCommand
 from fieldnav.services.radio.packet import frame_bytes
-from fieldnav.services.radio.scheduler import (CMD_STALE_S, REPEAT_PERIOD_S, REPEAT_WINDOW_S,
+from fieldnav.services.radio.scheduler import (CMD_STALE_S, EXIT_CONFIRM_S, REPEAT_PERIOD_S, REPEAT_WINDOW_S,
                                                LinkScheduler, air_time_s)
 
 NS = 1_000_000_000
@@ -71,3 +71,85 @@ def test_commands_for_other_links_are_ignored():
     s = LinkScheduler([1])
     s.offer(cmd(7, 1, 0.0), 0.0)
     assert s.next_frame(0.0, 0) is None and s.dropped == 0
+
+
+def exit_cmd(robot_id: int, seq: int, stamp_s: float) -> WheelCommand:
+    return WheelCommand(seq=seq, stamp_ns=int(stamp_s * NS), robot_id=robot_id, vl_mm_s=0.0, vr_mm_s=0.0,
+                        ctrl="exit")
+
+
+def run_link(s: LinkScheduler, until_s: float, offers=(), step_s: float = 0.001):
+    """Frames the scheduler sends from t = 0 to until_s, as (t, frame), each sent at once;
+    offers: (t, command) given to the scheduler at their time."""
+    out, t, offers = [], 0.0, sorted(offers, key=lambda o: o[0])
+    while t < until_s:
+        while offers and offers[0][0] <= t:
+            s.offer(offers.pop(0)[1], t)
+        frame = s.next_frame(t, int(t * NS))
+        if frame is not None:
+            s.sent(frame, t)
+            out.append((t, frame))
+        t += step_s
+    return out
+
+
+def test_exit_goes_out_as_a_pair_of_consecutive_frames_within_the_confirm_window():
+    s = LinkScheduler([1, 2], max_hz=2.0)                  # max_hz alone would space frames by 500 ms
+    s.offer(exit_cmd(1, 1, 0.0), 0.0)
+    s.offer(cmd(2, 1, 0.0), 0.0)
+    frames = run_link(s, 0.3)
+    carrying = [(t, f.data[8]) for t, f in frames if any(c.robot_id == 1 for c in f.commands)]
+    (t1, seq1), (t2, seq2) = carrying[:2]
+    assert seq2 == (seq1 + 1) & 0xFF
+    assert 0 < t2 - t1 < EXIT_CONFIRM_S
+    assert t2 - t1 <= air_time_s(frame_bytes(2), 9600) + 0.002
+
+
+def test_a_command_between_the_two_exit_frames_waits_for_the_second():
+    s = LinkScheduler([1])
+    s.offer(exit_cmd(1, 1, 0.0), 0.0)
+    first = s.next_frame(0.0, 0)
+    s.sent(first, 0.0)
+    s.offer(cmd(1, 2, 0.001, v=80), 0.001)                  # the planner does not know about the exit
+    t = air_time_s(frame_bytes(1), 9600)
+    second = s.next_frame(t, int(t * NS))
+    assert [c.ctrl for c in second.commands] == ["exit"]
+    s.sent(second, t)
+    t += s.min_interval_s
+    third = s.next_frame(t, int(t * NS))
+    assert [(c.ctrl, c.vl_mm_s) for c in third.commands] == [("drive", 80)]
+
+
+def test_a_baud_rate_too_slow_for_an_exit_pair_is_refused():
+    import pytest
+    with pytest.raises(ValueError, match="too long for an exit pair"):
+        LinkScheduler(list(range(1, 12)), baud=2400)
+
+
+def emulate(frames, robot):
+    """Feed (t, bytes) to the emulated robot at their times, ticking its firmware in between."""
+    t = 0.0
+    for at, data in frames:
+        robot.step(at - t)
+        t = at
+        robot.feed(data)
+    robot.step(0.2)
+    return robot
+
+
+def test_one_exit_frame_does_not_end_the_robot_program_the_pair_does():
+    """End to end through the emulated robot (the firmware's C code via cffi)."""
+    from fieldnav.services.robot_emu.robot import EmulatedRobot
+
+    s = LinkScheduler([1])
+    frames = [(t, f.data) for t, f in run_link(s, 0.3, [(0.0, cmd(1, 1, 0.0, v=100)),
+                                                           (0.1, exit_cmd(1, 2, 0.1))])]
+    exits = [(t, data) for t, data in frames if data[10] & 0x03 == 2]    # CTRL of the first entry
+    assert len(exits) >= 2
+
+    lone = emulate([(t, d) for t, d in frames if (t, d) not in exits[1:]], EmulatedRobot(1))
+    assert lone.running                                      # a single exit only holds the wheels
+    assert lone.ref_vl_mm_s == 0.0
+
+    paired = emulate(frames, EmulatedRobot(1))
+    assert not paired.running

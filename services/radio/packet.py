@@ -14,9 +14,9 @@ from fieldnav._firmware import lib as _firmware
 PREAMBLE = b"\x55\x55\x55\x55"   # 4 bytes = 4.2 ms at 9600 baud: > 3 ms for the data slicer
 SYNC = b"\xff\xff"               # lets the receiving UART lock onto byte boundaries
 START_BYTE = 0x01
-HEADER_BYTES = 2                 # SEQ, COUNT
+HEADER_BYTES = 1                 # SEQ; the entry count follows from LEN
 ENTRY_BYTES = 4                  # ADDR, CTRL, VL, VR
-CRC_BYTES = 2
+CHECK_BYTES = 3                  # CRC-24, high byte first
 MAX_ROBOTS_PER_FRAME = 11
 BITS_PER_SERIAL_BYTE = 10        # 8N1: start bit, 8 data bits, stop bit
 DEFAULT_BAUD = 9600
@@ -27,31 +27,36 @@ CTRL_MODES = {"drive": _firmware.PROTO_DRIVE, "stop": _firmware.PROTO_STOP, "exi
 CTRL_CM_PER_S = _firmware.PROTO_CTRL_CM_PER_S   # CTRL bit 7: VL and VR are in cm/s, else mm/s
 VELOCITY_BYTE_LIMIT = 127        # ±127 in either unit; -128 is never sent
 
-CRC16_POLY = 0x1021
-CRC16_INIT = 0xFFFF
+# The frame check, CRC-24/6.2 of Koopman's CRC tables (0xbd80de in his notation,
+# 0x17b01bd in full): HD 6 up to 2026 data bits, so for every frame of 1..11 robots
+# (PROTOCOL.md, "Frame check"). MSB first, no reflection, no final xor.
+CRC24_POLY = 0x7B01BD
+CRC24_INIT = 0xFFFFFF
+CRC24_WIDTH = 24
 
 
-def _crc16_table() -> tuple[int, ...]:
-    """The CRC of each byte value shifted into the top of a zero register: the bitwise
-    loop done once per byte value, so that a frame costs one lookup per byte."""
+def crc_table(width: int, poly: int) -> tuple[int, ...]:
+    """The CRC of each byte value shifted into the top of a zero register (MSB-first CRC
+    of this width and polynomial): the bitwise loop done once per byte value, so that a
+    frame costs one lookup per byte."""
+    top, mask = 1 << (width - 1), (1 << width) - 1
     table = []
     for byte in range(256):
-        crc = byte << 8
+        crc = byte << (width - 8)
         for _ in range(8):
-            crc = ((crc << 1) ^ CRC16_POLY) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+            crc = ((crc << 1) ^ poly) & mask if crc & top else (crc << 1) & mask
         table.append(crc)
     return tuple(table)
 
 
-_CRC16_TABLE = _crc16_table()
+_CRC24_TABLE = crc_table(CRC24_WIDTH, CRC24_POLY)
 
 
-def crc16_ccitt_false(data: bytes) -> int:
-    """CRC-16/CCITT-FALSE: poly 0x1021, init 0xFFFF, no reflection, no final xor."""
-    crc = CRC16_INIT
-    table = _CRC16_TABLE
+def crc24(data: bytes) -> int:
+    """The frame check of PROTOCOL.md over data (LEN and the body)."""
+    crc, table = CRC24_INIT, _CRC24_TABLE
     for byte in data:
-        crc = ((crc << 8) & 0xFFFF) ^ table[(crc >> 8) ^ byte]
+        crc = ((crc << 8) & 0xFFFFFF) ^ table[(crc >> 16) ^ byte]
     return crc
 
 
@@ -100,10 +105,9 @@ def encode_frame(commands: Sequence[tuple[int, float, float, str]], seq: int) ->
         raise ValueError(f"radio frame: robot ids must be unique in a frame, got {ids}")
     if not isinstance(seq, int) or seq < 0:
         raise ValueError(f"radio frame: seq must be a non-negative integer, got {seq!r}")
-    body = bytes((seq & 0xFF, len(commands))) + b"".join(_entry(*command) for command in commands)
+    body = bytes((seq & 0xFF,)) + b"".join(_entry(*command) for command in commands)
     checked = bytes((len(body),)) + body
-    crc = crc16_ccitt_false(checked)
-    return PREAMBLE + SYNC + bytes((START_BYTE,)) + checked + crc.to_bytes(2, "big")
+    return PREAMBLE + SYNC + bytes((START_BYTE,)) + checked + crc24(checked).to_bytes(CHECK_BYTES, "big")
 
 
 def frame_bytes(n_robots: int) -> int:
@@ -112,7 +116,7 @@ def frame_bytes(n_robots: int) -> int:
         raise ValueError(f"radio frame: n_robots must be 1..{MAX_ROBOTS_PER_FRAME}, got {n_robots}")
     length_byte = 1
     return (len(PREAMBLE) + len(SYNC) + 1 + length_byte
-            + HEADER_BYTES + ENTRY_BYTES * n_robots + CRC_BYTES)
+            + HEADER_BYTES + ENTRY_BYTES * n_robots + CHECK_BYTES)
 
 
 def max_update_hz(n_robots: int, baud: int = DEFAULT_BAUD) -> float:

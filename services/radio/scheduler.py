@@ -6,17 +6,23 @@ newest command per robot is kept (a command that is replaced before the channel
 was free is counted as dropped, never queued), a command stale by its camera stamp
 is never sent, and a command is repeated against loss only for a short window
 after it arrived, so that a dead planner is not kept alive by the radio.
+
+An exit goes out as a pair: in two back-to-back frames (consecutive SEQ), because the
+firmware obeys an exit only when the same exit entry comes twice like that within
+FW_EXIT_CONFIRM_MS (PROTOCOL.md, "Exit needs two frames"); its repeats are pairs too.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from fieldnav._firmware import lib as _firmware
 from fieldnav.core.messages import WheelCommand
 from fieldnav.services.radio.packet import BITS_PER_SERIAL_BYTE, encode_frame, frame_bytes
 
 CMD_STALE_S = 0.35        # a command older than this (from its camera frame) is never sent
 REPEAT_PERIOD_S = 0.1     # a fresh command is re-sent this often, against loss on the air ...
 REPEAT_WINDOW_S = 0.15    # ... but only this long after it arrived
+EXIT_CONFIRM_S = _firmware.FW_EXIT_CONFIRM_MS / 1000   # the two frames of an exit pair, at most this apart
 
 
 def air_time_s(n_bytes: int, baud: int) -> float:
@@ -29,6 +35,8 @@ class Pending:
     command: WheelCommand
     arrived_s: float
     sent_s: float | None = None      # last time this command went out
+    pair_second_due: bool = False    # an exit whose first frame went out: the next frame carries it again
+    after: Pending | None = None     # a newer command, held until the exit pair is complete
 
 
 @dataclass
@@ -48,6 +56,12 @@ class LinkScheduler:
     seq: int = 0
     last_frame_s: float = -1e9
 
+    def __post_init__(self) -> None:
+        pair_gap_s = air_time_s(frame_bytes(len(self.robot_ids)), self.baud)
+        if pair_gap_s >= EXIT_CONFIRM_S:
+            raise ValueError(f"radio link: a frame for {len(self.robot_ids)} robots takes {pair_gap_s * 1e3:.0f} ms "
+                             f"at {self.baud} baud, too long for an exit pair ({EXIT_CONFIRM_S * 1e3:.0f} ms)")
+
     @property
     def min_interval_s(self) -> float:
         return max(1.0 / self.max_hz, air_time_s(frame_bytes(len(self.robot_ids)), self.baud))
@@ -57,13 +71,23 @@ class LinkScheduler:
         if command.robot_id not in self.robot_ids:
             return
         previous = self.pending.get(command.robot_id)
+        if previous is not None and previous.pair_second_due:
+            # Never split an exit pair: the newer command waits for the second frame.
+            if previous.after is not None:
+                self.dropped += 1
+            previous.after = Pending(command, now_s)
+            return
         if previous is not None and previous.sent_s is None:
             self.dropped += 1        # replaced before it ever went on the air
         self.pending[command.robot_id] = Pending(command, now_s)
 
     def holdoff_s(self, now_s: float) -> float:
-        """How long the channel is still busy with the previous frame."""
-        return max(0.0, self.min_interval_s - (now_s - self.last_frame_s))
+        """How long the channel is still busy with the previous frame. The second frame of
+        an exit pair follows at the air time, whatever max_hz says."""
+        interval_s = self.min_interval_s
+        if any(p.pair_second_due for p in self.pending.values()):
+            interval_s = air_time_s(frame_bytes(len(self.robot_ids)), self.baud)
+        return max(0.0, interval_s - (now_s - self.last_frame_s))
 
     def next_frame(self, now_s: float, now_ns: int) -> Frame | None:
         """The frame to send now, or None (channel busy, or nothing fresh to say)."""
@@ -73,6 +97,10 @@ class LinkScheduler:
         for robot_id in self.robot_ids:
             p = self.pending.get(robot_id)
             if p is None:
+                continue
+            if p.pair_second_due:      # was fresh when its first frame went out
+                chosen.append(p.command)
+                new.append(False)
                 continue
             stale = now_ns - p.command.stamp_ns > CMD_STALE_S * 1e9 or now_s - p.arrived_s > REPEAT_WINDOW_S
             if stale:
@@ -93,8 +121,15 @@ class LinkScheduler:
         self.last_frame_s = now_s
         for command in frame.commands:
             p = self.pending.get(command.robot_id)
-            if p is not None and p.command is command:
-                p.sent_s = now_s
+            if p is None or p.command is not command:
+                continue
+            p.sent_s = now_s
+            if command.ctrl == "exit" and not p.pair_second_due:
+                p.pair_second_due = True
+            elif p.pair_second_due:
+                p.pair_second_due = False
+                if p.after is not None:
+                    self.pending[command.robot_id] = p.after
 
     def failed(self, frame: Frame) -> None:
         """The port could not take the frame: its new commands are lost."""

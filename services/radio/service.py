@@ -88,7 +88,10 @@ def main(argv: list[str]) -> int:
     log = setup_logging(f"radio:{args.link}")
     robot_ids = args.robots
     stop = stop_event_on_signals()
-    scheduler = LinkScheduler(robot_ids, baud=args.baud, max_hz=args.max_hz)
+    try:
+        scheduler = LinkScheduler(robot_ids, baud=args.baud, max_hz=args.max_hz)
+    except ValueError as exc:        # the baud rate leaves no time for an exit pair
+        parser.error(str(exc))
     lock = threading.Lock()          # the scheduler is fed by Zenoh's thread and read by ours
     arrived = threading.Event()
     port = SerialPort(args.port, args.baud, log)
