@@ -8,7 +8,7 @@ from pathlib import Path
 
 from fieldnav._firmware import ffi, lib
 from fieldnav.core.messages import Ctrl
-from fieldnav.services.radio import packet
+from fieldnav.services.radio import packet, scheduler
 from fieldnav.services.robot_emu import firmware, robot
 from fieldnav.services.robot_emu import service as robot_service
 from fieldnav.sim import lockstep
@@ -68,10 +68,17 @@ def test_frame_layout_of_the_encoder_is_the_parsers():
     assert packet.HEADER_BYTES == lib.PROTO_HEADER_BYTES
     assert packet.ENTRY_BYTES == lib.PROTO_ENTRY_BYTES
     assert packet.MAX_ROBOTS_PER_FRAME == lib.PROTO_MAX_ENTRIES == firmware.MAX_COMMANDS_PER_FRAME
-    assert packet.CRC16_INIT == lib.CRC16_INIT
-    assert lib.crc16(b"123456789", 9) == packet.crc16_ccitt_false(b"123456789")
-    largest = re.search(r"i\.e\. 6, 10, …, (\d+)", PROTOCOL_MD)
+    assert packet.CHECK_BYTES == lib.PROTO_CHECK_BYTES
+    assert packet.CRC24_INIT == lib.CRC24_INIT and packet.CRC24_POLY == lib.CRC24_POLY
+    assert lib.crc24(b"123456789", 9) == packet.crc24(b"123456789")
+    largest = re.search(r"i\.e\. 5, 9, …, (\d+)", PROTOCOL_MD)
     assert int(largest[1]) == lib.PROTO_MAX_BODY_BYTES
+
+
+def test_exit_confirm_window_is_the_documented_one():
+    documented = re.search(r"`FW_EXIT_CONFIRM_MS`, (\d+) ms", PROTOCOL_MD)
+    assert documented and int(documented[1]) == lib.FW_EXIT_CONFIRM_MS
+    assert scheduler.EXIT_CONFIRM_S == lib.FW_EXIT_CONFIRM_MS / 1000
 
 
 def test_packed_duties_fit_the_host_tick():

@@ -18,7 +18,7 @@ from fieldnav.services.robot_emu.firmware import Firmware
 from fieldnav.services.robot_emu.noisy_link import NoisyLink
 
 FIGURES: Counter = Counter()
-PAYLOAD_START = 7          # LEN is the first byte the CRC covers; 0..6 are preamble, sync, start
+PAYLOAD_START = 7          # LEN is the first byte the check covers; 0..6 are preamble, sync, start
 FUZZ = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 command = st.tuples(st.integers(0, 255), st.integers(-1500, 1500), st.integers(-1500, 1500),
@@ -46,7 +46,7 @@ def accepted_tuples(firmware: Firmware, data: bytes, then_idle: bool = True):
 def record(firmware: Firmware, tried: int) -> None:
     counts = firmware.counters()
     FIGURES["frames tried"] += tried
-    for name in ("frames_ok", "bad_crc", "bad_length", "bad_count", "truncated", "bytes_skipped"):
+    for name in ("frames_ok", "bad_crc", "bad_length", "truncated", "bytes_skipped"):
         FIGURES[name] += counts[name]
 
 

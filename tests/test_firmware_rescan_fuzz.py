@@ -1,12 +1,13 @@
 """Fuzzing the firmware parser's rescan path (PROTOCOL.md, "Parser and resynchronisation").
 
-Random corruption (tests/test_firmware_fuzz.py) almost never leaves LEN and COUNT
-consistent, so the parser rejects the frame at LEN or COUNT, long before the frame's
-claimed end: a parser that skipped the claimed length after a bad CRC would pass it.
-Here the damage keeps LEN and COUNT consistent, so frames get as far as the CRC:
+Random corruption (tests/test_firmware_fuzz.py) mostly leaves LEN invalid, so the
+parser rejects the frame at LEN, long before the frame's claimed end: a parser that
+skipped the claimed length after a bad check would pass it. Here the damage keeps LEN
+valid, so frames get as far as the check (CRC-24):
 
-- flips in SEQ, the entries and the CRC only: each damaged frame is rejected by its CRC;
-- a frame whose LEN and COUNT claim more entries than it has (or a fake header in
+- flips in SEQ, the entries and the check only: each damaged frame is rejected by its
+  check (up to 4 flips always: the CRC-24 has HD >= 6 at these lengths);
+- a frame whose LEN claims more entries than it has (or a fake header in
   garbage before a frame): its claimed length swallows the start of the next, intact
   frame, which only a rescan from the byte after the rejected start byte can find.
 
@@ -17,10 +18,10 @@ from __future__ import annotations
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from fieldnav.services.radio.packet import crc16_ccitt_false, encode_frame, encode_velocities
+from fieldnav.services.radio.packet import CHECK_BYTES, crc24, encode_frame, encode_velocities
 from fieldnav.services.robot_emu.firmware import Firmware
 
-LEN_AT, SEQ_AT, COUNT_AT, ENTRIES_AT = 7, 8, 9, 10   # 0..6: preamble, sync, start byte
+LEN_AT, SEQ_AT, ENTRIES_AT = 7, 8, 9   # 0..6: preamble, sync, start byte
 HEADER = b"\x55\x55\x55\x55\xff\xff\x01"
 MAX_ENTRIES = 11
 FUZZ = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -52,12 +53,12 @@ def accepted_tuples(firmware: Firmware, data: bytes):
 
 
 def crc_matches(stream: bytes, start: int) -> bool | None:
-    """Whether the frame whose start byte is stream[start] passes its CRC (None: it runs past the end)."""
+    """Whether the frame whose start byte is stream[start] passes its check (None: it runs past the end)."""
     length = stream[start + 1]
-    end = start + 2 + length + 2
+    end = start + 2 + length + CHECK_BYTES
     if end > len(stream):
         return None
-    return crc16_ccitt_false(stream[start + 1:end - 2]) == int.from_bytes(stream[end - 2:end], "big")
+    return crc24(stream[start + 1:end - CHECK_BYTES]) == int.from_bytes(stream[end - CHECK_BYTES:end], "big")
 
 
 @FUZZ
@@ -68,39 +69,37 @@ def test_payload_and_crc_flips_are_rejected_by_the_crc(frame_list, data):
     for cmds, seq in frame_list:
         frame = bytearray(encode_frame(cmds, seq))
         if data.draw(st.booleans(), label="damage this frame"):
-            positions = [SEQ_AT] + list(range(ENTRIES_AT, len(frame)))      # not LEN, not COUNT
+            positions = [SEQ_AT] + list(range(ENTRIES_AT, len(frame)))      # not LEN
             for position in data.draw(st.lists(st.sampled_from(positions), min_size=1, max_size=4, unique=True),
                                       label="positions"):
                 frame[position] ^= 1 << data.draw(st.integers(0, 7), label="bit")
-            assume(not crc_matches(bytes(frame), HEADER.index(1)))       # CRC-16 misses 1 in 65536
+            assert not crc_matches(bytes(frame), HEADER.index(1))        # HD >= 6: up to 5 flips always caught
             damaged += 1
         else:
             expected += decoded(cmds, seq)
         stream += bytes(frame)
     assert accepted_tuples(firmware, stream) == expected
     counts = firmware.counters()
-    # Each damaged frame reached its CRC (the rescan of its bytes may find and reject more:
-    # a SEQ of 0xFF before a COUNT of 1 looks like a start).
+    # Each damaged frame reached its check (the rescan of its bytes may find and reject more:
+    # a SEQ of 0xFF before an ADDR of 1 looks like a start).
     assert counts["bad_crc"] >= damaged
     assert counts["frames_ok"] == len(frame_list) - damaged
 
 
 @st.composite
 def lying_frames(draw):
-    """A frame whose LEN and COUNT agree but claim at least two entries more than it carries:
+    """A frame whose valid LEN claims at least two entries more than it carries:
     either a real frame re-headed (over-claimed) or a fake header in garbage (filler bytes)."""
     if draw(st.booleans(), label="over-claimed frame (else a fake header)"):
         cmds = draw(commands(max_size=MAX_ENTRIES - 2), label="commands")
-        body = encode_frame(cmds, draw(st.integers(0, 255), label="seq"))[SEQ_AT:]   # SEQ .. CRC
+        body = encode_frame(cmds, draw(st.integers(0, 255), label="seq"))[SEQ_AT:]   # SEQ .. check
         claimed = draw(st.integers(len(cmds) + 2, MAX_ENTRIES), label="claimed entries")
     else:
         claimed = draw(st.integers(2, MAX_ENTRIES), label="claimed entries")
-        body = bytes([draw(st.integers(0, 255), label="fake seq"), 0])
+        body = bytes([draw(st.integers(0, 255), label="fake seq")])
         # Short enough that the claim reaches past the next frame's start byte.
-        body += draw(st.binary(max_size=4 * claimed - 5).filter(lambda b: 0xFF not in b), label="filler")
-    lie = bytearray(HEADER + bytes([2 + 4 * claimed]) + body)
-    lie[COUNT_AT] = claimed
-    return bytes(lie)
+        body += draw(st.binary(max_size=4 * claimed - 4).filter(lambda b: 0xFF not in b), label="filler")
+    return HEADER + bytes([1 + 4 * claimed]) + body
 
 
 @FUZZ
@@ -108,7 +107,7 @@ def lying_frames(draw):
 def test_a_frame_swallowed_by_a_rejected_claim_is_found_by_the_rescan(lie, frame_list):
     stream = lie + b"".join(encode_frame(c, s) for c, s in frame_list)
     start = len(HEADER) - 1
-    claimed_end = start + 2 + stream[LEN_AT] + 2                  # one past the lie's claimed CRC
+    claimed_end = start + 2 + stream[LEN_AT] + CHECK_BYTES        # one past the lie's claimed check
     next_start = len(lie) + len(HEADER) - 1
     assert claimed_end > next_start       # skipping the claimed length would lose the next frame
     verdict = crc_matches(stream, start)
@@ -116,18 +115,18 @@ def test_a_frame_swallowed_by_a_rejected_claim_is_found_by_the_rescan(lie, frame
     firmware = Firmware(1)
     assert accepted_tuples(firmware, stream) == [e for c, s in frame_list for e in decoded(c, s)]
     counts = firmware.counters()
-    # Rejected by its CRC (or, if the claim runs past the end, as truncated when the line went quiet) ...
+    # Rejected by its check (or, if the claim runs past the end, as truncated when the line went quiet) ...
     assert counts["bad_crc" if verdict is False else "truncated"] >= 1
     # ... and every intact frame after it still accepted.
     assert counts["frames_ok"] == len(frame_list)
 
 
 def test_an_over_claimed_frame_costs_only_itself():
-    """One frame, damaged in LEN and COUNT alike (1 entry claims 3), before an intact one."""
+    """One frame, damaged in LEN (1 entry claims 3), before an intact one."""
     lie = bytearray(encode_frame([(1, 10, 10, "drive")], seq=1))
-    lie[LEN_AT], lie[COUNT_AT] = 2 + 4 * 3, 3
+    lie[LEN_AT] = 1 + 4 * 3
     intact = encode_frame([(1, 50, -50, "drive")], seq=2)
     firmware = Firmware(1)
     assert accepted_tuples(firmware, bytes(lie) + intact) == [(1, 2, 50, -50, "drive")]
     counts = firmware.counters()
-    assert (counts["bad_crc"], counts["frames_ok"], counts["bad_length"], counts["bad_count"]) == (1, 1, 0, 0)
+    assert (counts["bad_crc"], counts["frames_ok"], counts["bad_length"]) == (1, 1, 0)

@@ -11,7 +11,7 @@ import pytest
 
 from fieldnav.services.radio import cli as radio_cli
 from fieldnav.services.radio.packet import (
-    crc16_ccitt_false, encode_frame, encode_velocities, frame_bytes, link_budget_rows,
+    CRC24_INIT, CRC24_POLY, crc24, encode_frame, encode_velocities, frame_bytes, link_budget_rows,
     max_update_hz, to_hex)
 from fieldnav.services.robot_emu import feed_cli
 from fieldnav.services.robot_emu.firmware import Firmware
@@ -19,15 +19,32 @@ from fieldnav.services.robot_emu.firmware import Firmware
 PROTOCOL_MD = Path(__file__).resolve().parents[1] / "firmware" / "PROTOCOL.md"
 
 
+def crc_by_polynomial_division(data: bytes, width: int = 24, poly: int = 0x17B01BD, init: int = 0xFFFFFF) -> int:
+    """An MSB-first CRC worked out as the remainder of GF(2) polynomial long division,
+    independently of the table-driven code: init * x^(8n) + M(x) * x^width mod G(x)
+    (the register starts at init and is shifted 8n times)."""
+    dividend = (init << 8 * len(data)) ^ (int.from_bytes(data, "big") << width)
+    for bit in range(dividend.bit_length() - 1, width - 1, -1):
+        if dividend >> bit & 1:
+            dividend ^= poly << (bit - width)
+    return dividend
+
+
 def test_crc_check_value():
-    assert crc16_ccitt_false(b"123456789") == 0x29B1
+    # Koopman's CRC-24/6.2, 0xbd80de in his notation = 0x17b01bd in full.
+    assert (1 << 24 | CRC24_POLY) == 0xBD80DE << 1 | 1
+    assert CRC24_INIT == 0xFFFFFF
+    assert crc24(b"123456789") == crc_by_polynomial_division(b"123456789") == 0x74A079
+    for data in (b"", b"\x00", b"\x05\x00\x01\x00\x64\xce", bytes(range(47))):
+        assert crc24(data) == crc_by_polynomial_division(data)
 
 
 def test_single_robot_frame_bytes():
     frame = encode_frame([(1, 100, -50, "drive")], seq=0)
     assert frame[:7] == bytes([0x55] * 4 + [0xFF, 0xFF, 0x01])
-    assert frame[7:14] == bytes([6, 0, 1, 1, 0x00, 100, 0xCE])
-    assert frame[14:] == crc16_ccitt_false(frame[7:14]).to_bytes(2, "big")
+    assert frame[7:13] == bytes([5, 0, 1, 0x00, 100, 0xCE])        # LEN, SEQ, ADDR, CTRL, VL, VR
+    assert frame[13:] == crc24(frame[7:13]).to_bytes(3, "big")
+    assert frame[13:] == bytes([0xA8, 0xEE, 0x65])
     assert len(frame) == frame_bytes(1) == 16
 
 
@@ -50,7 +67,7 @@ def test_ctrl_byte_modes():
     stop = encode_frame([(2, 0, 0, "stop")], seq=1)
     exit_ = encode_frame([(2, 0, 0, "exit")], seq=1)
     fast = encode_frame([(2, 500, 500, "drive")], seq=1)
-    assert stop[11] == 0x01 and exit_[11] == 0x02 and fast[11] == 0x80
+    assert stop[10] == 0x01 and exit_[10] == 0x02 and fast[10] == 0x80
 
 
 def test_seq_wraps_to_low_byte():
@@ -97,9 +114,9 @@ def test_c_parser_decodes_what_python_encodes():
 
 def test_radio_encode_cli_prints_hex(capsys):
     assert radio_cli.main(["encode", "--id", "1", "--vl", "100", "--vr", "-50"]) == 0
-    assert capsys.readouterr().out.strip() == "55 55 55 55 FF FF 01 06 00 01 01 00 64 CE 73 62"
+    assert capsys.readouterr().out.strip() == "55 55 55 55 FF FF 01 05 00 01 00 64 CE A8 EE 65"
     assert radio_cli.main(["--id", "3", "--vl", "0", "--vr", "0", "--ctrl", "stop", "--seq", "4"]) == 0
-    assert capsys.readouterr().out.split()[8:12] == ["04", "01", "03", "01"]
+    assert capsys.readouterr().out.split()[8:11] == ["04", "03", "01"]
 
 
 def test_radio_encode_cli_rejects_bad_id(capsys):

@@ -175,6 +175,9 @@ def test_stop_and_exit_control_bytes():
     assert robot.true_vl_mm_s > 50.0
     robot.feed(encode_frame([(1, 80, 80, "exit")], seq=1))
     robot.step(0.5)
+    assert robot.running and robot.ref_vl_mm_s == 0.0            # one exit frame only holds the wheels
+    robot.feed(encode_frame([(1, 80, 80, "exit")], seq=2) + encode_frame([(1, 80, 80, "exit")], seq=3))
+    robot.step(0.5)
     assert not robot.running and robot.duty_pct == (0, 0) and robot.true_vl_mm_s == 0.0
     x = robot.x_mm
     drive(robot, 80, 80, 0.5)                                      # the program has ended

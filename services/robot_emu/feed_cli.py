@@ -58,7 +58,7 @@ def main(argv: list[str]) -> int:
                           "vr_mm_s": command.vr_mm_s, "ctrl": command.ctrl}))
     counts = firmware.counters()
     if args.id is None:
-        for name in ("no_entry_for_me", "commands_ok", "bad_ctrl"):
+        for name in ("no_entry_for_me", "commands_ok", "bad_ctrl", "exit_unconfirmed"):
             counts.pop(name)
     counts.pop("feed_overflow")
     print(json.dumps(counts))

@@ -19,8 +19,8 @@ MAX_COMMANDS_PER_FRAME = lib.PROTO_MAX_ENTRIES
 # PROTO_DRIVE -> "drive", ..., PROTO_RESERVED -> "reserved".
 MODE_NAMES = {code: name.removeprefix("PROTO_").lower()
               for code, name in ffi.typeof("enum proto_mode").elements.items()}
-COUNTER_NAMES = ("frames_ok", "bad_crc", "bad_length", "bad_count", "truncated", "bytes_skipped",
-                 "no_entry_for_me", "bad_ctrl", "commands_ok", "feed_overflow")
+COUNTER_NAMES = ("frames_ok", "bad_crc", "bad_length", "truncated", "bytes_skipped",
+                 "no_entry_for_me", "bad_ctrl", "commands_ok", "exit_unconfirmed", "feed_overflow")
 LEFT, RIGHT = lib.HAL_LEFT, lib.HAL_RIGHT
 _DUTY_OFFSET = 128                            # fw_host_tick packs each duty as duty + 128
 
