@@ -89,7 +89,8 @@ def test_bad_commands_rejected_with_clear_message(commands, message):
 
 def test_link_budget_function_matches_protocol_md_table():
     table = {}
-    for line in PROTOCOL_MD.read_text().splitlines():
+    section = PROTOCOL_MD.read_text().split("## Link budget", 1)[1].split("\n## ", 1)[0]
+    for line in section.splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
         if len(cells) == 4 and cells[0].isdigit():
             table[int(cells[0])] = (int(cells[1]), float(cells[2]), float(cells[3]))
@@ -152,3 +153,33 @@ def test_firmware_feed_cli_as_one_robot_from_stdin(monkeypatch, capsys):
 def test_firmware_feed_cli_missing_file(tmp_path, capsys):
     assert feed_cli.main(["feed", str(tmp_path / "nope.bin")]) == 2
     assert "nope.bin: cannot read" in capsys.readouterr().err
+
+
+def test_hamming_distance_of_old_and_new_check_at_frame_lengths():
+    """Exhaustive over error patterns that keep the length (fieldnav bench radio): the old
+    CRC-16 misses some 4-bit errors; the CRC-24 none below 8 bits in a one-robot frame and
+    none below 6 in a five-robot one, as Koopman's table says."""
+    from fieldnav.apps.bench_radio import NEW, OLD, hamming_distance, syndromes
+
+    assert hamming_distance(syndromes(OLD, 1), 8) == 4
+    assert hamming_distance(syndromes(NEW, 1), 8) == 8
+    assert hamming_distance(syndromes(NEW, 5), 6) == 6
+
+
+def test_false_accept_model_agrees_with_the_c_parser():
+    from fieldnav.apps.bench_radio import NEW, OLD, false_accepts
+
+    old = false_accepts(OLD, 1, 4, frames=200_000, seed=3, verify=0)
+    assert old["false_accepts"] > 0                        # the incident of issue #10: 4 flips pass CRC-16
+    for k in (1, 4, 7):
+        new = false_accepts(NEW, 1, k, frames=20_000, seed=3, verify=300)
+        assert new["false_accepts"] == 0 and new["c_parser_checked"] == 300 and new["c_parser_disagrees"] == 0
+
+
+def test_bench_radio_prints_the_tables(capsys):
+    from fieldnav.apps.bench import main as bench_main
+
+    assert bench_main(["radio", "--frames", "2000", "--robots", "1", "--max-flips", "2", "--verify", "20",
+                       "--hd-robots", "1", "--hd-max-weight", "4"]) == 0
+    out = capsys.readouterr().out
+    assert "| 1 | 2 | 0 | 0 |" in out and "0 disagreements" in out

@@ -185,6 +185,7 @@ def emulator_main(argv: list[str]) -> int:
 
 
 MICRO = {"render": render_main, "planner": planner_main, "emulator": emulator_main}
+MICRO["radio"] = lambda argv: __import__("fieldnav.apps.bench_radio", fromlist=["main"]).main(argv)
 
 
 def main(argv: list[str]) -> int:
