@@ -153,3 +153,75 @@ def test_one_exit_frame_does_not_end_the_robot_program_the_pair_does():
 
     paired = emulate(frames, EmulatedRobot(1))
     assert not paired.running
+
+
+def test_live_radio_sends_exit_as_a_pair_that_ends_the_emulated_robot(tmp_path, free_port):
+    """Real processes: router, robot-emu (the firmware via cffi, on a pty) and radio (pyserial).
+    A lone exit frame written onto the line holds the robot but leaves its program
+    running; an exit command through the radio ends it."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from fieldnav.apps.launcher import endpoint_host_port, wait_for_port
+    from fieldnav.core.bus import Bus, BusOptions, Latest
+    from fieldnav.core.messages import RobotTruth
+    from fieldnav.services.radio.packet import encode_frame
+
+    def wait(predicate, timeout_s):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if value := predicate():
+                return value
+            time.sleep(0.01)
+        return None
+
+    repo = Path(__file__).resolve().parents[1]
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    link = tmp_path / "radio0.pty"
+    fieldnav = [sys.executable, "-m", "fieldnav"]
+    router = subprocess.Popen(fieldnav + ["router", "--listen", endpoint], stderr=subprocess.DEVNULL)
+    assert wait_for_port(*endpoint_host_port(endpoint), timeout_s=10)
+    emu = subprocess.Popen(fieldnav + ["robot-emu", "--connect", endpoint, "--scene", str(repo / "scenes" / "demo.toml"),
+                                       "--robots", "1", "--pty", str(link)], stderr=subprocess.DEVNULL)
+    assert wait(link.exists, 20.0), "robot-emu made no pty"
+    radio = subprocess.Popen(fieldnav + ["radio", "--connect", endpoint, "--port", str(link), "--robots", "1"],
+                             stderr=subprocess.DEVNULL)
+    truths: Latest[RobotTruth] = Latest()
+    latest = lambda: truths.snapshot().get("robot/1/truth")
+    try:
+        with Bus("test", BusOptions(connect=[endpoint], mode="client")) as bus:
+            bus.subscribe(bus.keys.truth(1), truths.put)
+            pub = bus.publisher(bus.keys.cmd(1))
+
+            def send(ctrl: str, v: float, seconds: float):
+                end = time.monotonic() + seconds
+                while time.monotonic() < end:
+                    pub.put(WheelCommand(seq=pub.next_seq(), stamp_ns=time.time_ns(), robot_id=1,
+                                         vl_mm_s=v, vr_mm_s=v, ctrl=ctrl))
+                    time.sleep(0.1)
+
+            deadline = time.monotonic() + 30.0
+            while not ((t := latest()) and t.ref_vl_mm_s == 80) and time.monotonic() < deadline:
+                send("drive", 80, 0.5)
+            assert latest() and latest().ref_vl_mm_s == 80, "the robot never took a drive command"
+            time.sleep(0.5)                                    # the radio has gone quiet
+            frames_before = latest().link_frames_ok
+            fd = os.open(link, os.O_WRONLY | os.O_NOCTTY)
+            try:
+                os.write(fd, encode_frame([(1, 0, 0, "exit")], seq=77))
+            finally:
+                os.close(fd)
+            assert wait(lambda: latest().link_frames_ok == frames_before + 1, 5.0), "the lone exit frame was lost"
+            time.sleep(0.3)
+            assert latest().running, "one exit frame ended the robot program"
+            send("exit", 0, 0.1)
+            assert wait(lambda: (t := latest()) and not t.running, 5.0), "the radio's exit did not end the program"
+    finally:
+        for p in (radio, emu, router):
+            p.send_signal(signal.SIGTERM)
+        for p in (radio, emu, router):
+            p.wait(timeout=10)
