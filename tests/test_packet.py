@@ -120,6 +120,19 @@ def test_radio_encode_cli_prints_hex(capsys):
     assert capsys.readouterr().out.split()[8:11] == ["04", "03", "01"]
 
 
+def test_radio_encode_cli_prints_an_exit_as_the_pair_that_ends_the_program(capsys):
+    assert radio_cli.main(["encode", "--id", "2", "--vl", "0", "--vr", "0", "--ctrl", "exit", "--seq", "255"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[8] for line in lines] == ["FF", "00"]          # SEQ 255, then 0
+    firmware = Firmware(2)
+    firmware.feed(bytes.fromhex(lines[0]))
+    firmware.tick(0, 0, 0)
+    assert firmware.running
+    firmware.feed(bytes.fromhex(lines[1]))
+    firmware.tick(10, 0, 0)
+    assert not firmware.running
+
+
 def test_radio_encode_cli_rejects_bad_id(capsys):
     assert radio_cli.main(["encode", "--id", "300", "--vl", "0", "--vr", "0"]) == 2
     assert "robot_id" in capsys.readouterr().err
