@@ -1,0 +1,352 @@
+"""The console's bus side: what it hears, what it draws, what it sends.
+
+Everything here runs on Zenoh's threads or the console's own render thread, never on
+the web server's event loop: callbacks only store the newest message under a lock,
+and the render thread hands finished JPEGs to the loop through the ``on_frame``
+callback the web side gives (which uses ``loop.call_soon_threadsafe``).
+
+Camera frames are heavy (640x480x3 bytes at 10 fps); the console subscribes to them
+only while a page is watching, so a console nobody looks at costs the loop almost
+nothing (``fieldnav bench console`` measures both).
+"""
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Callable
+
+import cv2
+import numpy as np
+
+from fieldnav.core import control
+from fieldnav.core.bus import Bus, BusOptions
+from fieldnav.core.messages import (CameraFrame, ControllerTrace, FieldPoses, LinkStats, ParamsAnswer, RadioTx,
+                                    RobotTruth, WheelCommand, decoder)
+from fieldnav.core.topics import BY_NAME
+from fieldnav.runfolder.annotate import draw_controller_overlay
+from fieldnav.runfolder.field_to_image import FieldToImage
+from fieldnav.services.vision.colour_classes import channel_tables, classify_by_hsv
+from fieldnav.services.vision.config import COLOUR_CLASSES, ColourThreshold, load_vision_config
+
+log = logging.getLogger("fieldnav.console")
+
+JPEG_QUALITY = 75             # ~25 kB a 640x480 frame: 10 fps is 250 kB/s per page
+PREVIEW_JPEG_QUALITY = 70
+RENDER_WAIT_S = 0.2           # the render thread checks for a stop this often
+LATENCY_WINDOW = 50           # capture->serial samples averaged per robot (5 s at 10 Hz)
+ALIVE_WINDOW_S = 2.0          # a process heard from within this is alive (topic activity)
+PARAMS_TIMEOUT_S = 2.0
+
+# False colours of the segmentation preview, BGR, by class (vision.toml's paint, brighter).
+CLASS_BGR = {"rear_patch": (60, 220, 60), "front_patch": (255, 140, 40), "goal": (0, 160, 255),
+             "obstacle": (60, 60, 255)}
+UNCLASSIFIED_BGR = (40, 40, 40)
+_frame_decoder = decoder(CameraFrame)
+
+# Which process kind speaks on which topic: the topic table's publishers (one each here).
+ACTIVITY_TOPICS = ("frame", "poses", "cmd", "truth", "radio_stats")
+
+
+@dataclass
+class RobotView:
+    """The newest of everything about one robot."""
+
+    cmd: WheelCommand | None = None
+    trace: ControllerTrace | None = None
+    truth: RobotTruth | None = None
+    link: str = ""
+    latency_ms: deque = field(default_factory=lambda: deque(maxlen=LATENCY_WINDOW))
+    halted: bool = False       # as the console asked (planner and radio keep their own)
+
+
+def thresholds_from_values(values: dict) -> dict[str, dict[str, int]]:
+    """Vision's answer values (``<class>.<field>``, possibly under ``threshold.``) as
+    {class: {hue_min, hue_max, sat_min, val_min}}, over the packaged defaults."""
+    config = load_vision_config()
+    out = {name: {f: getattr(getattr(config, name), f) for f in ("hue_min", "hue_max", "sat_min", "val_min")}
+           for name in COLOUR_CLASSES}
+    for key, value in values.items():
+        parts = key.split(".")
+        if len(parts) >= 2 and parts[-2] in out and parts[-1] in out[parts[-2]]:
+            try:
+                out[parts[-2]][parts[-1]] = int(value)
+            except (TypeError, ValueError):
+                pass
+    return out
+
+
+def segmentation_image(bgr: np.ndarray, thresholds: dict[str, dict[str, int]]) -> np.ndarray:
+    """The frame through vision's colour classes (colour_classes.py), one false colour a class."""
+    names = list(thresholds)
+    classes = tuple(ColourThreshold(**thresholds[n]) for n in names)
+    bits = classify_by_hsv(bgr, channel_tables(classes))
+    out = np.empty_like(bgr)
+    out[:] = UNCLASSIFIED_BGR
+    for k, name in enumerate(names):
+        out[(bits & (1 << k)) != 0] = CLASS_BGR.get(name, (255, 255, 255))
+    return out
+
+
+def decode_frame(frame: CameraFrame) -> np.ndarray | None:
+    if frame.encoding != "bgr8" or len(frame.data) != frame.width * frame.height * 3:
+        return None
+    return np.frombuffer(frame.data, np.uint8).reshape(frame.height, frame.width, 3)
+
+
+class ConsoleCore:
+    def __init__(self, options: BusOptions, *, sensor_range_mm: float, sensor_half_angle_rad: float,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.bus = Bus("console", options)
+        self.clock = clock
+        self.sensor_range_mm = sensor_range_mm
+        self.sensor_half_angle_rad = sensor_half_angle_rad
+        self._lock = threading.Lock()
+        self.robots: dict[int, RobotView] = {}
+        self.poses: FieldPoses | None = None
+        self.stats: dict[str, LinkStats] = {}
+        self.frames: dict[str, CameraFrame] = {}
+        self.cams: dict[str, float] = {}           # camera -> last frame seen (monotonic)
+        self.heard: dict[str, float] = {}          # topic name -> last sample (monotonic)
+        self.frame_event = threading.Event()
+        self._frame_sub = None
+        self._stop = threading.Event()
+        self._render_thread: threading.Thread | None = None
+        # Set by the web side; called from the render thread.
+        self.on_frame: Callable[[str, bytes], None] = lambda cam, jpeg: None
+        self.on_preview: Callable[[str, bytes], None] = lambda cam, jpeg: None
+        self.on_annotated: Callable[[str, np.ndarray, CameraFrame], None] = lambda cam, image, frame: None
+        # Called from Zenoh's threads, for the capture (the variable log, the motion history).
+        self.on_poses_hook: Callable[[FieldPoses], None] = lambda poses: None
+        self.on_trace_hook: Callable[[ControllerTrace], None] = lambda trace: None
+        self.preview_thresholds: dict[str, dict[str, int]] | None = None
+        self.streaming = False
+
+    # -- lifecycle ----------------------------------------------------------------
+
+    def open(self) -> "ConsoleCore":
+        self.bus.__enter__()
+        keys = self.bus.keys
+        self.bus.subscribe(keys.poses(), self._on_poses)
+        self.bus.subscribe(keys.cmd("*"), self._on_cmd)
+        self.bus.subscribe(keys.trace("*"), self._on_trace)
+        self.bus.subscribe(keys.truth("*"), self._on_truth)
+        self.bus.subscribe(keys.radio_stats("*"), self._on_stats)
+        self.bus.subscribe(keys.radio_tx("*"), self._on_tx)
+        self._render_thread = threading.Thread(target=self._render_loop, name="console-render", daemon=True)
+        self._render_thread.start()
+        return self
+
+    def close(self) -> None:
+        self._stop.set()
+        self.frame_event.set()
+        if self._render_thread is not None:
+            self._render_thread.join(timeout=2.0)
+        self.set_streaming(False)
+        self.bus.close()
+
+    def set_streaming(self, on: bool) -> None:
+        """Subscribe to camera frames only while someone watches them."""
+        with self._lock:
+            if on and self._frame_sub is None and not self._stop.is_set():
+                key = self.bus.keys.frame("*")
+                self._frame_sub = self.bus.session.declare_subscriber(key, self._on_frame_sample)
+            elif not on and self._frame_sub is not None:
+                try:
+                    self._frame_sub.undeclare()
+                except Exception:   # session already closing
+                    pass
+                self._frame_sub = None
+            self.streaming = on
+
+    # -- Zenoh callbacks (Zenoh's threads: store and return) -----------------------
+
+    def _heard(self, topic: str) -> None:
+        self.heard[topic] = self.clock()
+
+    def _robot(self, rid: int) -> RobotView:
+        view = self.robots.get(rid)
+        if view is None:
+            view = self.robots[rid] = RobotView()
+        return view
+
+    def _on_poses(self, key: str, poses: FieldPoses) -> None:
+        with self._lock:
+            self.poses = poses
+            self._heard("poses")
+        self.on_poses_hook(poses)
+
+    def _on_cmd(self, key: str, cmd: WheelCommand) -> None:
+        with self._lock:
+            self._robot(cmd.robot_id).cmd = cmd
+            self._heard("cmd")
+
+    def _on_trace(self, key: str, trace: ControllerTrace) -> None:
+        with self._lock:
+            self._robot(trace.robot_id).trace = trace
+        self.on_trace_hook(trace)
+
+    def _on_truth(self, key: str, truth: RobotTruth) -> None:
+        with self._lock:
+            self._robot(truth.robot_id).truth = truth
+            self._heard("truth")
+
+    def _on_stats(self, key: str, stats: LinkStats) -> None:
+        with self._lock:
+            self.stats[stats.link] = stats
+            self._heard("radio_stats")
+
+    def _on_tx(self, key: str, tx: RadioTx) -> None:
+        if not tx.sent_ns or not tx.stamp_ns:
+            return
+        latency_ms = (tx.sent_ns - tx.stamp_ns) / 1e6
+        with self._lock:
+            for rid in tx.robot_ids:
+                view = self._robot(rid)
+                view.link = tx.link
+                view.latency_ms.append(latency_ms)
+
+    def _on_frame_sample(self, sample) -> None:
+        try:
+            frame = _frame_decoder.decode(sample.payload.to_bytes())
+        except Exception as exc:  # a bad frame must not end the subscription
+            self.bus.drops.drop(str(sample.key_expr), f"undecodable CameraFrame: {exc}")
+            return
+        with self._lock:
+            self.frames[frame.cam] = frame
+            self.cams[frame.cam] = self.clock()
+            self._heard("frame")
+        self.frame_event.set()
+
+    # -- the render thread --------------------------------------------------------
+
+    def annotate(self, frame: CameraFrame) -> np.ndarray | None:
+        """A copy of the frame with figure 3.17's overlay for every robot seen in it."""
+        raw = decode_frame(frame)
+        if raw is None:
+            return None
+        image = raw.copy()
+        with self._lock:
+            poses = self.poses
+            traces = {rid: v.trace for rid, v in self.robots.items()}
+        mm_per_px = frame.mm_per_px or (poses.mm_per_px if poses else 0.0)
+        if not mm_per_px > 0:
+            return image   # a real camera before calibration: no mapping to draw with
+        mapping = FieldToImage(frame.width, frame.height, mm_per_px)
+        for pose in (poses.robots if poses else []):
+            seen = None if pose.missing else (pose.x_mm, pose.y_mm, pose.theta_rad)
+            draw_controller_overlay(image, mapping, seen, traces.get(pose.id),
+                                    sensor_range_mm=self.sensor_range_mm,
+                                    sensor_half_angle_rad=self.sensor_half_angle_rad)
+        return image
+
+    def _render_loop(self) -> None:
+        done: dict[str, int] = {}
+        while not self._stop.is_set():
+            if not self.frame_event.wait(RENDER_WAIT_S):
+                continue
+            self.frame_event.clear()
+            with self._lock:
+                fresh = [f for cam, f in self.frames.items() if done.get(cam) != f.seq]
+            for frame in fresh:
+                done[frame.cam] = frame.seq
+                try:
+                    self._render_one(frame)
+                except Exception:   # one bad frame must not stop the live view
+                    log.exception("rendering a frame of %s failed", frame.cam)
+
+    def _render_one(self, frame: CameraFrame) -> None:
+        image = self.annotate(frame)
+        if image is None:
+            return
+        self.on_annotated(frame.cam, image, frame)
+        ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+        if ok:
+            self.on_frame(frame.cam, jpeg.tobytes())
+        thresholds = self.preview_thresholds
+        if thresholds is not None:
+            raw = decode_frame(frame)
+            ok, jpeg = cv2.imencode(".jpg", segmentation_image(raw, thresholds),
+                                    [cv2.IMWRITE_JPEG_QUALITY, PREVIEW_JPEG_QUALITY])
+            if ok:
+                self.on_preview(frame.cam, jpeg.tobytes())
+
+    # -- what the page shows ------------------------------------------------------
+
+    def raw_frame(self, cam: str | None = None) -> CameraFrame | None:
+        with self._lock:
+            if cam and cam in self.frames:
+                return self.frames[cam]
+            return next(iter(self.frames.values()), None)
+
+    def snapshot(self) -> dict:
+        """The state the page draws, as plain JSON-able data."""
+        now = self.clock()
+        with self._lock:
+            poses = self.poses
+            robots = {}
+            for rid, v in sorted(self.robots.items()):
+                lat = list(v.latency_ms)
+                robots[str(rid)] = {
+                    "id": rid, "link": v.link, "halted": v.halted,
+                    "mode": v.cmd.ctrl if v.cmd else None,
+                    "cmd": {"vl": v.cmd.vl_mm_s, "vr": v.cmd.vr_mm_s} if v.cmd else None,
+                    "truth": ({"vl": v.truth.vl_mm_s, "vr": v.truth.vr_mm_s, "x": v.truth.x_mm, "y": v.truth.y_mm,
+                               "theta": v.truth.theta_rad, "failsafe": v.truth.failsafe,
+                               "running": v.truth.running, "frames_ok": v.truth.link_frames_ok,
+                               "rejected": v.truth.link_rejected} if v.truth else None),
+                    "trace": ({f: _finite(getattr(v.trace, f)) for f in _TRACE_NUMBERS} | {"variant": v.trace.variant}
+                              if v.trace else None),
+                    "latency_ms": {"median": float(np.median(lat)), "max": max(lat)} if lat else None,
+                }
+            stats = {name: {f: getattr(s, f) for f in s.__struct_fields__} for name, s in self.stats.items()}
+            cams = sorted(self.cams)
+            heard = dict(self.heard)
+        alive = {}
+        for topic in ACTIVITY_TOPICS:
+            for role in BY_NAME[topic].publishers:
+                if topic == "frame" and not self.streaming:
+                    continue    # frames are heard only while streaming
+                seen = heard.get(topic)
+                if seen is not None or role not in alive:
+                    alive[role] = seen is not None and now - seen < ALIVE_WINDOW_S
+        field_map = None
+        if poses is not None:
+            field_map = {
+                "robots": [{"id": p.id, "x": p.x_mm, "y": p.y_mm, "theta": p.theta_rad, "missing": p.missing}
+                           for p in poses.robots],
+                "goal": {"x": poses.goal.x_mm, "y": poses.goal.y_mm, "r": poses.goal.radius_mm} if poses.goal else None,
+                "obstacles": [{"x": o.x_mm, "y": o.y_mm, "r": o.radius_mm,
+                               "contour": o.contour_mm[::max(1, len(o.contour_mm) // 40)]} for o in poses.obstacles],
+                "seq": poses.seq,
+            }
+        return {"robots": robots, "links": stats, "cams": cams, "alive": alive, "field": field_map,
+                "bus": True, "streaming": self.streaming}
+
+    # -- what the operator sends (control.py, the control plane's client) ----------
+
+    def halt(self, halt: bool, robot_ids: list[int] = ()) -> None:
+        control.send_halt(self.bus, self.bus.keys.halt(), halt=halt, robot_ids=robot_ids)
+        with self._lock:
+            targets = robot_ids or list(self.robots)
+            for rid in targets:
+                self._robot(rid).halted = halt
+
+    def goal(self, robot_id: int, x_mm: float, y_mm: float) -> None:
+        control.send_goal(self.bus, self.bus.keys.goal(robot_id), robot_id, x_mm, y_mm)
+
+    def ask(self, service: str, values: dict) -> ParamsAnswer | None:
+        """Blocks up to PARAMS_TIMEOUT_S: the web side calls it on a worker thread."""
+        key = self.bus.keys.params() if service == "planner" else self.bus.keys.vision_params()
+        return control.ask_params(self.bus, key, values, timeout_s=PARAMS_TIMEOUT_S)
+
+
+_TRACE_NUMBERS = tuple(f for f in ControllerTrace.__struct_fields__ if f not in ("seq", "stamp_ns", "robot_id", "variant", "obs_point_mm"))
+
+
+def _finite(value):
+    return value if isinstance(value, (int, float)) and math.isfinite(value) else None
+
