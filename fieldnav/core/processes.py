@@ -108,6 +108,16 @@ def _radio_flags(topology, process, run_dir):
             "--max-hz", f"{topology.rates.radio_max_hz:g}", "--stats-hz", f"{topology.rates.stats_hz:g}"]
 
 
+def _console_flags(topology, process, run_dir):
+    o = process.options
+    flags = ["--http", str(o.get("http", "127.0.0.1:8080")), "--run-dir", str(run_dir / "console"),
+             "--fps", f"{topology.rates.camera_fps:g}"]
+    for link in topology.links.values():
+        port = str(pty_path(run_dir, link.name)) if link.port == "pty" else link.port
+        flags += ["--link", f"{link.name}={port}@{link.baud}"]
+    return flags + (["--token", str(o["token"])] if "token" in o else [])
+
+
 def _cam(topology, process):
     return {"cam": [process.options.get("cam", "cam0")]}
 
@@ -140,6 +150,9 @@ PROCESS_KINDS: tuple[ProcessKind, ...] = (
     ProcessKind("radio", "fieldnav.services.radio.main:main", "frames commands into radio packets on a serial port",
                 role="radio", start_rank=60, fields=("link",), needs_link=True, flags=_radio_flags,
                 instances=lambda t, p: {"link": [p.options["link"]]}),
+    ProcessKind("console", "fieldnav.services.console.main:main",
+                "the operator console: a web page with the live view, Stop, goals, parameters, captures",
+                role="operator", start_rank=70, fields=("http", "token"), flags=_console_flags),
 )
 
 KINDS: dict[str, ProcessKind] = {k.name: k for k in PROCESS_KINDS}

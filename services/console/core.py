@@ -304,6 +304,8 @@ class ConsoleCore:
                 }
             stats = {name: {f: getattr(s, f) for f in s.__struct_fields__} for name, s in self.stats.items()}
             cams = sorted(self.cams)
+            cam_info = {cam: {"width": f.width, "height": f.height, "mm_per_px": f.mm_per_px}
+                        for cam, f in self.frames.items()}
             heard = dict(self.heard)
         alive = {}
         for topic in ACTIVITY_TOPICS:
@@ -323,7 +325,8 @@ class ConsoleCore:
                                "contour": o.contour_mm[::max(1, len(o.contour_mm) // 40)]} for o in poses.obstacles],
                 "seq": poses.seq,
             }
-        return {"robots": robots, "links": stats, "cams": cams, "alive": alive, "field": field_map,
+        return {"robots": robots, "links": stats, "cams": cams, "cam_info": cam_info, "alive": alive,
+                "field": field_map, "mm_per_px": poses.mm_per_px if poses else 0.0,
                 "bus": True, "streaming": self.streaming}
 
     # -- what the operator sends (control.py, the control plane's client) ----------
