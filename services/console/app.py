@@ -41,7 +41,7 @@ STATE_PERIOD_S = 0.1          # the camera's rate: the map and panels move with 
 TOKEN_COOKIE = "fieldnav_console_token"
 
 
-@dataclass
+@dataclass(eq=False)   # pages are kept in a set, by identity
 class Page:
     """One connected page: the newest of each thing to send, and a wake-up."""
 

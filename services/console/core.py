@@ -309,12 +309,11 @@ class ConsoleCore:
             heard = dict(self.heard)
         alive = {}
         for topic in ACTIVITY_TOPICS:
-            for role in BY_NAME[topic].publishers:
-                if topic == "frame" and not self.streaming:
-                    continue    # frames are heard only while streaming
-                seen = heard.get(topic)
-                if seen is not None or role not in alive:
-                    alive[role] = seen is not None and now - seen < ALIVE_WINDOW_S
+            if topic == "frame" and not self.streaming:
+                continue    # frames are heard only while a page watches
+            role = "/".join(BY_NAME[topic].publishers)    # the camera is field-emu or camera
+            seen = heard.get(topic)
+            alive[role] = seen is not None and now - seen < ALIVE_WINDOW_S
         field_map = None
         if poses is not None:
             field_map = {

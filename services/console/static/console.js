@@ -440,6 +440,8 @@ async function start() {
   $("camera-note").textContent = `Camera source and start/stop: ${app.info.camera_control}.`;
   refreshFiles();
   connect();
+  const planner = await (await fetch("/api/params/planner")).json();
+  if (planner.values && planner.values.navigator) $("navigator").value = planner.values.navigator;
 }
 
 start();
