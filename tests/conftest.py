@@ -32,6 +32,7 @@ ALL = "*"
 # file -> the tests that start processes, Zenoh sessions or ptys (ALL: every test in the file).
 INTEGRATION: dict[str, object] = {
     "test_live_loop.py": ALL,
+    "test_console.py": ALL,                       # the demo and the console in a headless Chromium
     "test_firmware_c.py": ALL,                    # compiles and runs the C unit tests with gcc
     "test_bus.py": {"test_good_messages_arrive_and_bad_ones_are_counted", "test_session_closes_without_hanging"},
     "test_camera_service.py": {"test_camera_service_publishes_the_file_and_survives_its_end"},

@@ -1,0 +1,236 @@
+"""The operator console in a real headless Chromium (Playwright) against the live demo.
+
+The demo topology runs with the launcher on a free router port, its console on a free
+HTTP port (demo.toml asks for port 0; the console writes its URL to its run folder).
+The test watches the emulated robot's ground truth on the bus itself, so what it
+asserts is what the robot did, not what the page says.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import shutil
+import time
+from pathlib import Path
+
+import pytest
+
+from fieldnav.apps.launcher import Launcher
+from fieldnav.core.bus import Bus, BusOptions, Latest
+from fieldnav.core.messages import RobotTruth, WheelCommand
+from fieldnav.core.topology import load_topology
+
+REPO = Path(__file__).resolve().parents[1]
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+                 "--disable-sync", "--no-first-run"]
+STILL_MM_S = 5.0          # the issue's "still": both measured wheel speeds below this
+ROBOT = 1
+
+
+def _browser_or_skip():
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        pytest.skip("the playwright package is not installed (pip install -e '.[test]')")
+    path = shutil.which("chromium") or (CHROMIUM if Path(CHROMIUM).exists() else None)
+    if path is None:
+        pytest.skip("no Chromium at /usr/bin/chromium (apt-get install -y chromium)")
+    return sync_playwright, path
+
+
+def _wait(predicate, timeout_s, period_s=0.01):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(period_s)
+    return None
+
+
+class System:
+    """The running demo, a bus session of the test's own, and the page."""
+
+    def __init__(self, launcher, bus, page, run_dir, errors):
+        self.launcher, self.bus, self.page, self.run_dir, self.errors = launcher, bus, page, run_dir, errors
+        self.truths: Latest[RobotTruth] = Latest()
+        self.cmds: Latest[WheelCommand] = Latest()
+        bus.subscribe(bus.keys.truth(ROBOT), self.truths.put)
+        bus.subscribe(bus.keys.cmd(ROBOT), self.cmds.put)
+
+    def truth(self) -> RobotTruth | None:
+        return self.truths.snapshot().get(self.bus.keys.truth(ROBOT))
+
+    def cmd(self) -> WheelCommand | None:
+        return self.cmds.snapshot().get(self.bus.keys.cmd(ROBOT))
+
+    def still(self) -> bool:
+        t = self.truth()
+        return t is not None and abs(t.vl_mm_s) < STILL_MM_S and abs(t.vr_mm_s) < STILL_MM_S
+
+    def driving(self) -> bool:
+        t = self.truth()
+        return t is not None and (abs(t.vl_mm_s) + abs(t.vr_mm_s)) / 2 > 30
+
+    def distance_to(self, x_mm, y_mm) -> float:
+        t = self.truth()
+        return math.hypot(t.x_mm - x_mm, t.y_mm - y_mm)
+
+    def api_goal(self, x_mm, y_mm) -> None:
+        response = self.page.request.post(self.page.url.split("?")[0] + "api/goal",
+                                          data={"robot": ROBOT, "x_mm": x_mm, "y_mm": y_mm})
+        assert response.ok, response.text()
+
+    def far_goal(self) -> tuple[float, float]:
+        """A goal across the field from the robot, clear of the obstacle at (-120, 0)."""
+        t = self.truth()
+        return (-650.0, 450.0) if t.x_mm > 0 else (650.0, 450.0)
+
+
+@pytest.fixture(scope="module")
+def system(tmp_path_factory):
+    sync_playwright, chromium = _browser_or_skip()
+    from conftest import free_port
+
+    run_dir = tmp_path_factory.mktemp("console-run")
+    topology = dataclasses.replace(load_topology(REPO / "deploy" / "demo.toml"),
+                                   router=f"tcp/127.0.0.1:{free_port()}")
+    url_file = run_dir / "console" / "console.url"
+    with Launcher(topology, run_dir, echo=False) as launcher, \
+            Bus("test-console", BusOptions(connect=[topology.router], mode="client")) as bus, \
+            sync_playwright() as p:
+        assert _wait(url_file.exists, 30.0, 0.1), "the console never wrote its URL"
+        browser = p.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": 1300, "height": 1000})
+            errors: list[str] = []
+            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            system = System(launcher, bus, page, run_dir / "console", errors)
+            page.goto(url_file.read_text().strip())
+            assert _wait(system.driving, 40.0, 0.05), "the robot never started driving"
+            yield system
+        finally:
+            browser.close()
+
+
+def test_page_loads_without_errors_and_the_live_view_moves(system):
+    page = system.page
+    page.wait_for_function("Number(document.getElementById('live').dataset.frames || 0) >= 3", timeout=15000)
+    first = page.locator("#live").get_attribute("src")
+    page.wait_for_function(f"document.getElementById('live').src !== {first!r}", timeout=5000)
+    assert page.locator("#live").evaluate("img => img.naturalWidth") == 640
+    assert "connected" in page.locator("#conn").inner_text()
+    assert page.locator(f"#robot-{ROBOT}").is_visible()
+    # The map draws the robot: some dark robot pixels on its canvas.
+    assert page.locator("#map").evaluate(
+        "c => { const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;"
+        " let n = 0; for (let i = 0; i < d.length; i += 4) if (d[i] < 60 && d[i+3] > 0) n++; return n; }") > 100
+    assert system.errors == []
+
+
+def test_stop_halts_the_robot_and_resume_drives_on(system):
+    page = system.page
+    goal = system.far_goal()
+    system.api_goal(*goal)
+    assert _wait(system.driving, 10.0), "the robot was not driving before Stop"
+    clicked = time.monotonic()
+    page.get_by_role("button", name="Stop all robots").click()
+    assert _wait(system.still, 3.0, 0.002), "the robot never stood still after Stop"
+    stop_s = time.monotonic() - clicked
+    print(f"\nconsole Stop: click -> wheels under {STILL_MM_S:g} mm/s in {stop_s * 1e3:.0f} ms")
+    assert stop_s < 1.0
+    # Halted until Resume: it stays still for 2 s (the planner keeps commanding on every frame).
+    held = time.monotonic()
+    while time.monotonic() - held < 2.0:
+        assert system.still(), f"the robot moved while halted: {system.truth()}"
+        time.sleep(0.02)
+    before = system.distance_to(*goal)
+    page.get_by_role("button", name="Resume", exact=True).click()
+    assert _wait(system.driving, 5.0), "the robot did not drive on after Resume"
+    assert _wait(lambda: system.distance_to(*goal) < before - 100, 10.0), "Resume did not drive on to the goal"
+    assert system.errors == []
+
+
+def _planner_dialog(page):
+    if not page.locator("#planner-dialog").evaluate("d => d.open"):
+        page.get_by_role("button", name="Controller parameters…").click()
+    page.wait_for_selector("#p-planner-fields-max_speed_mm_s", timeout=5000)
+    return page.locator("#p-planner-fields-max_speed_mm_s")
+
+
+def test_invalid_parameter_shows_the_planners_reason_and_changes_nothing(system):
+    page = system.page
+    _planner_dialog(page).fill("-5")
+    page.locator("#planner-apply").click()
+    answer = page.locator("#planner-answer")
+    page.wait_for_function("document.getElementById('planner-answer').textContent.includes('rejected')", timeout=5000)
+    assert "max_speed_mm_s" in answer.inner_text()
+    page.locator("#planner-dialog button[value=close]").click()
+    values = page.request.get(page.url.split("?")[0] + "api/params/planner").json()["values"]
+    assert values["max_speed_mm_s"] == 130.0
+
+
+def test_valid_parameter_changes_the_commanded_wheel_speeds(system):
+    page = system.page
+    system.api_goal(*system.far_goal())
+    assert _wait(lambda: (c := system.cmd()) and (c.vl_mm_s + c.vr_mm_s) / 2 > 90, 10.0), \
+        "the planner never commanded full speed before the change"
+    field = _planner_dialog(page)
+    field.fill("50")
+    page.locator("#planner-apply").click()
+    page.wait_for_function("document.getElementById('planner-answer').textContent.startsWith('applied')",
+                           timeout=5000)
+    slow = lambda: (c := system.cmd()) and c.ctrl == "drive" and 0 < (c.vl_mm_s + c.vr_mm_s) / 2 <= 52
+    assert _wait(slow, 5.0), f"the commanded speed did not drop to 50 mm/s: {system.cmd()}"
+    page.locator("#planner-answer").evaluate("e => e.textContent = ''")
+    _planner_dialog(page).fill("130")
+    page.locator("#planner-apply").click()
+    page.wait_for_function("document.getElementById('planner-answer').textContent.includes('=130')",
+                           timeout=5000)
+    page.locator("#planner-dialog button[value=close]").click()
+
+
+def test_clicking_the_map_moves_the_goal_and_the_robot_heads_there(system):
+    page = system.page
+    t = system.truth()
+    target = (-600.0, -450.0) if t.y_mm > 0 else (-600.0, 450.0)
+    u, v = page.locator("#map").evaluate(
+        f"c => {{ const [u, v] = mapGeometry(app.state).toPx({target[0]}, {target[1]});"
+        f" const r = c.getBoundingClientRect(); return [u * r.width / c.width, v * r.height / c.height]; }}")
+    before = system.distance_to(*target)
+    page.locator("#map").click(position={"x": u, "y": v})
+    assert _wait(lambda: system.distance_to(*target) < before - 150, 12.0), \
+        f"the robot did not head for the clicked point {target}: {system.truth()}"
+
+
+def test_each_capture_produces_its_file(system):
+    page = system.page
+    folder = system.run_dir
+
+    def capture(button: str) -> str:
+        page.get_by_role("button", name=button).click()
+        page.wait_for_function("document.getElementById('capture-answer').textContent.includes(':')", timeout=5000)
+        text = page.locator("#capture-answer").inner_text()
+        page.locator("#capture-answer").evaluate("e => e.textContent = ''")
+        assert page.locator("#capture-answer").get_attribute("class") != "answer bad", text
+        return text.rsplit(": ", 1)[-1]
+
+    snapshot = capture("Snapshot")
+    history = capture("Motion history")
+    movie = capture("Start movie")
+    log = capture("Start variable log")
+    time.sleep(1.5)
+    capture("Stop movie")
+    capture("Stop variable log")
+    for name, suffix in ((snapshot, ".png"), (history, ".png"), (movie, ".avi"), (log, ".csv")):
+        path = folder / name
+        assert path.suffix in (suffix, ".mp4") and path.stat().st_size > 0, name
+    assert (folder / log).read_text().count("\n") >= 5    # header and a row per decision (10 Hz)
+    link = page.locator("#files a", has_text=snapshot)
+    link.wait_for(timeout=5000)
+    response = page.request.get(page.url.split("?")[0] + f"files/{snapshot}")
+    assert response.ok and response.body()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert page.request.get(page.url.split("?")[0] + "files/..%2Fconsole.url").status == 404
+    assert system.errors == []
