@@ -184,7 +184,8 @@ def emulator_main(argv: list[str]) -> int:
     return 0
 
 
-MICRO = {"render": render_main, "planner": planner_main, "emulator": emulator_main}
+MICRO = {"render": render_main, "planner": planner_main, "emulator": emulator_main,
+         "console": lambda argv: __import__("fieldnav.apps.bench_console", fromlist=["main"]).main(argv)}
 
 
 def main(argv: list[str]) -> int:

@@ -160,7 +160,7 @@ class Capture:
             return []
         return [{"name": p.name, "bytes": p.stat().st_size}
                 for p in sorted(self.folder.iterdir(), key=lambda p: p.stat().st_mtime, reverse=True)
-                if p.is_file() and SAFE_NAME.match(p.name)]
+                if p.is_file() and SAFE_NAME.match(p.name) and p.name != "console.url"]
 
     def file(self, name: str) -> Path:
         """A file of the run folder by its bare name; LookupError for anything else."""
