@@ -40,6 +40,7 @@ RENDER_WAIT_S = 0.2           # the render thread checks for a stop this often
 LATENCY_WINDOW = 50           # capture->serial samples averaged per robot (5 s at 10 Hz)
 ALIVE_WINDOW_S = 2.0          # a process heard from within this is alive (topic activity)
 PARAMS_TIMEOUT_S = 2.0
+HALT_REPEAT_S = 1.0           # a held halt is sent again this often
 
 # False colours of the segmentation preview, BGR, by class (vision.toml's paint, brighter).
 CLASS_BGR = {"rear_patch": (60, 220, 60), "front_patch": (255, 140, 40), "goal": (0, 160, 255),
@@ -123,6 +124,11 @@ class ConsoleCore:
         self.on_poses_hook: Callable[[FieldPoses], None] = lambda poses: None
         self.on_trace_hook: Callable[[ControllerTrace], None] = lambda trace: None
         self.preview_thresholds: dict[str, dict[str, int]] | None = None
+        # The halts this console holds, repeated every HALT_REPEAT_S (control.py: a halt is a
+        # sample, so a planner or radio that restarts learns of it only from a repeat).
+        self._held_all = False
+        self._held: set[int] = set()
+        self._repeat_thread: threading.Thread | None = None
         self.streaming = False
 
     # -- lifecycle ----------------------------------------------------------------
@@ -138,13 +144,16 @@ class ConsoleCore:
         self.bus.subscribe(keys.radio_tx("*"), self._on_tx)
         self._render_thread = threading.Thread(target=self._render_loop, name="console-render", daemon=True)
         self._render_thread.start()
+        self._repeat_thread = threading.Thread(target=self._repeat_halts, name="console-halts", daemon=True)
+        self._repeat_thread.start()
         return self
 
     def close(self) -> None:
         self._stop.set()
         self.frame_event.set()
-        if self._render_thread is not None:
-            self._render_thread.join(timeout=2.0)
+        for thread in (self._render_thread, self._repeat_thread):
+            if thread is not None:
+                thread.join(timeout=2.0)
         self.set_streaming(False)
         self.bus.close()
 
@@ -333,9 +342,29 @@ class ConsoleCore:
     def halt(self, halt: bool, robot_ids: list[int] = ()) -> None:
         control.send_halt(self.bus, self.bus.keys.halt(), halt=halt, robot_ids=robot_ids)
         with self._lock:
-            targets = robot_ids or list(self.robots)
+            targets = list(robot_ids) or list(self.robots)
             for rid in targets:
                 self._robot(rid).halted = halt
+            if not robot_ids:
+                self._held_all, self._held = halt, set()
+            elif halt:
+                self._held |= set(robot_ids)
+            else:
+                if self._held_all:   # resuming some of all: hold the others by id
+                    self._held_all, self._held = False, set(self.robots)
+                self._held -= set(robot_ids)
+
+    def _repeat_halts(self) -> None:
+        while not self._stop.wait(HALT_REPEAT_S):
+            with self._lock:
+                held_all, held = self._held_all, sorted(self._held)
+            try:
+                if held_all:
+                    control.send_halt(self.bus, self.bus.keys.halt(), halt=True)
+                elif held:
+                    control.send_halt(self.bus, self.bus.keys.halt(), halt=True, robot_ids=held)
+            except Exception:   # the session is closing
+                log.debug("repeating a halt failed", exc_info=True)
 
     def goal(self, robot_id: int, x_mm: float, y_mm: float) -> None:
         control.send_goal(self.bus, self.bus.keys.goal(robot_id), robot_id, x_mm, y_mm)
