@@ -22,6 +22,8 @@ FLOORS = ["fieldnav.core", "fieldnav.services", "fieldnav.runfolder", "fieldnav.
 def floor_of(module: str) -> int | None:
     if module.startswith("fieldnav._") and not module.startswith("fieldnav.__"):   # compiled C: below everything
         return -1
+    if module == "fieldnav.services.console" or module.startswith("fieldnav.services.console."):
+        return FLOORS.index("fieldnav.apps")   # the operator's console draws with the run folder's writers
     for i, prefix in reversed(list(enumerate(FLOORS))):
         if module == prefix or module.startswith(prefix + "."):
             return i

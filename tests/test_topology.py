@@ -32,7 +32,7 @@ link = "radio0"
 def test_demo_topology_loads_and_lists_topics():
     topology = load_topology(REPO / "deploy" / "demo.toml")
     services = [p.service for p in topology.processes_for(None)]
-    assert services == ["router", "robot-emu", "field-emu", "vision", "planner", "radio"]
+    assert services == ["router", "robot-emu", "field-emu", "vision", "planner", "radio", "console"]
     keys = [k for k, _, _ in topology.topics()]
     assert {"camera/cam0/frame", "field/poses", "robot/1/cmd", "robot/1/truth", "radio/radio0/tx"} <= set(keys)
 
