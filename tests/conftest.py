@@ -34,6 +34,7 @@ INTEGRATION: dict[str, object] = {
     "test_live_loop.py": ALL,
     "test_supervision.py": ALL,
     "test_status.py": ALL,
+    "test_console.py": ALL,                       # the demo and the console in a headless Chromium
     "test_firmware_c.py": ALL,                    # compiles and runs the C unit tests with gcc
     "test_radio_scheduler.py": {"test_live_radio_sends_exit_as_a_pair_that_ends_the_emulated_robot"},
     "test_bus.py": {"test_good_messages_arrive_and_bad_ones_are_counted", "test_session_closes_without_hanging"},

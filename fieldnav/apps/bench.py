@@ -13,6 +13,7 @@ plain times per call (the best of --repeat runs), to compare runs on one machine
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
 import time
@@ -184,8 +185,13 @@ def emulator_main(argv: list[str]) -> int:
     return 0
 
 
-MICRO = {"render": render_main, "planner": planner_main, "emulator": emulator_main}
-MICRO["radio"] = lambda argv: __import__("fieldnav.apps.bench_radio", fromlist=["main"]).main(argv)
+def _own_module(module: str):
+    """A benchmark kept in a module of its own, imported only when it runs."""
+    return lambda argv: importlib.import_module(module).main(argv)
+
+
+MICRO = {"render": render_main, "planner": planner_main, "emulator": emulator_main,
+         "radio": _own_module("fieldnav.apps.bench_radio"), "console": _own_module("fieldnav.apps.bench_console")}
 
 
 def main(argv: list[str]) -> int:

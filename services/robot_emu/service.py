@@ -25,7 +25,7 @@ from fieldnav.services.robot_emu.robot import TICK_S, EmulatedRobot  # the firmw
 
 
 READ_CHUNK_BYTES = 4096
-REJECTION_COUNTERS = ("bad_crc", "bad_length", "bad_count", "truncated", "bad_ctrl")
+REJECTION_COUNTERS = ("bad_crc", "bad_length", "truncated", "bad_ctrl", "exit_unconfirmed")
 
 
 class PseudoTerminal:
