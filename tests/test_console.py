@@ -89,9 +89,8 @@ class System:
 
 
 @pytest.fixture(scope="module")
-def system(tmp_path_factory):
+def system(tmp_path_factory, free_port):
     sync_playwright, chromium = _browser_or_skip()
-    from conftest import free_port
 
     run_dir = tmp_path_factory.mktemp("console-run")
     topology = dataclasses.replace(load_topology(REPO / "deploy" / "demo.toml"),

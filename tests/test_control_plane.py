@@ -247,9 +247,8 @@ def test_the_radio_stops_a_halted_robot_and_refuses_its_drive_commands(tmp_path,
     import pty
     import tty
 
-    from fieldnav.services.radio.packet import CTRL_MODES, PREAMBLE, SYNC
+    from fieldnav.services.radio.packet import CTRL_MODES, FIRST_ENTRY_AT as entry_at
 
-    entry_at = len(PREAMBLE) + len(SYNC) + 1 + 1 + 2     # start byte, length, seq, n_robots
     ctrl_of = lambda tx: next(name for name, code in CTRL_MODES.items() if tx.data[entry_at + 1] & 0x03 == code)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     master, slave = pty.openpty()
@@ -292,6 +291,11 @@ def test_the_radio_stops_a_halted_robot_and_refuses_its_drive_commands(tmp_path,
             control.send_halt(bus, bus.keys.halt(), False)
             drive_for(1.0)
             assert "drive" in [ctrl for t, ctrl in frames if t > resumed]
+            ending = time.monotonic()          # the operator's "Exit robot program": the firmware's pair
+            control.send_halt(bus, bus.keys.halt(), True, [1], exit_program=True)
+            drive_for(0.5)
+            sent = [ctrl for t, ctrl in frames if t > ending]     # a stop may still have been under way
+            assert any(sent[i:i + 2] == ["exit", "exit"] for i in range(len(sent))), sent
     finally:
         radio.send_signal(signal.SIGTERM)
         log = radio.communicate(timeout=10)[1]

@@ -92,10 +92,14 @@ def ask_params(session, key: str, values: dict, timeout_s: float = DEFAULT_TIMEO
     return None
 
 
-def send_halt(session, key: str, halt: bool = True, robot_ids: Iterable[int] = ()) -> HaltRequest:
-    """Publish a stop (halt=True) or resume (halt=False) for robot_ids, or for every robot."""
+def send_halt(session, key: str, halt: bool = True, robot_ids: Iterable[int] = (),
+              exit_program: bool = False) -> HaltRequest:
+    """Publish a stop (halt=True) or resume (halt=False) for robot_ids, or for every robot;
+    ``exit_program`` also ends the program on those robots (only with halt=True)."""
+    if exit_program and not halt:
+        raise ValueError("exit_program needs halt=True: a robot program is ended only while halted")
     request = HaltRequest(seq=next(_seq), stamp_ns=time.time_ns(), halt=bool(halt),
-                          robot_ids=[int(r) for r in robot_ids])
+                          robot_ids=[int(r) for r in robot_ids], exit_program=bool(exit_program))
     # express: a stop must not wait in a batch behind other samples
     _session(session).put(key, encode(request), express=True, priority=zenoh.Priority.INTERACTIVE_HIGH)
     return request
@@ -155,9 +159,13 @@ class HaltState:
         self.robot_ids = tuple(robot_ids)
         self.halted: set[int] = set()
 
+    def targets(self, request: HaltRequest) -> set[int]:
+        """This service's robots a request names (all of them when it names none)."""
+        return set(self.robot_ids) if not request.robot_ids else set(request.robot_ids) & set(self.robot_ids)
+
     def apply(self, request: HaltRequest) -> set[int]:
         """Take a request; returns the robots it halted that were not halted before."""
-        targets = set(self.robot_ids) if not request.robot_ids else set(request.robot_ids) & set(self.robot_ids)
+        targets = self.targets(request)
         if request.halt:
             newly = targets - self.halted
             self.halted |= targets

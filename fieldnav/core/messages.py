@@ -203,6 +203,9 @@ class HaltRequest(msgspec.Struct, kw_only=True):
     stamp_ns: int
     halt: bool = True
     robot_ids: list[int] = msgspec.field(default_factory=list)
+    # Also end the program running on the robot (thesis 3.4's control byte): the radio
+    # sends the firmware's exit, which it obeys only as a confirmed pair of frames.
+    exit_program: bool = False
 
 
 class GoalRequest(msgspec.Struct, kw_only=True):

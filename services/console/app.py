@@ -152,12 +152,8 @@ def build_app(core: ConsoleCore, capture: Capture, settings: Settings) -> Starle
             return _json_error(400, str(exc))
         if data.get("confirm") is not True:
             return _json_error(400, "exit needs confirm: true")
-        # The firmware's exit mode (ctrl "exit") has no operator message on the bus yet
-        # (HaltRequest stops and resumes only): the console halts the robots instead.
-        core.halt(True, ids)
-        return JSONResponse({"ok": False, "halted": True,
-                             "reason": "the robot program cannot be ended from the bus yet (no control "
-                                       "message carries the firmware's exit mode); the robots are halted"})
+        core.halt(True, ids, exit_program=True)
+        return JSONResponse({"ok": True, "halted": True, "robots": ids})
 
     async def goal(request: Request) -> Response:
         try:

@@ -339,8 +339,8 @@ class ConsoleCore:
 
     # -- what the operator sends (control.py, the control plane's client) ----------
 
-    def halt(self, halt: bool, robot_ids: list[int] = ()) -> None:
-        control.send_halt(self.bus, self.bus.keys.halt(), halt=halt, robot_ids=robot_ids)
+    def halt(self, halt: bool, robot_ids: list[int] = (), exit_program: bool = False) -> None:
+        control.send_halt(self.bus, self.bus.keys.halt(), halt=halt, robot_ids=robot_ids, exit_program=exit_program)
         with self._lock:
             targets = list(robot_ids) or list(self.robots)
             for rid in targets:

@@ -110,6 +110,10 @@ def encode_frame(commands: Sequence[tuple[int, float, float, str]], seq: int) ->
     return PREAMBLE + SYNC + bytes((START_BYTE,)) + checked + crc24(checked).to_bytes(CHECK_BYTES, "big")
 
 
+# Where the first robot entry starts in a frame: preamble, sync, start byte, LEN, SEQ.
+FIRST_ENTRY_AT = len(PREAMBLE) + len(SYNC) + 1 + 1 + 1
+
+
 def frame_bytes(n_robots: int) -> int:
     """Bytes on the air for one frame addressing n_robots (PROTOCOL.md, link budget)."""
     if not 1 <= n_robots <= MAX_ROBOTS_PER_FRAME:

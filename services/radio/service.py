@@ -76,9 +76,9 @@ class SerialPort:
             self.handle = None
 
 
-def halt_stop(robot_id: int) -> WheelCommand:
-    """The stop the radio sends by itself for a halted robot (seq 0: not the planner's)."""
-    return WheelCommand(seq=0, stamp_ns=time.time_ns(), robot_id=robot_id, vl_mm_s=0.0, vr_mm_s=0.0, ctrl="stop")
+def halt_stop(robot_id: int, ctrl: str = "stop") -> WheelCommand:
+    """The stop (or exit) the radio sends by itself for a halted robot (seq 0: not the planner's)."""
+    return WheelCommand(seq=0, stamp_ns=time.time_ns(), robot_id=robot_id, vl_mm_s=0.0, vr_mm_s=0.0, ctrl=ctrl)
 
 
 def main(argv: list[str]) -> int:
@@ -108,8 +108,10 @@ def main(argv: list[str]) -> int:
 
     def on_halt(request: HaltRequest) -> None:
         with lock:
-            for rid in sorted(halts.apply(request)):
-                scheduler.offer(halt_stop(rid), time.monotonic())
+            newly = halts.apply(request)
+            ending = halts.targets(request) if request.halt and request.exit_program else set()
+            for rid in sorted(newly | ending):
+                scheduler.offer(halt_stop(rid, "exit" if rid in ending else "stop"), time.monotonic())
         arrived.set()
 
     with Bus(f"radio:{args.link}", BusOptions.from_args(args)) as bus:
