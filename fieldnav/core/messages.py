@@ -9,13 +9,56 @@ msgpack client can read them by field name (DESIGN.md §2). Every message carrie
 
 Units are in the field names: millimetres, radians (counter-clockwise from +x),
 mm/s.  The field frame has its origin at the field centre, x right, y up.
+
+Every number carries its physical range here, once, as a msgspec ``Meta`` bound
+(the ranges below): a decoder rejects a NaN, an infinity or an out-of-range value
+as a ``msgspec.ValidationError`` naming the field, so ``Bus.subscribe`` drops it
+before any service sees it. Constructing a message in code does not check (msgspec
+validates on decode only); cross-field checks live in ``__post_init__``, which
+decoding runs too.
 """
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Annotated, Literal
 
 import msgspec
+from msgspec import Meta
+
+# --- The physical ranges (one place; tests/test_bad_values.py tries each edge) ---
+POSITION_LIMIT_MM = 10_000.0     # |x|, |y| in the field frame: no field is 20 m across
+RADIUS_LIMIT_MM = 5_000.0        # goal and obstacle radii, 0 < r <= this
+# The largest wheel speed a command can ask for: the radio's velocity byte in cm/s
+# (firmware/PROTOCOL.md: ±127 cm/s). Above it a command is refused, never saturated.
+WHEEL_SPEED_LIMIT_MM_S = 1_270.0
+# Measured speeds (emulator truth, vision's estimates) may overshoot a reference.
+MEASURED_SPEED_LIMIT_MM_S = 5_000.0
+ANGLE_LIMIT_RAD = 100.0          # headings are wrapped by their senders; this only rejects garbage
+RATE_LIMIT_RAD_S = 1_000.0
+ROBOT_ID_MIN, ROBOT_ID_MAX = 1, 255   # the radio's ADDR byte; 0 is never a robot
+IMAGE_SIDE_LIMIT_PX = 10_000
+LARGE = 1e9                      # a finite bound for diagnostic numbers with no physical range
+# A stamp may be this far ahead of the receiver's clock (clock skew between hosts);
+# a later one is dropped (Bus.subscribe), or a phantom would outlive its sender.
+FUTURE_STAMP_LIMIT_S = 1.0
+
+Mm = Annotated[float, Meta(ge=-POSITION_LIMIT_MM, le=POSITION_LIMIT_MM)]
+RadiusMm = Annotated[float, Meta(gt=0.0, le=RADIUS_LIMIT_MM)]
+WheelMmS = Annotated[float, Meta(ge=-WHEEL_SPEED_LIMIT_MM_S, le=WHEEL_SPEED_LIMIT_MM_S)]
+MeasuredMmS = Annotated[float, Meta(ge=-MEASURED_SPEED_LIMIT_MM_S, le=MEASURED_SPEED_LIMIT_MM_S)]
+Rad = Annotated[float, Meta(ge=-ANGLE_LIMIT_RAD, le=ANGLE_LIMIT_RAD)]
+RadS = Annotated[float, Meta(ge=-RATE_LIMIT_RAD_S, le=RATE_LIMIT_RAD_S)]
+RobotId = Annotated[int, Meta(ge=ROBOT_ID_MIN, le=ROBOT_ID_MAX)]
+Seq = Annotated[int, Meta(ge=0)]
+StampNs = Annotated[int, Meta(ge=0)]
+Fraction = Annotated[float, Meta(ge=0.0, le=1.0)]
+Finite = Annotated[float, Meta(ge=-LARGE, le=LARGE)]
+NonNegative = Annotated[float, Meta(ge=0.0, le=LARGE)]
+MmPerPx = Annotated[float, Meta(ge=0.0, le=1_000.0)]
+Pixels = Annotated[int, Meta(ge=1, le=IMAGE_SIDE_LIMIT_PX)]
+Count = Annotated[int, Meta(ge=0)]
+Name = Annotated[str, Meta(max_length=64)]
+Point = Annotated[list[Mm], Meta(min_length=2, max_length=2)]
 
 # Command control meanings shared by planner, radio packet and firmware
 # (thesis 3.4: "the control byte can ask the robot program to stop"): the modes of
@@ -27,70 +70,75 @@ Ctrl = Literal["drive", "stop", "exit"]
 class CameraFrame(msgspec.Struct, kw_only=True):
     """One overhead camera image, BGR, 8 bits per channel, row-major."""
 
-    seq: int
-    stamp_ns: int
-    cam: str
-    width: int
-    height: int
+    seq: Seq
+    stamp_ns: StampNs
+    cam: Name
+    width: Pixels
+    height: Pixels
     data: bytes
-    encoding: str = "bgr8"
+    encoding: Literal["bgr8"] = "bgr8"
     # Known scale of an emulated orthographic camera; 0 when unknown (real camera).
-    mm_per_px: float = 0.0
+    mm_per_px: MmPerPx = 0.0
     # Seconds since the emulated scene started (moving obstacles); 0 for a real camera.
-    scene_time_s: float = 0.0
+    scene_time_s: NonNegative = 0.0
+
+    def __post_init__(self) -> None:
+        if len(self.data) != self.width * self.height * 3:
+            raise ValueError(f"CameraFrame: data holds {len(self.data)} bytes, "
+                             f"not {self.width} x {self.height} x 3")
 
 
 class RobotPose(msgspec.Struct, kw_only=True):
-    id: int
-    x_mm: float
-    y_mm: float
-    theta_rad: float
-    confidence: float = 1.0
+    id: RobotId
+    x_mm: Mm
+    y_mm: Mm
+    theta_rad: Rad
+    confidence: Fraction = 1.0
     # A robot that the frame did not show is reported missing, never as a stale pose.
     missing: bool = False
-    vx_mm_s: float = 0.0
-    vy_mm_s: float = 0.0
-    omega_rad_s: float = 0.0
+    vx_mm_s: MeasuredMmS = 0.0
+    vy_mm_s: MeasuredMmS = 0.0
+    omega_rad_s: RadS = 0.0
 
 
 class Goal(msgspec.Struct, kw_only=True):
-    x_mm: float
-    y_mm: float
-    radius_mm: float = 30.0
+    x_mm: Mm
+    y_mm: Mm
+    radius_mm: RadiusMm = 30.0
 
 
 class Obstacle(msgspec.Struct, kw_only=True):
     """An obstacle as seen: centroid, equivalent radius and outer contour (field mm)."""
 
-    x_mm: float
-    y_mm: float
-    radius_mm: float
-    contour_mm: list[list[float]] = msgspec.field(default_factory=list)
+    x_mm: Mm
+    y_mm: Mm
+    radius_mm: RadiusMm
+    contour_mm: list[Point] = msgspec.field(default_factory=list)
 
 
 class FieldPoses(msgspec.Struct, kw_only=True):
     """What vision saw in one frame (key ``field/poses``)."""
 
-    seq: int
-    stamp_ns: int
-    cam: str = "cam0"
+    seq: Seq
+    stamp_ns: StampNs
+    cam: Name = "cam0"
     robots: list[RobotPose] = msgspec.field(default_factory=list)
     goal: Goal | None = None
     obstacles: list[Obstacle] = msgspec.field(default_factory=list)
-    mm_per_px: float = 0.0
+    mm_per_px: MmPerPx = 0.0
     # Vision's processing time for this frame, so downstream can budget latency.
-    process_ns: int = 0
+    process_ns: Count = 0
     valid: bool = True
 
 
 class WheelCommand(msgspec.Struct, kw_only=True):
     """Wheel velocity references for one robot (key ``robot/<id>/cmd``)."""
 
-    seq: int
-    stamp_ns: int
-    robot_id: int
-    vl_mm_s: float
-    vr_mm_s: float
+    seq: Seq
+    stamp_ns: StampNs
+    robot_id: RobotId
+    vl_mm_s: WheelMmS
+    vr_mm_s: WheelMmS
     ctrl: Ctrl = "drive"
     valid: bool = True
 
@@ -102,74 +150,74 @@ class ControllerTrace(msgspec.Struct, kw_only=True):
     Angles are radians, counter-clockwise positive (the thesis drew clockwise).
     """
 
-    seq: int
-    stamp_ns: int
-    robot_id: int
-    variant: str = ""
-    goal_fr: float = 0.0
-    goal_ftheta: float = 0.0
-    obs_fr: float = 0.0
-    obs_ftheta: float = 0.0
-    goal_dist_mm: float = 0.0
-    obs_dist_mm: float = math.inf
-    theta_dtg_rad: float = 0.0
-    theta_oa_rad: float = 0.0
-    weight_oa: float = 0.0
-    weight_gtr: float = 1.0
-    theta_ref_rad: float = 0.0
-    v_mm_s: float = 0.0
-    vl_mm_s: float = 0.0
-    vr_mm_s: float = 0.0
-    obs_point_mm: list[float] | None = None
+    seq: Seq
+    stamp_ns: StampNs
+    robot_id: RobotId
+    variant: Name = ""
+    goal_fr: Finite = 0.0
+    goal_ftheta: Finite = 0.0
+    obs_fr: Finite = 0.0
+    obs_ftheta: Finite = 0.0
+    goal_dist_mm: NonNegative = 0.0
+    obs_dist_mm: Annotated[float, Meta(ge=0.0)] = math.inf   # inf: no obstacle in sight
+    theta_dtg_rad: Rad = 0.0
+    theta_oa_rad: Rad = 0.0
+    weight_oa: Finite = 0.0
+    weight_gtr: Finite = 1.0
+    theta_ref_rad: Rad = 0.0
+    v_mm_s: WheelMmS = 0.0
+    vl_mm_s: WheelMmS = 0.0
+    vr_mm_s: WheelMmS = 0.0
+    obs_point_mm: Point | None = None
 
 
 class RobotTruth(msgspec.Struct, kw_only=True):
     """Emulator ground truth (key ``robot/<id>/truth``); wheel speeds are measured."""
 
-    seq: int
-    stamp_ns: int
-    robot_id: int
-    x_mm: float
-    y_mm: float
-    theta_rad: float
-    vl_mm_s: float
-    vr_mm_s: float
+    seq: Seq
+    stamp_ns: StampNs
+    robot_id: RobotId
+    x_mm: Mm
+    y_mm: Mm
+    theta_rad: Rad
+    vl_mm_s: MeasuredMmS
+    vr_mm_s: MeasuredMmS
     # Firmware state, for diagnosis: references it is tracking and its error counters.
-    ref_vl_mm_s: float = 0.0
-    ref_vr_mm_s: float = 0.0
+    ref_vl_mm_s: WheelMmS = 0.0
+    ref_vr_mm_s: WheelMmS = 0.0
     failsafe: bool = False
     running: bool = True
     # The firmware parser's counters: frames accepted, and frames rejected by reason.
-    link_frames_ok: int = 0
-    link_rejected: dict[str, int] = msgspec.field(default_factory=dict)
+    link_frames_ok: Count = 0
+    link_rejected: dict[Name, Count] = msgspec.field(default_factory=dict)
 
 
 class RadioTx(msgspec.Struct, kw_only=True):
     """The bytes a radio put on the air (key ``radio/<link>/tx``)."""
 
-    seq: int
-    stamp_ns: int
-    link: str
-    data: bytes
+    seq: Seq
+    stamp_ns: StampNs
+    link: Name
+    data: Annotated[bytes, Meta(max_length=4096)]
     # Wall-clock time at which the bytes were written to the serial port.
-    sent_ns: int = 0
-    robot_ids: list[int] = msgspec.field(default_factory=list)
+    sent_ns: StampNs = 0
+    robot_ids: list[RobotId] = msgspec.field(default_factory=list)
 
 
 class LinkStats(msgspec.Struct, kw_only=True):
     """Radio link statistics (key ``radio/<link>/stats``)."""
 
-    seq: int
-    stamp_ns: int
-    link: str
-    bytes_per_s: float = 0.0
-    frames_per_s: float = 0.0
-    frames_sent: int = 0
-    commands_dropped: int = 0
+    seq: Seq
+    stamp_ns: StampNs
+    link: Name
+    bytes_per_s: NonNegative = 0.0
+    frames_per_s: NonNegative = 0.0
+    frames_sent: Count = 0
+    commands_dropped: Count = 0
     port_open: bool = False
     # Frame capture to bytes written on the port, over the stats window.
-    latency_ms_p50: float = 0.0
-    latency_ms_p99: float = 0.0
+    latency_ms_p50: Finite = 0.0
+    latency_ms_p99: Finite = 0.0
 
 
 class ParamsChange(msgspec.Struct, kw_only=True):
@@ -179,16 +227,19 @@ class ParamsChange(msgspec.Struct, kw_only=True):
     navigator; for vision, threshold names (fieldnav/data/vision.toml). Sent as a Zenoh
     query; the service replies with a ``ParamsAnswer``."""
 
-    seq: int
-    stamp_ns: int
-    values: dict[str, bool | int | float | str] = msgspec.field(default_factory=dict)
+    seq: Seq
+    stamp_ns: StampNs
+    values: dict[Name, bool | int | float | str] = msgspec.field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        _check_finite_values(self.values)
 
 
 class ParamsAnswer(msgspec.Struct, kw_only=True):
     """A service's reply to a ``ParamsChange``: applied as a whole, or rejected with the reason."""
 
-    seq: int                 # the request's seq
-    stamp_ns: int
+    seq: Seq                 # the request's seq
+    stamp_ns: StampNs
     service: str
     applied: bool
     reason: str = ""         # why not, naming the parameter, when rejected
@@ -199,20 +250,28 @@ class HaltRequest(msgspec.Struct, kw_only=True):
     """Operator's stop (key ``control/halt``): ``halt`` true stops the robots and keeps them
     stopped until a request with ``halt`` false resumes them. No ids: every robot."""
 
-    seq: int
-    stamp_ns: int
+    seq: Seq
+    stamp_ns: StampNs
     halt: bool = True
-    robot_ids: list[int] = msgspec.field(default_factory=list)
+    robot_ids: list[RobotId] = msgspec.field(default_factory=list)
 
 
 class GoalRequest(msgspec.Struct, kw_only=True):
     """A new target for one robot (key ``robot/<id>/goal``), set by the console or a script."""
 
-    seq: int
-    stamp_ns: int
-    robot_id: int
-    x_mm: float
-    y_mm: float
+    seq: Seq
+    stamp_ns: StampNs
+    robot_id: RobotId
+    x_mm: Mm
+    y_mm: Mm
+
+
+def _check_finite_values(values: dict) -> None:
+    """Parameter values are checked against their own table by the service; here only
+    that no number is NaN or infinite (a NaN passes every ``<`` test a service makes)."""
+    for name, value in values.items():
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ValueError(f"values.{name}: {value!r} is not a finite number")
 
 
 def _encode_extra(value):
