@@ -1,33 +1,43 @@
 """The Zenoh side of every service: sessions, typed publishers, checked subscribers.
 
 Services are thin shells around pure algorithms; this module is the shell's wiring.
-A subscriber decodes each sample strictly, checks it (validity flag, freshness of its
-``stamp_ns``) and hands only good messages on; anything else is dropped with a
-counted, rate-limited log line naming the key and the reason, never a crash.
+A subscriber decodes each sample strictly, checks it (the physical ranges declared in
+messages.py, validity flag, freshness of its ``stamp_ns`` and that it is not from the
+future) and hands only good messages on; anything else is dropped with a counted,
+rate-limited log line naming the key and the reason, never a crash. A handler that
+raises is counted and logged the same way: one bad message never ends a service.
+
+With ``--role`` and ``--keys`` a process authenticates as its role (TLS with mutual
+authentication, user/password) and the router enforces the access rules generated
+from the topic table (fieldnav/core/access.py).
 """
 from __future__ import annotations
 
 import argparse
 import json
 import logging
+import re
 import threading
 import time
 from collections import Counter
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable, Generic, TypeVar
 
 import msgspec
 import zenoh
 
+from fieldnav.core.access import Credentials, KeysError, security_config
 from fieldnav.core.keys import Keys
-from fieldnav.core.messages import decoder, encode
+from fieldnav.core.messages import FUTURE_STAMP_LIMIT_S, decoder, encode
 from fieldnav.core.topics import topic_of
 
 log = logging.getLogger("fieldnav.core.bus")
 
 M = TypeVar("M", bound=msgspec.Struct)
 
-DROP_LOG_INTERVAL_S = 2.0  # at most one log line per key and reason this often
+DROP_LOG_INTERVAL_S = 2.0  # at most one log line per key and reason class this often
+FUTURE_STAMP_LIMIT_NS = int(FUTURE_STAMP_LIMIT_S * 1e9)
 
 
 @dataclass
@@ -39,12 +49,16 @@ class BusOptions:
     mode: str = "peer"
     namespace: str = ""
     multicast_scouting: bool = False
+    # Who this process is on a secured bus, and the folder holding its credentials
+    # (fieldnav keys init); both None on an open bus.
+    role: str | None = None
+    keys_dir: str | None = None
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> "BusOptions":
         return cls(connect=list(args.connect or []), listen=list(args.listen or []),
                    mode=args.mode, namespace=args.ns,
-                   multicast_scouting=args.scouting)
+                   multicast_scouting=args.scouting, role=args.role, keys_dir=args.keys)
 
 
 def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
@@ -59,6 +73,10 @@ def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
                        help="namespace prefix for every key (NAME/field/poses, ...)")
     group.add_argument("--scouting", action="store_true",
                        help="enable multicast scouting (off by default: endpoints are explicit)")
+    group.add_argument("--role", metavar="ROLE",
+                       help="authenticate as this role (fieldnav/core/access.py ROLES); needs --keys")
+    group.add_argument("--keys", metavar="DIR",
+                       help="folder of certificates and passwords (fieldnav keys init DIR)")
 
 
 def resolve_mode(args: argparse.Namespace) -> None:
@@ -74,11 +92,28 @@ def zenoh_config(options: BusOptions) -> zenoh.Config:
         config.insert_json5("connect/endpoints", json.dumps(options.connect))
     if options.listen:
         config.insert_json5("listen/endpoints", json.dumps(options.listen))
+    if (options.role is None) != (options.keys_dir is None):
+        raise KeysError("--role and --keys go together (a role's credentials are in the keys folder)")
+    if options.role is not None:
+        credentials = Credentials(options.role, Path(options.keys_dir))
+        for path, value in security_config(credentials, router=options.mode == "router",
+                                           namespace=options.namespace).items():
+            config.insert_json5(path, json.dumps(value))
     return config
 
 
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|\bnan\b|\binf\b")
+
+
+def reason_class(reason: str) -> str:
+    """A drop reason without its numbers: 'stale: 512 ms old' and 'stale: 513 ms old' are
+    one class, so a flood of them is counted and logged as one."""
+    return _NUMBER.sub("#", reason)
+
+
 class DropLog:
-    """Counts dropped inputs by (key, reason) and logs them without flooding."""
+    """Counts dropped inputs by (key, reason class) and logs them without flooding: at
+    most one line per key and class every DROP_LOG_INTERVAL_S, whatever the numbers."""
 
     def __init__(self, service: str) -> None:
         self.service = service
@@ -86,16 +121,25 @@ class DropLog:
         self._last_log: dict[tuple[str, str], float] = {}
         self._lock = threading.Lock()
 
-    def drop(self, key: str, reason: str) -> None:
+    def drop(self, key: str, reason: str, exc: BaseException | None = None) -> bool:
+        """Counts one drop; True when this one was also logged (not rate-limited away)."""
         now = time.monotonic()
+        cls = (key, reason_class(reason))
         with self._lock:
-            self.counts[(key, reason)] += 1
-            count = self.counts[(key, reason)]
-            last = self._last_log.get((key, reason), -1e9)
+            self.counts[cls] += 1
+            count = self.counts[cls]
+            last = self._last_log.get(cls, -1e9)
             if now - last < DROP_LOG_INTERVAL_S:
-                return
-            self._last_log[(key, reason)] = now
-        log.warning("%s: dropped input on %s: %s (%d so far)", self.service, key, reason, count)
+                return False
+            self._last_log[cls] = now
+        log.warning("%s: dropped input on %s: %s (%d of this kind so far)", self.service, key, reason[:300], count,
+                    exc_info=exc)
+        return True
+
+    def failed(self, where: str, exc: BaseException) -> None:
+        """A handler or loop step that raised: counted and logged like a drop (with its
+        traceback, rate-limited alike), so the service goes on with the next input."""
+        self.drop(where, f"{type(exc).__name__} in handler: {exc}", exc)
 
     def total(self) -> int:
         with self._lock:
@@ -135,6 +179,8 @@ class Bus:
     def __enter__(self) -> "Bus":
         try:
             self._session = zenoh.open(zenoh_config(self.options))
+        except KeysError as exc:
+            raise RuntimeError(f"{self.service}: {exc}") from None
         except zenoh.ZError as exc:
             raise RuntimeError(f"{self.service}: cannot open a Zenoh session "
                                f"(connect={self.options.connect}, listen={self.options.listen}): {exc}") from None
@@ -172,8 +218,10 @@ class Bus:
         """Calls on_message(key, message) for every good message on key (may be a wildcard),
         decoded as the type the topic table gives for that key.
 
-        Drops, with a counted reason: undecodable bytes, messages flagged invalid, and
-        messages whose stamp_ns is older than max_age_s by the clock passed in.
+        Drops, with a counted reason: undecodable bytes and values outside the ranges
+        messages.py declares, messages flagged invalid, messages stamped more than
+        FUTURE_STAMP_LIMIT_S ahead of the clock passed in, and (with max_age_s) those
+        older than that. A handler that raises is counted too; the session goes on.
         """
         message_type = self.message_type(key)
         decode = decoder(message_type).decode
@@ -189,15 +237,18 @@ class Bus:
             if getattr(message, "valid", True) is False:
                 self.drops.drop(sample_key, "flagged invalid by its sender")
                 return
-            if max_age_ns is not None:
-                age_ns = clock_ns() - message.stamp_ns
-                if age_ns > max_age_ns:
-                    self.drops.drop(sample_key, f"stale: {age_ns / 1e6:.0f} ms old (limit {max_age_s * 1e3:.0f} ms)")
-                    return
+            age_ns = clock_ns() - message.stamp_ns
+            if age_ns < -FUTURE_STAMP_LIMIT_NS:
+                self.drops.drop(sample_key, f"from the future: stamped {-age_ns / 1e9:.1f} s ahead "
+                                            f"(limit {FUTURE_STAMP_LIMIT_S:g} s)")
+                return
+            if max_age_ns is not None and age_ns > max_age_ns:
+                self.drops.drop(sample_key, f"stale: {age_ns / 1e6:.0f} ms old (limit {max_age_s * 1e3:.0f} ms)")
+                return
             try:
                 on_message(sample_key, message)
-            except Exception:  # a bug in a handler must be visible but must not kill the session thread
-                log.exception("%s: handler for %s failed", self.service, sample_key)
+            except Exception as exc:  # a bug in a handler must be visible but must not kill the session thread
+                self.drops.failed(sample_key, exc)
 
         self._subscribers.append(self.session.declare_subscriber(key, callback))
 
