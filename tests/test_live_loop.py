@@ -202,8 +202,9 @@ def test_two_host_topology_runs_as_two_launchers(tmp_path, free_port):
     the robot emulator gets its bytes over Zenoh from radio/radio0/tx, and the robot drives."""
     port = free_port()
     text = (REPO / "deploy" / "two-hosts.toml").read_text()
-    text = text.replace("tcp/10.0.0.5:7447", f"tcp/127.0.0.1:{port}").replace("tcp/0.0.0.0:7447", f"tcp/127.0.0.1:{port}")
+    text = text.replace("tls/10.0.0.5:7447", f"tls/127.0.0.1:{port}").replace("tls/0.0.0.0:7447", f"tls/127.0.0.1:{port}")
     text = text.replace('scene = "../scenes/demo.toml"', f'scene = "{REPO / "scenes" / "demo.toml"}"')
+    text = text.replace("[security]\n", f'[security]\nkeys = "{tmp_path / "keys"}"\n')
     topo = tmp_path / "two-hosts.toml"
     topo.write_text(text)
     launchers = []
@@ -215,8 +216,9 @@ def test_two_host_topology_runs_as_two_launchers(tmp_path, free_port):
                  "--run-dir", str(tmp_path / host), "--quiet"], stderr=subprocess.DEVNULL))
             if host == "field-pc":
                 from fieldnav.apps.launcher import endpoint_host_port, wait_for_port
-                assert wait_for_port(*endpoint_host_port(f"tcp/127.0.0.1:{port}"), timeout_s=15)
-        with Bus("test", BusOptions(connect=[f"tcp/127.0.0.1:{port}"], mode="client")) as bus:
+                assert wait_for_port(*endpoint_host_port(f"tls/127.0.0.1:{port}"), timeout_s=15)
+        with Bus("test", BusOptions(connect=[f"tls/127.0.0.1:{port}"], mode="client",
+                                    role="observer", keys_dir=str(tmp_path / "keys"))) as bus:
             bus.subscribe(bus.keys.truth(1), truths.put)
             moving = lambda: (t := truths.snapshot().get("robot/1/truth")) and (t.vl_mm_s + t.vr_mm_s) / 2 > 40
             assert _wait(moving, 40.0), "the robot never drove: bytes did not cross from the radio to the emulator"

@@ -19,6 +19,7 @@ TOOLS = {
     "detect": ("fieldnav.services.vision.tools.detect:main", "detect robots, goal and obstacles in one image"),
     "scenario": ("fieldnav.apps.scenario:main", "run thesis experiments in the lockstep runner; report"),
     "bench": ("fieldnav.apps.bench:main", "benchmarks (vision, lockstep, render, planner, emulator)"),
+    "keys": ("fieldnav.apps.keys:main", "`keys init DIR`: CA, per-role certificates and passwords for a secured bus"),
 }
 
 # What a service's subcommand does besides running the service.

@@ -9,7 +9,6 @@ limit passes; exits 0 only if the goal was reached without a collision.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import queue
 import socket
@@ -29,7 +28,10 @@ from fieldnav.runfolder.recorder import RunRecorder
 from fieldnav.core.outcomes import RobotJudge
 from fieldnav.core.scene import load_scene
 from fieldnav.core.topics import OBSERVER, subscribed_by
-from fieldnav.core.topology import TopologyError, load_topology
+from fieldnav.core.topology import Topology, TopologyError, load_topology
+from fieldnav.core.access import KeysError
+from fieldnav.apps.keys import ensure_topology_keys
+from fieldnav.apps.launcher import endpoint_host_port, with_overrides
 from fieldnav.core.world import clearance_mm
 
 STARTUP_TIMEOUT_S = 30.0    # the first ground truth must arrive within this long
@@ -121,9 +123,28 @@ def _firmware_link(truth: RobotTruth | None) -> dict | None:
     return None if truth is None else {"frames_ok": truth.link_frames_ok, "rejected": truth.link_rejected}
 
 
-def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, echo: bool) -> dict:
+def demo_topology(topology_path: Path, connect: str | None = None, listen: str | None = None,
+                  namespace: str | None = None) -> Topology:
+    """The topology as the demo runs it: on a free loopback port (keeping the router's
+    tcp/ or tls/ scheme) unless --connect/--listen say where, with --ns applied."""
     topology = load_topology(topology_path)
-    topology = dataclasses.replace(topology, router=f"tcp/127.0.0.1:{free_tcp_port()}")
+    if not connect and not listen:
+        scheme = topology.router.split("/", 1)[0]
+        connect = f"{scheme}/127.0.0.1:{free_tcp_port()}"
+        listen = connect
+    elif listen and not connect:
+        host, port = endpoint_host_port(listen)
+        connect = f"{listen.split('/', 1)[0]}/{'127.0.0.1' if host in ('0.0.0.0', '::') else host}:{port}"
+    elif connect and not listen:
+        listen = connect
+    return with_overrides(topology, connect, listen, namespace)
+
+
+def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, echo: bool,
+             connect: str | None = None, listen: str | None = None, namespace: str | None = None) -> dict:
+    topology = demo_topology(topology_path, connect, listen, namespace)
+    ensure_topology_keys(topology)
+    security = topology.security
     scene = load_scene(topology.scene)
     robots = {r.id: RobotJudge(r.id, r.goal_mm or scene.goal, 0.0 if r.goal_mm else scene.goal_radius_mm)
               for r in topology.robots}
@@ -140,7 +161,9 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
     last_truth: dict[int, RobotTruth] = {}
 
     with Launcher(topology, out_dir, echo=echo) as launcher, \
-            Bus("demo", BusOptions(connect=[topology.router], mode="client", namespace=topology.namespace)) as bus:
+            Bus("demo", BusOptions(connect=[topology.router], mode="client", namespace=topology.namespace,
+                                   role=OBSERVER if security else None,
+                                   keys_dir=str(security.keys) if security else None)) as bus:
         watcher.subscribe(bus)
         started = time.monotonic()
         next_progress = started
@@ -232,12 +255,17 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--out", help="run folder (default: runs/demo-<date-time>)")
     parser.add_argument("--time-limit", type=float, help="seconds (default: the scene's time_limit_s)")
     parser.add_argument("--verbose", action="store_true", help="echo every process's log lines")
+    parser.add_argument("--connect", metavar="ENDPOINT",
+                        help="the router's endpoint as the processes reach it (default: a free loopback port)")
+    parser.add_argument("--listen", metavar="ENDPOINT",
+                        help="where the router listens (tls/HOST:PORT for a secured topology)")
+    parser.add_argument("--ns", metavar="NAME", help="namespace for every key (overrides the topology's)")
     args = parser.parse_args(argv)
     out = Path(args.out or f"runs/demo-{datetime.now():%Y%m%d-%H%M%S}").resolve()
     try:
         summary = run_demo(Path(args.topology) if args.topology else default_topology_path(), out,
-                           args.time_limit, args.verbose)
-    except TopologyError as exc:
+                           args.time_limit, args.verbose, args.connect, args.listen, args.ns)
+    except (TopologyError, KeysError, RuntimeError) as exc:
         print(f"fieldnav demo: {exc}", file=sys.stderr)
         return 2
     print(json.dumps({k: v for k, v in summary.items() if k not in ("files", "robots")}, indent=2))

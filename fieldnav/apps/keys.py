@@ -109,6 +109,20 @@ def ensure_keys(folder: Path, hosts: list[str] = ()) -> bool:
     return True
 
 
+def ensure_topology_keys(topology) -> bool:
+    """A secured topology's keys, created on first use (``fieldnav up``, ``fieldnav demo``),
+    the router's certificate naming every host of the topology and the router's address."""
+    if topology.security is None:
+        return False
+    from fieldnav.apps.launcher import endpoint_host_port   # only for secured topologies
+    hosts = [*topology.hosts.values(), endpoint_host_port(topology.router)[0]]
+    created = ensure_keys(topology.security.keys, [h for h in hosts if h not in ("0.0.0.0", "::")])
+    if created:
+        print(f"fieldnav: created keys for {topology.name} in {topology.security.keys} "
+              f"(copy this folder to the topology's other hosts)", file=sys.stderr, flush=True)
+    return created
+
+
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fieldnav keys", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)

@@ -19,6 +19,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from fieldnav.apps.keys import ensure_topology_keys
 from fieldnav.core.lifecycle import stop_event_on_signals
 from fieldnav.core.processes import command_line
 from fieldnav.core.topics import topic_of
@@ -97,6 +98,7 @@ class Launcher:
 
     def start(self) -> None:
         (self.run_dir / "logs").mkdir(parents=True, exist_ok=True)
+        ensure_topology_keys(self.topology)
         for process in self.topology.processes_for(self.host):
             argv = command_line(self.topology, process, self.run_dir)
             log_path = self.run_dir / "logs" / f"{process.label.replace(':', '-')}.log"

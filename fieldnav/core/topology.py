@@ -7,6 +7,7 @@ explicit command-line flags here, so each service also runs alone with the same 
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -46,6 +47,20 @@ class Robot:
 
 
 @dataclass(frozen=True)
+class Security:
+    """A secured bus ([security]): every process authenticates as its role with the
+    credentials in ``keys`` (fieldnav keys init), the router enforces the access rules."""
+
+    keys: Path
+
+
+def default_keys_dir(name: str) -> Path:
+    """Outside any checkout, so keys are never committed: ~/.local/share/fieldnav/keys/<name>."""
+    data_home = Path(os.environ.get("XDG_DATA_HOME") or Path.home() / ".local" / "share")
+    return data_home / "fieldnav" / "keys" / name
+
+
+@dataclass(frozen=True)
 class Process:
     service: str
     host: str
@@ -70,6 +85,7 @@ class Topology:
     robots: tuple[Robot, ...]
     processes: tuple[Process, ...]
     hosts: dict[str, str] = field(default_factory=dict)
+    security: Security | None = None
 
     def robots_on(self, link: str) -> list[int]:
         return [r.id for r in self.robots if r.link == link]
@@ -109,7 +125,8 @@ def _combinations(placeholders: tuple[str, ...], instances: dict[str, list[str]]
 
 def parse_topology(data: dict, source: Path) -> Topology:
     top = Table(data, str(source), error=TopologyError)
-    top.check_known({"name", "namespace", "router", "scene", "rates", "links", "robots", "processes", "hosts"})
+    top.check_known({"name", "namespace", "router", "scene", "rates", "links", "robots", "processes", "hosts",
+                     "security"})
     base = source.parent
 
     r = top.table("rates", {})
@@ -135,7 +152,7 @@ def parse_topology(data: dict, source: Path) -> Topology:
     robots = []
     for t in top.tables("robots"):
         t.check_known({"id", "link", "goal_mm"})
-        rid = t.integer("id", min=0, max=250)
+        rid = t.integer("id", min=1, max=250)   # 0 is never a robot (messages.ROBOT_ID_MIN)
         link = t.string("link")
         if link not in links:
             raise t.fail(t.name("link"), f"no link named {link!r} (links: {', '.join(links) or 'none'})")
@@ -196,8 +213,24 @@ def parse_topology(data: dict, source: Path) -> Topology:
     if len(routers) > 1:
         raise top.fail(routers[1].where, "only one router per topology")
 
+    name = top.string("name", source.stem)
+    security = None
+    if top.has("security"):
+        sec = top.table("security")
+        sec.check_known({"keys"})
+        keys = Path(os.path.expanduser(sec.string("keys"))) if sec.has("keys") else default_keys_dir(name)
+        security = Security(keys=(base / keys).resolve() if not keys.is_absolute() else keys)
+        router_endpoint = top.string("router", "tcp/127.0.0.1:7447")
+        if not router_endpoint.startswith("tls/"):
+            raise top.fail("router", f"a secured topology's router must be a tls/HOST:PORT endpoint, "
+                                     f"got {router_endpoint!r}")
+        for p in processes:
+            if p.service == "router" and not str(p.options.get("listen", "tls/")).startswith("tls/"):
+                raise top.fail(f"{p.where}.listen", f"a secured topology's router listens on TLS only "
+                                                    f"(tls/HOST:PORT), got {p.options['listen']!r}")
+
     return Topology(
-        name=top.string("name", source.stem),
+        name=name,
         source=source,
         namespace=top.string("namespace", ""),
         router=top.string("router", "tcp/127.0.0.1:7447"),
@@ -207,6 +240,7 @@ def parse_topology(data: dict, source: Path) -> Topology:
         robots=tuple(robots),
         processes=tuple(processes),
         hosts=hosts,
+        security=security,
     )
 
 
