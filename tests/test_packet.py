@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import io
+import math
 import json
 import re
 import sys
@@ -42,7 +43,10 @@ def test_units_switch_to_cm_per_s_when_a_wheel_exceeds_127_mm_s():
     assert encode_velocities(127.4, 0) == (0, 127, 0)
     assert encode_velocities(127.5, 0) == (0x80, 13, 0)      # rounds to 128 mm/s: cm/s
     assert encode_velocities(300, -24) == (0x80, 30, -2)
-    assert encode_velocities(-5000, 1271) == (0x80, -127, 127)  # saturated
+    assert encode_velocities(-1270, 1270) == (0x80, -127, 127)  # the link's largest speeds
+    for beyond in ((-5000, 0), (0, 1271), (math.nan, 0), (0, math.inf), (1e300, 1e300)):
+        with pytest.raises(ValueError):                         # refused, never saturated
+            encode_velocities(*beyond)
     assert encode_velocities(-0.5, 0.5) == (0, -1, 1)         # half away from zero
 
 

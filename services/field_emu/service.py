@@ -53,11 +53,14 @@ def main(argv: list[str]) -> int:
             now_ns = stamp_ns
             robots = [t for t in truths.snapshot().values()
                       if now_ns - t.stamp_ns < TRUTH_MAX_AGE_S * 1e9 and t.running]
-            image = renderer.render(robots, time.monotonic() - start)
-            frames.put(CameraFrame(seq=frames.next_seq(), stamp_ns=stamp_ns, cam=args.cam,
-                                   width=image.shape[1], height=image.shape[0], data=image.tobytes(),
-                                   mm_per_px=scene.camera.mm_per_px,
-                                   scene_time_s=time.monotonic() - start))
+            try:
+                image = renderer.render(robots, time.monotonic() - start)
+                frames.put(CameraFrame(seq=frames.next_seq(), stamp_ns=stamp_ns, cam=args.cam,
+                                       width=image.shape[1], height=image.shape[0], data=image.tobytes(),
+                                       mm_per_px=scene.camera.mm_per_px,
+                                       scene_time_s=time.monotonic() - start))
+            except Exception as exc:   # a frame that cannot be drawn is skipped, counted; the camera goes on
+                bus.drops.failed(frames.key, exc)
             next_frame += period_s
             delay = next_frame - time.monotonic()
             if delay < -period_s:  # fell behind by more than a frame: do not burst to catch up

@@ -102,7 +102,7 @@ def main(argv: list[str]) -> int:
                 try:
                     command, trace = plan_robot(navigator, params, states[rid], perceive(poses, rid, goals.get(rid)),
                                                 rid, seq, poses.stamp_ns)
-                except ValueError as exc:   # e.g. a malformed obstacle contour: stop rather than guess
+                except Exception as exc:   # e.g. a malformed contour, an overflow: stop rather than guess, go on
                     bus.drops.drop(bus.keys.poses(), f"cannot plan robot {rid}: {exc}")
                     command, trace = stop_command(rid, seq, poses.stamp_ns), None
                 cmd_pubs[rid].put(command)

@@ -59,21 +59,30 @@ def _round_half_away(value: float) -> int:
     return int(math.copysign(math.floor(abs(value) + 0.5), value))
 
 
-def _saturate(value: int) -> int:
-    return max(-VELOCITY_BYTE_LIMIT, min(VELOCITY_BYTE_LIMIT, value))
+# The largest speed a frame carries: VELOCITY_BYTE_LIMIT in cm/s. messages.py bounds
+# WheelCommand by the same figure (tests/test_bad_values.py pins the two together).
+SPEED_LIMIT_MM_S = VELOCITY_BYTE_LIMIT * 10.0
+
+
+def check_velocities(vl_mm_s: float, vr_mm_s: float) -> None:
+    """ValueError unless both speeds are finite and within ±SPEED_LIMIT_MM_S: a command
+    the link cannot carry is refused, never saturated into full speed."""
+    for name, value in (("vl_mm_s", vl_mm_s), ("vr_mm_s", vr_mm_s)):
+        if not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ValueError(f"radio command: {name} must be a finite number, got {value!r}")
+        if abs(value) > SPEED_LIMIT_MM_S:
+            raise ValueError(f"radio command: {name} = {value:g} mm/s is beyond the link's "
+                             f"±{SPEED_LIMIT_MM_S:g} mm/s")
 
 
 def encode_velocities(vl_mm_s: float, vr_mm_s: float) -> tuple[int, int, int]:
-    """(unit flag, VL, VR) as sent: mm/s when both fit in ±127 mm/s, else cm/s (saturated)."""
-    for name, value in (("vl_mm_s", vl_mm_s), ("vr_mm_s", vr_mm_s)):
-        if not math.isfinite(value):
-            raise ValueError(f"radio command: {name} must be a finite number, got {value!r}")
+    """(unit flag, VL, VR) as sent: mm/s when both fit in ±127 mm/s, else cm/s.
+    Speeds beyond ±SPEED_LIMIT_MM_S or not finite raise ValueError (check_velocities)."""
+    check_velocities(vl_mm_s, vr_mm_s)
     vl, vr = _round_half_away(vl_mm_s), _round_half_away(vr_mm_s)
     if abs(vl) <= VELOCITY_BYTE_LIMIT and abs(vr) <= VELOCITY_BYTE_LIMIT:
         return 0, vl, vr
-    return (CTRL_CM_PER_S,
-            _saturate(_round_half_away(vl_mm_s / 10.0)),
-            _saturate(_round_half_away(vr_mm_s / 10.0)))
+    return CTRL_CM_PER_S, _round_half_away(vl_mm_s / 10.0), _round_half_away(vr_mm_s / 10.0)
 
 
 def _entry(robot_id: int, vl_mm_s: float, vr_mm_s: float, ctrl: str) -> bytes:

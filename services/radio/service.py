@@ -22,6 +22,7 @@ from fieldnav.core.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
 from fieldnav.core.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
 from fieldnav.core.messages import LinkStats, RadioTx, WheelCommand
 from fieldnav.core.topology import Rates
+from fieldnav.services.radio.packet import check_velocities
 from fieldnav.services.radio.scheduler import CMD_STALE_S, LinkScheduler
 
 REOPEN_PERIOD_S = 0.5     # how often a vanished port is tried again
@@ -99,6 +100,11 @@ def main(argv: list[str]) -> int:
             if bus.keys.cmd(command.robot_id) != key:
                 bus.drops.drop(key, f"robot_id {command.robot_id} does not match the key")
                 return
+            try:
+                check_velocities(command.vl_mm_s, command.vr_mm_s)
+            except ValueError as exc:   # refused here, so it never spoils a frame for the others
+                bus.drops.drop(key, str(exc))
+                return
             with lock:
                 scheduler.offer(command, time.monotonic())
             arrived.set()
@@ -121,7 +127,12 @@ def main(argv: list[str]) -> int:
                 arrived.clear()
                 now = time.monotonic()
                 with lock:
-                    frame = scheduler.next_frame(now, time.time_ns())
+                    try:
+                        frame = scheduler.next_frame(now, time.time_ns())
+                    except ValueError as exc:   # a command the encoder refuses: drop them, keep the link
+                        scheduler.pending.clear()
+                        bus.drops.failed("radio frame", exc)
+                        frame = None
                 if frame is not None:
                     if port.write(frame.data):
                         sent_ns = time.time_ns()

@@ -138,19 +138,22 @@ def main(argv: list[str]) -> int:
         next_tick = time.monotonic()
         try:
             while not stop.is_set():
-                data = air.read_available()
-                if data and channel is not None:
-                    data = channel.apply(data)
-                for robot in robots:
-                    if data:
-                        robot.feed(data)
-                    robot.step(TICK_S)
-                tick += 1
-                if tick % truth_every == 0:
-                    stamp_ns = time.time_ns()
+                try:
+                    data = air.read_available()
+                    if data and channel is not None:
+                        data = channel.apply(data)
                     for robot in robots:
-                        pub = publishers[robot.robot_id]
-                        pub.put(truth_message(robot, pub.next_seq(), stamp_ns))
+                        if data:
+                            robot.feed(data)
+                        robot.step(TICK_S)
+                    tick += 1
+                    if tick % truth_every == 0:
+                        stamp_ns = time.time_ns()
+                        for robot in robots:
+                            pub = publishers[robot.robot_id]
+                            pub.put(truth_message(robot, pub.next_seq(), stamp_ns))
+                except Exception as exc:   # one failed tick is counted; the robots keep being emulated
+                    bus.drops.failed(f"robot-emu tick ({args.link})", exc)
                 next_tick += TICK_S
                 delay = next_tick - time.monotonic()
                 if delay < -0.1:  # the machine stalled: resume from now rather than racing
