@@ -42,6 +42,12 @@ INTEGRATION: dict[str, object] = {
                          "test_vision_stays_inline_where_a_fork_is_unsafe",
                          "test_ctrl_c_ends_a_run_of_all_scenarios_cleanly"},
     "test_experiments.py": {"test_report_has_a_row_per_scenario_and_links_its_images"},  # every scenario, end to end
+    "test_bad_values.py": {"test_radio_drops_nan_and_huge_commands_and_keeps_sending_good_ones",
+                           "test_planner_survives_a_pose_at_1e300_and_plans_the_next_one",
+                           "test_field_emu_survives_a_nan_truth_and_ignores_one_from_the_future",
+                           "test_future_stamps_are_dropped_by_the_receiver_s_clock"},
+    "test_security.py": ALL,
+    "test_netns.py": ALL,
 }
 
 # file -> the tests that time something or run a `fieldnav bench` command.
