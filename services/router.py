@@ -1,7 +1,9 @@
 """``fieldnav router``: a Zenoh session in router mode that the other processes connect to.
 
 No router binary is installable here; a Python session in router mode routes for
-its clients, and peers that cannot reach each other connect through it.
+its clients, and peers that cannot reach each other connect through it. With
+``--role router --keys DIR`` it checks every client's certificate and password and
+enforces the access rules generated from the topic table (fieldnav/core/access.py).
 """
 from __future__ import annotations
 
@@ -16,8 +18,8 @@ def main(argv: list[str]) -> int:
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
     args.mode = "router"
-    if not args.listen:
-        args.listen = ["tcp/127.0.0.1:7447"]
+    if not args.listen:   # a secured router (--role/--keys) listens on TLS only
+        args.listen = ["tls/127.0.0.1:7447" if args.keys else "tcp/127.0.0.1:7447"]
     log = setup_logging("router")
     stop = stop_event_on_signals()
     with Bus("router", BusOptions.from_args(args)):
