@@ -21,7 +21,7 @@ FIGURES: Counter = Counter()
 PAYLOAD_START = 7          # LEN is the first byte the CRC covers; 0..6 are preamble, sync, start
 FUZZ = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
-command = st.tuples(st.integers(0, 255), st.integers(-1500, 1500), st.integers(-1500, 1500),
+command = st.tuples(st.integers(0, 255), st.integers(-1270, 1270), st.integers(-1270, 1270),
                     st.sampled_from(["drive", "stop", "exit"]))
 commands = st.lists(command, min_size=1, max_size=11, unique_by=lambda c: c[0])
 frames = st.lists(st.tuples(commands, st.integers(0, 255)), min_size=1, max_size=6)

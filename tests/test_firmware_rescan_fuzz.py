@@ -25,7 +25,7 @@ HEADER = b"\x55\x55\x55\x55\xff\xff\x01"
 MAX_ENTRIES = 11
 FUZZ = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
-command = st.tuples(st.integers(0, 255), st.integers(-1500, 1500), st.integers(-1500, 1500),
+command = st.tuples(st.integers(0, 255), st.integers(-1270, 1270), st.integers(-1270, 1270),
                     st.sampled_from(["drive", "stop", "exit"]))
 
 

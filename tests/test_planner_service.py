@@ -80,4 +80,5 @@ def test_planner_follows_poses_and_takes_parameter_changes_live(free_port):
     assert planner.returncode == 0
     assert "parameters changed" in log
     assert "rejected parameter change {'no_such_gain': 3}" in log
-    assert "cannot plan robot 1: obstacles[0].contour_mm" in log
+    # A contour point of three numbers is refused on arrival (messages.py ranges), named by its field.
+    assert "undecodable FieldPoses" in log and "obstacles[0].contour_mm" in log

@@ -114,8 +114,8 @@ def ensure_topology_keys(topology) -> bool:
     the router's certificate naming every host of the topology and the router's address."""
     if topology.security is None:
         return False
-    from fieldnav.apps.launcher import endpoint_host_port   # only for secured topologies
-    hosts = [*topology.hosts.values(), endpoint_host_port(topology.router)[0]]
+    router_host = topology.router.split("/", 1)[-1].rsplit(":", 1)[0].strip("[]")
+    hosts = [*topology.hosts.values(), router_host]
     created = ensure_keys(topology.security.keys, [h for h in hosts if h not in ("0.0.0.0", "::")])
     if created:
         print(f"fieldnav: created keys for {topology.name} in {topology.security.keys} "
