@@ -56,3 +56,9 @@ def main(argv: list[str] | None = None) -> int:
         return int(function(rest) or 0)
     except KeyboardInterrupt:
         return 130
+    except RuntimeError as exc:
+        from fieldnav.core.bus import BusError   # imported only here, so `fieldnav --help` stays light
+        if not isinstance(exc, BusError):
+            raise
+        print(f"fieldnav {name}: {exc}", file=sys.stderr)   # unreachable router, refused credentials
+        return 1

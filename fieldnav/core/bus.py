@@ -111,6 +111,11 @@ def reason_class(reason: str) -> str:
     return _NUMBER.sub("#", reason)
 
 
+class BusError(RuntimeError):
+    """A session could not open (unreachable router, missing or refused credentials);
+    the message names the service and the cause. ``fieldnav`` prints it as one line."""
+
+
 class DropLog:
     """Counts dropped inputs by (key, reason class) and logs them without flooding: at
     most one line per key and class every DROP_LOG_INTERVAL_S, whatever the numbers."""
@@ -180,9 +185,9 @@ class Bus:
         try:
             self._session = zenoh.open(zenoh_config(self.options))
         except KeysError as exc:
-            raise RuntimeError(f"{self.service}: {exc}") from None
+            raise BusError(f"{self.service}: {exc}") from None
         except zenoh.ZError as exc:
-            raise RuntimeError(f"{self.service}: cannot open a Zenoh session "
+            raise BusError(f"{self.service}: cannot open a Zenoh session "
                                f"(connect={self.options.connect}, listen={self.options.listen}): {exc}") from None
         return self
 
