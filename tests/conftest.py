@@ -46,7 +46,11 @@ INTEGRATION: dict[str, object] = {
                            "test_planner_survives_a_pose_at_1e300_and_plans_the_next_one",
                            "test_field_emu_survives_a_nan_truth_and_ignores_one_from_the_future",
                            "test_future_stamps_are_dropped_by_the_receiver_s_clock"},
-    "test_security.py": ALL,
+    "test_security.py": {"test_strangers_cannot_connect", "test_only_the_table_s_publisher_gets_through",
+                         "test_a_stolen_certificate_with_another_role_s_password_is_nobody",
+                         "test_a_role_hears_only_what_the_table_lets_it_subscribe",
+                         "test_only_the_operator_s_params_query_is_answered",
+                         "test_secured_demo_reaches_the_goal_while_vision_s_credentials_try_to_drive"},
     "test_netns.py": ALL,
 }
 

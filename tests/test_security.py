@@ -306,3 +306,16 @@ def test_secured_demo_reaches_the_goal_while_vision_s_credentials_try_to_drive(t
     assert (-300.0, 300.0) not in refs          # the firmware never tracked the intruder's spin
     print(f"\nintruder sent {sent[0]} commands with vision's credentials; none reached the robot; "
           f"reached in {summary['time_s']} s")
+
+
+def test_demo_takes_connect_listen_and_ns_like_up():
+    from fieldnav.apps.demo import demo_topology
+    secure = REPO / "deploy" / "secure.toml"
+    chosen = demo_topology(secure)                       # a free port, the topology's tls scheme kept
+    assert chosen.router.startswith("tls/127.0.0.1:") and chosen.router != "tls/127.0.0.1:7447"
+    listened = demo_topology(secure, listen="tls/0.0.0.0:17999", namespace="teamB")
+    router = next(p for p in listened.processes if p.service == "router")
+    assert router.options["listen"] == "tls/0.0.0.0:17999"
+    assert listened.router == "tls/127.0.0.1:17999" and listened.namespace == "teamB"
+    connected = demo_topology(secure, connect="tls/127.0.0.1:18000")
+    assert connected.router == "tls/127.0.0.1:18000"
