@@ -51,6 +51,16 @@ INTEGRATION: dict[str, object] = {
                               "test_planner_set_without_a_planner_says_so",
                               "test_the_radio_stops_a_halted_robot_and_refuses_its_drive_commands"},
     "test_experiments.py": {"test_report_has_a_row_per_scenario_and_links_its_images"},  # every scenario, end to end
+    "test_bad_values.py": {"test_radio_drops_nan_and_huge_commands_and_keeps_sending_good_ones",
+                           "test_planner_survives_a_pose_at_1e300_and_plans_the_next_one",
+                           "test_field_emu_survives_a_nan_truth_and_ignores_one_from_the_future",
+                           "test_future_stamps_are_dropped_by_the_receiver_s_clock"},
+    "test_security.py": {"test_strangers_cannot_connect", "test_only_the_table_s_publisher_gets_through",
+                         "test_a_stolen_certificate_with_another_role_s_password_is_nobody",
+                         "test_a_role_hears_only_what_the_table_lets_it_subscribe",
+                         "test_only_the_operator_s_params_query_is_answered",
+                         "test_secured_demo_reaches_the_goal_while_vision_s_credentials_try_to_drive"},
+    "test_netns.py": ALL,
 }
 
 # file -> the tests that time something or run a `fieldnav bench` command.

@@ -20,6 +20,7 @@ TOOLS = {
     "detect": ("fieldnav.services.vision.tools.detect:main", "detect robots, goal and obstacles in one image"),
     "scenario": ("fieldnav.apps.scenario:main", "run thesis experiments in the lockstep runner; report"),
     "bench": ("fieldnav.apps.bench:main", "benchmarks (vision, lockstep, render, planner, emulator)"),
+    "keys": ("fieldnav.apps.keys:main", "`keys init DIR`: CA, per-role certificates and passwords for a secured bus"),
 }
 
 # What a service's subcommand does besides running the service.
@@ -56,3 +57,9 @@ def main(argv: list[str] | None = None) -> int:
         return int(function(rest) or 0)
     except KeyboardInterrupt:
         return 130
+    except RuntimeError as exc:
+        from fieldnav.core.bus import BusError   # imported only here, so `fieldnav --help` stays light
+        if not isinstance(exc, BusError):
+            raise
+        print(f"fieldnav {name}: {exc}", file=sys.stderr)   # unreachable router, refused credentials
+        return 1

@@ -27,6 +27,7 @@ from pathlib import Path
 
 from fieldnav.core.bus import ENV_HOST, ENV_LABEL, ENV_ROLE, Bus, BusOptions
 from fieldnav.core.keys import check_namespace
+from fieldnav.apps.keys import ensure_topology_keys
 from fieldnav.core.lifecycle import stop_event_on_signals
 from fieldnav.core.messages import LauncherStatus, ProcessState
 from fieldnav.core.processes import KINDS, command_line
@@ -173,6 +174,7 @@ class Launcher:
 
     def start(self) -> None:
         (self.run_dir / "logs").mkdir(parents=True, exist_ok=True)
+        ensure_topology_keys(self.topology)
         for process in self.topology.processes_for(self.host):
             router_at = None
             if process.service == "router":

@@ -139,7 +139,7 @@ def main(argv: list[str]) -> int:
                 try:
                     command, trace = plan_robot(now.navigator, now.params, states[rid],
                                                 perceive(poses, rid, frame_goals.get(rid)), rid, 0, poses.stamp_ns)
-                except ValueError as exc:   # e.g. a malformed obstacle contour: stop rather than guess
+                except Exception as exc:   # e.g. a malformed contour, an overflow: stop rather than guess, go on
                     bus.drops.drop(bus.keys.poses(), f"cannot plan robot {rid}: {exc}")
                     command, trace = stop_command(rid, 0, poses.stamp_ns), None
                 with publish_lock:
