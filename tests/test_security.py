@@ -23,7 +23,7 @@ from cryptography.x509.oid import NameOID
 from fieldnav.apps.keys import init_keys
 from fieldnav.apps.launcher import endpoint_host_port, wait_for_port
 from fieldnav.core.access import ROLES, Credentials, acl_config
-from fieldnav.core.bus import Bus, BusOptions, Latest, zenoh_config
+from fieldnav.core.bus import Bus, BusOptions, zenoh_config
 from fieldnav.core.messages import (FieldPoses, GoalRequest, HaltRequest, ParamsAnswer, RobotTruth, WheelCommand,
                                     CameraFrame, encode)
 from fieldnav.core.processes import command_line

@@ -31,7 +31,7 @@ from fieldnav.apps.keys import ensure_topology_keys
 from fieldnav.core.lifecycle import stop_event_on_signals
 from fieldnav.core.messages import LauncherStatus, ProcessState
 from fieldnav.core.processes import KINDS, command_line
-from fieldnav.core.topics import topic_of
+from fieldnav.core.topics import LAUNCHER, topic_of
 from fieldnav.core.topology import Process, Topology, TopologyError, load_topology
 
 STOP_GRACE_S = 5.0          # a child gets this long after SIGTERM before SIGKILL
@@ -202,8 +202,11 @@ class Launcher:
     def _open_status_bus(self) -> None:
         host = self.host or next(iter(self.topology.hosts), "local")
         try:
+            security = self.topology.security
             self._bus = Bus(f"launcher:{host}", BusOptions(connect=[self.topology.router], mode="client",
-                                                           namespace=self.topology.namespace),
+                                                           namespace=self.topology.namespace,
+                                                           role=LAUNCHER if security else None,
+                                                           keys_dir=str(security.keys) if security else None),
                             label=f"up:{host}", host=host).__enter__()
             self._status_pub = self._bus.publisher(self._bus.keys.of("up_status", host=host))
         except RuntimeError as exc:   # supervision goes on without a status topic

@@ -18,10 +18,11 @@ from collections import Counter
 import msgspec
 import zenoh
 
-from fieldnav.core.bus import ALIVE, Bus, BusOptions, alive_fields
+from fieldnav.core.bus import Bus, BusOptions, alive_fields
+from fieldnav.core.keys import ALIVE
 from fieldnav.core.keys import check_namespace
 from fieldnav.core.messages import LauncherStatus, decoder
-from fieldnav.core.topics import BY_NAME, published_by
+from fieldnav.core.topics import BY_NAME, OBSERVER, published_by, subscribed_by
 
 DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
 WINDOW_S = 2.0              # long enough to hear the launchers' 1 Hz status at least once
@@ -56,8 +57,10 @@ def survey(bus: Bus, window_s: float = WINDOW_S) -> list[dict]:
             except (msgspec.DecodeError, msgspec.ValidationError):
                 pass
 
-    # `**` never matches the verbatim `@alive` chunk, so this hears the data keys only.
-    subscriber = bus.session.declare_subscriber(f"{namespace}/**" if namespace else "**", on_sample)
+    # One subscriber per stream an observer may hear (the topic table): on a secured bus the
+    # access rules allow exactly these, and nothing wider such as `**`.
+    subscribers = [bus.session.declare_subscriber(topic.key(namespace), on_sample)
+                   for topic in subscribed_by(OBSERVER) if topic.reply is None]
     started = time.monotonic()
     tokens = []
     for reply in bus.session.liveliness().get(f"{namespace}/{ALIVE}/**" if namespace else f"{ALIVE}/**",
@@ -68,7 +71,8 @@ def survey(bus: Bus, window_s: float = WINDOW_S) -> list[dict]:
                 tokens.append(fields)
     time.sleep(max(0.0, window_s - (time.monotonic() - started)))
     elapsed_s = time.monotonic() - started
-    subscriber.undeclare()
+    for subscriber in subscribers:
+        subscriber.undeclare()
     with lock:
         # Intervals between the samples heard, not samples per window: a 1 Hz key heard
         # twice in 1.5 s is 1 Hz, not 1.3.
@@ -124,6 +128,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--connect", default=DEFAULT_CONNECT, metavar="ENDPOINT",
                         help=f"the router to ask (default {DEFAULT_CONNECT})")
     parser.add_argument("--ns", default="", metavar="NAME", help="the namespace of the system to list")
+    parser.add_argument("--keys", metavar="DIR",
+                        help="on a secured bus: the topology's keys folder (status listens as the observer role)")
     parser.add_argument("--json", action="store_true", help="print the rows as JSON")
     parser.add_argument("--window", type=float, default=WINDOW_S, metavar="S",
                         help=f"seconds to count each key's samples (default {WINDOW_S:g})")
@@ -134,7 +140,9 @@ def main(argv: list[str]) -> int:
         print(f"fieldnav status: --ns: {exc}", file=sys.stderr)
         return 2
     try:
-        with Bus("status", BusOptions(connect=[args.connect], mode="client", namespace=namespace)) as bus:
+        options = BusOptions(connect=[args.connect], mode="client", namespace=namespace,
+                             role=OBSERVER if args.keys else None, keys_dir=args.keys)
+        with Bus("status", options) as bus:
             rows = survey(bus, max(0.2, args.window))
     except RuntimeError:
         print(f"fieldnav status: nothing answers at {args.connect} (no router there?)", file=sys.stderr)

@@ -20,11 +20,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from fieldnav.core.keys import ALIVE
 from fieldnav.core.processes import PROCESS_KINDS
 from fieldnav.core.topics import OBSERVER, OPERATOR, TOPICS, Topic
 
 ROUTER = "router"
-ROLES: tuple[str, ...] = tuple(dict.fromkeys([k.role for k in PROCESS_KINDS] + [OPERATOR, OBSERVER]))
+# Every role the two tables name: each process kind's, and every publisher and subscriber of a topic
+# (operator, observer, the launcher reporting on its children).
+ROLES: tuple[str, ...] = tuple(dict.fromkeys([k.role for k in PROCESS_KINDS] + [OPERATOR, OBSERVER]
+                                             + [r for t in TOPICS for r in t.publishers + t.subscribers]))
 
 # Liveliness carries no data, only "this process is alive"; every authenticated role
 # may declare and watch tokens (the supervisor's status builds on them).
@@ -122,8 +126,10 @@ def acl_config(namespace: str = "") -> dict:
         rule("hear-answers", ["reply"], "egress", asks)
         rule("answer", ["declare_queryable", "reply"], "ingress", answers)
         rule("be-asked", ["query"], "egress", answers)
-        rule("liveliness-in", list(LIVELINESS_MESSAGES), "ingress", [f"{namespace}/**" if namespace else "**"])
-        rule("liveliness-out", list(LIVELINESS_MESSAGES), "egress", [f"{namespace}/**" if namespace else "**"])
+        # `@alive` is a verbatim chunk, which `**` does not match: it is named.
+        alive = [f"{namespace}/{ALIVE}/**" if namespace else f"{ALIVE}/**"]
+        rule("liveliness-in", list(LIVELINESS_MESSAGES), "ingress", alive)
+        rule("liveliness-out", list(LIVELINESS_MESSAGES), "egress", alive)
         policies.append({"id": role, "rules": role_rules, "subjects": [role]})
     subjects = [{"id": role, "cert_common_names": [role], "usernames": [role]} for role in ROLES if role != ROUTER]
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,

@@ -30,7 +30,7 @@ import msgspec
 import zenoh
 
 from fieldnav.core.access import Credentials, KeysError, security_config
-from fieldnav.core.keys import Keys
+from fieldnav.core.keys import ALIVE, Keys
 from fieldnav.core.messages import FUTURE_STAMP_LIMIT_S, decoder, encode
 from fieldnav.core.topics import topic_of
 
@@ -47,7 +47,6 @@ FUTURE_STAMP_LIMIT_NS = int(FUTURE_STAMP_LIMIT_S * 1e9)
 # chunk: no ``*``/``**`` on the data keys ever matches it. The launcher passes each
 # child its role, label and host in these variables (a process started by hand
 # falls back to its service name and the machine's host name).
-ALIVE = "@alive"
 ENV_ROLE, ENV_LABEL, ENV_HOST = "FIELDNAV_ROLE", "FIELDNAV_LABEL", "FIELDNAV_HOST"
 
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 from fieldnav.core.topics import BY_NAME
 
 _WILDCARD_CHARS = "*$?#"
+# Liveliness tokens live under this verbatim chunk: no `*`/`**` on the data keys matches it.
+ALIVE = "@alive"
 
 
 def check_namespace(namespace: str) -> str:
