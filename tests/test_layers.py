@@ -16,7 +16,7 @@ pytestmark = pytest.mark.unit
 REPO = Path(__file__).resolve().parents[1]
 # Where each installed package's source lives (pyproject.toml's package-dir).
 SOURCE_ROOTS = {"fieldnav": REPO / "fieldnav", "fieldnav.services": REPO / "services"}
-FLOORS = ["fieldnav.core", "fieldnav.services", "fieldnav.runfolder", "fieldnav.sim", "fieldnav.apps"]
+FLOORS = ["fieldnav.core", "fieldnav.services", "fieldnav.runfolder", "fieldnav.records", "fieldnav.sim", "fieldnav.apps"]
 
 
 def floor_of(module: str) -> int | None:

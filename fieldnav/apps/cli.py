@@ -19,6 +19,10 @@ TOOLS = {
     "detect": ("fieldnav.services.vision.tools.detect:main", "detect robots, goal and obstacles in one image"),
     "scenario": ("fieldnav.apps.scenario:main", "run thesis experiments in the lockstep runner; report"),
     "bench": ("fieldnav.apps.bench:main", "benchmarks (vision, lockstep, render, planner, emulator)"),
+    "record": ("fieldnav.apps.record:main", "record the bus to an MCAP file"),
+    "replay": ("fieldnav.apps.replay:main", "put an MCAP recording back on the bus"),
+    "foxglove": ("fieldnav.apps.foxglove_bridge:main", "show the live bus in Foxglove (WebSocket)"),
+    "runfolder": ("fieldnav.apps.runfolder_cli:main", "make a run folder (movie, plots, summary) from a recording"),
 }
 
 # What a service's subcommand does besides running the service.
