@@ -97,6 +97,28 @@ def _decoder_for(key: str) -> msgspec.msgpack.Decoder:
     return _DECODERS[topic.name]
 
 
+class _WriteThrough:
+    """A raw file the mcap Writer does not wrap in a BufferedWriter (it does so for RawIOBase)."""
+
+    def __init__(self, raw) -> None:
+        self._raw = raw
+
+    def write(self, data) -> int:
+        view = memoryview(data)
+        while view:
+            view = view[self._raw.write(view):]
+        return len(data)
+
+    def tell(self) -> int:
+        return self._raw.tell()
+
+    def flush(self) -> None:
+        pass
+
+    def close(self) -> None:
+        self._raw.close()
+
+
 class RecordingWriter:
     """Writes bus messages to one MCAP file; not thread-safe (one writer thread)."""
 
@@ -109,7 +131,7 @@ class RecordingWriter:
         self.foxglove_views = foxglove_views
         self.exact_frames = exact_frames
         # Unbuffered: each chunk reaches the file when it is complete, not when Python's buffer fills.
-        self._file = open(self.path, "wb", buffering=0)
+        self._file = _WriteThrough(open(self.path, "wb", buffering=0))
         self._writer = Writer(self._file, chunk_size=chunk_bytes, compression=CompressionType.ZSTD)
         self._writer.start(profile=PROFILE, library="fieldnav")
         self._schemas: dict[tuple[str, str], int] = {}
