@@ -12,7 +12,9 @@ import argparse
 import dataclasses
 import json
 import queue
+import signal
 import socket
+import subprocess
 import sys
 import threading
 import time
@@ -23,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from fieldnav.core.bus import Bus, BusOptions
-from fieldnav.apps.launcher import Launcher
+from fieldnav.apps.launcher import Launcher, _die_with_parent as die_with_parent
 from fieldnav.core.messages import CameraFrame, ControllerTrace, FieldPoses, LinkStats, RadioTx, RobotTruth, WheelCommand
 from fieldnav.runfolder.recorder import RunRecorder
 from fieldnav.core.outcomes import RobotJudge
@@ -32,6 +34,7 @@ from fieldnav.core.topics import OBSERVER, subscribed_by
 from fieldnav.core.topology import TopologyError, load_topology
 from fieldnav.core.world import clearance_mm
 
+RECORDING = "run.mcap"       # the MCAP beside the run folder's files (fieldnav record)
 STARTUP_TIMEOUT_S = 30.0    # the first ground truth must arrive within this long
 PROGRESS_PERIOD_S = 0.5
 
@@ -121,7 +124,28 @@ def _firmware_link(truth: RobotTruth | None) -> dict | None:
     return None if truth is None else {"frames_ok": truth.link_frames_ok, "rejected": truth.link_rejected}
 
 
-def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, echo: bool) -> dict:
+def start_recorder(topology, scene_path: Path, out_dir: Path) -> subprocess.Popen:
+    """``fieldnav record`` as a process of its own (its JPEG encoding stays off the demo's core)."""
+    log = open(out_dir / "record.log", "w")
+    return subprocess.Popen([sys.executable, "-m", "fieldnav", "record", "--connect", topology.router,
+                             "--ns", topology.namespace, "--out", str(out_dir / RECORDING),
+                             "--meta", f"scene={scene_path}", "--meta", f"camera_fps={topology.rates.camera_fps}"],
+                            stderr=log, stdout=log, preexec_fn=die_with_parent)
+
+
+def stop_recorder(recorder: subprocess.Popen | None) -> None:
+    if recorder is None:
+        return
+    recorder.send_signal(signal.SIGTERM)
+    try:
+        recorder.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        recorder.kill()
+        recorder.wait()
+
+
+def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, echo: bool,
+             record: bool = True) -> dict:
     topology = load_topology(topology_path)
     topology = dataclasses.replace(topology, router=f"tcp/127.0.0.1:{free_tcp_port()}")
     scene = load_scene(topology.scene)
@@ -142,6 +166,7 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
     with Launcher(topology, out_dir, echo=echo) as launcher, \
             Bus("demo", BusOptions(connect=[topology.router], mode="client", namespace=topology.namespace)) as bus:
         watcher.subscribe(bus)
+        mcap_recorder = start_recorder(topology, topology.scene, out_dir) if record else None
         started = time.monotonic()
         next_progress = started
         print(f"demo: {scene.name}: {len(launcher.children)} processes on {topology.router}; "
@@ -194,6 +219,7 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
                 launcher.failures.append(f"no ground truth from the robot emulator within {STARTUP_TIMEOUT_S:g} s")
                 break
         failures = list(launcher.failures)
+        stop_recorder(mcap_recorder)
 
     frame_rate = ((frames_seen - 1) / ((last_frame_ns - first_frame_ns) / 1e9)
                   if frames_seen > 1 and last_frame_ns > first_frame_ns else 0.0)
@@ -232,11 +258,12 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--out", help="run folder (default: runs/demo-<date-time>)")
     parser.add_argument("--time-limit", type=float, help="seconds (default: the scene's time_limit_s)")
     parser.add_argument("--verbose", action="store_true", help="echo every process's log lines")
+    parser.add_argument("--no-record", action="store_true", help=f"do not record {RECORDING}")
     args = parser.parse_args(argv)
     out = Path(args.out or f"runs/demo-{datetime.now():%Y%m%d-%H%M%S}").resolve()
     try:
         summary = run_demo(Path(args.topology) if args.topology else default_topology_path(), out,
-                           args.time_limit, args.verbose)
+                           args.time_limit, args.verbose, record=not args.no_record)
     except TopologyError as exc:
         print(f"fieldnav demo: {exc}", file=sys.stderr)
         return 2
