@@ -17,6 +17,7 @@ missing summary and the torn tail); a recorder stopped normally leaves it indexe
 from __future__ import annotations
 
 import fnmatch
+import struct
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -208,7 +209,7 @@ def _tolerant_records(path: Path) -> Iterator:
     """Records of a file without a summary, up to the first torn or missing one."""
     with open(path, "rb") as f:
         try:
-            for record in StreamReader(f, skip_magic=False).records():
+            for record in StreamReader(f, skip_magic=False).records:
                 yield record
         except Exception:   # a torn tail (any decoding error of the last record) ends the readable part
             return
@@ -220,6 +221,8 @@ def read(path: str | Path, keys: Iterable[str] | None = None) -> Recording:
     wanted = key_filter(keys)
     if not path.is_file():
         raise RecordingError(f"{path}: no such recording")
+    if not _has_magic(path):
+        raise RecordingError(f"{path}: not an MCAP file (no MCAP magic at its start)")
     metadata: dict[str, str] = {}
     out: list[Recorded] = []
     complete = True
@@ -235,9 +238,7 @@ def read(path: str | Path, keys: Iterable[str] | None = None) -> Recording:
             for _schema, channel, message in reader.iter_messages(log_time_order=True):
                 if channel.message_encoding == RAW_ENCODING and wanted(channel.topic):
                     out.append(Recorded(channel.topic, message.log_time, message.publish_time, message.data))
-    except (McapError, EOFError, ValueError) as exc:
-        if not _has_magic(path):
-            raise RecordingError(f"{path}: not an MCAP file ({exc})") from None
+    except (McapError, EOFError, ValueError, struct.error):   # no summary: the recorder was killed
         complete, out, channels = False, [], {}
         for record in _tolerant_records(path):
             if isinstance(record, Channel):

@@ -53,7 +53,20 @@ def json_schema(message_type: type[msgspec.Struct]) -> bytes:
         top["$defs"] = defs
         schema = top
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
-    return json.dumps(schema).encode()
+    return json.dumps(_nullable_numbers(schema)).encode()
+
+
+def _nullable_numbers(node):
+    """JSON has no infinity: msgspec writes a non-finite float (obs_dist_mm = inf, nothing
+    seen) as null, so every number field may also be null."""
+    if isinstance(node, dict):
+        node = {k: _nullable_numbers(v) for k, v in node.items()}
+        if node.get("type") == "number":
+            node["type"] = ["number", "null"]
+        return node
+    if isinstance(node, list):
+        return [_nullable_numbers(v) for v in node]
+    return node
 
 
 def schema_name(message_type: type) -> str:
