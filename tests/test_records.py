@@ -289,3 +289,12 @@ def test_foxglove_bridge_advertises_its_channels(free_port):
         router.wait(timeout=10)
     assert {"/field/poses", "/field/poses/scene"} <= advertised, advertised
     assert bridge.returncode == 0
+
+
+def test_the_foxglove_layout_in_docs_is_the_one_the_bridge_makes():
+    from fieldnav.apps.foxglove_bridge import layout
+    committed = json.loads((REPO / "docs" / "foxglove-layout.json").read_text())
+    assert committed == json.loads(layout()), "regenerate: fieldnav foxglove --write-layout docs/foxglove-layout.json"
+    text = json.dumps(committed)
+    for topic in ("/camera/cam0/frame/image", "/field/poses/scene", "/robot/1/trace.theta_ref_rad"):
+        assert topic in text

@@ -8,7 +8,9 @@ client is subscribed to costs nothing (frames are JPEG-encoded only when watched
 from __future__ import annotations
 
 import argparse
+import json
 import threading
+from pathlib import Path
 
 import msgspec
 import zenoh
@@ -67,15 +69,50 @@ class Bridge:
                 self.log.warning("cannot show a sample on %s: %s", key, exc)
 
 
+def layout(robot_id: int = 1, cam: str = "cam0") -> str:
+    """The Foxglove layout of docs/foxglove-layout.json: camera, field in 3D, the
+    controller's plots (thesis figs. 4.15-4.16) and wheel commands, built with the SDK's
+    layout types so that it follows the panels' current configuration format."""
+    import foxglove.layouts as fl
+    robot = f"/robot/{robot_id}"
+    plot = lambda title, *paths: fl.PlotPanel(title=title, config=fl.PlotConfig(
+        paths=[fl.PlotSeries(value=p, label=p.rsplit(".", 1)[1], enabled=True, timestamp_method="receiveTime")
+               for p in paths], show_legend=True, time_window_mode="sliding", following_view_width=30.0))
+    left = fl.SplitContainer(direction="column", items=[
+        fl.SplitItem(content=fl.ImagePanel(title="camera", config=fl.ImageConfig(
+            image_mode=fl.ImageModeConfig(image_topic=f"/camera/{cam}/frame/image")))),
+        fl.SplitItem(content=fl.ThreeDeePanel(title="field", config=fl.ThreeDeeConfig(
+            follow_tf="field", follow_mode="follow-none",
+            topics={"/field/poses/scene": fl.BaseRendererSceneUpdateTopicSettings(visible=True)}))),
+    ])
+    right = fl.SplitContainer(direction="column", items=[
+        fl.SplitItem(content=plot("wheel commands (mm/s)", f"{robot}/cmd.vl_mm_s", f"{robot}/cmd.vr_mm_s",
+                                  f"{robot}/truth.vl_mm_s", f"{robot}/truth.vr_mm_s")),
+        fl.SplitItem(content=plot("orientations (rad)", f"{robot}/trace.theta_dtg_rad", f"{robot}/trace.theta_oa_rad",
+                                  f"{robot}/trace.theta_ref_rad")),
+        fl.SplitItem(content=plot("arbitration weights", f"{robot}/trace.weight_oa", f"{robot}/trace.weight_gtr")),
+        fl.SplitItem(content=plot("distances (mm)", f"{robot}/trace.goal_dist_mm", f"{robot}/trace.obs_dist_mm")),
+        fl.SplitItem(content=fl.RawMessagesPanel(title="radio", config=fl.RawMessagesConfig(
+            topic_path="/radio/radio0/stats"))),
+    ])
+    return fl.Layout(content=fl.SplitContainer(direction="row", items=[
+        fl.SplitItem(proportion=3, content=left), fl.SplitItem(proportion=2, content=right)])).to_json()
+
+
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fieldnav foxglove", description=__doc__.splitlines()[0])
     parser.add_argument("--port", type=int, default=8765, help="WebSocket port (default 8765)")
     parser.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1; 0.0.0.0: every)")
     parser.add_argument("--keys", nargs="+", metavar="PATTERN", help="only these topic names or keys")
+    parser.add_argument("--write-layout", metavar="FILE.json",
+                        help="write the Foxglove layout (docs/foxglove-layout.json) and exit")
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
     resolve_mode(args)
     log = setup_logging("foxglove")
+    if args.write_layout:
+        Path(args.write_layout).write_text(json.dumps(json.loads(layout()), indent=2) + "\n")
+        return 0
     try:
         keys = resolve_keys(args.keys, args.ns)
     except UnknownTopic as exc:
