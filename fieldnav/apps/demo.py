@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import queue
 import signal
 import socket
@@ -35,6 +36,7 @@ from fieldnav.core.topology import TopologyError, load_topology
 from fieldnav.core.world import clearance_mm
 
 RECORDING = "run.mcap"       # the MCAP beside the run folder's files (fieldnav record)
+RECORDER_NICE = 10           # scheduling niceness added to the recorder process
 STARTUP_TIMEOUT_S = 30.0    # the first ground truth must arrive within this long
 PROGRESS_PERIOD_S = 0.5
 
@@ -130,7 +132,13 @@ def start_recorder(topology, scene_path: Path, out_dir: Path) -> subprocess.Pope
     return subprocess.Popen([sys.executable, "-m", "fieldnav", "record", "--connect", topology.router,
                              "--ns", topology.namespace, "--out", str(out_dir / RECORDING),
                              "--meta", f"scene={scene_path}", "--meta", f"camera_fps={topology.rates.camera_fps}"],
-                            stderr=log, stdout=log, preexec_fn=die_with_parent)
+                            stderr=log, stdout=log, preexec_fn=_recorder_child)
+
+
+def _recorder_child() -> None:
+    """An observer yields the cores to the loop it records (its JPEG encoding coincides with vision's frame)."""
+    die_with_parent()
+    os.nice(RECORDER_NICE)
 
 
 def stop_recorder(recorder: subprocess.Popen | None) -> None:
