@@ -44,7 +44,8 @@ INTEGRATION: dict[str, object] = {
     "test_experiments.py": {"test_report_has_a_row_per_scenario_and_links_its_images"},  # every scenario, end to end
     "test_records.py": {"test_a_file_that_is_not_a_recording_is_named", "test_a_live_recording_has_every_channel_at_its_rate",
                         "test_replay_into_a_bare_router_gives_the_recorded_bytes", "test_replay_restamps_to_now",
-                        "test_a_run_folder_from_a_recording", "test_foxglove_bridge_advertises_its_channels"},
+                        "test_a_run_folder_from_a_recording", "test_foxglove_bridge_advertises_its_channels",
+                        "test_the_demo_records_run_mcap_and_its_run_folder_can_be_made_again"},
 }
 
 # file -> the tests that time something or run a `fieldnav bench` command.

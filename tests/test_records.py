@@ -298,3 +298,21 @@ def test_the_foxglove_layout_in_docs_is_the_one_the_bridge_makes():
     text = json.dumps(committed)
     for topic in ("/camera/cam0/frame/image", "/field/poses/scene", "/robot/1/trace.theta_ref_rad"):
         assert topic in text
+
+
+def test_the_demo_records_run_mcap_and_its_run_folder_can_be_made_again(tmp_path):
+    run = tmp_path / "run"
+    demo = subprocess.run([sys.executable, "-m", "fieldnav", "demo", "--out", str(run)],
+                          capture_output=True, text=True, timeout=180)
+    assert demo.returncode == 0, demo.stderr[-3000:]
+    recording = mcapfile.read(run / "run.mcap")
+    assert recording.complete and recording.metadata["scene"].endswith("demo.toml")
+    assert {"camera/cam0/frame", "field/poses", "robot/1/cmd", "robot/1/truth"} <= set(recording.keys())
+    again = tmp_path / "again"
+    proc = subprocess.run([sys.executable, "-m", "fieldnav", "runfolder", str(run / "run.mcap"), "--out", str(again)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    live, replayed = (json.loads((d / "summary.json").read_text()) for d in (run, again))
+    assert replayed["reached"] and replayed["collisions"] == live["collisions"] == 0
+    # The recorder starts a moment after the loop, so its path misses the first few centimetres at most.
+    assert 0.8 * live["path_mm"] <= replayed["path_mm"] <= live["path_mm"] + 1.0
