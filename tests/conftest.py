@@ -61,6 +61,10 @@ INTEGRATION: dict[str, object] = {
                          "test_only_the_operator_s_params_query_is_answered",
                          "test_secured_demo_reaches_the_goal_while_vision_s_credentials_try_to_drive"},
     "test_netns.py": ALL,
+    "test_records.py": {"test_a_file_that_is_not_a_recording_is_named", "test_a_live_recording_has_every_channel_at_its_rate",
+                        "test_replay_into_a_bare_router_gives_the_recorded_bytes", "test_replay_restamps_to_now",
+                        "test_a_run_folder_from_a_recording", "test_foxglove_bridge_advertises_its_channels",
+                        "test_the_demo_records_run_mcap_and_its_run_folder_can_be_made_again"},
 }
 
 # file -> the tests that time something or run a `fieldnav bench` command.

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import queue
 import signal
 import socket
+import subprocess
 import sys
 import threading
 import time
@@ -23,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from fieldnav.core.bus import Bus, BusOptions
-from fieldnav.apps.launcher import Launcher
+from fieldnav.apps.launcher import Launcher, _die_with_parent as die_with_parent
 from fieldnav.core.messages import CameraFrame, ControllerTrace, FieldPoses, LinkStats, RadioTx, RobotTruth, WheelCommand
 from fieldnav.runfolder.recorder import RunRecorder
 from fieldnav.services.planner.params import ControllerParams, load_params
@@ -36,6 +38,8 @@ from fieldnav.apps.keys import ensure_topology_keys
 from fieldnav.apps.launcher import endpoint_host_port, with_overrides
 from fieldnav.core.world import clearance_mm
 
+RECORDING = "run.mcap"       # the MCAP beside the run folder's files (fieldnav record)
+RECORDER_NICE = 10           # scheduling niceness added to the recorder process
 STARTUP_TIMEOUT_S = 30.0    # the first ground truth must arrive within this long
 PROGRESS_PERIOD_S = 0.5
 
@@ -131,6 +135,33 @@ def _firmware_link(truth: RobotTruth | None) -> dict | None:
     return None if truth is None else {"frames_ok": truth.link_frames_ok, "rejected": truth.link_rejected}
 
 
+def start_recorder(topology, scene_path: Path, out_dir: Path) -> subprocess.Popen:
+    """``fieldnav record`` as a process of its own (its JPEG encoding stays off the demo's core)."""
+    log = open(out_dir / "record.log", "w")
+    credentials = (["--role", OBSERVER, "--keys", str(topology.security.keys)] if topology.security else [])
+    return subprocess.Popen([sys.executable, "-m", "fieldnav", "record", "--connect", topology.router,
+                             "--ns", topology.namespace, "--out", str(out_dir / RECORDING), *credentials,
+                             "--meta", f"scene={scene_path}", "--meta", f"camera_fps={topology.rates.camera_fps}"],
+                            stderr=log, stdout=log, preexec_fn=_recorder_child)
+
+
+def _recorder_child() -> None:
+    """An observer yields the cores to the loop it records (its JPEG encoding coincides with vision's frame)."""
+    die_with_parent()
+    os.nice(RECORDER_NICE)
+
+
+def stop_recorder(recorder: subprocess.Popen | None) -> None:
+    if recorder is None:
+        return
+    recorder.send_signal(signal.SIGTERM)
+    try:
+        recorder.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        recorder.kill()
+        recorder.wait()
+
+
 def demo_topology(topology_path: Path, connect: str | None = None, listen: str | None = None,
                   namespace: str | None = None) -> Topology:
     """The topology as the demo runs it: on a free loopback port (keeping the router's
@@ -149,7 +180,8 @@ def demo_topology(topology_path: Path, connect: str | None = None, listen: str |
 
 
 def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, echo: bool,
-             connect: str | None = None, listen: str | None = None, namespace: str | None = None) -> dict:
+             connect: str | None = None, listen: str | None = None, namespace: str | None = None,
+             record: bool = True) -> dict:
     topology = demo_topology(topology_path, connect, listen, namespace)
     ensure_topology_keys(topology)
     security = topology.security
@@ -180,6 +212,7 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
                                    role=OBSERVER if security else None,
                                    keys_dir=str(security.keys) if security else None)) as bus:
         watcher.subscribe(bus)
+        mcap_recorder = start_recorder(topology, topology.scene, out_dir) if record else None
         started = time.monotonic()
         next_progress = started
         print(f"demo: {scene.name}: {len(launcher.children)} processes on {topology.router}; "
@@ -234,6 +267,7 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
                 launcher.failures.append(f"no ground truth from the robot emulator within {STARTUP_TIMEOUT_S:g} s")
                 break
         failures = list(launcher.failures)
+        stop_recorder(mcap_recorder)
     for sig, handler in previous.items():
         signal.signal(sig, handler)
 
@@ -281,11 +315,13 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--listen", metavar="ENDPOINT",
                         help="where the router listens (tls/HOST:PORT for a secured topology)")
     parser.add_argument("--ns", metavar="NAME", help="namespace for every key (overrides the topology's)")
+    parser.add_argument("--no-record", action="store_true", help=f"do not record {RECORDING}")
     args = parser.parse_args(argv)
     out = Path(args.out or f"runs/demo-{datetime.now():%Y%m%d-%H%M%S}").resolve()
     try:
         summary = run_demo(Path(args.topology) if args.topology else default_topology_path(), out,
-                           args.time_limit, args.verbose, args.connect, args.listen, args.ns)
+                           args.time_limit, args.verbose, args.connect, args.listen, args.ns,
+                           record=not args.no_record)
     except (TopologyError, KeysError, RuntimeError) as exc:
         print(f"fieldnav demo: {exc}", file=sys.stderr)
         return 2
