@@ -78,9 +78,10 @@ def test_corrupted_frames_rejected_intact_ones_kept(frame_list, data):
     for cmds, seq in frame_list:
         frame = bytearray(encode_frame(cmds, seq))
         if data.draw(st.booleans(), label="corrupt this frame"):
-            n_hits = data.draw(st.integers(1, 3), label="bytes hit")
-            for _ in range(n_hits):
-                position = data.draw(st.integers(PAYLOAD_START, len(frame) - 1), label="position")
+            # Distinct bytes, each changed: two flips of one byte could cancel and leave the frame intact.
+            positions = data.draw(st.sets(st.integers(PAYLOAD_START, len(frame) - 1), min_size=1, max_size=3),
+                                  label="bytes hit")
+            for position in positions:
                 frame[position] ^= data.draw(st.integers(1, 255), label="xor")
             corrupted += 1
         else:
