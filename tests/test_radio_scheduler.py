@@ -71,3 +71,25 @@ def test_commands_for_other_links_are_ignored():
     s = LinkScheduler([1])
     s.offer(cmd(7, 1, 0.0), 0.0)
     assert s.next_frame(0.0, 0) is None and s.dropped == 0
+
+
+def test_a_repeat_never_holds_off_the_next_command_of_a_steady_planner():
+    """Commands every 100 ms with a few ms of jitter: the repeat goes out between them,
+    and each new command is sent the moment it arrives (no repeat holds the channel)."""
+    s = LinkScheduler([1])
+    arrivals = {100 * n + n % 3: n for n in range(40)}     # ms -> command number
+    delays, repeats, arrived = [], 0, 0.0
+    for ms in range(4000):
+        t = ms / 1000
+        if ms in arrivals:
+            s.offer(cmd(1, arrivals[ms] + 1, t), t)
+            arrived = t
+        frame = s.next_frame(t, int(t * NS))
+        if frame is not None:
+            s.sent(frame, t)
+            if frame.new[0]:
+                delays.append(t - arrived)
+            else:
+                repeats += 1
+    assert len(delays) == 40 and max(delays[2:]) < 1e-9     # the first command has no period to go by
+    assert repeats >= 30                      # still repeated against loss, half-way between commands

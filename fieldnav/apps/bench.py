@@ -5,6 +5,7 @@
     fieldnav bench render [...]     the emulated camera: ms per rendered frame
     fieldnav bench planner [...]    one control decision per navigator: us per call
     fieldnav bench emulator [...]   the robot emulator (C firmware + motor models): us per 10 ms tick
+    fieldnav bench loop [...]       the live loop's latency per hop, capture to serial bytes
 
 Figures of vision and lockstep are ratios to a baseline measured in the same run, so
 they mean the same on a faster or a busier machine; render, planner and emulator give
@@ -196,7 +197,10 @@ def main(argv: list[str]) -> int:
         return vision_main(argv[1:])
     if argv[0] == "lockstep":
         return lockstep_main(argv[1:])
+    if argv[0] == "loop":
+        from fieldnav.apps.bench_loop import main as loop_main
+        return loop_main(argv[1:])
     if argv[0] in MICRO:
         return MICRO[argv[0]](argv[1:])
-    print(f"fieldnav bench: unknown benchmark {argv[0]!r} (vision, lockstep, {', '.join(MICRO)})", file=sys.stderr)
+    print(f"fieldnav bench: unknown benchmark {argv[0]!r} (vision, lockstep, loop, {', '.join(MICRO)})", file=sys.stderr)
     return 2

@@ -81,6 +81,10 @@ class FieldPoses(msgspec.Struct, kw_only=True):
     # Vision's processing time for this frame, so downstream can budget latency.
     process_ns: int = 0
     valid: bool = True
+    # Wall-clock ns at which vision received the frame and published these poses, so the
+    # loop's latency splits per hop (docs/latency.md); 0 when not measured.
+    vision_in_ns: int = 0
+    published_ns: int = 0
 
 
 class WheelCommand(msgspec.Struct, kw_only=True):

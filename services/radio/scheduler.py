@@ -17,6 +17,12 @@ from fieldnav.services.radio.packet import BITS_PER_SERIAL_BYTE, encode_frame, f
 CMD_STALE_S = 0.35        # a command older than this (from its camera frame) is never sent
 REPEAT_PERIOD_S = 0.1     # a fresh command is re-sent this often, against loss on the air ...
 REPEAT_WINDOW_S = 0.15    # ... but only this long after it arrived
+# A repeat holds the channel for min_interval_s; one sent just before the planner's next
+# command would delay that command by as much (the loop's p99, docs/latency.md). So with
+# the commands' period known, a repeat goes out half-way between commands, and none when
+# the next command is due within the channel's interval plus this guard for jitter
+# (or is late by less than half a period).
+REPEAT_GUARD_S = 0.005
 
 
 def air_time_s(n_bytes: int, baud: int) -> float:
@@ -29,6 +35,7 @@ class Pending:
     command: WheelCommand
     arrived_s: float
     sent_s: float | None = None      # last time this command went out
+    period_s: float | None = None    # time since the robot's previous command, if any
 
 
 @dataclass
@@ -59,7 +66,17 @@ class LinkScheduler:
         previous = self.pending.get(command.robot_id)
         if previous is not None and previous.sent_s is None:
             self.dropped += 1        # replaced before it ever went on the air
-        self.pending[command.robot_id] = Pending(command, now_s)
+        period_s = None if previous is None else now_s - previous.arrived_s
+        self.pending[command.robot_id] = Pending(command, now_s, period_s=period_s)
+
+    def _repeat_due(self, p: Pending, now_s: float) -> bool:
+        if p.period_s is None or p.period_s <= 0 or p.period_s > REPEAT_WINDOW_S:
+            return now_s - p.sent_s >= REPEAT_PERIOD_S
+        next_command_in_s = p.arrived_s + p.period_s - now_s
+        # A command a little late (up to half a period) is still more likely than a lost one.
+        if -p.period_s / 2 <= next_command_in_s < self.min_interval_s + REPEAT_GUARD_S:
+            return False
+        return now_s - p.sent_s >= min(REPEAT_PERIOD_S, p.period_s / 2)
 
     def holdoff_s(self, now_s: float) -> float:
         """How long the channel is still busy with the previous frame."""
@@ -80,7 +97,7 @@ class LinkScheduler:
                     self.dropped += 1
                 del self.pending[robot_id]
                 continue
-            if p.sent_s is None or now_s - p.sent_s >= REPEAT_PERIOD_S:
+            if p.sent_s is None or self._repeat_due(p, now_s):
                 chosen.append(p.command)
                 new.append(p.sent_s is None)
         if not chosen:

@@ -55,9 +55,13 @@ def main(argv: list[str]) -> int:
     pipeline = VisionPipeline(config, robot_ids=robot_ids)
     last_process_s = 0.0
     stop = stop_event_on_signals()
-    frames: Latest[CameraFrame] = Latest()
+    frames: Latest[tuple[int, CameraFrame]] = Latest()   # (arrival wall-clock ns, frame)
+
+    def on_frame(key: str, frame: CameraFrame) -> None:
+        frames.put(key, (time.time_ns(), frame))
+
     with Bus("vision", BusOptions.from_args(args)) as bus:
-        bus.subscribe(bus.keys.frame(args.cam), frames.put, max_age_s=FRAME_MAX_AGE_S)
+        bus.subscribe(bus.keys.frame(args.cam), on_frame, max_age_s=FRAME_MAX_AGE_S)
         poses = bus.publisher(bus.keys.poses())
         log.info("watching %s for robots %s", bus.keys.frame(args.cam), robot_ids)
         while not stop.is_set():
@@ -70,7 +74,7 @@ def main(argv: list[str]) -> int:
                     log.info("reloaded %s", watch.path)
                 elif error is not None:
                     log.error("%s", error)
-            for key, frame in frames.take_fresh().items():
+            for key, (arrived_ns, frame) in frames.take_fresh().items():
                 try:
                     image = frame_image(frame)
                 except ValueError as exc:
@@ -91,6 +95,8 @@ def main(argv: list[str]) -> int:
                 result.cam = frame.cam
                 result.process_ns = time.perf_counter_ns() - started
                 last_process_s = result.process_ns / 1e9
+                result.vision_in_ns = arrived_ns
+                result.published_ns = time.time_ns()
                 poses.put(result)
     log.info("stopped after %d frames", poses.seq)
     return 0

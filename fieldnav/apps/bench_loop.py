@@ -1,0 +1,187 @@
+"""``fieldnav bench loop``: where the loop's time goes, per hop, frame capture to serial bytes.
+
+Runs the demo topology (router, robot emulator, field emulator, vision, planner,
+radio) with the launcher on a free port, once per configuration, and listens from
+its own session. Every hop is measured from stamps in the messages (docs/latency.md):
+
+    capture -> vision in       FieldPoses.vision_in_ns - stamp_ns (frame over the bus, decoded)
+    vision in -> poses out     FieldPoses.published_ns - vision_in_ns (detection)
+    poses out -> command heard when this process heard robot/<id>/cmd - published_ns
+                               (poses over the bus, the planner, the command over the bus)
+    command heard -> serial    RadioTx.sent_ns - command heard (radio; a hop of this process's
+                               hearing is in the previous hop, not this one)
+    capture -> serial          RadioTx.sent_ns - stamp_ns, first transmission of each command
+
+The configurations run one after the other in the same invocation, so they compare
+on the same (possibly busy) machine: ``plain`` is the loop as it was before the
+latency work (docs/latency.md), ``fast`` the current one.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fieldnav.core.bus import Bus, BusOptions
+from fieldnav.core.messages import FieldPoses, RadioTx, WheelCommand
+from fieldnav.core.topology import TopologyError, load_topology
+
+# Robots -> packaged topology; the scene and the vision configuration come with it.
+TOPOLOGIES = {1: "demo.toml", 3: "three-robots.toml"}
+CONFIGURATIONS = ("plain", "fast")
+WARMUP_S = 3.0                # the first seconds (sessions, routes, first frames) are not measured
+STARTUP_TIMEOUT_S = 30.0
+HOPS = ("capture_to_vision", "vision", "poses_to_cmd", "cmd_to_serial", "capture_to_serial")
+
+
+def topology_path(robots: int) -> Path:
+    from importlib import resources
+    return Path(str(resources.files("fieldnav.deploy").joinpath(TOPOLOGIES[robots])))
+
+
+def configuration_env(name: str) -> dict:
+    """The environment that selects a configuration in every child (fieldnav/core/bus.py)."""
+    return {"FIELDNAV_LOOP": name}
+
+
+class Stamps:
+    """What this process hears, by frame stamp."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.poses: dict[int, FieldPoses] = {}
+        self.cmd_heard: dict[int, int] = {}
+        self.sent: dict[int, int] = {}
+        self.since_ns = 0
+
+    def on_poses(self, _key: str, poses: FieldPoses) -> None:
+        with self._lock:
+            if poses.stamp_ns >= self.since_ns:
+                self.poses.setdefault(poses.stamp_ns, poses)
+
+    def on_cmd(self, _key: str, command: WheelCommand) -> None:
+        now = time.time_ns()
+        with self._lock:
+            if command.stamp_ns >= self.since_ns:
+                self.cmd_heard.setdefault(command.stamp_ns, now)
+
+    def on_tx(self, _key: str, tx: RadioTx) -> None:
+        with self._lock:
+            if tx.stamp_ns >= self.since_ns:
+                self.sent.setdefault(tx.stamp_ns, tx.sent_ns)
+
+    def hops_ms(self) -> dict[str, np.ndarray]:
+        with self._lock:
+            hops: dict[str, list[float]] = {h: [] for h in HOPS}
+            for stamp, sent in self.sent.items():
+                hops["capture_to_serial"].append((sent - stamp) / 1e6)
+                poses, heard = self.poses.get(stamp), self.cmd_heard.get(stamp)
+                if poses is None or heard is None or not poses.vision_in_ns or not poses.published_ns:
+                    continue
+                hops["capture_to_vision"].append((poses.vision_in_ns - stamp) / 1e6)
+                hops["vision"].append((poses.published_ns - poses.vision_in_ns) / 1e6)
+                hops["poses_to_cmd"].append((heard - poses.published_ns) / 1e6)
+                hops["cmd_to_serial"].append((sent - heard) / 1e6)
+        return {h: np.array(v) for h, v in hops.items()}
+
+
+def summarise(values: np.ndarray) -> dict:
+    if not values.size:
+        return {"samples": 0, "p50_ms": None, "p99_ms": None, "max_ms": None}
+    return {"samples": int(values.size), "p50_ms": round(float(np.percentile(values, 50)), 2),
+            "p99_ms": round(float(np.percentile(values, 99)), 2), "max_ms": round(float(values.max()), 2)}
+
+
+def run_configuration(name: str, robots: int, fps: float, seconds: float, run_dir: Path) -> dict:
+    from fieldnav.apps.demo import free_tcp_port
+    from fieldnav.apps.launcher import Launcher
+
+    topology = load_topology(topology_path(robots))
+    topology = dataclasses.replace(topology, router=f"tcp/127.0.0.1:{free_tcp_port()}",
+                                   rates=dataclasses.replace(topology.rates, camera_fps=fps))
+    stamps = Stamps()
+    with Launcher(topology, run_dir, echo=False, extra_env=configuration_env(name)) as launcher, \
+            Bus("bench-loop", BusOptions(connect=[topology.router], mode="client",
+                                         namespace=topology.namespace)) as bus:
+        keys = bus.keys
+        bus.subscribe(keys.poses(), stamps.on_poses)
+        bus.subscribe(keys.cmd("*"), stamps.on_cmd)
+        bus.subscribe(keys.radio_tx("*"), stamps.on_tx)
+        deadline = time.monotonic() + STARTUP_TIMEOUT_S
+        while not stamps.sent:
+            if launcher.check() or time.monotonic() > deadline:
+                raise RuntimeError(f"{name}: no bytes on the serial port within {STARTUP_TIMEOUT_S:g} s "
+                                   f"({'; '.join(launcher.failures) or 'no process failed'}; logs in {run_dir})")
+            time.sleep(0.1)
+        time.sleep(WARMUP_S)
+        stamps.since_ns = time.time_ns()
+        with stamps._lock:
+            stamps.poses.clear(), stamps.cmd_heard.clear(), stamps.sent.clear()
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            if launcher.check():
+                raise RuntimeError(f"{name}: {'; '.join(launcher.failures)}")
+            time.sleep(0.1)
+        hops = stamps.hops_ms()
+    return {"configuration": name, "robots": robots, "fps": fps, "seconds": seconds,
+            "processes": len(launcher.children),
+            "hops": {h: summarise(v) for h, v in hops.items()}}
+
+
+def print_table(rows: list[dict]) -> None:
+    print(f"{'configuration':<14} {'hop':<20} {'samples':>8} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8}")
+    for row in rows:
+        for hop in HOPS:
+            s = row["hops"][hop]
+            cells = [f"{s[k]:>8.2f}" if s[k] is not None else f"{'-':>8}" for k in ("p50_ms", "p99_ms", "max_ms")]
+            print(f"{row['configuration']:<14} {hop:<20} {s['samples']:>8} {' '.join(cells)}")
+    print(f"({rows[0]['robots']} robot(s), {rows[0]['fps']:g} fps, {rows[0]['processes']} processes, "
+          f"{rows[0]['seconds']:g} s measured per configuration)")
+
+
+def positive(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="fieldnav bench loop", description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("--fps", type=positive, default=10.0, help="camera frames per second")
+    parser.add_argument("--robots", type=int, default=1, choices=sorted(TOPOLOGIES),
+                        help="robots (deploy/demo.toml for 1, deploy/three-robots.toml for 3)")
+    parser.add_argument("--seconds", type=positive, default=20.0, help="measured seconds per configuration")
+    parser.add_argument("--configurations", default=",".join(CONFIGURATIONS),
+                        help=f"which to run, comma separated ({', '.join(CONFIGURATIONS)})")
+    parser.add_argument("--json", action="store_true", help="one JSON object per configuration")
+    args = parser.parse_args(argv)
+    chosen = [c.strip() for c in args.configurations.split(",") if c.strip()]
+    unknown = [c for c in chosen if c not in CONFIGURATIONS]
+    if unknown or not chosen:
+        print(f"fieldnav bench loop: unknown configuration {', '.join(unknown) or '(none)'} "
+              f"(known: {', '.join(CONFIGURATIONS)})", file=sys.stderr)
+        return 2
+    rows = []
+    try:
+        for name in chosen:
+            with tempfile.TemporaryDirectory(prefix=f"fieldnav-bench-loop-{name}-") as run_dir:
+                print(f"bench loop: {name} ...", file=sys.stderr, flush=True)
+                rows.append(run_configuration(name, args.robots, args.fps, args.seconds, Path(run_dir)))
+    except (TopologyError, RuntimeError) as exc:
+        print(f"fieldnav bench loop: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        for row in rows:
+            print(json.dumps(row))
+    else:
+        print_table(rows)
+    return 0
