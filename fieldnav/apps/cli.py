@@ -6,7 +6,10 @@ the tools' are listed here. Modules are imported only when their subcommand runs
 """
 from __future__ import annotations
 
+import argparse
 import importlib
+import os
+import re
 import sys
 
 from fieldnav.core.processes import PROCESS_KINDS
@@ -40,18 +43,57 @@ def usage() -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+def version() -> str:
+    from importlib.metadata import PackageNotFoundError, version as package_version
+    try:
+        return package_version("fieldnav")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+def _one_line_error(parser: argparse.ArgumentParser, message: str) -> None:
+    """argparse's errors as one line naming the program and the problem (no usage block)."""
+    parser.exit(2, f"{parser.prog}: error: {message} (see {parser.prog} --help)\n")
+
+
+def _run(argv: list[str]) -> int:
     if not argv or argv[0] in ("-h", "--help"):
         print(usage())
         return 0
+    if argv[0] == "--version":
+        print(f"fieldnav {version()}")
+        return 0
     name, rest = argv[0], argv[1:]
     if name not in SUBCOMMANDS:
-        print(f"fieldnav: unknown command {name!r}\n\n{usage()}", file=sys.stderr)
+        print(f"fieldnav: unknown command {name!r} (fieldnav --help lists them)", file=sys.stderr)
         return 2
+    argparse.ArgumentParser.error = _one_line_error
     module_name, function_name = SUBCOMMANDS[name][0].split(":")
     function = getattr(importlib.import_module(module_name), function_name)
     try:
         return int(function(rest) or 0)
+    except RuntimeError as exc:   # e.g. no Zenoh session: the router cannot be reached
+        print(f"fieldnav {name}: {_plain(str(exc), name)}", file=sys.stderr)
+        return 1
+
+
+def _plain(message: str, name: str) -> str:
+    """One line for a person: without zenoh's Rust source location or a repeated service name."""
+    message = re.sub(r"\s+at /\S+\.rs:\d+\.?", "", message).strip()
+    message = message.split("\n")[0]
+    return message[len(name) + 1:].strip() if message.startswith(f"{name}:") else message
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        code = _run(argv)
+        sys.stdout.flush()
+        return code
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:
+        # The reader went away (`fieldnav -h | head -1`): not an error of ours. Point stdout
+        # at /dev/null so the interpreter's own flush at exit does not complain again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0

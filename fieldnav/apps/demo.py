@@ -121,6 +121,36 @@ def _firmware_link(truth: RobotTruth | None) -> dict | None:
     return None if truth is None else {"frames_ok": truth.link_frames_ok, "rejected": truth.link_rejected}
 
 
+def last_error_line(log_path: Path) -> str | None:
+    """The last ERROR line a service logged (its own one-line reason for exiting), if any."""
+    try:
+        lines = log_path.read_text(errors="replace").splitlines()
+    except OSError:
+        return None
+    errors = [line.split(" ERROR ", 1)[1].strip() for line in lines if " ERROR " in line]
+    return errors[-1] if errors else None
+
+
+def _with_own_error(failure: str, launcher: Launcher) -> str:
+    """A launcher failure with the process's own error, e.g. the planner's unknown navigator."""
+    for child in launcher.children:
+        if failure.startswith(f"{child.process.label} exited"):
+            error = last_error_line(child.log_path)
+            if error:
+                return f"{failure}: {error}"
+    return failure
+
+
+def positive_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be more than 0 s, got {text}")
+    return value
+
+
 def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, echo: bool) -> dict:
     topology = load_topology(topology_path)
     topology = dataclasses.replace(topology, router=f"tcp/127.0.0.1:{free_tcp_port()}")
@@ -193,13 +223,15 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
             if t0_ns is None and now - started > STARTUP_TIMEOUT_S:
                 launcher.failures.append(f"no ground truth from the robot emulator within {STARTUP_TIMEOUT_S:g} s")
                 break
-        failures = list(launcher.failures)
+        failures = [_with_own_error(f, launcher) for f in launcher.failures]
 
     frame_rate = ((frames_seen - 1) / ((last_frame_ns - first_frame_ns) / 1e9)
                   if frames_seen > 1 and last_frame_ns > first_frame_ns else 0.0)
     per_robot = [{**p.summary(), "firmware_link": _firmware_link(last_truth.get(p.robot_id))}
                  for p in robots.values()]
     clearances = [r["min_clearance_mm"] for r in per_robot if r["min_clearance_mm"] is not None]
+    failures += [f"robot {r['id']} collided {r['collisions']} time(s) (min clearance {r['min_clearance_mm']} mm)"
+                 for r in per_robot if r["collisions"]]
     summary = {
         "scene": scene.name,
         "reached": all(r["reached"] for r in per_robot),
@@ -230,7 +262,8 @@ def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fieldnav demo", description=__doc__.splitlines()[0])
     parser.add_argument("--topology", help="topology file (default: the packaged deploy/demo.toml)")
     parser.add_argument("--out", help="run folder (default: runs/demo-<date-time>)")
-    parser.add_argument("--time-limit", type=float, help="seconds (default: the scene's time_limit_s)")
+    parser.add_argument("--time-limit", type=positive_seconds,
+                        help="seconds (default: the scene's time_limit_s)")
     parser.add_argument("--verbose", action="store_true", help="echo every process's log lines")
     args = parser.parse_args(argv)
     out = Path(args.out or f"runs/demo-{datetime.now():%Y%m%d-%H%M%S}").resolve()

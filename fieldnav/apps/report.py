@@ -13,6 +13,7 @@ A scene states the thesis's result in machine-readable form as ``[extra] expect`
 from __future__ import annotations
 
 import math
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -80,7 +81,10 @@ def write_report(out_dir: Path, preset: str = "thesis-lab", truth: bool = False,
     rows, figures = [], []
     simulated_s = 0.0
     with tempfile.TemporaryDirectory(prefix="fieldnav-report-") as scratch:
-        for name in names:
+        for index, name in enumerate(names, 1):
+            # The report takes minutes: say where it is, on stderr (stdout stays the result).
+            print(f"report: {index}/{len(names)} {name} ({time.perf_counter() - wall_start:.0f} s)",
+                  file=sys.stderr, flush=True)
             scene = load_scene(scene_dir() / f"{name}.toml")
             faithful = faithful_variant(scene)
             results: dict[str, RunResult] = {}

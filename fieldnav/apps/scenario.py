@@ -57,6 +57,32 @@ class Progress:
             sys.stderr.flush()
 
 
+def non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {value}")
+    return value
+
+
+ROW = "{scenario:<34} {variant:<16} {outcome:<11} {time:>8} {path:>9} {clearance:>13} {speedup:>9} {thesis:<8}"
+
+
+def table_header() -> str:
+    return ROW.format(scenario="scenario", variant="variant", outcome="outcome", time="time s", path="path mm",
+                      clearance="clearance mm", speedup="speed-up", thesis="thesis").rstrip()
+
+
+def table_row(d: dict, thesis: str) -> str:
+    clearance = d["min_clearance_mm"]
+    return ROW.format(scenario=d["scenario"], variant=d["variant"], outcome=d["outcome"], time=f"{d['time_s']:.1f}",
+                      path=f"{d['path_mm']:.0f}",
+                      clearance="-" if clearance is None else f"{float(clearance):.0f}",
+                      speedup=f"x{d['speedup']:.0f}", thesis=thesis).rstrip()
+
+
 def run_one(scene: Scene, variant: str, preset: str, seed: int, truth: bool, out: Path | None, show: bool):
     from fieldnav.sim.lockstep import run_scenario
 
@@ -80,14 +106,18 @@ def main(argv: list[str]) -> int:
     run.add_argument("--variant", default=None, help=f"controller variant ({', '.join(VARIANTS)}), a navigator "
                                                      "name, or a plug-in module:function / file.py:function; "
                                                      "default: the scenario's own")
-    run.add_argument("--preset", default="thesis-lab", choices=sorted(PRESETS))
-    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--preset", default="thesis-lab", choices=sorted(PRESETS),
+                     help="realism preset (default: thesis-lab)")
+    run.add_argument("--seed", type=non_negative_int, default=0, help="seed of the camera noise and the "
+                                                                      "emulated link (default: 0)")
     run.add_argument("--truth", action="store_true", help="bypass vision: perfect perception")
     run.add_argument("--json", action="store_true", help="print one JSON object per run (default: a table row)")
     run.add_argument("--out", help="write a run folder per run under this folder")
     report = sub.add_parser("report", help="write the scenario x variant table (Markdown with images)")
-    report.add_argument("--out", default="docs/report", help="folder for report.md and its images")
-    report.add_argument("--preset", default="thesis-lab", choices=sorted(PRESETS))
+    report.add_argument("--out", default="docs/report",
+                        help="folder for report.md and its images (default: docs/report)")
+    report.add_argument("--preset", default="thesis-lab", choices=sorted(PRESETS),
+                        help="realism preset (default: thesis-lab)")
     report.add_argument("--truth", action="store_true", help="bypass vision")
     report.add_argument("--variant", action="append", default=None,
                         help="a column (repeatable; variant, navigator name or plug-in); default: every variant")
@@ -118,15 +148,27 @@ def main(argv: list[str]) -> int:
     except (SceneError, NavigatorError) as exc:
         print(f"fieldnav scenario: {exc}", file=sys.stderr)
         return 2
+    from fieldnav.apps.report import expectation, matches_thesis
+
     show = sys.stderr.isatty()
     out = Path(args.out) if args.out else None
+    if not args.json:
+        print(table_header(), flush=True)
+    stated = matching = 0
     for scene in scenes:
         variant = args.variant or scene.extra.get("variant", "thesis")
         result = run_one(scene, variant, args.preset, args.seed, args.truth, out, show)
+        expect = expectation(scene)
+        agrees = expect is not None and matches_thesis(result.outcome, expect)
+        stated += expect is not None
+        matching += agrees
         if args.json:
             print(json.dumps(result.as_dict()), flush=True)
         else:
-            d = result.as_dict()
-            print(f"{d['scenario']:<34} {d['variant']:<16} {d['outcome']:<9} {d['time_s']:7.1f} s "
-                  f"{d['path_mm']:8.0f} mm  clearance {d['min_clearance_mm']} mm  x{d['speedup']:.0f}", flush=True)
+            thesis = "-" if expect is None else ("match" if agrees else "differs")
+            print(table_row(result.as_dict(), thesis), flush=True)
+    if not args.json and len(scenes) > 1:
+        print(f"{matching} of {stated} match the thesis "
+              "(speed-up: simulated time / wall time; thesis: outcome against the thesis's, "
+              "for the scenario's own variant)")
     return 0

@@ -54,6 +54,9 @@ class LinkScheduler:
     dropped: int = 0
     seq: int = 0
     last_frame_s: float = -1e9
+    # False: repeats every REPEAT_PERIOD_S whatever the planner's period (the loop before
+    # docs/latency.md; `fieldnav bench loop` compares the two).
+    repeats_between_commands: bool = True
 
     @property
     def min_interval_s(self) -> float:
@@ -70,7 +73,8 @@ class LinkScheduler:
         self.pending[command.robot_id] = Pending(command, now_s, period_s=period_s)
 
     def _repeat_due(self, p: Pending, now_s: float) -> bool:
-        if p.period_s is None or p.period_s <= 0 or p.period_s > REPEAT_WINDOW_S:
+        if (not self.repeats_between_commands or p.period_s is None or p.period_s <= 0
+                or p.period_s > REPEAT_WINDOW_S):
             return now_s - p.sent_s >= REPEAT_PERIOD_S
         next_command_in_s = p.arrived_s + p.period_s - now_s
         # A command a little late (up to half a period) is still more likely than a lost one.

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import threading
 import time
 from collections import deque
@@ -88,7 +89,8 @@ def main(argv: list[str]) -> int:
     log = setup_logging(f"radio:{args.link}")
     robot_ids = args.robots
     stop = stop_event_on_signals()
-    scheduler = LinkScheduler(robot_ids, baud=args.baud, max_hz=args.max_hz)
+    scheduler = LinkScheduler(robot_ids, baud=args.baud, max_hz=args.max_hz,
+                              repeats_between_commands=os.environ.get("FIELDNAV_LOOP") != "plain")
     lock = threading.Lock()          # the scheduler is fed by Zenoh's thread and read by ours
     arrived = threading.Event()
     port = SerialPort(args.port, args.baud, log)
