@@ -19,6 +19,16 @@ import sys
 import time
 
 
+def at_least_one(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be 1 or more, got {value}")
+    return value
+
+
 def lockstep_main(argv: list[str]) -> int:
     import cv2
 
@@ -29,10 +39,12 @@ def lockstep_main(argv: list[str]) -> int:
 
     parser = argparse.ArgumentParser(prog="fieldnav bench lockstep",
                                      description="Speed of the lockstep runner against real time.")
-    parser.add_argument("--scenario", default="scenes/demo.toml", help="scenario name or scene file")
-    parser.add_argument("--preset", default="thesis-lab", choices=sorted(PRESETS))
-    parser.add_argument("--variant", default="thesis")
-    parser.add_argument("--repeat", type=int, default=3, help="runs per mode; the best is reported")
+    parser.add_argument("--scenario", default="demo", help="scenario name or scene file (default: %(default)s)")
+    parser.add_argument("--preset", default="thesis-lab", choices=sorted(PRESETS),
+                        help="realism preset (default: %(default)s)")
+    parser.add_argument("--variant", default="thesis", help="controller variant (default: %(default)s)")
+    parser.add_argument("--repeat", type=at_least_one, default=3,
+                        help="runs per mode; the best is reported (default: %(default)s)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     cv2.setNumThreads(1)  # one core per runner; parallel runs scale better than threads inside one
@@ -88,8 +100,8 @@ def _report(rows: list[dict], as_json: bool, line) -> None:
 
 def _micro_parser(name: str, description: str, n: int) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=f"fieldnav bench {name}", description=description)
-    parser.add_argument("-n", type=int, default=n, help=f"calls per run (default {n})")
-    parser.add_argument("--repeat", type=int, default=3, help="runs; the best is reported")
+    parser.add_argument("-n", type=at_least_one, default=n, help=f"calls per run (default: {n})")
+    parser.add_argument("--repeat", type=at_least_one, default=3, help="runs; the best is reported (default: 3)")
     parser.add_argument("--json", action="store_true")
     return parser
 

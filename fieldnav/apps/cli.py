@@ -81,7 +81,7 @@ def _plain(message: str, name: str) -> str:
     """One line for a person: without zenoh's Rust source location or a repeated service name."""
     message = re.sub(r"\s+at /\S+\.rs:\d+\.?", "", message).strip()
     message = message.split("\n")[0]
-    return message[len(name) + 1:].strip() if message.startswith(f"{name}:") else message
+    return re.sub(rf"^{re.escape(name)}(:[\w.-]+)?:\s*", "", message)
 
 
 def main(argv: list[str] | None = None) -> int:

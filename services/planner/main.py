@@ -45,8 +45,14 @@ def set_main(argv: list[str]) -> int:
     return 0
 
 
+SUBCOMMAND_HELP = ("also: fieldnav planner set KEY=VALUE ...: change parameters of a running planner live "
+                   "(fieldnav planner set --help)")
+
+
 def main(argv: list[str]) -> int:
     if argv and argv[0] == "set":
         return set_main(argv[1:])
+    if "-h" in argv or "--help" in argv:   # the service's own help follows; it knows nothing of `set`
+        print(SUBCOMMAND_HELP + "\n")
     from fieldnav.services.planner.service import main as service_main
     return service_main(argv)

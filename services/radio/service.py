@@ -41,22 +41,29 @@ class SerialPort:
         self._next_try = 0.0
         self._reported_missing = False
 
-    def write(self, data: bytes) -> bool:
+    def open(self) -> bool:
+        """Tries to open the port (at most every REOPEN_PERIOD_S); says once when it cannot."""
         now = time.monotonic()
-        if self.handle is None:
-            if now < self._next_try:
-                return False
-            self._next_try = now + REOPEN_PERIOD_S
-            try:
-                self.handle = serial.serial_for_url(self.port, baudrate=self.baud, timeout=0, write_timeout=0.5)
-                self.log.info("serial port %s open at %d baud", self.port, self.baud)
-                self._reported_missing = False
-            except (serial.SerialException, OSError, ValueError) as exc:
-                if not self._reported_missing:
-                    self.log.warning("serial port %s not available (%s); retrying every %.1f s",
-                                     self.port, exc, REOPEN_PERIOD_S)
-                    self._reported_missing = True
-                return False
+        if self.handle is not None:
+            return True
+        if now < self._next_try:
+            return False
+        self._next_try = now + REOPEN_PERIOD_S
+        try:
+            self.handle = serial.serial_for_url(self.port, baudrate=self.baud, timeout=0, write_timeout=0.5)
+            self.log.info("serial port %s open at %d baud", self.port, self.baud)
+            self._reported_missing = False
+            return True
+        except (serial.SerialException, OSError, ValueError) as exc:
+            if not self._reported_missing:
+                self.log.warning("serial port %s cannot be opened (%s); retrying every %.1f s",
+                                 self.port, exc, REOPEN_PERIOD_S)
+                self._reported_missing = True
+            return False
+
+    def write(self, data: bytes) -> bool:
+        if self.handle is None and not self.open():
+            return False
         try:
             self.handle.write(data)
             return True
@@ -75,14 +82,18 @@ class SerialPort:
 
 
 def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="fieldnav radio", description=__doc__.splitlines()[0])
-    parser.add_argument("--link", default="radio0", help="link name (keys radio/<link>/...)")
+    parser = argparse.ArgumentParser(
+        prog="fieldnav radio", description=__doc__.splitlines()[0],
+        epilog="fieldnav radio encode --id ID --vl MM_S --vr MM_S: print one radio frame as hex "
+               "(fieldnav radio encode --help)")
+    parser.add_argument("--link", default="radio0", help="link name (keys radio/<link>/...; default: %(default)s)")
     parser.add_argument("--port", required=True, help="serial device, pseudo-terminal path or pyserial URL")
-    parser.add_argument("--baud", type=int, default=9600)
+    parser.add_argument("--baud", type=int, default=9600, help="serial line speed (default: %(default)s)")
     add_robots_argument(parser, "robot ids on this link (default: 1)")
     parser.add_argument("--max-hz", type=float, default=Rates().radio_max_hz,
                         help="frames per second at most (default: %(default)g)")
-    parser.add_argument("--stats-hz", type=float, default=1.0, help="link statistics per second")
+    parser.add_argument("--stats-hz", type=float, default=1.0,
+                        help="link statistics per second (default: %(default)g)")
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
     resolve_mode(args)
@@ -94,6 +105,7 @@ def main(argv: list[str]) -> int:
     lock = threading.Lock()          # the scheduler is fed by Zenoh's thread and read by ours
     arrived = threading.Event()
     port = SerialPort(args.port, args.baud, log)
+    port.open()     # say now, not at the first command, when the port is not there
     latencies_ms: deque[float] = deque(maxlen=LATENCY_WINDOW)
     with Bus(f"radio:{args.link}", BusOptions.from_args(args)) as bus:
 

@@ -35,8 +35,11 @@ def frame_image(frame: CameraFrame) -> np.ndarray:
 
 
 def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="fieldnav vision", description=__doc__.splitlines()[0])
-    parser.add_argument("--cam", default="cam0", help="camera name (key camera/<cam>/frame)")
+    parser = argparse.ArgumentParser(
+        prog="fieldnav vision", description=__doc__.splitlines()[0],
+        epilog="fieldnav vision calibrate ...: calibrate the field geometry and colours "
+               "(fieldnav vision calibrate --help)")
+    parser.add_argument("--cam", default="cam0", help="camera name (key camera/<cam>/frame; default: %(default)s)")
     add_robots_argument(parser, "robot ids to track (default: 1)")
     parser.add_argument("--config", help="vision configuration file (default: the packaged one)")
     add_bus_arguments(parser)
