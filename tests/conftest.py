@@ -32,6 +32,7 @@ ALL = "*"
 # file -> the tests that start processes, Zenoh sessions or ptys (ALL: every test in the file).
 INTEGRATION: dict[str, object] = {
     "test_live_loop.py": ALL,
+    "test_cli_errors.py": ALL,                    # runs fieldnav commands as subprocesses
     "test_firmware_c.py": ALL,                    # compiles and runs the C unit tests with gcc
     "test_bus.py": {"test_good_messages_arrive_and_bad_ones_are_counted", "test_session_closes_without_hanging"},
     "test_camera_service.py": {"test_camera_service_publishes_the_file_and_survives_its_end"},
@@ -47,6 +48,7 @@ INTEGRATION: dict[str, object] = {
 # file -> the tests that time something or run a `fieldnav bench` command.
 BENCHMARK: dict[str, object] = {
     "test_bench.py": ALL,
+    "test_latency_bench.py": {"test_bench_loop_prints_every_hop_for_each_configuration"},
     "test_lockstep.py": {"test_lockstep_benchmark_prints_its_figures"},
     "test_vision.py": {"test_pipeline_speed_is_printed"},     # only prints; `fieldnav bench vision` measures it
 }

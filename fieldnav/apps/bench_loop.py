@@ -99,13 +99,18 @@ def summarise(values: np.ndarray) -> dict:
             "p99_ms": round(float(np.percentile(values, 99)), 2), "max_ms": round(float(values.max()), 2)}
 
 
-def run_configuration(name: str, robots: int, fps: float, seconds: float, run_dir: Path) -> dict:
+def run_configuration(name: str, robots: int, fps: float, seconds: float, run_dir: Path,
+                      baud: int | None = None, radio_max_hz: float | None = None) -> dict:
     from fieldnav.apps.demo import free_tcp_port
     from fieldnav.apps.launcher import Launcher
 
     topology = load_topology(topology_path(robots))
     topology = dataclasses.replace(topology, router=f"tcp/127.0.0.1:{free_tcp_port()}",
-                                   rates=dataclasses.replace(topology.rates, camera_fps=fps))
+                                   rates=dataclasses.replace(topology.rates, camera_fps=fps,
+                                                             radio_max_hz=radio_max_hz or topology.rates.radio_max_hz))
+    if baud:
+        topology = dataclasses.replace(topology, links={k: dataclasses.replace(v, baud=baud)
+                                                        for k, v in topology.links.items()})
     stamps = Stamps()
     with Launcher(topology, run_dir, echo=False, extra_env=configuration_env(name)) as launcher, \
             Bus("bench-loop", BusOptions(connect=[topology.router], mode="client",
@@ -131,6 +136,7 @@ def run_configuration(name: str, robots: int, fps: float, seconds: float, run_di
             time.sleep(0.1)
         hops = stamps.hops_ms()
     return {"configuration": name, "robots": robots, "fps": fps, "seconds": seconds,
+            "baud": next(iter(topology.links.values())).baud, "radio_max_hz": topology.rates.radio_max_hz,
             "processes": len(launcher.children),
             "hops": {h: summarise(v) for h, v in hops.items()}}
 
@@ -142,8 +148,9 @@ def print_table(rows: list[dict]) -> None:
             s = row["hops"][hop]
             cells = [f"{s[k]:>8.2f}" if s[k] is not None else f"{'-':>8}" for k in ("p50_ms", "p99_ms", "max_ms")]
             print(f"{row['configuration']:<14} {hop:<20} {s['samples']:>8} {' '.join(cells)}")
-    print(f"({rows[0]['robots']} robot(s), {rows[0]['fps']:g} fps, {rows[0]['processes']} processes, "
-          f"{rows[0]['seconds']:g} s measured per configuration)")
+    r = rows[0]
+    print(f"({r['robots']} robot(s), {r['fps']:g} fps, {r['processes']} processes, {r['baud']} baud, radio at most "
+          f"{r['radio_max_hz']:g} frames/s, {r['seconds']:g} s measured per configuration)")
 
 
 def positive(text: str) -> float:
@@ -162,6 +169,10 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--seconds", type=positive, default=20.0, help="measured seconds per configuration")
     parser.add_argument("--configurations", default=",".join(CONFIGURATIONS),
                         help=f"which to run, comma separated ({', '.join(CONFIGURATIONS)})")
+    parser.add_argument("--baud", type=int, default=None,
+                        help="serial speed of the link (default: the topology's, 9600: 16.7 ms per frame on the air)")
+    parser.add_argument("--radio-max-hz", type=positive, default=None,
+                        help="radio frames per second at most (default: the topology's)")
     parser.add_argument("--json", action="store_true", help="one JSON object per configuration")
     args = parser.parse_args(argv)
     chosen = [c.strip() for c in args.configurations.split(",") if c.strip()]
@@ -175,7 +186,8 @@ def main(argv: list[str]) -> int:
         for name in chosen:
             with tempfile.TemporaryDirectory(prefix=f"fieldnav-bench-loop-{name}-") as run_dir:
                 print(f"bench loop: {name} ...", file=sys.stderr, flush=True)
-                rows.append(run_configuration(name, args.robots, args.fps, args.seconds, Path(run_dir)))
+                rows.append(run_configuration(name, args.robots, args.fps, args.seconds, Path(run_dir),
+                                              args.baud, args.radio_max_hz))
     except (TopologyError, RuntimeError) as exc:
         print(f"fieldnav bench loop: {exc}", file=sys.stderr)
         return 1

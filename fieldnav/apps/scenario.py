@@ -167,7 +167,7 @@ def main(argv: list[str]) -> int:
         else:
             thesis = "-" if expect is None else ("match" if agrees else "differs")
             print(table_row(result.as_dict(), thesis), flush=True)
-    if not args.json and len(scenes) > 1:
+    if not args.json:
         print(f"{matching} of {stated} match the thesis "
               "(speed-up: simulated time / wall time; thesis: outcome against the thesis's, "
               "for the scenario's own variant)")
