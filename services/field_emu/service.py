@@ -7,7 +7,10 @@ at the configured frame rate, onto ``camera/<cam>/frame``.
 from __future__ import annotations
 
 import argparse
+import os
 import time
+
+import numpy as np
 
 from fieldnav.core.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
 from fieldnav.core.lifecycle import setup_logging, stop_event_on_signals
@@ -18,6 +21,10 @@ from fieldnav.services.field_emu.render import Renderer
 from fieldnav.services.vision.config import load_vision_config
 
 TRUTH_MAX_AGE_S = 0.5  # a robot whose truth is older than this is not drawn
+# The encoder reads the image's own buffer: a copy of 0.9 MB (about 0.6 ms on a busy
+# core) less on the hot path (docs/latency.md). FIELDNAV_LOOP=plain keeps the old copy,
+# for `fieldnav bench loop` to compare.
+COPY_FRAMES = os.environ.get("FIELDNAV_LOOP") == "plain"
 
 
 def main(argv: list[str]) -> int:
@@ -55,7 +62,8 @@ def main(argv: list[str]) -> int:
                       if now_ns - t.stamp_ns < TRUTH_MAX_AGE_S * 1e9 and t.running]
             image = renderer.render(robots, time.monotonic() - start)
             frames.put(CameraFrame(seq=frames.next_seq(), stamp_ns=stamp_ns, cam=args.cam,
-                                   width=image.shape[1], height=image.shape[0], data=image.tobytes(),
+                                   width=image.shape[1], height=image.shape[0],
+                                   data=image.tobytes() if COPY_FRAMES else memoryview(np.ascontiguousarray(image)).cast("B"),
                                    mm_per_px=scene.camera.mm_per_px,
                                    scene_time_s=time.monotonic() - start))
             next_frame += period_s
