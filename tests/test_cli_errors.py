@@ -99,3 +99,11 @@ def test_demo_names_a_services_own_error_from_its_log(tmp_path):
                    "06:00:00.100 planner ERROR unknown navigator 'nope' (built-in: layered)\n")
     assert last_error_line(log) == "unknown navigator 'nope' (built-in: layered)"
     assert last_error_line(tmp_path / "missing.log") is None
+
+
+def test_demo_names_a_collision_among_its_failures():
+    from fieldnav.apps.demo import collision_failures
+
+    per_robot = [{"id": 1, "reached": True, "collisions": 2, "min_clearance_mm": -4.0},
+                 {"id": 2, "reached": True, "collisions": 0, "min_clearance_mm": 120.0}]
+    assert collision_failures(per_robot) == ["robot 1 collided 2 time(s) (min clearance -4.0 mm)"]

@@ -45,7 +45,7 @@ def lockstep_main(argv: list[str]) -> int:
     parser.add_argument("--variant", default="thesis", help="controller variant (default: %(default)s)")
     parser.add_argument("--repeat", type=at_least_one, default=3,
                         help="runs per mode; the best is reported (default: %(default)s)")
-    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--json", action="store_true", help="one JSON object per line instead of text")
     args = parser.parse_args(argv)
     cv2.setNumThreads(1)  # one core per runner; parallel runs scale better than threads inside one
     try:
@@ -102,7 +102,7 @@ def _micro_parser(name: str, description: str, n: int) -> argparse.ArgumentParse
     parser = argparse.ArgumentParser(prog=f"fieldnav bench {name}", description=description)
     parser.add_argument("-n", type=at_least_one, default=n, help=f"calls per run (default: {n})")
     parser.add_argument("--repeat", type=at_least_one, default=3, help="runs; the best is reported (default: 3)")
-    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--json", action="store_true", help="one JSON object per line instead of text")
     return parser
 
 

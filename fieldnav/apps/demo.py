@@ -141,6 +141,12 @@ def _with_own_error(failure: str, launcher: Launcher) -> str:
     return failure
 
 
+def collision_failures(per_robot: list[dict]) -> list[str]:
+    """A failure line per robot that touched an obstacle: reaching the goal so is no success."""
+    return [f"robot {r['id']} collided {r['collisions']} time(s) (min clearance {r['min_clearance_mm']} mm)"
+            for r in per_robot if r["collisions"]]
+
+
 def positive_seconds(text: str) -> float:
     try:
         value = float(text)
@@ -230,8 +236,7 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
     per_robot = [{**p.summary(), "firmware_link": _firmware_link(last_truth.get(p.robot_id))}
                  for p in robots.values()]
     clearances = [r["min_clearance_mm"] for r in per_robot if r["min_clearance_mm"] is not None]
-    failures += [f"robot {r['id']} collided {r['collisions']} time(s) (min clearance {r['min_clearance_mm']} mm)"
-                 for r in per_robot if r["collisions"]]
+    failures += collision_failures(per_robot)
     summary = {
         "scene": scene.name,
         "reached": all(r["reached"] for r in per_robot),

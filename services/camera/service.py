@@ -149,7 +149,7 @@ def read_frames(source: CameraSource, newest: NewestFrame, stop: threading.Event
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fieldnav camera", description=__doc__.splitlines()[0])
     parser.add_argument("--source", required=True, help="device index (0), video file, or stream URL")
-    parser.add_argument("--cam", default="cam0", help="camera name in the key camera/<cam>/frame")
+    parser.add_argument("--cam", default="cam0", help="camera name in the key camera/<cam>/frame (default: %(default)s)")
     parser.add_argument("--fps", type=float, default=10.0, help="frames published per second (default 10)")
     parser.add_argument("--mm-per-px", type=float, default=0.0,
                         help="known orthographic scale to pass to vision (default 0: unknown)")

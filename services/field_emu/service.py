@@ -30,9 +30,9 @@ COPY_FRAMES = os.environ.get("FIELDNAV_LOOP") == "plain"
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fieldnav field-emu", description=__doc__.splitlines()[0])
     parser.add_argument("--scene", required=True, help="scene file (TOML)")
-    parser.add_argument("--cam", default="cam0", help="camera name in the key camera/<cam>/frame")
+    parser.add_argument("--cam", default="cam0", help="camera name in the key camera/<cam>/frame (default: %(default)s)")
     parser.add_argument("--fps", type=float, default=0.0, help="frame rate (default: the scene's camera fps)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the camera noise")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the camera noise (default: %(default)s)")
     parser.add_argument("--config", help="vision configuration whose marker (colours, id patches) is painted")
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
