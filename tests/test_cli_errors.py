@@ -30,7 +30,7 @@ def one_line(result: subprocess.CompletedProcess) -> str:
     (("scenario", "run", "exp12", "--seed", "-3"), 2, ["--seed", "-3"]),
     (("router", "--listen", "tcpp/127.0.0.1:7000"), 2, ["tcpp", "unknown protocol"]),
     (("demo", "--time-limit", "-5"), 2, ["--time-limit", "-5"]),
-    (("radio", "encode", "--id", "300", "--vl", "1", "--vr", "1"), 2, ["--id", "0..255", "300"]),
+    (("radio", "encode", "--id", "300", "--vl", "1", "--vr", "1"), 2, ["robot_id", "0..255", "300"]),
     (("nope",), 2, ["unknown command", "nope"]),
 ])
 def test_bad_arguments_get_one_line_and_a_non_zero_exit(tmp_path, args, expected_code, words):

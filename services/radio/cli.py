@@ -7,16 +7,6 @@ import sys
 from fieldnav.services.radio.packet import CTRL_MODES, encode_frame, to_hex
 
 
-def robot_address(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number 0..255, got {text!r}") from None
-    if not 0 <= value <= 255:
-        raise argparse.ArgumentTypeError(f"a robot address is 0..255, got {value}")
-    return value
-
-
 def main(argv: list[str]) -> int:
     argv = list(argv)
     if argv and argv[0] == "encode":
@@ -24,7 +14,7 @@ def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(
         prog="fieldnav radio encode",
         description="Print the bytes of one radio frame for one robot, hex, space separated.")
-    parser.add_argument("--id", type=robot_address, required=True, help="robot address 0..255")
+    parser.add_argument("--id", type=int, required=True, help="robot address 0..255")
     parser.add_argument("--vl", type=float, required=True, help="left wheel velocity, mm/s")
     parser.add_argument("--vr", type=float, required=True, help="right wheel velocity, mm/s")
     parser.add_argument("--ctrl", choices=sorted(CTRL_MODES), default="drive",
