@@ -35,6 +35,7 @@ INTEGRATION: dict[str, object] = {
     "test_supervision.py": ALL,
     "test_status.py": ALL,
     "test_console.py": ALL,                       # the demo and the console in a headless Chromium
+    "test_cli_errors.py": ALL,                    # runs fieldnav commands as subprocesses
     "test_firmware_c.py": ALL,                    # compiles and runs the C unit tests with gcc
     "test_radio_scheduler.py": {"test_live_radio_sends_exit_as_a_pair_that_ends_the_emulated_robot"},
     "test_bus.py": {"test_good_messages_arrive_and_bad_ones_are_counted", "test_session_closes_without_hanging"},
@@ -70,6 +71,7 @@ INTEGRATION: dict[str, object] = {
 # file -> the tests that time something or run a `fieldnav bench` command.
 BENCHMARK: dict[str, object] = {
     "test_bench.py": ALL,
+    "test_latency_bench.py": {"test_bench_loop_prints_every_hop_for_each_configuration"},
     "test_lockstep.py": {"test_lockstep_benchmark_prints_its_figures"},
 }
 

@@ -135,6 +135,42 @@ def _firmware_link(truth: RobotTruth | None) -> dict | None:
     return None if truth is None else {"frames_ok": truth.link_frames_ok, "rejected": truth.link_rejected}
 
 
+def last_error_line(log_path: Path) -> str | None:
+    """The last ERROR line a service logged (its own one-line reason for exiting), if any."""
+    try:
+        lines = log_path.read_text(errors="replace").splitlines()
+    except OSError:
+        return None
+    errors = [line.split(" ERROR ", 1)[1].strip() for line in lines if " ERROR " in line]
+    return errors[-1] if errors else None
+
+
+def _with_own_error(failure: str, launcher: Launcher) -> str:
+    """A launcher failure with the process's own error, e.g. the planner's unknown navigator."""
+    for child in launcher.children:
+        if failure.startswith(f"{child.process.label} exited"):
+            error = last_error_line(child.log_path)
+            if error:
+                return f"{failure}: {error}"
+    return failure
+
+
+def collision_failures(per_robot: list[dict]) -> list[str]:
+    """A failure line per robot that touched an obstacle: reaching the goal so is no success."""
+    return [f"robot {r['id']} collided {r['collisions']} time(s) (min clearance {r['min_clearance_mm']} mm)"
+            for r in per_robot if r["collisions"]]
+
+
+def positive_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be more than 0 s, got {text}")
+    return value
+
+
 def start_recorder(topology, scene_path: Path, out_dir: Path) -> subprocess.Popen:
     """``fieldnav record`` as a process of its own (its JPEG encoding stays off the demo's core)."""
     log = open(out_dir / "record.log", "w")
@@ -266,7 +302,7 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
             if t0_ns is None and now - started > STARTUP_TIMEOUT_S:
                 launcher.failures.append(f"no ground truth from the robot emulator within {STARTUP_TIMEOUT_S:g} s")
                 break
-        failures = list(launcher.failures)
+        failures = [_with_own_error(f, launcher) for f in launcher.failures]
         stop_recorder(mcap_recorder)
     for sig, handler in previous.items():
         signal.signal(sig, handler)
@@ -276,6 +312,7 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
     per_robot = [{**p.summary(), "firmware_link": _firmware_link(last_truth.get(p.robot_id))}
                  for p in robots.values()]
     clearances = [r["min_clearance_mm"] for r in per_robot if r["min_clearance_mm"] is not None]
+    failures += collision_failures(per_robot)
     summary = {
         "scene": scene.name,
         "interrupted": interrupt.is_set(),
@@ -308,7 +345,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--topology", help="topology file (default: the packaged deploy/demo.toml)")
     parser.add_argument("--out", "--run-dir", dest="out", metavar="DIR",
                         help="run folder (default: runs/demo-<date-time>)")
-    parser.add_argument("--time-limit", type=float, help="seconds (default: the scene's time_limit_s)")
+    parser.add_argument("--time-limit", type=positive_seconds,
+                        help="seconds (default: the scene's time_limit_s)")
     parser.add_argument("--verbose", action="store_true", help="echo every process's log lines")
     parser.add_argument("--connect", metavar="ENDPOINT",
                         help="the router's endpoint as the processes reach it (default: a free loopback port)")

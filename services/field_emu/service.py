@@ -7,7 +7,10 @@ at the configured frame rate, onto ``camera/<cam>/frame``.
 from __future__ import annotations
 
 import argparse
+import os
 import time
+
+import numpy as np
 
 from fieldnav.core.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
 from fieldnav.core.lifecycle import setup_logging, stop_event_on_signals
@@ -18,14 +21,18 @@ from fieldnav.services.field_emu.render import Renderer
 from fieldnav.services.vision.config import load_vision_config
 
 TRUTH_MAX_AGE_S = 0.5  # a robot whose truth is older than this is not drawn
+# The encoder reads the image's own buffer: a copy of 0.9 MB (about 0.6 ms on a busy
+# core) less on the hot path (docs/latency.md). FIELDNAV_LOOP=plain keeps the old copy,
+# for `fieldnav bench loop` to compare.
+COPY_FRAMES = os.environ.get("FIELDNAV_LOOP") == "plain"
 
 
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fieldnav field-emu", description=__doc__.splitlines()[0])
     parser.add_argument("--scene", required=True, help="scene file (TOML)")
-    parser.add_argument("--cam", default="cam0", help="camera name in the key camera/<cam>/frame")
+    parser.add_argument("--cam", default="cam0", help="camera name in the key camera/<cam>/frame (default: %(default)s)")
     parser.add_argument("--fps", type=float, default=0.0, help="frame rate (default: the scene's camera fps)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the camera noise")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the camera noise (default: %(default)s)")
     parser.add_argument("--config", help="vision configuration whose marker (colours, id patches) is painted")
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
@@ -56,7 +63,7 @@ def main(argv: list[str]) -> int:
             try:
                 image = renderer.render(robots, time.monotonic() - start)
                 frames.put(CameraFrame(seq=frames.next_seq(), stamp_ns=stamp_ns, cam=args.cam,
-                                       width=image.shape[1], height=image.shape[0], data=image.tobytes(),
+                                       width=image.shape[1], height=image.shape[0], data=image.tobytes() if COPY_FRAMES else memoryview(np.ascontiguousarray(image)).cast("B"),
                                        mm_per_px=scene.camera.mm_per_px,
                                        scene_time_s=time.monotonic() - start))
             except Exception as exc:   # a frame that cannot be drawn is skipped, counted; the camera goes on

@@ -19,8 +19,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--id", type=int, required=True, help="robot address 0..255")
     parser.add_argument("--vl", type=float, required=True, help="left wheel velocity, mm/s")
     parser.add_argument("--vr", type=float, required=True, help="right wheel velocity, mm/s")
-    parser.add_argument("--ctrl", choices=sorted(CTRL_MODES), default="drive")
-    parser.add_argument("--seq", type=int, default=0, help="frame counter (low 8 bits are sent)")
+    parser.add_argument("--ctrl", choices=sorted(CTRL_MODES), default="drive",
+                        help="control mode (default: %(default)s)")
+    parser.add_argument("--seq", type=int, default=0, help="frame counter (low 8 bits are sent; default: 0)")
     args = parser.parse_args(argv)
     copies = 2 if args.ctrl == "exit" else 1
     try:

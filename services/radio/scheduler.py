@@ -23,6 +23,12 @@ CMD_STALE_S = 0.35        # a command older than this (from its camera frame) is
 REPEAT_PERIOD_S = 0.1     # a fresh command is re-sent this often, against loss on the air ...
 REPEAT_WINDOW_S = 0.15    # ... but only this long after it arrived
 EXIT_CONFIRM_S = _firmware.FW_EXIT_CONFIRM_MS / 1000   # the two frames of an exit pair, at most this apart
+# A repeat holds the channel for min_interval_s; one sent just before the planner's next
+# command would delay that command by as much (the loop's p99, docs/latency.md). So with
+# the commands' period known, a repeat goes out half-way between commands, and none when
+# the next command is due within the channel's interval plus this guard for jitter
+# (or is late by less than half a period).
+REPEAT_GUARD_S = 0.005
 
 
 def air_time_s(n_bytes: int, baud: int) -> float:
@@ -37,6 +43,7 @@ class Pending:
     sent_s: float | None = None      # last time this command went out
     pair_second_due: bool = False    # an exit whose first frame went out: the next frame carries it again
     after: Pending | None = None     # a newer command, held until the exit pair is complete
+    period_s: float | None = None    # time since the robot's previous command, if any
 
 
 @dataclass
@@ -55,6 +62,9 @@ class LinkScheduler:
     dropped: int = 0
     seq: int = 0
     last_frame_s: float = -1e9
+    # False: repeats every REPEAT_PERIOD_S whatever the planner's period (the loop before
+    # docs/latency.md; `fieldnav bench loop` compares the two).
+    repeats_between_commands: bool = True
 
     def __post_init__(self) -> None:
         pair_gap_s = air_time_s(frame_bytes(len(self.robot_ids)), self.baud)
@@ -79,7 +89,18 @@ class LinkScheduler:
             return
         if previous is not None and previous.sent_s is None:
             self.dropped += 1        # replaced before it ever went on the air
-        self.pending[command.robot_id] = Pending(command, now_s)
+        period_s = None if previous is None else now_s - previous.arrived_s
+        self.pending[command.robot_id] = Pending(command, now_s, period_s=period_s)
+
+    def _repeat_due(self, p: Pending, now_s: float) -> bool:
+        if (not self.repeats_between_commands or p.period_s is None or p.period_s <= 0
+                or p.period_s > REPEAT_WINDOW_S):
+            return now_s - p.sent_s >= REPEAT_PERIOD_S
+        next_command_in_s = p.arrived_s + p.period_s - now_s
+        # A command a little late (up to half a period) is still more likely than a lost one.
+        if -p.period_s / 2 <= next_command_in_s < self.min_interval_s + REPEAT_GUARD_S:
+            return False
+        return now_s - p.sent_s >= min(REPEAT_PERIOD_S, p.period_s / 2)
 
     def holdoff_s(self, now_s: float) -> float:
         """How long the channel is still busy with the previous frame. The second frame of
@@ -108,7 +129,7 @@ class LinkScheduler:
                     self.dropped += 1
                 del self.pending[robot_id]
                 continue
-            if p.sent_s is None or now_s - p.sent_s >= REPEAT_PERIOD_S:
+            if p.sent_s is None or self._repeat_due(p, now_s):
                 chosen.append(p.command)
                 new.append(p.sent_s is None)
         if not chosen:

@@ -55,8 +55,11 @@ def serve_live_config(bus: Bus, config, log) -> LiveConfig:
 
 
 def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="fieldnav vision", description=__doc__.splitlines()[0])
-    parser.add_argument("--cam", default="cam0", help="camera name (key camera/<cam>/frame)")
+    parser = argparse.ArgumentParser(
+        prog="fieldnav vision", description=__doc__.splitlines()[0],
+        epilog="fieldnav vision calibrate ...: calibrate the field geometry and colours "
+               "(fieldnav vision calibrate --help)")
+    parser.add_argument("--cam", default="cam0", help="camera name (key camera/<cam>/frame; default: %(default)s)")
     add_robots_argument(parser, "robot ids to track (default: 1)")
     parser.add_argument("--config", help="vision configuration file (default: the packaged one)")
     add_bus_arguments(parser)
@@ -75,9 +78,13 @@ def main(argv: list[str]) -> int:
     pipeline = VisionPipeline(config, robot_ids=robot_ids)
     last_process_s = 0.0
     stop = stop_event_on_signals()
-    frames: Latest[CameraFrame] = Latest()
+    frames: Latest[tuple[int, CameraFrame]] = Latest()   # (arrival wall-clock ns, frame)
+
+    def on_frame(key: str, frame: CameraFrame) -> None:
+        frames.put(key, (time.time_ns(), frame))
+
     with Bus("vision", BusOptions.from_args(args)) as bus:
-        bus.subscribe(bus.keys.frame(args.cam), frames.put, max_age_s=FRAME_MAX_AGE_S)
+        bus.subscribe(bus.keys.frame(args.cam), on_frame, max_age_s=FRAME_MAX_AGE_S)
         poses = bus.publisher(bus.keys.poses())
         live = serve_live_config(bus, config, log)
         log.info("watching %s for robots %s", bus.keys.frame(args.cam), robot_ids)
@@ -94,7 +101,7 @@ def main(argv: list[str]) -> int:
                     log.error("%s", error)
             if (live_config := live.take()) is not None:
                 pipeline.set_config(live_config)
-            for key, frame in frames.take_fresh().items():
+            for key, (arrived_ns, frame) in frames.take_fresh().items():
                 try:
                     image = frame_image(frame)
                 except ValueError as exc:
@@ -115,6 +122,8 @@ def main(argv: list[str]) -> int:
                 result.cam = frame.cam
                 result.process_ns = time.perf_counter_ns() - started
                 last_process_s = result.process_ns / 1e9
+                result.vision_in_ns = arrived_ns
+                result.published_ns = time.time_ns()
                 poses.put(result)
     log.info("stopped after %d frames", poses.seq)
     return 0
