@@ -119,6 +119,9 @@ def test_page_loads_without_errors_and_the_live_view_moves(system):
     page.wait_for_function("Number(document.getElementById('live').dataset.frames || 0) >= 3", timeout=15000)
     first = page.locator("#live").get_attribute("src")
     page.wait_for_function(f"document.getElementById('live').src !== {first!r}", timeout=5000)
+    # The new frame decodes a moment after its src changes (longer on a loaded machine).
+    page.wait_for_function("document.getElementById('live').complete && "
+                           "document.getElementById('live').naturalWidth > 0", timeout=5000)
     assert page.locator("#live").evaluate("img => img.naturalWidth") == 640
     assert "connected" in page.locator("#conn").inner_text()
     assert page.locator(f"#robot-{ROBOT}").is_visible()
