@@ -11,7 +11,7 @@ return. Closing a router session waits on its clients' transports, so it runs on
 thread given CLOSE_TIMEOUT_S; if it is not done by then the process exits without it
 (a router keeps no state worth a wait), and a second SIGTERM or SIGINT exits at once.
 
-With ``--role router --keys DIR`` it checks every client's certificate and password and
+With ``--role router --credentials DIR`` it checks every client's certificate and password and
 enforces the access rules generated from the topic table (fieldnav/core/access.py).
 """
 from __future__ import annotations
@@ -57,8 +57,8 @@ def main(argv: list[str]) -> int:
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
     args.mode = "router"
-    if not args.listen:   # a secured router (--role/--keys) listens on TLS only
-        args.listen = ["tls/127.0.0.1:7447" if args.keys else "tcp/127.0.0.1:7447"]
+    if not args.listen:   # a secured router (--role/--credentials) listens on TLS only
+        args.listen = ["tls/127.0.0.1:7447" if args.credentials else "tcp/127.0.0.1:7447"]
     for endpoint in args.listen:
         problem = endpoint_problem(endpoint)
         if problem:

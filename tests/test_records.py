@@ -131,11 +131,10 @@ def test_a_file_that_is_not_a_recording_is_named(tmp_path):
 # -- live (integration) ----------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def live_recording(tmp_path_factory):
+def live_recording(tmp_path_factory, free_port):
     """RECORD_S seconds of the demo topology recorded by `fieldnav record` (a process)."""
     from fieldnav.apps.launcher import Launcher
     from fieldnav.core.topology import load_topology
-    from conftest import free_port
     folder = tmp_path_factory.mktemp("live")
     topology = dataclasses.replace(load_topology(REPO / "deploy" / "demo.toml"),
                                    router=f"tcp/127.0.0.1:{free_port()}")

@@ -87,7 +87,7 @@ def test_a_secured_topology_passes_each_process_its_role_and_needs_tls(tmp_path)
     assert topology.security is not None and topology.router.startswith("tls/")
     for process in topology.processes:
         argv = command_line(topology, process, tmp_path)
-        assert argv[argv.index("--keys") + 1] == str(topology.security.keys)
+        assert argv[argv.index("--credentials") + 1] == str(topology.security.keys)
         assert argv[argv.index("--role") + 1] in ROLES
     text = (REPO / "deploy" / "secure.toml").read_text().replace("tls/127.0.0.1", "tcp/127.0.0.1")
     text = text.replace('"../scenes/', f'"{REPO}/scenes/')
@@ -99,12 +99,11 @@ def test_a_secured_topology_passes_each_process_its_role_and_needs_tls(tmp_path)
 # --- a real secured router (integration) ---
 
 @pytest.fixture(scope="module")
-def secured_router(keys, tmp_path_factory):
-    from conftest import free_port
+def secured_router(keys, tmp_path_factory, free_port):
     endpoint = f"tls/127.0.0.1:{free_port()}"
     log = tmp_path_factory.mktemp("router") / "router.log"
     with log.open("wb") as out:
-        router = subprocess.Popen(FIELDNAV + ["router", "--listen", endpoint, "--role", "router", "--keys", str(keys)],
+        router = subprocess.Popen(FIELDNAV + ["router", "--listen", endpoint, "--role", "router", "--credentials", str(keys)],
                                   stdout=out, stderr=subprocess.STDOUT)
     assert wait_for_port(*endpoint_host_port(endpoint), timeout_s=10), log.read_text()
     yield endpoint

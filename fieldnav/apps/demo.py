@@ -174,7 +174,7 @@ def positive_seconds(text: str) -> float:
 def start_recorder(topology, scene_path: Path, out_dir: Path) -> subprocess.Popen:
     """``fieldnav record`` as a process of its own (its JPEG encoding stays off the demo's core)."""
     log = open(out_dir / "record.log", "w")
-    credentials = (["--role", OBSERVER, "--keys", str(topology.security.keys)] if topology.security else [])
+    credentials = (["--role", OBSERVER, "--credentials", str(topology.security.keys)] if topology.security else [])
     return subprocess.Popen([sys.executable, "-m", "fieldnav", "record", "--connect", topology.router,
                              "--ns", topology.namespace, "--out", str(out_dir / RECORDING), *credentials,
                              "--meta", f"scene={scene_path}", "--meta", f"camera_fps={topology.rates.camera_fps}"],

@@ -128,7 +128,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--connect", default=DEFAULT_CONNECT, metavar="ENDPOINT",
                         help=f"the router to ask (default {DEFAULT_CONNECT})")
     parser.add_argument("--ns", default="", metavar="NAME", help="the namespace of the system to list")
-    parser.add_argument("--keys", metavar="DIR",
+    parser.add_argument("--credentials", metavar="DIR",
                         help="on a secured bus: the topology's keys folder (status listens as the observer role)")
     parser.add_argument("--json", action="store_true", help="print the rows as JSON")
     parser.add_argument("--window", type=float, default=WINDOW_S, metavar="S",
@@ -141,7 +141,7 @@ def main(argv: list[str]) -> int:
         return 2
     try:
         options = BusOptions(connect=[args.connect], mode="client", namespace=namespace,
-                             role=OBSERVER if args.keys else None, keys_dir=args.keys)
+                             role=OBSERVER if args.credentials else None, keys_dir=args.credentials)
         with Bus("status", options) as bus:
             rows = survey(bus, max(0.2, args.window))
     except RuntimeError:

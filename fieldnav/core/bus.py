@@ -7,7 +7,7 @@ future) and hands only good messages on; anything else is dropped with a counted
 rate-limited log line naming the key and the reason, never a crash. A handler that
 raises is counted and logged the same way: one bad message never ends a service.
 
-With ``--role`` and ``--keys`` a process authenticates as its role (TLS with mutual
+With ``--role`` and ``--credentials`` a process authenticates as its role (TLS with mutual
 authentication, user/password) and the router enforces the access rules generated
 from the topic table (fieldnav/core/access.py).
 """
@@ -88,7 +88,7 @@ class BusOptions:
     def from_args(cls, args: argparse.Namespace) -> "BusOptions":
         return cls(connect=list(args.connect or []), listen=list(args.listen or []),
                    mode=args.mode, namespace=args.ns,
-                   multicast_scouting=args.scouting, role=args.role, keys_dir=args.keys)
+                   multicast_scouting=args.scouting, role=args.role, keys_dir=args.credentials)
 
 
 def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
@@ -104,8 +104,8 @@ def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--scouting", action="store_true",
                        help="enable multicast scouting (off by default: endpoints are explicit)")
     group.add_argument("--role", metavar="ROLE",
-                       help="authenticate as this role (fieldnav/core/access.py ROLES); needs --keys")
-    group.add_argument("--keys", metavar="DIR",
+                       help="authenticate as this role (fieldnav/core/access.py ROLES); needs --credentials")
+    group.add_argument("--credentials", metavar="DIR",
                        help="folder of certificates and passwords (fieldnav keys init DIR)")
 
 
@@ -123,7 +123,7 @@ def zenoh_config(options: BusOptions) -> zenoh.Config:
     if options.listen:
         config.insert_json5("listen/endpoints", json.dumps(options.listen))
     if (options.role is None) != (options.keys_dir is None):
-        raise KeysError("--role and --keys go together (a role's credentials are in the keys folder)")
+        raise KeysError("--role and --credentials go together (a role's credentials are in the keys folder)")
     if options.role is not None:
         credentials = Credentials(options.role, Path(options.keys_dir))
         for path, value in security_config(credentials, router=options.mode == "router",

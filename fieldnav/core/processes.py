@@ -177,5 +177,5 @@ def command_line(topology: "Topology", process: "Process", run_dir: Path) -> lis
     else:
         argv += ["--connect", topology.router]
     if topology.security is not None:   # each process authenticates as its role (core/access.py)
-        argv += ["--role", kind.role, "--keys", str(topology.security.keys)]
+        argv += ["--role", kind.role, "--credentials", str(topology.security.keys)]
     return argv + kind.flags(topology, process, run_dir)
