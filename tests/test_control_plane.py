@@ -110,7 +110,12 @@ def demo(tmp_path_factory, free_port):
         commands: Latest[WheelCommand] = Latest()
         bus.subscribe(bus.keys.truth(1), truths.put)
         bus.subscribe(bus.keys.cmd(1), commands.put)
-        yield launcher, bus, topology.router, (lambda: truths.snapshot().get("robot/1/truth")), commands
+        truth = lambda: truths.snapshot().get("robot/1/truth")
+        deadline = time.monotonic() + 30.0       # every test starts with the robot on the bus
+        while truth() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert truth() is not None, "no ground truth from the emulated robot"
+        yield launcher, bus, topology.router, truth, commands
         assert launcher.check() == []
 
 

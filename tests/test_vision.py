@@ -7,8 +7,10 @@ import zlib
 
 import cv2
 import numpy as np
+import msgspec
 import pytest
 
+from fieldnav.core.messages import FieldPoses, encode
 from fieldnav.core.scene import parse_scene
 from fieldnav.services.field_emu.render import Renderer
 from fieldnav.services.vision.tools import detect as cli
@@ -116,7 +118,9 @@ def test_no_robot_and_no_phantoms_on_an_empty_field():
     poses = VisionPipeline(CONFIG).process(Renderer(scene, CONFIG.marker).render([], 0.0), 0, 0, MM_PER_PX)
     assert poses.obstacles == []
     (robot,) = poses.robots
-    assert robot.missing and math.isnan(robot.x_mm) and robot.confidence == 0.0
+    assert robot.missing and robot.confidence == 0.0
+    # A missing robot keeps the message valid for the receivers that check every number.
+    assert msgspec.msgpack.decode(encode(poses), type=FieldPoses).robots[0].missing
     assert poses.goal is not None  # the goal is painted on the field
 
 
@@ -137,7 +141,7 @@ def test_robot_missing_when_out_of_frame_then_found_again_with_its_id():
     seen = pipeline.process(renderer.render([(-600.0, -400.0, 0.5)], 0.0), 0, 0, MM_PER_PX)
     assert seen.robots[0].id == 4 and not seen.robots[0].missing
     gone = pipeline.process(renderer.render([], 0.1), 100_000_000, 1, MM_PER_PX)
-    assert gone.robots[0].id == 4 and gone.robots[0].missing and math.isnan(gone.robots[0].y_mm)
+    assert gone.robots[0].id == 4 and gone.robots[0].missing
     back = pipeline.process(renderer.render([(-590.0, -400.0, 0.5)], 0.2), 200_000_000, 2, MM_PER_PX)
     assert back.robots[0].id == 4 and not back.robots[0].missing
     assert back.robots[0].x_mm == pytest.approx(-590.0, abs=1.5)

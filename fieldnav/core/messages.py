@@ -83,7 +83,8 @@ class CameraFrame(msgspec.Struct, kw_only=True):
     scene_time_s: NonNegative = 0.0
 
     def __post_init__(self) -> None:
-        if len(self.data) != self.width * self.height * 3:
+        # Raw pixels must fill the image; a compressed frame (a recording's "jpeg") is as long as it is.
+        if self.encoding == "bgr8" and len(self.data) != self.width * self.height * 3:
             raise ValueError(f"CameraFrame: data holds {len(self.data)} bytes, "
                              f"not {self.width} x {self.height} x 3")
 

@@ -67,8 +67,9 @@ class _Track:
 
 
 def missing_pose(robot_id: int) -> RobotPose:
-    nan = math.nan
-    return RobotPose(id=robot_id, x_mm=nan, y_mm=nan, theta_rad=nan, confidence=0.0, missing=True)
+    """A robot the frame did not show: flagged missing, its numbers zero (finite, so the
+    message stays valid for the robots that were seen; no receiver reads them)."""
+    return RobotPose(id=robot_id, x_mm=0.0, y_mm=0.0, theta_rad=0.0, confidence=0.0, missing=True)
 
 
 class RobotTracker:
