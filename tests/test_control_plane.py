@@ -111,10 +111,10 @@ def demo(tmp_path_factory, free_port):
         bus.subscribe(bus.keys.truth(1), truths.put)
         bus.subscribe(bus.keys.cmd(1), commands.put)
         truth = lambda: truths.snapshot().get("robot/1/truth")
-        deadline = time.monotonic() + 30.0       # every test starts with the robot on the bus
-        while truth() is None and time.monotonic() < deadline:
+        deadline = time.monotonic() + 30.0       # every test starts with the robot driven by the planner
+        while (truth() is None or not commands.snapshot()) and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert truth() is not None, "no ground truth from the emulated robot"
+        assert truth() is not None and commands.snapshot(), "no ground truth, or no planner commanding it"
         yield launcher, bus, topology.router, truth, commands
         assert launcher.check() == []
 
@@ -204,7 +204,9 @@ def test_a_goal_request_redirects_the_robot(demo):
     distance = lambda t: math.hypot(t.x_mm - target[0], t.y_mm - target[1])
     assert _wait(lambda: distance(truth()) < distance(start) - 200, 15.0), \
         f"the robot did not head for {target}: {truth()}"
-    assert _wait(lambda: "goal refused: x_mm 20000 is outside" in _planner_log(launcher), 5.0)
+    # Refused on arrival by the ranges declared beside the message (±10 m), named by its field.
+    assert _wait(lambda: "undecodable GoalRequest" in _planner_log(launcher)
+                 and "$.x_mm" in _planner_log(launcher), 5.0)
 
 
 def test_vision_set_changes_thresholds(demo):

@@ -76,7 +76,7 @@ class CameraFrame(msgspec.Struct, kw_only=True):
     width: Pixels
     height: Pixels
     data: bytes
-    encoding: Literal["bgr8"] = "bgr8"
+    encoding: Literal["bgr8", "jpeg"] = "bgr8"
     # Known scale of an emulated orthographic camera; 0 when unknown (real camera).
     mm_per_px: MmPerPx = 0.0
     # Seconds since the emulated scene started (moving obstacles); 0 for a real camera.
