@@ -196,6 +196,8 @@ def main(argv: list[str]) -> int:
         return vision_main(argv[1:])
     if argv[0] == "lockstep":
         return lockstep_main(argv[1:])
+    if argv[0] == "nav":
+        from fieldnav.apps.bench_nav import main as nav_main; return nav_main(argv[1:])  # noqa: E702
     if argv[0] in MICRO:
         return MICRO[argv[0]](argv[1:])
     print(f"fieldnav bench: unknown benchmark {argv[0]!r} (vision, lockstep, {', '.join(MICRO)})", file=sys.stderr)
