@@ -198,4 +198,6 @@ def optimal_length_mm(grid: Grid, robot_radius_mm: float, start_mm: tuple[float,
         return math.inf
     smooth = shortcut(free, path)
     length = path_length_mm(grid, smooth)
-    return max(0.0, length - goal_reach_mm)
+    # The last stretch inside the arrival disc is not driven (approximately: along the last segment).
+    gx, gy = grid.centre_of(*goal)
+    return max(0.0, length - max(0.0, goal_reach_mm - math.hypot(gx - goal_mm[0], gy - goal_mm[1])))
