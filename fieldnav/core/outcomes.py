@@ -30,6 +30,16 @@ REVISIT_AGE_S = 3.0         # ... if that one is at least this much older
 OSCILLATION_MIN_RATE = 0.15  # rad/s: smaller turn rates do not count as a turn direction
 
 
+def field_edge_clearance_mm(field_size_mm: tuple[float, float], x_mm: float, y_mm: float,
+                            robot_radius_mm: float = ROBOT_RADIUS_MM) -> float:
+    """Gap between the robot's body and the nearest edge of the field (centred on the origin).
+
+    The field's edge is a wall: a robot that crosses it leaves the camera's view, and
+    the judge counts that as a collision (negative: the body sticks out).
+    """
+    return min(field_size_mm[0] / 2 - abs(x_mm), field_size_mm[1] / 2 - abs(y_mm)) - robot_radius_mm
+
+
 @dataclass
 class TrapDetector:
     """Trapped: going round in circles for TRAP_WINDOW_S without getting nearer the goal than before."""

@@ -19,7 +19,7 @@ from typing import Callable
 import numpy as np
 
 from fieldnav.core.messages import ControllerTrace, FieldPoses
-from fieldnav.core.outcomes import OscillationCounter, RobotJudge
+from fieldnav.core.outcomes import OscillationCounter, RobotJudge, field_edge_clearance_mm
 from fieldnav.core.body import ROBOT_RADIUS_MM
 from fieldnav.core.scene import RobotStart, Scene
 from fieldnav.core.topology import Rates
@@ -242,7 +242,8 @@ def _plan(w: LockstepWorld, stamp_ns: int, seen) -> None:
     poses = None if w.truth else add_pose_noise(w.vision.result(seen), w.rng, w.preset)
     for i, robot in enumerate(w.robots):
         robot_id, goal_mm = robot.start.id, robot.start.goal_mm
-        perception = with_goal(seen[i], goal_mm) if w.truth else perceive(poses, robot_id, goal_mm)
+        perception = (with_goal(seen[i], goal_mm) if w.truth
+                      else perceive(poses, robot_id, goal_mm, field_size_mm=w.scene.field_size_mm))
         command, trace = plan_robot(w.navigator, w.params, robot.state, perception, robot_id, w.frames, stamp_ns)
         if trace is not None:
             robot.latest_trace = trace
@@ -279,6 +280,7 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
     # Hoisted out of the 10 ms loop: the obstacles, if none of them moves.
     moving = any(o.motion is not None for o in scene.obstacles)
     static_obstacles = scene.obstacles
+    field_size = scene.field_size_mm
     while w.t_ns <= limit_ns:
         if w.t_ns >= w.next_frame_ns:
             _camera_frame(w, record_dir, movie)
@@ -302,7 +304,8 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
         for i, run_robot in enumerate(robots):
             robot = run_robot.emulated
             x, y = robot.x_mm, robot.y_mm
-            clearance = clearance_mm(obstacles, x, y)
+            # The field's edge is a wall: leaving the camera's view is a collision.
+            clearance = min(clearance_mm(obstacles, x, y), field_edge_clearance_mm(field_size, x, y))
             if others[i]:
                 clearance = min(clearance, robot_gap_mm(robot, others[i]))
             touching = run_robot.judge.update(t_s, x, y, clearance)

@@ -25,6 +25,7 @@ VARIANTS: dict[str, tuple[str, dict, str]] = {
     "classical": ("classical", {}, "classical potential field: sum of forces, steer along the resultant"),
     "escape": ("escape", {"obstacle_model": "closest_point"},
                "ours: closest point, and boundary following out of a trap (Bug2's leave rule; 4.3.4, 5.2)"),
+    "hybrid": ("hybrid", {}, "ours: A* sub-goals on the seen occupancy grid, followed with the DTG/OA layers"),
 }
 
 

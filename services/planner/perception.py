@@ -20,6 +20,8 @@ from fieldnav.core.body import ROBOT_RADIUS_MM
 from fieldnav.core.geometry import circle_outline, polygon_area, wrap_angle, wrap_angles
 from fieldnav.core.messages import FieldPoses, Obstacle
 
+from .field_walls import field_wall_points
+
 # Obstacles that come without a contour (other robots, circles from a simple vision
 # model) are given a circular outline with points at most this far apart, so that the
 # closest-point and pie models can see them too.
@@ -69,6 +71,9 @@ class Perception:
     # fieldnav.core.messages.Obstacle; contour_mm may be any (N, 2) array-like, or empty.
     obstacles: list[Obstacle]
     robot_radius_mm: float = ROBOT_RADIUS_MM
+    # The field's (width, height) in mm, centred on the origin, when known: its four edges
+    # are walls (field_walls.py), seen as outline points like any obstacle's.
+    field_size_mm: tuple[float, float] | None = None
     # (points (N, 2), x (N,), y (N,), owner index (N,)), built on first use.
     _outline_cache: tuple | None = field(default=None, init=False, repr=False)
 
@@ -76,7 +81,8 @@ class Perception:
 
     @classmethod
     def from_poses(cls, poses: FieldPoses, robot_id: int, *, include_other_robots: bool = True,
-                   robot_radius_mm: float = ROBOT_RADIUS_MM) -> "Perception | None":
+                   robot_radius_mm: float = ROBOT_RADIUS_MM,
+                   field_size_mm: tuple[float, float] | None = None) -> "Perception | None":
         """This robot's view of one vision frame; None when the frame is invalid or the robot is not in it.
 
         Other robots that vision saw are obstacles too (thesis 2.5.3: "modeling other
@@ -95,11 +101,11 @@ class Perception:
         return cls(robot_xy_mm=(me.x_mm, me.y_mm), robot_theta_rad=me.theta_rad,
                    goal_xy_mm=None if goal is None else (goal.x_mm, goal.y_mm),
                    goal_radius_mm=0.0 if goal is None else goal.radius_mm,
-                   obstacles=obstacles, robot_radius_mm=robot_radius_mm)
+                   obstacles=obstacles, robot_radius_mm=robot_radius_mm, field_size_mm=field_size_mm)
 
     @classmethod
     def from_scene(cls, scene, robot, t_s: float, *, other_robots=(),
-                   robot_radius_mm: float = ROBOT_RADIUS_MM) -> "Perception":
+                   robot_radius_mm: float = ROBOT_RADIUS_MM, field_walls: bool = True) -> "Perception":
         """The ground-truth view: obstacles where the scene puts them at t_s.
 
         ``robot`` (and each of ``other_robots``) is anything with x_mm, y_mm, theta_rad
@@ -121,7 +127,7 @@ class Perception:
         return cls(robot_xy_mm=(x, y), robot_theta_rad=theta,
                    goal_xy_mm=None if scene.goal is None else tuple(scene.goal),
                    goal_radius_mm=0.0 if scene.goal is None else scene.goal_radius_mm, obstacles=obstacles,
-                   robot_radius_mm=robot_radius_mm)
+                   robot_radius_mm=robot_radius_mm, field_size_mm=scene.field_size_mm if field_walls else None)
 
     # --- the goal in the robot's frame (thesis 3.3.2) ----------------------------
 
@@ -149,6 +155,10 @@ class Perception:
                     contour = densified(contour)
                 chunks.append(contour)
                 owners.append(np.full(len(contour), i, dtype=np.intp))
+            if self.field_size_mm is not None:   # the edges: owners after the obstacles, one per edge
+                for k, edge in enumerate(field_wall_points(self.field_size_mm)):
+                    chunks.append(edge)
+                    owners.append(np.full(len(edge), len(self.obstacles) + k, dtype=np.intp))
             points = np.vstack(chunks) if chunks else np.empty((0, 2))
             owner = np.concatenate(owners) if owners else np.empty(0, dtype=np.intp)
             # Contiguous columns: the per-frame arithmetic below runs on them.

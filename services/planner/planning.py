@@ -11,10 +11,12 @@ from fieldnav.core.messages import ControllerTrace, FieldPoses, WheelCommand
 from fieldnav.services.planner.perception import Perception
 
 
-def perceive(poses: FieldPoses, robot_id: int, goal_mm: tuple[float, float] | None = None) -> Perception | None:
+def perceive(poses: FieldPoses, robot_id: int, goal_mm: tuple[float, float] | None = None, *,
+             field_size_mm: tuple[float, float] | None = None) -> Perception | None:
     """This robot's view of one vision frame; ``goal_mm`` replaces the goal vision saw
-    (each robot of a team gets its own target). None when the robot is not in the frame."""
-    return with_goal(Perception.from_poses(poses, robot_id), goal_mm)
+    (each robot of a team gets its own target). None when the robot is not in the frame.
+    ``field_size_mm``: the field's edges are walls (field_walls.py)."""
+    return with_goal(Perception.from_poses(poses, robot_id, field_size_mm=field_size_mm), goal_mm)
 
 
 def with_goal(perception: Perception | None, goal_mm: tuple[float, float] | None) -> Perception | None:

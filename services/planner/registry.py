@@ -28,6 +28,7 @@ from typing import Callable
 from .classical import classical
 from .controller import Decision, NavigatorState, Variant, decide, decide_variant
 from .escape import escape
+from .hybrid import hybrid
 from .params import ControllerParams
 from .perception import Perception
 
@@ -118,3 +119,4 @@ register("closest_point")(_preset(Variant("closest_point", "closest_point", "mod
 register("original")(_preset(Variant("original", "circles", "original", False, "constant")))
 register("classical")(classical)
 register("escape")(escape)   # the layered controller with trap detection and boundary following
+register("hybrid")(hybrid)   # A* sub-goals on the seen grid, followed with the thesis's layers (hybrid.py)

@@ -1,0 +1,194 @@
+"""``hybrid``: a global plan for where to go, the thesis's reactive layers for how to get there.
+
+The thesis's controller is purely reactive and cannot leave a U (4.3.4, 5.2: "sub-goals
+... once the situation is detected"). This navigator always plans: A* on the
+occupancy grid of what the robot sees (every obstacle outline vision reports, other
+robots as discs, the field's edges), inflated by the robot's radius (global_plan.py),
+and drives toward a sub-goal on that path (a carrot LOOKAHEAD_MM ahead, as pure
+pursuit: Coulter 1992) with the thesis's DTG layer (2.4.2, 2.15). The OA layer
+(2.4.1, 2.8) on the closest point still guards the body, but only within a short
+proximity band, since the plan already keeps the robot off the walls: a wide band
+refuses passages of 1.4x the robot's width. The goal-distance rule (2.5.1) switches
+the OA layer off when the goal is nearer than the obstacle, so a goal beside a wall
+is reached. Speed: r cos(theta_ref) (2.23) on the distance left along the path,
+capped near obstacles (2.5.2).
+
+Replanned when the obstacles move, the robot strays from the path, the path is
+blocked, or every REPLAN_PERIOD_S; the previous path's cells are made cheaper
+(PATH_HYSTERESIS) so that two near-equal ways round an obstacle do not alternate.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fieldnav.core.geometry import wrap_angle
+
+from . import arbitration, layers
+from .controller import Decision, NavigatorState, decide_variant, empty_trace, stop, Variant
+from .global_plan import Grid, astar, line_is_free, nearest_free, rasterise, shortcut
+from .motion_control import wheel_speeds
+from .obstacle_models import OBSTACLE_MODELS
+from .params import ControllerParams
+from .perception import Perception, side_of
+from .speed_laws import SPEED_LAWS, proximity_speed_cap
+
+CELL_MM = 20.0                # the planning grid: 150 x 100 cells on a 3 x 2 m field
+PLAN_MARGIN_MM = 12.0         # cells nearer an obstacle than the robot's radius plus this are blocked
+PREFER_CLEAR_MM = 120.0       # cells within this of the blocked zone cost more ...
+CLEAR_PENALTY = 2.0           # ... up to this many times more, so that the plan keeps to the middle
+PATH_HYSTERESIS = 0.3         # the previous path's cells cost this much less (fraction of a step)
+LOOKAHEAD_MM = 260.0          # the sub-goal this far along the path
+REPLAN_PERIOD_S = 1.5         # replan at least this often (moving obstacles)
+STRAY_MM = 120.0              # ... and when the robot is this far from its path
+OBSTACLE_SHIFT_MM = 30.0      # ... and when an obstacle's centre moved this much (vision jitters less)
+OA_FULL_MM = 8.0              # the OA layer's weight is 1 at this edge-to-point distance ...
+OA_NONE_MM = 35.0             # ... and 0 from this one
+NO_FIELD_MM = (4000.0, 4000.0)  # the grid's extent when the field is not known
+FALLBACK = Variant("hybrid-reactive", "closest_point", "modified", True, "distance_cos")
+
+
+@dataclass
+class HybridMemory:
+    grid: Grid | None = None
+    signature: np.ndarray | None = None
+    goal: tuple[float, float] | None = None
+    path_mm: np.ndarray | None = None          # (K, 2) field points, start to goal
+    planned_s: float = -math.inf
+    plans: int = 0
+
+
+def _signature(perception: Perception) -> np.ndarray:
+    return np.array([(o.x_mm, o.y_mm, o.radius_mm) for o in perception.obstacles], float).reshape(-1, 3)
+
+
+def _grid(perception: Perception, field_size_mm) -> Grid:
+    polygons, circles = [], []
+    for o in perception.obstacles:
+        if len(o.contour_mm) >= 3:
+            polygons.append(np.asarray(o.contour_mm, float))
+        else:
+            circles.append((o.x_mm, o.y_mm, o.radius_mm))
+    return rasterise(field_size_mm, CELL_MM, polygons, circles)
+
+
+def _needs_replan(memory: HybridMemory, perception: Perception, signature: np.ndarray, now_s: float) -> bool:
+    if memory.path_mm is None or memory.goal != perception.goal_xy_mm:
+        return True
+    if now_s - memory.planned_s >= REPLAN_PERIOD_S:
+        return True
+    if memory.signature is None or memory.signature.shape != signature.shape:
+        return True
+    if len(signature) and np.max(np.hypot(*(signature[:, :2] - memory.signature[:, :2]).T)) > OBSTACLE_SHIFT_MM:
+        return True
+    xy = np.asarray(perception.robot_xy_mm)
+    return float(np.min(np.hypot(*(memory.path_mm - xy).T))) > STRAY_MM
+
+
+def _plan(memory: HybridMemory, perception: Perception, signature: np.ndarray, now_s: float) -> None:
+    field_size = perception.field_size_mm or NO_FIELD_MM
+    grid = memory.grid if (memory.grid is not None and memory.signature is not None
+                           and memory.signature.shape == signature.shape
+                           and np.allclose(memory.signature, signature, atol=OBSTACLE_SHIFT_MM)) \
+        else _grid(perception, field_size)
+    radius = perception.robot_radius_mm
+    free = grid.free(radius + PLAN_MARGIN_MM)
+    # Away from walls costs less; 0 from PREFER_CLEAR_MM beyond the blocked zone.
+    penalty = CLEAR_PENALTY * np.clip(1.0 - (grid.clearance_mm - radius - PLAN_MARGIN_MM) / PREFER_CLEAR_MM, 0.0, 1.0)
+    if memory.path_mm is not None and memory.goal == perception.goal_xy_mm:
+        for x, y in memory.path_mm:
+            penalty[grid.cell_of(x, y)] -= PATH_HYSTERESIS
+    reach_cells = int((perception.goal_radius_mm + radius) // CELL_MM)
+    start = nearest_free(free, grid.cell_of(*perception.robot_xy_mm), 8)
+    goal = nearest_free(free, grid.cell_of(*perception.goal_xy_mm), max(3, reach_cells))
+    path = None if start is None or goal is None else astar(free, start, goal, np.maximum(penalty, -0.5))
+    memory.grid, memory.signature, memory.goal, memory.planned_s = grid, signature, perception.goal_xy_mm, now_s
+    memory.plans += 1
+    if path is None:
+        memory.path_mm = None
+        return
+    cells = shortcut(free, path)
+    points = np.array([grid.centre_of(r, c) for r, c in cells])
+    points[-1] = perception.goal_xy_mm
+    memory.path_mm = _densify(np.vstack([perception.robot_xy_mm, points]), CELL_MM)
+
+
+def _densify(points: np.ndarray, spacing_mm: float) -> np.ndarray:
+    out = [points[:1]]
+    for a, b in zip(points[:-1], points[1:]):
+        n = max(1, int(math.ceil(math.hypot(*(b - a)) / spacing_mm)))
+        out.append(a + (np.arange(1, n + 1)[:, None] / n) * (b - a))
+    return np.vstack(out)
+
+
+def _carrot(memory: HybridMemory, perception: Perception) -> tuple[tuple[float, float], float]:
+    """(sub-goal, distance left along the path from the robot)."""
+    path = memory.path_mm
+    xy = np.asarray(perception.robot_xy_mm)
+    i = int(np.argmin(np.hypot(*(path - xy).T)))
+    steps = np.hypot(*np.diff(path[i:], axis=0).T) if len(path) - i > 1 else np.zeros(0)
+    along = np.concatenate([[0.0], np.cumsum(steps)])
+    remaining = float(along[-1]) + float(np.hypot(*(path[i] - xy)))
+    j = i + int(np.searchsorted(along, LOOKAHEAD_MM))
+    j = min(j, len(path) - 1)
+    grid = memory.grid
+    free = grid.free(perception.robot_radius_mm)
+    here = grid.cell_of(*xy)
+    # The farthest point up to the lookahead the robot can drive to straight.
+    while j > i and not line_is_free(free, here, grid.cell_of(*path[j])):
+        j -= 1
+    return (float(path[j][0]), float(path[j][1])), remaining
+
+
+def hybrid(perception: Perception, params: ControllerParams, state: NavigatorState, now_s: float) -> Decision:
+    """Plan on the seen grid, follow the plan with the thesis's layers (module docstring)."""
+    memory: HybridMemory = state.memory.setdefault("hybrid", HybridMemory())
+    state.decisions += 1
+    state.last_decision_s = now_s
+    trace = empty_trace("hybrid(A* sub-goals + layers)")
+    if perception.goal_xy_mm is None:
+        return stop(trace)
+    centre_distance, goal_bearing = perception.goal_polar()
+    r_goal = centre_distance - perception.goal_radius_mm
+    trace["goal_dist_mm"] = r_goal
+    if r_goal < params.goal_tolerance_mm:
+        return stop(trace)
+
+    signature = _signature(perception)
+    if _needs_replan(memory, perception, signature, now_s):
+        _plan(memory, perception, signature, now_s)
+    if memory.path_mm is None:   # no way on the grid as seen: the thesis's controller, until one appears
+        return decide_variant(perception, params, state, now_s, FALLBACK)
+    (cx, cy), remaining = _carrot(memory, perception)
+
+    # DTG layer toward the sub-goal (2.4.2).
+    dx, dy = cx - perception.robot_xy_mm[0], cy - perception.robot_xy_mm[1]
+    carrot_bearing = wrap_angle(math.atan2(dy, dx) - perception.robot_theta_rad)
+    carrot_distance = max(math.hypot(dx, dy), 1.0)
+    goal_side = side_of(carrot_bearing, 1.0)
+    g_fr, g_ft = layers.goal_force(carrot_distance, carrot_bearing, params.attraction_b_per_mm2)
+    theta_dtg = layers.dtg_heading_change(g_fr, g_ft, params.dtg_gain, goal_side)
+
+    # OA layer on the closest point (2.4.1), in a short proximity band only; the goal-distance rule (2.5.1).
+    weight_oa, theta_oa = 0.0, 0.0
+    view = OBSTACLE_MODELS["closest_point"](perception, params, goal_side)
+    if view is not None:
+        o_fr, o_ft = layers.obstacle_force(view.distance_mm, view.bearing_rad, params.repulsion_a_mm2)
+        theta_oa = layers.oa_heading_change(o_fr, o_ft, params.oa_gain, view.dead_ahead_side)
+        weight_oa = arbitration.proximity_floor(view.nearest_distance_mm, OA_FULL_MM, OA_NONE_MM)
+        if arbitration.goal_is_nearer(r_goal - perception.robot_radius_mm, view.nearest_distance_mm):
+            weight_oa = 0.0
+        trace.update(obs_fr=o_fr, obs_ftheta=o_ft, obs_dist_mm=view.distance_mm, theta_oa_rad=theta_oa,
+                     obs_point_mm=list(view.point_xy_mm))
+    theta_ref = arbitration.combine(theta_oa, theta_dtg, weight_oa, params.weight_exponent)
+
+    # Speed (2.23) on the distance left along the path, capped near obstacles (2.5.2).
+    v = SPEED_LAWS["distance_cos"](max(min(remaining, r_goal + 200.0), r_goal), theta_ref, params)
+    if view is not None:
+        v = min(v, proximity_speed_cap(view.nearest_distance_mm, params))
+    vl, vr = wheel_speeds(v, theta_ref, params)
+    trace.update(goal_fr=g_fr, goal_ftheta=g_ft, theta_dtg_rad=theta_dtg, weight_oa=weight_oa,
+                 weight_gtr=1.0 - weight_oa, theta_ref_rad=theta_ref, v_mm_s=v, vl_mm_s=vl, vr_mm_s=vr)
+    return Decision(vl, vr, "drive", trace)
