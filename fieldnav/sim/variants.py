@@ -25,6 +25,8 @@ VARIANTS: dict[str, tuple[str, dict, str]] = {
     "classical": ("classical", {}, "classical potential field: sum of forces, steer along the resultant"),
     "escape": ("escape", {"obstacle_model": "closest_point"},
                "ours: closest point, and boundary following out of a trap (Bug2's leave rule; 4.3.4, 5.2)"),
+    "vfh": ("vfh", {}, "baseline: VFH+ (Ulrich & Borenstein 1998), polar histogram with hysteresis and masking"),
+    "dwa": ("dwa", {}, "baseline: dynamic window approach (Fox, Burgard & Thrun 1997); stops when nothing is admissible"),
     "hybrid": ("hybrid", {}, "ours: A* sub-goals on the seen occupancy grid, followed with the DTG/OA layers"),
 }
 

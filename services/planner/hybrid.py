@@ -41,7 +41,7 @@ PREFER_CLEAR_MM = 120.0       # cells within this of the blocked zone cost more 
 CLEAR_PENALTY = 2.0           # ... up to this many times more, so that the plan keeps to the middle
 PATH_HYSTERESIS = 0.3         # the previous path's cells cost this much less (fraction of a step)
 LOOKAHEAD_MM = 260.0          # the sub-goal this far along the path
-REPLAN_PERIOD_S = 1.5         # replan at least this often (moving obstacles)
+REPLAN_PERIOD_S = 3.0         # replan at least this often (moving obstacles)
 STRAY_MM = 120.0              # ... and when the robot is this far from its path
 OBSTACLE_SHIFT_MM = 30.0      # ... and when an obstacle's centre moved this much (vision jitters less)
 OA_FULL_MM = 8.0              # the OA layer's weight is 1 at this edge-to-point distance ...
@@ -56,6 +56,7 @@ class HybridMemory:
     signature: np.ndarray | None = None
     goal: tuple[float, float] | None = None
     path_mm: np.ndarray | None = None          # (K, 2) field points, start to goal
+    body_free: np.ndarray | None = None        # cells where the robot's body fits (line of sight to the carrot)
     planned_s: float = -math.inf
     plans: int = 0
 
@@ -105,6 +106,7 @@ def _plan(memory: HybridMemory, perception: Perception, signature: np.ndarray, n
     goal = nearest_free(free, grid.cell_of(*perception.goal_xy_mm), max(3, reach_cells))
     path = None if start is None or goal is None else astar(free, start, goal, np.maximum(penalty, -0.5))
     memory.grid, memory.signature, memory.goal, memory.planned_s = grid, signature, perception.goal_xy_mm, now_s
+    memory.body_free = grid.free(radius)
     memory.plans += 1
     if path is None:
         memory.path_mm = None
@@ -133,8 +135,7 @@ def _carrot(memory: HybridMemory, perception: Perception) -> tuple[tuple[float, 
     remaining = float(along[-1]) + float(np.hypot(*(path[i] - xy)))
     j = i + int(np.searchsorted(along, LOOKAHEAD_MM))
     j = min(j, len(path) - 1)
-    grid = memory.grid
-    free = grid.free(perception.robot_radius_mm)
+    grid, free = memory.grid, memory.body_free
     here = grid.cell_of(*xy)
     # The farthest point up to the lookahead the robot can drive to straight.
     while j > i and not line_is_free(free, here, grid.cell_of(*path[j])):

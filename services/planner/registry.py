@@ -29,6 +29,8 @@ from .classical import classical
 from .controller import Decision, NavigatorState, Variant, decide, decide_variant
 from .escape import escape
 from .hybrid import hybrid
+from .vfh import vfh_plus
+from .dwa import dwa
 from .params import ControllerParams
 from .perception import Perception
 
@@ -119,4 +121,6 @@ register("closest_point")(_preset(Variant("closest_point", "closest_point", "mod
 register("original")(_preset(Variant("original", "circles", "original", False, "constant")))
 register("classical")(classical)
 register("escape")(escape)   # the layered controller with trap detection and boundary following
+register("vfh")(vfh_plus)   # VFH+ (Ulrich & Borenstein 1998), a baseline (vfh.py)
+register("dwa")(dwa)   # the dynamic window approach (Fox, Burgard & Thrun 1997), a baseline (dwa.py)
 register("hybrid")(hybrid)   # A* sub-goals on the seen grid, followed with the thesis's layers (hybrid.py)
