@@ -24,7 +24,7 @@ def test_planner_follows_poses_and_takes_parameter_changes_live(free_port):
     fieldnav = [sys.executable, "-m", "fieldnav"]
     router = subprocess.Popen(fieldnav + ["router", "--listen", endpoint], stderr=subprocess.DEVNULL)
     assert wait_for_port(*endpoint_host_port(endpoint), timeout_s=10)
-    planner = subprocess.Popen(fieldnav + ["planner", "--connect", endpoint, "--robots", "1"],
+    planner = subprocess.Popen(fieldnav + ["planner", "--connect", endpoint, "--robots", "1", "--navigator", "layered"],
                                stderr=subprocess.PIPE, text=True)
     traces: Latest[ControllerTrace] = Latest()
     commands: Latest[WheelCommand] = Latest()

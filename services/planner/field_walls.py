@@ -48,3 +48,18 @@ def inside_field(field_size_mm: tuple[float, float] | None, x_mm: float, y_mm: f
         return True
     return abs(x_mm) <= field_size_mm[0] / 2 and abs(y_mm) <= field_size_mm[1] / 2
 
+
+
+def thesis_blind(navigator):
+    """The navigator, seeing no field walls: the thesis's robot sensed red obstacles only
+    (3.3.3), and its chapter 4 outcomes rest on that (experiment 9's robot is repelled
+    round the open field). The judge still counts leaving the field as a collision."""
+    import dataclasses
+    import functools
+
+    @functools.wraps(navigator)
+    def navigate(perception, params, state, now_s):
+        if perception.field_size_mm is not None:
+            perception = dataclasses.replace(perception, field_size_mm=None)
+        return navigator(perception, params, state, now_s)
+    return navigate

@@ -29,6 +29,7 @@ from .classical import classical
 from .controller import Decision, NavigatorState, Variant, decide, decide_variant
 from .escape import escape
 from .hybrid import hybrid
+from .field_walls import thesis_blind
 from .vfh import vfh_plus
 from .dwa import dwa
 from .params import ControllerParams
@@ -115,12 +116,12 @@ def _preset(variant: Variant) -> Navigator:
     return navigate
 
 
-register("layered")(decide)
-register("thesis")(_preset(Variant("thesis", "pies", "modified", True, "distance_cos")))
-register("closest_point")(_preset(Variant("closest_point", "closest_point", "modified", True, "distance_cos")))
-register("original")(_preset(Variant("original", "circles", "original", False, "constant")))
+register("layered")(thesis_blind(decide))   # the thesis's presets see no field walls (field_walls.py)
+register("thesis")(thesis_blind(_preset(Variant("thesis", "pies", "modified", True, "distance_cos"))))
+register("closest_point")(thesis_blind(_preset(Variant("closest_point", "closest_point", "modified", True, "distance_cos"))))
+register("original")(thesis_blind(_preset(Variant("original", "circles", "original", False, "constant"))))
 register("classical")(classical)
-register("escape")(escape)   # the layered controller with trap detection and boundary following
+register("escape")(thesis_blind(escape))   # the layered controller with trap detection and boundary following
 register("vfh")(vfh_plus)   # VFH+ (Ulrich & Borenstein 1998), a baseline (vfh.py)
 register("dwa")(dwa)   # the dynamic window approach (Fox, Burgard & Thrun 1997), a baseline (dwa.py)
 register("hybrid")(hybrid)   # A* sub-goals on the seen grid, followed with the thesis's layers (hybrid.py)
