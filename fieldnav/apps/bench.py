@@ -6,6 +6,9 @@
     fieldnav bench planner [...]    one control decision per navigator: us per call
     fieldnav bench emulator [...]   the robot emulator (C firmware + motor models): us per 10 ms tick
     fieldnav bench loop [...]       the live loop's latency per hop, capture to serial bytes
+    fieldnav bench radio [...]      false accepts of the frame check per 10^6 frames, by flipped bits
+    fieldnav bench console [...]    the loop's latency with the operator console streaming, and without
+    fieldnav bench nav [...]        navigators on generated worlds: success, path/optimal, BARN score
 
 Figures of vision and lockstep are ratios to a baseline measured in the same run, so
 they mean the same on a faster or a busier machine; render, planner and emulator give
@@ -203,8 +206,10 @@ def _own_module(module: str):
     return lambda argv: importlib.import_module(module).main(argv)
 
 
-MICRO = {"render": render_main, "planner": planner_main, "emulator": emulator_main,
-         "radio": _own_module("fieldnav.apps.bench_radio"), "console": _own_module("fieldnav.apps.bench_console")}
+# name -> main(argv): every benchmark but vision and lockstep, which live elsewhere.
+BENCHMARKS = {"render": render_main, "planner": planner_main, "emulator": emulator_main,
+              "radio": _own_module("fieldnav.apps.bench_radio"), "console": _own_module("fieldnav.apps.bench_console"),
+              "loop": _own_module("fieldnav.apps.bench_loop"), "nav": _own_module("fieldnav.apps.bench_nav")}
 
 
 def main(argv: list[str]) -> int:
@@ -216,10 +221,7 @@ def main(argv: list[str]) -> int:
         return vision_main(argv[1:])
     if argv[0] == "lockstep":
         return lockstep_main(argv[1:])
-    if argv[0] == "loop":
-        from fieldnav.apps.bench_loop import main as loop_main
-        return loop_main(argv[1:])
-    if argv[0] in MICRO:
-        return MICRO[argv[0]](argv[1:])
-    print(f"fieldnav bench: unknown benchmark {argv[0]!r} (vision, lockstep, loop, {', '.join(MICRO)})", file=sys.stderr)
+    if argv[0] in BENCHMARKS:
+        return BENCHMARKS[argv[0]](argv[1:])
+    print(f"fieldnav bench: unknown benchmark {argv[0]!r} (vision, lockstep, {', '.join(BENCHMARKS)})", file=sys.stderr)
     return 2
