@@ -101,7 +101,7 @@ def _vision_flags(topology, process, run_dir):
 def _planner_flags(topology, process, run_dir):
     o = process.options
     ids = _planner_robots(topology, process)
-    flags = ["--robots", _ids(ids), "--navigator", o.get("navigator", "hybrid")]
+    flags = ["--robots", _ids(ids), "--navigator", o.get("navigator", "layered")]
     for robot in topology.robots:
         if robot.goal_mm is not None and robot.id in ids:
             flags += ["--goal", f"{robot.id}={robot.goal_mm[0]:g},{robot.goal_mm[1]:g}"]

@@ -43,9 +43,10 @@ def parse_goal(text: str) -> tuple[int, tuple[float, float]]:
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fieldnav planner", description=__doc__.splitlines()[0])
     add_robots_argument(parser, "robot ids to drive (default: 1)")
-    parser.add_argument("--navigator", default="hybrid",
-                        help="navigator name, or module:function of a plug-in (default: hybrid, "
-                             "A* sub-goals followed with the thesis's layers; layered: the thesis's controller)")
+    parser.add_argument("--navigator", default="layered",
+                        help="navigator name, or module:function of a plug-in (default: layered, the thesis's "
+                             "controller with every part from the parameters; hybrid: A* sub-goals followed "
+                             "with the thesis's layers)")
     parser.add_argument("--params", help="controller parameter file (default: the packaged one)")
     parser.add_argument("--goal", action="append", default=[], metavar="ID=X,Y",
                         help="drive robot ID to this field point (mm) instead of the goal vision sees (repeatable)")
