@@ -95,7 +95,15 @@ def perceive_truth(scene: Scene, robot: EmulatedRobot, others: list[EmulatedRobo
     x = robot.x_mm + rng.normal(0.0, preset.position_sigma_mm) if preset.position_sigma_mm else robot.x_mm
     y = robot.y_mm + rng.normal(0.0, preset.position_sigma_mm) if preset.position_sigma_mm else robot.y_mm
     th = robot.theta_rad + rng.normal(0.0, preset.heading_sigma_rad) if preset.heading_sigma_rad else robot.theta_rad
-    return Perception.from_scene(scene, (x, y, th), t_s, other_robots=[(o.x_mm, o.y_mm, o.theta_rad) for o in others])
+    return Perception.from_scene(scene, (x, y, th, *true_velocity(robot), robot.robot_id), t_s,
+                                 other_robots=[(o.x_mm, o.y_mm, o.theta_rad, *true_velocity(o), o.robot_id)
+                                               for o in others])
+
+
+def true_velocity(robot: EmulatedRobot) -> tuple[float, float]:
+    """The robot's velocity in the field frame (mm/s), from its wheels' true speeds (2.3.1)."""
+    v = 0.5 * (robot.true_vl_mm_s + robot.true_vr_mm_s)
+    return v * math.cos(robot.theta_rad), v * math.sin(robot.theta_rad)
 
 
 def add_pose_noise(poses: FieldPoses, rng: np.random.Generator, preset: Preset) -> FieldPoses:

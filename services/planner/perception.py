@@ -10,6 +10,7 @@ scene's ground truth (``from_scene``), so the same controller runs on both.
 """
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from dataclasses import dataclass, field
@@ -60,6 +61,18 @@ class SensedCircles:
     obstacle_index: np.ndarray       # (M,)
 
 
+@dataclass(frozen=True)
+class Neighbour:
+    """Another robot as this robot sees it: where it is and how fast it moves (the tracker's estimate)."""
+
+    x_mm: float
+    y_mm: float
+    vx_mm_s: float = 0.0
+    vy_mm_s: float = 0.0
+    radius_mm: float = ROBOT_RADIUS_MM
+    id: int = 0
+
+
 @dataclass(eq=False)
 class Perception:
     robot_xy_mm: tuple[float, float]
@@ -69,6 +82,13 @@ class Perception:
     # fieldnav.core.messages.Obstacle; contour_mm may be any (N, 2) array-like, or empty.
     obstacles: list[Obstacle]
     robot_radius_mm: float = ROBOT_RADIUS_MM
+    # The other robots with their velocities (team avoidance, team_avoidance.py); each is
+    # also the last entries of ``obstacles``, as a circle, for the navigators that know no team.
+    neighbours: list[Neighbour] = field(default_factory=list)
+    # This robot's own velocity in the field frame, when the tracker (or the truth) gives it.
+    robot_velocity_mm_s: tuple[float, float] = (0.0, 0.0)
+    # This robot's id and each neighbour's: team avoidance gives way by id (0: unknown).
+    robot_id: int = 0
     # (points (N, 2), x (N,), y (N,), owner index (N,)), built on first use.
     _outline_cache: tuple | None = field(default=None, init=False, repr=False)
 
@@ -88,14 +108,17 @@ class Perception:
         if me is None:
             return None
         obstacles = list(poses.obstacles)
+        neighbours = []
         if include_other_robots:
-            obstacles += [Obstacle(x_mm=r.x_mm, y_mm=r.y_mm, radius_mm=robot_radius_mm)
+            neighbours = [Neighbour(r.x_mm, r.y_mm, r.vx_mm_s, r.vy_mm_s, robot_radius_mm, r.id)
                           for r in poses.robots if r.id != robot_id and not r.missing]
+            obstacles += [Obstacle(x_mm=n.x_mm, y_mm=n.y_mm, radius_mm=robot_radius_mm) for n in neighbours]
         goal = poses.goal
         return cls(robot_xy_mm=(me.x_mm, me.y_mm), robot_theta_rad=me.theta_rad,
                    goal_xy_mm=None if goal is None else (goal.x_mm, goal.y_mm),
                    goal_radius_mm=0.0 if goal is None else goal.radius_mm,
-                   obstacles=obstacles, robot_radius_mm=robot_radius_mm)
+                   obstacles=obstacles, robot_radius_mm=robot_radius_mm, neighbours=neighbours,
+                   robot_velocity_mm_s=(me.vx_mm_s, me.vy_mm_s), robot_id=robot_id)
 
     @classmethod
     def from_scene(cls, scene, robot, t_s: float, *, other_robots=(),
@@ -103,7 +126,10 @@ class Perception:
         """The ground-truth view: obstacles where the scene puts them at t_s.
 
         ``robot`` (and each of ``other_robots``) is anything with x_mm, y_mm, theta_rad
-        (RobotPose, RobotTruth, RobotStart) or an (x_mm, y_mm, theta_rad) tuple.
+        (RobotPose, RobotTruth, RobotStart) or an (x_mm, y_mm, theta_rad) tuple; a
+        5-tuple (x_mm, y_mm, theta_rad, vx_mm_s, vy_mm_s), or an object with vx_mm_s and
+        vy_mm_s, carries its velocity too (zero otherwise), a 6-tuple (..., id) or an object
+        with id (or robot_id) its id.
         """
         x, y, theta = _pose_of(robot)
         obstacles = []
@@ -115,13 +141,23 @@ class Perception:
                 radius = math.sqrt(abs(polygon_area(shape.vertices_mm)) / math.pi)
             obstacles.append(Obstacle(x_mm=shape.center_mm[0], y_mm=shape.center_mm[1],
                                       radius_mm=radius, contour_mm=outline))
+        neighbours = []
         for other in other_robots:
             ox, oy, _ = _pose_of(other)
+            neighbours.append(Neighbour(ox, oy, *_velocity_of(other), robot_radius_mm, _id_of(other)))
             obstacles.append(Obstacle(x_mm=ox, y_mm=oy, radius_mm=robot_radius_mm))
         return cls(robot_xy_mm=(x, y), robot_theta_rad=theta,
                    goal_xy_mm=None if scene.goal is None else tuple(scene.goal),
                    goal_radius_mm=0.0 if scene.goal is None else scene.goal_radius_mm, obstacles=obstacles,
-                   robot_radius_mm=robot_radius_mm)
+                   robot_radius_mm=robot_radius_mm, neighbours=neighbours, robot_velocity_mm_s=_velocity_of(robot),
+                   robot_id=_id_of(robot))
+
+    def without_neighbours(self) -> "Perception":
+        """The same view with the other robots left out (they are the last obstacles)."""
+        if not self.neighbours:
+            return self
+        return dataclasses.replace(self, obstacles=self.obstacles[:len(self.obstacles) - len(self.neighbours)],
+                                   neighbours=[])
 
     # --- the goal in the robot's frame (thesis 3.3.2) ----------------------------
 
@@ -238,7 +274,19 @@ def _contour_array(contour, index: int) -> np.ndarray:
 
 def _pose_of(robot) -> tuple[float, float, float]:
     if isinstance(robot, (tuple, list)):
-        x, y, theta = robot
+        x, y, theta = robot[:3]
         return float(x), float(y), float(theta)
     return float(robot.x_mm), float(robot.y_mm), float(robot.theta_rad)
 
+
+
+def _velocity_of(robot) -> tuple[float, float]:
+    if isinstance(robot, (tuple, list)):
+        return (float(robot[3]), float(robot[4])) if len(robot) >= 5 else (0.0, 0.0)
+    return float(getattr(robot, "vx_mm_s", 0.0)), float(getattr(robot, "vy_mm_s", 0.0))
+
+
+def _id_of(robot) -> int:
+    if isinstance(robot, (tuple, list)):
+        return int(robot[5]) if len(robot) >= 6 else 0
+    return int(getattr(robot, "id", getattr(robot, "robot_id", 0)))

@@ -30,6 +30,7 @@ from .controller import Decision, NavigatorState, Variant, decide, decide_varian
 from .escape import escape
 from .params import ControllerParams
 from .perception import Perception
+from .team_avoidance import with_team_avoidance
 
 Navigator = Callable[[Perception, ControllerParams, NavigatorState, float], Decision]
 
@@ -107,9 +108,12 @@ def _preset(variant: Variant) -> Navigator:
     return navigate
 
 
-register("layered")(decide)
-register("thesis")(_preset(Variant("thesis", "pies", "modified", True, "distance_cos")))
-register("closest_point")(_preset(Variant("closest_point", "closest_point", "modified", True, "distance_cos")))
+# The layered navigators avoid other robots by reciprocal velocity obstacles
+# (team_avoidance.py); alone on the field they decide exactly as before.
+register("layered")(with_team_avoidance(decide))
+register("thesis")(with_team_avoidance(_preset(Variant("thesis", "pies", "modified", True, "distance_cos"))))
+register("closest_point")(with_team_avoidance(
+    _preset(Variant("closest_point", "closest_point", "modified", True, "distance_cos"))))
 register("original")(_preset(Variant("original", "circles", "original", False, "constant")))
 register("classical")(classical)
-register("escape")(escape)   # the layered controller with trap detection and boundary following
+register("escape")(with_team_avoidance(escape))   # trap detection and boundary following

@@ -1,0 +1,189 @@
+"""Team avoidance: robots that meet each other get past without touching and without deadlock.
+
+The layered controller (thesis 2.4-2.5) treats another robot as a still circle; two
+robots doing so head-on mirror each other exactly and meet in the middle.  Here the
+other robots are handled as what they are, agents that move and that avoid too:
+
+* Reciprocal velocity obstacles (J. van den Berg, M. Lin, D. Manocha, "Reciprocal
+  Velocity Obstacles for Real-Time Multi-Agent Navigation", ICRA 2008).  Robot A,
+  at p_A with velocity v_A, and robot B, at p_B with v_B, collide within time t when
+  the ray  p_A + (2 v' - v_A - v_B) t  enters the disc of radius r_A + r_B round p_B
+  (the RVO of section IV: each robot takes half of the effort, so a velocity v' is
+  judged by 2 v' - v_A against B's velocity v_B).  Among sampled velocities v' (their
+  section VI) each robot picks the one of least
+
+      penalty(v') = w / tc(v') + || v_pref - v' ||                              (RVO eq. 9)
+
+  where tc is the time to the first collision with any neighbour and v_pref the
+  velocity the layered controller wants (its heading theta_ref and speed V).
+  Still obstacles near the robot are velocity obstacles too (not reciprocal: the
+  full v', not 2 v' - v_A), so that dodging a robot does not run into a wall.
+* A rule of the road breaks the symmetry that RVO leaves (two robots exactly head-on
+  score a pass on the left and on the right the same): turning left costs more than
+  turning right, so both keep right, as drivers do (the "reciprocal dance" of RVO
+  section VII is what this removes).
+* The differential drive follows the holonomic v' as in J. Snape, J. van den Berg,
+  S. Guy, D. Manocha, "Smooth and collision-free navigation for multiple robots under
+  differential-drive constraints" (IROS 2010): the heading error to v' is the
+  reference orientation theta_ref of motion control (2.21-2.22), the speed |v'|
+  cos(theta_ref), none when v' lies more than a right angle off; the error this
+  leaves, and the vision delay, are covered by enlarging every radius by a margin.
+
+Pure: the decision depends only on the arguments.  With no other robot in view the
+wrapped navigator's decision is returned untouched, so a single robot drives exactly
+as the thesis's controller does.
+"""
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+from .controller import Decision, NavigatorState
+from .motion_control import wheel_speeds
+from .params import ControllerParams
+from .perception import Perception
+
+# Added to the sum of two robots' radii: tracking error of the unicycle (Snape 2010),
+# the vision delay (100 ms at 130 mm/s is 13 mm each) and pose noise.
+SAFETY_MARGIN_MM = 30.0
+# Added to the robot's radius against still obstacle points.
+STATIC_MARGIN_MM = 15.0
+NEIGHBOUR_RANGE_MM = 900.0      # robots farther than this (centre to centre) are ignored
+STATIC_RANGE_MM = 300.0         # obstacle outline points farther than this are ignored
+HORIZON_S = 4.0                 # collisions later than this do not count
+AGGRESSIVENESS_MM = 250.0       # w of RVO eq. 9: mm/s of deviation worth 1/s of time to collision
+LEFT_TURN_COST_MM_S = 25.0      # rule of the road: extra penalty per radian a velocity turns left of v_pref
+TURN_COST_MM_S = 8.0            # a small cost per radian off v_pref either way: prefer small dodges
+HEADINGS = 36                   # sampled directions (10 degree steps) ...
+SPEED_FRACTIONS = (0.2, 0.45, 0.7, 1.0)   # ... at these fractions of the top speed, and standing still
+MAX_DRIVE_ERROR_RAD = math.radians(75.0)  # farther off the heading than this: turn on the spot first
+# Deadlock: robots that all wait for each other (a symmetric jam: eight robots meeting in
+# the middle of a circle) wait for ever under RVO.  A robot held below this fraction of
+# its top speed for longer than its patience pushes on, with the aggressiveness w cut to
+# ASSERTIVE_FRACTION (it still dodges what is about to hit it); the patience grows with
+# the number of lower-id robots near it, so one robot moves first and the others give way.
+STUCK_SPEED_FRACTION = 0.25
+PATIENCE_S = 1.5
+ASSERTIVE_FRACTION = 0.15
+
+
+def patience_s(perception: Perception) -> float:
+    """How long this robot waits in a jam before pushing on: priority by id (lowest first)."""
+    ahead = sum(1 for n in perception.neighbours
+                if n.id and n.id < perception.robot_id
+                and math.hypot(n.x_mm - perception.robot_xy_mm[0], n.y_mm - perception.robot_xy_mm[1])
+                <= NEIGHBOUR_RANGE_MM)
+    return PATIENCE_S * (1 + ahead)
+
+
+def with_team_avoidance(navigator):
+    """The navigator, with other robots avoided by reciprocal velocity obstacles."""
+
+    @functools.wraps(navigator)
+    def navigate(perception: Perception, params: ControllerParams, state: NavigatorState, now_s: float) -> Decision:
+        if not perception.neighbours:
+            return navigator(perception, params, state, now_s)
+        memory = state.memory.setdefault("team", {"stuck_s": 0.0, "last_s": now_s})
+        dt_s = min(max(now_s - memory["last_s"], 0.0), 1.0)
+        memory["last_s"] = now_s
+        base = navigator(perception.without_neighbours(), params, state, now_s)
+        decision = avoid(perception, params, base, assertive=memory["stuck_s"] > patience_s(perception))
+        # Waiting while the controller wants to drive: a jam, which the robots of
+        # highest priority (lowest id) leave first (patience_s).
+        held = base.ctrl == "drive" and abs(decision.trace["v_mm_s"]) < STUCK_SPEED_FRACTION * params.max_speed_mm_s
+        memory["stuck_s"] = memory["stuck_s"] + dt_s if held else max(0.0, memory["stuck_s"] - 2.0 * dt_s)
+        return decision
+
+    navigate.team_avoidance = True
+    return navigate
+
+
+def preferred_velocity(perception: Perception, decision: Decision) -> np.ndarray:
+    """v_pref: the layered controller's wish as a field-frame velocity (heading + theta_ref, speed V)."""
+    if decision.ctrl != "drive":
+        return np.zeros(2)
+    v = float(decision.trace.get("v_mm_s", 0.0))
+    heading = perception.robot_theta_rad + float(decision.trace.get("theta_ref_rad", 0.0))
+    return np.array([v * math.cos(heading), v * math.sin(heading)])
+
+
+def candidate_velocities(v_pref: np.ndarray, top_speed_mm_s: float) -> np.ndarray:
+    """The sampled velocities (RVO section VI): v_pref itself, standing still and a polar grid."""
+    angles = np.arange(HEADINGS) * (2.0 * math.pi / HEADINGS)
+    speeds = np.asarray(SPEED_FRACTIONS) * top_speed_mm_s
+    grid = np.stack([np.outer(speeds, np.cos(angles)).ravel(), np.outer(speeds, np.sin(angles)).ravel()], axis=1)
+    return np.vstack([v_pref[None, :], np.zeros((1, 2)), grid])
+
+
+def time_to_collision(relative_xy: np.ndarray, relative_v: np.ndarray, radius_mm: np.ndarray) -> np.ndarray:
+    """Earliest t >= 0 with |relative_xy + relative_v t| <= radius; inf if never.
+
+    relative_xy (M, 2): the other's position minus ours; relative_v (K, M, 2): our
+    velocity relative to it; radius (M,).  Already overlapping: 0 when closing in,
+    inf when separating (moving apart is the way out, and must not be forbidden).
+    """
+    p = -relative_xy[None, :, :]                       # our position relative to the other
+    a = np.einsum("kmi,kmi->km", relative_v, relative_v)
+    b = 2.0 * np.einsum("kmi,kmi->km", p, relative_v)
+    c = np.einsum("kmi,kmi->km", p, p) - radius_mm[None, :] ** 2
+    discriminant = b * b - 4.0 * a * c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (-b - np.sqrt(np.maximum(discriminant, 0.0))) / (2.0 * a)
+    t = np.where((discriminant < 0.0) | (a <= 1e-12) | (t < 0.0), np.inf, t)
+    inside = c <= 0.0
+    return np.where(inside, np.where(b < 0.0, 0.0, np.inf), t)
+
+
+def avoid(perception: Perception, params: ControllerParams, base: Decision, *, assertive: bool = False) -> Decision:
+    """The base decision, changed so the robot keeps clear of the other robots (RVO, module doc)."""
+    me = np.asarray(perception.robot_xy_mm, dtype=float)
+    v_me = np.asarray(perception.robot_velocity_mm_s, dtype=float)
+    v_pref = preferred_velocity(perception, base)
+    candidates = candidate_velocities(v_pref, params.max_speed_mm_s)
+
+    near = [n for n in perception.neighbours if math.hypot(n.x_mm - me[0], n.y_mm - me[1]) <= NEIGHBOUR_RANGE_MM]
+    tc = np.full(len(candidates), np.inf)
+    if near:
+        others = np.array([(n.x_mm, n.y_mm) for n in near]) - me
+        v_others = np.array([(n.vx_mm_s, n.vy_mm_s) for n in near])
+        radii = np.array([perception.robot_radius_mm + n.radius_mm + SAFETY_MARGIN_MM for n in near])
+        # RVO (van den Berg 2008, definition 5): 2 v' - v_A against v_B.
+        relative = (2.0 * candidates - v_me)[:, None, :] - v_others[None, :, :]
+        tc = np.minimum(tc, time_to_collision(others, relative, radii).min(axis=1))
+    points = perception.without_neighbours().sense_points(STATIC_RANGE_MM, math.pi)
+    if len(points.x_mm):
+        walls = np.stack([points.x_mm, points.y_mm], axis=1) - me
+        radii = np.full(len(walls), perception.robot_radius_mm + STATIC_MARGIN_MM)
+        relative = np.broadcast_to(candidates[:, None, :], (len(candidates), len(walls), 2))
+        tc = np.minimum(tc, time_to_collision(walls, relative, radii).min(axis=1))
+    tc = np.where(tc > HORIZON_S, np.inf, tc)
+
+    w_mm = AGGRESSIVENESS_MM * (ASSERTIVE_FRACTION if assertive else 1.0)
+    penalty = w_mm / np.maximum(tc, 1e-3) + np.hypot(*(candidates - v_pref).T)
+    # The rule of the road (module doc): leftward dodges cost more than rightward ones.
+    reference = math.atan2(v_pref[1], v_pref[0]) if np.any(v_pref) else perception.robot_theta_rad
+    turn = np.arctan2(candidates[:, 1], candidates[:, 0]) - reference
+    turn = (turn + math.pi) % (2.0 * math.pi) - math.pi
+    moving = np.hypot(*candidates.T) > 1e-6
+    penalty += moving * (TURN_COST_MM_S * np.abs(turn) + LEFT_TURN_COST_MM_S * np.maximum(turn, 0.0))
+    best = candidates[int(np.argmin(penalty))]
+    return _drive_along(perception, params, base, best, float(tc[int(np.argmin(penalty))]))
+
+
+def _drive_along(perception: Perception, params: ControllerParams, base: Decision, velocity: np.ndarray,
+                 tc_s: float) -> Decision:
+    """Wheel references that make the unicycle follow a field-frame velocity (Snape 2010; 2.21-2.22)."""
+    trace = dict(base.trace)
+    trace["variant"] = f"{trace.get('variant', '')}+team"
+    speed = float(np.hypot(*velocity))
+    if speed < 1e-6:
+        trace.update(v_mm_s=0.0, vl_mm_s=0.0, vr_mm_s=0.0)
+        return Decision(0.0, 0.0, "stop" if base.ctrl == "stop" else "drive", trace)
+    error = math.atan2(velocity[1], velocity[0]) - perception.robot_theta_rad
+    error = (error + math.pi) % (2.0 * math.pi) - math.pi
+    v = speed * math.cos(error) if abs(error) <= MAX_DRIVE_ERROR_RAD else 0.0
+    vl, vr = wheel_speeds(v, error, params)
+    trace.update(theta_ref_rad=error, v_mm_s=v, vl_mm_s=vl, vr_mm_s=vr)
+    return Decision(vl, vr, "drive", trace)
