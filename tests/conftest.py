@@ -42,6 +42,8 @@ INTEGRATION: dict[str, object] = {
                          "test_vision_stays_inline_where_a_fork_is_unsafe",
                          "test_ctrl_c_ends_a_run_of_all_scenarios_cleanly"},
     "test_experiments.py": {"test_report_has_a_row_per_scenario_and_links_its_images"},  # every scenario, end to end
+    "test_team.py": {"test_a_large_team_gets_through_seen_by_vision",
+                     "test_eleven_robots_swap_across_the_circle_with_perfect_perception"},
 }
 
 # file -> the tests that time something or run a `fieldnav bench` command.

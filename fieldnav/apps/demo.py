@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import queue
 import socket
 import sys
@@ -22,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fieldnav.core.body import ROBOT_RADIUS_MM
 from fieldnav.core.bus import Bus, BusOptions
 from fieldnav.apps.launcher import Launcher
 from fieldnav.core.messages import CameraFrame, ControllerTrace, FieldPoses, LinkStats, RadioTx, RobotTruth, WheelCommand
@@ -123,6 +125,12 @@ def planner_params(topology) -> ControllerParams:
     return load_params(planner.options.get("params") if planner is not None else None)
 
 
+def robot_gap_mm(truth: RobotTruth, others: list[RobotTruth]) -> float:
+    """Gap between this robot's body and the nearest other robot's (negative: touching)."""
+    return min((math.hypot(o.x_mm - truth.x_mm, o.y_mm - truth.y_mm) for o in others),
+               default=math.inf) - 2.0 * ROBOT_RADIUS_MM
+
+
 def _firmware_link(truth: RobotTruth | None) -> dict | None:
     """The firmware parser's counters, as the robot's last ground truth reported them."""
     return None if truth is None else {"frames_ok": truth.link_frames_ok, "rejected": truth.link_rejected}
@@ -166,15 +174,20 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
                 t0_ns = t0_ns or truth.stamp_ns
                 t_s = (truth.stamp_ns - t0_ns) / 1e9
                 clearance = clearance_mm(scene.obstacles_at(t_s), truth.x_mm, truth.y_mm)
+                # In a team the others are obstacles too: touching one is a collision (their
+                # latest truth, at most one truth period old).
+                clearance = min(clearance, robot_gap_mm(truth, [o for i, o in last_truth.items()
+                                                                 if i != truth.robot_id]))
                 touching = judge.update(t_s, truth.x_mm, truth.y_mm, clearance)
-                if recorder is not None and truth.robot_id == recorded:
+                if recorder is not None:
                     recorder.add_truth(t_s, truth.x_mm, truth.y_mm, truth.theta_rad,
-                                       truth.vl_mm_s, truth.vr_mm_s, clearance, touching)
+                                       truth.vl_mm_s, truth.vr_mm_s, clearance, touching, robot_id=truth.robot_id)
                 elapsed_s = max(elapsed_s, t_s)
-            for trace in _drain(watcher.traces):
-                if trace.robot_id != recorded:
+            for trace in _drain(watcher.traces):   # every robot's rows in trace.csv; the overlay follows one
+                if trace.robot_id not in robots:
                     continue
-                latest_trace = trace
+                if trace.robot_id == recorded:
+                    latest_trace = trace
                 if recorder is not None and t0_ns is not None:
                     recorder.add_trace((trace.stamp_ns - t0_ns) / 1e9, trace)
             for frame in _drain(watcher.frames):
@@ -187,7 +200,8 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
                                            topology.rates.camera_fps, goal_mm=robots[recorded].goal_mm,
                                            goal_radius_mm=robots[recorded].goal_radius_mm,
                                            sensor_range_mm=params.sensor_range_mm,
-                                           sensor_half_angle_rad=params.sensor_half_angle_rad)
+                                           sensor_half_angle_rad=params.sensor_half_angle_rad,
+                                           robot_id=recorded)
                 last = last_truth.get(recorded)
                 pose = None if last is None else (last.x_mm, last.y_mm, last.theta_rad)
                 recorder.add_frame(image, (frame.stamp_ns - (t0_ns or frame.stamp_ns)) / 1e9, pose, latest_trace)

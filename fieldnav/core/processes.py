@@ -20,6 +20,7 @@ are added by ``command_line`` for every kind alike).
 """
 from __future__ import annotations
 
+import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -87,6 +88,12 @@ def _robot_emu_flags(topology, process, run_dir):
 def _vision_flags(topology, process, run_dir):
     o = process.options
     flags = ["--cam", o.get("cam", "cam0"), "--robots", _ids(r.id for r in topology.robots)]
+    if topology.scene is not None:   # where the robots start: vision binds ids to them (thesis 3.3.1)
+        from fieldnav.core.scene import load_scene
+        tracked = {r.id for r in topology.robots}
+        for start in load_scene(topology.scene).robots:
+            if start.id in tracked:
+                flags += ["--start", f"{start.id}={start.x_mm:g},{start.y_mm:g},{math.degrees(start.theta_rad):g}"]
     return flags + (["--config", o["config"]] if "config" in o else [])
 
 

@@ -67,6 +67,14 @@ MAX_DRIVE_ERROR_RAD = math.radians(75.0)  # farther off the heading than this: t
 STUCK_SPEED_FRACTION = 0.25
 PATIENCE_S = 1.5
 ASSERTIVE_FRACTION = 0.15
+# A robot that waits behind one that stands still (parked on its own target) sees going
+# round it cost as much as waiting (RVO eq. 9 is local); out of patience, standing still
+# costs this much more per unit of top speed not used, so it goes round.
+IMPATIENCE_MM_S = 150.0
+ASSERTIVE_MARGIN_MM = 10.0      # ... and squeezes through where the full margin leaves no gap
+# A robot parked on its target has nothing to lose by stepping aside: it is this many
+# times as wary of the robots coming its way, so it makes room before they have to stop.
+PARKED_WARINESS = 3.0
 
 
 def patience_s(perception: Perception) -> float:
@@ -148,7 +156,8 @@ def avoid(perception: Perception, params: ControllerParams, base: Decision, *, a
     if near:
         others = np.array([(n.x_mm, n.y_mm) for n in near]) - me
         v_others = np.array([(n.vx_mm_s, n.vy_mm_s) for n in near])
-        radii = np.array([perception.robot_radius_mm + n.radius_mm + SAFETY_MARGIN_MM for n in near])
+        margin_mm = ASSERTIVE_MARGIN_MM if assertive else SAFETY_MARGIN_MM
+        radii = np.array([perception.robot_radius_mm + n.radius_mm + margin_mm for n in near])
         # RVO (van den Berg 2008, definition 5): 2 v' - v_A against v_B.
         relative = (2.0 * candidates - v_me)[:, None, :] - v_others[None, :, :]
         tc = np.minimum(tc, time_to_collision(others, relative, radii).min(axis=1))
@@ -160,7 +169,7 @@ def avoid(perception: Perception, params: ControllerParams, base: Decision, *, a
         tc = np.minimum(tc, time_to_collision(walls, relative, radii).min(axis=1))
     tc = np.where(tc > HORIZON_S, np.inf, tc)
 
-    w_mm = AGGRESSIVENESS_MM * (ASSERTIVE_FRACTION if assertive else 1.0)
+    w_mm = AGGRESSIVENESS_MM * (ASSERTIVE_FRACTION if assertive else PARKED_WARINESS if base.ctrl == "stop" else 1.0)
     penalty = w_mm / np.maximum(tc, 1e-3) + np.hypot(*(candidates - v_pref).T)
     # The rule of the road (module doc): leftward dodges cost more than rightward ones.
     reference = math.atan2(v_pref[1], v_pref[0]) if np.any(v_pref) else perception.robot_theta_rad
@@ -168,6 +177,8 @@ def avoid(perception: Perception, params: ControllerParams, base: Decision, *, a
     turn = (turn + math.pi) % (2.0 * math.pi) - math.pi
     moving = np.hypot(*candidates.T) > 1e-6
     penalty += moving * (TURN_COST_MM_S * np.abs(turn) + LEFT_TURN_COST_MM_S * np.maximum(turn, 0.0))
+    if assertive:
+        penalty += IMPATIENCE_MM_S * (1.0 - np.hypot(*candidates.T) / params.max_speed_mm_s)
     best = candidates[int(np.argmin(penalty))]
     return _drive_along(perception, params, base, best, float(tc[int(np.argmin(penalty))]))
 

@@ -9,6 +9,7 @@ predicted forward by the latency measured from the frame's capture to publicatio
 from __future__ import annotations
 
 import argparse
+import math
 import time
 
 import cv2
@@ -34,11 +35,24 @@ def frame_image(frame: CameraFrame) -> np.ndarray:
     return np.frombuffer(frame.data, dtype=np.uint8).reshape(frame.height, frame.width, 3)
 
 
+def start_pose(text: str) -> tuple[int, float, float, float]:
+    """``ID=X,Y,THETA_DEG`` → (id, x_mm, y_mm, theta_rad)."""
+    try:
+        rid, _, pose = text.partition("=")
+        x, y, theta = (float(v) for v in pose.split(","))
+        return int(rid), x, y, math.radians(theta)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected ID=X,Y,THETA_DEG (mm, mm, degrees), got {text!r}") from None
+
+
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fieldnav vision", description=__doc__.splitlines()[0])
     parser.add_argument("--cam", default="cam0", help="camera name (key camera/<cam>/frame)")
     add_robots_argument(parser, "robot ids to track (default: 1)")
     parser.add_argument("--config", help="vision configuration file (default: the packaged one)")
+    parser.add_argument("--start", action="append", default=[], type=start_pose, metavar="ID=X,Y,THETA_DEG",
+                        help="where a robot starts (mm, degrees): its track begins there, so the first "
+                             "frame binds the id to the right robot (thesis 3.3.1); repeatable")
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
     resolve_mode(args)
@@ -52,7 +66,12 @@ def main(argv: list[str]) -> int:
         log.error("%s", exc)
         return 2
     robot_ids = args.robots
+    unknown = [rid for rid, *_ in args.start if rid not in robot_ids]
+    if unknown:
+        log.error("--start: robot %d is not tracked (--robots %s)", unknown[0], ",".join(map(str, robot_ids)))
+        return 2
     pipeline = VisionPipeline(config, robot_ids=robot_ids)
+    starts = args.start   # seeded at the first frame, with its stamp (a track older than that is lost)
     last_process_s = 0.0
     stop = stop_event_on_signals()
     frames: Latest[CameraFrame] = Latest()
@@ -76,6 +95,9 @@ def main(argv: list[str]) -> int:
                 except ValueError as exc:
                     bus.drops.drop(key, str(exc))
                     continue
+                for rid, x_mm, y_mm, theta_rad in starts:
+                    pipeline.tracker.seed(rid, x_mm, y_mm, theta_rad, stamp_ns=frame.stamp_ns)
+                starts = []
                 started = time.perf_counter_ns()
                 latency_s = 0.0
                 if pipeline.config.tracker.predict_latency_s > 0:

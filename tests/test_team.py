@@ -1,0 +1,119 @@
+"""Many robots on one field: they cross, swap and meet head-on without touching (issue #12)."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from fieldnav.core.messages import FieldPoses, RobotPose
+from fieldnav.core.scene import load_scene
+from fieldnav.services.planner import team_avoidance
+from fieldnav.services.planner.params import load_params
+from fieldnav.services.planner.perception import Neighbour, Perception
+from fieldnav.services.planner.registry import get_navigator, new_state
+from fieldnav.sim.lockstep import run_scenario
+from fieldnav.sim.presets import get_preset
+from fieldnav.sim.variants import variant_setup
+
+SCENES = Path(__file__).resolve().parents[1] / "scenes"
+
+
+def run(name: str, truth: bool):
+    navigator, params = variant_setup("thesis")
+    return run_scenario(load_scene(SCENES / f"{name}.toml"), navigator=navigator, params=params,
+                        preset=get_preset("thesis-lab"), truth=truth)
+
+
+def assert_all_through(result, robots: int):
+    assert len(result.robots) == robots
+    assert [r.outcome for r in result.robots] == ["reached"] * robots, result.as_dict()["robots"]
+    assert result.outcome == "reached"
+    assert result.min_clearance_mm > 5.0      # never touching: not even a graze
+
+
+# --- the pure part ------------------------------------------------------------------
+
+def head_on(vx_other: float = -100.0) -> Perception:
+    return Perception(robot_xy_mm=(0.0, 0.0), robot_theta_rad=0.0, goal_xy_mm=(1000.0, 0.0), goal_radius_mm=0.0,
+                      obstacles=[], neighbours=[Neighbour(500.0, 0.0, vx_other, 0.0, id=2)],
+                      robot_velocity_mm_s=(100.0, 0.0), robot_id=1)
+
+
+def test_alone_on_the_field_the_thesis_navigator_decides_exactly_as_without_team_avoidance():
+    params = load_params()
+    poses = FieldPoses(seq=1, stamp_ns=0, robots=[RobotPose(id=1, x_mm=-500, y_mm=20, theta_rad=0.3)])
+    perception = Perception.from_poses(poses, 1)
+    perception.goal_xy_mm, perception.goal_radius_mm = (600.0, -100.0), 0.0
+    wrapped = get_navigator("thesis")(perception, params, new_state(), 0.0)
+    raw = get_navigator("thesis").__wrapped__(perception, params, new_state(), 0.0)
+    assert wrapped == raw
+    assert "+team" not in wrapped.trace["variant"]
+
+
+def test_head_on_the_robot_keeps_right_and_a_robot_going_away_is_ignored():
+    params = load_params()
+    decision = get_navigator("thesis")(head_on(), params, new_state(), 0.0)
+    assert decision.trace["variant"].endswith("+team")
+    assert decision.vl_mm_s > decision.vr_mm_s          # turning right (clockwise)
+    away = get_navigator("thesis")(head_on(vx_other=+130.0), params, new_state(), 0.0)
+    assert away.vl_mm_s == pytest.approx(away.vr_mm_s, abs=1.0)   # nothing to avoid: straight on
+
+
+def test_time_to_collision_of_a_ray_and_a_disc():
+    import numpy as np
+    tc = team_avoidance.time_to_collision(np.array([[500.0, 0.0]]), np.array([[[100.0, 0.0]], [[0.0, 100.0]]]),
+                                          np.array([200.0]))
+    assert tc[0, 0] == pytest.approx(3.0) and math.isinf(tc[1, 0])
+    inside = team_avoidance.time_to_collision(np.array([[100.0, 0.0]]),
+                                              np.array([[[50.0, 0.0]], [[-50.0, 0.0]]]), np.array([200.0]))
+    assert inside[0, 0] == 0.0 and math.isinf(inside[1, 0])   # closing in forbidden, backing out allowed
+
+
+def test_in_a_jam_the_lowest_id_runs_out_of_patience_first():
+    base = dict(robot_xy_mm=(0.0, 0.0), robot_theta_rad=0.0, goal_xy_mm=(1000.0, 0.0), goal_radius_mm=0.0,
+                obstacles=[])
+    others = [Neighbour(300.0, 0.0, id=3), Neighbour(0.0, 300.0, id=5)]
+    first = Perception(**base, neighbours=others, robot_id=1)
+    last = Perception(**base, neighbours=others, robot_id=7)
+    assert team_avoidance.patience_s(first) < team_avoidance.patience_s(last)
+
+
+def test_truth_perception_carries_the_other_robots_velocities_and_ids():
+    scene = load_scene(SCENES / "team2-swap.toml")
+    p = Perception.from_scene(scene, (0.0, 0.0, 0.0, 50.0, 0.0, 1), 0.0,
+                              other_robots=[(400.0, 0.0, math.pi, -80.0, 5.0, 2)])
+    assert p.robot_velocity_mm_s == (50.0, 0.0) and p.robot_id == 1
+    assert p.neighbours == [Neighbour(400.0, 0.0, -80.0, 5.0, id=2)]
+    assert len(p.obstacles) == 1 and p.without_neighbours().obstacles == []
+
+
+def test_vision_perception_carries_the_tracker_velocities():
+    poses = FieldPoses(seq=1, stamp_ns=0, robots=[RobotPose(id=1, x_mm=0, y_mm=0, theta_rad=0, vx_mm_s=10.0),
+                                                  RobotPose(id=2, x_mm=400, y_mm=0, theta_rad=0, vx_mm_s=-90.0)])
+    p = Perception.from_poses(poses, 1)
+    assert p.robot_velocity_mm_s == (10.0, 0.0)
+    assert p.neighbours[0].vx_mm_s == -90.0 and p.neighbours[0].id == 2
+
+
+# --- whole runs: every robot through, no touching -----------------------------------
+
+@pytest.mark.parametrize("name, robots", [("team2-swap", 2), ("team4-cross", 4), ("team2-corridor", 2),
+                                          ("team8-circle", 8)])
+def test_the_team_gets_through_with_perfect_perception(name, robots):
+    assert_all_through(run(name, truth=True), robots)
+
+
+@pytest.mark.parametrize("name, robots", [("team2-swap", 2), ("team2-corridor", 2)])
+def test_the_team_gets_through_seen_by_vision(name, robots):
+    assert_all_through(run(name, truth=False), robots)
+
+
+# Slower (seconds each): listed as integration in tests/conftest.py.
+@pytest.mark.parametrize("name, robots", [("team4-cross", 4), ("team8-circle", 8), ("team11-circle", 11)])
+def test_a_large_team_gets_through_seen_by_vision(name, robots):
+    assert_all_through(run(name, truth=False), robots)
+
+
+def test_eleven_robots_swap_across_the_circle_with_perfect_perception():
+    assert_all_through(run("team11-circle", truth=True), 11)
