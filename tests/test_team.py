@@ -117,3 +117,71 @@ def test_a_large_team_gets_through_seen_by_vision(name, robots):
 
 def test_eleven_robots_swap_across_the_circle_with_perfect_perception():
     assert_all_through(run("team11-circle", truth=True), 11)
+
+
+# --- the live team's pieces ---------------------------------------------------------
+
+def test_vision_gets_the_start_poses_from_the_scene_and_parses_them():
+    from fieldnav.core.processes import command_line
+    from fieldnav.core.topology import load_topology
+    from fieldnav.services.vision.service import start_pose
+    topology = load_topology(Path(__file__).resolve().parents[1] / "deploy" / "team.toml")
+    vision = next(p for p in topology.processes if p.service == "vision")
+    argv = command_line(topology, vision, Path("/tmp/run"))
+    starts = [argv[i + 1] for i, a in enumerate(argv) if a == "--start"]
+    assert len(starts) == 11
+    first = load_scene(SCENES / "team.toml").robots[0]
+    rid, x, y, theta = start_pose(starts[0])
+    assert (rid, x, y) == (first.id, pytest.approx(first.x_mm), pytest.approx(first.y_mm))
+    assert theta == pytest.approx(first.theta_rad, abs=1e-3)
+    with pytest.raises(Exception, match="ID=X,Y,THETA_DEG"):
+        start_pose("1=2,3")
+
+
+def test_the_team_topology_keeps_every_robot_at_25_hz_or_more_on_9600_baud():
+    from fieldnav.core.topology import load_topology
+    from fieldnav.services.radio.packet import max_update_hz
+    topology = load_topology(Path(__file__).resolve().parents[1] / "deploy" / "team.toml")
+    assert len(topology.robots) == 11 and topology.rates.camera_fps == 60
+    for link in topology.links.values():
+        n = len(topology.robots_on(link.name))
+        assert link.baud == 9600 and min(max_update_hz(n), topology.rates.radio_max_hz) >= 25.0
+    emulators = [p for p in topology.processes if p.service == "robot-emu"]
+    assert sorted(p.options["link"] for p in emulators) == sorted(topology.links)
+
+
+def test_the_run_folder_shows_every_robot(tmp_path):
+    import csv
+    import numpy as np
+    from fieldnav.core.messages import ControllerTrace
+    from fieldnav.runfolder.recorder import RunRecorder
+    frame = np.full((120, 160, 3), 200, np.uint8)
+    recorder = RunRecorder(tmp_path, frame, 10.0, 10.0, movie=False, robot_id=2)
+    for k in range(20):
+        for rid, y in ((1, -300.0), (2, 0.0), (3, 300.0)):
+            recorder.add_truth(k * 0.1, -500.0 + 40.0 * k, y, 0.0, 100.0, 100.0, 200.0, False, robot_id=rid)
+            recorder.add_trace(k * 0.1, ControllerTrace(seq=k, stamp_ns=k, robot_id=rid, variant="thesis+team"))
+    files = recorder.finish({"robots": [{"id": 1}, {"id": 2}, {"id": 3}]})
+    rows = list(csv.DictReader(open(files["trace"])))
+    assert sorted({r["robot_id"] for r in rows}) == ["1", "2", "3"]
+    assert {"wheels", "wheels_robot1", "wheels_robot3", "angles_robot3"} <= set(files)
+    history = __import__("cv2").imread(str(files["motion_history"]))
+    # The trails of robots 1 and 3 (30 mm = 3 px above and below the frame's centre row) are drawn.
+    assert (np.abs(history[30, 20:140].astype(int) - 200).sum(axis=1) > 60).any()
+    assert (np.abs(history[90, 20:140].astype(int) - 200).sum(axis=1) > 60).any()
+
+
+def test_the_live_team_demo_brings_every_robot_home_without_touching(tmp_path):
+    import json
+    import subprocess
+    import sys
+    topology = Path(__file__).resolve().parents[1] / "deploy" / "team.toml"
+    done = subprocess.run([sys.executable, "-m", "fieldnav", "demo", "--topology", str(topology),
+                           "--out", str(tmp_path / "run"), "--time-limit", "90"],
+                          capture_output=True, text=True, timeout=300)
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert summary["reached"] and summary["collisions"] == 0
+    assert [r["id"] for r in summary["robots"]] == list(range(1, 12))
+    assert all(r["reached"] and r["collisions"] == 0 for r in summary["robots"])
+    assert (tmp_path / "run" / "wheels_robot11.png").exists()

@@ -131,6 +131,13 @@ def robot_gap_mm(truth: RobotTruth, others: list[RobotTruth]) -> float:
                default=math.inf) - 2.0 * ROBOT_RADIUS_MM
 
 
+def command_rate_hz(first: RobotTruth | None, last: RobotTruth | None) -> float | None:
+    """Radio frames that reached the robot per second, from its first to its last ground truth."""
+    if first is None or last is None or last.stamp_ns <= first.stamp_ns:
+        return None
+    return round((last.link_frames_ok - first.link_frames_ok) / ((last.stamp_ns - first.stamp_ns) / 1e9), 2)
+
+
 def _firmware_link(truth: RobotTruth | None) -> dict | None:
     """The firmware parser's counters, as the robot's last ground truth reported them."""
     return None if truth is None else {"frames_ok": truth.link_frames_ok, "rejected": truth.link_rejected}
@@ -154,6 +161,7 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
     recorder = None
     latest_trace = None
     last_truth: dict[int, RobotTruth] = {}
+    first_commanded: dict[int, RobotTruth] = {}   # each robot's first truth after a radio frame reached it
 
     with Launcher(topology, out_dir, echo=echo) as launcher, \
             Bus("demo", BusOptions(connect=[topology.router], mode="client", namespace=topology.namespace)) as bus:
@@ -171,6 +179,8 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
                 if judge is None:
                     continue
                 last_truth[truth.robot_id] = truth
+                if truth.link_frames_ok and truth.robot_id not in first_commanded:
+                    first_commanded[truth.robot_id] = truth
                 t0_ns = t0_ns or truth.stamp_ns
                 t_s = (truth.stamp_ns - t0_ns) / 1e9
                 clearance = clearance_mm(scene.obstacles_at(t_s), truth.x_mm, truth.y_mm)
@@ -221,7 +231,8 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
 
     frame_rate = ((frames_seen - 1) / ((last_frame_ns - first_frame_ns) / 1e9)
                   if frames_seen > 1 and last_frame_ns > first_frame_ns else 0.0)
-    per_robot = [{**p.summary(), "firmware_link": _firmware_link(last_truth.get(p.robot_id))}
+    per_robot = [{**p.summary(), "firmware_link": _firmware_link(last_truth.get(p.robot_id)),
+                  "command_rate_hz": command_rate_hz(first_commanded.get(p.robot_id), last_truth.get(p.robot_id))}
                  for p in robots.values()]
     clearances = [r["min_clearance_mm"] for r in per_robot if r["min_clearance_mm"] is not None]
     summary = {

@@ -71,7 +71,7 @@ ASSERTIVE_FRACTION = 0.15
 # round it cost as much as waiting (RVO eq. 9 is local); out of patience, standing still
 # costs this much more per unit of top speed not used, so it goes round.
 IMPATIENCE_MM_S = 150.0
-ASSERTIVE_MARGIN_MM = 10.0      # ... and squeezes through where the full margin leaves no gap
+ASSERTIVE_MARGIN_MM = 15.0      # ... and squeezes through where the full margin leaves no gap
 # A robot parked on its target has nothing to lose by stepping aside: it is this many
 # times as wary of the robots coming its way, so it makes room before they have to stop.
 PARKED_WARINESS = 3.0
