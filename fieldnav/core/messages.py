@@ -59,6 +59,14 @@ class Goal(msgspec.Struct, kw_only=True):
     radius_mm: float = 30.0
 
 
+class Ball(msgspec.Struct, kw_only=True):
+    """The orange ball as seen: told from the orange goal by its size (vision config [ball])."""
+
+    x_mm: float
+    y_mm: float
+    radius_mm: float = 21.5
+
+
 class Obstacle(msgspec.Struct, kw_only=True):
     """An obstacle as seen: centroid, equivalent radius and outer contour (field mm)."""
 
@@ -81,6 +89,7 @@ class FieldPoses(msgspec.Struct, kw_only=True):
     # Vision's processing time for this frame, so downstream can budget latency.
     process_ns: int = 0
     valid: bool = True
+    ball: Ball | None = None
 
 
 class WheelCommand(msgspec.Struct, kw_only=True):

@@ -79,6 +79,17 @@ class RobotStart:
 
 
 @dataclass(frozen=True)
+class BallStart:
+    """The orange ball (scene ``[ball]``): where it lies, its size and how fast rolling slows it."""
+
+    x_mm: float
+    y_mm: float
+    radius_mm: float = 21.5               # a golf ball, as in the small-size league
+    rolling_decel_mm_s2: float = 500.0    # rolling friction mu*g: mu ~0.05 on carpet
+    restitution: float = 0.3              # of a push: 0 the ball sticks to the robot, 1 it bounces off
+
+
+@dataclass(frozen=True)
 class CameraModel:
     """The emulated overhead camera: orthographic, looking straight down at the centre."""
 
@@ -108,6 +119,7 @@ class Scene:
     thesis_outcome: str = ""
     source: str = ""
     extra: dict = field(default_factory=dict)
+    ball: BallStart | None = None
 
     @property
     def field_size_mm(self) -> tuple[float, float]:
@@ -181,10 +193,18 @@ def _parse_camera(t: Table) -> CameraModel:
     )
 
 
+def _parse_ball(t: Table) -> BallStart:
+    t.check_known({"x_mm", "y_mm", "radius_mm", "rolling_decel_mm_s2", "restitution"})
+    d = BallStart(0.0, 0.0)
+    return BallStart(t.number("x_mm"), t.number("y_mm"), t.number("radius_mm", d.radius_mm, positive=True),
+                     t.number("rolling_decel_mm_s2", d.rolling_decel_mm_s2, min=0.0),
+                     t.number("restitution", d.restitution, min=0.0, max=1.0))
+
+
 def parse_scene(data: dict, source: str) -> Scene:
     top = Table(data, source, error=SceneError)
     top.check_known({"name", "description", "camera", "robot", "robots", "goal", "obstacles",
-                     "time_limit_s", "thesis_outcome", "extra"})
+                     "time_limit_s", "thesis_outcome", "extra", "ball"})
     camera = _parse_camera(top.table("camera", {}))
     robot_tables = top.tables("robots") if top.has("robots") else [top.table("robot")]
     robots = []
@@ -213,11 +233,13 @@ def parse_scene(data: dict, source: str) -> Scene:
         thesis_outcome=top.string("thesis_outcome", ""),
         source=source,
         extra=top.data.get("extra", {}),
+        ball=_parse_ball(top.table("ball")) if top.has("ball") else None,
     )
     half_w, half_h = (s / 2 for s in scene.field_size_mm)
     points = ([("goal", scene.goal)] if scene.goal is not None else [])
     points += [(f"robots[{i}]", (r.x_mm, r.y_mm)) for i, r in enumerate(robots)]
     points += [(f"robots[{i}].goal_mm", r.goal_mm) for i, r in enumerate(robots) if r.goal_mm is not None]
+    points += [("ball", (scene.ball.x_mm, scene.ball.y_mm))] if scene.ball is not None else []
     for name, (x, y) in points:
         if abs(x) > half_w or abs(y) > half_h:
             raise top.fail(name, f"({x:g}, {y:g}) mm lies outside the camera's view "

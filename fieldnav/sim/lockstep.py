@@ -24,6 +24,8 @@ from fieldnav.core.body import ROBOT_RADIUS_MM
 from fieldnav.core.scene import RobotStart, Scene
 from fieldnav.core.topology import Rates
 from fieldnav.core.world import clearance_mm
+from fieldnav.services.field_emu.ball import BallState, Pusher, step_ball
+from fieldnav.services.planner.chase import BALL_HOME_MM
 from fieldnav.services.planner.params import ControllerParams
 from fieldnav.services.planner.perception import Perception
 from fieldnav.services.planner.planning import perceive, plan_robot, with_goal
@@ -72,6 +74,7 @@ class RunResult:
     # (N, 4): t_s, x_mm, y_mm, theta_rad of the first robot's true pose at every camera frame.
     path: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
     robots: list[RobotResult] = field(default_factory=list)
+    ball_mm: tuple[float, float] | None = None   # where the ball lay at the end (scenes with a [ball])
 
     @property
     def speedup(self) -> float:
@@ -85,6 +88,7 @@ class RunResult:
             "oscillations_per_m": round(self.oscillations_per_m, 3),
             "frames": self.frames, "wall_s": round(self.wall_s, 3), "speedup": round(self.speedup, 1),
             "robots": [r.as_dict() for r in self.robots],
+            **({"ball_mm": [round(v, 1) for v in self.ball_mm]} if self.ball_mm is not None else {}),
         }
 
 
@@ -153,6 +157,7 @@ class LockstepWorld:
     frames: int = 0
     path: list = field(default_factory=list)        # (t_s, x_mm, y_mm, theta_rad) of the first robot, per frame
     recorder: object | None = None
+    ball: BallState | None = None                   # the scene's ball, pushed by the robots (field_emu/ball.py)
 
     def due(self, time_ns: int, kind: str, payload) -> None:
         heapq.heappush(self.events, (time_ns, next(self.order), kind, payload))
@@ -177,6 +182,8 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
     ids = [r.id for r in scene.robots]
     camera_scene = replace(scene, camera=replace(scene.camera, noise_sigma=preset.camera_noise_sigma))
     vision_config = load_vision_config()
+    if scene.ball is not None:   # vision tells the ball from the goal by size (services/vision/ball.py)
+        vision_config = replace(vision_config, ball_max_radius_mm=ball_size_limit_mm(scene))
     frame_period_ns = int(round(1e9 / preset.camera_fps))
     delay_ns = int(round(preset.vision_delay_s * 1e9))
     # Vision first: a worker builds its renderer of the scene while this process builds its own.
@@ -192,7 +199,8 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
             rng=np.random.default_rng(seed), robots=robots,
             radio=LinkScheduler(ids, baud=preset.baud, max_hz=Rates().radio_max_hz),
             renderer=cached_renderer(camera_scene, vision_config.marker, seed) if need_frames else None,
-            vision=vision, frame_period_ns=frame_period_ns, delay_ns=delay_ns)
+            vision=vision, frame_period_ns=frame_period_ns, delay_ns=delay_ns,
+            ball=None if scene.ball is None else BallState.from_scene(scene.ball))
         outcome = _run(world, record_dir, movie, progress)
         return _result(world, outcome, variant_label or navigator, seed, wall_start)
     finally:
@@ -211,7 +219,8 @@ def _result(w: LockstepWorld, outcome: str, variant: str, seed: int, wall_start:
         scenario=w.scene.name, variant=variant, preset=w.preset.name, seed=seed, outcome=outcome,
         time_s=end_s, path_mm=path_mm, min_clearance_mm=min(r.min_clearance_mm for r in per_robot),
         oscillations_per_m=turns / (path_mm / 1000.0) if path_mm > 1.0 else 0.0, frames=w.frames,
-        wall_s=time.perf_counter() - wall_start, path=np.array(w.path).reshape(-1, 4), robots=per_robot)
+        wall_s=time.perf_counter() - wall_start, path=np.array(w.path).reshape(-1, 4), robots=per_robot,
+        ball_mm=None if w.ball is None else (w.ball.x_mm, w.ball.y_mm))
     if w.recorder is not None:
         w.recorder.finish(result.as_dict())
     return result
@@ -225,7 +234,7 @@ def _camera_frame(w: LockstepWorld, record_dir: Path | None, movie: bool) -> Non
     first = emulated[0]
     w.path.append((t_s, first.x_mm, first.y_mm, first.theta_rad))
     # What moved; vision composes the frame from it (vision_worker.py).
-    patches = None if w.renderer is None else w.renderer.draw_moving(emulated, t_s)
+    patches = None if w.renderer is None else w.renderer.draw_moving(emulated, t_s, w.ball)
     if record_dir is not None:
         image = w.renderer.compose(patches)
         if w.recorder is None:
@@ -239,6 +248,9 @@ def _camera_frame(w: LockstepWorld, record_dir: Path | None, movie: bool) -> Non
     if w.truth:
         seen = [perceive_truth(w.scene, r, [o for o in emulated if o is not r], t_s, w.rng, w.preset)
                 for r in emulated]
+        if w.ball is not None:
+            for perception in seen:
+                perception.ball_xy_mm = (w.ball.x_mm, w.ball.y_mm)
     else:
         seen = w.vision.submit(patches, w.t_ns, w.frames)   # a ticket: the poses are read when due
     w.due(w.t_ns + w.delay_ns, "perception", (w.t_ns, seen))
@@ -271,6 +283,19 @@ def _transmit(w: LockstepWorld) -> None:
     w.due(w.t_ns + int(air_time_s(len(frame.data), w.preset.baud) * 1e9), "bytes", frame.data)
 
 
+def ball_size_limit_mm(scene: Scene) -> float:
+    """Vision's size limit between the ball and the goal: halfway between their radii."""
+    ball_r = scene.ball.radius_mm
+    return 0.5 * (ball_r + scene.goal_radius_mm) if scene.goal is not None else 1.5 * ball_r
+
+
+def ball_home(w: LockstepWorld) -> bool:
+    """The ball lies at the first robot's target (a scene with a ball is a chase: the run
+    is reached when the ball is home, whatever the robots' own targets)."""
+    (gx, gy), _ = w.scene.target_of(w.robots[0].start)
+    return math.hypot(w.ball.x_mm - gx, w.ball.y_mm - gy) <= BALL_HOME_MM
+
+
 def robot_gap_mm(robot: EmulatedRobot, others: list[EmulatedRobot]) -> float:
     """Gap between a robot's body and the nearest other robot's (negative: touching)."""
     return min((math.hypot(o.x_mm - robot.x_mm, o.y_mm - robot.y_mm) for o in others),
@@ -287,6 +312,7 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
     # Hoisted out of the 10 ms loop: the obstacles, if none of them moves.
     moving = any(o.motion is not None for o in scene.obstacles)
     static_obstacles = scene.obstacles
+    half_field = (scene.field_size_mm[0] / 2.0, scene.field_size_mm[1] / 2.0)
     while w.t_ns <= limit_ns:
         if w.t_ns >= w.next_frame_ns:
             _camera_frame(w, record_dir, movie)
@@ -303,6 +329,9 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
         # One firmware tick for each robot: PI loop, motors, kinematics; then the judge.
         for robot in emulated:
             robot.step(TICK_S)
+        if w.ball is not None:   # pushed by whoever touches it; touching the ball is no collision
+            w.ball = step_ball(w.ball, TICK_S, [Pusher(r.x_mm, r.y_mm, *true_velocity(r)) for r in emulated],
+                               half_field)
         w.t_ns += TICK_NS
         t_s = w.t_ns / 1e9
         obstacles = scene.obstacles_at(t_s) if moving else static_obstacles
@@ -325,7 +354,10 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
                 run_robot.outcome = "reached"
         if touched:
             return "collided"
-        if all(r.outcome == "reached" for r in robots):
+        if w.ball is not None and ball_home(w):   # a chase: done when the ball is home
+            robots[0].outcome = "reached"
+            return "reached"
+        if w.ball is None and all(r.outcome == "reached" for r in robots):
             return "reached"
         if w.t_ns % TRAP_CHECK_NS == 0:
             trapped = [r for r in robots if r.outcome is None and r.judge.trapped(t_s)]

@@ -355,6 +355,10 @@ class Renderer:
                 items.append((self._bbox_px(np.array([o.center_mm]), o.radius_mm), o))
             else:
                 items.append((self._bbox_px(np.asarray(o.vertices_mm, dtype=float)), o))
+        return self._clipped(items)
+
+    def _clipped(self, items) -> list[tuple[tuple[int, int, int, int], object]]:
+        """Rectangles grown by the pad and the blur, in whole pixels, clipped to the frame."""
         pad = WINDOW_PAD_PX + self._blur_radius_px
         out = []
         for (u0, v0, u1, v1), thing in items:
@@ -364,7 +368,8 @@ class Renderer:
                 out.append(((u0, v0, u1, v1), thing))
         return out
 
-    def render(self, robots: Iterable, t_s: float, out: np.ndarray | FrameCanvas | None = None) -> np.ndarray:
+    def render(self, robots: Iterable, t_s: float, out: np.ndarray | FrameCanvas | None = None,
+               ball=None) -> np.ndarray:
         """One frame, HxWx3 uint8 BGR, of the robots at the given poses at time t_s.
 
         robots: (x_mm, y_mm, theta_rad[, robot_id]) tuples or objects with x_mm, y_mm,
@@ -372,15 +377,17 @@ class Renderer:
         out: an HxWx3 uint8 array to draw into instead of a new one, or a FrameCanvas,
         which also saves restoring what has not changed.
         """
-        return self.compose(self.draw_moving(robots, t_s), out)
+        return self.compose(self.draw_moving(robots, t_s, ball), out)
 
-    def draw_moving(self, robots: Iterable, t_s: float) -> FramePatches:
+    def draw_moving(self, robots: Iterable, t_s: float, ball=None) -> FramePatches:
         """What the frame at t_s has over the static scene: its noise layer, and a
         window (lit, blurred and noisy, as the camera sees it) around each moving thing.
         Composing them onto the static scene (compose) gives the frame; drawing and
         composing may happen in different processes, on renderers of the same scene."""
         poses = [_pose_of(r) for r in robots]
         items = self._moving_items(poses, [o.at(t_s) for o in self._moving])
+        if ball is not None:   # anything with x_mm, y_mm, radius_mm (field_emu/ball.py BallState)
+            items += self._clipped([(self._bbox_px(np.array([(ball.x_mm, ball.y_mm)]), ball.radius_mm), ball)])
         # Obstacles are drawn before robots: a robot that touches an obstacle is on top.
         items.sort(key=lambda item: isinstance(item[1], tuple))
         layer = self.noise_layer(t_s)
@@ -393,8 +400,11 @@ class Renderer:
             a1, b1 = min(self.width, u1 + margin), min(self.height, v1 + margin)
             inside = [thing for (p0, q0, p1, q1), thing in items if p0 < a1 and a0 < p1 and q0 < b1 and b0 < q1]
             low = self._static_low[b0:b1, a0:a1].copy()
-            for obstacle in (t for t in inside if not isinstance(t, tuple)):
+            for obstacle in (t for t in inside if isinstance(t, ObstacleShape)):
                 self._paint_obstacle(low, (a0, b0), obstacle)
+            for ball_ in (t for t in inside if not isinstance(t, (tuple, ObstacleShape))):
+                # The ball: goal orange, told from the goal by its size (vision config [ball]).
+                self._blend_disc(low, (a0, b0), (ball_.x_mm, ball_.y_mm), ball_.radius_mm, self.marker.goal_bgr)
             for pose in (t for t in inside if isinstance(t, tuple)):
                 self._draw_robot(low, (a0, b0), pose)
             blurred = self._blur(low)[v0 - b0:v1 - b0, u0 - a0:u1 - a0]

@@ -1,12 +1,14 @@
 """``fieldnav field-emu``: the emulated field and its overhead camera.
 
-Holds the scene (goal, obstacles, their motion), takes each robot's ground truth
-from ``robot/<id>/truth`` and renders the camera frames the real camera would see,
-at the configured frame rate, onto ``camera/<cam>/frame``.
+Holds the scene (goal, obstacles, their motion, the ball), takes each robot's ground
+truth from ``robot/<id>/truth`` and renders the camera frames the real camera would
+see, at the configured frame rate, onto ``camera/<cam>/frame``. The ball (scene
+``[ball]``) rolls and is pushed by the robots between frames (ball.py).
 """
 from __future__ import annotations
 
 import argparse
+import math
 import time
 
 from fieldnav.core.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
@@ -14,10 +16,26 @@ from fieldnav.core.lifecycle import setup_logging, stop_event_on_signals
 from fieldnav.core.messages import CameraFrame, RobotTruth
 from fieldnav.core.scene import load_scene
 from fieldnav.core.tomlfields import FieldError
+from fieldnav.services.field_emu.ball import BallState, Pusher, step_ball
 from fieldnav.services.field_emu.render import Renderer
 from fieldnav.services.vision.config import load_vision_config
 
 TRUTH_MAX_AGE_S = 0.5  # a robot whose truth is older than this is not drawn
+BALL_STEP_S = 0.01     # the ball's physics step: a push at 130 mm/s moves the robot 1.3 mm a step
+
+
+def pusher_of(truth: RobotTruth) -> Pusher:
+    v = 0.5 * (truth.vl_mm_s + truth.vr_mm_s)
+    return Pusher(truth.x_mm, truth.y_mm, v * math.cos(truth.theta_rad), v * math.sin(truth.theta_rad))
+
+
+def advance_ball(ball: BallState, dt_s: float, robots: list[RobotTruth], half_field_mm) -> BallState:
+    """The ball dt_s later, in steps of at most BALL_STEP_S, with the robots where they are now."""
+    pushers = [pusher_of(t) for t in robots]
+    steps = max(1, math.ceil(dt_s / BALL_STEP_S))
+    for _ in range(steps):
+        ball = step_ball(ball, dt_s / steps, pushers, half_field_mm)
+    return ball
 
 
 def main(argv: list[str]) -> int:
@@ -48,12 +66,19 @@ def main(argv: list[str]) -> int:
         period_s = 1.0 / fps
         start = time.monotonic()
         next_frame = start
+        ball = None if scene.ball is None else BallState.from_scene(scene.ball)
+        ball_s = start
+        half_field = (scene.field_size_mm[0] / 2.0, scene.field_size_mm[1] / 2.0)
         while not stop.is_set():
             stamp_ns = time.time_ns()
             now_ns = stamp_ns
             robots = [t for t in truths.snapshot().values()
                       if now_ns - t.stamp_ns < TRUTH_MAX_AGE_S * 1e9 and t.running]
-            image = renderer.render(robots, time.monotonic() - start)
+            if ball is not None:
+                now_s = time.monotonic()
+                ball = advance_ball(ball, min(now_s - ball_s, 0.5), robots, half_field)
+                ball_s = now_s
+            image = renderer.render(robots, time.monotonic() - start, ball=ball)
             frames.put(CameraFrame(seq=frames.next_seq(), stamp_ns=stamp_ns, cam=args.cam,
                                    width=image.shape[1], height=image.shape[0], data=image.tobytes(),
                                    mm_per_px=scene.camera.mm_per_px,

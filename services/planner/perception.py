@@ -89,6 +89,8 @@ class Perception:
     robot_velocity_mm_s: tuple[float, float] = (0.0, 0.0)
     # This robot's id and each neighbour's: team avoidance gives way by id (0: unknown).
     robot_id: int = 0
+    # The ball, when vision (or the truth) sees one: the chase behaviour's (chase.py).
+    ball_xy_mm: tuple[float, float] | None = None
     # (points (N, 2), x (N,), y (N,), owner index (N,)), built on first use.
     _outline_cache: tuple | None = field(default=None, init=False, repr=False)
 
@@ -118,7 +120,8 @@ class Perception:
                    goal_xy_mm=None if goal is None else (goal.x_mm, goal.y_mm),
                    goal_radius_mm=0.0 if goal is None else goal.radius_mm,
                    obstacles=obstacles, robot_radius_mm=robot_radius_mm, neighbours=neighbours,
-                   robot_velocity_mm_s=(me.vx_mm_s, me.vy_mm_s), robot_id=robot_id)
+                   robot_velocity_mm_s=(me.vx_mm_s, me.vy_mm_s), robot_id=robot_id,
+                   ball_xy_mm=None if poses.ball is None else (poses.ball.x_mm, poses.ball.y_mm))
 
     @classmethod
     def from_scene(cls, scene, robot, t_s: float, *, other_robots=(),

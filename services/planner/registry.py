@@ -25,6 +25,7 @@ import sys
 from pathlib import Path
 from typing import Callable
 
+from .chase import chase
 from .classical import classical
 from .controller import Decision, NavigatorState, Variant, decide, decide_variant
 from .escape import escape
@@ -117,3 +118,4 @@ register("closest_point")(with_team_avoidance(
 register("original")(_preset(Variant("original", "circles", "original", False, "constant")))
 register("classical")(classical)
 register("escape")(with_team_avoidance(escape))   # trap detection and boundary following
+register("chase")(with_team_avoidance(chase))     # to the ball, and push it to the target (chase.py)

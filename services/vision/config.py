@@ -126,6 +126,9 @@ class VisionConfig:
     geometry: Geometry = Geometry()
     id_patches: tuple[IdPatch, ...] = ()
     source: str = ""
+    # [ball] max_radius_mm: an orange blob no larger than this (area-equivalent radius) is
+    # the ball, not the goal; 0 (the default) looks for no ball.
+    ball_max_radius_mm: float = 0.0
 
     def colour_classes(self) -> list[tuple[str, ColourThreshold]]:
         """Every colour class the pipeline segments, in a fixed order."""
@@ -274,7 +277,9 @@ def _parse_tracker(t: Table) -> TrackerConfig:
 def parse_vision_config(data: dict, source: str) -> VisionConfig:
     """A VisionConfig from a complete table (defaults already merged in)."""
     top = Table(data, source, error=VisionConfigError)
-    top.check_known({"marker", "threshold", "area", "search", "tracker", "geometry", "id_patch"})
+    top.check_known({"marker", "threshold", "area", "search", "tracker", "geometry", "id_patch", "ball"})
+    ball = top.table("ball", {})
+    ball.check_known({"max_radius_mm"})
     thresholds = top.table("threshold")
     thresholds.check_known(set(COLOUR_CLASSES))
     colours = {name: _parse_threshold(thresholds.table(name)) for name in COLOUR_CLASSES}
@@ -287,6 +292,7 @@ def parse_vision_config(data: dict, source: str) -> VisionConfig:
         search=_parse_search(top.table("search")),
         tracker=_parse_tracker(top.table("tracker")),
         source=source,
+        ball_max_radius_mm=ball.number("max_radius_mm", 0.0, min=0.0),
         **colours,
     )
 

@@ -60,6 +60,7 @@ from fieldnav.services.vision.stages.components import (WindowComponents, colour
 from fieldnav.services.vision.stages.pairing import PatchPair, confidence, name_pairs, pair_patches
 from fieldnav.services.vision.stages.windows import measure_windows
 from fieldnav.services.vision.tracker import Detection, RobotTracker
+from fieldnav.services.vision.ball import ball_in_field
 
 STRATEGIES = ("windowed", "full_frame")
 
@@ -125,8 +126,9 @@ class VisionPipeline:
         predict_s = self.config.tracker.predict_latency_s + max(0.0, latency_s)
         robots = self.tracker.update(detections, stamp_ns, predict_s)
         self._all_robots_seen = all(not r.missing for r in robots)
-        return FieldPoses(seq=seq, stamp_ns=stamp_ns, cam=self.cam, robots=robots,
-                          goal=goal_in_field(found.of("goal"), mapping),
+        goal_blobs, ball = ball_in_field(found.of("goal"), mapping if valid else None, self.config.ball_max_radius_mm)
+        return FieldPoses(seq=seq, stamp_ns=stamp_ns, cam=self.cam, robots=robots, ball=ball,
+                          goal=goal_in_field(goal_blobs, mapping),
                           obstacles=obstacles_in_field(found.of("obstacle"), mapping),
                           mm_per_px=mapping.mm_per_px if valid else 0.0, valid=valid)
 
