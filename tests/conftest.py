@@ -44,7 +44,8 @@ INTEGRATION: dict[str, object] = {
     "test_experiments.py": {"test_report_has_a_row_per_scenario_and_links_its_images"},  # every scenario, end to end
     "test_team.py": {"test_a_large_team_gets_through_seen_by_vision",
                      "test_eleven_robots_swap_across_the_circle_with_perfect_perception",
-                     "test_the_live_team_demo_brings_every_robot_home_without_touching"},
+                     "test_the_live_team_demo_brings_every_robot_home_without_touching",
+                     "test_the_report_has_a_row_for_every_team_scene_and_the_chase"},
 }
 
 # file -> the tests that time something or run a `fieldnav bench` command.

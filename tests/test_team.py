@@ -185,3 +185,11 @@ def test_the_live_team_demo_brings_every_robot_home_without_touching(tmp_path):
     assert [r["id"] for r in summary["robots"]] == list(range(1, 12))
     assert all(r["reached"] and r["collisions"] == 0 for r in summary["robots"])
     assert (tmp_path / "run" / "wheels_robot11.png").exists()
+
+
+def test_the_report_has_a_row_for_every_team_scene_and_the_chase():
+    from fieldnav.apps.report import TEAM_SCENES, team_section
+    rows = [line for line in team_section("thesis-lab", truth=True) if line.startswith("| `")]
+    assert [row.split("`")[1] for row in rows] == list(TEAM_SCENES)
+    assert all("**reached**" in row for row in rows)
+    assert "ball at (" in rows[-1]

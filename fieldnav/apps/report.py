@@ -30,6 +30,9 @@ IMAGE_DIR = "images"
 # Motion histories are re-encoded as JPEG: the camera noise makes a PNG ~500 kB each.
 IMAGE_JPEG_QUALITY = 85  # OpenCV JPEG quality, 0-100
 EXPECTATIONS = ("reached", "not_reached", "collided", "trapped")
+# Beyond the thesis (issue #12): teams on one field, and the ball; one row each, with the
+# scene's own variant (``[extra] variant``, default thesis), after the thesis's table.
+TEAM_SCENES = ("team2-swap", "team2-corridor", "team4-cross", "team8-circle", "team11-circle", "chase")
 
 
 def matches_thesis(outcome: str, expect: str) -> bool:
@@ -119,6 +122,26 @@ def write_report(out_dir: Path, preset: str = "thesis-lab", truth: bool = False,
     for name, scene, result, image in figures:
         lines += [f"### {name}", "", f"{scene.description}. Thesis: {scene.thesis_outcome}. "
                   f"`{result.variant}`: {result.outcome}.", "", f"![{name}]({image.as_posix()})", ""]
+    if scenarios is None:
+        lines += team_section(preset, truth)
     report = out_dir / REPORT_MD
     report.write_text("\n".join(lines), encoding="utf-8")
     return report
+
+
+def team_section(preset: str, truth: bool) -> list[str]:
+    """The team and ball scenes: every robot's outcome, in one row per scene."""
+    lines = ["## Beyond the thesis: teams and the ball", "",
+             "Robots avoid each other by reciprocal velocity obstacles (services/planner/team_avoidance.py); "
+             "`chase` pushes the ball to its robot's target (a scene with a ball is reached when the ball is home).",
+             "", "| scenario | variant | robots | run | every robot (id: outcome, time, least gap) |",
+             "| --- | --- | --- | --- | --- |"]
+    for name in TEAM_SCENES:
+        scene = load_scene(scene_dir() / f"{name}.toml")
+        result = run_experiment(scene, faithful_variant(scene), preset=preset, truth=truth).result
+        robots = "; ".join(f"{r.id}: {r.outcome} {r.time_s:.1f} s"
+                           + (f", {r.min_clearance_mm:.0f} mm" if math.isfinite(r.min_clearance_mm) else "")
+                           for r in result.robots)
+        ball = f", ball at ({result.ball_mm[0]:.0f}, {result.ball_mm[1]:.0f}) mm" if result.ball_mm else ""
+        lines.append(f"| `{name}` | `{result.variant}` | {len(result.robots)} | {cell(result)}{ball} | {robots} |")
+    return lines + [""]
