@@ -263,6 +263,8 @@ def _plan(w: LockstepWorld, stamp_ns: int, seen) -> None:
     for i, robot in enumerate(w.robots):
         robot_id, goal_mm = robot.start.id, robot.start.goal_mm
         perception = with_goal(seen[i], goal_mm) if w.truth else perceive(poses, robot_id, goal_mm)
+        if perception is not None:   # the camera's view: team avoidance keeps the robot in it
+            perception.field_half_mm = (w.scene.field_size_mm[0] / 2.0, w.scene.field_size_mm[1] / 2.0)
         command, trace = plan_robot(w.navigator, w.params, robot.state, perception, robot_id, w.frames, stamp_ns)
         if trace is not None:
             robot.latest_trace = trace

@@ -91,6 +91,9 @@ class Perception:
     robot_id: int = 0
     # The ball, when vision (or the truth) sees one: the chase behaviour's (chase.py).
     ball_xy_mm: tuple[float, float] | None = None
+    # Half the field's size (the camera's view), where the caller knows it: team avoidance
+    # keeps the robot inside, since a robot out of view is a robot lost (None: unknown).
+    field_half_mm: tuple[float, float] | None = None
     # (points (N, 2), x (N,), y (N,), owner index (N,)), built on first use.
     _outline_cache: tuple | None = field(default=None, init=False, repr=False)
 

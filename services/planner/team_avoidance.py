@@ -144,6 +144,19 @@ def time_to_collision(relative_xy: np.ndarray, relative_v: np.ndarray, radius_mm
     return np.where(inside, np.where(b < 0.0, 0.0, np.inf), t)
 
 
+def time_to_edge(me: np.ndarray, candidates: np.ndarray, half_mm: tuple[float, float], inset_mm: float) -> np.ndarray:
+    """When each candidate velocity takes the robot's body to the field's edge (inf: never);
+    0 for a velocity that goes further out from beyond the edge."""
+    t = np.full(len(candidates), np.inf)
+    for axis in (0, 1):
+        limit = half_mm[axis] - inset_mm
+        v = candidates[:, axis]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out = np.where(v > 0, (limit - me[axis]) / v, np.where(v < 0, (-limit - me[axis]) / v, np.inf))
+        t = np.minimum(t, np.maximum(out, 0.0))
+    return t
+
+
 def avoid(perception: Perception, params: ControllerParams, base: Decision, *, assertive: bool = False) -> Decision:
     """The base decision, changed so the robot keeps clear of the other robots (RVO, module doc)."""
     me = np.asarray(perception.robot_xy_mm, dtype=float)
@@ -167,6 +180,9 @@ def avoid(perception: Perception, params: ControllerParams, base: Decision, *, a
         radii = np.full(len(walls), perception.robot_radius_mm + STATIC_MARGIN_MM)
         relative = np.broadcast_to(candidates[:, None, :], (len(candidates), len(walls), 2))
         tc = np.minimum(tc, time_to_collision(walls, relative, radii).min(axis=1))
+    if perception.field_half_mm is not None:
+        tc = np.minimum(tc, time_to_edge(me, candidates, perception.field_half_mm,
+                                         perception.robot_radius_mm + STATIC_MARGIN_MM))
     tc = np.where(tc > HORIZON_S, np.inf, tc)
 
     w_mm = AGGRESSIVENESS_MM * (ASSERTIVE_FRACTION if assertive else PARKED_WARINESS if base.ctrl == "stop" else 1.0)
