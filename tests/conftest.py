@@ -32,7 +32,12 @@ ALL = "*"
 # file -> the tests that start processes, Zenoh sessions or ptys (ALL: every test in the file).
 INTEGRATION: dict[str, object] = {
     "test_live_loop.py": ALL,
+    "test_supervision.py": ALL,
+    "test_status.py": ALL,
+    "test_console.py": ALL,                       # the demo and the console in a headless Chromium
+    "test_cli_errors.py": ALL,                    # runs fieldnav commands as subprocesses
     "test_firmware_c.py": ALL,                    # compiles and runs the C unit tests with gcc
+    "test_radio_scheduler.py": {"test_live_radio_sends_exit_as_a_pair_that_ends_the_emulated_robot"},
     "test_bus.py": {"test_good_messages_arrive_and_bad_ones_are_counted", "test_session_closes_without_hanging"},
     "test_camera_service.py": {"test_camera_service_publishes_the_file_and_survives_its_end"},
     "test_planner_service.py": {"test_planner_follows_poses_and_takes_parameter_changes_live"},
@@ -41,7 +46,26 @@ INTEGRATION: dict[str, object] = {
     "test_lockstep.py": {"test_pipelined_vision_gives_the_same_run_as_inline",
                          "test_vision_stays_inline_where_a_fork_is_unsafe",
                          "test_ctrl_c_ends_a_run_of_all_scenarios_cleanly"},
+    "test_control_plane.py": {"test_planner_set_changes_the_commands_and_refuses_bad_changes",
+                              "test_halt_stops_at_once_and_holds_until_resumed",
+                              "test_a_goal_request_redirects_the_robot", "test_vision_set_changes_thresholds",
+                              "test_planner_set_without_a_planner_says_so",
+                              "test_the_radio_stops_a_halted_robot_and_refuses_its_drive_commands"},
     "test_experiments.py": {"test_report_has_a_row_per_scenario_and_links_its_images"},  # every scenario, end to end
+    "test_bad_values.py": {"test_radio_drops_nan_and_huge_commands_and_keeps_sending_good_ones",
+                           "test_planner_survives_a_pose_at_1e300_and_plans_the_next_one",
+                           "test_field_emu_survives_a_nan_truth_and_ignores_one_from_the_future",
+                           "test_future_stamps_are_dropped_by_the_receiver_s_clock"},
+    "test_security.py": {"test_strangers_cannot_connect", "test_only_the_table_s_publisher_gets_through",
+                         "test_a_stolen_certificate_with_another_role_s_password_is_nobody",
+                         "test_a_role_hears_only_what_the_table_lets_it_subscribe",
+                         "test_only_the_operator_s_params_query_is_answered",
+                         "test_secured_demo_reaches_the_goal_while_vision_s_credentials_try_to_drive"},
+    "test_netns.py": ALL,
+    "test_records.py": {"test_a_file_that_is_not_a_recording_is_named", "test_a_live_recording_has_every_channel_at_its_rate",
+                        "test_replay_into_a_bare_router_gives_the_recorded_bytes", "test_replay_restamps_to_now",
+                        "test_a_run_folder_from_a_recording", "test_foxglove_bridge_advertises_its_channels",
+                        "test_the_demo_records_run_mcap_and_its_run_folder_can_be_made_again"},
     "test_team.py": {"test_a_large_team_gets_through_seen_by_vision",
                      "test_eleven_robots_swap_across_the_circle_with_perfect_perception",
                      "test_the_live_team_demo_brings_every_robot_home_without_touching",
@@ -51,6 +75,7 @@ INTEGRATION: dict[str, object] = {
 # file -> the tests that time something or run a `fieldnav bench` command.
 BENCHMARK: dict[str, object] = {
     "test_bench.py": ALL,
+    "test_latency_bench.py": {"test_bench_loop_prints_every_hop_for_each_configuration"},
     "test_lockstep.py": {"test_lockstep_benchmark_prints_its_figures"},
 }
 
@@ -79,7 +104,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture(name="free_port")
+@pytest.fixture(name="free_port", scope="session")
 def free_port_fixture():
     """Call it for each port a test needs: ``endpoint = f"tcp/127.0.0.1:{free_port()}"``."""
     return _free_port

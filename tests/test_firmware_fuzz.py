@@ -18,10 +18,10 @@ from fieldnav.services.robot_emu.firmware import Firmware
 from fieldnav.services.robot_emu.noisy_link import NoisyLink
 
 FIGURES: Counter = Counter()
-PAYLOAD_START = 7          # LEN is the first byte the CRC covers; 0..6 are preamble, sync, start
+PAYLOAD_START = 7          # LEN is the first byte the check covers; 0..6 are preamble, sync, start
 FUZZ = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
-command = st.tuples(st.integers(0, 255), st.integers(-1500, 1500), st.integers(-1500, 1500),
+command = st.tuples(st.integers(0, 255), st.integers(-1270, 1270), st.integers(-1270, 1270),
                     st.sampled_from(["drive", "stop", "exit"]))
 commands = st.lists(command, min_size=1, max_size=11, unique_by=lambda c: c[0])
 frames = st.lists(st.tuples(commands, st.integers(0, 255)), min_size=1, max_size=6)
@@ -46,7 +46,7 @@ def accepted_tuples(firmware: Firmware, data: bytes, then_idle: bool = True):
 def record(firmware: Firmware, tried: int) -> None:
     counts = firmware.counters()
     FIGURES["frames tried"] += tried
-    for name in ("frames_ok", "bad_crc", "bad_length", "bad_count", "truncated", "bytes_skipped"):
+    for name in ("frames_ok", "bad_crc", "bad_length", "truncated", "bytes_skipped"):
         FIGURES[name] += counts[name]
 
 
@@ -78,9 +78,10 @@ def test_corrupted_frames_rejected_intact_ones_kept(frame_list, data):
     for cmds, seq in frame_list:
         frame = bytearray(encode_frame(cmds, seq))
         if data.draw(st.booleans(), label="corrupt this frame"):
-            n_hits = data.draw(st.integers(1, 3), label="bytes hit")
-            for _ in range(n_hits):
-                position = data.draw(st.integers(PAYLOAD_START, len(frame) - 1), label="position")
+            # Distinct bytes, each changed: two flips of one byte could cancel and leave the frame intact.
+            positions = data.draw(st.sets(st.integers(PAYLOAD_START, len(frame) - 1), min_size=1, max_size=3),
+                                  label="bytes hit")
+            for position in positions:
                 frame[position] ^= data.draw(st.integers(1, 255), label="xor")
             corrupted += 1
         else:

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from fieldnav.core.messages import WheelCommand
 from fieldnav.services.radio.packet import frame_bytes
-from fieldnav.services.radio.scheduler import (CMD_STALE_S, REPEAT_PERIOD_S, REPEAT_WINDOW_S,
+from fieldnav.services.radio.scheduler import (CMD_STALE_S, EXIT_CONFIRM_S, REPEAT_PERIOD_S, REPEAT_WINDOW_S,
                                                LinkScheduler, air_time_s)
 
 NS = 1_000_000_000
@@ -71,3 +71,179 @@ def test_commands_for_other_links_are_ignored():
     s = LinkScheduler([1])
     s.offer(cmd(7, 1, 0.0), 0.0)
     assert s.next_frame(0.0, 0) is None and s.dropped == 0
+
+
+def exit_cmd(robot_id: int, seq: int, stamp_s: float) -> WheelCommand:
+    return WheelCommand(seq=seq, stamp_ns=int(stamp_s * NS), robot_id=robot_id, vl_mm_s=0.0, vr_mm_s=0.0,
+                        ctrl="exit")
+
+
+def run_link(s: LinkScheduler, until_s: float, offers=(), step_s: float = 0.001):
+    """Frames the scheduler sends from t = 0 to until_s, as (t, frame), each sent at once;
+    offers: (t, command) given to the scheduler at their time."""
+    out, t, offers = [], 0.0, sorted(offers, key=lambda o: o[0])
+    while t < until_s:
+        while offers and offers[0][0] <= t:
+            s.offer(offers.pop(0)[1], t)
+        frame = s.next_frame(t, int(t * NS))
+        if frame is not None:
+            s.sent(frame, t)
+            out.append((t, frame))
+        t += step_s
+    return out
+
+
+def test_exit_goes_out_as_a_pair_of_consecutive_frames_within_the_confirm_window():
+    s = LinkScheduler([1, 2], max_hz=2.0)                  # max_hz alone would space frames by 500 ms
+    s.offer(exit_cmd(1, 1, 0.0), 0.0)
+    s.offer(cmd(2, 1, 0.0), 0.0)
+    frames = run_link(s, 0.3)
+    carrying = [(t, f.data[8]) for t, f in frames if any(c.robot_id == 1 for c in f.commands)]
+    (t1, seq1), (t2, seq2) = carrying[:2]
+    assert seq2 == (seq1 + 1) & 0xFF
+    assert 0 < t2 - t1 < EXIT_CONFIRM_S
+    assert t2 - t1 <= air_time_s(frame_bytes(2), 9600) + 0.002
+
+
+def test_a_command_between_the_two_exit_frames_waits_for_the_second():
+    s = LinkScheduler([1])
+    s.offer(exit_cmd(1, 1, 0.0), 0.0)
+    first = s.next_frame(0.0, 0)
+    s.sent(first, 0.0)
+    s.offer(cmd(1, 2, 0.001, v=80), 0.001)                  # the planner does not know about the exit
+    t = air_time_s(frame_bytes(1), 9600)
+    second = s.next_frame(t, int(t * NS))
+    assert [c.ctrl for c in second.commands] == ["exit"]
+    s.sent(second, t)
+    t += s.min_interval_s
+    third = s.next_frame(t, int(t * NS))
+    assert [(c.ctrl, c.vl_mm_s) for c in third.commands] == [("drive", 80)]
+
+
+def test_a_baud_rate_too_slow_for_an_exit_pair_is_refused():
+    import pytest
+    with pytest.raises(ValueError, match="too long for an exit pair"):
+        LinkScheduler(list(range(1, 12)), baud=2400)
+
+
+def emulate(frames, robot):
+    """Feed (t, bytes) to the emulated robot at their times, ticking its firmware in between."""
+    t = 0.0
+    for at, data in frames:
+        robot.step(at - t)
+        t = at
+        robot.feed(data)
+    robot.step(0.2)
+    return robot
+
+
+def test_one_exit_frame_does_not_end_the_robot_program_the_pair_does():
+    """End to end through the emulated robot (the firmware's C code via cffi)."""
+    from fieldnav.services.robot_emu.robot import EmulatedRobot
+
+    s = LinkScheduler([1])
+    frames = [(t, f.data) for t, f in run_link(s, 0.3, [(0.0, cmd(1, 1, 0.0, v=100)),
+                                                           (0.1, exit_cmd(1, 2, 0.1))])]
+    exits = [(t, data) for t, data in frames if data[10] & 0x03 == 2]    # CTRL of the first entry
+    assert len(exits) >= 2
+
+    lone = emulate([(t, d) for t, d in frames if (t, d) not in exits[1:]], EmulatedRobot(1))
+    assert lone.running                                      # a single exit only holds the wheels
+    assert lone.ref_vl_mm_s == 0.0
+
+    paired = emulate(frames, EmulatedRobot(1))
+    assert not paired.running
+
+
+def test_live_radio_sends_exit_as_a_pair_that_ends_the_emulated_robot(tmp_path, free_port):
+    """Real processes: router, robot-emu (the firmware via cffi, on a pty) and radio (pyserial).
+    A lone exit frame written onto the line holds the robot but leaves its program
+    running; an exit command through the radio ends it."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from fieldnav.apps.launcher import endpoint_host_port, wait_for_port
+    from fieldnav.core.bus import Bus, BusOptions, Latest
+    from fieldnav.core.messages import RobotTruth
+    from fieldnav.services.radio.packet import encode_frame
+
+    def wait(predicate, timeout_s):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if value := predicate():
+                return value
+            time.sleep(0.01)
+        return None
+
+    repo = Path(__file__).resolve().parents[1]
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    link = tmp_path / "radio0.pty"
+    fieldnav = [sys.executable, "-m", "fieldnav"]
+    router = subprocess.Popen(fieldnav + ["router", "--listen", endpoint], stderr=subprocess.DEVNULL)
+    assert wait_for_port(*endpoint_host_port(endpoint), timeout_s=10)
+    emu = subprocess.Popen(fieldnav + ["robot-emu", "--connect", endpoint, "--scene", str(repo / "scenes" / "demo.toml"),
+                                       "--robots", "1", "--pty", str(link)], stderr=subprocess.DEVNULL)
+    assert wait(link.exists, 20.0), "robot-emu made no pty"
+    radio = subprocess.Popen(fieldnav + ["radio", "--connect", endpoint, "--port", str(link), "--robots", "1"],
+                             stderr=subprocess.DEVNULL)
+    truths: Latest[RobotTruth] = Latest()
+    latest = lambda: truths.snapshot().get("robot/1/truth")
+    try:
+        with Bus("test", BusOptions(connect=[endpoint], mode="client")) as bus:
+            bus.subscribe(bus.keys.truth(1), truths.put)
+            pub = bus.publisher(bus.keys.cmd(1))
+
+            def send(ctrl: str, v: float, seconds: float):
+                end = time.monotonic() + seconds
+                while time.monotonic() < end:
+                    pub.put(WheelCommand(seq=pub.next_seq(), stamp_ns=time.time_ns(), robot_id=1,
+                                         vl_mm_s=v, vr_mm_s=v, ctrl=ctrl))
+                    time.sleep(0.1)
+
+            deadline = time.monotonic() + 30.0
+            while not ((t := latest()) and t.ref_vl_mm_s == 80) and time.monotonic() < deadline:
+                send("drive", 80, 0.5)
+            assert latest() and latest().ref_vl_mm_s == 80, "the robot never took a drive command"
+            time.sleep(0.5)                                    # the radio has gone quiet
+            frames_before = latest().link_frames_ok
+            fd = os.open(link, os.O_WRONLY | os.O_NOCTTY)
+            try:
+                os.write(fd, encode_frame([(1, 0, 0, "exit")], seq=77))
+            finally:
+                os.close(fd)
+            assert wait(lambda: latest().link_frames_ok == frames_before + 1, 5.0), "the lone exit frame was lost"
+            time.sleep(0.3)
+            assert latest().running, "one exit frame ended the robot program"
+            send("exit", 0, 0.1)
+            assert wait(lambda: (t := latest()) and not t.running, 5.0), "the radio's exit did not end the program"
+    finally:
+        for p in (radio, emu, router):
+            p.send_signal(signal.SIGTERM)
+        for p in (radio, emu, router):
+            p.wait(timeout=10)
+
+
+def test_a_repeat_never_holds_off_the_next_command_of_a_steady_planner():
+    """Commands every 100 ms with a few ms of jitter: the repeat goes out between them,
+    and each new command is sent the moment it arrives (no repeat holds the channel)."""
+    s = LinkScheduler([1])
+    arrivals = {100 * n + n % 3: n for n in range(40)}     # ms -> command number
+    delays, repeats, arrived = [], 0, 0.0
+    for ms in range(4000):
+        t = ms / 1000
+        if ms in arrivals:
+            s.offer(cmd(1, arrivals[ms] + 1, t), t)
+            arrived = t
+        frame = s.next_frame(t, int(t * NS))
+        if frame is not None:
+            s.sent(frame, t)
+            if frame.new[0]:
+                delays.append(t - arrived)
+            else:
+                repeats += 1
+    assert len(delays) == 40 and max(delays[2:]) < 1e-9     # the first command has no period to go by
+    assert repeats >= 30                      # still repeated against loss, half-way between commands

@@ -5,6 +5,7 @@
     fieldnav bench render [...]     the emulated camera: ms per rendered frame
     fieldnav bench planner [...]    one control decision per navigator: us per call
     fieldnav bench emulator [...]   the robot emulator (C firmware + motor models): us per 10 ms tick
+    fieldnav bench loop [...]       the live loop's latency per hop, capture to serial bytes
 
 Figures of vision and lockstep are ratios to a baseline measured in the same run, so
 they mean the same on a faster or a busier machine; render, planner and emulator give
@@ -13,9 +14,20 @@ plain times per call (the best of --repeat runs), to compare runs on one machine
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
 import time
+
+
+def at_least_one(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be 1 or more, got {value}")
+    return value
 
 
 def lockstep_main(argv: list[str]) -> int:
@@ -28,11 +40,13 @@ def lockstep_main(argv: list[str]) -> int:
 
     parser = argparse.ArgumentParser(prog="fieldnav bench lockstep",
                                      description="Speed of the lockstep runner against real time.")
-    parser.add_argument("--scenario", default="scenes/demo.toml", help="scenario name or scene file")
-    parser.add_argument("--preset", default="thesis-lab", choices=sorted(PRESETS))
-    parser.add_argument("--variant", default="thesis")
-    parser.add_argument("--repeat", type=int, default=3, help="runs per mode; the best is reported")
-    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--scenario", default="demo", help="scenario name or scene file (default: %(default)s)")
+    parser.add_argument("--preset", default="thesis-lab", choices=sorted(PRESETS),
+                        help="realism preset (default: %(default)s)")
+    parser.add_argument("--variant", default="thesis", help="controller variant (default: %(default)s)")
+    parser.add_argument("--repeat", type=at_least_one, default=3,
+                        help="runs per mode; the best is reported (default: %(default)s)")
+    parser.add_argument("--json", action="store_true", help="one JSON object per line instead of text")
     args = parser.parse_args(argv)
     cv2.setNumThreads(1)  # one core per runner; parallel runs scale better than threads inside one
     try:
@@ -87,9 +101,9 @@ def _report(rows: list[dict], as_json: bool, line) -> None:
 
 def _micro_parser(name: str, description: str, n: int) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=f"fieldnav bench {name}", description=description)
-    parser.add_argument("-n", type=int, default=n, help=f"calls per run (default {n})")
-    parser.add_argument("--repeat", type=int, default=3, help="runs; the best is reported")
-    parser.add_argument("--json", action="store_true")
+    parser.add_argument("-n", type=at_least_one, default=n, help=f"calls per run (default: {n})")
+    parser.add_argument("--repeat", type=at_least_one, default=3, help="runs; the best is reported (default: 3)")
+    parser.add_argument("--json", action="store_true", help="one JSON object per line instead of text")
     return parser
 
 
@@ -184,7 +198,13 @@ def emulator_main(argv: list[str]) -> int:
     return 0
 
 
-MICRO = {"render": render_main, "planner": planner_main, "emulator": emulator_main}
+def _own_module(module: str):
+    """A benchmark kept in a module of its own, imported only when it runs."""
+    return lambda argv: importlib.import_module(module).main(argv)
+
+
+MICRO = {"render": render_main, "planner": planner_main, "emulator": emulator_main,
+         "radio": _own_module("fieldnav.apps.bench_radio"), "console": _own_module("fieldnav.apps.bench_console")}
 
 
 def main(argv: list[str]) -> int:
@@ -196,7 +216,10 @@ def main(argv: list[str]) -> int:
         return vision_main(argv[1:])
     if argv[0] == "lockstep":
         return lockstep_main(argv[1:])
+    if argv[0] == "loop":
+        from fieldnav.apps.bench_loop import main as loop_main
+        return loop_main(argv[1:])
     if argv[0] in MICRO:
         return MICRO[argv[0]](argv[1:])
-    print(f"fieldnav bench: unknown benchmark {argv[0]!r} (vision, lockstep, {', '.join(MICRO)})", file=sys.stderr)
+    print(f"fieldnav bench: unknown benchmark {argv[0]!r} (vision, lockstep, loop, {', '.join(MICRO)})", file=sys.stderr)
     return 2

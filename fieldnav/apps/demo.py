@@ -9,11 +9,13 @@ limit passes; exits 0 only if the goal was reached without a collision.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
+import os
 import queue
+import signal
 import socket
+import subprocess
 import sys
 import threading
 import time
@@ -25,16 +27,21 @@ import numpy as np
 
 from fieldnav.core.body import ROBOT_RADIUS_MM
 from fieldnav.core.bus import Bus, BusOptions
-from fieldnav.apps.launcher import Launcher
+from fieldnav.apps.launcher import Launcher, _die_with_parent as die_with_parent
 from fieldnav.core.messages import CameraFrame, ControllerTrace, FieldPoses, LinkStats, RadioTx, RobotTruth, WheelCommand
 from fieldnav.runfolder.recorder import RunRecorder
 from fieldnav.services.planner.params import ControllerParams, load_params
 from fieldnav.core.outcomes import RobotJudge
 from fieldnav.core.scene import load_scene
 from fieldnav.core.topics import OBSERVER, subscribed_by
-from fieldnav.core.topology import TopologyError, load_topology
+from fieldnav.core.topology import Topology, TopologyError, load_topology
+from fieldnav.core.access import KeysError
+from fieldnav.apps.keys import ensure_topology_keys
+from fieldnav.apps.launcher import endpoint_host_port, with_overrides
 from fieldnav.core.world import clearance_mm
 
+RECORDING = "run.mcap"       # the MCAP beside the run folder's files (fieldnav record)
+RECORDER_NICE = 10           # scheduling niceness added to the recorder process
 STARTUP_TIMEOUT_S = 30.0    # the first ground truth must arrive within this long
 PROGRESS_PERIOD_S = 0.5
 
@@ -143,9 +150,92 @@ def _firmware_link(truth: RobotTruth | None) -> dict | None:
     return None if truth is None else {"frames_ok": truth.link_frames_ok, "rejected": truth.link_rejected}
 
 
-def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, echo: bool) -> dict:
+def last_error_line(log_path: Path) -> str | None:
+    """The last ERROR line a service logged (its own one-line reason for exiting), if any."""
+    try:
+        lines = log_path.read_text(errors="replace").splitlines()
+    except OSError:
+        return None
+    errors = [line.split(" ERROR ", 1)[1].strip() for line in lines if " ERROR " in line]
+    return errors[-1] if errors else None
+
+
+def _with_own_error(failure: str, launcher: Launcher) -> str:
+    """A launcher failure with the process's own error, e.g. the planner's unknown navigator."""
+    for child in launcher.children:
+        if failure.startswith(f"{child.process.label} exited"):
+            error = last_error_line(child.log_path)
+            if error:
+                return f"{failure}: {error}"
+    return failure
+
+
+def collision_failures(per_robot: list[dict]) -> list[str]:
+    """A failure line per robot that touched an obstacle: reaching the goal so is no success."""
+    return [f"robot {r['id']} collided {r['collisions']} time(s) (min clearance {r['min_clearance_mm']} mm)"
+            for r in per_robot if r["collisions"]]
+
+
+def positive_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be more than 0 s, got {text}")
+    return value
+
+
+def start_recorder(topology, scene_path: Path, out_dir: Path) -> subprocess.Popen:
+    """``fieldnav record`` as a process of its own (its JPEG encoding stays off the demo's core)."""
+    log = open(out_dir / "record.log", "w")
+    credentials = (["--role", OBSERVER, "--credentials", str(topology.security.keys)] if topology.security else [])
+    return subprocess.Popen([sys.executable, "-m", "fieldnav", "record", "--connect", topology.router,
+                             "--ns", topology.namespace, "--out", str(out_dir / RECORDING), *credentials,
+                             "--meta", f"scene={scene_path}", "--meta", f"camera_fps={topology.rates.camera_fps}"],
+                            stderr=log, stdout=log, preexec_fn=_recorder_child)
+
+
+def _recorder_child() -> None:
+    """An observer yields the cores to the loop it records (its JPEG encoding coincides with vision's frame)."""
+    die_with_parent()
+    os.nice(RECORDER_NICE)
+
+
+def stop_recorder(recorder: subprocess.Popen | None) -> None:
+    if recorder is None:
+        return
+    recorder.send_signal(signal.SIGTERM)
+    try:
+        recorder.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        recorder.kill()
+        recorder.wait()
+
+
+def demo_topology(topology_path: Path, connect: str | None = None, listen: str | None = None,
+                  namespace: str | None = None) -> Topology:
+    """The topology as the demo runs it: on a free loopback port (keeping the router's
+    tcp/ or tls/ scheme) unless --connect/--listen say where, with --ns applied."""
     topology = load_topology(topology_path)
-    topology = dataclasses.replace(topology, router=f"tcp/127.0.0.1:{free_tcp_port()}")
+    if not connect and not listen:
+        scheme = topology.router.split("/", 1)[0]
+        connect = f"{scheme}/127.0.0.1:{free_tcp_port()}"
+        listen = connect
+    elif listen and not connect:
+        host, port = endpoint_host_port(listen)
+        connect = f"{listen.split('/', 1)[0]}/{'127.0.0.1' if host in ('0.0.0.0', '::') else host}:{port}"
+    elif connect and not listen:
+        listen = connect
+    return with_overrides(topology, connect, listen, namespace)
+
+
+def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, echo: bool,
+             connect: str | None = None, listen: str | None = None, namespace: str | None = None,
+             record: bool = True) -> dict:
+    topology = demo_topology(topology_path, connect, listen, namespace)
+    ensure_topology_keys(topology)
+    security = topology.security
     scene = load_scene(topology.scene)
     robots = {r.id: RobotJudge(r.id, r.goal_mm or scene.goal, 0.0 if r.goal_mm else scene.goal_radius_mm)
               for r in topology.robots}
@@ -161,16 +251,25 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
     recorder = None
     latest_trace = None
     last_truth: dict[int, RobotTruth] = {}
+    # Ctrl-C or SIGTERM ends the run like the time limit does, so the run folder is still
+    # complete (summary, plots, a closed movie) and says it was interrupted.
+    interrupt = threading.Event()
+    previous = ({sig: signal.signal(sig, lambda _signum, _frame: interrupt.set())
+                 for sig in (signal.SIGINT, signal.SIGTERM)}
+                if threading.current_thread() is threading.main_thread() else {})
     first_commanded: dict[int, RobotTruth] = {}   # each robot's first truth after a radio frame reached it
 
     with Launcher(topology, out_dir, echo=echo) as launcher, \
-            Bus("demo", BusOptions(connect=[topology.router], mode="client", namespace=topology.namespace)) as bus:
+            Bus("demo", BusOptions(connect=[topology.router], mode="client", namespace=topology.namespace,
+                                   role=OBSERVER if security else None,
+                                   keys_dir=str(security.keys) if security else None)) as bus:
         watcher.subscribe(bus)
+        mcap_recorder = start_recorder(topology, topology.scene, out_dir) if record else None
         started = time.monotonic()
         next_progress = started
         print(f"demo: {scene.name}: {len(launcher.children)} processes on {topology.router}; "
               f"run folder {out_dir}", file=sys.stderr, flush=True)
-        while True:
+        while not interrupt.is_set():
             time.sleep(0.02)
             if launcher.check():
                 break
@@ -227,7 +326,10 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
             if t0_ns is None and now - started > STARTUP_TIMEOUT_S:
                 launcher.failures.append(f"no ground truth from the robot emulator within {STARTUP_TIMEOUT_S:g} s")
                 break
-        failures = list(launcher.failures)
+        failures = [_with_own_error(f, launcher) for f in launcher.failures]
+        stop_recorder(mcap_recorder)
+    for sig, handler in previous.items():
+        signal.signal(sig, handler)
 
     frame_rate = ((frames_seen - 1) / ((last_frame_ns - first_frame_ns) / 1e9)
                   if frames_seen > 1 and last_frame_ns > first_frame_ns else 0.0)
@@ -235,8 +337,10 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
                   "command_rate_hz": command_rate_hz(first_commanded.get(p.robot_id), last_truth.get(p.robot_id))}
                  for p in robots.values()]
     clearances = [r["min_clearance_mm"] for r in per_robot if r["min_clearance_mm"] is not None]
+    failures += collision_failures(per_robot)
     summary = {
         "scene": scene.name,
+        "interrupted": interrupt.is_set(),
         "reached": all(r["reached"] for r in per_robot),
         "time_s": round(max((p.reached_s for p in robots.values() if p.reached_s is not None), default=elapsed_s)
                         if all(r["reached"] for r in per_robot) else elapsed_s, 3),
@@ -264,21 +368,33 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fieldnav demo", description=__doc__.splitlines()[0])
     parser.add_argument("--topology", help="topology file (default: the packaged deploy/demo.toml)")
-    parser.add_argument("--out", help="run folder (default: runs/demo-<date-time>)")
-    parser.add_argument("--time-limit", type=float, help="seconds (default: the scene's time_limit_s)")
+    parser.add_argument("--out", "--run-dir", dest="out", metavar="DIR",
+                        help="run folder (default: runs/demo-<date-time>)")
+    parser.add_argument("--time-limit", type=positive_seconds,
+                        help="seconds (default: the scene's time_limit_s)")
     parser.add_argument("--verbose", action="store_true", help="echo every process's log lines")
+    parser.add_argument("--connect", metavar="ENDPOINT",
+                        help="the router's endpoint as the processes reach it (default: a free loopback port)")
+    parser.add_argument("--listen", metavar="ENDPOINT",
+                        help="where the router listens (tls/HOST:PORT for a secured topology)")
+    parser.add_argument("--ns", metavar="NAME", help="namespace for every key (overrides the topology's)")
+    parser.add_argument("--no-record", action="store_true", help=f"do not record {RECORDING}")
     args = parser.parse_args(argv)
     out = Path(args.out or f"runs/demo-{datetime.now():%Y%m%d-%H%M%S}").resolve()
     try:
         summary = run_demo(Path(args.topology) if args.topology else default_topology_path(), out,
-                           args.time_limit, args.verbose)
-    except TopologyError as exc:
+                           args.time_limit, args.verbose, args.connect, args.listen, args.ns,
+                           record=not args.no_record)
+    except (TopologyError, KeysError, RuntimeError) as exc:
         print(f"fieldnav demo: {exc}", file=sys.stderr)
         return 2
     print(json.dumps({k: v for k, v in summary.items() if k not in ("files", "robots")}, indent=2))
     print(f"run folder: {out}")
     for failure in summary["failures"]:
         print(f"fieldnav demo: {failure}", file=sys.stderr)
+    if summary["interrupted"]:
+        print("fieldnav demo: interrupted; the run folder holds what was recorded", file=sys.stderr)
+        return 130
     ok = summary["reached"] and summary["collisions"] == 0 and not summary["failures"]
     if not summary["reached"]:
         print("fieldnav demo: the robot did not reach the goal", file=sys.stderr)

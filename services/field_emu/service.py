@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
+
+import numpy as np
 
 from fieldnav.core.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
 from fieldnav.core.lifecycle import setup_logging, stop_event_on_signals
@@ -21,6 +24,10 @@ from fieldnav.services.field_emu.render import Renderer
 from fieldnav.services.vision.config import load_vision_config
 
 TRUTH_MAX_AGE_S = 0.5  # a robot whose truth is older than this is not drawn
+# The encoder reads the image's own buffer: a copy of 0.9 MB (about 0.6 ms on a busy
+# core) less on the hot path (docs/latency.md). FIELDNAV_LOOP=plain keeps the old copy,
+# for `fieldnav bench loop` to compare.
+COPY_FRAMES = os.environ.get("FIELDNAV_LOOP") == "plain"
 BALL_STEP_S = 0.01     # the ball's physics step: a push at 130 mm/s moves the robot 1.3 mm a step
 
 
@@ -41,9 +48,9 @@ def advance_ball(ball: BallState, dt_s: float, robots: list[RobotTruth], half_fi
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fieldnav field-emu", description=__doc__.splitlines()[0])
     parser.add_argument("--scene", required=True, help="scene file (TOML)")
-    parser.add_argument("--cam", default="cam0", help="camera name in the key camera/<cam>/frame")
+    parser.add_argument("--cam", default="cam0", help="camera name in the key camera/<cam>/frame (default: %(default)s)")
     parser.add_argument("--fps", type=float, default=0.0, help="frame rate (default: the scene's camera fps)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the camera noise")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the camera noise (default: %(default)s)")
     parser.add_argument("--config", help="vision configuration whose marker (colours, id patches) is painted")
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
@@ -78,11 +85,14 @@ def main(argv: list[str]) -> int:
                 now_s = time.monotonic()
                 ball = advance_ball(ball, min(now_s - ball_s, 0.5), robots, half_field)
                 ball_s = now_s
-            image = renderer.render(robots, time.monotonic() - start, ball=ball)
-            frames.put(CameraFrame(seq=frames.next_seq(), stamp_ns=stamp_ns, cam=args.cam,
-                                   width=image.shape[1], height=image.shape[0], data=image.tobytes(),
-                                   mm_per_px=scene.camera.mm_per_px,
-                                   scene_time_s=time.monotonic() - start))
+            try:
+                image = renderer.render(robots, time.monotonic() - start, ball=ball)
+                frames.put(CameraFrame(seq=frames.next_seq(), stamp_ns=stamp_ns, cam=args.cam,
+                                       width=image.shape[1], height=image.shape[0], data=image.tobytes() if COPY_FRAMES else memoryview(np.ascontiguousarray(image)).cast("B"),
+                                       mm_per_px=scene.camera.mm_per_px,
+                                       scene_time_s=time.monotonic() - start))
+            except Exception as exc:   # a frame that cannot be drawn is skipped, counted; the camera goes on
+                bus.drops.failed(frames.key, exc)
             next_frame += period_s
             delay = next_frame - time.monotonic()
             if delay < -period_s:  # fell behind by more than a frame: do not burst to catch up

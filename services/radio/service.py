@@ -5,12 +5,15 @@ stops, the radio goes quiet and the firmware's failsafe stops the wheels. Frames
 carry every robot of the link with a fresh command, and are spaced so that the
 link's air time (9600 baud) is never oversubscribed. A port that vanishes is
 reopened when it comes back. The bytes sent go out on ``radio/<link>/tx``, link
-statistics on ``radio/<link>/stats``.
+statistics on ``radio/<link>/stats``. A ``control/halt`` (defence in depth behind the
+planner's) sends stop for the halted robots at once and refuses their drive commands
+until they are resumed.
 """
 from __future__ import annotations
 
 import argparse
 import logging
+import os
 import threading
 import time
 from collections import deque
@@ -19,9 +22,11 @@ import numpy as np
 import serial
 
 from fieldnav.core.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
+from fieldnav.core.control import HaltState
 from fieldnav.core.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
-from fieldnav.core.messages import LinkStats, RadioTx, WheelCommand
+from fieldnav.core.messages import HaltRequest, LinkStats, RadioTx, WheelCommand
 from fieldnav.core.topology import Rates
+from fieldnav.services.radio.packet import check_velocities
 from fieldnav.services.radio.scheduler import CMD_STALE_S, LinkScheduler
 
 REOPEN_PERIOD_S = 0.5     # how often a vanished port is tried again
@@ -40,22 +45,29 @@ class SerialPort:
         self._next_try = 0.0
         self._reported_missing = False
 
-    def write(self, data: bytes) -> bool:
+    def open(self) -> bool:
+        """Tries to open the port (at most every REOPEN_PERIOD_S); says once when it cannot."""
         now = time.monotonic()
-        if self.handle is None:
-            if now < self._next_try:
-                return False
-            self._next_try = now + REOPEN_PERIOD_S
-            try:
-                self.handle = serial.serial_for_url(self.port, baudrate=self.baud, timeout=0, write_timeout=0.5)
-                self.log.info("serial port %s open at %d baud", self.port, self.baud)
-                self._reported_missing = False
-            except (serial.SerialException, OSError, ValueError) as exc:
-                if not self._reported_missing:
-                    self.log.warning("serial port %s not available (%s); retrying every %.1f s",
-                                     self.port, exc, REOPEN_PERIOD_S)
-                    self._reported_missing = True
-                return False
+        if self.handle is not None:
+            return True
+        if now < self._next_try:
+            return False
+        self._next_try = now + REOPEN_PERIOD_S
+        try:
+            self.handle = serial.serial_for_url(self.port, baudrate=self.baud, timeout=0, write_timeout=0.5)
+            self.log.info("serial port %s open at %d baud", self.port, self.baud)
+            self._reported_missing = False
+            return True
+        except (serial.SerialException, OSError, ValueError) as exc:
+            if not self._reported_missing:
+                self.log.warning("serial port %s cannot be opened (%s); retrying every %.1f s",
+                                 self.port, exc, REOPEN_PERIOD_S)
+                self._reported_missing = True
+            return False
+
+    def write(self, data: bytes) -> bool:
+        if self.handle is None and not self.open():
+            return False
         try:
             self.handle.write(data)
             return True
@@ -73,37 +85,74 @@ class SerialPort:
             self.handle = None
 
 
+def halt_stop(robot_id: int, ctrl: str = "stop") -> WheelCommand:
+    """The stop (or exit) the radio sends by itself for a halted robot (seq 0: not the planner's)."""
+    return WheelCommand(seq=0, stamp_ns=time.time_ns(), robot_id=robot_id, vl_mm_s=0.0, vr_mm_s=0.0, ctrl=ctrl)
+
+
 def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="fieldnav radio", description=__doc__.splitlines()[0])
-    parser.add_argument("--link", default="radio0", help="link name (keys radio/<link>/...)")
+    parser = argparse.ArgumentParser(
+        prog="fieldnav radio", description=__doc__.splitlines()[0],
+        epilog="fieldnav radio encode --id ID --vl MM_S --vr MM_S: print one radio frame as hex "
+               "(fieldnav radio encode --help)")
+    parser.add_argument("--link", default="radio0", help="link name (keys radio/<link>/...; default: %(default)s)")
     parser.add_argument("--port", required=True, help="serial device, pseudo-terminal path or pyserial URL")
-    parser.add_argument("--baud", type=int, default=9600)
+    parser.add_argument("--baud", type=int, default=9600, help="serial line speed (default: %(default)s)")
     add_robots_argument(parser, "robot ids on this link (default: 1)")
     parser.add_argument("--max-hz", type=float, default=Rates().radio_max_hz,
                         help="frames per second at most (default: %(default)g)")
-    parser.add_argument("--stats-hz", type=float, default=1.0, help="link statistics per second")
+    parser.add_argument("--stats-hz", type=float, default=1.0,
+                        help="link statistics per second (default: %(default)g)")
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
     resolve_mode(args)
     log = setup_logging(f"radio:{args.link}")
     robot_ids = args.robots
     stop = stop_event_on_signals()
-    scheduler = LinkScheduler(robot_ids, baud=args.baud, max_hz=args.max_hz)
+    try:
+        scheduler = LinkScheduler(robot_ids, baud=args.baud, max_hz=args.max_hz,
+                                  repeats_between_commands=os.environ.get("FIELDNAV_LOOP") != "plain")
+    except ValueError as exc:        # the baud rate leaves no time for an exit pair
+        parser.error(str(exc))
     lock = threading.Lock()          # the scheduler is fed by Zenoh's thread and read by ours
     arrived = threading.Event()
     port = SerialPort(args.port, args.baud, log)
+    port.open()     # say now, not at the first command, when the port is not there
     latencies_ms: deque[float] = deque(maxlen=LATENCY_WINDOW)
+    halts = HaltState(robot_ids)
+
+    def on_halt(request: HaltRequest) -> None:
+        with lock:
+            newly = halts.apply(request)
+            ending = halts.targets(request) if request.halt and request.exit_program else set()
+            for rid in sorted(newly | ending):
+                scheduler.offer(halt_stop(rid, "exit" if rid in ending else "stop"), time.monotonic())
+        arrived.set()
+
     with Bus(f"radio:{args.link}", BusOptions.from_args(args)) as bus:
 
         def on_command(key: str, command: WheelCommand) -> None:
             if bus.keys.cmd(command.robot_id) != key:
                 bus.drops.drop(key, f"robot_id {command.robot_id} does not match the key")
                 return
+            try:
+                check_velocities(command.vl_mm_s, command.vr_mm_s)
+            except ValueError as exc:   # refused here, so it never spoils a frame for the others
+                bus.drops.drop(key, str(exc))
+                return
             with lock:
-                scheduler.offer(command, time.monotonic())
+                if command.ctrl == "drive" and halts.is_halted(command.robot_id):
+                    refused = True
+                else:
+                    refused = False
+                    scheduler.offer(command, time.monotonic())
+            if refused:
+                bus.drops.drop(key, f"robot {command.robot_id} is halted: drive refused")
+                return
             arrived.set()
 
         bus.subscribe(bus.keys.cmd("*"), on_command, max_age_s=CMD_STALE_S)
+        bus.subscribe(bus.keys.halt(), lambda key, request: on_halt(request))
         tx = bus.publisher(bus.keys.radio_tx(args.link))
         stats = bus.publisher(bus.keys.radio_stats(args.link))
         log.info("link %s for robots %s on %s; one frame every %.1f ms at most",
@@ -121,7 +170,12 @@ def main(argv: list[str]) -> int:
                 arrived.clear()
                 now = time.monotonic()
                 with lock:
-                    frame = scheduler.next_frame(now, time.time_ns())
+                    try:
+                        frame = scheduler.next_frame(now, time.time_ns())
+                    except ValueError as exc:   # a command the encoder refuses: drop them, keep the link
+                        scheduler.pending.clear()
+                        bus.drops.failed("radio frame", exc)
+                        frame = None
                 if frame is not None:
                     if port.write(frame.data):
                         sent_ns = time.time_ns()

@@ -5,6 +5,8 @@ replaces any waiting frame, so vision never works through a backlog. A changed
 ``--config`` file is reloaded between frames (a broken one is logged and the
 previous configuration kept). With tracker.predict_latency_s > 0, poses are also
 predicted forward by the latency measured from the frame's capture to publication.
+Thresholds also change live through a ``ParamsChange`` query on ``params/vision``
+(``fieldnav vision set goal.hue_min=10``), answered, in force from the next frame.
 """
 from __future__ import annotations
 
@@ -15,11 +17,13 @@ import time
 import cv2
 import numpy as np
 
+from fieldnav.core.control import declare_params_queryable
 from fieldnav.core.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
 from fieldnav.core.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
 from fieldnav.core.messages import CameraFrame, FieldPoses
 from fieldnav.services.vision.config import load_vision_config
 from fieldnav.services.vision.config_watch import ConfigWatch
+from fieldnav.services.vision.live_config import LiveConfig
 from fieldnav.services.vision.pipeline import VisionPipeline
 from fieldnav.core.tomlfields import FieldError
 
@@ -35,6 +39,20 @@ def frame_image(frame: CameraFrame) -> np.ndarray:
     return np.frombuffer(frame.data, dtype=np.uint8).reshape(frame.height, frame.width, 3)
 
 
+def serve_live_config(bus: Bus, config, log) -> LiveConfig:
+    """Answer threshold changes on params/vision; the loop takes them between frames."""
+    live = LiveConfig(config)
+
+    def on_change(change):
+        answer = live.answer(change, time.time_ns())
+        if answer.applied:
+            log.info("thresholds changed: %s", change.values)
+        else:
+            log.warning("refused threshold change %s: %s", change.values, answer.reason)
+        return answer
+
+    declare_params_queryable(bus, bus.keys.vision_params(), on_change, live.values)
+    return live
 def start_pose(text: str) -> tuple[int, float, float, float]:
     """``ID=X,Y,THETA_DEG`` → (id, x_mm, y_mm, theta_rad)."""
     try:
@@ -46,8 +64,11 @@ def start_pose(text: str) -> tuple[int, float, float, float]:
 
 
 def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="fieldnav vision", description=__doc__.splitlines()[0])
-    parser.add_argument("--cam", default="cam0", help="camera name (key camera/<cam>/frame)")
+    parser = argparse.ArgumentParser(
+        prog="fieldnav vision", description=__doc__.splitlines()[0],
+        epilog="fieldnav vision calibrate ...: calibrate the field geometry and colours "
+               "(fieldnav vision calibrate --help)")
+    parser.add_argument("--cam", default="cam0", help="camera name (key camera/<cam>/frame; default: %(default)s)")
     add_robots_argument(parser, "robot ids to track (default: 1)")
     parser.add_argument("--config", help="vision configuration file (default: the packaged one)")
     parser.add_argument("--start", action="append", default=[], type=start_pose, metavar="ID=X,Y,THETA_DEG",
@@ -74,10 +95,15 @@ def main(argv: list[str]) -> int:
     starts = args.start   # seeded at the first frame, with its stamp (a track older than that is lost)
     last_process_s = 0.0
     stop = stop_event_on_signals()
-    frames: Latest[CameraFrame] = Latest()
+    frames: Latest[tuple[int, CameraFrame]] = Latest()   # (arrival wall-clock ns, frame)
+
+    def on_frame(key: str, frame: CameraFrame) -> None:
+        frames.put(key, (time.time_ns(), frame))
+
     with Bus("vision", BusOptions.from_args(args)) as bus:
-        bus.subscribe(bus.keys.frame(args.cam), frames.put, max_age_s=FRAME_MAX_AGE_S)
+        bus.subscribe(bus.keys.frame(args.cam), on_frame, max_age_s=FRAME_MAX_AGE_S)
         poses = bus.publisher(bus.keys.poses())
+        live = serve_live_config(bus, config, log)
         log.info("watching %s for robots %s", bus.keys.frame(args.cam), robot_ids)
         while not stop.is_set():
             if not frames.updated.wait(WAIT_PERIOD_S):
@@ -86,10 +112,13 @@ def main(argv: list[str]) -> int:
                 new_config, error = watch.poll()
                 if new_config is not None:
                     pipeline.set_config(new_config)
+                    live.reloaded(new_config)
                     log.info("reloaded %s", watch.path)
                 elif error is not None:
                     log.error("%s", error)
-            for key, frame in frames.take_fresh().items():
+            if (live_config := live.take()) is not None:
+                pipeline.set_config(live_config)
+            for key, (arrived_ns, frame) in frames.take_fresh().items():
                 try:
                     image = frame_image(frame)
                 except ValueError as exc:
@@ -113,6 +142,8 @@ def main(argv: list[str]) -> int:
                 result.cam = frame.cam
                 result.process_ns = time.perf_counter_ns() - started
                 last_process_s = result.process_ns / 1e9
+                result.vision_in_ns = arrived_ns
+                result.published_ns = time.time_ns()
                 poses.put(result)
     log.info("stopped after %d frames", poses.seq)
     return 0
