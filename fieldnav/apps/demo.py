@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import queue
 import signal
@@ -24,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fieldnav.core.body import ROBOT_RADIUS_MM
 from fieldnav.core.bus import Bus, BusOptions
 from fieldnav.apps.launcher import Launcher, _die_with_parent as die_with_parent
 from fieldnav.core.messages import CameraFrame, ControllerTrace, FieldPoses, LinkStats, RadioTx, RobotTruth, WheelCommand
@@ -128,6 +130,19 @@ def planner_params(topology) -> ControllerParams:
     """The controller parameters the topology's planner runs with (for the overlay's sensor range)."""
     planner = next((p for p in topology.processes if p.service == "planner"), None)
     return load_params(planner.options.get("params") if planner is not None else None)
+
+
+def robot_gap_mm(truth: RobotTruth, others: list[RobotTruth]) -> float:
+    """Gap between this robot's body and the nearest other robot's (negative: touching)."""
+    return min((math.hypot(o.x_mm - truth.x_mm, o.y_mm - truth.y_mm) for o in others),
+               default=math.inf) - 2.0 * ROBOT_RADIUS_MM
+
+
+def command_rate_hz(first: RobotTruth | None, last: RobotTruth | None) -> float | None:
+    """Radio frames that reached the robot per second, from its first to its last ground truth."""
+    if first is None or last is None or last.stamp_ns <= first.stamp_ns:
+        return None
+    return round((last.link_frames_ok - first.link_frames_ok) / ((last.stamp_ns - first.stamp_ns) / 1e9), 2)
 
 
 def _firmware_link(truth: RobotTruth | None) -> dict | None:
@@ -242,6 +257,7 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
     previous = ({sig: signal.signal(sig, lambda _signum, _frame: interrupt.set())
                  for sig in (signal.SIGINT, signal.SIGTERM)}
                 if threading.current_thread() is threading.main_thread() else {})
+    first_commanded: dict[int, RobotTruth] = {}   # each robot's first truth after a radio frame reached it
 
     with Launcher(topology, out_dir, echo=echo) as launcher, \
             Bus("demo", BusOptions(connect=[topology.router], mode="client", namespace=topology.namespace,
@@ -262,18 +278,25 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
                 if judge is None:
                     continue
                 last_truth[truth.robot_id] = truth
+                if truth.link_frames_ok and truth.robot_id not in first_commanded:
+                    first_commanded[truth.robot_id] = truth
                 t0_ns = t0_ns or truth.stamp_ns
                 t_s = (truth.stamp_ns - t0_ns) / 1e9
                 clearance = clearance_mm(scene.obstacles_at(t_s), truth.x_mm, truth.y_mm)
+                # In a team the others are obstacles too: touching one is a collision (their
+                # latest truth, at most one truth period old).
+                clearance = min(clearance, robot_gap_mm(truth, [o for i, o in last_truth.items()
+                                                                 if i != truth.robot_id]))
                 touching = judge.update(t_s, truth.x_mm, truth.y_mm, clearance)
-                if recorder is not None and truth.robot_id == recorded:
+                if recorder is not None:
                     recorder.add_truth(t_s, truth.x_mm, truth.y_mm, truth.theta_rad,
-                                       truth.vl_mm_s, truth.vr_mm_s, clearance, touching)
+                                       truth.vl_mm_s, truth.vr_mm_s, clearance, touching, robot_id=truth.robot_id)
                 elapsed_s = max(elapsed_s, t_s)
-            for trace in _drain(watcher.traces):
-                if trace.robot_id != recorded:
+            for trace in _drain(watcher.traces):   # every robot's rows in trace.csv; the overlay follows one
+                if trace.robot_id not in robots:
                     continue
-                latest_trace = trace
+                if trace.robot_id == recorded:
+                    latest_trace = trace
                 if recorder is not None and t0_ns is not None:
                     recorder.add_trace((trace.stamp_ns - t0_ns) / 1e9, trace)
             for frame in _drain(watcher.frames):
@@ -286,7 +309,8 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
                                            topology.rates.camera_fps, goal_mm=robots[recorded].goal_mm,
                                            goal_radius_mm=robots[recorded].goal_radius_mm,
                                            sensor_range_mm=params.sensor_range_mm,
-                                           sensor_half_angle_rad=params.sensor_half_angle_rad)
+                                           sensor_half_angle_rad=params.sensor_half_angle_rad,
+                                           robot_id=recorded)
                 last = last_truth.get(recorded)
                 pose = None if last is None else (last.x_mm, last.y_mm, last.theta_rad)
                 recorder.add_frame(image, (frame.stamp_ns - (t0_ns or frame.stamp_ns)) / 1e9, pose, latest_trace)
@@ -309,7 +333,8 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
 
     frame_rate = ((frames_seen - 1) / ((last_frame_ns - first_frame_ns) / 1e9)
                   if frames_seen > 1 and last_frame_ns > first_frame_ns else 0.0)
-    per_robot = [{**p.summary(), "firmware_link": _firmware_link(last_truth.get(p.robot_id))}
+    per_robot = [{**p.summary(), "firmware_link": _firmware_link(last_truth.get(p.robot_id)),
+                  "command_rate_hz": command_rate_hz(first_commanded.get(p.robot_id), last_truth.get(p.robot_id))}
                  for p in robots.values()]
     clearances = [r["min_clearance_mm"] for r in per_robot if r["min_clearance_mm"] is not None]
     failures += collision_failures(per_robot)

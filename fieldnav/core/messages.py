@@ -108,6 +108,14 @@ class Goal(msgspec.Struct, kw_only=True):
     radius_mm: RadiusMm = 30.0
 
 
+class Ball(msgspec.Struct, kw_only=True):
+    """The orange ball as seen: told from the orange goal by its size (vision config [ball])."""
+
+    x_mm: float
+    y_mm: float
+    radius_mm: float = 21.5
+
+
 class Obstacle(msgspec.Struct, kw_only=True):
     """An obstacle as seen: centroid, equivalent radius and outer contour (field mm)."""
 
@@ -134,6 +142,7 @@ class FieldPoses(msgspec.Struct, kw_only=True):
     # loop's latency splits per hop (docs/latency.md); 0 when not measured.
     vision_in_ns: int = 0
     published_ns: int = 0
+    ball: Ball | None = None
 
 
 class WheelCommand(msgspec.Struct, kw_only=True):

@@ -20,7 +20,7 @@ blocked, or every REPLAN_PERIOD_S; the previous path's cells are made cheaper
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 

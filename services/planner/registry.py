@@ -25,6 +25,7 @@ import sys
 from pathlib import Path
 from typing import Callable
 
+from .chase import chase
 from .classical import classical
 from .controller import Decision, NavigatorState, Variant, decide, decide_variant
 from .escape import escape
@@ -34,6 +35,7 @@ from .vfh import vfh_plus
 from .dwa import dwa
 from .params import ControllerParams
 from .perception import Perception
+from .team_avoidance import with_team_avoidance
 
 Navigator = Callable[[Perception, ControllerParams, NavigatorState, float], Decision]
 
@@ -116,12 +118,17 @@ def _preset(variant: Variant) -> Navigator:
     return navigate
 
 
-register("layered")(thesis_blind(decide))   # the thesis's presets see no field walls (field_walls.py)
-register("thesis")(thesis_blind(_preset(Variant("thesis", "pies", "modified", True, "distance_cos"))))
-register("closest_point")(thesis_blind(_preset(Variant("closest_point", "closest_point", "modified", True, "distance_cos"))))
+# The thesis's navigators see no field walls (field_walls.py: its chapter 4 rests on that);
+# the layered ones avoid other robots by reciprocal velocity obstacles (team_avoidance.py),
+# which keep a robot inside the field; alone on the field they decide exactly as before.
+register("layered")(with_team_avoidance(thesis_blind(decide)))
+register("thesis")(with_team_avoidance(thesis_blind(_preset(Variant("thesis", "pies", "modified", True, "distance_cos")))))
+register("closest_point")(with_team_avoidance(thesis_blind(
+    _preset(Variant("closest_point", "closest_point", "modified", True, "distance_cos")))))
 register("original")(thesis_blind(_preset(Variant("original", "circles", "original", False, "constant"))))
 register("classical")(classical)
-register("escape")(thesis_blind(escape))   # the layered controller with trap detection and boundary following
+register("escape")(with_team_avoidance(thesis_blind(escape)))   # trap detection and boundary following
+register("chase")(with_team_avoidance(chase))     # to the ball, and push it to the target (chase.py)
 register("vfh")(vfh_plus)   # VFH+ (Ulrich & Borenstein 1998), a baseline (vfh.py)
 register("dwa")(dwa)   # the dynamic window approach (Fox, Burgard & Thrun 1997), a baseline (dwa.py)
 register("hybrid")(hybrid)   # A* sub-goals on the seen grid, followed with the thesis's layers (hybrid.py)
