@@ -111,7 +111,9 @@ def test_a_killed_recorder_leaves_a_file_readable_up_to_its_last_chunk(tmp_path)
     whole = mcapfile.read(path)
     killed = mcapfile.read(snapshot)
     assert whole.complete and len(whole.messages) == 2000
-    assert not killed.complete and 1500 < len(killed.messages) < 2000
+    # Without its footer the file is not complete; what it holds is every message of its whole chunks
+    # (all 2000 when the last write happened to close a chunk).
+    assert not killed.complete and 1500 < len(killed.messages) <= 2000
     assert [m.decode().seq for m in killed.messages] == list(range(1, len(killed.messages) + 1))
     with open(snapshot, "ab") as f:
         f.write(b"\x05" + b"\xff" * 20)      # a torn record at the end changes nothing
