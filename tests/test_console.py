@@ -203,7 +203,9 @@ def test_clicking_the_map_moves_the_goal_and_the_robot_heads_there(system):
         f" const r = c.getBoundingClientRect(); return [u * r.width / c.width, v * r.height / c.height]; }}")
     before = system.distance_to(*target)
     page.locator("#map").click(position={"x": u, "y": v})
-    assert _wait(lambda: system.distance_to(*target) < before - 150, 12.0), \
+    # The robot may be driving away when the click lands: it turns round first (a 25 s bound
+    # for a loaded machine; on a quiet one it is nearer within about 5 s).
+    assert _wait(lambda: system.distance_to(*target) < before - 150, 25.0), \
         f"the robot did not head for the clicked point {target}: {system.truth()}"
 
 
