@@ -5,6 +5,7 @@ are checked at their edges, and the drop log keeps a flood to one line per reaso
 """
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import os
@@ -23,6 +24,9 @@ from fieldnav.core.bus import Bus, BusOptions, DropLog, Latest, reason_class
 from fieldnav.core.messages import (CameraFrame, FieldPoses, Goal, Obstacle, RobotPose, RobotTruth, WheelCommand,
                                     decoder, encode)
 from fieldnav.services.radio.packet import CTRL_CM_PER_S, CTRL_MODES, SPEED_LIMIT_MM_S, encode_frame
+from helpers import wait_until
+
+_wait = functools.partial(wait_until, period_s=0.05)   # each try may publish once (step=)
 
 REPO = Path(__file__).resolve().parents[1]
 FIELDNAV = [sys.executable, "-m", "fieldnav"]
@@ -140,15 +144,6 @@ class Service:
         return code
 
 
-def _wait(predicate, timeout_s: float = 10.0, step=None) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if step is not None:
-            step()
-        if predicate():
-            return True
-        time.sleep(0.05)
-    return False
 
 
 @pytest.fixture

@@ -19,6 +19,7 @@ from fieldnav.apps.launcher import Launcher
 from fieldnav.core.bus import Bus, BusOptions, Latest
 from fieldnav.core.messages import RobotTruth, WheelCommand
 from fieldnav.core.topology import load_topology
+from helpers import wait_until as _wait
 
 REPO = Path(__file__).resolve().parents[1]
 CHROMIUM = "/usr/bin/chromium"
@@ -39,14 +40,6 @@ def _browser_or_skip():
     return sync_playwright, path
 
 
-def _wait(predicate, timeout_s, period_s=0.01):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(period_s)
-    return None
 
 
 class System:

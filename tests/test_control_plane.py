@@ -21,6 +21,7 @@ from fieldnav.services.planner.params import load_params
 from fieldnav.services.planner.registry import get_navigator
 from fieldnav.services.vision.config import load_vision_config
 from fieldnav.services.vision.live_config import apply_live_change, live_values
+from helpers import wait_until as _wait
 
 REPO = Path(__file__).resolve().parents[1]
 FIELDNAV = [sys.executable, "-m", "fieldnav"]
@@ -84,14 +85,6 @@ def test_vision_thresholds_change_by_class_and_field():
 
 # --- live ---------------------------------------------------------------------------------------
 
-def _wait(predicate, timeout_s):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.005)
-    return None
 
 
 def _set(service: str, endpoint: str, *assignments: str) -> subprocess.CompletedProcess:

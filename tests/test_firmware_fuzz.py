@@ -13,28 +13,17 @@ from collections import Counter
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fieldnav.services.radio.packet import encode_frame, encode_velocities
+from fieldnav.services.radio.packet import encode_frame
 from fieldnav.services.robot_emu.firmware import Firmware
 from fieldnav.services.robot_emu.noisy_link import NoisyLink
+from helpers import decoded, radio_commands
 
 FIGURES: Counter = Counter()
 PAYLOAD_START = 7          # LEN is the first byte the check covers; 0..6 are preamble, sync, start
 FUZZ = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
-command = st.tuples(st.integers(0, 255), st.integers(-1270, 1270), st.integers(-1270, 1270),
-                    st.sampled_from(["drive", "stop", "exit"]))
-commands = st.lists(command, min_size=1, max_size=11, unique_by=lambda c: c[0])
+commands = radio_commands()
 frames = st.lists(st.tuples(commands, st.integers(0, 255)), min_size=1, max_size=6)
-
-
-def decoded(cmds, seq):
-    """What the parser must report for an intact frame."""
-    out = []
-    for robot_id, vl, vr, ctrl in cmds:
-        unit, vl_byte, vr_byte = encode_velocities(vl, vr)
-        scale = 10 if unit else 1
-        out.append((robot_id, seq, vl_byte * scale, vr_byte * scale, ctrl))
-    return out
 
 
 def accepted_tuples(firmware: Firmware, data: bytes, then_idle: bool = True):

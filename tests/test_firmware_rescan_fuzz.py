@@ -18,33 +18,16 @@ from __future__ import annotations
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from fieldnav.services.radio.packet import CHECK_BYTES, crc24, encode_frame, encode_velocities
+from fieldnav.services.radio.packet import CHECK_BYTES, crc24, encode_frame
 from fieldnav.services.robot_emu.firmware import Firmware
+from helpers import decoded, radio_commands
 
 LEN_AT, SEQ_AT, ENTRIES_AT = 7, 8, 9   # 0..6: preamble, sync, start byte
 HEADER = b"\x55\x55\x55\x55\xff\xff\x01"
 MAX_ENTRIES = 11
 FUZZ = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
-command = st.tuples(st.integers(0, 255), st.integers(-1270, 1270), st.integers(-1270, 1270),
-                    st.sampled_from(["drive", "stop", "exit"]))
-
-
-def commands(max_size=MAX_ENTRIES):
-    return st.lists(command, min_size=1, max_size=max_size, unique_by=lambda c: c[0])
-
-
-frames = st.lists(st.tuples(commands(), st.integers(0, 255)), min_size=1, max_size=5)
-
-
-def decoded(cmds, seq):
-    """What the parser must report for an intact frame."""
-    out = []
-    for robot_id, vl, vr, ctrl in cmds:
-        unit, vl_byte, vr_byte = encode_velocities(vl, vr)
-        scale = 10 if unit else 1
-        out.append((robot_id, seq, vl_byte * scale, vr_byte * scale, ctrl))
-    return out
+frames = st.lists(st.tuples(radio_commands(MAX_ENTRIES), st.integers(0, 255)), min_size=1, max_size=5)
 
 
 def accepted_tuples(firmware: Firmware, data: bytes):
@@ -91,7 +74,7 @@ def lying_frames(draw):
     """A frame whose valid LEN claims at least two entries more than it carries:
     either a real frame re-headed (over-claimed) or a fake header in garbage (filler bytes)."""
     if draw(st.booleans(), label="over-claimed frame (else a fake header)"):
-        cmds = draw(commands(max_size=MAX_ENTRIES - 2), label="commands")
+        cmds = draw(radio_commands(MAX_ENTRIES - 2), label="commands")
         body = encode_frame(cmds, draw(st.integers(0, 255), label="seq"))[SEQ_AT:]   # SEQ .. check
         claimed = draw(st.integers(len(cmds) + 2, MAX_ENTRIES), label="claimed entries")
     else:
@@ -103,7 +86,7 @@ def lying_frames(draw):
 
 
 @FUZZ
-@given(lying_frames(), st.lists(st.tuples(commands(), st.integers(0, 255)), min_size=1, max_size=3))
+@given(lying_frames(), st.lists(st.tuples(radio_commands(MAX_ENTRIES), st.integers(0, 255)), min_size=1, max_size=3))
 def test_a_frame_swallowed_by_a_rejected_claim_is_found_by_the_rescan(lie, frame_list):
     stream = lie + b"".join(encode_frame(c, s) for c, s in frame_list)
     start = len(HEADER) - 1

@@ -14,6 +14,7 @@ from fieldnav.core.bus import Bus, BusOptions, Latest
 from fieldnav.apps.launcher import Launcher
 from fieldnav.core.messages import LinkStats, RobotTruth
 from fieldnav.core.topology import load_topology
+from helpers import wait_until as _wait
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -41,14 +42,6 @@ def _demo_topology(port: int):
     return dataclasses.replace(topology, router=f"tcp/127.0.0.1:{port}")
 
 
-def _wait(predicate, timeout_s):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.01)
-    return None
 
 
 def _kill_while_driving(tmp_path, port: int, service: str) -> tuple[float, float, RobotTruth | None]:
