@@ -1,10 +1,12 @@
 """The control plane's client side, and the answering side the services share.
 
 The operator (``fieldnav planner set``, ``fieldnav vision set``, the console, scripts)
-tunes, stops and redirects the system through four rows of the topic table
+tunes, stops and redirects the system through six rows of the topic table
 (fieldnav/core/topics.py): ``params/planner`` and ``params/vision`` are Zenoh queries
-carrying a ``ParamsChange`` answered with a ``ParamsAnswer``; ``control/halt`` carries
-a ``HaltRequest``; ``robot/<id>/goal`` a ``GoalRequest``. Keys come from the topic
+carrying a ``ParamsChange`` answered with a ``ParamsAnswer``; ``camera/<cam>/control``
+(a ``CameraControl``: start, stop, source) and ``radio/<link>/control`` (a
+``SerialControl``: port, baud) are queries answered the same way; ``control/halt``
+carries a ``HaltRequest``; ``robot/<id>/goal`` a ``GoalRequest``. Keys come from the topic
 table through ``Keys`` (``bus.keys.params()``, ``.vision_params()``, ``.halt()``,
 ``.goal(id)``), so a namespace is honoured.
 
@@ -17,6 +19,13 @@ Client API (``session`` is a ``zenoh.Session`` or a ``fieldnav.core.bus.Bus``)::
         malformed answer; ``answer.applied`` says whether the change is in force,
         ``answer.reason`` why not (naming the parameter), ``answer.values`` what is
         in force now. Blocks up to ``timeout_s``: call it off a GUI's event loop.
+
+    ask(session, key, camera_control(running=False)) -> ParamsAnswer | None
+    ask(session, key, serial_control(port="/dev/ttyUSB1", baud=19200)) -> ParamsAnswer | None
+        The same for any request Struct: ``camera_control(running, source)`` stops,
+        starts or switches a camera, ``serial_control(port, baud)`` reopens a radio's
+        port; with no argument they only ask what is in force. ``ask_all`` returns
+        every answer, one per service on a wildcard key (``camera/*/control``).
 
     send_halt(session, key, halt=True, robot_ids=()) -> HaltRequest
         Stop (halt=True) or resume (halt=False) the robots in ``robot_ids``, or every
@@ -44,6 +53,9 @@ Service side::
         and an exception in ``handle`` becomes a rejected answer, never the end of
         the service.
 
+    declare_answering_queryable(bus, key, request_type, handle, current) -> queryable
+        The same for another request type (``CameraControl``, ``SerialControl``).
+
 Keep the returned queryable (or rely on ``Bus.close`` undeclaring it) for as long as
 the service answers.
 """
@@ -60,7 +72,8 @@ from typing import Callable, Iterable
 import msgspec
 import zenoh
 
-from fieldnav.core.messages import GoalRequest, HaltRequest, ParamsAnswer, ParamsChange, decoder, encode
+from fieldnav.core.messages import (CameraControl, GoalRequest, HaltRequest, ParamsAnswer, ParamsChange,
+                                    SerialControl, decoder, encode)
 
 log = logging.getLogger("fieldnav.core.control")
 
@@ -77,19 +90,46 @@ def _session(session) -> zenoh.Session:
     return getattr(session, "session", session)
 
 
-def ask_params(session, key: str, values: dict, timeout_s: float = DEFAULT_TIMEOUT_S) -> ParamsAnswer | None:
-    """The service's answer to a parameter change, or None when none came within timeout_s."""
-    change = ParamsChange(seq=next(_seq), stamp_ns=time.time_ns(), values=dict(values))
-    replies = _session(session).get(key, payload=encode(change), timeout=timeout_s)
-    for reply in replies:
+def _answers(session, key: str, request: msgspec.Struct, timeout_s: float, first_only: bool) -> list[ParamsAnswer]:
+    answers = []
+    for reply in _session(session).get(key, payload=encode(request), timeout=timeout_s):
         if reply.ok is None:
             log.warning("error reply on %s: %s", key, reply.err.payload.to_string() if reply.err else "?")
             continue
         try:
-            return _answer_decoder.decode(reply.ok.payload.to_bytes())
+            answers.append(_answer_decoder.decode(reply.ok.payload.to_bytes()))
         except (msgspec.DecodeError, msgspec.ValidationError) as exc:
             log.warning("undecodable answer on %s: %s", key, exc)
-    return None
+            continue
+        if first_only:
+            break
+    return answers
+
+
+def ask(session, key: str, request: msgspec.Struct, timeout_s: float = DEFAULT_TIMEOUT_S) -> ParamsAnswer | None:
+    """The first well-formed answer to a control query (any request Struct), or None."""
+    answers = _answers(session, key, request, timeout_s, first_only=True)
+    return answers[0] if answers else None
+
+
+def ask_all(session, key: str, request: msgspec.Struct, timeout_s: float = DEFAULT_TIMEOUT_S) -> list[ParamsAnswer]:
+    """Every answer within timeout_s: on a wildcard key (``camera/*/control``) one per service."""
+    return _answers(session, key, request, timeout_s, first_only=False)
+
+
+def ask_params(session, key: str, values: dict, timeout_s: float = DEFAULT_TIMEOUT_S) -> ParamsAnswer | None:
+    """The service's answer to a parameter change, or None when none came within timeout_s."""
+    return ask(session, key, ParamsChange(seq=next(_seq), stamp_ns=time.time_ns(), values=dict(values)), timeout_s)
+
+
+def camera_control(running: bool | None = None, source: str | None = None) -> CameraControl:
+    """A start (running=True), stop (False) and/or source switch; nothing given asks the state."""
+    return CameraControl(seq=next(_seq), stamp_ns=time.time_ns(), running=running, source=source)
+
+
+def serial_control(port: str | None = None, baud: int | None = None) -> SerialControl:
+    """New serial options for a radio; nothing given asks the options in force."""
+    return SerialControl(seq=next(_seq), stamp_ns=time.time_ns(), port=port, baud=baud)
 
 
 def send_halt(session, key: str, halt: bool = True, robot_ids: Iterable[int] = (),
@@ -122,23 +162,33 @@ def declare_params_queryable(bus, key: str, handle: Callable[[ParamsChange], Par
                              current: Callable[[], dict] = dict):
     """Answer ParamsChange queries on key with handle(change); ``current()`` gives the
     values in force for answers to queries that never reached ``handle``."""
+    return declare_answering_queryable(bus, key, ParamsChange, handle, current)
+
+
+def declare_answering_queryable(bus, key: str, request_type: type, handle: Callable[[msgspec.Struct], ParamsAnswer],
+                                current: Callable[[], dict] = dict):
+    """Answer every ``request_type`` query on key (a wildcard-free key or one with ``*``)
+    with handle(request); undecodable queries and a raising ``handle`` get a rejected
+    answer naming the problem, with ``current()`` as the values in force."""
     service = getattr(bus, "service", "service")
+    request_decoder = _change_decoder if request_type is ParamsChange else decoder(request_type)
+    name = request_type.__name__
 
     def on_query(query: zenoh.Query) -> None:
         try:
             payload = query.payload
             if payload is None:
-                answer = rejected(0, service, "the query carried no ParamsChange", current())
+                answer = rejected(0, service, f"the query carried no {name}", current())
             else:
                 try:
-                    change = _change_decoder.decode(payload.to_bytes())
+                    change = request_decoder.decode(payload.to_bytes())
                 except (msgspec.DecodeError, msgspec.ValidationError) as exc:
-                    answer = rejected(0, service, f"undecodable ParamsChange: {exc}", current())
+                    answer = rejected(0, service, f"undecodable {name}: {exc}", current())
                 else:
                     try:
                         answer = handle(change)
                     except Exception as exc:  # a change must never end the service
-                        log.exception("%s: handling %s failed", service, change.values)
+                        log.exception("%s: handling %r failed", service, change)
                         answer = rejected(change.seq, service, f"internal error: {exc!r}", current())
             query.reply(query.key_expr, encode(answer))
         except Exception:  # the reply itself failed (client gone): log, keep serving

@@ -59,6 +59,12 @@ class Keys:
     def vision_params(self) -> str:
         return self.of("vision_params")
 
+    def camera_control(self, cam: str) -> str:
+        return self.of("camera_control", cam=cam)
+
+    def radio_control(self, link: str) -> str:
+        return self.of("radio_control", link=link)
+
     def halt(self) -> str:
         return self.of("halt")
 

@@ -250,7 +250,8 @@ class ParamsChange(msgspec.Struct, kw_only=True):
 
 
 class ParamsAnswer(msgspec.Struct, kw_only=True):
-    """A service's reply to a ``ParamsChange``: applied as a whole, or rejected with the reason."""
+    """A service's reply to a ``ParamsChange``, ``CameraControl`` or ``SerialControl``: applied
+    as a whole, or rejected with the reason; ``values`` is what is in force after it."""
 
     seq: Seq                 # the request's seq
     stamp_ns: StampNs
@@ -258,6 +259,39 @@ class ParamsAnswer(msgspec.Struct, kw_only=True):
     applied: bool
     reason: str = ""         # why not, naming the parameter, when rejected
     values: dict[str, bool | int | float | str] = msgspec.field(default_factory=dict)   # what is in force now
+
+
+# A camera source as the operator gives it: "emulated", a device index ("0"), a video
+# file's path or a stream URL; a serial port: a device path or a pyserial URL.
+SourceText = Annotated[str, Meta(min_length=1, max_length=1024)]
+# Serial line speeds pyserial and the usual UARTs take (the radio's link budget is
+# checked at the chosen rate by the radio itself).
+Baud = Annotated[int, Meta(ge=50, le=4_000_000)]
+
+
+class CameraControl(msgspec.Struct, kw_only=True):
+    """Start, stop or switch one camera (key ``camera/<cam>/control``, a Zenoh query answered
+    with a ``ParamsAnswer`` whose values are ``cam``, ``running``, ``source``): the thesis's
+    start/stop camera and source choice (3.6.1.2). ``running`` false stops publishing
+    frames, true resumes; ``source`` re-opens the capture on another source. Neither
+    field: only the state in force is asked for."""
+
+    seq: Seq
+    stamp_ns: StampNs
+    running: bool | None = None
+    source: SourceText | None = None
+
+
+class SerialControl(msgspec.Struct, kw_only=True):
+    """Reopen a radio's serial port with other options (key ``radio/<link>/control``, a
+    Zenoh query answered with a ``ParamsAnswer`` whose values are ``link``, ``port``,
+    ``baud``, ``open``). A port that cannot be opened is refused and the old one kept.
+    Neither field: only the options in force are asked for."""
+
+    seq: Seq
+    stamp_ns: StampNs
+    port: SourceText | None = None
+    baud: Baud | None = None
 
 
 class HaltRequest(msgspec.Struct, kw_only=True):

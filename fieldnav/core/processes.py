@@ -79,6 +79,7 @@ def _field_emu_flags(topology, process, run_dir):
 def _camera_flags(topology, process, run_dir):
     o = process.options
     flags = ["--source", str(o["source"]), "--cam", o.get("cam", "cam0"), "--fps", f"{topology.rates.camera_fps:g}"]
+    flags += ["--loop"] if o.get("loop") is True else []
     return flags + (["--mm-per-px", str(o["mm_per_px"])] if "mm_per_px" in o else [])
 
 
@@ -152,7 +153,7 @@ PROCESS_KINDS: tuple[ProcessKind, ...] = (
                 path_fields=("scene", "config"), needs_scene=True, flags=_field_emu_flags, instances=_cam),
     ProcessKind("camera", "fieldnav.services.camera.service:main",
                 "a real camera (device index, video file or stream URL) through OpenCV",
-                role="camera", start_rank=30, fields=("cam", "source", "mm_per_px"), flags=_camera_flags,
+                role="camera", start_rank=30, fields=("cam", "source", "mm_per_px", "loop"), flags=_camera_flags,
                 instances=_cam),
     ProcessKind("vision", "fieldnav.services.vision.main:main", "finds robots, goal and obstacles in camera frames",
                 role="vision", start_rank=40, fields=("cam", "config"), path_fields=("config",),

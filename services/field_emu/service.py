@@ -3,7 +3,9 @@
 Holds the scene (goal, obstacles, their motion, the ball), takes each robot's ground
 truth from ``robot/<id>/truth`` and renders the camera frames the real camera would
 see, at the configured frame rate, onto ``camera/<cam>/frame``. The ball (scene
-``[ball]``) rolls and is pushed by the robots between frames (ball.py).
+``[ball]``) rolls and is pushed by the robots between frames (ball.py). It answers
+``camera/<cam>/control``: stop and start publish no frames / frames again (the scene
+goes on moving meanwhile); its only source is ``emulated`` (camera/switch.py).
 """
 from __future__ import annotations
 
@@ -15,10 +17,12 @@ import time
 import numpy as np
 
 from fieldnav.core.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
+from fieldnav.core.control import declare_answering_queryable
 from fieldnav.core.lifecycle import setup_logging, stop_event_on_signals
-from fieldnav.core.messages import CameraFrame, RobotTruth
+from fieldnav.core.messages import CameraControl, CameraFrame, RobotTruth
 from fieldnav.core.scene import load_scene
 from fieldnav.core.tomlfields import FieldError
+from fieldnav.services.camera.switch import EMULATED, CameraSwitch, emulated_only
 from fieldnav.services.field_emu.ball import BallState, Pusher, step_ball
 from fieldnav.services.field_emu.render import Renderer
 from fieldnav.services.vision.config import load_vision_config
@@ -69,6 +73,10 @@ def main(argv: list[str]) -> int:
     with Bus("field-emu", BusOptions.from_args(args)) as bus:
         bus.subscribe(bus.keys.truth("*"), truths.put, max_age_s=TRUTH_MAX_AGE_S)
         frames = bus.publisher(bus.keys.frame(args.cam))
+        switch = CameraSwitch("field-emu", args.cam, EMULATED, emulated_only,
+                              on_running=lambda on: log.info("camera %s %s", args.cam, "started" if on else "stopped"))
+        declare_answering_queryable(bus, bus.keys.camera_control(args.cam), CameraControl, switch.handle,
+                                    switch.values)
         log.info("rendering %s at %g fps onto %s", scene.name, fps, frames.key)
         period_s = 1.0 / fps
         start = time.monotonic()
@@ -85,6 +93,10 @@ def main(argv: list[str]) -> int:
                 now_s = time.monotonic()
                 ball = advance_ball(ball, min(now_s - ball_s, 0.5), robots, half_field)
                 ball_s = now_s
+            if not switch.running:   # stopped from the console: the scene goes on, unseen
+                next_frame = time.monotonic()
+                stop.wait(period_s)
+                continue
             try:
                 image = renderer.render(robots, time.monotonic() - start, ball=ball)
                 frames.put(CameraFrame(seq=frames.next_seq(), stamp_ns=stamp_ns, cam=args.cam,

@@ -7,7 +7,9 @@ link's air time (9600 baud) is never oversubscribed. A port that vanishes is
 reopened when it comes back. The bytes sent go out on ``radio/<link>/tx``, link
 statistics on ``radio/<link>/stats``. A ``control/halt`` (defence in depth behind the
 planner's) sends stop for the halted robots at once and refuses their drive commands
-until they are resumed.
+until they are resumed. ``radio/<link>/control`` (a ``SerialControl`` query) reopens the
+port with another device or baud: the new one is opened before the old is let go, so
+a port that cannot be opened is refused with the reason and the old one kept.
 """
 from __future__ import annotations
 
@@ -22,9 +24,9 @@ import numpy as np
 import serial
 
 from fieldnav.core.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
-from fieldnav.core.control import HaltState
+from fieldnav.core.control import HaltState, declare_answering_queryable, rejected
 from fieldnav.core.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
-from fieldnav.core.messages import HaltRequest, LinkStats, RadioTx, WheelCommand
+from fieldnav.core.messages import HaltRequest, LinkStats, ParamsAnswer, RadioTx, SerialControl, WheelCommand
 from fieldnav.core.topology import Rates
 from fieldnav.services.radio.packet import check_velocities
 from fieldnav.services.radio.scheduler import CMD_STALE_S, LinkScheduler
@@ -44,6 +46,7 @@ class SerialPort:
         self.handle: serial.SerialBase | None = None
         self._next_try = 0.0
         self._reported_missing = False
+        self._lock = threading.RLock()   # reopen() comes on Zenoh's thread, writes on the radio's
 
     def open(self) -> bool:
         """Tries to open the port (at most every REOPEN_PERIOD_S); says once when it cannot."""
@@ -66,23 +69,48 @@ class SerialPort:
             return False
 
     def write(self, data: bytes) -> bool:
-        if self.handle is None and not self.open():
-            return False
+        with self._lock:
+            if self.handle is None and not self.open():
+                return False
+            try:
+                self.handle.write(data)
+                return True
+            except (serial.SerialException, OSError) as exc:
+                self.log.warning("serial port %s failed (%s); reopening", self.port, exc)
+                self.close()
+                return False
+
+    def reopen(self, port: str, baud: int) -> str | None:
+        """The port on another device or at another baud; None when done, else why not (the
+        old port stays in use). The new device is opened before the old one is closed."""
+        with self._lock:
+            if port == self.port and self.handle is not None:
+                try:
+                    self.handle.baudrate = baud     # pyserial sets the line speed on the open port
+                except (serial.SerialException, OSError, ValueError) as exc:
+                    return f"{port} refuses {baud} baud ({exc}); still at {self.baud} baud"
+                self.baud = baud
+                self.log.info("serial port %s now at %d baud", port, baud)
+                return None
         try:
-            self.handle.write(data)
-            return True
-        except (serial.SerialException, OSError) as exc:
-            self.log.warning("serial port %s failed (%s); reopening", self.port, exc)
+            handle = serial.serial_for_url(port, baudrate=baud, timeout=0, write_timeout=0.5)
+        except (serial.SerialException, OSError, ValueError) as exc:
+            return f"cannot open {port} ({getattr(exc, 'strerror', None) or exc}); still on {self.port}"
+        with self._lock:
             self.close()
-            return False
+            self.handle, self.port, self.baud = handle, port, baud
+            self._reported_missing = False
+        self.log.info("serial port %s open at %d baud (switched from the console)", port, baud)
+        return None
 
     def close(self) -> None:
-        if self.handle is not None:
-            try:
-                self.handle.close()
-            except (serial.SerialException, OSError):
-                pass
-            self.handle = None
+        with self._lock:
+            if self.handle is not None:
+                try:
+                    self.handle.close()
+                except (serial.SerialException, OSError):
+                    pass
+                self.handle = None
 
 
 def halt_stop(robot_id: int, ctrl: str = "stop") -> WheelCommand:
@@ -153,6 +181,27 @@ def main(argv: list[str]) -> int:
 
         bus.subscribe(bus.keys.cmd("*"), on_command, max_age_s=CMD_STALE_S)
         bus.subscribe(bus.keys.halt(), lambda key, request: on_halt(request))
+
+        def serial_options() -> dict:
+            return {"link": args.link, "port": port.port, "baud": port.baud, "open": port.handle is not None}
+
+        def on_serial_control(request: SerialControl) -> ParamsAnswer:
+            new_port, new_baud = request.port or port.port, request.baud or port.baud
+            if (new_port, new_baud) != (port.port, port.baud):
+                try:   # the link budget at the new rate (an exit pair must still fit)
+                    LinkScheduler(robot_ids, baud=new_baud, max_hz=args.max_hz)
+                except ValueError as exc:
+                    return rejected(request.seq, bus.service, str(exc), serial_options())
+                reason = port.reopen(new_port, new_baud)
+                if reason:
+                    return rejected(request.seq, bus.service, reason, serial_options())
+                with lock:
+                    scheduler.baud = new_baud
+            return ParamsAnswer(seq=request.seq, stamp_ns=time.time_ns(), service=bus.service, applied=True,
+                                values=serial_options())
+
+        declare_answering_queryable(bus, bus.keys.radio_control(args.link), SerialControl, on_serial_control,
+                                    serial_options)
         tx = bus.publisher(bus.keys.radio_tx(args.link))
         stats = bus.publisher(bus.keys.radio_stats(args.link))
         log.info("link %s for robots %s on %s; one frame every %.1f ms at most",
