@@ -35,6 +35,7 @@ INTEGRATION: dict[str, object] = {
     "test_supervision.py": ALL,
     "test_status.py": ALL,
     "test_console.py": ALL,                       # the demo and the console in a headless Chromium
+    "test_device_control.py": ALL,                # field-emu and radio answering the operator's controls, on ptys
     "test_cli_errors.py": ALL,                    # runs fieldnav commands as subprocesses
     "test_firmware_c.py": ALL,                    # compiles and runs the C unit tests with gcc
     "test_radio_scheduler.py": {"test_live_radio_sends_exit_as_a_pair_that_ends_the_emulated_robot"},

@@ -173,6 +173,7 @@ def declare_answering_queryable(bus, key: str, request_type: type, handle: Calla
     service = getattr(bus, "service", "service")
     request_decoder = _change_decoder if request_type is ParamsChange else decoder(request_type)
     name = request_type.__name__
+    own_key = key if "*" not in key else None
 
     def on_query(query: zenoh.Query) -> None:
         try:
@@ -190,7 +191,8 @@ def declare_answering_queryable(bus, key: str, request_type: type, handle: Calla
                     except Exception as exc:  # a change must never end the service
                         log.exception("%s: handling %r failed", service, change)
                         answer = rejected(change.seq, service, f"internal error: {exc!r}", current())
-            query.reply(query.key_expr, encode(answer))
+            # On the queryable's own key: a query on `camera/*/control` learns which camera answered.
+            query.reply(own_key or query.key_expr, encode(answer))
         except Exception:  # the reply itself failed (client gone): log, keep serving
             log.exception("%s: cannot answer the query on %s", service, key)
 

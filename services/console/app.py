@@ -5,8 +5,8 @@ The WebSocket carries the live view: binary messages are JPEGs (a one-byte kind,
 camera name and a newline, then the JPEG), text messages are the state as JSON at the
 camera's rate. A slow page gets the newest frame, never a queue of old ones.
 
-Commands are small JSON POSTs under ``/api/``. Those that wait on an answer (params)
-run on worker threads; a stop is one Zenoh put, done at once on the loop.
+Commands are small JSON POSTs under ``/api/``. Those that wait on an answer (params,
+camera start/stop/source, radio port/baud) run on worker threads; a stop is one Zenoh put, done at once on the loop.
 Nothing the page sends is run as code: the navigator is chosen only among the
 registered names, parameters are checked by the planner or vision, files are served
 only by bare name from the run folder.
@@ -39,6 +39,7 @@ log = logging.getLogger("fieldnav.console")
 STATIC = Path(__file__).parent / "static"
 STATE_PERIOD_S = 0.1          # the camera's rate: the map and panels move with the frames
 TOKEN_COOKIE = "fieldnav_console_token"
+SOURCE_LENGTH_LIMIT = 1024    # characters of a camera source or serial port (messages.SourceText)
 
 
 @dataclass(eq=False)   # pages are kept in a set, by identity
@@ -113,9 +114,7 @@ def build_app(core: ConsoleCore, capture: Capture, settings: Settings) -> Starle
         return response
 
     async def info(request: Request) -> Response:
-        return JSONResponse({"navigators": list_navigators(), "links": settings.links, "fps": settings.fps,
-                             "camera_control": "not on the bus: the camera's source is chosen in the "
-                                               "topology (field-emu or camera entry) and needs a restart"})
+        return JSONResponse({"navigators": list_navigators(), "links": settings.links, "fps": settings.fps})
 
     async def state(request: Request) -> Response:
         return JSONResponse(core.snapshot() | {"recording": capture.recording()})
@@ -189,6 +188,49 @@ def build_app(core: ConsoleCore, capture: Capture, settings: Settings) -> Starle
                 core.sensor_range_mm = float(v["sensor_range_mm"])
             if isinstance(v.get("sensor_half_angle_deg"), (int, float)):
                 core.sensor_half_angle_rad = math.radians(float(v["sensor_half_angle_deg"]))
+        return JSONResponse(_answer_json(answer))
+
+    def name(data: dict, field: str) -> str:
+        value = data.get(field)
+        if not isinstance(value, str) or not value or len(value) > 64 or any(c in value for c in "/*$?#@"):
+            raise ValueError(f"{field} must be a camera or link name (no '/', no wildcards)")
+        return value
+
+    def optional(data: dict, field: str, kind: type):
+        """A field that may be absent; ``type is``: true is no baud, 1 no source."""
+        value = data.get(field)
+        if value is None:
+            return None
+        if type(value) is not kind or (kind is str and not 0 < len(value) <= SOURCE_LENGTH_LIMIT):
+            raise ValueError(f"{field} must be a {kind.__name__}" + (" of 1-1024 characters" if kind is str else ""))
+        return value
+
+    async def camera(request: Request) -> Response:
+        """Start, stop or switch a camera; the camera service's (or emulated field's) answer."""
+        try:
+            data = await body(request)
+            cam, running, source = name(data, "cam"), optional(data, "running", bool), optional(data, "source", str)
+        except ValueError as exc:
+            return _json_error(400, str(exc))
+        answer = await run_in_threadpool(core.camera, cam, running, source)
+        if answer is None:
+            return JSONResponse({"ok": False, "applied": False,
+                                 "reason": f"no camera {cam} answered: is its field-emu or camera process running?"})
+        return JSONResponse(_answer_json(answer))
+
+    async def radio(request: Request) -> Response:
+        """New serial options for a radio link; the radio's answer."""
+        try:
+            data = await body(request)
+            link, port, baud = name(data, "link"), optional(data, "port", str), optional(data, "baud", int)
+            if baud is not None and not 50 <= baud <= 4_000_000:
+                raise ValueError("baud must be 50-4000000")
+        except ValueError as exc:
+            return _json_error(400, str(exc))
+        answer = await run_in_threadpool(core.radio, link, port, baud)
+        if answer is None:
+            return JSONResponse({"ok": False, "applied": False,
+                                 "reason": f"no radio on link {link} answered: is its radio process running?"})
         return JSONResponse(_answer_json(answer))
 
     async def preview(request: Request) -> Response:
@@ -283,6 +325,8 @@ def build_app(core: ConsoleCore, capture: Capture, settings: Settings) -> Starle
         Route("/api/goal", goal, methods=["POST"]),
         Route("/api/params/{service}", params, methods=["GET", "POST"]),
         Route("/api/preview", preview, methods=["POST"]),
+        Route("/api/camera", camera, methods=["POST"]),
+        Route("/api/radio", radio, methods=["POST"]),
         Route("/api/capture/{action}", do_capture, methods=["POST"]),
         Route("/api/files", files),
         Route("/files/{name}", download),

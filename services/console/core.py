@@ -21,14 +21,16 @@ from typing import Callable
 
 import cv2
 import numpy as np
+import zenoh
 
 from fieldnav.core import control
 from fieldnav.core.bus import Bus, BusOptions
-from fieldnav.core.messages import (CameraFrame, ControllerTrace, FieldPoses, LinkStats, ParamsAnswer, RadioTx,
-                                    RobotTruth, WheelCommand, decoder)
-from fieldnav.core.topics import BY_NAME
+from fieldnav.core.keys import ALIVE
+from fieldnav.core.messages import (CameraFrame, ControllerTrace, FieldPoses, LauncherStatus, LinkStats, ParamsAnswer,
+                                    RadioTx, RobotTruth, WheelCommand, decoder)
 from fieldnav.runfolder.annotate import draw_controller_overlay
 from fieldnav.runfolder.field_to_image import FieldToImage
+from fieldnav.services.console.liveness import ProcessBoard
 from fieldnav.services.vision.colour_classes import channel_tables, classify_by_hsv
 from fieldnav.services.vision.config import COLOUR_CLASSES, ColourThreshold, load_vision_config
 
@@ -38,8 +40,14 @@ JPEG_QUALITY = 75             # ~25 kB a 640x480 frame: 10 fps is 250 kB/s per p
 PREVIEW_JPEG_QUALITY = 70
 RENDER_WAIT_S = 0.2           # the render thread checks for a stop this often
 LATENCY_WINDOW = 50           # capture->serial samples averaged per robot (5 s at 10 Hz)
-ALIVE_WINDOW_S = 2.0          # a process heard from within this is alive (topic activity)
 PARAMS_TIMEOUT_S = 2.0
+# A camera switching to a stream waits for it to answer (the camera service gives up
+# after its STREAM_OPEN_TIMEOUT_MS, 5 s); a serial port opens at once or not at all.
+CAMERA_TIMEOUT_S = 8.0
+SERIAL_TIMEOUT_S = 2.0
+CONTROL_POLL_S = 1.0          # cameras' and radios' state (running, source, port, baud) asked this often
+POLL_TIMEOUT_S = 1.0
+STATE_FRESH_S = 3.0           # a camera or radio that last answered longer ago is shown as unknown
 HALT_REPEAT_S = 1.0           # a held halt is sent again this often
 
 # False colours of the segmentation preview, BGR, by class (vision.toml's paint, brighter).
@@ -47,10 +55,6 @@ CLASS_BGR = {"rear_patch": (60, 220, 60), "front_patch": (255, 140, 40), "goal":
              "obstacle": (60, 60, 255)}
 UNCLASSIFIED_BGR = (40, 40, 40)
 _frame_decoder = decoder(CameraFrame)
-
-# Which process kind speaks on which topic: the topic table's publishers (one each here).
-ACTIVITY_TOPICS = ("frame", "poses", "cmd", "truth", "radio_stats")
-
 
 @dataclass
 class RobotView:
@@ -111,7 +115,13 @@ class ConsoleCore:
         self.stats: dict[str, LinkStats] = {}
         self.frames: dict[str, CameraFrame] = {}
         self.cams: dict[str, float] = {}           # camera -> last frame seen (monotonic)
-        self.heard: dict[str, float] = {}          # topic name -> last sample (monotonic)
+        # Processes from the liveliness tokens; cameras' and radios' state from their answers.
+        self.board = ProcessBoard(self.bus.keys.namespace)
+        self.cameras: dict[str, tuple[float, dict]] = {}   # cam -> (answered at, values)
+        self.radios: dict[str, tuple[float, dict]] = {}    # link -> (answered at, values)
+        self.bus_reachable = False
+        self._liveliness = None
+        self._poll_thread: threading.Thread | None = None
         self.frame_event = threading.Event()
         self._frame_sub = None
         self._stop = threading.Event()
@@ -142,6 +152,13 @@ class ConsoleCore:
         self.bus.subscribe(keys.truth("*"), self._on_truth)
         self.bus.subscribe(keys.radio_stats("*"), self._on_stats)
         self.bus.subscribe(keys.radio_tx("*"), self._on_tx)
+        self.bus.subscribe(keys.of("up_status", host="*"), self._on_launcher)
+        self.board.own_key = self.bus.alive_key
+        alive = f"{keys.namespace}/{ALIVE}/**" if keys.namespace else f"{ALIVE}/**"
+        # history: the tokens declared before this console came, then every change.
+        self._liveliness = self.bus.session.liveliness().declare_subscriber(alive, self._on_token, history=True)
+        self._poll_thread = threading.Thread(target=self._poll_controls, name="console-poll", daemon=True)
+        self._poll_thread.start()
         self._render_thread = threading.Thread(target=self._render_loop, name="console-render", daemon=True)
         self._render_thread.start()
         self._repeat_thread = threading.Thread(target=self._repeat_halts, name="console-halts", daemon=True)
@@ -151,10 +168,16 @@ class ConsoleCore:
     def close(self) -> None:
         self._stop.set()
         self.frame_event.set()
-        for thread in (self._render_thread, self._repeat_thread):
+        for thread in (self._render_thread, self._repeat_thread, self._poll_thread):
             if thread is not None:
                 thread.join(timeout=2.0)
         self.set_streaming(False)
+        if self._liveliness is not None:
+            try:
+                self._liveliness.undeclare()
+            except Exception:   # the session may already be closing
+                pass
+            self._liveliness = None
         self.bus.close()
 
     def set_streaming(self, on: bool) -> None:
@@ -173,8 +196,13 @@ class ConsoleCore:
 
     # -- Zenoh callbacks (Zenoh's threads: store and return) -----------------------
 
-    def _heard(self, topic: str) -> None:
-        self.heard[topic] = self.clock()
+    def _on_token(self, sample) -> None:
+        with self._lock:
+            self.board.token(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT, self.clock())
+
+    def _on_launcher(self, key: str, status: LauncherStatus) -> None:
+        with self._lock:
+            self.board.launcher(status, self.clock())
 
     def _robot(self, rid: int) -> RobotView:
         view = self.robots.get(rid)
@@ -185,13 +213,11 @@ class ConsoleCore:
     def _on_poses(self, key: str, poses: FieldPoses) -> None:
         with self._lock:
             self.poses = poses
-            self._heard("poses")
         self.on_poses_hook(poses)
 
     def _on_cmd(self, key: str, cmd: WheelCommand) -> None:
         with self._lock:
             self._robot(cmd.robot_id).cmd = cmd
-            self._heard("cmd")
 
     def _on_trace(self, key: str, trace: ControllerTrace) -> None:
         with self._lock:
@@ -201,12 +227,10 @@ class ConsoleCore:
     def _on_truth(self, key: str, truth: RobotTruth) -> None:
         with self._lock:
             self._robot(truth.robot_id).truth = truth
-            self._heard("truth")
 
     def _on_stats(self, key: str, stats: LinkStats) -> None:
         with self._lock:
             self.stats[stats.link] = stats
-            self._heard("radio_stats")
 
     def _on_tx(self, key: str, tx: RadioTx) -> None:
         if not tx.sent_ns or not tx.stamp_ns:
@@ -227,7 +251,6 @@ class ConsoleCore:
         with self._lock:
             self.frames[frame.cam] = frame
             self.cams[frame.cam] = self.clock()
-            self._heard("frame")
         self.frame_event.set()
 
     # -- the render thread --------------------------------------------------------
@@ -312,17 +335,13 @@ class ConsoleCore:
                     "latency_ms": {"median": float(np.median(lat)), "max": max(lat)} if lat else None,
                 }
             stats = {name: {f: getattr(s, f) for f in s.__struct_fields__} for name, s in self.stats.items()}
-            cams = sorted(self.cams)
+            cameras = {cam: values | {"last_frame_s": _age(now, self.cams.get(cam))}
+                       for cam, (at, values) in self.cameras.items() if now - at < STATE_FRESH_S}
+            radios = {link: values for link, (at, values) in self.radios.items() if now - at < STATE_FRESH_S}
+            cams = sorted(set(self.cams) | set(cameras))
             cam_info = {cam: {"width": f.width, "height": f.height, "mm_per_px": f.mm_per_px}
                         for cam, f in self.frames.items()}
-            heard = dict(self.heard)
-        alive = {}
-        for topic in ACTIVITY_TOPICS:
-            if topic == "frame" and not self.streaming:
-                continue    # frames are heard only while a page watches
-            role = "/".join(BY_NAME[topic].publishers)    # the camera is field-emu or camera
-            seen = heard.get(topic)
-            alive[role] = seen is not None and now - seen < ALIVE_WINDOW_S
+            processes = self.board.snapshot(now)
         field_map = None
         if poses is not None:
             field_map = {
@@ -333,9 +352,9 @@ class ConsoleCore:
                                "contour": o.contour_mm[::max(1, len(o.contour_mm) // 40)]} for o in poses.obstacles],
                 "seq": poses.seq,
             }
-        return {"robots": robots, "links": stats, "cams": cams, "cam_info": cam_info, "alive": alive,
-                "field": field_map, "mm_per_px": poses.mm_per_px if poses else 0.0,
-                "bus": True, "streaming": self.streaming}
+        return {"robots": robots, "links": stats, "cams": cams, "cam_info": cam_info, "processes": processes,
+                "cameras": cameras, "radios": radios, "field": field_map,
+                "mm_per_px": poses.mm_per_px if poses else 0.0, "bus": self.bus_reachable, "streaming": self.streaming}
 
     # -- what the operator sends (control.py, the control plane's client) ----------
 
@@ -374,8 +393,55 @@ class ConsoleCore:
         key = self.bus.keys.params() if service == "planner" else self.bus.keys.vision_params()
         return control.ask_params(self.bus, key, values, timeout_s=PARAMS_TIMEOUT_S)
 
+    def camera(self, cam: str, running: bool | None = None, source: str | None = None) -> ParamsAnswer | None:
+        """Start, stop or switch one camera (blocks up to CAMERA_TIMEOUT_S: call it off the loop)."""
+        answer = control.ask(self.bus, self.bus.keys.camera_control(cam), control.camera_control(running, source),
+                             timeout_s=CAMERA_TIMEOUT_S)
+        if answer is not None:
+            with self._lock:
+                self.cameras[cam] = (self.clock(), answer.values | {"service": answer.service})
+        return answer
+
+    def radio(self, link: str, port: str | None = None, baud: int | None = None) -> ParamsAnswer | None:
+        """New serial options for one radio (blocks up to SERIAL_TIMEOUT_S)."""
+        answer = control.ask(self.bus, self.bus.keys.radio_control(link), control.serial_control(port, baud),
+                             timeout_s=SERIAL_TIMEOUT_S)
+        if answer is not None:
+            with self._lock:
+                self.radios[link] = (self.clock(), dict(answer.values))
+        return answer
+
+    def _poll_controls(self) -> None:
+        """Every camera's and radio's state, asked on the wildcard keys; the bus's reachability."""
+        keys = self.bus.keys
+        while not self._stop.is_set():
+            try:
+                info = self.bus.session.info
+                self.bus_reachable = bool(info.routers_zid() or info.peers_zid())
+                cameras = control.ask_all(self.bus, keys.camera_control("*"), control.camera_control(),
+                                          timeout_s=POLL_TIMEOUT_S)
+                radios = control.ask_all(self.bus, keys.radio_control("*"), control.serial_control(),
+                                         timeout_s=POLL_TIMEOUT_S)
+            except Exception:   # the session is closing, or the router is gone for a moment
+                log.debug("polling the cameras and radios failed", exc_info=True)
+                self.bus_reachable = False
+            else:
+                now = self.clock()
+                with self._lock:
+                    for answer in cameras:
+                        if isinstance(answer.values.get("cam"), str):
+                            self.cameras[answer.values["cam"]] = (now, answer.values | {"service": answer.service})
+                    for answer in radios:
+                        if isinstance(answer.values.get("link"), str):
+                            self.radios[answer.values["link"]] = (now, dict(answer.values))
+            self._stop.wait(CONTROL_POLL_S)
+
 
 _TRACE_NUMBERS = tuple(f for f in ControllerTrace.__struct_fields__ if f not in ("seq", "stamp_ns", "robot_id", "variant", "obs_point_mm"))
+
+
+def _age(now: float, then: float | None) -> float | None:
+    return None if then is None else round(now - then, 2)
 
 
 def _finite(value):

@@ -85,8 +85,10 @@ function onBinary(bytes) {
 function onState(state) {
   app.state = state;
   const now = performance.now() / 1000;
-  updateAlive(state);
+  setConn(state.bus, state.bus ? "bus: connected" : "bus: no router reachable");
+  updateProcesses(state.processes);
   updateCams(state.cams);
+  updateCamera(state);
   for (const [id, robot] of Object.entries(state.robots)) record(id, robot, now);
   if (state.field) {
     for (const r of state.field.robots) {
@@ -102,14 +104,42 @@ function onState(state) {
   drawMap(state, now);
 }
 
-function updateAlive(state) {
-  const box = $("alive");
-  const parts = Object.entries(state.alive).map(([role, up]) =>
-      `<span class="badge ${up ? "ok" : "bad"}" data-role="${role}">${role} ${up ? "alive" : "silent"}</span>`);
-  const html = parts.join("");
+// Each process as its liveliness token says: alive while its session is open, down once it is gone.
+function updateProcesses(processes) {
+  const box = $("processes");
+  const html = processes.map((p) => {
+    const detail = `${p.role} on ${p.host}, pid ${p.pid}` + (p.restarts ? `, ${p.restarts} restarts` : "") +
+                   (p.last_error ? `, last error: ${p.last_error}` : "");
+    return `<span class="badge ${p.alive ? "ok" : "bad"}" data-process="${esc(p.label)}" data-alive="${p.alive}"
+      title="${esc(detail)}">${esc(p.label)} ${p.alive ? "alive" : "down"}</span>`;
+  }).join("");
   if (box.innerHTML !== html) box.innerHTML = html;
 }
 
+function esc(text) {
+  return String(text).replace(/[&<>"']/g, (c) => ({"&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;"}[c]));
+}
+
+// The camera's state as its service answers it; the live view says when it is stopped.
+const NO_FRAMES_S = 2;
+function updateCamera(state) {
+  const cam = app.cam, st = (state.cameras || {})[cam];
+  const status = $("camera-status"), overlay = $("live-overlay");
+  let message = "";
+  if (st) {
+    status.textContent = `camera ${cam}: ${st.running ? "running" : "stopped"}, source ${st.source} (${st.service})`;
+    status.dataset.running = String(st.running);
+    if (!st.running) message = "camera stopped";
+  } else {
+    status.textContent = cam ? `camera ${cam}: no answer` : "no camera answers";
+    status.dataset.running = "";
+  }
+  if (!message && st && state.streaming && (st.last_frame_s === null || st.last_frame_s > NO_FRAMES_S)) {
+    message = `no frames from ${cam}`;
+  }
+  overlay.textContent = message;
+  overlay.hidden = !message;
+}
 function updateCams(cams) {
   const select = $("cam-select");
   const have = Array.from(select.options).map((o) => o.value).join(",");
@@ -225,18 +255,59 @@ function plot(canvas, h, series, now) {
   });
 }
 
+// One row per link, made once: the port and baud inputs keep what the operator types
+// until Apply; otherwise they show what the radio says is in force.
+function linkRow(name) {
+  let row = $(`link-${name}`);
+  if (row) return row;
+  row = document.createElement("tr");
+  row.id = `link-${name}`;
+  row.innerHTML = `<td>${esc(name)}</td>
+    <td><input class="port" data-field="port" aria-label="serial port of ${esc(name)}"></td>
+    <td><input data-field="baud" type="number" min="50" step="1" aria-label="baud of ${esc(name)}"></td>
+    <td><button type="button">Apply ${esc(name)}</button></td>
+    <td data-stat="open"></td><td data-stat="fps"></td><td data-stat="bps"></td><td data-stat="dropped"></td>
+    <td data-stat="p50"></td>`;
+  for (const input of row.querySelectorAll("input")) input.oninput = () => { input.dataset.dirty = "1"; };
+  row.querySelector("button").onclick = () => applySerial(name, row);
+  const rows = [...$("links").tBodies[0].rows, row].sort((a, b) => a.id.localeCompare(b.id));
+  $("links").tBodies[0].append(...rows);
+  return row;
+}
+
 function updateLinks(links) {
-  const info = (app.info && app.info.links) || {};
-  const names = new Set([...Object.keys(info), ...Object.keys(links)]);
-  const rows = [...names].sort().map((name) => {
-    const s = links[name] || {}, o = info[name] || {};
-    return `<tr><td>${name}</td><td>${o.port || "?"}</td><td>${o.baud || "?"}</td>
-      <td>${s.port_open === undefined ? "–" : (s.port_open ? "yes" : "NO")}</td><td>${fmt(s.frames_per_s, 1)}</td>
-      <td>${fmt(s.bytes_per_s)}</td><td>${fmt(s.commands_dropped)}</td><td>${fmt(s.latency_ms_p50, 1)}</td></tr>`;
-  });
-  const body = $("links").tBodies[0];
-  const html = rows.join("");
-  if (body.innerHTML !== html) body.innerHTML = html;
+  const info = (app.info && app.info.links) || {}, radios = (app.state && app.state.radios) || {};
+  const names = new Set([...Object.keys(info), ...Object.keys(links), ...Object.keys(radios)]);
+  for (const name of names) {
+    const row = linkRow(name), s = links[name] || {}, r = radios[name] || info[name] || {};
+    for (const input of row.querySelectorAll("input")) {
+      const value = r[input.dataset.field];
+      if (input.dataset.dirty !== "1" && document.activeElement !== input && value !== undefined) input.value = value;
+    }
+    const open = radios[name] ? radios[name].open : s.port_open;
+    const stats = {open: open === undefined ? "–" : (open ? "yes" : "NO"), fps: fmt(s.frames_per_s, 1),
+                   bps: fmt(s.bytes_per_s), dropped: fmt(s.commands_dropped), p50: fmt(s.latency_ms_p50, 1)};
+    for (const [k, v] of Object.entries(stats)) {
+      const cell = row.querySelector(`[data-stat="${k}"]`);
+      if (cell.textContent !== v) cell.textContent = v;
+    }
+  }
+}
+
+async function applySerial(name, row) {
+  const port = row.querySelector('[data-field="port"]').value.trim();
+  const baud = Number(row.querySelector('[data-field="baud"]').value);
+  const body = {link: name};
+  if (port) body.port = port;
+  if (Number.isInteger(baud) && baud > 0) body.baud = baud;
+  const answer = await post("/api/radio", body);
+  const v = answer.values || {};
+  show($("radio-answer"), answer.applied, answer.applied ? `${name}: applied: ${v.port} at ${v.baud} baud`
+                                                         : `${name}: rejected: ${answer.reason}`);
+  for (const input of row.querySelectorAll("input")) {
+    input.dataset.dirty = "";
+    if (v[input.dataset.field] !== undefined) input.value = v[input.dataset.field];
+  }
 }
 
 function updateRecording(recording) {
@@ -327,6 +398,35 @@ $("cam-select").onchange = (event) => {
 $("view-toggle").onclick = () => {
   app.viewPaused = !app.viewPaused;
   $("view-toggle").textContent = app.viewPaused ? "Resume view" : "Pause view";
+};
+
+// Camera: start, stop, source
+async function cameraControl(body, what) {
+  if (!app.cam) { show($("camera-answer"), false, "no camera to control"); return; }
+  const answer = await post("/api/camera", Object.assign({cam: app.cam}, body));
+  show($("camera-answer"), answer.applied, answer.applied ? `${what}: applied` : `${what}: rejected: ${answer.reason}`);
+  if (answer.values && app.state) {
+    app.state.cameras = app.state.cameras || {};
+    app.state.cameras[app.cam] = Object.assign({last_frame_s: 0}, app.state.cameras[app.cam] || {}, answer.values,
+                                               {service: answer.service});
+    updateCamera(app.state);
+  }
+}
+$("camera-stop").onclick = () => cameraControl({running: false}, "stop camera");
+$("camera-start").onclick = () => cameraControl({running: true}, "start camera");
+$("source-kind").onchange = () => {
+  const kind = $("source-kind").value;
+  $("source-value").hidden = kind === "emulated";
+  $("source-value").placeholder = {device: "0", file: "/path/to/clip.avi", url: "rtsp://host/stream"}[kind] || "";
+};
+$("source-kind").onchange();
+$("source-apply").onclick = () => {
+  const kind = $("source-kind").value, value = $("source-value").value.trim();
+  if (kind === "emulated") return cameraControl({source: "emulated"}, "source emulated");
+  if (!value) return show($("camera-answer"), false, `give the ${$("source-kind").selectedOptions[0].text}`);
+  if (kind === "device" && !/^\d+$/.test(value)) return show($("camera-answer"), false, "a device index is a number: 0, 1, …");
+  if (kind === "url" && !/^[a-z][a-z0-9+.-]*:\/\//i.test(value)) return show($("camera-answer"), false, "a stream URL: rtsp://…, http://…");
+  return cameraControl({source: value}, `source ${value}`);
 };
 
 $("navigator-apply").onclick = async () => {
@@ -437,7 +537,6 @@ async function start() {
   const response = await fetch("/api/info");
   app.info = await response.json();
   $("navigator").innerHTML = app.info.navigators.map((n) => `<option value="${n}">${n}</option>`).join("");
-  $("camera-note").textContent = `Camera source and start/stop: ${app.info.camera_control}.`;
   refreshFiles();
   connect();
   const planner = await (await fetch("/api/params/planner")).json();
