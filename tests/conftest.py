@@ -40,7 +40,10 @@ INTEGRATION: dict[str, object] = {
     "test_firmware_c.py": ALL,                    # compiles and runs the C unit tests with gcc
     "test_radio_scheduler.py": {"test_live_radio_sends_exit_as_a_pair_that_ends_the_emulated_robot"},
     "test_bus.py": {"test_good_messages_arrive_and_bad_ones_are_counted", "test_session_closes_without_hanging"},
-    "test_camera_service.py": {"test_camera_service_publishes_the_file_and_survives_its_end"},
+    "test_camera_service.py": {"test_camera_service_plays_a_file_once_at_its_rate_and_ends_with_end_of_file",
+                               "test_camera_service_loops_a_file_with_loop",
+                               "test_camera_service_is_stopped_started_and_switched_from_the_bus",
+                               "test_a_missing_file_is_named_at_start"},
     "test_planner_service.py": {"test_planner_follows_poses_and_takes_parameter_changes_live"},
     "test_vision_calibration.py": {
         "test_vision_service_reloads_a_changed_config_and_keeps_the_old_one_on_a_broken_file"},
