@@ -1,23 +1,33 @@
 """The operator console in a real headless Chromium (Playwright) against the live demo.
 
 The demo topology runs with the launcher on a free router port, its console on a free
-HTTP port (demo.toml asks for port 0; the console writes its URL to its run folder).
-The test watches the emulated robot's ground truth on the bus itself, so what it
-asserts is what the robot did, not what the page says.
+HTTP port (demo.toml asks for port 0; the console writes its URL to its run folder),
+and one more camera, ``cam1``: the camera service playing a small video file written
+here, looped. The test watches the emulated robot's ground truth, the frames and the
+radio's bytes on the bus and the ptys itself, so what it asserts is what the system
+did, not only what the page says.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import pty
 import shutil
+import signal
+import threading
 import time
+import tty
 from pathlib import Path
 
+import cv2
+import numpy as np
 import pytest
 
 from fieldnav.apps.launcher import Launcher
 from fieldnav.core.bus import Bus, BusOptions, Latest
 from fieldnav.core.messages import RobotTruth, WheelCommand
+from fieldnav.core.processes import pty_path
 from fieldnav.core.topology import load_topology
 from helpers import wait_until as _wait
 
@@ -27,6 +37,7 @@ CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networki
                  "--disable-sync", "--no-first-run"]
 STILL_MM_S = 5.0          # the issue's "still": both measured wheel speeds below this
 ROBOT = 1
+VIDEO_SIZE, OTHER_VIDEO_SIZE = (80, 60), (32, 24)    # the real camera's file, and the one switched to
 
 
 def _browser_or_skip():
@@ -81,12 +92,52 @@ class System:
         return (-650.0, 450.0) if t.x_mm > 0 else (650.0, 450.0)
 
 
+class FrameCounter:
+    """Counts one camera's frames on the bus without decoding them."""
+
+    def __init__(self, bus: Bus, cam: str) -> None:
+        self.count = 0
+        self._lock = threading.Lock()
+        self._sub = bus.session.declare_subscriber(bus.keys.frame(cam), self._on_sample)
+
+    def _on_sample(self, sample) -> None:
+        with self._lock:
+            self.count += 1
+
+    def during(self, seconds: float) -> int:
+        before = self.count
+        time.sleep(seconds)
+        return self.count - before
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+
+def write_video(path: Path, size, level: int, fps: float = 10.0, frames: int = 20) -> Path:
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, size)
+    assert writer.isOpened()
+    for i in range(frames):
+        writer.write(np.full((size[1], size[0], 3), (level + 5 * i) % 256, np.uint8))
+    writer.release()
+    return path
+
+
+def demo_with_a_real_camera(folder: Path, video: Path) -> Path:
+    """deploy/demo.toml and a camera process (cam1) looping a video file."""
+    text = (REPO / "deploy" / "demo.toml").read_text().replace('"../scenes/', f'"{REPO}/scenes/')
+    text += f'\n[[processes]]\nservice = "camera"\ncam = "cam1"\nsource = "{video}"\nloop = true\n'
+    path = folder / "demo-two-cameras.toml"
+    path.write_text(text)
+    return path
+
+
 @pytest.fixture(scope="module")
 def system(tmp_path_factory, free_port):
     sync_playwright, chromium = _browser_or_skip()
 
     run_dir = tmp_path_factory.mktemp("console-run")
-    topology = dataclasses.replace(load_topology(REPO / "deploy" / "demo.toml"),
+    video = write_video(run_dir / "field.avi", VIDEO_SIZE, 60)
+    topology = dataclasses.replace(load_topology(demo_with_a_real_camera(run_dir, video)),
                                    router=f"tcp/127.0.0.1:{free_port()}")
     url_file = run_dir / "console" / "console.url"
     with Launcher(topology, run_dir, echo=False) as launcher, \
@@ -100,6 +151,7 @@ def system(tmp_path_factory, free_port):
             page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
             page.on("pageerror", lambda e: errors.append(str(e)))
             system = System(launcher, bus, page, run_dir / "console", errors)
+            system.launch_dir, system.video = run_dir, video
             page.goto(url_file.read_text().strip())
             assert _wait(system.driving, 40.0, 0.05), "the robot never started driving"
             yield system
@@ -174,6 +226,7 @@ def test_valid_parameter_changes_the_commanded_wheel_speeds(system):
         "the planner never commanded full speed before the change"
     field = _planner_dialog(page)
     field.fill("50")
+    system.api_goal(*system.far_goal())    # a loaded machine may be slow to fill the field: not at the goal yet
     page.locator("#planner-apply").click()
     page.wait_for_function("document.getElementById('planner-answer').textContent.startsWith('applied')",
                            timeout=5000)
@@ -230,4 +283,175 @@ def test_each_capture_produces_its_file(system):
     response = page.request.get(page.url.split("?")[0] + f"files/{snapshot}")
     assert response.ok and response.body()[:8] == b"\x89PNG\r\n\x1a\n"
     assert page.request.get(page.url.split("?")[0] + "files/..%2Fconsole.url").status == 404
+    assert system.errors == []
+
+
+# --- the camera, the radio's serial port and the processes' state, from the page ----------
+
+def _close_dialogs(page) -> None:
+    """A dialog an earlier failed test left open would catch every click."""
+    page.evaluate("document.querySelectorAll('dialog[open]').forEach(d => d.close())")
+
+
+def _camera_answer(page, text: str) -> str:
+    page.wait_for_function(f"document.getElementById('camera-answer').textContent.includes({text!r})", timeout=15000)
+    answer = page.locator("#camera-answer").inner_text()
+    page.locator("#camera-answer").evaluate("e => e.textContent = ''")
+    return answer
+
+
+def _use_source(page, kind: str, value: str = "") -> None:
+    page.locator("#source-kind").select_option(kind)
+    if kind != "emulated":
+        page.locator("#source-value").fill(value)
+    page.get_by_role("button", name="Use source").click()
+
+
+def test_the_camera_stops_and_starts_from_the_page(system):
+    page, frames = system.page, FrameCounter(system.bus, "cam0")
+    _close_dialogs(page)
+    try:
+        assert page.locator("#cam-select").input_value() == "cam0"
+        page.wait_for_function("document.getElementById('camera-status').textContent.includes('running')",
+                               timeout=10000)
+        page.get_by_role("button", name="Stop camera").click()
+        assert "stop camera: applied" in _camera_answer(page, "stop camera")
+        page.wait_for_function("!document.getElementById('live-overlay').hidden", timeout=5000)
+        assert page.locator("#live-overlay").inner_text() == "camera stopped"
+        assert "stopped, source emulated" in page.locator("#camera-status").inner_text()
+        time.sleep(0.3)                          # a frame already under way
+        assert frames.during(1.5) == 0, "the emulated camera went on publishing after Stop camera"
+        shown = int(page.locator("#live").get_attribute("data-frames"))
+        page.get_by_role("button", name="Start camera").click()
+        assert "start camera: applied" in _camera_answer(page, "start camera")
+        page.wait_for_function("document.getElementById('live-overlay').hidden", timeout=5000)
+        page.wait_for_function(f"Number(document.getElementById('live').dataset.frames) > {shown + 3}", timeout=10000)
+        assert frames.during(1.0) > 0
+        system.api_goal(*system.far_goal())      # the last test may have left it at its goal
+        assert _wait(system.driving, 20.0), "the robot did not drive on once the camera was back"
+    finally:
+        frames.close()
+    assert system.errors == []
+
+
+def test_the_camera_source_is_chosen_from_the_page_and_refusals_give_the_reason(system, tmp_path):
+    page = system.page
+    _close_dialogs(page)
+    # The emulated field renders its scene only, and says so.
+    _use_source(page, "device", "7")
+    answer = _camera_answer(page, "source 7")
+    assert "rejected" in answer and "emulated field" in answer and "camera process" in answer
+    # The real camera (cam1, the camera service) opens what it is given, or says why not.
+    page.locator("#cam-select").select_option("cam1")
+    page.wait_for_function("document.getElementById('live').naturalWidth === %d" % VIDEO_SIZE[0], timeout=15000)
+    page.wait_for_function("document.getElementById('camera-status').textContent.includes('(camera)')",
+                           timeout=10000)
+    missing = tmp_path / "not-here.avi"
+    _use_source(page, "file", str(missing))
+    assert f"rejected: file not found: {missing}" in _camera_answer(page, "not-here.avi")
+    _use_source(page, "device", "7")
+    assert "rejected: no such device 7" in _camera_answer(page, "source 7")
+    other = write_video(tmp_path / "other.avi", OTHER_VIDEO_SIZE, 200)
+    _use_source(page, "file", str(other))
+    assert "applied" in _camera_answer(page, "other.avi")
+    # The live view shows the new source's frames, the status its name.
+    page.wait_for_function("document.getElementById('live').naturalWidth === %d" % OTHER_VIDEO_SIZE[0],
+                           timeout=15000)
+    assert str(other) in page.locator("#camera-status").inner_text()
+    page.get_by_role("button", name="Stop camera").click()
+    assert "applied" in _camera_answer(page, "stop camera")
+    page.wait_for_function("document.getElementById('live-overlay').textContent === 'camera stopped'", timeout=5000)
+    page.get_by_role("button", name="Start camera").click()
+    assert "applied" in _camera_answer(page, "start camera")
+    page.locator("#cam-select").select_option("cam0")
+    page.wait_for_function("document.getElementById('live').naturalWidth === 640", timeout=15000)
+    assert system.errors == []
+
+
+def _frames_ok(system) -> int:
+    t = system.truth()
+    return t.link_frames_ok if t else 0
+
+
+def _radio_answer(page, text: str) -> str:
+    page.wait_for_function(f"document.getElementById('radio-answer').textContent.includes({text!r})", timeout=10000)
+    answer = page.locator("#radio-answer").inner_text()
+    page.locator("#radio-answer").evaluate("e => e.textContent = ''")
+    return answer
+
+
+def _serial(page, port: str | None = None, baud: int | None = None) -> None:
+    row = page.locator("#link-radio0")
+    if port is not None:
+        row.get_by_label("serial port of radio0").fill(port)
+    if baud is not None:
+        row.get_by_label("baud of radio0").fill(str(baud))
+    row.get_by_role("button", name="Apply radio0").click()
+
+
+def test_serial_port_options_of_the_radio_change_live_from_the_page(system, tmp_path):
+    page = system.page
+    _close_dialogs(page)
+    robot_port = str(pty_path(system.launch_dir, "radio0"))
+    port_field = page.locator("#link-radio0").get_by_label("serial port of radio0")
+    page.wait_for_function(f"document.querySelector('#link-radio0 [data-field=port]').value === {robot_port!r}",
+                           timeout=10000)
+    assert page.locator("#link-radio0").get_by_label("baud of radio0").input_value() == "9600"
+    # A port that is not there: refused, the robot's port kept (its firmware goes on taking frames).
+    _serial(page, port="/dev/ttyFIELDNAV9")
+    answer = _radio_answer(page, "radio0:")
+    assert "rejected" in answer and "cannot open /dev/ttyFIELDNAV9" in answer and f"still on {robot_port}" in answer
+    assert port_field.input_value() == robot_port
+    before = _frames_ok(system)
+    assert _wait(lambda: _frames_ok(system) > before + 5, 5.0), "the robot lost its radio after a refused port"
+    # Another baud on the same port: set on the open port.
+    _serial(page, baud=19200)
+    assert f"applied: {robot_port} at 19200 baud" in _radio_answer(page, "radio0:")
+    # Another port: a pty of the test's own. The bytes go there; the robot hears nothing more.
+    master, slave = pty.openpty()
+    tty.setraw(slave)
+    os.set_blocking(master, False)
+    spare = tmp_path / "spare.pty"
+    spare.symlink_to(os.ttyname(slave))
+    try:
+        _serial(page, port=str(spare), baud=9600)
+        assert f"applied: {spare} at 9600 baud" in _radio_answer(page, "radio0:")
+        received = bytearray()
+
+        def read_spare():
+            try:
+                received.extend(os.read(master, 65536))
+            except BlockingIOError:
+                pass
+            return len(received) >= 64
+        assert _wait(read_spare, 10.0, 0.02), "the radio's frames never reached the new port"
+        assert received.count(b"\xff\x01") >= 2     # preamble 0xFF, start byte 0x01 (firmware/PROTOCOL.md)
+        time.sleep(0.5)
+        stalled = _frames_ok(system)
+        time.sleep(1.0)
+        assert _frames_ok(system) == stalled, "frames still reached the robot's port after the switch"
+        # Back to the robot's port: it drives again.
+        _serial(page, port=robot_port)
+        assert f"applied: {robot_port} at 9600 baud" in _radio_answer(page, "radio0:")
+        assert _wait(lambda: _frames_ok(system) > stalled + 5, 10.0), "the robot got no frames after switching back"
+    finally:
+        os.close(master)
+        os.close(slave)
+    assert system.errors == []
+
+
+def test_killing_a_process_turns_it_down_on_the_page(system):
+    """Last in this file: the planner stays down (the test's launcher does not restart it)."""
+    page = system.page
+    badge = lambda label: page.locator(f'#processes [data-process="{label}"]')
+    for label in ("planner", "vision:cam0", "radio:radio0", "field-emu:cam0", "robot-emu:radio0", "camera:cam1"):
+        badge(label).wait_for(timeout=10000)
+        assert badge(label).get_attribute("data-alive") == "true", label
+    assert badge("planner").inner_text() == "planner alive"
+    planner = next(c for c in system.launcher.children if c.process.service == "planner")
+    os.kill(planner.popen.pid, signal.SIGKILL)
+    page.wait_for_function("document.querySelector('#processes [data-process=\"planner\"]')"
+                           ".dataset.alive === 'false'", timeout=10000)
+    assert badge("planner").inner_text() == "planner down"
+    assert badge("vision:cam0").get_attribute("data-alive") == "true"
     assert system.errors == []

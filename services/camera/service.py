@@ -131,7 +131,7 @@ class CameraSource:
                 self._fail(f"camera source {self.source!r}: cannot open; retrying every {self.retry_s:g} s")
                 return None
             self._install(capture)
-            self.log.info("camera source %r: open", self.source)
+            (self.log.info if self.passes == 0 else self.log.debug)("camera source %r: open", self.source)
         ok, frame = self._capture.read()
         if not ok or frame is None:
             self._capture.release()
