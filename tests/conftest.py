@@ -64,6 +64,7 @@ INTEGRATION: dict[str, object] = {
                          "test_a_stolen_certificate_with_another_role_s_password_is_nobody",
                          "test_a_role_hears_only_what_the_table_lets_it_subscribe",
                          "test_only_the_operator_s_params_query_is_answered",
+                         "test_only_the_operator_starts_stops_and_switches_devices",
                          "test_secured_demo_reaches_the_goal_while_vision_s_credentials_try_to_drive"},
     "test_netns.py": ALL,
     "test_records.py": {"test_a_file_that_is_not_a_recording_is_named", "test_a_live_recording_has_every_channel_at_its_rate",

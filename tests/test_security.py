@@ -24,8 +24,9 @@ from fieldnav.apps.keys import init_keys
 from fieldnav.apps.launcher import endpoint_host_port, wait_for_port
 from fieldnav.core.access import ROLES, Credentials, acl_config
 from fieldnav.core.bus import Bus, BusOptions, zenoh_config
-from fieldnav.core.messages import (FieldPoses, GoalRequest, HaltRequest, ParamsAnswer, RobotTruth, WheelCommand,
-                                    CameraFrame, encode)
+from fieldnav.core.control import declare_answering_queryable
+from fieldnav.core.messages import (CameraControl, CameraFrame, FieldPoses, GoalRequest, HaltRequest, ParamsAnswer,
+                                    RobotTruth, SerialControl, WheelCommand, encode)
 from fieldnav.core.processes import command_line
 from fieldnav.core.topics import TOPICS
 from fieldnav.core.topology import TopologyError, load_topology
@@ -258,6 +259,39 @@ def test_only_the_operator_s_params_query_is_answered(secured_router, keys):
             assert replies("operator") == 1
         finally:
             queryable.undeclare()
+
+
+DEVICE_QUERIES = [("camera/cam0/control", "camera/*/control", "field-emu", CameraControl),
+                  ("camera/cam0/control", "camera/*/control", "camera", CameraControl),
+                  ("radio/radio0/control", "radio/*/control", "radio", SerialControl)]
+
+
+@pytest.mark.parametrize("key, every, answerer, request_type", DEVICE_QUERIES,
+                         ids=[f"{q[2]}:{q[0]}" for q in DEVICE_QUERIES])
+def test_only_the_operator_starts_stops_and_switches_devices(secured_router, keys, key, every, answerer,
+                                                           request_type):
+    """The console's device queries through the router's rules: the operator's is answered, on the
+    device's own key even when asked on the wildcard (the console's poll), nobody else's arrives."""
+    asked: list[str] = []
+
+    def handle(request):
+        asked.append(type(request).__name__)
+        return ParamsAnswer(seq=request.seq, stamp_ns=_stamp(), service=answerer, applied=True)
+
+    def replies(role: str, on: str) -> list[str]:
+        with Bus(role, _options(secured_router, role, keys)) as asker:
+            request = request_type(seq=1, stamp_ns=_stamp())
+            return [str(r.ok.key_expr) for r in asker.session.get(on, payload=encode(request), timeout=1.5)
+                    if r.ok is not None]
+
+    with Bus(answerer, _options(secured_router, answerer, keys)) as device:
+        declare_answering_queryable(device, key, request_type, handle)
+        time.sleep(0.3)
+        assert [replies(role, key) for role in ("vision", "planner", "observer")] == [[], [], []]
+        assert asked == []
+        assert replies("operator", key) == [key]
+        assert replies("operator", every) == [key]
+        assert asked == [request_type.__name__] * 2
 
 
 # --- the secured demo, with an intruder holding vision's credentials (integration) ---
