@@ -5,6 +5,10 @@ the web server's event loop: callbacks only store the newest message under a loc
 and the render thread hands finished JPEGs to the loop through the ``on_frame``
 callback the web side gives (which uses ``loop.call_soon_threadsafe``).
 
+Which processes are alive comes from the liveliness tokens (liveness.py); the cameras'
+and radios' state (running, source, port, baud) from their answers to an empty
+control query, asked every CONTROL_POLL_S on the wildcard keys, and to each change.
+
 Camera frames are heavy (640x480x3 bytes at 10 fps); the console subscribes to them
 only while a page is watching, so a console nobody looks at costs the loop almost
 nothing (``fieldnav bench console`` measures both).

@@ -5,7 +5,9 @@
 Serves the page on loopback by default; binding any other address needs ``--token``
 (the page is then opened with ``?token=...``). Camera view with the controller's
 overlay, the field map, each robot's panel and plots, Stop/Resume, goals by clicking
-the map, the navigator, the planner's and vision's parameters, captures to files.
+the map, the navigator, the planner's and vision's parameters, captures to files; the
+cameras' start, stop and source and each radio's serial port and baud (queries the
+devices answer); which processes are alive, from their liveliness tokens.
 """
 from __future__ import annotations
 
@@ -62,7 +64,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--token", help="required on every request; needed to bind other than loopback")
     parser.add_argument("--run-dir", default="console-run", help="capture files go here (default ./console-run)")
     parser.add_argument("--link", type=parse_link, action="append", default=[], metavar="NAME=PORT@BAUD",
-                        help="a radio link's serial options, to show (repeatable; the launcher passes them)")
+                        help="a radio link's serial options, shown until its radio answers "
+                             "(repeatable; the launcher passes them)")
     parser.add_argument("--fps", type=float, default=10.0, help="the camera's rate, for movies (default 10)")
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
