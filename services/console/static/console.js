@@ -144,7 +144,7 @@ function updateCams(cams) {
   const select = $("cam-select");
   const have = Array.from(select.options).map((o) => o.value).join(",");
   if (have !== cams.join(",")) {
-    select.innerHTML = cams.map((c) => `<option value="${c}">${c}</option>`).join("");
+    select.innerHTML = cams.map((c) => `<option value="${esc(c)}">${esc(c)}</option>`).join("");
     if (app.cam && cams.includes(app.cam)) select.value = app.cam;
     else if (cams.length) { app.cam = cams[0]; select.value = cams[0]; }
   }
@@ -207,7 +207,7 @@ function updateRobots(state, now) {
     st.textContent = r.halted ? "HALTED" : (r.mode || "");
     st.className = "state" + (r.halted ? " halted" : "");
     const rows = [
-      ["mode", r.mode || "–"], ["link", r.link || "–"],
+      ["mode", esc(r.mode || "–")], ["link", esc(r.link || "–")],
       ["cmd VL / VR", `${fmt(r.cmd && r.cmd.vl)} / ${fmt(r.cmd && r.cmd.vr)} mm/s`],
       ["meas VL / VR", `${fmt(t.vl)} / ${fmt(t.vr)} mm/s`],
       ["V ref", `${fmt(trace.v_mm_s)} mm/s`], ["θ ref", `${fmt(deg(trace.theta_ref_rad))}°`],
