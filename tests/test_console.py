@@ -455,3 +455,15 @@ def test_killing_a_process_turns_it_down_on_the_page(system):
     assert badge("planner").inner_text() == "planner down"
     assert badge("vision:cam0").get_attribute("data-alive") == "true"
     assert system.errors == []
+
+
+def test_a_lost_router_is_shown_on_the_page(system):
+    """After the planner's: the bus goes away under the console, and the page says so."""
+    page = system.page
+    assert page.locator("#conn").inner_text() == "bus: connected"
+    router = next(c for c in system.launcher.children if c.process.service == "router")
+    os.kill(router.popen.pid, signal.SIGKILL)
+    page.wait_for_function("document.getElementById('conn').textContent === 'bus: no router reachable'",
+                           timeout=15000)
+    assert "bad" in page.locator("#conn").get_attribute("class")
+    assert system.errors == []
