@@ -161,6 +161,7 @@ class ConsoleCore:
         alive = f"{keys.namespace}/{ALIVE}/**" if keys.namespace else f"{ALIVE}/**"
         # history: the tokens declared before this console came, then every change.
         self._liveliness = self.bus.session.liveliness().declare_subscriber(alive, self._on_token, history=True)
+        self.bus_reachable = self._reachable()
         self._poll_thread = threading.Thread(target=self._poll_controls, name="console-poll", daemon=True)
         self._poll_thread.start()
         self._render_thread = threading.Thread(target=self._render_loop, name="console-render", daemon=True)
@@ -415,13 +416,17 @@ class ConsoleCore:
                 self.radios[link] = (self.clock(), dict(answer.values))
         return answer
 
+    def _reachable(self) -> bool:
+        """Whether this session reaches a router or a peer: the rest of the system, if any."""
+        info = self.bus.session.info
+        return bool(info.routers_zid() or info.peers_zid())
+
     def _poll_controls(self) -> None:
         """Every camera's and radio's state, asked on the wildcard keys; the bus's reachability."""
         keys = self.bus.keys
         while not self._stop.is_set():
             try:
-                info = self.bus.session.info
-                self.bus_reachable = bool(info.routers_zid() or info.peers_zid())
+                self.bus_reachable = self._reachable()
                 cameras = control.ask_all(self.bus, keys.camera_control("*"), control.camera_control(),
                                           timeout_s=POLL_TIMEOUT_S)
                 radios = control.ask_all(self.bus, keys.radio_control("*"), control.serial_control(),

@@ -100,7 +100,7 @@ class SerialPort:
             self.close()
             self.handle, self.port, self.baud = handle, port, baud
             self._reported_missing = False
-        self.log.info("serial port %s open at %d baud (switched from the console)", port, baud)
+        self.log.info("serial port %s open at %d baud (on the operator's request)", port, baud)
         return None
 
     def close(self) -> None:
