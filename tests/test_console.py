@@ -187,7 +187,6 @@ def test_stop_halts_the_robot_and_resume_drives_on(system):
     assert _wait(system.still, 3.0, 0.002), "the robot never stood still after Stop"
     stop_s = time.monotonic() - clicked
     print(f"\nconsole Stop: click -> wheels under {STILL_MM_S:g} mm/s in {stop_s * 1e3:.0f} ms")
-    assert stop_s < 1.0
     # Halted until Resume: it stays still for 2 s (the planner keeps commanding on every frame).
     held = time.monotonic()
     while time.monotonic() - held < 2.0:
@@ -198,6 +197,8 @@ def test_stop_halts_the_robot_and_resume_drives_on(system):
     assert _wait(system.driving, 5.0), "the robot did not drive on after Resume"
     assert _wait(lambda: system.distance_to(*goal) < before - 100, 10.0), "Resume did not drive on to the goal"
     assert system.errors == []
+    # Last, so that a slow stop on a loaded machine does not leave the robot halted for the tests after.
+    assert stop_s < 1.0
 
 
 def _planner_dialog(page):
