@@ -126,6 +126,7 @@ function updateCamera(state) {
   const cam = app.cam, st = (state.cameras || {})[cam];
   const status = $("camera-status"), overlay = $("live-overlay");
   let message = "";
+  if (st && app.sourceShownFor !== cam) showSource(cam, st.source);
   if (st) {
     status.textContent = `camera ${cam}: ${st.running ? "running" : "stopped"}, source ${st.source} (${st.service})`;
     status.dataset.running = String(st.running);
@@ -399,6 +400,16 @@ $("view-toggle").onclick = () => {
   app.viewPaused = !app.viewPaused;
   $("view-toggle").textContent = app.viewPaused ? "Resume view" : "Pause view";
 };
+
+// The source chooser starts from what a camera uses, once per camera shown (not while typing).
+function showSource(cam, source) {
+  app.sourceShownFor = cam;
+  const kind = source === "emulated" ? "emulated" : /^\d+$/.test(source) ? "device"
+             : /^[a-z][a-z0-9+.-]*:\/\//i.test(source) ? "url" : "file";
+  $("source-kind").value = kind;
+  $("source-value").value = kind === "emulated" ? "" : source;
+  $("source-kind").onchange();
+}
 
 // Camera: start, stop, source
 async function cameraControl(body, what) {
