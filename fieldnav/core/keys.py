@@ -34,6 +34,10 @@ class Keys:
     def poses(self) -> str:
         return self.of("poses")
 
+    def cam_poses(self, cam: str) -> str:
+        """One camera's poses, for the fusion service (``"*"``: every camera's)."""
+        return self.of("cam_poses", cam=cam)
+
     def cmd(self, robot_id: int | str) -> str:
         return self.of("cmd", robot=robot_id)
 

@@ -143,6 +143,10 @@ class FieldPoses(msgspec.Struct, kw_only=True):
     vision_in_ns: int = 0
     published_ns: int = 0
     ball: Ball | None = None
+    # Where this camera's image ends on the field (its border mapped through its calibration,
+    # field mm, in order round the outline); on field/poses/<cam> only, so that fusion
+    # trusts a robot less as it nears the edge of a camera's sight. Empty: not given.
+    view_mm: Annotated[list[Point], Meta(max_length=256)] = msgspec.field(default_factory=list)
 
 
 class WheelCommand(msgspec.Struct, kw_only=True):

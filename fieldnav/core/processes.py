@@ -39,6 +39,7 @@ DEFAULT_MAX_RESTARTS = 5
 
 Flags = Callable[["Topology", "Process", Path], list[str]]
 Instances = Callable[["Topology", "Process"], dict[str, list[str]]]
+Publishes = Callable[["Topology", "Process"], tuple[str, ...]]
 
 
 @dataclass(frozen=True)
@@ -54,6 +55,8 @@ class ProcessKind:
     needs_scene: bool = False          # it needs the topology's (or its own) scene file
     flags: Flags = lambda topology, process, run_dir: []
     instances: Instances = lambda topology, process: {}
+    # The topic names (topics.py) it publishes in this topology; None: every one its role may.
+    publishes: Publishes | None = None
 
 
 def pty_path(run_dir: Path, link: str) -> Path:
@@ -93,16 +96,31 @@ def _robot_emu_flags(topology, process, run_dir):
     return flags + (["--pty", str(pty_path(run_dir, link.name))] if link.port == "pty" else ["--from-zenoh"])
 
 
+def fused(topology: "Topology") -> bool:
+    """Whether a fusion process merges the cameras: then every vision publishes its own
+    ``field/poses/<cam>`` and fusion publishes ``field/poses``; else the one vision does."""
+    return any(p.service == "fusion" for p in topology.processes)
+
+
+def _start_flags(topology) -> list[str]:
+    """Where the robots start: vision and fusion bind ids to them (thesis 3.3.1)."""
+    if topology.scene is None:
+        return []
+    from fieldnav.core.scene import load_scene
+    tracked = {r.id for r in topology.robots}
+    return [flag for start in load_scene(topology.scene).robots if start.id in tracked
+            for flag in ("--start", f"{start.id}={start.x_mm:g},{start.y_mm:g},{math.degrees(start.theta_rad):g}")]
+
+
 def _vision_flags(topology, process, run_dir):
     o = process.options
     flags = ["--cam", o.get("cam", "cam0"), "--robots", _ids(r.id for r in topology.robots)]
-    if topology.scene is not None:   # where the robots start: vision binds ids to them (thesis 3.3.1)
-        from fieldnav.core.scene import load_scene
-        tracked = {r.id for r in topology.robots}
-        for start in load_scene(topology.scene).robots:
-            if start.id in tracked:
-                flags += ["--start", f"{start.id}={start.x_mm:g},{start.y_mm:g},{math.degrees(start.theta_rad):g}"]
+    flags += _start_flags(topology) + (["--fusion"] if fused(topology) else [])
     return flags + (["--config", o["config"]] if "config" in o else [])
+
+
+def _fusion_flags(topology, process, run_dir):
+    return ["--robots", _ids(r.id for r in topology.robots)] + _start_flags(topology)
 
 
 def _planner_flags(topology, process, run_dir):
@@ -156,7 +174,11 @@ PROCESS_KINDS: tuple[ProcessKind, ...] = (
                 instances=_cam),
     ProcessKind("vision", "fieldnav.services.vision.main:main", "finds robots, goal and obstacles in camera frames",
                 role="vision", start_rank=40, fields=("cam", "config"), path_fields=("config",),
-                flags=_vision_flags, instances=_cam),
+                flags=_vision_flags, instances=_cam,
+                publishes=lambda t, p: ("cam_poses",) if fused(t) else ("poses",)),
+    ProcessKind("fusion", "fieldnav.services.fusion.service:main",
+                "merges the cameras' poses into one field/poses: overlaps averaged, ids kept across seams",
+                role="fusion", start_rank=45, flags=_fusion_flags),
     ProcessKind("planner", "fieldnav.services.planner.main:main",
                 "the layered potential-field controller: poses in, wheel commands out",
                 role="planner", start_rank=50, fields=("robots", "navigator", "params"), path_fields=("params",),

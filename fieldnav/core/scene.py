@@ -106,6 +106,18 @@ class CameraModel:
 
 
 @dataclass(frozen=True)
+class CameraView:
+    """What one of several emulated cameras sees (scene ``[[cameras]]``): an orthographic
+    view of width_px x height_px pixels at the [camera] scale, its image centre over the
+    field point centre_mm. Without ``[[cameras]]`` one camera sees the whole field."""
+
+    name: str
+    centre_mm: tuple[float, float] = (0.0, 0.0)
+    width_px: int = 640
+    height_px: int = 480
+
+
+@dataclass(frozen=True)
 class Scene:
     name: str
     description: str
@@ -120,11 +132,23 @@ class Scene:
     source: str = ""
     extra: dict = field(default_factory=dict)
     ball: BallStart | None = None
+    cameras: tuple[CameraView, ...] = ()   # several cameras' views; () is one camera over the whole field
 
     @property
     def field_size_mm(self) -> tuple[float, float]:
         return (self.camera.width_px * self.camera.mm_per_px,
                 self.camera.height_px * self.camera.mm_per_px)
+
+    def view(self, cam: str) -> CameraView:
+        """The view of the camera named cam: its [[cameras]] entry, or the whole field
+        when the scene declares none. KeyError for a name the scene does not have."""
+        if not self.cameras:
+            return CameraView(cam, (0.0, 0.0), self.camera.width_px, self.camera.height_px)
+        for view in self.cameras:
+            if view.name == cam:
+                return view
+        raise KeyError(f"scene {self.name!r} has no camera {cam!r} "
+                       f"(cameras: {', '.join(v.name for v in self.cameras)})")
 
     def obstacles_at(self, t_s: float) -> tuple[ObstacleShape, ...]:
         return tuple(o.at(t_s) for o in self.obstacles)
@@ -201,10 +225,23 @@ def _parse_ball(t: Table) -> BallStart:
                      t.number("restitution", d.restitution, min=0.0, max=1.0))
 
 
+def _parse_views(tables: list[Table], camera: CameraModel) -> tuple[CameraView, ...]:
+    views: list[CameraView] = []
+    for t in tables:
+        t.check_known({"name", "centre_mm", "width_px", "height_px"})
+        name = t.string("name")
+        if any(v.name == name for v in views):
+            raise t.fail(t.name("name"), f"camera {name!r} is declared twice")
+        views.append(CameraView(name, t.point("centre_mm") if t.has("centre_mm") else (0.0, 0.0),
+                                t.integer("width_px", camera.width_px, min=64, max=4096),
+                                t.integer("height_px", camera.height_px, min=64, max=4096)))
+    return tuple(views)
+
+
 def parse_scene(data: dict, source: str) -> Scene:
     top = Table(data, source, error=SceneError)
     top.check_known({"name", "description", "camera", "robot", "robots", "goal", "obstacles",
-                     "time_limit_s", "thesis_outcome", "extra", "ball"})
+                     "time_limit_s", "thesis_outcome", "extra", "ball", "cameras"})
     camera = _parse_camera(top.table("camera", {}))
     robot_tables = top.tables("robots") if top.has("robots") else [top.table("robot")]
     robots = []
@@ -234,6 +271,7 @@ def parse_scene(data: dict, source: str) -> Scene:
         source=source,
         extra=top.data.get("extra", {}),
         ball=_parse_ball(top.table("ball")) if top.has("ball") else None,
+        cameras=_parse_views(top.tables("cameras"), camera),
     )
     half_w, half_h = (s / 2 for s in scene.field_size_mm)
     points = ([("goal", scene.goal)] if scene.goal is not None else [])

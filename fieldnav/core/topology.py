@@ -112,7 +112,8 @@ class Topology:
         for p in self.processes:
             kind = KINDS[p.service]
             instances = kind.instances(self, p)
-            for topic in published_by(kind.role):
+            names = None if kind.publishes is None else kind.publishes(self, p)
+            for topic in (t for t in published_by(kind.role) if names is None or t.name in names):
                 for values in _combinations(topic.placeholders, instances):
                     rows.append((topic.key(keys.namespace, **values), p.label, self.rate_text(topic.rate)))
         return rows
@@ -220,6 +221,7 @@ def parse_topology(data: dict, source: Path) -> Topology:
     routers = [p for p in processes if p.service == "router"]
     if len(routers) > 1:
         raise top.fail(routers[1].where, "only one router per topology")
+    _check_cameras(top, processes)
 
     name = top.string("name", source.stem)
     security = None
@@ -250,6 +252,24 @@ def parse_topology(data: dict, source: Path) -> Topology:
         hosts=hosts,
         security=security,
     )
+
+
+def _check_cameras(top: Table, processes: list[Process]) -> None:
+    """One vision per camera; several only with a fusion process, since each would
+    otherwise publish on the one field/poses key."""
+    visions = [p for p in processes if p.service == "vision"]
+    fusions = [p for p in processes if p.service == "fusion"]
+    if len(fusions) > 1:
+        raise top.fail(fusions[1].where, "only one fusion process per topology")
+    seen: dict[str, str] = {}
+    for p in visions:
+        cam = p.options.get("cam", "cam0")
+        if cam in seen:
+            raise top.fail(f"{p.where}.cam", f"camera {cam!r} is already watched by {seen[cam]}")
+        seen[cam] = p.where
+    if len(visions) > 1 and not fusions:
+        raise top.fail(visions[1].where, "a second vision process needs a fusion process to merge the cameras "
+                                         "(add [[processes]] service = \"fusion\")")
 
 
 def load_topology(path: str | Path) -> Topology:

@@ -4,7 +4,9 @@ Thesis 3.3: a light floor, an orange goal, red obstacles and robots whose dark t
 plate carries a green patch behind and a blue patch ahead of the centre. The camera
 is orthographic and looks straight down at the field centre, so
 u = W/2 + x/mm_per_px and v = H/2 - y/mm_per_px (pixel centres at integers, as in
-OpenCV moments).
+OpenCV moments). One of several cameras (scene ``[[cameras]]``, a ``CameraView``)
+looks down at its own centre c instead: u = W/2 + (x - c_x)/mm_per_px,
+v = H/2 - (y - c_y)/mm_per_px, its W x H its own.
 
 Camera effects, from ``scene.camera``: a lighting gain map (global brightness, a
 linear gradient left to right, vignetting towards the corners), Gaussian optical
@@ -45,7 +47,7 @@ import cv2
 import numpy as np
 
 from fieldnav._render_kernels import ffi, lib
-from fieldnav.core.scene import ObstacleShape, Scene
+from fieldnav.core.scene import CameraView, ObstacleShape, Scene
 from fieldnav.services.vision.config import MarkerConfig
 
 SUPERSAMPLE = 4          # drawing resolution per output pixel, each axis (a power of 2)
@@ -169,13 +171,18 @@ class FramePatches:
 class Renderer:
     """Renders camera frames of one scene; deterministic for a seed."""
 
-    def __init__(self, scene: Scene, marker: MarkerConfig, seed: int = 0, noise_bank_size: int = 8):
+    def __init__(self, scene: Scene, marker: MarkerConfig, seed: int = 0, noise_bank_size: int = 8,
+                 view: CameraView | None = None):
         cam = scene.camera
         self.scene = scene
         self.marker = marker
         self.seed = int(seed)
-        self.width, self.height = cam.width_px, cam.height_px
+        self.view = view or CameraView("cam0", (0.0, 0.0), cam.width_px, cam.height_px)
+        self.width, self.height = self.view.width_px, self.view.height_px
         self.mm_per_px = cam.mm_per_px
+        # The pixel under the field origin (pixel centres at integers).
+        self._origin_u = self.width / 2.0 - self.view.centre_mm[0] / self.mm_per_px
+        self._origin_v = self.height / 2.0 + self.view.centre_mm[1] / self.mm_per_px
         self._circles: dict[int, np.ndarray] = {}  # vertex count → unit circle
         self._moving = tuple(o for o in scene.obstacles if o.motion is not None)
         static = tuple(o for o in scene.obstacles if o.motion is None)
@@ -211,15 +218,15 @@ class Renderer:
     # --- geometry -------------------------------------------------------------------
 
     def to_pixel(self, x_mm: float, y_mm: float) -> tuple[float, float]:
-        return self.width / 2.0 + x_mm / self.mm_per_px, self.height / 2.0 - y_mm / self.mm_per_px
+        return self._origin_u + x_mm / self.mm_per_px, self._origin_v - y_mm / self.mm_per_px
 
     def _hi_points(self, origin_px: tuple[int, int], points_mm: np.ndarray) -> np.ndarray:
         """Field mm → supersampled pixel coordinates (float) in a canvas whose pixel (0, 0)
         is output pixel origin_px. Output pixel u covers supersampled pixels s·u … s·u+s-1,
         whose centre is s·u + (s-1)/2."""
         s = SUPERSAMPLE
-        offset = np.array([s * (self.width / 2.0 - origin_px[0]) + (s - 1) / 2.0,
-                           s * (self.height / 2.0 - origin_px[1]) + (s - 1) / 2.0])
+        offset = np.array([s * (self._origin_u - origin_px[0]) + (s - 1) / 2.0,
+                           s * (self._origin_v - origin_px[1]) + (s - 1) / 2.0])
         return offset + points_mm * np.array([s / self.mm_per_px, -s / self.mm_per_px])
 
     def _fill(self, canvas: np.ndarray, points_hi: np.ndarray, bgr) -> None:

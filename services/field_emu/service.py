@@ -3,7 +3,9 @@
 Holds the scene (goal, obstacles, their motion, the ball), takes each robot's ground
 truth from ``robot/<id>/truth`` and renders the camera frames the real camera would
 see, at the configured frame rate, onto ``camera/<cam>/frame``. The ball (scene
-``[ball]``) rolls and is pushed by the robots between frames (ball.py).
+``[ball]``) rolls and is pushed by the robots between frames (ball.py). A scene with
+``[[cameras]]`` has several cameras: ``--cam`` names the one this process renders
+(each its own part of the field, run one field-emu per camera).
 """
 from __future__ import annotations
 
@@ -59,11 +61,15 @@ def main(argv: list[str]) -> int:
     try:
         scene = load_scene(args.scene)
         marker = load_vision_config(args.config).marker
+        view = scene.view(args.cam)
     except FieldError as exc:
         log.error("%s", exc)
         return 2
+    except KeyError as exc:
+        log.error("--cam %s: %s", args.cam, exc.args[0])
+        return 2
     fps = args.fps or scene.camera.fps
-    renderer = Renderer(scene, marker, seed=args.seed)
+    renderer = Renderer(scene, marker, seed=args.seed, view=view)
     stop = stop_event_on_signals()
     truths: Latest[RobotTruth] = Latest()
     with Bus("field-emu", BusOptions.from_args(args)) as bus:

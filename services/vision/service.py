@@ -7,6 +7,8 @@ previous configuration kept). With tracker.predict_latency_s > 0, poses are also
 predicted forward by the latency measured from the frame's capture to publication.
 Thresholds also change live through a ``ParamsChange`` query on ``params/vision``
 (``fieldnav vision set goal.hue_min=10``), answered, in force from the next frame.
+With ``--fusion`` (one of several cameras) the poses go to ``field/poses/<cam>``,
+with the camera's view outline on the field, for the fusion service to merge.
 """
 from __future__ import annotations
 
@@ -25,6 +27,7 @@ from fieldnav.services.vision.config import load_vision_config
 from fieldnav.services.vision.config_watch import ConfigWatch
 from fieldnav.services.vision.live_config import LiveConfig
 from fieldnav.services.vision.pipeline import VisionPipeline
+from fieldnav.services.vision.view import view_outline_mm
 from fieldnav.core.tomlfields import FieldError
 
 FRAME_MAX_AGE_S = 0.5  # older frames are dropped: their poses would be stale on arrival
@@ -74,6 +77,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--start", action="append", default=[], type=start_pose, metavar="ID=X,Y,THETA_DEG",
                         help="where a robot starts (mm, degrees): its track begins there, so the first "
                              "frame binds the id to the right robot (thesis 3.3.1); repeatable")
+    parser.add_argument("--fusion", action="store_true",
+                        help="one of several cameras: publish on field/poses/<cam> for the fusion service "
+                             "instead of on field/poses")
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
     resolve_mode(args)
@@ -102,7 +108,8 @@ def main(argv: list[str]) -> int:
 
     with Bus("vision", BusOptions.from_args(args)) as bus:
         bus.subscribe(bus.keys.frame(args.cam), on_frame, max_age_s=FRAME_MAX_AGE_S)
-        poses = bus.publisher(bus.keys.poses())
+        poses = bus.publisher(bus.keys.cam_poses(args.cam) if args.fusion else bus.keys.poses())
+        outlines: dict[tuple, list] = {}   # (geometry, width, height, mm/px) -> the view's outline
         live = serve_live_config(bus, config, log)
         log.info("watching %s for robots %s", bus.keys.frame(args.cam), robot_ids)
         while not stop.is_set():
@@ -140,6 +147,12 @@ def main(argv: list[str]) -> int:
                     poses.put(FieldPoses(seq=poses.seq, stamp_ns=frame.stamp_ns, cam=frame.cam, valid=False))
                     continue
                 result.cam = frame.cam
+                if args.fusion and result.valid:
+                    view = (pipeline.config.geometry, frame.width, frame.height, result.mm_per_px)
+                    if view not in outlines:
+                        outlines.clear()
+                        outlines[view] = view_outline_mm(*view)
+                    result.view_mm = outlines[view]
                 result.process_ns = time.perf_counter_ns() - started
                 last_process_s = result.process_ns / 1e9
                 result.vision_in_ns = arrived_ns
