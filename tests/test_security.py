@@ -77,7 +77,7 @@ def test_the_rules_give_each_key_to_exactly_its_publishers_in_the_topic_table():
                         _allowed(acl, r, "query" if name.endswith("params") else "put", "ingress")}
     assert who("cmd") == {"planner"}
     assert who("params") == who("halt") == who("goal") == {"operator"}
-    assert who("poses") == {"vision"} and who("truth") == {"robot-emu"} and who("frame") == {"field-emu", "camera"}
+    assert who("poses") == {"vision", "fusion"} and who("cam_poses") == {"vision"} and who("truth") == {"robot-emu"} and who("frame") == {"field-emu", "camera"}
     # A subject is the certificate's name AND the password's user.
     assert all(s["cert_common_names"] == s["usernames"] == [s["id"]] for s in acl["subjects"])
 

@@ -1,0 +1,247 @@
+"""Several cameras: the merge of their poses (overlap averaged, ids kept across the seam,
+latency compensated, obstacles united), each emulated camera's own view and calibration,
+and deploy/two-cameras.toml run with real processes: the robot crosses the seam under one
+id, its fused pose without a jump, and reaches its goal."""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fieldnav.core.messages import FieldPoses, Obstacle, RobotPose
+from fieldnav.core.scene import load_scene
+from fieldnav.core.topology import TopologyError, load_topology
+from fieldnav.records.mcapfile import read
+from fieldnav.services.field_emu.render import Renderer
+from fieldnav.services.fusion.merge import FusionParams, PoseFusion, edge_weight
+from fieldnav.services.fusion.obstacles import merge_obstacles
+from fieldnav.services.vision.config import load_vision_config
+from fieldnav.services.vision.pipeline import VisionPipeline
+from fieldnav.services.vision.view import view_outline_mm
+
+REPO = Path(__file__).resolve().parents[1]
+MS = 1_000_000
+T0 = 1_000_000_000_000   # a capture time, ns
+
+
+def _view(x0: float, x1: float, y0: float = -720.0, y1: float = 720.0) -> list[list[float]]:
+    return [[x0, y1], [x1, y1], [x1, y0], [x0, y0]]
+
+
+LEFT, RIGHT = _view(-960, 180), _view(-180, 960)   # the two cameras of scenes/two-cameras.toml
+
+
+def _poses(cam: str, stamp_ns: int, view, *robots: RobotPose, obstacles=()) -> FieldPoses:
+    return FieldPoses(seq=1, stamp_ns=stamp_ns, cam=cam, robots=list(robots), obstacles=list(obstacles),
+                      mm_per_px=3.0, view_mm=view)
+
+
+def _robot(rid: int, x: float, y: float = 0.0, *, vx: float = 0.0, confidence: float = 1.0) -> RobotPose:
+    return RobotPose(id=rid, x_mm=x, y_mm=y, theta_rad=0.0, confidence=confidence, vx_mm_s=vx)
+
+
+# --- the merge (pure) ---------------------------------------------------------------------
+
+def test_overlap_is_averaged_by_confidence():
+    fusion = PoseFusion([1], FusionParams(edge_margin_mm=20.0, blend_mm=50.0))
+    fusion.update(_poses("cam0", T0, LEFT, _robot(1, 0.0, 10.0, confidence=1.0)), 1)
+    fused = fusion.update(_poses("cam1", T0, RIGHT, _robot(1, 3.0, 13.0, confidence=0.5)), 2)
+    (robot,) = fused.robots
+    # Both well inside their views (180 mm from either edge > margin + blend): weights 1 : 0.5.
+    assert robot.x_mm == pytest.approx(1.0) and robot.y_mm == pytest.approx(11.0)
+    assert fused.cam == "cam0+cam1" and not robot.missing
+
+
+def test_a_camera_weighs_less_near_its_image_edge():
+    p = FusionParams()
+    assert edge_weight(p.edge_margin_mm, p.edge_margin_mm, p.blend_mm) == 0.0
+    assert edge_weight(p.edge_margin_mm + p.blend_mm / 2, p.edge_margin_mm, p.blend_mm) == pytest.approx(0.5)
+    fusion = PoseFusion([1])
+    # x = 150: 30 mm inside the left camera's right edge, 330 mm inside the right camera's.
+    fusion.update(_poses("cam0", T0, LEFT, _robot(1, 150.0 + 8.0)), 1)
+    fused = fusion.update(_poses("cam1", T0, RIGHT, _robot(1, 150.0)), 2)
+    assert fused.robots[0].x_mm == pytest.approx(150.0, abs=0.01)
+
+
+def test_the_id_is_kept_across_the_seam_whatever_the_camera_calls_the_robot():
+    fusion = PoseFusion([1, 2])
+    fusion.seed(1, -300.0, 0.0, 0.0, T0)
+    fusion.seed(2, -300.0, 400.0, 0.0, T0)
+    speed = 100.0   # mm/s along +x
+    ids_seen = []
+    for k in range(80):   # 8 s at 10 fps per camera, the right one 50 ms behind the left one
+        t = T0 + k * 100 * MS
+        x = -300.0 + speed * k * 0.1
+        left = [_robot(1, x, vx=speed)] if x < 180 else []
+        ids_seen.append(fusion.update(_poses("cam0", t, LEFT, *left, _robot(2, -300.0, 400.0)), 2 * k).robots)
+        x_right = x + speed * 0.05
+        # The right camera's own tracker calls robot 1 "2" (its first free id when it came into view).
+        right = [_robot(2, x_right, vx=speed)] if x_right > -180 else []
+        ids_seen.append(fusion.update(_poses("cam1", t + 50 * MS, RIGHT, *right), 2 * k + 1).robots)
+    for robots in ids_seen:
+        one, two = robots
+        assert one.id == 1 and not one.missing and two.id == 2 and not two.missing
+        assert two.x_mm == pytest.approx(-300.0) and two.y_mm == pytest.approx(400.0)
+    xs = [robots[0].x_mm for robots in ids_seen]
+    assert xs[0] < -250 and xs[-1] > 450          # it crossed the seam
+    steps = np.diff(xs)
+    assert np.allclose(steps, speed * 0.05, atol=0.01)   # 5 mm a message: no jump at the seam
+
+
+def test_an_older_sighting_is_moved_to_the_newest_capture_time():
+    fusion = PoseFusion([1])
+    fusion.update(_poses("cam0", T0, LEFT, _robot(1, -500.0, vx=120.0)), 1)
+    fused = fusion.update(_poses("cam1", T0 + 40 * MS, RIGHT), 2)   # the other camera does not see it
+    assert fused.stamp_ns == T0 + 40 * MS
+    assert fused.robots[0].x_mm == pytest.approx(-500.0 + 120.0 * 0.040)
+    # A late message with an older stamp does not take the output back in time.
+    late = fusion.update(_poses("cam0", T0 + 10 * MS, LEFT, _robot(1, -498.8, vx=120.0)), 3)
+    assert late.stamp_ns == T0 + 40 * MS and late.robots[0].x_mm == pytest.approx(-498.8 + 120.0 * 0.030)
+    # A sighting older than max_age_s is not used: the robot is missing.
+    stale = fusion.update(_poses("cam1", T0 + 400 * MS, RIGHT), 4)
+    assert stale.robots[0].missing
+
+
+def test_an_obstacle_across_a_seam_is_the_union_of_its_parts():
+    r = 130.0
+    a = np.linspace(0, 2 * math.pi, 120, endpoint=False)
+    disc = np.column_stack((-120 + r * np.cos(a), r * np.sin(a)))
+    right_part = disc.copy()
+    right_part[:, 0] = np.maximum(right_part[:, 0], -180.0)   # what the right camera sees of it: cut at its edge
+    whole = Obstacle(x_mm=-120.0, y_mm=0.0, radius_mm=r, contour_mm=disc.tolist())
+    part = Obstacle(x_mm=-90.0, y_mm=0.0, radius_mm=100.0, contour_mm=right_part.tolist())
+    far = Obstacle(x_mm=600.0, y_mm=300.0, radius_mm=50.0)
+    (merged, kept) = sorted(merge_obstacles([[whole], [part, far]]), key=lambda o: o.x_mm)
+    assert merged.x_mm == pytest.approx(-120.0, abs=1.0) and merged.y_mm == pytest.approx(0.0, abs=1.0)
+    assert merged.radius_mm == pytest.approx(r, rel=0.01)
+    assert kept is far
+
+
+# --- each emulated camera's view and calibration -------------------------------------------
+
+def test_each_camera_s_calibration_matches_its_emulated_view():
+    scene = load_scene(REPO / "scenes" / "two-cameras.toml")
+    for view in scene.cameras:
+        renderer = Renderer(scene, load_vision_config(None).marker, view=view)
+        geometry = load_vision_config(REPO / "deploy" / "configs" / f"two-cameras-{view.name}.toml").geometry
+        h = np.array(geometry.homography)
+        for x, y in [(-900.0, -700.0), (0.0, 0.0), (150.0, 600.0), (900.0, 30.0)]:
+            u, v = renderer.to_pixel(x, y)
+            p = h @ np.array([u, v, 1.0])
+            assert p[:2] / p[2] == pytest.approx([x, y], abs=1e-9), view.name
+        # The view's outline is the image's outer edge, half a pixel beyond the outer pixel centres.
+        outline = np.array(view_outline_mm(geometry, view.width_px, view.height_px, 0.0))
+        (left, top), (right, bottom) = (renderer.to_pixel(*outline.min(axis=0)), renderer.to_pixel(*outline.max(axis=0)))
+        assert (left, right) == pytest.approx((-0.5, view.width_px - 0.5))
+        assert (bottom, top) == pytest.approx((-0.5, view.height_px - 0.5))
+
+
+def test_both_cameras_see_a_robot_in_the_overlap_where_it_is():
+    scene = load_scene(REPO / "scenes" / "two-cameras.toml")
+    marker = load_vision_config(None).marker
+    truth = (40.0, -100.0, 0.6)   # in the overlap, 140 mm inside the left camera's right edge
+    for view in scene.cameras:
+        renderer = Renderer(scene, marker, view=view)
+        assert (renderer.width, renderer.height) == (380, 480)
+        config = load_vision_config(REPO / "deploy" / "configs" / f"two-cameras-{view.name}.toml")
+        poses = VisionPipeline(config, robot_ids=[1]).process(renderer.render([truth + (1,)], 0.0), T0, 1)
+        (robot,) = poses.robots
+        assert not robot.missing, view.name
+        assert (robot.x_mm, robot.y_mm) == pytest.approx(truth[:2], abs=1.0), view.name
+        assert robot.theta_rad == pytest.approx(truth[2], abs=0.02)
+
+
+def test_a_scene_names_its_cameras_and_rejects_an_unknown_one():
+    scene = load_scene(REPO / "scenes" / "two-cameras.toml")
+    assert [v.name for v in scene.cameras] == ["cam0", "cam1"]
+    with pytest.raises(KeyError, match="no camera 'cam7'"):
+        scene.view("cam7")
+    whole = load_scene(REPO / "scenes" / "demo.toml").view("cam0")   # no [[cameras]]: the whole field
+    assert (whole.width_px, whole.height_px, whole.centre_mm) == (640, 480, (0.0, 0.0))
+
+
+# --- the topology -------------------------------------------------------------------------
+
+def test_two_cameras_topology_publishes_per_camera_poses_and_fuses_them():
+    topology = load_topology(REPO / "deploy" / "two-cameras.toml")
+    publishers = {key: label for key, label, _ in topology.topics()}
+    assert publishers["field/poses/cam0"] == "vision:cam0" and publishers["field/poses/cam1"] == "vision:cam1"
+    assert publishers["field/poses"] == "fusion"
+    assert publishers["camera/cam0/frame"] == "field-emu:cam0" and publishers["camera/cam1/frame"] == "field-emu:cam1"
+    # The one-camera demo is as it was: vision publishes field/poses itself.
+    demo = {key: label for key, label, _ in load_topology(REPO / "deploy" / "demo.toml").topics()}
+    assert demo["field/poses"] == "vision:cam0" and not any(k.startswith("field/poses/") for k in demo)
+
+
+def test_up_print_shows_the_per_camera_keys():
+    out = subprocess.run([sys.executable, "-m", "fieldnav", "up", str(REPO / "deploy" / "two-cameras.toml"), "--print"],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    lines = {line.split()[0]: line.split() for line in out.stdout.splitlines() if line.startswith("  field/")}
+    assert lines["field/poses/cam0"][1:3] == ["FieldPoses", "vision:cam0"]
+    assert lines["field/poses/cam1"][1:3] == ["FieldPoses", "vision:cam1"]
+    assert lines["field/poses"][1:3] == ["FieldPoses", "fusion"]
+
+
+def test_a_second_vision_without_fusion_is_refused(tmp_path):
+    text = (REPO / "deploy" / "two-cameras.toml").read_text().replace('service = "fusion"', 'service = "planner"')
+    text = text.replace('"../scenes/', f'"{REPO}/scenes/').replace('"configs/', f'"{REPO}/deploy/configs/')
+    (tmp_path / "t.toml").write_text(text)
+    with pytest.raises(TopologyError, match=r"processes\[5\]: a second vision process needs a fusion process"):
+        load_topology(tmp_path / "t.toml")
+    (tmp_path / "t.toml").write_text(text.replace('cam = "cam1"\nconfig', 'cam = "cam0"\nconfig'))
+    with pytest.raises(TopologyError, match=r"processes\[5\]\.cam: camera 'cam0' is already watched"):
+        load_topology(tmp_path / "t.toml")
+
+
+# --- the live system ----------------------------------------------------------------------
+
+SEAM_ZONE_MM = 300.0      # |x| below this: near either camera's edge, or seen by both
+MAX_SEAM_JUMP_MM = 3.0    # issue 15
+
+
+def test_a_robot_crossing_the_seam_keeps_its_id_and_a_continuous_pose(tmp_path):
+    """deploy/two-cameras.toml with real processes (fieldnav demo runs it and records it):
+    two field-emu cameras, two visions, fusion, planner, radio, robot-emu."""
+    run = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "fieldnav", "demo", "--topology",
+                           str(REPO / "deploy" / "two-cameras.toml"), "--out", str(run)],
+                          capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["reached"] is True and summary["collisions"] == 0
+
+    fused, per_camera, truth = [], {"cam0": [], "cam1": []}, []
+    for m in read(run / "run.mcap", ["field/poses", "field/poses/*", "robot/1/truth"]).messages:
+        message = m.decode()
+        if m.key == "field/poses":
+            fused.append(message)
+        elif m.key.startswith("field/poses/"):
+            per_camera[m.key.rsplit("/", 1)[1]].append(message)
+        else:
+            truth.append(message)
+    seen_x = {cam: [r.x_mm for p in msgs for r in p.robots if not r.missing] for cam, msgs in per_camera.items()}
+    assert min(seen_x["cam0"]) < -500 and max(seen_x["cam0"]) > 100     # the left camera saw it start and leave
+    assert min(seen_x["cam1"]) < -100 and max(seen_x["cam1"]) > 450     # the right camera saw it come and arrive
+
+    fused.sort(key=lambda p: p.stamp_ns)
+    robots = [p.robots for p in fused]
+    assert all(len(r) == 1 and r[0].id == 1 and not r[0].missing for r in robots[5:])
+    # What the cameras drew: the newest ground truth at each capture time.
+    truth.sort(key=lambda t: t.stamp_ns)
+    stamps = np.array([t.stamp_ns for t in truth])
+    drawn = [truth[max(0, int(np.searchsorted(stamps, p.stamp_ns, side="right")) - 1)] for p in fused]
+    error = np.array([(r[0].x_mm - t.x_mm, r[0].y_mm - t.y_mm) for r, t in zip(robots, drawn)])
+    x = np.array([r[0].x_mm for r in robots])
+    jumps = np.hypot(*np.diff(error, axis=0).T)   # each step's move beyond the robot's true move
+    seam = (np.abs(x[1:]) < SEAM_ZONE_MM) | (np.abs(x[:-1]) < SEAM_ZONE_MM)
+    assert seam.sum() > 40, "too few fused poses near the seam"
+    print(f"\ntwo cameras: {len(fused)} fused poses, {seam.sum()} near the seam; jump beyond the true motion "
+          f"there: max {jumps[seam].max():.2f} mm, p95 {np.percentile(jumps[seam], 95):.2f} mm; everywhere max "
+          f"{jumps.max():.2f} mm; error to truth p50 {np.median(np.hypot(*error.T)):.2f} mm")
+    assert jumps[seam].max() <= MAX_SEAM_JUMP_MM
