@@ -32,7 +32,7 @@ ALL = "*"
 # file -> the tests that start processes, Zenoh sessions or ptys (ALL: every test in the file).
 INTEGRATION: dict[str, object] = {
     "test_live_loop.py": ALL,
-    "test_fusion.py": {"test_a_robot_crossing_the_seam_keeps_its_id_and_a_continuous_pose",
+    "test_fusion.py": {"test_robots_crossing_the_seam_keep_their_ids_and_a_continuous_pose",
                        "test_up_print_shows_the_per_camera_keys"},
     "test_supervision.py": ALL,
     "test_status.py": ALL,

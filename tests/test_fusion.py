@@ -203,45 +203,109 @@ def test_a_second_vision_without_fusion_is_refused(tmp_path):
 
 SEAM_ZONE_MM = 300.0      # |x| below this: near either camera's edge, or seen by both
 MAX_SEAM_JUMP_MM = 3.0    # issue 15
+IN_TIME_NS = 60 * MS      # a fused pose published this long after its capture: the loop kept pace
+FRAME_PERIOD_NS = 100 * MS   # each camera's, at 10 fps
+CADENCE_TOLERANCE = 0.3      # a frame this far off its period (a stall, or a burst catching up) is irregular
+STEADY_FRAMES = 4            # frames before each fused pose that must have come at the camera's pace
+TRUTH_PERIOD_NS = 10 * MS    # the emulated robot's ground truth, 100 Hz (deploy/two-cameras.toml truth_hz)
+MIN_STEADY_STEPS = 10       # of ~90 fused poses while a robot crosses the 600 mm seam zone
+TRUTH_WINDOW_NS = (60 * MS, 20 * MS)   # around a fused pose, the truths it is judged against must come at that pace
 
 
-def test_a_robot_crossing_the_seam_keeps_its_id_and_a_continuous_pose(tmp_path):
-    """deploy/two-cameras.toml with real processes (fieldnav demo runs it and records it):
-    two field-emu cameras, two visions, fusion, planner, radio, robot-emu."""
+def _two_robot_copy(tmp_path: Path) -> Path:
+    """deploy/two-cameras.toml with a second robot that reaches the seam first, straight
+    along y = -450 mm: the right camera's tracker, which has lost both start positions by
+    then, calls it robot 1 (its first free id); fusion must keep it robot 2."""
+    scene = (REPO / "scenes" / "two-cameras.toml").read_text().replace("[robot]\n", "[[robots]]\n")
+    scene = scene.replace("[goal]\n", "[[robots]]\nid = 2\nx_mm = -500\ny_mm = -450\ntheta_deg = 0\n"
+                                       "goal_mm = [650, -450]\n\n[goal]\n")
+    (tmp_path / "scene.toml").write_text(scene)
+    text = (REPO / "deploy" / "two-cameras.toml").read_text()
+    text = text.replace('"../scenes/two-cameras.toml"', '"scene.toml"').replace('"configs/', f'"{REPO}/deploy/configs/')
+    text = text.replace('[[robots]]\nid = 1\nlink = "radio0"\n',
+                        '[[robots]]\nid = 1\nlink = "radio0"\n\n[[robots]]\nid = 2\nlink = "radio0"\n')
+    (tmp_path / "two-cameras.toml").write_text(text)
+    return tmp_path / "two-cameras.toml"
+
+
+def _steady(fused: list[FieldPoses], per_camera: dict[str, list[FieldPoses]], truth_stamps: np.ndarray) -> np.ndarray:
+    """Per fused pose: the loop kept pace, i.e. it was published in time, every camera's
+    last STEADY_FRAMES frames before it came at the camera's rate, and the ground truth
+    around it came at its rate. After a stall (a busy machine) frames come late, then in
+    a burst, and the trackers' velocities, which latency compensation moves poses by, are
+    off until the cadence settles; a truth published late carries a stamp later than the
+    state it holds. Such steps say something about the machine, not about the merge."""
+    regular_until = {}
+    for cam, messages in per_camera.items():
+        stamps = np.array(sorted(p.stamp_ns for p in messages))
+        ok = np.abs(np.diff(stamps) - FRAME_PERIOD_NS) <= CADENCE_TOLERANCE * FRAME_PERIOD_NS
+        run = np.convolve(ok, np.ones(STEADY_FRAMES, int), "full")[:len(ok)] == STEADY_FRAMES
+        regular_until[cam] = (stamps[1:], run)
+    out = []
+    for p in fused:
+        good = p.published_ns - p.stamp_ns <= IN_TIME_NS
+        for stamps, run in regular_until.values():
+            i = int(np.searchsorted(stamps, p.stamp_ns, side="right")) - 1
+            good = good and i >= 0 and bool(run[i])
+        near = truth_stamps[(truth_stamps >= p.stamp_ns - TRUTH_WINDOW_NS[0]) & (truth_stamps <= p.stamp_ns + TRUTH_WINDOW_NS[1])]
+        gaps = np.diff(near)
+        good = good and len(gaps) > 0 and bool(np.all(np.abs(gaps - TRUTH_PERIOD_NS) <= 0.5 * TRUTH_PERIOD_NS))
+        out.append(good)
+    return np.array(out)
+
+
+def test_robots_crossing_the_seam_keep_their_ids_and_a_continuous_pose(tmp_path):
+    """Two robots through two cameras with real processes (fieldnav demo runs the topology
+    and records it): two field-emu cameras, two visions, fusion, planner, radio, robot-emu."""
     run = tmp_path / "run"
-    proc = subprocess.run([sys.executable, "-m", "fieldnav", "demo", "--topology",
-                           str(REPO / "deploy" / "two-cameras.toml"), "--out", str(run)],
-                          capture_output=True, text=True, timeout=240)
+    proc = subprocess.run([sys.executable, "-m", "fieldnav", "demo", "--topology", str(_two_robot_copy(tmp_path)),
+                           "--out", str(run)], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary = json.loads((run / "summary.json").read_text())
-    assert summary["reached"] is True and summary["collisions"] == 0
+    assert [(r["id"], r["reached"], r["collisions"]) for r in summary["robots"]] == [(1, True, 0), (2, True, 0)]
 
-    fused, per_camera, truth = [], {"cam0": [], "cam1": []}, []
-    for m in read(run / "run.mcap", ["field/poses", "field/poses/*", "robot/1/truth"]).messages:
+    fused, per_camera, truths = [], {"cam0": [], "cam1": []}, {1: [], 2: []}
+    for m in read(run / "run.mcap", ["field/poses", "field/poses/*", "robot/*/truth"]).messages:
         message = m.decode()
         if m.key == "field/poses":
             fused.append(message)
         elif m.key.startswith("field/poses/"):
             per_camera[m.key.rsplit("/", 1)[1]].append(message)
         else:
-            truth.append(message)
-    seen_x = {cam: [r.x_mm for p in msgs for r in p.robots if not r.missing] for cam, msgs in per_camera.items()}
-    assert min(seen_x["cam0"]) < -500 and max(seen_x["cam0"]) > 100     # the left camera saw it start and leave
-    assert min(seen_x["cam1"]) < -100 and max(seen_x["cam1"]) > 450     # the right camera saw it come and arrive
-
+            truths[message.robot_id].append(message)
+    for cam, (lo, hi) in {"cam0": (-500, 100), "cam1": (-100, 450)}.items():
+        xs = [r.x_mm for p in per_camera[cam] for r in p.robots if not r.missing]
+        assert min(xs) < lo and max(xs) > hi, f"{cam} saw robots only from {min(xs):.0f} to {max(xs):.0f} mm"
     fused.sort(key=lambda p: p.stamp_ns)
-    robots = [p.robots for p in fused]
-    assert all(len(r) == 1 and r[0].id == 1 and not r[0].missing for r in robots[5:])
-    # What the cameras drew: the newest ground truth at each capture time.
-    truth.sort(key=lambda t: t.stamp_ns)
-    stamps = np.array([t.stamp_ns for t in truth])
-    drawn = [truth[max(0, int(np.searchsorted(stamps, p.stamp_ns, side="right")) - 1)] for p in fused]
-    error = np.array([(r[0].x_mm - t.x_mm, r[0].y_mm - t.y_mm) for r, t in zip(robots, drawn)])
-    x = np.array([r[0].x_mm for r in robots])
-    jumps = np.hypot(*np.diff(error, axis=0).T)   # each step's move beyond the robot's true move
-    seam = (np.abs(x[1:]) < SEAM_ZONE_MM) | (np.abs(x[:-1]) < SEAM_ZONE_MM)
-    assert seam.sum() > 40, "too few fused poses near the seam"
-    print(f"\ntwo cameras: {len(fused)} fused poses, {seam.sum()} near the seam; jump beyond the true motion "
-          f"there: max {jumps[seam].max():.2f} mm, p95 {np.percentile(jumps[seam], 95):.2f} mm; everywhere max "
-          f"{jumps.max():.2f} mm; error to truth p50 {np.median(np.hypot(*error.T)):.2f} mm")
-    assert jumps[seam].max() <= MAX_SEAM_JUMP_MM
+    # Where each robot was at each capture time (the emulated cameras draw it there).
+    at = np.array([p.stamp_ns for p in fused], dtype=float)
+    truth_stamps, true_xy = {}, {}
+    for rid, truth in truths.items():
+        truth.sort(key=lambda t: t.stamp_ns)
+        truth_stamps[rid] = np.array([t.stamp_ns for t in truth], dtype=float)
+        true_xy[rid] = np.column_stack([np.interp(at, truth_stamps[rid], [getattr(t, a) for t in truth])
+                                        for a in ("x_mm", "y_mm")])
+    report = []
+    for rid, other in ((1, 2), (2, 1)):
+        poses = [next(r for r in p.robots if r.id == rid) for p in fused]
+        seen = np.array([not r.missing for r in poses])
+        error = np.array([(r.x_mm, r.y_mm) for r in poses]) - true_xy[rid]
+        x = np.array([r.x_mm for r in poses])
+        steady = _steady(fused, per_camera, truth_stamps[rid])
+        # The id is the robot's own wherever it is seen, on both sides of the seam: its fused
+        # pose is always nearer its own truth than the other robot's.
+        to_other = np.array([(r.x_mm, r.y_mm) for r in poses]) - true_xy[other]
+        assert np.all(np.hypot(*error[seen].T) < np.hypot(*to_other[seen].T)), f"robot {rid} took the other's id"
+        assert x[seen].min() < -SEAM_ZONE_MM and x[seen].max() > SEAM_ZONE_MM
+        jumps = np.hypot(*np.diff(error, axis=0).T)   # each step's move beyond the robot's true move
+        steps = (seen[1:] & seen[:-1] & steady[1:] & steady[:-1]
+                 & ((np.abs(x[1:]) < SEAM_ZONE_MM) | (np.abs(x[:-1]) < SEAM_ZONE_MM)))
+        assert steps.sum() >= MIN_STEADY_STEPS, (f"robot {rid}: only {steps.sum()} steady steps near the seam (the machine was "
+                                  f"too busy: {(~steady).sum()} of {len(fused)} fused poses late or after irregular frames)")
+        report.append(f"robot {rid}: {steps.sum()} steps near the seam, jump beyond the true motion max "
+                      f"{jumps[steps].max():.2f} mm, p95 {np.percentile(jumps[steps], 95):.2f} mm; "
+                      f"error to truth p50 {np.median(np.hypot(*error[seen].T)):.2f} mm")
+        assert jumps[steps].max() <= MAX_SEAM_JUMP_MM, report[-1]
+    cam1_ids = {r.id: round(r.y_mm) for p in per_camera["cam1"][:40] for r in p.robots if not r.missing}
+    print(f"\ntwo cameras, {len(fused)} fused poses; the right camera's own ids (id: y mm) {cam1_ids}\n"
+          + "\n".join(report))

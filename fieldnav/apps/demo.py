@@ -29,6 +29,7 @@ from fieldnav.core.body import ROBOT_RADIUS_MM
 from fieldnav.core.bus import Bus, BusOptions
 from fieldnav.apps.launcher import Launcher, _die_with_parent as die_with_parent
 from fieldnav.core.messages import CameraFrame, ControllerTrace, FieldPoses, LinkStats, RadioTx, RobotTruth, WheelCommand
+from fieldnav.runfolder.mosaic import mosaic
 from fieldnav.runfolder.recorder import RunRecorder
 from fieldnav.services.planner.params import ControllerParams, load_params
 from fieldnav.core.outcomes import RobotJudge
@@ -251,6 +252,7 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
     recorder = None
     latest_trace = None
     last_truth: dict[int, RobotTruth] = {}
+    newest_of: dict[str, np.ndarray] = {}    # each camera's newest frame, when the scene has several
     # Ctrl-C or SIGTERM ends the run like the time limit does, so the run folder is still
     # complete (summary, plots, a closed movie) and says it was interrupted.
     interrupt = threading.Event()
@@ -301,6 +303,11 @@ def run_demo(topology_path: Path, out_dir: Path, time_limit_s: float | None, ech
                     recorder.add_trace((trace.stamp_ns - t0_ns) / 1e9, trace)
             for frame in _drain(watcher.frames):
                 image = np.frombuffer(frame.data, np.uint8).reshape(frame.height, frame.width, 3)
+                if scene.cameras:   # several cameras: the movie is the whole field, made at the first one's pace
+                    newest_of[frame.cam] = image
+                    if frame.cam != scene.cameras[0].name:
+                        continue
+                    image = mosaic(scene, newest_of)
                 frames_seen += 1
                 first_frame_ns = first_frame_ns or frame.stamp_ns
                 last_frame_ns = frame.stamp_ns

@@ -1,11 +1,12 @@
 """``fieldnav field-emu``: the emulated field and its overhead camera.
 
 Holds the scene (goal, obstacles, their motion, the ball), takes each robot's ground
-truth from ``robot/<id>/truth`` and renders the camera frames the real camera would
-see, at the configured frame rate, onto ``camera/<cam>/frame``. The ball (scene
-``[ball]``) rolls and is pushed by the robots between frames (ball.py). A scene with
-``[[cameras]]`` has several cameras: ``--cam`` names the one this process renders
-(each its own part of the field, run one field-emu per camera).
+truth from ``robot/<id>/truth`` (moved on to the capture time, capture.py) and renders
+the camera frames the real camera would see, at the configured frame rate, onto
+``camera/<cam>/frame``. The ball (scene ``[ball]``) rolls and is pushed by the robots
+between frames (ball.py). A scene with ``[[cameras]]`` has several cameras: ``--cam``
+names the one this process renders (each its own part of the field, run one field-emu
+per camera).
 """
 from __future__ import annotations
 
@@ -22,6 +23,7 @@ from fieldnav.core.messages import CameraFrame, RobotTruth
 from fieldnav.core.scene import load_scene
 from fieldnav.core.tomlfields import FieldError
 from fieldnav.services.field_emu.ball import BallState, Pusher, step_ball
+from fieldnav.services.field_emu.capture import pose_at
 from fieldnav.services.field_emu.render import Renderer
 from fieldnav.services.vision.config import load_vision_config
 
@@ -92,7 +94,7 @@ def main(argv: list[str]) -> int:
                 ball = advance_ball(ball, min(now_s - ball_s, 0.5), robots, half_field)
                 ball_s = now_s
             try:
-                image = renderer.render(robots, time.monotonic() - start, ball=ball)
+                image = renderer.render([pose_at(t, stamp_ns) for t in robots], time.monotonic() - start, ball=ball)
                 frames.put(CameraFrame(seq=frames.next_seq(), stamp_ns=stamp_ns, cam=args.cam,
                                        width=image.shape[1], height=image.shape[0], data=image.tobytes() if COPY_FRAMES else memoryview(np.ascontiguousarray(image)).cast("B"),
                                        mm_per_px=scene.camera.mm_per_px,
