@@ -13,10 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fieldnav.core.messages import FieldPoses, Obstacle, RobotPose
+from fieldnav.core.messages import FieldPoses, Obstacle, RobotPose, RobotTruth
 from fieldnav.core.scene import load_scene
 from fieldnav.core.topology import TopologyError, load_topology
 from fieldnav.records.mcapfile import read
+from fieldnav.runfolder.mosaic import mosaic, view_offset_px
+from fieldnav.services.field_emu.capture import pose_at
 from fieldnav.services.field_emu.render import Renderer
 from fieldnav.services.fusion.merge import FusionParams, PoseFusion, edge_weight
 from fieldnav.services.fusion.obstacles import merge_obstacles
@@ -154,6 +156,26 @@ def test_both_cameras_see_a_robot_in_the_overlap_where_it_is():
         assert not robot.missing, view.name
         assert (robot.x_mm, robot.y_mm) == pytest.approx(truth[:2], abs=1.0), view.name
         assert robot.theta_rad == pytest.approx(truth[2], abs=0.02)
+
+
+def test_the_emulated_camera_draws_a_robot_where_it_is_at_capture():
+    straight = RobotTruth(seq=1, stamp_ns=T0, robot_id=1, x_mm=100.0, y_mm=50.0, theta_rad=math.pi / 2,
+                          vl_mm_s=120.0, vr_mm_s=120.0)
+    assert pose_at(straight, T0 + 50 * MS) == pytest.approx((100.0, 56.0, math.pi / 2, 1))
+    assert pose_at(straight, T0 - 50 * MS)[:2] == pytest.approx((100.0, 50.0))   # a newer truth is taken as it is
+    spinning = RobotTruth(seq=1, stamp_ns=T0, robot_id=2, x_mm=0.0, y_mm=0.0, theta_rad=0.0,
+                          vl_mm_s=-55.0, vr_mm_s=55.0)   # ω = 110 / 110 mm = 1 rad/s on the spot
+    assert pose_at(spinning, T0 + 500 * MS) == pytest.approx((0.0, 0.0, 0.5, 2))
+
+
+def test_the_run_folder_shows_the_cameras_put_together():
+    scene = load_scene(REPO / "scenes" / "two-cameras.toml")
+    frames = {"cam0": np.full((480, 380, 3), 10, np.uint8), "cam1": np.full((480, 380, 3), 20, np.uint8)}
+    assert view_offset_px(scene, "cam0") == (0, 0) and view_offset_px(scene, "cam1") == (260, 0)
+    field = mosaic(scene, frames)
+    assert field.shape == (480, 640, 3)
+    assert field[100, 259, 0] == 10 and field[100, 260, 0] == 20 and field[470, 639, 2] == 20
+    assert mosaic(scene, {"cam1": frames["cam1"]})[0, 0, 0] == 0   # what no camera sees is black
 
 
 def test_a_scene_names_its_cameras_and_rejects_an_unknown_one():
