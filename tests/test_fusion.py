@@ -219,6 +219,9 @@ def test_a_second_vision_without_fusion_is_refused(tmp_path):
     (tmp_path / "t.toml").write_text(text.replace('cam = "cam1"\nconfig', 'cam = "cam0"\nconfig'))
     with pytest.raises(TopologyError, match=r"processes\[5\]\.cam: camera 'cam0' is already watched"):
         load_topology(tmp_path / "t.toml")
+    (tmp_path / "t.toml").write_text(text.replace('cam = "cam1"\nseed', 'cam = "cam2"\nseed'))
+    with pytest.raises(TopologyError, match=r"processes\[3\]\.cam: scene 'two-cameras' has no camera 'cam2'"):
+        load_topology(tmp_path / "t.toml")
 
 
 # --- the live system ----------------------------------------------------------------------

@@ -206,9 +206,16 @@ def parse_topology(data: dict, source: Path) -> Topology:
     emulated_links = {p.options["link"] for p in processes if p.service == "robot-emu"}
     if scene is not None:
         try:
-            scene_robots = {r.id: r for r in load_scene(scene).robots}
+            loaded = load_scene(scene)
         except SceneError as exc:
             raise top.fail("scene", str(exc)) from None
+        scene_robots = {r.id: r for r in loaded.robots}
+        for p in processes:   # a scene with [[cameras]] names the emulated cameras there are
+            if p.service == "field-emu" and "scene" not in p.options and loaded.cameras:
+                try:
+                    loaded.view(p.options.get("cam", "cam0"))
+                except KeyError as exc:
+                    raise top.fail(f"{p.where}.cam", exc.args[0]) from None
         # A robot's target: the topology's goal_mm, else its own in the scene, else the goal vision sees.
         robots = [robot if robot.goal_mm is not None or robot.id not in scene_robots
                   else replace(robot, goal_mm=scene_robots[robot.id].goal_mm) for robot in robots]
