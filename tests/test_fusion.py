@@ -347,3 +347,28 @@ def test_robots_crossing_the_seam_keep_their_ids_and_a_continuous_pose(tmp_path)
           + "\n".join(report))
     if not measured:
         pytest.skip("; ".join(report))
+
+
+# --- the lockstep runner ------------------------------------------------------------------
+
+def test_the_lockstep_runner_drives_through_two_cameras_as_through_one(tmp_path):
+    """scenes/two-cameras.toml in the lockstep runner: two views, two visions, fusion
+    (fieldnav/sim/cameras.py), against the same scene under one camera over the whole field."""
+    from dataclasses import replace
+
+    from fieldnav.sim.lockstep import run_scenario
+    from fieldnav.sim.presets import get_preset
+    from fieldnav.sim.variants import variant_setup
+
+    navigator, params = variant_setup("thesis")
+    scene = load_scene(REPO / "scenes" / "two-cameras.toml")
+    two = run_scenario(scene, navigator=navigator, params=params, preset=get_preset("thesis-lab"), seed=0,
+                       record_dir=tmp_path / "two", movie=False)
+    one = run_scenario(replace(scene, cameras=()), navigator=navigator, params=params,
+                       preset=get_preset("thesis-lab"), seed=0)
+    assert two.outcome == one.outcome == "reached", two.as_dict()
+    assert two.path_mm == pytest.approx(one.path_mm, rel=0.02)
+    assert two.time_s == pytest.approx(one.time_s, rel=0.05)
+    crossed = two.path[:, 1]
+    assert crossed.min() < -500 and crossed.max() > 500   # the robot went from one camera's side to the other's
+    assert (tmp_path / "two" / "motion_history.png").stat().st_size > 0

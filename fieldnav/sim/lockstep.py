@@ -34,6 +34,7 @@ from fieldnav.services.radio.scheduler import LinkScheduler, air_time_s
 from fieldnav.services.robot_emu.firmware import TICK_MS
 from fieldnav.services.robot_emu.robot import EmulatedRobot
 from fieldnav.services.vision.config import load_vision_config
+from fieldnav.sim.cameras import FusedVision, SeveralCameras
 from fieldnav.sim.presets import Preset
 from fieldnav.sim.vision_worker import cached_renderer, make_vision
 
@@ -186,11 +187,17 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
         vision_config = replace(vision_config, ball_max_radius_mm=ball_size_limit_mm(scene))
     frame_period_ns = int(round(1e9 / preset.camera_fps))
     delay_ns = int(round(preset.vision_delay_s * 1e9))
-    # Vision first: a worker builds its renderer of the scene while this process builds its own.
-    vision = None if truth else make_vision(camera_scene, seed, vision_config, ids,
-                                            pipelined=pipelined and delay_ns >= frame_period_ns)
+    need_frames = not truth or record_dir is not None
+    if camera_scene.cameras:   # several cameras, each its own view and vision, then fusion (cameras.py)
+        renderer = SeveralCameras(camera_scene, vision_config.marker, seed) if need_frames else None
+        vision = None if truth else FusedVision(renderer, vision_config, ids)
+    else:
+        # Vision first: a worker builds its renderer of the scene while this process builds its own.
+        vision = None if truth else make_vision(camera_scene, seed, vision_config, ids,
+                                                pipelined=pipelined and delay_ns >= frame_period_ns)
     try:
-        need_frames = not truth or record_dir is not None
+        if not camera_scene.cameras:
+            renderer = cached_renderer(camera_scene, vision_config.marker, seed) if need_frames else None
         robots = [RunRobot(start, EmulatedRobot(start.id, start.x_mm, start.y_mm, start.theta_rad),
                            RobotJudge(start.id, *scene.target_of(start), last_xy=(start.x_mm, start.y_mm)))
                   for start in scene.robots]
@@ -198,7 +205,7 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
             scene=scene, preset=preset, params=params, navigator=get_navigator(navigator), truth=truth,
             rng=np.random.default_rng(seed), robots=robots,
             radio=LinkScheduler(ids, baud=preset.baud, max_hz=Rates().radio_max_hz),
-            renderer=cached_renderer(camera_scene, vision_config.marker, seed) if need_frames else None,
+            renderer=renderer,
             vision=vision, frame_period_ns=frame_period_ns, delay_ns=delay_ns,
             ball=None if scene.ball is None else BallState.from_scene(scene.ball))
         outcome = _run(world, record_dir, movie, progress)
