@@ -119,9 +119,18 @@ def test_an_obstacle_across_a_seam_is_the_union_of_its_parts():
     part = Obstacle(x_mm=-90.0, y_mm=0.0, radius_mm=100.0, contour_mm=right_part.tolist())
     far = Obstacle(x_mm=600.0, y_mm=300.0, radius_mm=50.0)
     (merged, kept) = sorted(merge_obstacles([[whole], [part, far]]), key=lambda o: o.x_mm)
-    assert merged.x_mm == pytest.approx(-120.0, abs=1.0) and merged.y_mm == pytest.approx(0.0, abs=1.0)
-    assert merged.radius_mm == pytest.approx(r, rel=0.01)
+    disc_radius = math.sqrt(0.5 * len(a) * r * r * math.sin(2 * math.pi / len(a)) / math.pi)   # the 120-gon's
+    assert merged.x_mm == pytest.approx(-120.0, abs=0.1) and merged.y_mm == pytest.approx(0.0, abs=0.1)
+    assert merged.radius_mm == pytest.approx(disc_radius, abs=0.3)
     assert kept is far
+    # Neither camera sees it whole: the left one up to x = -100, the right one from x = -140.
+    left, right = disc.copy(), disc.copy()
+    left[:, 0], right[:, 0] = np.minimum(left[:, 0], -100.0), np.maximum(right[:, 0], -140.0)
+    (united,) = merge_obstacles([[Obstacle(x_mm=-160.0, y_mm=0.0, radius_mm=100.0, contour_mm=left.tolist())],
+                                 [Obstacle(x_mm=-80.0, y_mm=0.0, radius_mm=100.0, contour_mm=right.tolist())]])
+    assert (united.x_mm, united.y_mm, united.radius_mm) == pytest.approx((-120.0, 0.0, disc_radius), abs=0.3)
+    outline = np.array(united.contour_mm)
+    assert outline[:, 0].min() == pytest.approx(-250.0, abs=1.5) and outline[:, 0].max() == pytest.approx(10.0, abs=1.5)
 
 
 # --- each emulated camera's view and calibration -------------------------------------------

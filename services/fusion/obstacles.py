@@ -4,9 +4,9 @@ An obstacle that lies across a camera's image edge is reported by that camera as
 part it sees (its outline runs along the edge); the next camera sees another part,
 or all of it. Outlines from different cameras whose bounding boxes meet are painted
 into one mask at ``RASTER_MM`` per cell (OpenCV ``fillPoly``) and read back as the
-mask's connected outlines (``findContours``): one obstacle per connected region, its
-centroid from the region's moments, its radius area-equivalent (as vision reports
-them, thesis 3.3.3). Obstacles only one camera saw pass through unchanged.
+mask's connected regions (``connectedComponentsWithStats``, ``findContours``): one
+obstacle per region, its centroid and area from the region's cells, its radius
+area-equivalent, its outline the region's (as vision reports them, thesis 3.3.3). Obstacles only one camera saw pass through unchanged.
 """
 from __future__ import annotations
 
@@ -20,6 +20,9 @@ from fieldnav.core.messages import Obstacle
 RASTER_MM = 1.0          # mask cell size; vision's outlines are good to about one pixel (3 mm)
 OUTLINE_TOLERANCE_MM = 1.0   # the merged outline is simplified this much (Douglas-Peucker)
 DISC_VERTICES = 48       # an obstacle reported without an outline is painted as this polygon
+# fillPoly fills every cell whose centre lies on the outline, so a filled region is half a
+# cell larger all round (as services/field_emu/render.py notes); its radius is given back.
+FILL_GROWTH_CELLS = 0.5
 
 
 def outline_of(o: Obstacle) -> np.ndarray:
@@ -39,20 +42,18 @@ def _union(outlines: list[np.ndarray]) -> list[Obstacle]:
     size = np.ceil((points.max(axis=0) - origin) / RASTER_MM).astype(int) + 3
     mask = np.zeros((size[1], size[0]), np.uint8)
     shift = 4   # fixed-point fraction bits for fillPoly: outlines keep sub-cell positions
-    cv2.fillPoly(mask, [np.round((o - origin) / RASTER_MM * (1 << shift)).astype(np.int32) for o in outlines],
-                 255, cv2.LINE_8, shift)
-    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    for o in outlines:   # one at a time: fillPoly given several fills their overlap as a hole (even-odd)
+        cv2.fillPoly(mask, [np.round((o - origin) / RASTER_MM * (1 << shift)).astype(np.int32)], 255, cv2.LINE_8, shift)
+    count, labels, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
     merged = []
-    for c in contours:
-        m = cv2.moments(c)
-        if m["m00"] <= 0:
-            continue
-        area_mm2 = m["m00"] * RASTER_MM ** 2
-        cx, cy = m["m10"] / m["m00"], m["m01"] / m["m00"]
-        simple = cv2.approxPolyDP(c, OUTLINE_TOLERANCE_MM / RASTER_MM, True).reshape(-1, 2)
-        outline = simple * RASTER_MM + origin
-        merged.append(Obstacle(x_mm=float(cx * RASTER_MM + origin[0]), y_mm=float(cy * RASTER_MM + origin[1]),
-                               radius_mm=math.sqrt(area_mm2 / math.pi), contour_mm=outline.tolist()))
+    for k in range(1, count):   # label 0 is the background
+        region = (labels == k).astype(np.uint8)
+        contours, _ = cv2.findContours(region, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        outline = cv2.approxPolyDP(max(contours, key=len), OUTLINE_TOLERANCE_MM / RASTER_MM, True).reshape(-1, 2)
+        # Pixel k's centre is at field origin + k·RASTER_MM (fillPoly's pixel centres are integers).
+        (cx, cy), area_mm2 = centroids[k] * RASTER_MM + origin, stats[k, cv2.CC_STAT_AREA] * RASTER_MM ** 2
+        merged.append(Obstacle(x_mm=float(cx), y_mm=float(cy), radius_mm=math.sqrt(area_mm2 / math.pi) - FILL_GROWTH_CELLS * RASTER_MM,
+                               contour_mm=(outline * RASTER_MM + origin).tolist()))
     return merged
 
 
