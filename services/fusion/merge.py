@@ -205,17 +205,18 @@ class PoseFusion:
         """The weighted mean of the sightings, each moved to the output time."""
         if not sightings:
             return missing_pose(rid)
-        w = np.array([s.weight for s in sightings])
-        w = w / w.sum()
-        vx = float(np.dot(w, [s.vx_mm_s for s in sightings]))
-        vy = float(np.dot(w, [s.vy_mm_s for s in sightings]))
-        omega = float(np.dot(w, [s.omega_rad_s for s in sightings]))
-        dt = np.array([(self.stamp_ns - s.stamp_ns) / NS_PER_S for s in sightings])
-        x = float(np.dot(w, [s.x_mm for s in sightings] + vx * dt))
-        y = float(np.dot(w, [s.y_mm for s in sightings] + vy * dt))
-        headings = np.array([s.theta_rad for s in sightings]) + omega * dt
-        theta = wrap_angle(math.atan2(float(np.dot(w, np.sin(headings))), float(np.dot(w, np.cos(headings)))))
-        confidence = float(np.dot(w, [s.confidence for s in sightings]))
+        total = sum(s.weight for s in sightings)
+        w = [s.weight / total for s in sightings]   # plain floats: one to three sightings, numpy would cost more
+        vx = sum(wi * s.vx_mm_s for wi, s in zip(w, sightings))
+        vy = sum(wi * s.vy_mm_s for wi, s in zip(w, sightings))
+        omega = sum(wi * s.omega_rad_s for wi, s in zip(w, sightings))
+        dt = [(self.stamp_ns - s.stamp_ns) / NS_PER_S for s in sightings]
+        x = sum(wi * (s.x_mm + vx * d) for wi, s, d in zip(w, sightings, dt))
+        y = sum(wi * (s.y_mm + vy * d) for wi, s, d in zip(w, sightings, dt))
+        headings = [s.theta_rad + omega * d for s, d in zip(sightings, dt)]
+        theta = wrap_angle(math.atan2(sum(wi * math.sin(h) for wi, h in zip(w, headings)),
+                                      sum(wi * math.cos(h) for wi, h in zip(w, headings))))
+        confidence = sum(wi * s.confidence for wi, s in zip(w, sightings))
         track = self.tracks.get(rid)
         last_seen = max(s.stamp_ns for s in sightings)
         if track is None:

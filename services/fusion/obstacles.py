@@ -4,9 +4,10 @@ An obstacle that lies across a camera's image edge is reported by that camera as
 part it sees (its outline runs along the edge); the next camera sees another part,
 or all of it. Outlines from different cameras whose bounding boxes meet are painted
 into one mask at ``RASTER_MM`` per cell (OpenCV ``fillPoly``) and read back as the
-mask's connected regions (``connectedComponentsWithStats``, ``findContours``): one
-obstacle per region, its centroid and area from the region's cells, its radius
-area-equivalent, its outline the region's (as vision reports them, thesis 3.3.3). Obstacles only one camera saw pass through unchanged.
+mask's connected outlines (``findContours``): one obstacle per region, its centroid
+from the outline's moments, its area the region's cells, its radius area-equivalent
+(as vision reports them, thesis 3.3.3). A hole inside a united region is not
+subtracted (obstacles are solid). Obstacles only one camera saw pass through unchanged.
 """
 from __future__ import annotations
 
@@ -44,16 +45,21 @@ def _union(outlines: list[np.ndarray]) -> list[Obstacle]:
     shift = 4   # fixed-point fraction bits for fillPoly: outlines keep sub-cell positions
     for o in outlines:   # one at a time: fillPoly given several fills their overlap as a hole (even-odd)
         cv2.fillPoly(mask, [np.round((o - origin) / RASTER_MM * (1 << shift)).astype(np.int32)], 255, cv2.LINE_8, shift)
-    count, labels, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     merged = []
-    for k in range(1, count):   # label 0 is the background
-        region = (labels == k).astype(np.uint8)
-        contours, _ = cv2.findContours(region, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        outline = cv2.approxPolyDP(max(contours, key=len), OUTLINE_TOLERANCE_MM / RASTER_MM, True).reshape(-1, 2)
-        # Pixel k's centre is at field origin + k·RASTER_MM (fillPoly's pixel centres are integers).
-        (cx, cy), area_mm2 = centroids[k] * RASTER_MM + origin, stats[k, cv2.CC_STAT_AREA] * RASTER_MM ** 2
-        merged.append(Obstacle(x_mm=float(cx), y_mm=float(cy), radius_mm=math.sqrt(area_mm2 / math.pi) - FILL_GROWTH_CELLS * RASTER_MM,
-                               contour_mm=(outline * RASTER_MM + origin).tolist()))
+    for c in contours:
+        m = cv2.moments(c)
+        if m["m00"] <= 0:
+            continue
+        # The region's cells by Pick's theorem (cells = area inside the chain of boundary
+        # cell centres + half the boundary cells + 1), exact for a region without holes.
+        area_mm2 = (m["m00"] + len(c) / 2.0 + 1.0) * RASTER_MM ** 2
+        # Cell k's centre is at field origin + k·RASTER_MM (fillPoly's pixel centres are integers).
+        cx, cy = np.array([m["m10"], m["m01"]]) / m["m00"] * RASTER_MM + origin
+        outline = cv2.approxPolyDP(c, OUTLINE_TOLERANCE_MM / RASTER_MM, True).reshape(-1, 2) * RASTER_MM + origin
+        merged.append(Obstacle(x_mm=float(cx), y_mm=float(cy),
+                               radius_mm=math.sqrt(area_mm2 / math.pi) - FILL_GROWTH_CELLS * RASTER_MM,
+                               contour_mm=outline.tolist()))
     return merged
 
 
