@@ -95,6 +95,17 @@ def test_the_id_is_kept_across_the_seam_whatever_the_camera_calls_the_robot():
     assert np.allclose(steps, speed * 0.05, atol=0.01)   # 5 mm a message: no jump at the seam
 
 
+def test_after_a_stall_longer_than_a_track_lasts_each_robot_gets_its_id_back_by_where_it_was():
+    fusion = PoseFusion([1, 2])
+    fusion.update(_poses("cam0", T0, LEFT, _robot(1, -400.0, 300.0), _robot(2, -400.0, -300.0)), 1)
+    # 1.5 s later (the tracks are gone) the right camera, whose tracker numbers them the other
+    # way round, is the first to report: each robot moved 150 mm to the right meanwhile.
+    fused = fusion.update(_poses("cam1", T0 + 1500 * MS, RIGHT, _robot(1, -250.0, -300.0),
+                                 _robot(2, -250.0, 300.0)), 2)
+    by_id = {r.id: (r.x_mm, r.y_mm) for r in fused.robots}
+    assert by_id == {1: (-250.0, 300.0), 2: (-250.0, -300.0)}
+
+
 def test_an_older_sighting_is_moved_to_the_newest_capture_time():
     fusion = PoseFusion([1])
     fusion.update(_poses("cam0", T0, LEFT, _robot(1, -500.0, vx=120.0)), 1)

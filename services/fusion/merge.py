@@ -23,8 +23,10 @@ view (``view_mm``). ``PoseFusion.update`` takes one such message and gives the f
   with them by position, as the vision tracker does (thesis 3.3.1: a gate of
   ``max_speed_mm_s`` · time since last seen + ``gate_margin_mm`` around the
   prediction): first the fused id a camera's track was given before, if it is still
-  inside the gate, then nearest pairs inside the gate; a sighting no track takes starts
-  one under the camera's id if that is free, else the first free id.
+  inside the gate, then nearest pairs inside the gate. A sighting no track takes starts
+  a track: under the free id last seen nearest to it (a robot whose track was lost in a
+  stall or out of view), else under what the camera's id meant before, the camera's id,
+  or the first free id.
 - Goal and ball: the cameras' sightings weighted by the same edge weight (with the
   object's radius added to the margin), else the largest. Obstacles: the union of
   what the cameras saw (``obstacles.merge_obstacles``).
@@ -132,6 +134,7 @@ class PoseFusion:
     cameras: dict[str, CameraView] = field(default_factory=dict)
     tracks: dict[int, Track] = field(default_factory=dict)
     stamp_ns: int = 0                 # the newest capture time seen: every output is at this time
+    last_seen_at: dict[int, tuple[float, float]] = field(default_factory=dict)   # id -> where it was last, mm
     unassigned: int = 0               # sightings no robot id was free for
 
     def seed(self, robot_id: int, x_mm: float, y_mm: float, theta_rad: float, stamp_ns: int) -> None:
@@ -139,6 +142,7 @@ class PoseFusion:
         if robot_id not in self.robot_ids:
             raise ValueError(f"robot {robot_id} is not tracked (ids: {self.robot_ids})")
         self.tracks[robot_id] = Track(x_mm, y_mm, theta_rad, stamp_ns, stamp_ns)
+        self.last_seen_at[robot_id] = (x_mm, y_mm)
 
     def update(self, poses: FieldPoses, seq: int) -> FieldPoses:
         """Take one camera's message; the fused poses at the newest capture time."""
@@ -182,16 +186,29 @@ class PoseFusion:
         for _, rid, i in pairs:
             if i not in assigned and rid not in assigned.values():
                 assigned[i] = rid
-        for i, r in enumerate(seen):           # a robot no track expects: a new track
+        # Sightings no track expects start tracks. A robot whose track was lost (a stall, a
+        # spell out of every camera's view) is most likely the sighting nearest to where it
+        # was last; an id never seen takes what this camera's id meant before, else the
+        # camera's id itself, else the first free one.
+        free = [rid for rid in self.robot_ids if rid not in self.tracks]
+        pairs = sorted((math.hypot(r.x_mm - self.last_seen_at[rid][0], r.y_mm - self.last_seen_at[rid][1]), rid, i)
+                       for i, r in enumerate(seen) if i not in assigned for rid in free if rid in self.last_seen_at)
+        for _, rid, i in pairs:
+            if i not in assigned and rid not in assigned.values():
+                assigned[i] = rid
+        for i, r in enumerate(seen):
             if i in assigned:
                 continue
-            free = [rid for rid in self.robot_ids if rid not in self.tracks and rid not in assigned.values()]
-            rid = r.id if r.id in free else (free[0] if free else None)
+            left = [rid for rid in free if rid not in assigned.values()]
+            rid = next((c for c in (fused_before.get(r.id), r.id) if c in left), left[0] if left else None)
             if rid is None:
                 self.unassigned += 1
                 continue
             assigned[i] = rid
-            self.tracks[rid] = Track(r.x_mm, r.y_mm, r.theta_rad, t, t, r.vx_mm_s, r.vy_mm_s, r.omega_rad_s)
+        for i, rid in assigned.items():
+            if rid not in self.tracks:
+                r = seen[i]
+                self.tracks[rid] = Track(r.x_mm, r.y_mm, r.theta_rad, t, t, r.vx_mm_s, r.vy_mm_s, r.omega_rad_s)
         outline = _outline(poses)
         sightings = {}
         for i, rid in assigned.items():
@@ -224,6 +241,7 @@ class PoseFusion:
         track.x_mm, track.y_mm, track.theta_rad, track.stamp_ns = x, y, theta, self.stamp_ns
         track.last_seen_ns = max(track.last_seen_ns, last_seen)
         track.vx_mm_s, track.vy_mm_s, track.omega_rad_s = vx, vy, omega
+        self.last_seen_at[rid] = (x, y)
         return RobotPose(id=rid, x_mm=x, y_mm=y, theta_rad=theta, confidence=min(1.0, max(0.0, confidence)),
                          vx_mm_s=vx, vy_mm_s=vy, omega_rad_s=omega)
 
