@@ -77,7 +77,7 @@ class Sighting:
 
 
 @dataclass
-class CameraView:
+class CameraState:
     """The last message of one camera, its robots by fused id."""
 
     poses: FieldPoses
@@ -131,7 +131,7 @@ class PoseFusion:
 
     robot_ids: list[int]
     params: FusionParams = field(default_factory=FusionParams)
-    cameras: dict[str, CameraView] = field(default_factory=dict)
+    cameras: dict[str, CameraState] = field(default_factory=dict)
     tracks: dict[int, Track] = field(default_factory=dict)
     stamp_ns: int = 0                 # the newest capture time seen: every output is at this time
     last_seen_at: dict[int, tuple[float, float]] = field(default_factory=dict)   # id -> where it was last, mm
@@ -164,7 +164,7 @@ class PoseFusion:
 
     # --- robots -----------------------------------------------------------------------
 
-    def _sightings(self, poses: FieldPoses, fused_before: dict[int, int]) -> CameraView:
+    def _sightings(self, poses: FieldPoses, fused_before: dict[int, int]) -> CameraState:
         """The message's robots, each under the fused id association gives it."""
         p = self.params
         seen = [r for r in poses.robots if not r.missing] if poses.valid else []
@@ -216,7 +216,7 @@ class PoseFusion:
             e = edge_weight(inside_distance_mm(outline, r.x_mm, r.y_mm), p.edge_margin_mm, p.blend_mm)
             sightings[rid] = Sighting(r.x_mm, r.y_mm, r.theta_rad, r.vx_mm_s, r.vy_mm_s, r.omega_rad_s,
                                       r.confidence, max(p.min_weight, r.confidence * e), t)
-        return CameraView(poses, sightings, {seen[i].id: rid for i, rid in assigned.items()})
+        return CameraState(poses, sightings, {seen[i].id: rid for i, rid in assigned.items()})
 
     def _fuse(self, rid: int, sightings: list[Sighting]) -> RobotPose:
         """The weighted mean of the sightings, each moved to the output time."""
