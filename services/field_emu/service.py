@@ -1,11 +1,14 @@
 """``fieldnav field-emu``: the emulated field and its overhead camera.
 
 Holds the scene (goal, obstacles, their motion, the ball), takes each robot's ground
-truth from ``robot/<id>/truth`` and renders the camera frames the real camera would
-see, at the configured frame rate, onto ``camera/<cam>/frame``. The ball (scene
-``[ball]``) rolls and is pushed by the robots between frames (ball.py). It answers
-``camera/<cam>/control``: stop and start publish no frames / frames again (the scene
-goes on moving meanwhile); its only source is ``emulated`` (camera/switch.py).
+truth from ``robot/<id>/truth`` (moved on to the capture time, capture.py) and renders
+the camera frames the real camera would see, at the configured frame rate, onto
+``camera/<cam>/frame``. The ball (scene ``[ball]``) rolls and is pushed by the robots
+between frames (ball.py). A scene with ``[[cameras]]`` has several cameras: ``--cam``
+names the one this process renders (each its own part of the field, run one field-emu
+per camera). It answers ``camera/<cam>/control``: stop and start publish no frames /
+frames again (the scene goes on moving meanwhile); its only source is ``emulated``
+(camera/switch.py).
 """
 from __future__ import annotations
 
@@ -24,6 +27,7 @@ from fieldnav.core.scene import load_scene
 from fieldnav.core.tomlfields import FieldError
 from fieldnav.services.camera.switch import EMULATED, CameraSwitch, emulated_only
 from fieldnav.services.field_emu.ball import BallState, Pusher, step_ball
+from fieldnav.services.field_emu.capture import pose_at
 from fieldnav.services.field_emu.render import Renderer
 from fieldnav.services.vision.config import load_vision_config
 
@@ -63,11 +67,15 @@ def main(argv: list[str]) -> int:
     try:
         scene = load_scene(args.scene)
         marker = load_vision_config(args.config).marker
+        view = scene.view(args.cam)
     except FieldError as exc:
         log.error("%s", exc)
         return 2
+    except KeyError as exc:
+        log.error("--cam %s: %s", args.cam, exc.args[0])
+        return 2
     fps = args.fps or scene.camera.fps
-    renderer = Renderer(scene, marker, seed=args.seed)
+    renderer = Renderer(scene, marker, seed=args.seed, view=view)
     stop = stop_event_on_signals()
     truths: Latest[RobotTruth] = Latest()
     with Bus("field-emu", BusOptions.from_args(args)) as bus:
@@ -98,7 +106,7 @@ def main(argv: list[str]) -> int:
                 stop.wait(period_s)
                 continue
             try:
-                image = renderer.render(robots, time.monotonic() - start, ball=ball)
+                image = renderer.render([pose_at(t, stamp_ns) for t in robots], time.monotonic() - start, ball=ball)
                 frames.put(CameraFrame(seq=frames.next_seq(), stamp_ns=stamp_ns, cam=args.cam,
                                        width=image.shape[1], height=image.shape[0], data=image.tobytes() if COPY_FRAMES else memoryview(np.ascontiguousarray(image)).cast("B"),
                                        mm_per_px=scene.camera.mm_per_px,
