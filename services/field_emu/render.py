@@ -271,6 +271,9 @@ class Renderer:
         id_bgr = m.id_patch_bgr(rid)
         if id_bgr is not None:  # to the left of the heading
             patches.append(((x - m.id_patch_offset_mm * s, y + m.id_patch_offset_mm * c), m.id_patch_radius_mm, id_bgr))
+        if m.id_pattern is not None:  # the robot's id pattern (vision/id_patterns.py), in its own frame
+            patches += [((x + ahead * c - left * s, y + ahead * s + left * c), m.id_pattern.radius_mm, bgr)
+                        for ahead, left, bgr in m.id_pattern.dots_of(rid)]
         for centre_mm, radius_mm, bgr in patches:
             self._blend_disc(low, origin_px, centre_mm, radius_mm, bgr)
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from fieldnav.core.body import ROBOT_RADIUS_MM
 from fieldnav.core.tomlfields import FieldError, Table, load_toml
+from fieldnav.services.vision.id_patterns import MAX_PATTERNS, PATTERN_CLASSES, IdPatterns
 
 HUE_MAX = 179  # OpenCV 8-bit HSV: hue is half degrees, 0-179
 
@@ -38,6 +39,8 @@ class MarkerConfig:
     id_patch_offset_mm: float = 55.0   # id patch centre, left of the heading
     id_patch_radius_mm: float = 18.0
     id_patches: tuple[tuple[int, tuple[int, int, int]], ...] = ()  # (robot_id, bgr)
+    # Optional SSL-style id patterns (id_patterns.py): four dots in two colours per robot.
+    id_pattern: IdPatterns | None = None
 
     def id_patch_bgr(self, robot_id: int | None) -> tuple[int, int, int] | None:
         for rid, bgr in self.id_patches:
@@ -125,6 +128,8 @@ class VisionConfig:
     tracker: TrackerConfig
     geometry: Geometry = Geometry()
     id_patches: tuple[IdPatch, ...] = ()
+    # The two dot colours' classes when robots wear id patterns (marker.id_pattern), else ().
+    pattern_thresholds: tuple[ColourThreshold, ...] = ()
     source: str = ""
     # [ball] max_radius_mm: an orange blob no larger than this (area-equivalent radius) is
     # the ball, not the goal; 0 (the default) looks for no ball.
@@ -133,6 +138,7 @@ class VisionConfig:
     def colour_classes(self) -> list[tuple[str, ColourThreshold]]:
         """Every colour class the pipeline segments, in a fixed order."""
         classes = [(name, getattr(self, name)) for name in COLOUR_CLASSES]
+        classes += list(zip(PATTERN_CLASSES, self.pattern_thresholds))
         return classes + [(f"id_{p.robot_id}", p.threshold) for p in self.id_patches]
 
 
@@ -148,7 +154,7 @@ def _bgr(t: Table, key: str) -> tuple[int, int, int]:
     return (value[0], value[1], value[2])
 
 
-def _parse_marker(t: Table, id_patches: tuple[IdPatch, ...]) -> MarkerConfig:
+def _parse_marker(t: Table, id_patches: tuple[IdPatch, ...], id_pattern: IdPatterns | None) -> MarkerConfig:
     names = ("body_radius_mm", "patch_offset_mm", "patch_radius_mm", "body_bgr", "rear_patch_bgr",
              "front_patch_bgr", "goal_bgr", "obstacle_bgr", "id_patch_offset_mm", "id_patch_radius_mm")
     t.check_known(set(names))
@@ -164,6 +170,7 @@ def _parse_marker(t: Table, id_patches: tuple[IdPatch, ...]) -> MarkerConfig:
         id_patch_offset_mm=t.number("id_patch_offset_mm", 55.0, positive=True),
         id_patch_radius_mm=t.number("id_patch_radius_mm", 18.0, positive=True),
         id_patches=tuple((p.robot_id, p.bgr) for p in id_patches),
+        id_pattern=id_pattern,
     )
     if marker.patch_offset_mm + marker.patch_radius_mm > marker.body_radius_mm:
         raise t.fail(t.name("patch_offset_mm"), "patches must lie inside the body disc "
@@ -180,6 +187,37 @@ def _parse_marker(t: Table, id_patches: tuple[IdPatch, ...]) -> MarkerConfig:
         if gap < marker.id_patch_radius_mm + marker.patch_radius_mm:
             raise t.fail(t.name("id_patch_offset_mm"), "id patch overlaps the rear or front patch")
     return marker
+
+
+def _check_pattern_geometry(t: Table, marker: MarkerConfig, p: IdPatterns) -> None:
+    """The dots lie on the body, clear of the rear and front patches and of each other."""
+    reach = math.hypot(p.forward_mm, p.side_mm) + p.radius_mm
+    if reach > marker.body_radius_mm:
+        raise t.fail(t.name("side_mm"), f"the dots reach {reach:g} mm from the centre, "
+                     f"beyond the body radius {marker.body_radius_mm:g} mm")
+    if math.hypot(p.forward_mm - marker.patch_offset_mm, p.side_mm) < p.radius_mm + marker.patch_radius_mm:
+        raise t.fail(t.name("side_mm"), "the dots overlap the rear or front patch")
+    if min(p.forward_mm, p.side_mm) < p.radius_mm:
+        raise t.fail(t.name("radius_mm"), "the dots overlap each other (forward_mm and side_mm must exceed it)")
+
+
+def _parse_id_pattern(t: Table) -> tuple[IdPatterns | None, tuple[ColourThreshold, ...]]:
+    """[id_pattern]: who wears which pattern (robots), where the dots sit, their two colours."""
+    t.check_known({"robots", "forward_mm", "side_mm", "radius_mm", "colour_0", "colour_1"})
+    robots = t.data.get("robots", [])
+    if not isinstance(robots, list) or not all(
+            isinstance(r, int) and not isinstance(r, bool) and 0 <= r <= 250 for r in robots):
+        raise t.fail(t.name("robots"), f"expected a list of robot ids 0-250, got {robots!r}")
+    if len(set(robots)) != len(robots):
+        raise t.fail(t.name("robots"), f"a robot wears one pattern, got {robots!r}")
+    if len(robots) > MAX_PATTERNS:
+        raise t.fail(t.name("robots"), f"at most {MAX_PATTERNS} patterns, got {len(robots)} robots")
+    colours = [t.table(f"colour_{k}") for k in range(2)]
+    thresholds = tuple(_parse_threshold(c, {"bgr"}) for c in colours)
+    pattern = IdPatterns(robots=tuple(robots), forward_mm=t.number("forward_mm", positive=True),
+                         side_mm=t.number("side_mm", positive=True), radius_mm=t.number("radius_mm", positive=True),
+                         bgr=(_bgr(colours[0], "bgr"), _bgr(colours[1], "bgr")))
+    return (pattern, thresholds) if robots else (None, ())
 
 
 def _parse_threshold(t: Table, extra: set[str] = frozenset()) -> ColourThreshold:
@@ -277,17 +315,25 @@ def _parse_tracker(t: Table) -> TrackerConfig:
 def parse_vision_config(data: dict, source: str) -> VisionConfig:
     """A VisionConfig from a complete table (defaults already merged in)."""
     top = Table(data, source, error=VisionConfigError)
-    top.check_known({"marker", "threshold", "area", "search", "tracker", "geometry", "id_patch", "ball"})
+    top.check_known({"marker", "threshold", "area", "search", "tracker", "geometry", "id_patch", "id_pattern", "ball"})
     ball = top.table("ball", {})
     ball.check_known({"max_radius_mm"})
     thresholds = top.table("threshold")
     thresholds.check_known(set(COLOUR_CLASSES))
     colours = {name: _parse_threshold(thresholds.table(name)) for name in COLOUR_CLASSES}
     id_patches = _parse_id_patches(top)
+    pattern_table = top.table("id_pattern")
+    id_pattern, pattern_thresholds = _parse_id_pattern(pattern_table)
+    if id_pattern is not None and id_patches:
+        raise top.fail("id_patch", "give either [[id_patch]] colours or [id_pattern] robots, not both")
+    marker = _parse_marker(top.table("marker"), id_patches, id_pattern)
+    if id_pattern is not None:
+        _check_pattern_geometry(pattern_table, marker, id_pattern)
     return VisionConfig(
-        marker=_parse_marker(top.table("marker"), id_patches),
+        marker=marker,
         geometry=_parse_geometry(top.table("geometry", {})),
         id_patches=id_patches,
+        pattern_thresholds=pattern_thresholds,
         area=_parse_area(top.table("area")),
         search=_parse_search(top.table("search")),
         tracker=_parse_tracker(top.table("tracker")),

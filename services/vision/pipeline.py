@@ -57,6 +57,8 @@ from fieldnav.services.vision.stages.candidates import (candidate_rects, coarse_
                                                         tracked_rects)
 from fieldnav.services.vision.stages.components import (WindowComponents, colour_mask,  # noqa: F401 (re-exported)
                                                         full_frame_blobs, min_areas)
+from fieldnav.services.vision.id_patterns import PATTERN_CLASSES
+from fieldnav.services.vision.stages.identity import pattern_name, read_patterns
 from fieldnav.services.vision.stages.pairing import PatchPair, confidence, name_pairs, pair_patches
 from fieldnav.services.vision.stages.windows import measure_windows
 from fieldnav.services.vision.tracker import Detection, RobotTracker
@@ -90,6 +92,9 @@ class VisionPipeline:
         self._min_area = min_areas(config.area, self.classifier.names)
         self._components = WindowComponents(self.classifier, self._min_area)
         self._id_of = {f"id_{p.robot_id}": p.robot_id for p in config.id_patches}
+        self._patterns = config.marker.id_pattern
+        if self._patterns is not None:
+            self._id_of.update({pattern_name(k + 1): rid for k, rid in enumerate(self._patterns.robots)})
 
     def process(self, image: np.ndarray, stamp_ns: int, seq: int, mm_per_px: float = 0.0,
                 latency_s: float = 0.0) -> FieldPoses:
@@ -137,8 +142,12 @@ class VisionPipeline:
         s, marker = self.config.search, self.config.marker
         pairs = pair_patches(found.of("rear_patch"), found.of("front_patch"), s.front_window_frac * width,
                              mapping, marker, s.spacing_tolerance)
-        if self._id_of and pairs:
-            name_pairs(pairs, [(name, found.of(name)) for name in self._id_of], mapping, marker)
+        if self.config.id_patches and pairs:
+            name_pairs(pairs, [(f"id_{p.robot_id}", found.of(f"id_{p.robot_id}")) for p in self.config.id_patches],
+                       mapping, marker)
+        if self._patterns is not None and pairs:
+            read_patterns(pairs, tuple(found.of(name) for name in PATTERN_CLASSES), self._patterns,
+                          marker.patch_spacing_mm, mapping)
         return pairs
 
     def _detect_windowed(self, image: np.ndarray, mapping, stamp_ns: int) -> tuple[Found, list[PatchPair] | None]:

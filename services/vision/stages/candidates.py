@@ -23,10 +23,13 @@ from fieldnav.services.vision.stages.pairing import PatchPair
 
 def coarse_factor(search: SearchConfig, marker: MarkerConfig, mapping) -> int:
     """The candidate grid's step f: as coarse as the configuration allows while a
-    patch still covers a grid pixel (mapping None: the scale is not known yet)."""
+    patch (and an id pattern's dot) still covers a grid pixel (mapping None: the
+    scale is not known yet)."""
     if mapping is None:
         return min(search.coarse_factor, search.coarse_factor_unknown_scale)
-    patch_radius_px = marker.patch_radius_mm / mapping.mm_per_px
+    smallest_mm = marker.patch_radius_mm if marker.id_pattern is None else min(marker.patch_radius_mm,
+                                                                                 marker.id_pattern.radius_mm)
+    patch_radius_px = smallest_mm / mapping.mm_per_px
     return max(1, min(search.coarse_factor, int(patch_radius_px / search.coarse_min_patch_radius_px)))
 
 
