@@ -35,13 +35,19 @@ def stop_event_on_signals() -> threading.Event:
 
 
 def robot_id_list(text: str) -> list[int]:
-    """argparse type of ``--robots``: ``1,2,3`` -> [1, 2, 3]."""
+    """argparse type of ``--robots``: ``1,2,3`` -> [1, 2, 3]; ``1-4,7`` -> [1, 2, 3, 4, 7]."""
+    ids = []
     try:
-        ids = [int(part) for part in text.split(",") if part.strip()]
+        for part in (p.strip() for p in text.split(",")):
+            if not part:
+                continue
+            first, _, last = part.partition("-")
+            ids += list(range(int(first), int(last) + 1)) if last else [int(first)]
     except ValueError:
         ids = []
-    if not ids or any(not 0 <= i <= 250 for i in ids):
-        raise argparse.ArgumentTypeError(f"expected comma-separated robot ids 0-250 such as 1,2,3; got {text!r}")
+    if not ids or any(not 0 <= i <= 250 for i in ids) or len(set(ids)) != len(ids):
+        raise argparse.ArgumentTypeError(f"expected comma-separated robot ids 0-250 (or ranges) such as 1,2,3 or 1-11; "
+                                         f"got {text!r}")
     return ids
 
 

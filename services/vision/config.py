@@ -193,7 +193,7 @@ def _check_pattern_geometry(t: Table, marker: MarkerConfig, p: IdPatterns) -> No
     """The dots lie on the body, clear of the rear and front patches and of each other."""
     reach = math.hypot(p.forward_mm, p.side_mm) + p.radius_mm
     if reach > marker.body_radius_mm:
-        raise t.fail(t.name("side_mm"), f"the dots reach {reach:g} mm from the centre, "
+        raise t.fail(t.name("side_mm"), f"the dots reach {reach:.1f} mm from the centre, "
                      f"beyond the body radius {marker.body_radius_mm:g} mm")
     if math.hypot(p.forward_mm - marker.patch_offset_mm, p.side_mm) < p.radius_mm + marker.patch_radius_mm:
         raise t.fail(t.name("side_mm"), "the dots overlap the rear or front patch")

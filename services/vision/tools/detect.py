@@ -5,8 +5,8 @@ expected but not found (``missing``), goal ({x_mm, y_mm} or null) and obstacles
 (x_mm, y_mm, radius_mm, contour_mm). With --bench N it also times both pipeline
 strategies on the image (stderr).
 
-Ids: with id patches configured ([[id_patches]] in the vision config) a robot's id is
-its patch's. Without them one image cannot tell robots apart, so they are numbered in
+Ids: with id patches or id patterns configured (``[[id_patch]]`` or ``[id_pattern]
+robots`` in the vision config) a robot's id is the one its patch or pattern names. Without them one image cannot tell robots apart, so they are numbered in
 field order — from the top of the field down (largest y first), left to right where
 two are level within a robot's radius — onto the ids of ``--robots`` (default 1, 2, 3, …).
 """
@@ -105,9 +105,11 @@ def main(argv: list[str]) -> int:
     if image is None:
         print(f"fieldnav detect: {args.image}: cannot read as an image", file=sys.stderr)
         return EXIT_BAD_INPUT
-    by_patch = bool(config.id_patches)
+    worn = [p.robot_id for p in config.id_patches] + list(config.marker.id_pattern.robots
+                                                            if config.marker.id_pattern is not None else [])
+    by_patch = bool(worn)
     search_ids = args.robots if by_patch and args.robots else (
-        [p.robot_id for p in config.id_patches] if by_patch else list(range(1, 1 + max(MAX_TEAM, len(args.robots or [])))))
+        worn if by_patch else list(range(1, 1 + max(MAX_TEAM, len(args.robots or [])))))
     poses = VisionPipeline(config, robot_ids=search_ids).process(image, stamp_ns=0, seq=0, mm_per_px=args.mm_per_px)
     print(json.dumps(detections_json(poses, args.robots, by_patch)))
     if args.bench > 0:
