@@ -59,7 +59,7 @@ from fieldnav.services.vision.stages.components import (WindowComponents, colour
                                                         full_frame_blobs, min_areas)
 from fieldnav.services.vision.id_patterns import PATTERN_CLASSES
 from fieldnav.services.vision.stages.identity import pattern_name, read_patterns
-from fieldnav.services.vision.stages.pairing import PatchPair, confidence, name_pairs, pair_patches
+from fieldnav.services.vision.stages.pairing import PatchPair, confidences, name_pairs, pair_patches
 from fieldnav.services.vision.stages.windows import measure_windows
 from fieldnav.services.vision.tracker import Detection, RobotTracker
 from fieldnav.services.vision.ball import ball_in_field
@@ -125,9 +125,9 @@ class VisionPipeline:
             mapping = mapping_for(geometry, width, height, 1.0)
 
         marker, tolerance = self.config.marker, self.config.search.spacing_tolerance
-        detections = [Detection(x, y, theta, confidence=confidence(p, mapping if valid else None, marker, tolerance),
-                                robot_id=self._id_of.get(p.id_name))
-                      for p, (x, y, theta) in zip(pairs, pair_poses(pairs, mapping))]
+        sure = confidences(pairs, mapping if valid else None, marker, tolerance)
+        detections = [Detection(x, y, theta, confidence=c, robot_id=self._id_of.get(p.id_name))
+                      for p, c, (x, y, theta) in zip(pairs, sure, pair_poses(pairs, mapping))]
         predict_s = self.config.tracker.predict_latency_s + max(0.0, latency_s)
         robots = self.tracker.update(detections, stamp_ns, predict_s)
         self._all_robots_seen = all(not r.missing for r in robots)

@@ -29,7 +29,6 @@ robot takes is dropped (it is not one of ours).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from fieldnav.core.geometry import wrap_angle
@@ -81,6 +80,7 @@ class RobotTracker:
         self.robot_ids = list(robot_ids)
         self.config = config
         self._tracks: dict[int, _Track] = {}
+        self._predicted: tuple[int, dict] | None = None   # predictions' last answer, until a track changes
 
     def seed(self, robot_id: int, x_mm: float, y_mm: float, theta_rad: float, stamp_ns: int) -> None:
         """Start a track at a known position (thesis 3.3.1: "knowing the initial
@@ -88,14 +88,20 @@ class RobotTracker:
         if robot_id not in self.robot_ids:
             raise ValueError(f"robot {robot_id} is not tracked (ids: {self.robot_ids})")
         self._tracks[robot_id] = _Track(x_mm, y_mm, theta_rad, stamp_ns)
+        self._predicted = None
 
     def predictions(self, stamp_ns: int) -> dict[int, tuple[float, float, float, float]]:
-        """Live tracks: id → (x_mm, y_mm, theta_rad, gate_mm) at stamp_ns."""
+        """Live tracks: id → (x_mm, y_mm, theta_rad, gate_mm) at stamp_ns. (The
+        pipeline asks before the frame's update and the update asks again: the same
+        answer is kept until the tracks change.)"""
+        if self._predicted is not None and self._predicted[0] == stamp_ns:
+            return self._predicted[1]
         out = {}
         for rid, track in self._tracks.items():
             dt = max(0.0, (stamp_ns - track.last_seen_ns) / NS_PER_S)
             x, y, th = track.predicted(stamp_ns)
             out[rid] = (x, y, th, self.config.max_speed_mm_s * dt + self.config.gate_margin_mm)
+        self._predicted = (stamp_ns, out)
         return out
 
     def update(self, detections: list[Detection], stamp_ns: int, predict_s: float = 0.0) -> list[RobotPose]:
@@ -103,6 +109,7 @@ class RobotTracker:
         Poses are predicted predict_s seconds past stamp_ns."""
         self._drop_lost(stamp_ns)
         assigned = self._associate(detections, stamp_ns)
+        self._predicted = None
         poses = []
         for rid in self.robot_ids:
             if rid not in assigned:
@@ -121,6 +128,7 @@ class RobotTracker:
         lost_ns = self.config.lost_after_s * NS_PER_S
         for rid in [r for r, t in self._tracks.items() if stamp_ns - t.last_seen_ns > lost_ns]:
             del self._tracks[rid]
+            self._predicted = None
 
     def _associate(self, detections: list[Detection], stamp_ns: int) -> dict[int, int]:
         """robot id → detection index (the order in the module docstring)."""
@@ -132,15 +140,15 @@ class RobotTracker:
                 assigned[d.robot_id] = i
                 used.add(i)
         pairs = []
+        open_detections = [(i, d.x_mm, d.y_mm, d.robot_id) for i, d in enumerate(detections) if i not in used]
         for rid, (x, y, _, gate) in self.predictions(stamp_ns).items():
             if rid in assigned:
                 continue
-            for i, d in enumerate(detections):
-                if i in used or (d.robot_id is not None and d.robot_id != rid):
-                    continue
-                dist = math.hypot(d.x_mm - x, d.y_mm - y)
-                if dist <= gate:
-                    pairs.append((dist, rid, i))
+            gate_sq = gate * gate
+            for i, dx, dy, named in open_detections:   # squared distances: the same order, no roots
+                dist_sq = (dx - x) * (dx - x) + (dy - y) * (dy - y)
+                if dist_sq <= gate_sq and (named is None or named == rid):
+                    pairs.append((dist_sq, rid, i))
         for _, rid, i in sorted(pairs):
             if rid not in assigned and i not in used:
                 assigned[rid] = i

@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from fieldnav.services.vision.config import MarkerConfig
 from fieldnav.services.vision.stages.blobs import Blob
 
@@ -35,27 +37,30 @@ def pair_patches(rears: list[Blob], fronts: list[Blob], half_window_px: float, m
                  marker: MarkerConfig, spacing_tolerance: float) -> list[PatchPair]:
     """Pairs of a rear and a front patch at most half_window_px apart along u and v;
     with a mapping (the scale known), only those whose spacing is within
-    spacing_tolerance of the marker's, closest to it first; without, nearest first.
-    Each patch is used once."""
-    candidates = []
-    for ri, r in enumerate(rears):
-        nominal_px = None if mapping is None else marker.patch_spacing_mm / mapping.mm_per_px_at(r.u, r.v)
-        for fi, f in enumerate(fronts):
-            du, dv = f.u - r.u, f.v - r.v
-            if abs(du) > half_window_px or abs(dv) > half_window_px:
-                continue
-            d = math.hypot(du, dv)
-            if nominal_px is None:
-                candidates.append((d, ri, fi))
-            elif abs(d - nominal_px) <= spacing_tolerance * nominal_px:
-                candidates.append((abs(d - nominal_px), ri, fi))
-    candidates.sort()
+    spacing_tolerance of the marker's, closest to it first; without, nearest first
+    (ties: lower rear, then front index first). Each patch is used once. Every rear
+    against every front at once, in numpy: a team's patches cost little more than one
+    robot's."""
+    if not rears or not fronts:
+        return []
+    rear_uv = np.array([(r.u, r.v) for r in rears])
+    front_uv = np.array([(f.u, f.v) for f in fronts])
+    du = front_uv[None, :, 0] - rear_uv[:, None, 0]
+    dv = front_uv[None, :, 1] - rear_uv[:, None, 1]
+    ok = (np.abs(du) <= half_window_px) & (np.abs(dv) <= half_window_px)
+    key = np.hypot(du, dv)
+    if mapping is not None:
+        nominal_px = np.array([marker.patch_spacing_mm / mapping.mm_per_px_at(r.u, r.v) for r in rears])[:, None]
+        key = np.abs(key - nominal_px)
+        ok &= key <= spacing_tolerance * nominal_px
+    ri, fi = np.nonzero(ok)
+    order = np.lexsort((fi, ri, key[ri, fi]))
     pairs, used_r, used_f = [], set(), set()
-    for _, ri, fi in candidates:
-        if ri not in used_r and fi not in used_f:
-            pairs.append(PatchPair(rears[ri], fronts[fi]))
-            used_r.add(ri)
-            used_f.add(fi)
+    for r, f in zip(ri[order].tolist(), fi[order].tolist()):
+        if r not in used_r and f not in used_f:
+            pairs.append(PatchPair(rears[r], fronts[f]))
+            used_r.add(r)
+            used_f.add(f)
     return pairs
 
 
@@ -81,12 +86,22 @@ def confidence(pair: PatchPair, mapping, marker: MarkerConfig, spacing_tolerance
     """How much the pair looks like the marker, 0-1: each patch's area against the
     painted patch's, and the spacing against the nominal one (the worst term).
     With the scale unknown (mapping None), the two patches' areas against each other."""
+    return confidences([pair], mapping, marker, spacing_tolerance)[0]
+
+
+def confidences(pairs: list[PatchPair], mapping, marker: MarkerConfig, spacing_tolerance: float) -> list[float]:
+    """confidence of every pair, all at once (numpy)."""
+    if not pairs:
+        return []
+    rear = np.array([p.rear.area for p in pairs], dtype=float)
+    front = np.array([p.front.area for p in pairs], dtype=float)
     if mapping is None:
-        a, b = pair.rear.area, pair.front.area
-        return min(a, b) / max(a, b)
-    s = mapping.mm_per_px_at(*pair.centre)
-    expected = math.pi * (marker.patch_radius_mm / s) ** 2
-    terms = [min(b.area, expected) / max(b.area, expected) for b in (pair.rear, pair.front)]
-    nominal = marker.patch_spacing_mm / s
-    terms.append(max(0.0, 1.0 - abs(pair.spacing_px - nominal) / (spacing_tolerance * nominal)))
-    return float(min(terms))
+        return (np.minimum(rear, front) / np.maximum(rear, front)).tolist()
+    scale = np.array([mapping.mm_per_px_at(*p.centre) for p in pairs])
+    expected = math.pi * (marker.patch_radius_mm / scale) ** 2
+    nominal = marker.patch_spacing_mm / scale
+    spacing = np.array([p.spacing_px for p in pairs])
+    terms = np.stack((np.minimum(rear, expected) / np.maximum(rear, expected),
+                      np.minimum(front, expected) / np.maximum(front, expected),
+                      np.maximum(0.0, 1.0 - np.abs(spacing - nominal) / (spacing_tolerance * nominal))))
+    return terms.min(axis=0).tolist()
