@@ -8,7 +8,8 @@
    - demo-forces-obstacle.png  its forces_obstacle.png
    - demo-annotated.png        the movie frame where obstacle avoidance weighs most
      (the figure 3.17 overlay: V, VL, VR, θ_DTG, θ_OA, θ_ref)
-2. runs docs/images/make_vision_images.py for the pictures of docs/vision.md.
+2. runs docs/images/make_vision_images.py and make_pattern_images.py for the
+   pictures of docs/vision.md.
 
 The demo is a real run, so the pictures show what the code does now (e.g. on which
 side the robot passes the obstacle); re-run this after changing the controller.
@@ -77,10 +78,10 @@ def main() -> int:
         print(f"make_readme_images: demo {summary['scene']}: reached={summary['reached']} in "
               f"{summary['time_s']} s, min clearance {summary['min_clearance_mm']} mm; annotated frame at "
               f"{t_s:.1f} s", file=sys.stderr)
-    vision = subprocess.run([sys.executable, str(HERE / "make_vision_images.py")], stdout=subprocess.DEVNULL)
-    if vision.returncode != 0:
-        print("make_readme_images: make_vision_images.py failed", file=sys.stderr)
-        return 1
+    for script in ("make_vision_images.py", "make_pattern_images.py"):
+        if subprocess.run([sys.executable, str(HERE / script)], stdout=subprocess.DEVNULL).returncode != 0:
+            print(f"make_readme_images: {script} failed", file=sys.stderr)
+            return 1
     print("make_readme_images: wrote " + ", ".join(sorted(p.name for p in HERE.glob("*.png"))))
     return 0
 

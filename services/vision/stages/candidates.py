@@ -33,23 +33,34 @@ def coarse_factor(search: SearchConfig, marker: MarkerConfig, mapping) -> int:
     return max(1, min(search.coarse_factor, int(patch_radius_px / search.coarse_min_patch_radius_px)))
 
 
+GRID_NEIGHBOURS = np.ones((3, 3), np.uint8)   # grid pixels within one step join a candidate
+
+
 def candidate_rects(classifier: ColourClassifier, image: np.ndarray, f: int) -> list[Rect]:
-    """One rectangle per 8-connected region of grid pixels of any class, padded to hold
-    everything of the object that the grid pixels between them may have missed."""
+    """One rectangle per region of grid pixels of any class (regions less than two grid
+    steps apart taken as one: a robot's patches and dots, whose padded rectangles
+    would overlap and be merged anyway), padded to hold everything of the object that
+    the grid pixels between them may have missed."""
     offset = f // 2
     # Candidate pass on a sparse grid: pixel j·f + f//2 of each row and column
     # (a strided view, which the classifier reads in place).
     bits = classifier.classify(image[offset::f, offset::f])
-    # One candidate per region of any class: windows measure every class anyway.
-    contours, _ = cv2.findContours(bits, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    rows, cols = bits.shape
+    # One candidate per region of any class (windows measure every class anyway), of
+    # the grid grown by one pixel: nearby regions join (one rectangle for a robot,
+    # not one per patch and dot, makes a team cheap), and each box is taken back in
+    # by that pixel, except at the grid's border where it could not grow.
+    contours, _ = cv2.findContours(cv2.dilate(bits, GRID_NEIGHBOURS), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     pad = f + WINDOW_PAD_PX
     rects = []
     for contour in contours:
-        j, i, w, h = cv2.boundingRect(contour)
+        j0, i0, w, h = cv2.boundingRect(contour)
+        j1, i1 = j0 + w - 1, i0 + h - 1
+        j0, i0 = j0 + (j0 > 0), i0 + (i0 > 0)
+        j1, i1 = j1 - (j1 < cols - 1), i1 - (i1 < rows - 1)
         # Sparse pixel j is full pixel offset + j·f; the object may reach up to
         # f - 1 pixels beyond the outermost sparse pixels that saw it.
-        rects.append((offset + j * f - pad, offset + i * f - pad,
-                      offset + (j + w - 1) * f + pad + 1, offset + (i + h - 1) * f + pad + 1))
+        rects.append((offset + j0 * f - pad, offset + i0 * f - pad, offset + j1 * f + pad + 1, offset + i1 * f + pad + 1))
     return rects
 
 
