@@ -9,6 +9,10 @@ the services, so CPU time is the time the frame takes on an idle core), the best
 of several passes over the frames, so that other load on a shared machine
 inflates it as little as possible.
 
+``--robots 1,4,11`` picks the team sizes (default 1 and 11); the last column is each
+row's cost over the one-robot row of its resolution, measured in the same run.
+``--id-patterns``: the robots wear id patterns and vision reads them.
+
 Accuracy (``--accuracy``): the table of ``accuracy.py`` on the generated test set.
 """
 from __future__ import annotations
@@ -17,15 +21,18 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import replace
 
 import cv2
 
+from fieldnav.core.lifecycle import robot_id_list
 from fieldnav.services.vision.tools import testset
 from fieldnav.services.vision.tools.accuracy import evaluate, format_table
 from fieldnav.services.vision.config import VisionConfig, VisionConfigError, load_vision_config
 from fieldnav.services.vision.pipeline import VisionPipeline
 
 CONFIGURATIONS = ((640, 480, 1), (640, 480, 11), (1280, 960, 1), (1280, 960, 11))
+TEAM_SIZES = (1, 11)
 NS_PER_FRAME = 100_000_000  # frames are stamped 100 ms apart (thesis: 10 fps)
 
 
@@ -42,10 +49,26 @@ def ms_per_frame(config: VisionConfig, frames, mm_per_px: float, robot_ids: list
     return best
 
 
+def with_id_patterns(config: VisionConfig, n_robots: int) -> VisionConfig:
+    """The configuration with robots 1 … n wearing id patterns 1 … n (id_patterns.py)."""
+    import tomllib
+
+    from fieldnav.services.vision.config import default_config_text, parse_vision_config
+    data = tomllib.loads(default_config_text())
+    data["id_pattern"]["robots"] = list(range(1, n_robots + 1))
+    patterns = parse_vision_config(data, config.source or "bench")
+    return replace(config, marker=replace(config.marker, id_pattern=patterns.marker.id_pattern),
+                   pattern_thresholds=patterns.pattern_thresholds)
+
+
 def speed(config: VisionConfig, n_frames: int = 20, passes: int = 3,
-          configurations=CONFIGURATIONS) -> list[dict]:
+          configurations=CONFIGURATIONS, id_patterns: bool = False) -> list[dict]:
+    """One row per (width, height, robots): both strategies on the same frames.
+    id_patterns: the robots wear id patterns (and vision reads them)."""
     rows = []
     for width, height, n_robots in configurations:
+        if id_patterns:
+            config = with_id_patterns(config, max(n for _, _, n in configurations))
         scene, frames = testset.bench_frames(width, height, n_robots, n_frames, config.marker)
         ids = list(range(1, n_robots + 1))
         scale = scene.camera.mm_per_px
@@ -75,9 +98,16 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--cases", type=int, default=100, help="accuracy: frames per resolution (default 100)")
     parser.add_argument("--seed", type=int, default=0, help="accuracy: test set seed")
     parser.add_argument("--config", help="vision TOML overriding fieldnav/data/vision.toml")
+    parser.add_argument("--robots", type=robot_id_list, default=list(TEAM_SIZES), metavar="N,N,...",
+                        help="speed: team sizes to measure at each resolution (default 1,11; at most 11)")
+    parser.add_argument("--id-patterns", action="store_true",
+                        help="speed: the robots wear id patterns ([id_pattern], docs/vision.md) and vision reads them")
     args = parser.parse_args(argv)
     if args.frames < 1 or args.passes < 1 or args.cases < 1:
         print("fieldnav bench vision: --frames, --passes and --cases must be >= 1", file=sys.stderr)
+        return 2
+    if not all(1 <= n <= len(testset.bench_loop_centres(11)) for n in args.robots):
+        print(f"fieldnav bench vision: --robots: team sizes must be 1-11, got {args.robots}", file=sys.stderr)
         return 2
     try:
         config = load_vision_config(args.config)
@@ -93,16 +123,21 @@ def main(argv: list[str]) -> int:
         else:
             print(format_table(rows))
         return 0
-    rows = speed(config, args.frames, args.passes)
+    configurations = [(w, h, n) for w, h in testset.RESOLUTIONS for n in args.robots]
+    rows = speed(config, args.frames, args.passes, configurations, id_patterns=args.id_patterns)
     if args.json:
         for row in rows:
             print(json.dumps(row))
         return 0
-    print(f"vision CPU ms per frame (best of {args.passes} passes over {args.frames} frames, one OpenCV thread)")
-    print(f"{'image':>10} {'robots':>6} {'windowed':>9} {'full-frame':>10} {'ratio':>6}")
+    worn = ", robots wearing id patterns" if args.id_patterns else ""
+    print(f"vision CPU ms per frame (best of {args.passes} passes over {args.frames} frames, one OpenCV thread{worn})")
+    print(f"{'image':>10} {'robots':>6} {'windowed':>9} {'full-frame':>10} {'ratio':>6} {'vs 1 robot':>10}")
+    alone = {(r["width"], r["height"]): r["ms_per_frame"] for r in rows if r["robots"] == 1}
     for r in rows:
+        one = alone.get((r["width"], r["height"]))
+        versus = f"{r['ms_per_frame'] / one:>9.2f}x" if one else f"{'':>10}"
         print(f"{r['width']:>5}x{r['height']:<4} {r['robots']:>6} {r['ms_per_frame']:>9.3f} "
-              f"{r['baseline_ms_per_frame']:>10.3f} {r['ratio']:>5.1f}x")
+              f"{r['baseline_ms_per_frame']:>10.3f} {r['ratio']:>5.1f}x {versus}")
     return 0
 
 
