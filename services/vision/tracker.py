@@ -108,6 +108,7 @@ class RobotTracker:
         """One pose per robot id, in robot_ids order; unmatched ids are missing.
         Poses are predicted predict_s seconds past stamp_ns."""
         self._drop_lost(stamp_ns)
+        predicted = self.predictions(stamp_ns)
         assigned = self._associate(detections, stamp_ns)
         self._predicted = None
         poses = []
@@ -116,7 +117,7 @@ class RobotTracker:
                 poses.append(missing_pose(rid))
                 continue
             det = detections[assigned[rid]]
-            t = self._filter(rid, det, stamp_ns)
+            t = self._filter(rid, det, stamp_ns, predicted.get(rid))
             poses.append(RobotPose(id=rid, x_mm=det.x_mm + t.vx_mm_s * predict_s,
                                    y_mm=det.y_mm + t.vy_mm_s * predict_s,
                                    theta_rad=wrap_angle(det.theta_rad + t.omega_rad_s * predict_s),
@@ -159,7 +160,10 @@ class RobotTracker:
                 assigned[rid] = free.pop(0)
         return assigned
 
-    def _filter(self, rid: int, det: Detection, stamp_ns: int) -> _Track:
+    def _filter(self, rid: int, det: Detection, stamp_ns: int,
+                predicted: tuple[float, float, float, float] | None = None) -> _Track:
+        """The α-β step of track rid with det; predicted: its predictions() entry at
+        stamp_ns if already made."""
         track = self._tracks.get(rid)
         if track is None:
             track = _Track(det.x_mm, det.y_mm, det.theta_rad, stamp_ns)
@@ -169,7 +173,7 @@ class RobotTracker:
         if dt <= 0:
             return track
         a, b = self.config.alpha, self.config.beta
-        px, py, pth = track.predicted(stamp_ns)
+        px, py, pth = predicted[:3] if predicted is not None else track.predicted(stamp_ns)
         rx, ry, rth = det.x_mm - px, det.y_mm - py, wrap_angle(det.theta_rad - pth)
         track.x_mm, track.y_mm, track.theta_rad = px + a * rx, py + a * ry, wrap_angle(pth + a * rth)
         track.vx_mm_s += b / dt * rx

@@ -49,12 +49,18 @@ typedef struct scratch {
     uint8_t *bits;
     int32_t *run_start, *run_end, *run_label, *row_first, *parent, *final;
     accumulator_t *sums;
+    /* Per row of the window: the classes present in it, and the first and one-past-
+     * last column holding any class (a robot's window is mostly floor and body: the
+     * run search visits only the rows and columns where its class can be). */
+    uint8_t *row_classes;
+    int32_t *row_lo, *row_hi;
 } scratch_t;
 
 static void release(scratch_t *s)
 {
     free(s->bits); free(s->run_start); free(s->run_end); free(s->run_label);
     free(s->row_first); free(s->parent); free(s->final); free(s->sums);
+    free(s->row_classes); free(s->row_lo); free(s->row_hi);
 }
 
 static int reserve(scratch_t *s, ptrdiff_t area, ptrdiff_t rows)
@@ -69,7 +75,11 @@ static int reserve(scratch_t *s, ptrdiff_t area, ptrdiff_t rows)
     s->parent = malloc(sizeof(int32_t) * runs);
     s->final = malloc(sizeof(int32_t) * runs);
     s->sums = malloc(sizeof(accumulator_t) * runs);
-    return s->bits && s->run_start && s->run_end && s->run_label && s->row_first && s->parent && s->final && s->sums;
+    s->row_classes = malloc((size_t)rows + 1);
+    s->row_lo = malloc(sizeof(int32_t) * ((size_t)rows + 1));
+    s->row_hi = malloc(sizeof(int32_t) * ((size_t)rows + 1));
+    return s->bits && s->run_start && s->run_end && s->run_label && s->row_first && s->parent && s->final && s->sums
+        && s->row_classes && s->row_lo && s->row_hi;
 }
 
 /* Labels the runs of class bit `bit` in a width x height bits image (8-connected:
@@ -83,13 +93,16 @@ static int32_t label_runs(scratch_t *s, int width, int height, uint8_t bit)
         s->row_first[v] = n_runs;
         int32_t above = v > 0 ? s->row_first[v - 1] : 0;
         const int32_t above_end = n_runs;
-        for (int u = 0; u < width;) {
+        if (!(s->row_classes[v] & bit))
+            continue;   /* no run of this class in the row */
+        const int row_end = s->row_hi[v];
+        for (int u = s->row_lo[v]; u < row_end;) {
             if (!(q[u] & bit)) {
                 u++;
                 continue;
             }
             const int32_t start = u;
-            while (u < width && (q[u] & bit))
+            while (u < row_end && (q[u] & bit))
                 u++;
             const int32_t end = u;
             /* Runs above that end before this one's diagonal reach cannot touch it, nor any later run. */
@@ -146,10 +159,22 @@ int window_components(const uint8_t *table, const uint8_t *image, int image_widt
         for (int v = 0; v < height; v++) {
             const uint8_t *p = image + (wv0 + v) * image_row_bytes + 3 * (ptrdiff_t)wu0;
             uint8_t *q = s.bits + (ptrdiff_t)v * width;
+            uint8_t row = 0;
             for (int u = 0; u < width; u++, p += 3) {
                 q[u] = table[colour_index(p)];
-                present |= q[u];
+                row |= q[u];
             }
+            int lo = 0, hi = width;
+            if (row) {
+                while (!q[lo])
+                    lo++;
+                while (!q[hi - 1])
+                    hi--;
+            }
+            s.row_classes[v] = row;
+            s.row_lo[v] = lo;
+            s.row_hi[v] = hi;
+            present |= row;
         }
         for (int c = 0; c < WC_MAX_CLASSES; c++) {
             const uint8_t bit = (uint8_t)(1u << c);

@@ -78,7 +78,8 @@ def predicted_robot_rects(predictions: dict[int, tuple[float, float, float, floa
     centres = [mapping.point_to_field(*p.centre) for p in pairs]
     rects = []
     for x, y, _, gate_mm in predictions.values():
-        if any(math.hypot(cx - x, cy - y) <= gate_mm for cx, cy in centres):
+        gate_sq = gate_mm * gate_mm
+        if any((cx - x) * (cx - x) + (cy - y) * (cy - y) <= gate_sq for cx, cy in centres):
             continue
         (u, v), = mapping.to_image(np.array([[x, y]]))
         if not (math.isfinite(u) and math.isfinite(v)):

@@ -72,11 +72,19 @@ def measure_windows(measure: Measure, rects: list[Rect], width: int, height: int
         regrow = []
         for rect, (found, edge_blobs) in zip(pending, measure(pending)):
             u0, v0, u1, v1 = rect
-            grown = clip((u0 - step if u0 > 0 and any(b.rect[0] == u0 for b in edge_blobs) else u0,
-                          v0 - step if v0 > 0 and any(b.rect[1] == v0 for b in edge_blobs) else v0,
-                          u1 + step if u1 < width and any(b.rect[2] == u1 for b in edge_blobs) else u1,
-                          v1 + step if v1 < height and any(b.rect[3] == v1 for b in edge_blobs) else v1),
-                         width, height)
+            # Each side a component reaches (and that is not the image's edge) moves out by a step.
+            a0, b0, a1, b1 = rect
+            for blob in edge_blobs:
+                r0, s0, r1, s1 = blob.rect
+                if r0 == u0 and u0 > 0:
+                    a0 = u0 - step
+                if s0 == v0 and v0 > 0:
+                    b0 = v0 - step
+                if r1 == u1 and u1 < width:
+                    a1 = u1 + step
+                if s1 == v1 and v1 < height:
+                    b1 = v1 + step
+            grown = clip((a0, b0, a1, b1), width, height)
             if grown != rect and attempt < MAX_WINDOW_GROWTH:
                 regrow.append(grown)
             else:
