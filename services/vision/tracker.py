@@ -29,6 +29,7 @@ robot takes is dropped (it is not one of ours).
 """
 from __future__ import annotations
 
+from bisect import bisect_left, bisect_right
 from dataclasses import dataclass
 
 from fieldnav.core.geometry import wrap_angle
@@ -97,10 +98,11 @@ class RobotTracker:
         if self._predicted is not None and self._predicted[0] == stamp_ns:
             return self._predicted[1]
         out = {}
-        for rid, track in self._tracks.items():
-            dt = max(0.0, (stamp_ns - track.last_seen_ns) / NS_PER_S)
-            x, y, th = track.predicted(stamp_ns)
-            out[rid] = (x, y, th, self.config.max_speed_mm_s * dt + self.config.gate_margin_mm)
+        speed, margin = self.config.max_speed_mm_s, self.config.gate_margin_mm
+        for rid, t in self._tracks.items():
+            dt = (stamp_ns - t.last_seen_ns) / NS_PER_S     # _Track.predicted, inline: it runs per track and frame
+            out[rid] = (t.x_mm + t.vx_mm_s * dt, t.y_mm + t.vy_mm_s * dt, wrap_angle(t.theta_rad + t.omega_rad_s * dt),
+                        speed * max(0.0, dt) + margin)
         self._predicted = (stamp_ns, out)
         return out
 
@@ -141,13 +143,16 @@ class RobotTracker:
                 assigned[d.robot_id] = i
                 used.add(i)
         pairs = []
-        open_detections = [(i, d.x_mm, d.y_mm, d.robot_id) for i, d in enumerate(detections) if i not in used]
+        # The open detections sorted along x: each track looks only at those within its
+        # gate along x (a team's gates hold one robot each, so this is ~linear, not N²).
+        open_detections = sorted((d.x_mm, d.y_mm, i, d.robot_id) for i, d in enumerate(detections) if i not in used)
+        xs = [o[0] for o in open_detections]
         for rid, (x, y, _, gate) in self.predictions(stamp_ns).items():
             if rid in assigned:
                 continue
             gate_sq = gate * gate
-            for i, dx, dy, named in open_detections:   # squared distances: the same order, no roots
-                dist_sq = (dx - x) * (dx - x) + (dy - y) * (dy - y)
+            for dx, dy, i, named in open_detections[bisect_left(xs, x - gate):bisect_right(xs, x + gate)]:
+                dist_sq = (dx - x) * (dx - x) + (dy - y) * (dy - y)   # squared: the same order, no roots
                 if dist_sq <= gate_sq and (named is None or named == rid):
                     pairs.append((dist_sq, rid, i))
         for _, rid, i in sorted(pairs):
