@@ -35,24 +35,25 @@ def read_patterns(pairs: list[PatchPair], dots: tuple[list[Blob], list[Blob]], p
     points = np.array([(b.u, b.v) for p in pairs for b in (p.rear, p.front)]
                       + [(b.u, b.v) for b in dots[0] + dots[1]], dtype=float)
     points = mapping.to_field(points) if mapping is not None else points * (1.0, -1.0)
-    rear, front, where = points[0:2 * n:2], points[1:2 * n:2], points[2 * n:]
-    colour = np.repeat([0, 1], (len(dots[0]), len(dots[1])))
-    axis = front - rear
-    spacing = np.hypot(axis[:, 0], axis[:, 1])
-    ahead_unit = axis / spacing[:, None]
-    left_unit = np.column_stack((-ahead_unit[:, 1], ahead_unit[:, 0]))
-    offset = where[None, :, :] - ((rear + front) / 2.0)[:, None, :]          # pair × dot × 2
-    to_mm = (spacing_mm / spacing)[:, None]
-    ahead = np.einsum("pdk,pk->pd", offset, ahead_unit) * to_mm
-    left = np.einsum("pdk,pk->pd", offset, left_unit) * to_mm
+    rear, front = points[0:2 * n:2], points[1:2 * n:2]
+    colour = np.zeros(m, np.int64)
+    colour[len(dots[0]):] = 1
+    axis = front - rear                                              # pair × 2, along the heading
+    length = np.hypot(axis[:, 0], axis[:, 1])
+    to_mm = spacing_mm / length                                      # per pair: its own scale
+    hx, hy = axis[:, 0] / length, axis[:, 1] / length               # the unit vector ahead
+    centre = (rear + front) / 2.0
+    ox = points[None, 2 * n:, 0] - centre[:, 0:1]                    # pair × dot
+    oy = points[None, 2 * n:, 1] - centre[:, 1:2]
+    ahead = (ox * hx[:, None] + oy * hy[:, None]) * to_mm[:, None]   # mm ahead of the pair's centre
+    left = (oy * hx[:, None] - ox * hy[:, None]) * to_mm[:, None]    # mm to its left
     r = patterns.radius_mm
     near = (np.abs(np.abs(ahead) - patterns.forward_mm) <= r) & (np.abs(np.abs(left) - patterns.side_mm) <= r)
     slot = np.where(ahead > 0, 0, 2) + np.where(left > 0, 0, 1)   # the order of SLOT_SIGNS
     p, d = np.nonzero(near)
-    filled = np.zeros((n, len(SLOT_SIGNS)), np.int64)
-    np.add.at(filled, (p, slot[p, d]), 1)
-    code = np.zeros(n, np.int64)
-    np.add.at(code, p, colour[d] << slot[p, d])
+    cell = p * len(SLOT_SIGNS) + slot[p, d]
+    filled = np.bincount(cell, minlength=n * len(SLOT_SIGNS)).reshape(n, len(SLOT_SIGNS))
+    code = np.bincount(p, weights=colour[d] << slot[p, d], minlength=n)
     read = (filled == 1).all(axis=1)
     out: list[int | None] = [None] * n
     for k in np.flatnonzero(read).tolist():
