@@ -176,3 +176,19 @@ def test_identity_is_kept_through_the_team_scenes_crossings(name, patterns):
         for x, y, _, rid in truth:
             r = by_id[rid]
             assert not r.missing and math.hypot(r.x_mm - x, r.y_mm - y) < 3.0, f"frame {i}: robot {rid} swapped?"
+
+
+def test_a_scene_whose_robots_wear_patterns_runs_through_vision_in_the_lockstep_runner():
+    import tomllib
+    from fieldnav.core.scene import SceneError, parse_scene
+    from fieldnav.sim.lockstep import run_scenario
+    from fieldnav.sim.presets import get_preset
+    from fieldnav.sim.variants import variant_setup
+    data = tomllib.loads((SCENES / "team2-swap.toml").read_text())
+    scene = parse_scene({**data, "id_patterns": True}, "team2-swap-patterns.toml")
+    assert scene.id_patterns
+    navigator, params = variant_setup("thesis")
+    result = run_scenario(scene, navigator=navigator, params=params, preset=get_preset("thesis-lab"), truth=False)
+    assert [r.outcome for r in result.robots] == ["reached", "reached"] and result.min_clearance_mm > 5.0
+    with pytest.raises(SceneError, match=r"id_patterns: expected true or false"):
+        parse_scene({**data, "id_patterns": "yes"}, "bad.toml")

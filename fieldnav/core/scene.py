@@ -120,6 +120,8 @@ class Scene:
     source: str = ""
     extra: dict = field(default_factory=dict)
     ball: BallStart | None = None
+    # The robots wear id patterns 1, 2, … in the order listed (vision/id_patterns.py).
+    id_patterns: bool = False
 
     @property
     def field_size_mm(self) -> tuple[float, float]:
@@ -204,7 +206,7 @@ def _parse_ball(t: Table) -> BallStart:
 def parse_scene(data: dict, source: str) -> Scene:
     top = Table(data, source, error=SceneError)
     top.check_known({"name", "description", "camera", "robot", "robots", "goal", "obstacles",
-                     "time_limit_s", "thesis_outcome", "extra", "ball"})
+                     "time_limit_s", "thesis_outcome", "extra", "ball", "id_patterns"})
     camera = _parse_camera(top.table("camera", {}))
     robot_tables = top.tables("robots") if top.has("robots") else [top.table("robot")]
     robots = []
@@ -234,6 +236,7 @@ def parse_scene(data: dict, source: str) -> Scene:
         source=source,
         extra=top.data.get("extra", {}),
         ball=_parse_ball(top.table("ball")) if top.has("ball") else None,
+        id_patterns=top.boolean("id_patterns", False),
     )
     half_w, half_h = (s / 2 for s in scene.field_size_mm)
     points = ([("goal", scene.goal)] if scene.goal is not None else [])

@@ -33,7 +33,7 @@ from fieldnav.services.planner.registry import get_navigator, new_state
 from fieldnav.services.radio.scheduler import LinkScheduler, air_time_s
 from fieldnav.services.robot_emu.firmware import TICK_MS
 from fieldnav.services.robot_emu.robot import EmulatedRobot
-from fieldnav.services.vision.config import load_vision_config
+from fieldnav.services.vision.config import load_vision_config, with_id_patterns
 from fieldnav.sim.presets import Preset
 from fieldnav.sim.vision_worker import cached_renderer, make_vision
 
@@ -182,6 +182,8 @@ def run_scenario(scene: Scene, *, navigator: str = "thesis", params: ControllerP
     ids = [r.id for r in scene.robots]
     camera_scene = replace(scene, camera=replace(scene.camera, noise_sigma=preset.camera_noise_sigma))
     vision_config = load_vision_config()
+    if scene.id_patterns:        # the robots wear id patterns, and vision reads them
+        vision_config = with_id_patterns(vision_config, ids)
     if scene.ball is not None:   # vision tells the ball from the goal by size (services/vision/ball.py)
         vision_config = replace(vision_config, ball_max_radius_mm=ball_size_limit_mm(scene))
     frame_period_ns = int(round(1e9 / preset.camera_fps))

@@ -368,3 +368,17 @@ def load_vision_config(path: str | Path | None = None) -> VisionConfig:
         return parse_vision_config(defaults, defaults_source)
     override = load_toml(path, VisionConfigError)
     return parse_vision_config(_merge(defaults, override), str(path))
+
+
+def with_id_patterns(config: VisionConfig, robot_ids: list[int]) -> VisionConfig:
+    """The configuration with robot_ids[p - 1] wearing id pattern p, in the packaged
+    dots and colours (for a caller that dresses robots itself: the lockstep runner
+    for a scene with id_patterns, the benchmark)."""
+    import tomllib
+    from dataclasses import replace
+
+    data = tomllib.loads(default_config_text())
+    data["id_pattern"]["robots"] = list(robot_ids)
+    worn = parse_vision_config(data, config.source or "fieldnav/data/vision.toml")
+    return replace(config, marker=replace(config.marker, id_pattern=worn.marker.id_pattern),
+                   pattern_thresholds=worn.pattern_thresholds)

@@ -21,14 +21,13 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import replace
 
 import cv2
 
 from fieldnav.core.lifecycle import robot_id_list
 from fieldnav.services.vision.tools import testset
 from fieldnav.services.vision.tools.accuracy import evaluate, format_table
-from fieldnav.services.vision.config import VisionConfig, VisionConfigError, load_vision_config
+from fieldnav.services.vision.config import VisionConfig, VisionConfigError, load_vision_config, with_id_patterns
 from fieldnav.services.vision.pipeline import VisionPipeline
 
 CONFIGURATIONS = ((640, 480, 1), (640, 480, 11), (1280, 960, 1), (1280, 960, 11))
@@ -49,18 +48,6 @@ def ms_per_frame(config: VisionConfig, frames, mm_per_px: float, robot_ids: list
     return best
 
 
-def with_id_patterns(config: VisionConfig, n_robots: int) -> VisionConfig:
-    """The configuration with robots 1 … n wearing id patterns 1 … n (id_patterns.py)."""
-    import tomllib
-
-    from fieldnav.services.vision.config import default_config_text, parse_vision_config
-    data = tomllib.loads(default_config_text())
-    data["id_pattern"]["robots"] = list(range(1, n_robots + 1))
-    patterns = parse_vision_config(data, config.source or "bench")
-    return replace(config, marker=replace(config.marker, id_pattern=patterns.marker.id_pattern),
-                   pattern_thresholds=patterns.pattern_thresholds)
-
-
 def speed(config: VisionConfig, n_frames: int = 20, passes: int = 3,
           configurations=CONFIGURATIONS, id_patterns: bool = False) -> list[dict]:
     """One row per (width, height, robots): both strategies on the same frames.
@@ -68,7 +55,7 @@ def speed(config: VisionConfig, n_frames: int = 20, passes: int = 3,
     rows = []
     for width, height, n_robots in configurations:
         if id_patterns:
-            config = with_id_patterns(config, max(n for _, _, n in configurations))
+            config = with_id_patterns(config, list(range(1, max(n for _, _, n in configurations) + 1)))
         scene, frames = testset.bench_frames(width, height, n_robots, n_frames, config.marker)
         ids = list(range(1, n_robots + 1))
         scale = scene.camera.mm_per_px
