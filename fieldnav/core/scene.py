@@ -133,6 +133,8 @@ class Scene:
     extra: dict = field(default_factory=dict)
     ball: BallStart | None = None
     cameras: tuple[CameraView, ...] = ()   # several cameras' views; () is one camera over the whole field
+    # The robots wear id patterns 1, 2, … in the order listed (vision/id_patterns.py).
+    id_patterns: bool = False
 
     @property
     def field_size_mm(self) -> tuple[float, float]:
@@ -241,7 +243,7 @@ def _parse_views(tables: list[Table], camera: CameraModel) -> tuple[CameraView, 
 def parse_scene(data: dict, source: str) -> Scene:
     top = Table(data, source, error=SceneError)
     top.check_known({"name", "description", "camera", "robot", "robots", "goal", "obstacles",
-                     "time_limit_s", "thesis_outcome", "extra", "ball", "cameras"})
+                     "time_limit_s", "thesis_outcome", "extra", "ball", "cameras", "id_patterns"})
     camera = _parse_camera(top.table("camera", {}))
     robot_tables = top.tables("robots") if top.has("robots") else [top.table("robot")]
     robots = []
@@ -272,6 +274,7 @@ def parse_scene(data: dict, source: str) -> Scene:
         extra=top.data.get("extra", {}),
         ball=_parse_ball(top.table("ball")) if top.has("ball") else None,
         cameras=_parse_views(top.tables("cameras"), camera),
+        id_patterns=top.boolean("id_patterns", False),
     )
     half_w, half_h = (s / 2 for s in scene.field_size_mm)
     points = ([("goal", scene.goal)] if scene.goal is not None else [])

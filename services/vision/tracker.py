@@ -29,7 +29,7 @@ robot takes is dropped (it is not one of ours).
 """
 from __future__ import annotations
 
-import math
+from bisect import bisect_left, bisect_right
 from dataclasses import dataclass
 
 from fieldnav.core.geometry import wrap_angle
@@ -81,6 +81,7 @@ class RobotTracker:
         self.robot_ids = list(robot_ids)
         self.config = config
         self._tracks: dict[int, _Track] = {}
+        self._predicted: tuple[int, dict] | None = None   # predictions' last answer, until a track changes
 
     def seed(self, robot_id: int, x_mm: float, y_mm: float, theta_rad: float, stamp_ns: int) -> None:
         """Start a track at a known position (thesis 3.3.1: "knowing the initial
@@ -88,28 +89,37 @@ class RobotTracker:
         if robot_id not in self.robot_ids:
             raise ValueError(f"robot {robot_id} is not tracked (ids: {self.robot_ids})")
         self._tracks[robot_id] = _Track(x_mm, y_mm, theta_rad, stamp_ns)
+        self._predicted = None
 
     def predictions(self, stamp_ns: int) -> dict[int, tuple[float, float, float, float]]:
-        """Live tracks: id → (x_mm, y_mm, theta_rad, gate_mm) at stamp_ns."""
+        """Live tracks: id → (x_mm, y_mm, theta_rad, gate_mm) at stamp_ns. (The
+        pipeline asks before the frame's update and the update asks again: the same
+        answer is kept until the tracks change.)"""
+        if self._predicted is not None and self._predicted[0] == stamp_ns:
+            return self._predicted[1]
         out = {}
-        for rid, track in self._tracks.items():
-            dt = max(0.0, (stamp_ns - track.last_seen_ns) / NS_PER_S)
-            x, y, th = track.predicted(stamp_ns)
-            out[rid] = (x, y, th, self.config.max_speed_mm_s * dt + self.config.gate_margin_mm)
+        speed, margin = self.config.max_speed_mm_s, self.config.gate_margin_mm
+        for rid, t in self._tracks.items():
+            dt = (stamp_ns - t.last_seen_ns) / NS_PER_S     # _Track.predicted, inline: it runs per track and frame
+            out[rid] = (t.x_mm + t.vx_mm_s * dt, t.y_mm + t.vy_mm_s * dt, wrap_angle(t.theta_rad + t.omega_rad_s * dt),
+                        speed * max(0.0, dt) + margin)
+        self._predicted = (stamp_ns, out)
         return out
 
     def update(self, detections: list[Detection], stamp_ns: int, predict_s: float = 0.0) -> list[RobotPose]:
         """One pose per robot id, in robot_ids order; unmatched ids are missing.
         Poses are predicted predict_s seconds past stamp_ns."""
         self._drop_lost(stamp_ns)
+        predicted = self.predictions(stamp_ns)
         assigned = self._associate(detections, stamp_ns)
+        self._predicted = None
         poses = []
         for rid in self.robot_ids:
             if rid not in assigned:
                 poses.append(missing_pose(rid))
                 continue
             det = detections[assigned[rid]]
-            t = self._filter(rid, det, stamp_ns)
+            t = self._filter(rid, det, stamp_ns, predicted.get(rid))
             poses.append(RobotPose(id=rid, x_mm=det.x_mm + t.vx_mm_s * predict_s,
                                    y_mm=det.y_mm + t.vy_mm_s * predict_s,
                                    theta_rad=wrap_angle(det.theta_rad + t.omega_rad_s * predict_s),
@@ -121,6 +131,7 @@ class RobotTracker:
         lost_ns = self.config.lost_after_s * NS_PER_S
         for rid in [r for r, t in self._tracks.items() if stamp_ns - t.last_seen_ns > lost_ns]:
             del self._tracks[rid]
+            self._predicted = None
 
     def _associate(self, detections: list[Detection], stamp_ns: int) -> dict[int, int]:
         """robot id → detection index (the order in the module docstring)."""
@@ -132,15 +143,18 @@ class RobotTracker:
                 assigned[d.robot_id] = i
                 used.add(i)
         pairs = []
+        # The open detections sorted along x: each track looks only at those within its
+        # gate along x (a team's gates hold one robot each, so this is ~linear, not N²).
+        open_detections = sorted((d.x_mm, d.y_mm, i, d.robot_id) for i, d in enumerate(detections) if i not in used)
+        xs = [o[0] for o in open_detections]
         for rid, (x, y, _, gate) in self.predictions(stamp_ns).items():
             if rid in assigned:
                 continue
-            for i, d in enumerate(detections):
-                if i in used or (d.robot_id is not None and d.robot_id != rid):
-                    continue
-                dist = math.hypot(d.x_mm - x, d.y_mm - y)
-                if dist <= gate:
-                    pairs.append((dist, rid, i))
+            gate_sq = gate * gate
+            for dx, dy, i, named in open_detections[bisect_left(xs, x - gate):bisect_right(xs, x + gate)]:
+                dist_sq = (dx - x) * (dx - x) + (dy - y) * (dy - y)   # squared: the same order, no roots
+                if dist_sq <= gate_sq and (named is None or named == rid):
+                    pairs.append((dist_sq, rid, i))
         for _, rid, i in sorted(pairs):
             if rid not in assigned and i not in used:
                 assigned[rid] = i
@@ -151,7 +165,10 @@ class RobotTracker:
                 assigned[rid] = free.pop(0)
         return assigned
 
-    def _filter(self, rid: int, det: Detection, stamp_ns: int) -> _Track:
+    def _filter(self, rid: int, det: Detection, stamp_ns: int,
+                predicted: tuple[float, float, float, float] | None = None) -> _Track:
+        """The α-β step of track rid with det; predicted: its predictions() entry at
+        stamp_ns if already made."""
         track = self._tracks.get(rid)
         if track is None:
             track = _Track(det.x_mm, det.y_mm, det.theta_rad, stamp_ns)
@@ -161,7 +178,7 @@ class RobotTracker:
         if dt <= 0:
             return track
         a, b = self.config.alpha, self.config.beta
-        px, py, pth = track.predicted(stamp_ns)
+        px, py, pth = predicted[:3] if predicted is not None else track.predicted(stamp_ns)
         rx, ry, rth = det.x_mm - px, det.y_mm - py, wrap_angle(det.theta_rad - pth)
         track.x_mm, track.y_mm, track.theta_rad = px + a * rx, py + a * ry, wrap_angle(pth + a * rth)
         track.vx_mm_s += b / dt * rx
