@@ -73,15 +73,15 @@ def test_payload_and_crc_flips_are_rejected_by_the_crc(frame_list, data):
 def lying_frames(draw):
     """A frame whose valid LEN claims at least two entries more than it carries:
     either a real frame re-headed (over-claimed) or a fake header in garbage (filler bytes)."""
-    if draw(st.booleans(), label="over-claimed frame (else a fake header)"):
-        cmds = draw(radio_commands(MAX_ENTRIES - 2), label="commands")
-        body = encode_frame(cmds, draw(st.integers(0, 255), label="seq"))[SEQ_AT:]   # SEQ .. check
-        claimed = draw(st.integers(len(cmds) + 2, MAX_ENTRIES), label="claimed entries")
+    if draw(st.booleans()):   # over-claimed real frame, else a fake header in filler
+        cmds = draw(radio_commands(MAX_ENTRIES - 2))
+        body = encode_frame(cmds, draw(st.integers(0, 255)))[SEQ_AT:]   # SEQ .. check
+        claimed = draw(st.integers(len(cmds) + 2, MAX_ENTRIES))
     else:
-        claimed = draw(st.integers(2, MAX_ENTRIES), label="claimed entries")
-        body = bytes([draw(st.integers(0, 255), label="fake seq")])
+        claimed = draw(st.integers(2, MAX_ENTRIES))
+        body = bytes([draw(st.integers(0, 255))])
         # Short enough that the claim reaches past the next frame's start byte.
-        body += draw(st.binary(max_size=4 * claimed - 4).filter(lambda b: 0xFF not in b), label="filler")
+        body += draw(st.binary(max_size=4 * claimed - 4).filter(lambda b: 0xFF not in b))
     return HEADER + bytes([1 + 4 * claimed]) + body
 
 
