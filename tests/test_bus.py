@@ -79,3 +79,40 @@ def test_numpy_values_encode_as_plain_msgpack():
                            contour_mm=np.array([[0.0, 1.0], [2.0, 3.0]])))
     plain = msgspec.msgpack.decode(data)          # any msgpack client reads it by field name
     assert plain["x_mm"] == 1.5 and plain["contour_mm"] == [[0.0, 1.0], [2.0, 3.0]]
+
+
+def test_every_topic_names_a_zenoh_priority_and_the_loop_s_keys_go_first():
+    import zenoh
+
+    from fieldnav.core.topics import BY_NAME, TOPICS
+    priorities = {t.name: getattr(zenoh.Priority, t.priority.upper()) for t in TOPICS}
+    assert priorities["poses"] == priorities["cmd"] == zenoh.Priority.REAL_TIME
+    assert BY_NAME["poses"].express and BY_NAME["cmd"].express
+    # Zenoh's priorities run from REAL_TIME (1) down to BACKGROUND (7): frames after the poses.
+    assert int(priorities["frame"]) > int(priorities["truth"]) > int(priorities["poses"])
+
+
+def test_frames_decode_in_place_as_views_and_publishers_know_their_audience(router_options, client_options):
+    import numpy as np
+
+    from fieldnav.core.messages import CameraFrame, CameraFrameView
+    heard: Latest[CameraFrame] = Latest()
+    pixels = np.arange(4 * 3 * 3, dtype=np.uint8)
+    with Bus("router", router_options), Bus("rx", client_options) as rx, Bus("tx", client_options) as tx:
+        key = rx.keys.frame("cam0")
+        frames = tx.publisher(key)
+        assert not frames.has_subscribers()
+        rx.subscribe(key, heard.put, decode_as=CameraFrameView)
+        assert wait_until(frames.has_subscribers)
+        frames.put(CameraFrame(seq=1, stamp_ns=time.time_ns(), cam="cam0", width=4, height=3,
+                               data=memoryview(pixels).cast("B")))
+        assert wait_until(lambda: heard.snapshot())
+        frame = heard.snapshot()[key]
+        assert type(frame) is CameraFrameView and isinstance(frame.data, memoryview)
+        assert frame.data.readonly and bytes(frame.data) == pixels.tobytes()
+        try:
+            rx.subscribe(rx.keys.cmd(1), heard.put, decode_as=CameraFrameView)
+        except TypeError as exc:
+            assert "robot/1/cmd carries WheelCommand" in str(exc)
+        else:
+            raise AssertionError("a view of another type was accepted")

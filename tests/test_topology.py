@@ -32,9 +32,36 @@ link = "radio0"
 def test_demo_topology_loads_and_lists_topics():
     topology = load_topology(REPO / "deploy" / "demo.toml")
     services = [p.service for p in topology.processes_for(None)]
-    assert services == ["router", "robot-emu", "field-emu", "vision", "planner", "radio", "console"]
+    assert services == ["router", "robot-emu", "field-emu", "planner", "radio", "console"]
     keys = [k for k, _, _ in topology.topics()]
     assert {"camera/cam0/frame", "field/poses", "robot/1/cmd", "robot/1/truth", "radio/radio0/tx"} <= set(keys)
+    # Vision runs inside the field emulator: it publishes the poses, from a session as the vision role.
+    assert ("field/poses", "field-emu:cam0", "per frame") in topology.topics()
+
+
+def test_inline_vision_gives_the_capture_process_vision_s_flags_and_role(tmp_path):
+    topology = load_topology(write(tmp_path, BASE + '[[processes]]\nservice = "field-emu"\ninline_vision = true\n'
+                                   '[[processes]]\nservice = "camera"\ncam = "cam1"\nsource = "0"\n'
+                                   'inline_vision = true\nconfig = "v.toml"\n'))
+    field_emu, camera = topology.processes
+    argv = command_for(topology, field_emu, tmp_path)
+    assert argv[argv.index("--inline-vision") + 1:] == ["--robots", "1", "--start", "1=-700,-40,0"]
+    argv = command_for(topology, camera, tmp_path)
+    assert "--inline-vision" in argv and argv[argv.index("--config") + 1] == str(tmp_path / "v.toml")
+    from fieldnav.core.processes import KINDS
+    assert KINDS["camera"].roles(camera) == ("camera", "vision")
+    plain = load_topology(write(tmp_path, BASE + '[[processes]]\nservice = "field-emu"\n'))
+    assert "--inline-vision" not in command_for(plain, plain.processes[0], tmp_path)
+    assert KINDS["field-emu"].roles(plain.processes[0]) == ("field-emu",)
+
+
+def test_a_camera_seen_by_vision_twice_is_refused(tmp_path):
+    path = write(tmp_path, BASE + '[[processes]]\nservice = "field-emu"\ninline_vision = true\n'
+                 '[[processes]]\nservice = "vision"\ncam = "cam0"\n')
+    with pytest.raises(TopologyError, match=r"processes\[1\]: camera 'cam0' already has vision inline in processes\[0\]"):
+        load_topology(path)
+    with pytest.raises(TopologyError, match=r"processes\[0\]\.inline_vision"):
+        load_topology(write(tmp_path, BASE + '[[processes]]\nservice = "field-emu"\ninline_vision = "yes"\n'))
 
 
 def test_every_topology_in_deploy_loads():

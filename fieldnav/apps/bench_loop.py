@@ -1,26 +1,30 @@
 """``fieldnav bench loop``: where the loop's time goes, per hop, frame capture to serial bytes.
 
-Runs the demo topology (router, robot emulator, field emulator, vision, planner,
-radio) with the launcher on a free port, once per configuration, and listens from
-its own session. Every hop is measured from stamps in the messages (docs/latency.md):
+Runs the demo topology (router, robot emulator, field emulator with vision inline,
+planner, radio, console) with the launcher on a free port, once per configuration,
+and listens from its own session. Every hop is measured from stamps the messages
+carry (docs/latency.md), all wall clock on one machine:
 
-    capture -> vision in       FieldPoses.vision_in_ns - stamp_ns (frame over the bus, decoded)
-    vision in -> poses out     FieldPoses.published_ns - vision_in_ns (detection)
-    poses out -> command heard when this process heard robot/<id>/cmd - published_ns
-                               (poses over the bus, the planner, the command over the bus)
-    command heard -> serial    RadioTx.sent_ns - command heard (radio; a hop of this process's
-                               hearing is in the previous hop, not this one)
-    capture -> serial          RadioTx.sent_ns - stamp_ns, first transmission of each command
+    capture_to_vision   FieldPoses.vision_in_ns - stamp_ns: the frame in vision's hands
+                        (inline: rendered; separate: also over the bus and decoded)
+    vision              FieldPoses.published_ns - vision_in_ns: detection
+    poses_to_planner    WheelCommand.poses_in_ns - FieldPoses.published_ns: poses over the bus
+    planner             WheelCommand.published_ns - poses_in_ns: wake-up and decision
+    cmd_to_radio        RadioTx.received_ns - WheelCommand.published_ns: command over the bus
+    radio               RadioTx.sent_ns - received_ns: wake-up, framing, write()
+    capture_to_serial   RadioTx.sent_ns - stamp_ns, first transmission of each command
 
 The configurations run one after the other in the same invocation, so they compare
 on the same (possibly busy) machine: ``plain`` is the loop as it was before the
-latency work (docs/latency.md), ``fast`` the current one.
+latency work (vision a process of its own, and FIELDNAV_LOOP=plain in every child's
+environment), ``fast`` the topology as it is.
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import json
+import os
 import sys
 import tempfile
 import threading
@@ -29,16 +33,17 @@ from pathlib import Path
 
 import numpy as np
 
-from fieldnav.core.bus import Bus, BusOptions
+from fieldnav.core.bus import ENV_LOOP, Bus, BusOptions
 from fieldnav.core.messages import FieldPoses, RadioTx, WheelCommand
-from fieldnav.core.topology import TopologyError, load_topology
+from fieldnav.core.processes import inline_vision
+from fieldnav.core.topology import Process, Topology, TopologyError, load_topology
 
 # Robots -> packaged topology; the scene and the vision configuration come with it.
 TOPOLOGIES = {1: "demo.toml", 3: "three-robots.toml"}
 CONFIGURATIONS = ("plain", "fast")
 WARMUP_S = 3.0                # the first seconds (sessions, routes, first frames) are not measured
 STARTUP_TIMEOUT_S = 30.0
-HOPS = ("capture_to_vision", "vision", "poses_to_cmd", "cmd_to_serial", "capture_to_serial")
+HOPS = ("capture_to_vision", "vision", "poses_to_planner", "planner", "cmd_to_radio", "radio", "capture_to_serial")
 
 
 def topology_path(robots: int) -> Path:
@@ -48,7 +53,21 @@ def topology_path(robots: int) -> Path:
 
 def configuration_env(name: str) -> dict:
     """The environment that selects a configuration in every child (fieldnav/core/bus.py)."""
-    return {"FIELDNAV_LOOP": name}
+    return {ENV_LOOP: name}
+
+
+def separate_vision(topology: Topology) -> Topology:
+    """The same topology with vision a process of its own beside each capture process
+    that ran it inline (the loop before docs/latency.md's work)."""
+    processes: list[Process] = []
+    for p in topology.processes:
+        if not inline_vision(p):
+            processes.append(p)
+            continue
+        processes.append(dataclasses.replace(p, options={**p.options, "inline_vision": False}))
+        vision_options = {k: p.options[k] for k in ("cam", "config") if k in p.options}
+        processes.append(Process("vision", p.host, vision_options, f"{p.where} (vision, separate)"))
+    return dataclasses.replace(topology, processes=tuple(processes))
 
 
 class Stamps:
@@ -57,8 +76,8 @@ class Stamps:
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self.poses: dict[int, FieldPoses] = {}
-        self.cmd_heard: dict[int, int] = {}
-        self.sent: dict[int, int] = {}
+        self.commands: dict[tuple[int, int], WheelCommand] = {}   # (stamp_ns, robot id): first heard
+        self.sent: dict[int, RadioTx] = {}                         # stamp_ns: first transmission
         self.since_ns = 0
 
     def on_poses(self, _key: str, poses: FieldPoses) -> None:
@@ -67,28 +86,47 @@ class Stamps:
                 self.poses.setdefault(poses.stamp_ns, poses)
 
     def on_cmd(self, _key: str, command: WheelCommand) -> None:
-        now = time.time_ns()
         with self._lock:
             if command.stamp_ns >= self.since_ns:
-                self.cmd_heard.setdefault(command.stamp_ns, now)
+                self.commands.setdefault((command.stamp_ns, command.robot_id), command)
 
     def on_tx(self, _key: str, tx: RadioTx) -> None:
         with self._lock:
             if tx.stamp_ns >= self.since_ns:
-                self.sent.setdefault(tx.stamp_ns, tx.sent_ns)
+                self.sent.setdefault(tx.stamp_ns, tx)
+
+    def clear(self) -> None:
+        with self._lock:
+            self.poses.clear(), self.commands.clear(), self.sent.clear()
+
+    def _chain(self, stamp: int, tx: RadioTx) -> tuple[FieldPoses, WheelCommand, int] | None:
+        """The poses, the command and the radio's hearing of it for one transmission,
+        if every stamp on the way is there (the hops then add up to capture_to_serial)."""
+        poses = self.poses.get(stamp)
+        if poses is None or not poses.vision_in_ns or not poses.published_ns:
+            return None
+        for i, rid in enumerate(tx.robot_ids):
+            command = self.commands.get((stamp, rid))
+            received = tx.received_ns[i] if i < len(tx.received_ns) else 0
+            if command is not None and command.poses_in_ns and command.published_ns and received:
+                return poses, command, received
+        return None
 
     def hops_ms(self) -> dict[str, np.ndarray]:
         with self._lock:
             hops: dict[str, list[float]] = {h: [] for h in HOPS}
-            for stamp, sent in self.sent.items():
-                hops["capture_to_serial"].append((sent - stamp) / 1e6)
-                poses, heard = self.poses.get(stamp), self.cmd_heard.get(stamp)
-                if poses is None or heard is None or not poses.vision_in_ns or not poses.published_ns:
+            for stamp, tx in self.sent.items():
+                hops["capture_to_serial"].append((tx.sent_ns - stamp) / 1e6)
+                chain = self._chain(stamp, tx)
+                if chain is None:
                     continue
+                poses, command, received = chain
                 hops["capture_to_vision"].append((poses.vision_in_ns - stamp) / 1e6)
                 hops["vision"].append((poses.published_ns - poses.vision_in_ns) / 1e6)
-                hops["poses_to_cmd"].append((heard - poses.published_ns) / 1e6)
-                hops["cmd_to_serial"].append((sent - heard) / 1e6)
+                hops["poses_to_planner"].append((command.poses_in_ns - poses.published_ns) / 1e6)
+                hops["planner"].append((command.published_ns - command.poses_in_ns) / 1e6)
+                hops["cmd_to_radio"].append((received - command.published_ns) / 1e6)
+                hops["radio"].append((tx.sent_ns - received) / 1e6)
         return {h: np.array(v) for h, v in hops.items()}
 
 
@@ -105,6 +143,8 @@ def run_configuration(name: str, robots: int, fps: float, seconds: float, run_di
     from fieldnav.apps.launcher import Launcher
 
     topology = load_topology(topology_path(robots))
+    if name == "plain":
+        topology = separate_vision(topology)
     topology = dataclasses.replace(topology, router=f"tcp/127.0.0.1:{free_tcp_port()}",
                                    rates=dataclasses.replace(topology.rates, camera_fps=fps,
                                                              radio_max_hz=radio_max_hz or topology.rates.radio_max_hz))
@@ -127,8 +167,7 @@ def run_configuration(name: str, robots: int, fps: float, seconds: float, run_di
             time.sleep(0.1)
         time.sleep(WARMUP_S)
         stamps.since_ns = time.time_ns()
-        with stamps._lock:
-            stamps.poses.clear(), stamps.cmd_heard.clear(), stamps.sent.clear()
+        stamps.clear()
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             if launcher.check():
@@ -136,6 +175,7 @@ def run_configuration(name: str, robots: int, fps: float, seconds: float, run_di
             time.sleep(0.1)
         hops = stamps.hops_ms()
     return {"configuration": name, "robots": robots, "fps": fps, "seconds": seconds,
+            "load_average": [round(v, 2) for v in os.getloadavg()],
             "baud": next(iter(topology.links.values())).baud, "radio_max_hz": topology.rates.radio_max_hz,
             "processes": len(launcher.children),
             "hops": {h: summarise(v) for h, v in hops.items()}}
@@ -150,7 +190,8 @@ def print_table(rows: list[dict]) -> None:
             print(f"{row['configuration']:<14} {hop:<20} {s['samples']:>8} {' '.join(cells)}")
     r = rows[0]
     print(f"({r['robots']} robot(s), {r['fps']:g} fps, {r['processes']} processes, {r['baud']} baud, radio at most "
-          f"{r['radio_max_hz']:g} frames/s, {r['seconds']:g} s measured per configuration)")
+          f"{r['radio_max_hz']:g} frames/s, {r['seconds']:g} s measured per configuration; load average "
+          f"after each: {'; '.join(' '.join(f'{v:g}' for v in row['load_average']) for row in rows)})")
 
 
 def positive(text: str) -> float:

@@ -49,6 +49,16 @@ FUTURE_STAMP_LIMIT_NS = int(FUTURE_STAMP_LIMIT_S * 1e9)
 # falls back to its service name and the machine's host name).
 ENV_ROLE, ENV_LABEL, ENV_HOST = "FIELDNAV_ROLE", "FIELDNAV_LABEL", "FIELDNAV_HOST"
 
+# `fieldnav bench loop` measures the loop as it was before the latency work (docs/latency.md)
+# against the current one, in the same run: FIELDNAV_LOOP=plain in a process's environment
+# turns the measured changes off (here: the topic table's priorities and express flags,
+# frames decoded in place).
+ENV_LOOP = "FIELDNAV_LOOP"
+
+
+def plain_loop() -> bool:
+    return os.environ.get(ENV_LOOP) == "plain"
+
 
 def _chunk(text: str) -> str:
     """One key chunk: no '/', nor characters Zenoh reserves for wildcards."""
@@ -184,11 +194,17 @@ class DropLog:
 class Publisher(Generic[M]):
     """Publishes the topic table's message type on one key, numbering messages with ``seq``."""
 
-    def __init__(self, session: zenoh.Session, key: str, message_type: type[M], *, express: bool = False) -> None:
+    def __init__(self, session: zenoh.Session, key: str, message_type: type[M], *, express: bool = False,
+                 priority: zenoh.Priority = zenoh.Priority.DEFAULT) -> None:
         self.key = key
         self.message_type = message_type
-        self._pub = session.declare_publisher(key, express=express)
+        self._pub = session.declare_publisher(key, express=express, priority=priority)
         self.seq = 0
+
+    def has_subscribers(self) -> bool:
+        """Whether any subscriber on the bus matches the key now (Zenoh's matching status):
+        a publisher may skip encoding what nobody would receive."""
+        return self._pub.matching_status.matching
 
     def next_seq(self) -> int:
         self.seq += 1
@@ -204,9 +220,9 @@ class Bus:
     """One Zenoh session for one service, with its key namespace and drop counters."""
 
     def __init__(self, service: str, options: BusOptions, *, label: str | None = None,
-                 host: str | None = None) -> None:
+                 host: str | None = None, role: str | None = None) -> None:
         self.service = service
-        self._identity = (label, host)   # for the liveliness token; else from the environment
+        self._identity = (label, host, role)   # for the liveliness token; else from the environment
         self.options = options
         self.keys = Keys(options.namespace)
         self.drops = DropLog(service)
@@ -222,7 +238,8 @@ class Bus:
         except zenoh.ZError as exc:
             raise BusError(f"{self.service}: cannot open a Zenoh session "
                                f"(connect={self.options.connect}, listen={self.options.listen}): {exc}") from None
-        self.alive_key = alive_key(self.keys.namespace, os.environ.get(ENV_ROLE) or self.service.split(":")[0],
+        self.alive_key = alive_key(self.keys.namespace,
+                                   self._identity[2] or os.environ.get(ENV_ROLE) or self.service.split(":")[0],
                                    self._identity[0] or os.environ.get(ENV_LABEL) or self.service,
                                    self._identity[1] or os.environ.get(ENV_HOST) or socket.gethostname(),
                                    os.getpid())
@@ -263,12 +280,21 @@ class Bus:
         return topic_of(key, self.keys.namespace).message
 
     def publisher(self, key: str, *, express: bool = False) -> Publisher:
-        return Publisher(self.session, key, self.message_type(key), express=express)
+        """A publisher of the type the topic table gives for key, at the table's priority
+        and express flag (FIELDNAV_LOOP=plain: Zenoh's defaults, express only if asked)."""
+        topic = topic_of(key, self.keys.namespace)
+        if plain_loop():
+            return Publisher(self.session, key, topic.message, express=express)
+        return Publisher(self.session, key, topic.message, express=express or topic.express,
+                         priority=getattr(zenoh.Priority, topic.priority.upper()))
 
     def subscribe(self, key: str, on_message: Callable[[str, M], None], *,
-                  max_age_s: float | None = None, clock_ns: Callable[[], int] = time.time_ns) -> None:
+                  max_age_s: float | None = None, clock_ns: Callable[[], int] = time.time_ns,
+                  decode_as: type[msgspec.Struct] | None = None) -> None:
         """Calls on_message(key, message) for every good message on key (may be a wildcard),
-        decoded as the type the topic table gives for that key.
+        decoded as the type the topic table gives for that key (or as ``decode_as``, a
+        subclass of it with the same fields: messages.CameraFrameView reads the pixels in
+        place).
 
         Drops, with a counted reason: undecodable bytes and values outside the ranges
         messages.py declares, messages flagged invalid, messages stamped more than
@@ -276,6 +302,10 @@ class Bus:
         older than that. A handler that raises is counted too; the session goes on.
         """
         message_type = self.message_type(key)
+        if decode_as is not None:
+            if not issubclass(decode_as, message_type):
+                raise TypeError(f"{key} carries {message_type.__name__}; {decode_as.__name__} is not one")
+            message_type = decode_as
         decode = decoder(message_type).decode
         max_age_ns = None if max_age_s is None else int(max_age_s * 1e9)
 

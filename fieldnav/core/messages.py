@@ -89,6 +89,15 @@ class CameraFrame(msgspec.Struct, kw_only=True):
                              f"not {self.width} x {self.height} x 3")
 
 
+class CameraFrameView(CameraFrame, kw_only=True):
+    """A ``CameraFrame`` decoded without copying its pixels: ``data`` is a read-only view
+    into the received buffer (msgspec decodes a ``memoryview`` field in place). The same
+    bytes on the wire; for receivers that only read the pixels (``Bus.subscribe(...,
+    decode_as=CameraFrameView)``), a 0.9 MB copy less per frame (docs/latency.md)."""
+
+    data: memoryview
+
+
 class RobotPose(msgspec.Struct, kw_only=True):
     id: RobotId
     x_mm: Mm
@@ -155,6 +164,11 @@ class WheelCommand(msgspec.Struct, kw_only=True):
     vr_mm_s: WheelMmS
     ctrl: Ctrl = "drive"
     valid: bool = True
+    # Wall-clock ns at which the planner heard the poses this command derives from, and
+    # at which it published the command, so the loop's latency splits per hop
+    # (docs/latency.md); 0 when not measured (stop commands, older senders).
+    poses_in_ns: StampNs = 0
+    published_ns: StampNs = 0
 
 
 class ControllerTrace(msgspec.Struct, kw_only=True):
@@ -216,6 +230,10 @@ class RadioTx(msgspec.Struct, kw_only=True):
     # Wall-clock time at which the bytes were written to the serial port.
     sent_ns: StampNs = 0
     robot_ids: list[RobotId] = msgspec.field(default_factory=list)
+    # Wall-clock ns at which the radio heard each robot's command in this frame (in the
+    # order of robot_ids; 0 for one it made itself), for the per-hop latency; empty when
+    # not measured.
+    received_ns: list[StampNs] = msgspec.field(default_factory=list)
 
 
 class LinkStats(msgspec.Struct, kw_only=True):

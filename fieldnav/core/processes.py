@@ -54,6 +54,12 @@ class ProcessKind:
     needs_scene: bool = False          # it needs the topology's (or its own) scene file
     flags: Flags = lambda topology, process, run_dir: []
     instances: Instances = lambda topology, process: {}
+    # Roles a process of this kind also speaks as, from a session of its own: a capture
+    # process running vision inline is also the vision role (publishes field/poses).
+    also_roles: Callable[["Process"], tuple[str, ...]] = lambda process: ()
+
+    def roles(self, process: "Process") -> tuple[str, ...]:
+        return (self.role, *self.also_roles(process))
 
 
 def pty_path(run_dir: Path, link: str) -> Path:
@@ -69,17 +75,31 @@ def _planner_robots(topology: "Topology", process: "Process") -> list[int]:
     return process.options.get("robots") or [r.id for r in topology.robots]
 
 
+def inline_vision(process: "Process") -> bool:
+    """A capture process (field-emu, camera) that runs vision on its own frames
+    (``inline_vision = true``): no frame crosses the bus on the way to the planner."""
+    return bool(process.options.get("inline_vision", False))
+
+
+def _inline_vision_roles(process: "Process") -> tuple[str, ...]:
+    return ("vision",) if inline_vision(process) else ()
+
+
 def _field_emu_flags(topology, process, run_dir):
     o = process.options
     flags = ["--scene", o.get("scene", str(topology.scene)), "--cam", o.get("cam", "cam0"),
              "--fps", f"{topology.rates.camera_fps:g}", "--seed", str(o.get("seed", 0))]
-    return flags + (["--config", o["config"]] if "config" in o else [])
+    flags += ["--config", o["config"]] if "config" in o else []
+    return flags + (["--inline-vision", *_tracking_flags(topology)] if inline_vision(process) else [])
 
 
 def _camera_flags(topology, process, run_dir):
     o = process.options
     flags = ["--source", str(o["source"]), "--cam", o.get("cam", "cam0"), "--fps", f"{topology.rates.camera_fps:g}"]
-    return flags + (["--mm-per-px", str(o["mm_per_px"])] if "mm_per_px" in o else [])
+    flags += ["--mm-per-px", str(o["mm_per_px"])] if "mm_per_px" in o else []
+    if inline_vision(process):
+        flags += ["--inline-vision", *_tracking_flags(topology), *(["--config", o["config"]] if "config" in o else [])]
+    return flags
 
 
 def _robot_emu_flags(topology, process, run_dir):
@@ -93,15 +113,21 @@ def _robot_emu_flags(topology, process, run_dir):
     return flags + (["--pty", str(pty_path(run_dir, link.name))] if link.port == "pty" else ["--from-zenoh"])
 
 
-def _vision_flags(topology, process, run_dir):
-    o = process.options
-    flags = ["--cam", o.get("cam", "cam0"), "--robots", _ids(r.id for r in topology.robots)]
+def _tracking_flags(topology) -> list[str]:
+    """Which robots vision tracks and where they start, wherever vision runs."""
+    flags = ["--robots", _ids(r.id for r in topology.robots)]
     if topology.scene is not None:   # where the robots start: vision binds ids to them (thesis 3.3.1)
         from fieldnav.core.scene import load_scene
         tracked = {r.id for r in topology.robots}
         for start in load_scene(topology.scene).robots:
             if start.id in tracked:
                 flags += ["--start", f"{start.id}={start.x_mm:g},{start.y_mm:g},{math.degrees(start.theta_rad):g}"]
+    return flags
+
+
+def _vision_flags(topology, process, run_dir):
+    o = process.options
+    flags = ["--cam", o.get("cam", "cam0"), *_tracking_flags(topology)]
     return flags + (["--config", o["config"]] if "config" in o else [])
 
 
@@ -148,12 +174,13 @@ PROCESS_KINDS: tuple[ProcessKind, ...] = (
                                         "link": [p.options["link"]]}),
     ProcessKind("field-emu", "fieldnav.services.field_emu.service:main",
                 "emulated field and overhead camera: renders the scene with the robots' ground truth",
-                role="field-emu", start_rank=20, fields=("cam", "scene", "seed", "config"),
-                path_fields=("scene", "config"), needs_scene=True, flags=_field_emu_flags, instances=_cam),
+                role="field-emu", start_rank=20, fields=("cam", "scene", "seed", "config", "inline_vision"),
+                path_fields=("scene", "config"), needs_scene=True, flags=_field_emu_flags, instances=_cam,
+                also_roles=_inline_vision_roles),
     ProcessKind("camera", "fieldnav.services.camera.service:main",
                 "a real camera (device index, video file or stream URL) through OpenCV",
-                role="camera", start_rank=30, fields=("cam", "source", "mm_per_px"), flags=_camera_flags,
-                instances=_cam),
+                role="camera", start_rank=30, fields=("cam", "source", "mm_per_px", "config", "inline_vision"),
+                path_fields=("config",), flags=_camera_flags, instances=_cam, also_roles=_inline_vision_roles),
     ProcessKind("vision", "fieldnav.services.vision.main:main", "finds robots, goal and obstacles in camera frames",
                 role="vision", start_rank=40, fields=("cam", "config"), path_fields=("config",),
                 flags=_vision_flags, instances=_cam),

@@ -40,6 +40,11 @@ class Topic:
     # A query key instead of a stream: publishers send `message` as a Zenoh query,
     # subscribers declare the queryable and answer with `reply`.
     reply: type[msgspec.Struct] | None = None
+    # Zenoh's quality of service for its publishers (Bus.publisher): the priority's name in
+    # zenoh.Priority, and express (sent at once, never batched with others). The loop's
+    # keys (poses, commands) go ahead of the 0.9 MB frames at every hop (docs/latency.md).
+    priority: str = "data"
+    express: bool = False
 
     @property
     def placeholders(self) -> tuple[str, ...]:
@@ -63,13 +68,13 @@ class Topic:
 TOPICS: tuple[Topic, ...] = (
     Topic("frame", "camera/{cam}/frame", m.CameraFrame, "camera_fps",
           ("field-emu", "camera"), ("vision", OBSERVER, OPERATOR),
-          "one overhead camera image, BGR"),
+          "one overhead camera image, BGR", priority="data_low"),
     Topic("poses", "field/poses", m.FieldPoses, "per frame",
           ("vision",), ("planner", OBSERVER, OPERATOR),
-          "robots, goal and obstacles seen in one frame"),
+          "robots, goal and obstacles seen in one frame", priority="real_time", express=True),
     Topic("cmd", "robot/{robot}/cmd", m.WheelCommand, "per poses",
           ("planner",), ("radio", OBSERVER, OPERATOR),
-          "wheel velocity references for one robot"),
+          "wheel velocity references for one robot", priority="real_time", express=True),
     Topic("trace", "robot/{robot}/trace", m.ControllerTrace, "per poses",
           ("planner",), (OBSERVER, OPERATOR),
           "the controller's internal variables for one decision"),
@@ -90,7 +95,7 @@ TOPICS: tuple[Topic, ...] = (
           "live changes of vision's thresholds (query; answered)", reply=m.ParamsAnswer),
     Topic("halt", "control/halt", m.HaltRequest, "on demand",
           (OPERATOR,), ("planner", "radio", OBSERVER),
-          "the operator's stop and resume"),
+          "the operator's stop and resume", priority="interactive_high", express=True),
     Topic("goal", "robot/{robot}/goal", m.GoalRequest, "on demand",
           (OPERATOR,), ("planner", OBSERVER),
           "a new target for one robot"),

@@ -12,7 +12,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from fieldnav.core.keys import Keys
-from fieldnav.core.processes import COMMON_FIELDS, DEFAULT_MAX_RESTARTS, DEFAULT_RESTART, KINDS, RESTART_POLICIES
+from fieldnav.core.processes import (COMMON_FIELDS, DEFAULT_MAX_RESTARTS, DEFAULT_RESTART, KINDS, RESTART_POLICIES,
+                                     inline_vision)
 from fieldnav.core.scene import SceneError, load_scene
 from fieldnav.core.tomlfields import FieldError, Table, load_toml
 from fieldnav.core.topics import published_by
@@ -112,9 +113,10 @@ class Topology:
         for p in self.processes:
             kind = KINDS[p.service]
             instances = kind.instances(self, p)
-            for topic in published_by(kind.role):
-                for values in _combinations(topic.placeholders, instances):
-                    rows.append((topic.key(keys.namespace, **values), p.label, self.rate_text(topic.rate)))
+            for role in kind.roles(p):
+                for topic in published_by(role):
+                    for values in _combinations(topic.placeholders, instances):
+                        rows.append((topic.key(keys.namespace, **values), p.label, self.rate_text(topic.rate)))
         return rows
 
 
@@ -124,6 +126,16 @@ def _combinations(placeholders: tuple[str, ...], instances: dict[str, list[str]]
     for name in placeholders:
         combos = [{**c, name: value} for c in combos for value in instances.get(name, ["*"])]
     return combos
+
+
+def _check_one_vision_per_camera(processes: list[Process], top: Table) -> None:
+    """A camera's frames are seen by one vision: a vision process, or its capture process inline."""
+    inline = {p.options.get("cam", "cam0"): p for p in processes if inline_vision(p)}
+    for p in processes:
+        cam = p.options.get("cam", "cam0")
+        if p.service == "vision" and cam in inline:
+            raise top.fail(p.where, f"camera {cam!r} already has vision inline in {inline[cam].where} "
+                                    f"({inline[cam].service}); drop this vision or its inline_vision")
 
 
 def parse_topology(data: dict, source: Path) -> Topology:
@@ -191,7 +203,10 @@ def parse_topology(data: dict, source: Path) -> Topology:
         for path_field in kind.path_fields:
             if path_field in options:
                 options[path_field] = str((base / t.string(path_field)).resolve())
+        if "inline_vision" in options:
+            options["inline_vision"] = t.boolean("inline_vision")
         processes.append(Process(service, host, options, t.where, restart, max_restarts))
+    _check_one_vision_per_camera(processes, top)
 
     scene = None
     if top.has("scene"):

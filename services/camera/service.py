@@ -12,10 +12,15 @@ When the camera is unplugged or the stream ends, the reader logs one clear line,
 releases the source and reopens it every RETRY_S (a file then plays again from the
 start). Meanwhile nothing is published: subscribers see frames stop, never an old
 frame presented as fresh.
+
+With ``--inline-vision`` the camera process runs vision on each frame it publishes
+(as ssl-vision does) and puts ``field/poses`` on the bus before the frame, which the
+console and the recorder still get (services/vision/service.py, docs/latency.md).
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import threading
 import time
@@ -27,6 +32,8 @@ import numpy as np
 from fieldnav.core.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
 from fieldnav.core.lifecycle import setup_logging, stop_event_on_signals
 from fieldnav.core.messages import CameraFrame
+from fieldnav.core.tomlfields import FieldError
+from fieldnav.services.vision.service import add_vision_arguments, open_inline_vision, vision_setup
 
 RETRY_S = 1.0        # a closed or failed source is reopened this often
 WAIT_PERIOD_S = 0.1  # how often the publishing loop looks at the stop request
@@ -153,12 +160,21 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--fps", type=float, default=10.0, help="frames published per second (default 10)")
     parser.add_argument("--mm-per-px", type=float, default=0.0,
                         help="known orthographic scale to pass to vision (default 0: unknown)")
+    parser.add_argument("--inline-vision", action="store_true",
+                        help="run vision on each frame in this process and publish field/poses first")
+    parser.add_argument("--config", help="with --inline-vision: vision configuration file (default: the packaged one)")
+    add_vision_arguments(parser)
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
     resolve_mode(args)
     log = setup_logging("camera")
     if args.fps <= 0 or args.mm_per_px < 0:
         log.error("--fps must be > 0 and --mm-per-px >= 0 (got %g and %g)", args.fps, args.mm_per_px)
+        return 2
+    try:
+        setup = vision_setup(args) if args.inline_vision else None
+    except FieldError as exc:
+        log.error("%s", exc)
         return 2
     cv2.setNumThreads(1)
     source_spec = parse_source(args.source)
@@ -168,7 +184,9 @@ def main(argv: list[str]) -> int:
     period_s = 1.0 / args.fps
     reader = threading.Thread(target=read_frames, name="camera-reader", daemon=True,
                               args=(source, newest, stop, None if is_live(source_spec) else period_s))
-    with Bus("camera", BusOptions.from_args(args)) as bus:
+    with Bus("camera", BusOptions.from_args(args)) as bus, \
+            (open_inline_vision(setup, args.cam, BusOptions.from_args(args), log) if setup
+             else contextlib.nullcontext()) as vision:
         frames = bus.publisher(bus.keys.frame(args.cam))
         log.info("publishing %r at %g fps onto %s", args.source, args.fps, frames.key)
         reader.start()
@@ -184,9 +202,16 @@ def main(argv: list[str]) -> int:
                 continue
             published, stamp_ns, image = latest
             last_put = time.monotonic()
-            frames.put(CameraFrame(seq=frames.next_seq(), stamp_ns=stamp_ns, cam=args.cam,
-                                   width=image.shape[1], height=image.shape[0],
-                                   data=np.ascontiguousarray(image).tobytes(), mm_per_px=args.mm_per_px))
+            seq = frames.next_seq()
+            if vision is not None:   # the poses go out first; the frame's encoding waits for them
+                vision.take_config_changes()
+                vision.publish(frames.key, image, frame_seq=seq, stamp_ns=stamp_ns, cam=args.cam,
+                               mm_per_px=args.mm_per_px, received_ns=time.time_ns())
+            if frames.has_subscribers():   # nobody to receive it (vision inline, no console): not encoded
+                frames.put(CameraFrame(seq=seq, stamp_ns=stamp_ns, cam=args.cam,
+                                       width=image.shape[1], height=image.shape[0],
+                                       data=memoryview(np.ascontiguousarray(image)).cast("B"),
+                                       mm_per_px=args.mm_per_px))
         reader.join(timeout=2.0)
     source.close()
     log.info("stopped after %d frames (%d source failures)", frames.seq, source.failures)

@@ -3,18 +3,20 @@
 Holds the scene (goal, obstacles, their motion, the ball), takes each robot's ground
 truth from ``robot/<id>/truth`` and renders the camera frames the real camera would
 see, at the configured frame rate, onto ``camera/<cam>/frame``. The ball (scene
-``[ball]``) rolls and is pushed by the robots between frames (ball.py).
+``[ball]``) rolls and is pushed by the robots between frames (ball.py). With
+``--inline-vision`` it also runs vision on each frame it renders and publishes
+``field/poses`` before the frame (services/vision/service.py, docs/latency.md).
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
-import os
 import time
 
 import numpy as np
 
-from fieldnav.core.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
+from fieldnav.core.bus import Bus, BusOptions, Latest, add_bus_arguments, plain_loop, resolve_mode
 from fieldnav.core.lifecycle import setup_logging, stop_event_on_signals
 from fieldnav.core.messages import CameraFrame, RobotTruth
 from fieldnav.core.scene import load_scene
@@ -22,12 +24,14 @@ from fieldnav.core.tomlfields import FieldError
 from fieldnav.services.field_emu.ball import BallState, Pusher, step_ball
 from fieldnav.services.field_emu.render import Renderer
 from fieldnav.services.vision.config import load_vision_config
+from fieldnav.services.vision.service import add_vision_arguments, open_inline_vision, vision_setup
 
 TRUTH_MAX_AGE_S = 0.5  # a robot whose truth is older than this is not drawn
 # The encoder reads the image's own buffer: a copy of 0.9 MB (about 0.6 ms on a busy
-# core) less on the hot path (docs/latency.md). FIELDNAV_LOOP=plain keeps the old copy,
+# core) less on the hot path, and a frame nobody subscribes to is not encoded
+# (docs/latency.md). FIELDNAV_LOOP=plain keeps the old copy and encodes every frame,
 # for `fieldnav bench loop` to compare.
-COPY_FRAMES = os.environ.get("FIELDNAV_LOOP") == "plain"
+COPY_FRAMES = plain_loop()
 BALL_STEP_S = 0.01     # the ball's physics step: a push at 130 mm/s moves the robot 1.3 mm a step
 
 
@@ -51,7 +55,11 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--cam", default="cam0", help="camera name in the key camera/<cam>/frame (default: %(default)s)")
     parser.add_argument("--fps", type=float, default=0.0, help="frame rate (default: the scene's camera fps)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the camera noise (default: %(default)s)")
-    parser.add_argument("--config", help="vision configuration whose marker (colours, id patches) is painted")
+    parser.add_argument("--config", help="vision configuration whose marker (colours, id patches) is painted "
+                                         "(and, with --inline-vision, that vision uses)")
+    parser.add_argument("--inline-vision", action="store_true",
+                        help="run vision on each rendered frame in this process and publish field/poses first")
+    add_vision_arguments(parser)
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
     resolve_mode(args)
@@ -59,6 +67,7 @@ def main(argv: list[str]) -> int:
     try:
         scene = load_scene(args.scene)
         marker = load_vision_config(args.config).marker
+        setup = vision_setup(args) if args.inline_vision else None
     except FieldError as exc:
         log.error("%s", exc)
         return 2
@@ -66,7 +75,9 @@ def main(argv: list[str]) -> int:
     renderer = Renderer(scene, marker, seed=args.seed)
     stop = stop_event_on_signals()
     truths: Latest[RobotTruth] = Latest()
-    with Bus("field-emu", BusOptions.from_args(args)) as bus:
+    with Bus("field-emu", BusOptions.from_args(args)) as bus, \
+            (open_inline_vision(setup, args.cam, BusOptions.from_args(args), log) if setup
+             else contextlib.nullcontext()) as vision:
         bus.subscribe(bus.keys.truth("*"), truths.put, max_age_s=TRUTH_MAX_AGE_S)
         frames = bus.publisher(bus.keys.frame(args.cam))
         log.info("rendering %s at %g fps onto %s", scene.name, fps, frames.key)
@@ -87,10 +98,19 @@ def main(argv: list[str]) -> int:
                 ball_s = now_s
             try:
                 image = renderer.render(robots, time.monotonic() - start, ball=ball)
-                frames.put(CameraFrame(seq=frames.next_seq(), stamp_ns=stamp_ns, cam=args.cam,
-                                       width=image.shape[1], height=image.shape[0], data=image.tobytes() if COPY_FRAMES else memoryview(np.ascontiguousarray(image)).cast("B"),
-                                       mm_per_px=scene.camera.mm_per_px,
-                                       scene_time_s=time.monotonic() - start))
+                seq = frames.next_seq()
+                if vision is not None:   # the poses go out first; the frame's encoding waits for them
+                    vision.take_config_changes()
+                    vision.publish(frames.key, image, frame_seq=seq, stamp_ns=stamp_ns, cam=args.cam,
+                                   mm_per_px=scene.camera.mm_per_px, received_ns=time.time_ns())
+                # Nobody to receive the frame (no console, no recorder): not encoded at all.
+                if COPY_FRAMES or frames.has_subscribers():
+                    frames.put(CameraFrame(seq=seq, stamp_ns=stamp_ns, cam=args.cam,
+                                           width=image.shape[1], height=image.shape[0],
+                                           data=image.tobytes() if COPY_FRAMES
+                                           else memoryview(np.ascontiguousarray(image)).cast("B"),
+                                           mm_per_px=scene.camera.mm_per_px,
+                                           scene_time_s=time.monotonic() - start))
             except Exception as exc:   # a frame that cannot be drawn is skipped, counted; the camera goes on
                 bus.drops.failed(frames.key, exc)
             next_frame += period_s

@@ -64,14 +64,15 @@ def main(argv: list[str]) -> int:
     robot_ids = tuple(args.robots)
     states = {rid: new_state() for rid in robot_ids}
     stop = stop_event_on_signals()
-    latest: Latest[FieldPoses] = Latest()
+    latest: Latest[tuple[int, FieldPoses]] = Latest()   # (arrival wall-clock ns, poses), for the latency split
     # Written by Zenoh's threads, read by the loop: one lock, each value swapped whole.
     lock = threading.Lock()
     settings = PlannerSettings(params, args.navigator, navigator)
     wheel_limit = robot_wheel_limit_mm_s(params)
     halts = HaltState(robot_ids)
     with Bus("planner", BusOptions.from_args(args)) as bus:
-        bus.subscribe(bus.keys.poses(), latest.put, max_age_s=POSES_MAX_AGE_S)
+        bus.subscribe(bus.keys.poses(), lambda key, poses: latest.put(key, (time.time_ns(), poses)),
+                      max_age_s=POSES_MAX_AGE_S)
         cmd_pubs = {rid: bus.publisher(bus.keys.cmd(rid), express=True) for rid in robot_ids}
         trace_pubs = {rid: bus.publisher(bus.keys.trace(rid)) for rid in robot_ids}
         publish_lock = threading.Lock()   # commands go out from the loop and from the halt handler
@@ -128,7 +129,7 @@ def main(argv: list[str]) -> int:
                 continue
             last_poses = time.monotonic()
             stopped_for_timeout = False
-            poses = next(iter(fresh.values()))
+            poses_in_ns, poses = next(iter(fresh.values()))
             with lock:
                 now = settings
                 halted = set(halts.halted)
@@ -147,6 +148,7 @@ def main(argv: list[str]) -> int:
                     if halts.is_halted(rid):    # halted while planning: the stop already went out
                         continue
                     command.seq = cmd_pubs[rid].next_seq()
+                    command.poses_in_ns, command.published_ns = poses_in_ns, time.time_ns()
                     cmd_pubs[rid].put(command)
                 if trace is not None:
                     trace.seq = command.seq

@@ -120,6 +120,7 @@ def main(argv: list[str]) -> int:
     port.open()     # say now, not at the first command, when the port is not there
     latencies_ms: deque[float] = deque(maxlen=LATENCY_WINDOW)
     halts = HaltState(robot_ids)
+    heard_ns: dict[int, tuple[int, int]] = {}   # robot id -> (stamp_ns, wall-clock ns heard) of its last command
 
     def on_halt(request: HaltRequest) -> None:
         with lock:
@@ -132,6 +133,7 @@ def main(argv: list[str]) -> int:
     with Bus(f"radio:{args.link}", BusOptions.from_args(args)) as bus:
 
         def on_command(key: str, command: WheelCommand) -> None:
+            arrived_ns = time.time_ns()
             if bus.keys.cmd(command.robot_id) != key:
                 bus.drops.drop(key, f"robot_id {command.robot_id} does not match the key")
                 return
@@ -146,6 +148,7 @@ def main(argv: list[str]) -> int:
                 else:
                     refused = False
                     scheduler.offer(command, time.monotonic())
+                    heard_ns[command.robot_id] = (command.stamp_ns, arrived_ns)
             if refused:
                 bus.drops.drop(key, f"robot {command.robot_id} is halted: drive refused")
                 return
@@ -187,9 +190,12 @@ def main(argv: list[str]) -> int:
                         window_bytes += len(frame.data)
                         latencies_ms.extend((sent_ns - c.stamp_ns) / 1e6
                                             for c, new in zip(frame.commands, frame.new) if new)
+                        with lock:
+                            received = [heard[1] if (heard := heard_ns.get(c.robot_id)) and heard[0] == c.stamp_ns
+                                        else 0 for c in frame.commands]
                         tx.put(RadioTx(seq=tx.next_seq(), stamp_ns=min(c.stamp_ns for c in frame.commands),
                                        link=args.link, data=frame.data, sent_ns=sent_ns,
-                                       robot_ids=[c.robot_id for c in frame.commands]))
+                                       robot_ids=[c.robot_id for c in frame.commands], received_ns=received))
                     else:
                         with lock:
                             scheduler.failed(frame)

@@ -7,10 +7,17 @@ previous configuration kept). With tracker.predict_latency_s > 0, poses are also
 predicted forward by the latency measured from the frame's capture to publication.
 Thresholds also change live through a ``ParamsChange`` query on ``params/vision``
 (``fieldnav vision set goal.hue_min=10``), answered, in force from the next frame.
+
+With ``--inline-vision`` a capture process (field-emu, camera) runs this same work on
+the frames it captures and publishes ``field/poses`` itself, from a session of its own
+as the vision role (``open_inline_vision``), before it puts the frame on the bus: the
+loop's largest hop, the frame crossing to vision, is gone (docs/latency.md).
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import math
 import time
 
@@ -18,11 +25,12 @@ import cv2
 import numpy as np
 
 from fieldnav.core.control import declare_params_queryable
-from fieldnav.core.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
+from fieldnav.core.bus import Bus, BusOptions, Latest, add_bus_arguments, plain_loop, resolve_mode
 from fieldnav.core.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
-from fieldnav.core.messages import CameraFrame, FieldPoses
-from fieldnav.services.vision.config import load_vision_config
+from fieldnav.core.messages import CameraFrame, CameraFrameView, FieldPoses
+from fieldnav.services.vision.config import VisionConfig, load_vision_config
 from fieldnav.services.vision.config_watch import ConfigWatch
+from fieldnav.services.vision.frame_detector import FrameDetector
 from fieldnav.services.vision.live_config import LiveConfig
 from fieldnav.services.vision.pipeline import VisionPipeline
 from fieldnav.core.tomlfields import FieldError
@@ -53,6 +61,8 @@ def serve_live_config(bus: Bus, config, log) -> LiveConfig:
 
     declare_params_queryable(bus, bus.keys.vision_params(), on_change, live.values)
     return live
+
+
 def start_pose(text: str) -> tuple[int, float, float, float]:
     """``ID=X,Y,THETA_DEG`` → (id, x_mm, y_mm, theta_rad)."""
     try:
@@ -63,37 +73,109 @@ def start_pose(text: str) -> tuple[int, float, float, float]:
         raise argparse.ArgumentTypeError(f"expected ID=X,Y,THETA_DEG (mm, mm, degrees), got {text!r}") from None
 
 
+def add_vision_arguments(parser: argparse.ArgumentParser) -> None:
+    """What vision tracks: the robots and where they start (the vision service's flags,
+    and a capture process's that runs vision inline)."""
+    add_robots_argument(parser, "robot ids to track (default: 1)")
+    parser.add_argument("--start", action="append", default=[], type=start_pose, metavar="ID=X,Y,THETA_DEG",
+                        help="where a robot starts (mm, degrees): its track begins there, so the first "
+                             "frame binds the id to the right robot (thesis 3.3.1); repeatable")
+
+
+@dataclasses.dataclass
+class VisionSetup:
+    """What vision starts from, read before any session opens (a bad file exits at once)."""
+
+    config: VisionConfig
+    watch: ConfigWatch | None        # the --config file, reloaded when it changes
+    robot_ids: list[int]
+    starts: list[tuple[int, float, float, float]]
+
+
+def vision_setup(args: argparse.Namespace) -> VisionSetup:
+    """From the flags of add_vision_arguments and --config; FieldError naming the problem."""
+    # Watch from before the first load, so a change made meanwhile is not missed.
+    watch = ConfigWatch(args.config, load_vision_config) if args.config else None
+    config = load_vision_config(args.config)
+    unknown = [rid for rid, *_ in args.start if rid not in args.robots]
+    if unknown:
+        raise FieldError(f"--start: robot {unknown[0]} is not tracked (--robots {','.join(map(str, args.robots))})")
+    return VisionSetup(config, watch, list(args.robots), list(args.start))
+
+
+class VisionOnBus:
+    """Vision's shell on one session: the configuration's reloads and live threshold
+    changes between frames, the detection, ``field/poses``. Fed by the vision service
+    with the frames it receives, or by a capture process with its own (inline)."""
+
+    def __init__(self, bus: Bus, setup: VisionSetup, log) -> None:
+        self.bus, self.log, self.watch = bus, log, setup.watch
+        self.detector = FrameDetector(VisionPipeline(setup.config, robot_ids=setup.robot_ids), setup.starts)
+        self.poses = bus.publisher(bus.keys.poses())
+        self.live = serve_live_config(bus, setup.config, log)
+
+    @property
+    def pipeline(self) -> VisionPipeline:
+        return self.detector.pipeline
+
+    def take_config_changes(self) -> None:
+        """A changed --config file or a live threshold change, in force from the next frame."""
+        if self.watch is not None:
+            new_config, error = self.watch.poll()
+            if new_config is not None:
+                self.pipeline.set_config(new_config)
+                self.live.reloaded(new_config)
+                self.log.info("reloaded %s", self.watch.path)
+            elif error is not None:
+                self.log.error("%s", error)
+        if (live_config := self.live.take()) is not None:
+            self.pipeline.set_config(live_config)
+
+    def publish(self, key: str, image: np.ndarray, *, frame_seq: int, stamp_ns: int, cam: str,
+                mm_per_px: float, received_ns: int) -> None:
+        """Detects in one frame and publishes its poses; a frame that fails is said downstream."""
+        try:
+            result = self.detector.detect(image, stamp_ns=stamp_ns, seq=self.poses.next_seq(), cam=cam,
+                                          mm_per_px=mm_per_px, received_ns=received_ns)
+        except Exception as exc:  # a bug on one frame: say so downstream, keep watching
+            self.log.exception("frame %d could not be processed", frame_seq)
+            self.bus.drops.drop(key, f"vision failed: {exc!r}")
+            self.poses.put(FieldPoses(seq=self.poses.seq, stamp_ns=stamp_ns, cam=cam, valid=False))
+            return
+        self.poses.put(result)
+
+
+@contextlib.contextmanager
+def open_inline_vision(setup: VisionSetup, cam: str, options: BusOptions, log):
+    """Vision inside a capture process: its own session, as the vision role (on a
+    secured bus with that role's credentials from the same keys folder), so it may
+    publish field/poses and answer params/vision as the vision service would."""
+    cv2.setNumThreads(1)
+    vision_options = dataclasses.replace(options, role="vision" if options.role is not None else None)
+    with Bus("vision", vision_options, label=f"vision:{cam}", role="vision") as bus:
+        vision = VisionOnBus(bus, setup, log)
+        log.info("vision inline for robots %s onto %s", setup.robot_ids, vision.poses.key)
+        yield vision
+
+
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(
         prog="fieldnav vision", description=__doc__.splitlines()[0],
         epilog="fieldnav vision calibrate ...: calibrate the field geometry and colours "
                "(fieldnav vision calibrate --help)")
     parser.add_argument("--cam", default="cam0", help="camera name (key camera/<cam>/frame; default: %(default)s)")
-    add_robots_argument(parser, "robot ids to track (default: 1)")
     parser.add_argument("--config", help="vision configuration file (default: the packaged one)")
-    parser.add_argument("--start", action="append", default=[], type=start_pose, metavar="ID=X,Y,THETA_DEG",
-                        help="where a robot starts (mm, degrees): its track begins there, so the first "
-                             "frame binds the id to the right robot (thesis 3.3.1); repeatable")
+    add_vision_arguments(parser)
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
     resolve_mode(args)
     log = setup_logging("vision")
     cv2.setNumThreads(1)  # one core per service; OpenCV's thread pool would fight the others
-    # Watch from before the first load, so a change made meanwhile is not missed.
-    watch = ConfigWatch(args.config, load_vision_config) if args.config else None
     try:
-        config = load_vision_config(args.config)
+        setup = vision_setup(args)
     except FieldError as exc:
         log.error("%s", exc)
         return 2
-    robot_ids = args.robots
-    unknown = [rid for rid, *_ in args.start if rid not in robot_ids]
-    if unknown:
-        log.error("--start: robot %d is not tracked (--robots %s)", unknown[0], ",".join(map(str, robot_ids)))
-        return 2
-    pipeline = VisionPipeline(config, robot_ids=robot_ids)
-    starts = args.start   # seeded at the first frame, with its stamp (a track older than that is lost)
-    last_process_s = 0.0
     stop = stop_event_on_signals()
     frames: Latest[tuple[int, CameraFrame]] = Latest()   # (arrival wall-clock ns, frame)
 
@@ -101,49 +183,22 @@ def main(argv: list[str]) -> int:
         frames.put(key, (time.time_ns(), frame))
 
     with Bus("vision", BusOptions.from_args(args)) as bus:
-        bus.subscribe(bus.keys.frame(args.cam), on_frame, max_age_s=FRAME_MAX_AGE_S)
-        poses = bus.publisher(bus.keys.poses())
-        live = serve_live_config(bus, config, log)
-        log.info("watching %s for robots %s", bus.keys.frame(args.cam), robot_ids)
+        vision = VisionOnBus(bus, setup, log)
+        # Pixels read in place from the received buffer (FIELDNAV_LOOP=plain: copied, as before).
+        bus.subscribe(bus.keys.frame(args.cam), on_frame, max_age_s=FRAME_MAX_AGE_S,
+                      decode_as=None if plain_loop() else CameraFrameView)
+        log.info("watching %s for robots %s", bus.keys.frame(args.cam), setup.robot_ids)
         while not stop.is_set():
             if not frames.updated.wait(WAIT_PERIOD_S):
                 continue
-            if watch is not None:
-                new_config, error = watch.poll()
-                if new_config is not None:
-                    pipeline.set_config(new_config)
-                    live.reloaded(new_config)
-                    log.info("reloaded %s", watch.path)
-                elif error is not None:
-                    log.error("%s", error)
-            if (live_config := live.take()) is not None:
-                pipeline.set_config(live_config)
+            vision.take_config_changes()
             for key, (arrived_ns, frame) in frames.take_fresh().items():
                 try:
                     image = frame_image(frame)
                 except ValueError as exc:
                     bus.drops.drop(key, str(exc))
                     continue
-                for rid, x_mm, y_mm, theta_rad in starts:
-                    pipeline.tracker.seed(rid, x_mm, y_mm, theta_rad, stamp_ns=frame.stamp_ns)
-                starts = []
-                started = time.perf_counter_ns()
-                latency_s = 0.0
-                if pipeline.config.tracker.predict_latency_s > 0:
-                    latency_s = (time.time_ns() - frame.stamp_ns) / 1e9 + last_process_s
-                try:
-                    result = pipeline.process(image, stamp_ns=frame.stamp_ns, seq=poses.next_seq(),
-                                              mm_per_px=frame.mm_per_px, latency_s=latency_s)
-                except Exception as exc:  # a bug on one frame: say so downstream, keep watching
-                    log.exception("frame %d could not be processed", frame.seq)
-                    bus.drops.drop(key, f"vision failed: {exc!r}")
-                    poses.put(FieldPoses(seq=poses.seq, stamp_ns=frame.stamp_ns, cam=frame.cam, valid=False))
-                    continue
-                result.cam = frame.cam
-                result.process_ns = time.perf_counter_ns() - started
-                last_process_s = result.process_ns / 1e9
-                result.vision_in_ns = arrived_ns
-                result.published_ns = time.time_ns()
-                poses.put(result)
-    log.info("stopped after %d frames", poses.seq)
+                vision.publish(key, image, frame_seq=frame.seq, stamp_ns=frame.stamp_ns, cam=frame.cam,
+                               mm_per_px=frame.mm_per_px, received_ns=arrived_ns)
+    log.info("stopped after %d frames", vision.poses.seq)
     return 0
