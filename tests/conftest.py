@@ -38,7 +38,8 @@ INTEGRATION: dict[str, object] = {
     "test_cli_errors.py": ALL,                    # runs fieldnav commands as subprocesses
     "test_firmware_c.py": ALL,                    # compiles and runs the C unit tests with gcc
     "test_radio_scheduler.py": {"test_live_radio_sends_exit_as_a_pair_that_ends_the_emulated_robot"},
-    "test_bus.py": {"test_good_messages_arrive_and_bad_ones_are_counted", "test_session_closes_without_hanging"},
+    "test_bus.py": {"test_good_messages_arrive_and_bad_ones_are_counted", "test_session_closes_without_hanging",
+                    "test_frames_decode_in_place_as_views_and_publishers_know_their_audience"},
     "test_camera_service.py": {"test_camera_service_publishes_the_file_and_survives_its_end"},
     "test_planner_service.py": {"test_planner_follows_poses_and_takes_parameter_changes_live"},
     "test_vision_calibration.py": {

@@ -37,6 +37,20 @@ def test_demo_reaches_the_goal_without_collision(tmp_path):
           f"capture->serial median {latency['median']} ms p99 {latency['p99']} ms")
 
 
+def test_demo_with_vision_inline_in_the_field_emulator_reaches_the_goal(tmp_path):
+    """deploy/demo.toml runs vision inside field-emu (inline_vision): no vision process, the
+    poses come from the emulator's own vision session, and the loop still drives home."""
+    run = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "fieldnav", "demo", "--topology", str(REPO / "deploy" / "demo.toml"),
+                           "--out", str(run)], capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["reached"] is True and summary["collisions"] == 0
+    logs = sorted(p.name for p in (run / "logs").glob("*.log"))
+    assert "field-emu-cam0.log" in logs and not [name for name in logs if name.startswith("vision")]
+    assert "vision inline for robots [1] onto field/poses" in (run / "logs" / "field-emu-cam0.log").read_text()
+
+
 def _demo_topology(port: int):
     topology = load_topology(REPO / "deploy" / "demo.toml")
     return dataclasses.replace(topology, router=f"tcp/127.0.0.1:{port}")

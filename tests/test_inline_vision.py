@@ -1,0 +1,97 @@
+"""Vision inline in the capture process sees what the vision process sees (docs/latency.md).
+
+The field emulator with ``inline_vision`` hands its rendered image straight to vision's
+per-frame step; the separate vision process gets the same image as a CameraFrame
+encoded by the emulator, carried as bytes, and decoded in place. Both must give the
+same poses, frame after frame (tracker state, learned scale and all), for the same
+pixels.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import msgspec
+import numpy as np
+import pytest
+
+from fieldnav.core.messages import CameraFrame, CameraFrameView, FieldPoses, decoder, encode
+from fieldnav.core.scene import load_scene
+from fieldnav.services.field_emu.render import Renderer
+from fieldnav.services.vision.config import load_vision_config
+from fieldnav.services.vision.frame_detector import FrameDetector
+from fieldnav.services.vision.pipeline import VisionPipeline
+from fieldnav.services.vision.service import frame_image
+
+REPO = Path(__file__).resolve().parents[1]
+FRAMES = 15
+FRAME_PERIOD_NS = 100_000_000          # 10 fps
+T0_NS = 1_700_000_000_000_000_000
+SPEED_MM_S = 130.0                     # the demo's cruise speed
+TURN_RAD_S = 0.4
+
+CASES = {
+    "demo": ("scenes/demo.toml", None),
+    "three-robots": ("scenes/three-robots.toml", "deploy/configs/three-robots-vision.toml"),
+}
+
+
+class FixedLatencyClock:
+    """A wall clock 3 ms after the frame being detected: both sides see the same latency."""
+
+    def __init__(self) -> None:
+        self.stamp_ns = T0_NS
+
+    def __call__(self) -> int:
+        return self.stamp_ns + 3_000_000
+
+
+def detector(config, robots, clock) -> FrameDetector:
+    pipeline = VisionPipeline(config, robot_ids=[r.id for r in robots])
+    return FrameDetector(pipeline, [(r.id, r.x_mm, r.y_mm, r.theta_rad) for r in robots],
+                         clock_ns=clock, perf_ns=lambda: 0)
+
+
+def without_timing(poses: FieldPoses) -> FieldPoses:
+    return msgspec.structs.replace(poses, process_ns=0, vision_in_ns=0, published_ns=0)
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_inline_vision_gives_the_separate_vision_s_poses_on_the_same_frames(case):
+    scene_path, config_path = CASES[case]
+    scene = load_scene(REPO / scene_path)
+    config = load_vision_config(REPO / config_path if config_path else None)
+    renderer = Renderer(scene, config.marker, seed=0)
+    clock = FixedLatencyClock()
+    inline, separate = detector(config, scene.robots, clock), detector(config, scene.robots, clock)
+    received = decoder(CameraFrameView)
+    seen = 0
+    for n in range(FRAMES):
+        t_s = n * FRAME_PERIOD_NS / 1e9
+        stamp_ns = clock.stamp_ns = T0_NS + n * FRAME_PERIOD_NS
+        # Each robot drives an arc from its start pose: poses change every frame.
+        robots = [(r.x_mm + SPEED_MM_S * t_s * math.cos(r.theta_rad + TURN_RAD_S * t_s / 2),
+                   r.y_mm + SPEED_MM_S * t_s * math.sin(r.theta_rad + TURN_RAD_S * t_s / 2),
+                   r.theta_rad + TURN_RAD_S * t_s, r.id) for r in scene.robots]
+        image = renderer.render(robots, t_s)
+
+        # Inline: the rendered image itself, as field-emu --inline-vision hands it over.
+        mine = inline.detect(image, stamp_ns=stamp_ns, seq=n + 1, cam="cam0", mm_per_px=scene.camera.mm_per_px,
+                             received_ns=stamp_ns + 1_000_000)
+        # Separate: the emulator's message, its bytes, vision's in-place decoding.
+        wire = encode(CameraFrame(seq=n + 1, stamp_ns=stamp_ns, cam="cam0", width=image.shape[1],
+                                  height=image.shape[0], data=memoryview(np.ascontiguousarray(image)).cast("B"),
+                                  mm_per_px=scene.camera.mm_per_px))
+        frame = received.decode(wire)
+        theirs = separate.detect(frame_image(frame), stamp_ns=frame.stamp_ns, seq=n + 1, cam=frame.cam,
+                                 mm_per_px=frame.mm_per_px, received_ns=stamp_ns + 2_500_000)
+
+        assert without_timing(mine) == without_timing(theirs), f"frame {n}"
+        assert (mine.vision_in_ns, theirs.vision_in_ns) == (stamp_ns + 1_000_000, stamp_ns + 2_500_000)
+        assert mine.published_ns == theirs.published_ns == stamp_ns + 3_000_000
+        seen += all(not r.missing for r in mine.robots) and mine.goal is not None and len(mine.obstacles) > 0
+    # The comparison is of real finds: every robot, the goal and the obstacles in (nearly) every frame.
+    assert seen >= FRAMES - 1
+    assert sorted(r.id for r in mine.robots) == sorted(r.id for r in scene.robots)
+    truth = {rid: (x, y) for x, y, _, rid in robots}
+    assert all(math.hypot(r.x_mm - truth[r.id][0], r.y_mm - truth[r.id][1]) < 15.0 for r in mine.robots)
