@@ -15,7 +15,7 @@ import argparse
 import threading
 import time
 
-from fieldnav.core.bus import Bus, BusOptions, Latest, add_bus_arguments, resolve_mode
+from fieldnav.core.bus import Bus, BusOptions, Latest, add_bus_arguments, plain_loop, resolve_mode
 from fieldnav.core.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
 from fieldnav.core.control import HaltState, declare_params_queryable
 from fieldnav.core.messages import FieldPoses, GoalRequest, HaltRequest, ParamsChange
@@ -28,6 +28,9 @@ from fieldnav.core.tomlfields import FieldError
 POSES_MAX_AGE_S = 0.5     # poses older than this are stale on arrival and dropped
 POSES_TIMEOUT_S = 0.3     # no poses for this long: command the robots to stop
 WAIT_PERIOD_S = 0.05
+# Poses are planned in the Zenoh thread that delivers them (FIELDNAV_LOOP=plain: handed to
+# the loop's thread, as before; docs/latency.md).
+PLAN_ON_ARRIVAL = not plain_loop()
 
 
 def parse_goal(text: str) -> tuple[int, tuple[float, float]]:
@@ -71,8 +74,6 @@ def main(argv: list[str]) -> int:
     wheel_limit = robot_wheel_limit_mm_s(params)
     halts = HaltState(robot_ids)
     with Bus("planner", BusOptions.from_args(args)) as bus:
-        bus.subscribe(bus.keys.poses(), lambda key, poses: latest.put(key, (time.time_ns(), poses)),
-                      max_age_s=POSES_MAX_AGE_S)
         cmd_pubs = {rid: bus.publisher(bus.keys.cmd(rid), express=True) for rid in robot_ids}
         trace_pubs = {rid: bus.publisher(bus.keys.trace(rid)) for rid in robot_ids}
         publish_lock = threading.Lock()   # commands go out from the loop and from the halt handler
@@ -114,19 +115,16 @@ def main(argv: list[str]) -> int:
         bus.subscribe(bus.keys.halt(), on_halt)
         for rid in robot_ids:   # only ours: another planner's robots are not our business
             bus.subscribe(bus.keys.goal(rid), on_goal)
-        log.info("driving robots %s with navigator %s", list(robot_ids), args.navigator)
         last_poses = time.monotonic()
         stopped_for_timeout = False
-        while not stop.is_set():
-            latest.updated.wait(WAIT_PERIOD_S)
+        planning = threading.Lock()   # one decision at a time, in whichever thread has the poses first
+
+        def plan_fresh() -> bool:
+            """Decides on the newest poses, if any came since the last decision (under ``planning``)."""
+            nonlocal last_poses, stopped_for_timeout
             fresh = latest.take_fresh()
             if not fresh:
-                if time.monotonic() - last_poses > POSES_TIMEOUT_S and not stopped_for_timeout:
-                    log.warning("no poses for %.0f ms: stopping robots", POSES_TIMEOUT_S * 1e3)
-                    for rid in robot_ids:
-                        send_stop(rid, time.time_ns())
-                    stopped_for_timeout = True
-                continue
+                return False
             last_poses = time.monotonic()
             stopped_for_timeout = False
             poses_in_ns, poses = next(iter(fresh.values()))
@@ -153,5 +151,28 @@ def main(argv: list[str]) -> int:
                 if trace is not None:
                     trace.seq = command.seq
                     trace_pubs[rid].put(trace)
+            return True
+
+        def on_poses(key: str, poses: FieldPoses) -> None:
+            latest.put(key, (time.time_ns(), poses))
+            # Decided here, in the thread that has the poses: no other thread to wake on the
+            # way (docs/latency.md). A decision under way takes these next, in its own thread.
+            if PLAN_ON_ARRIVAL and planning.acquire(blocking=False):
+                try:
+                    plan_fresh()
+                finally:
+                    planning.release()
+
+        bus.subscribe(bus.keys.poses(), on_poses, max_age_s=POSES_MAX_AGE_S)
+        log.info("driving robots %s with navigator %s", list(robot_ids), args.navigator)
+        while not stop.is_set():
+            latest.updated.wait(WAIT_PERIOD_S)
+            with planning:
+                planned = plan_fresh()
+            if not planned and time.monotonic() - last_poses > POSES_TIMEOUT_S and not stopped_for_timeout:
+                log.warning("no poses for %.0f ms: stopping robots", POSES_TIMEOUT_S * 1e3)
+                for rid in robot_ids:
+                    send_stop(rid, time.time_ns())
+                stopped_for_timeout = True
     log.info("stopped")
     return 0

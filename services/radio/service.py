@@ -32,6 +32,9 @@ from fieldnav.services.radio.scheduler import CMD_STALE_S, LinkScheduler
 REOPEN_PERIOD_S = 0.5     # how often a vanished port is tried again
 WAIT_PERIOD_S = 0.02
 LATENCY_WINDOW = 500      # latency samples kept for the statistics
+# A command the channel can take at once is written from the Zenoh thread that delivers it
+# (FIELDNAV_LOOP=plain: by the loop's thread, woken for it, as before; docs/latency.md).
+SEND_ON_ARRIVAL = os.environ.get("FIELDNAV_LOOP") != "plain"
 
 
 class SerialPort:
@@ -152,16 +155,64 @@ def main(argv: list[str]) -> int:
             if refused:
                 bus.drops.drop(key, f"robot {command.robot_id} is halted: drive refused")
                 return
+            if SEND_ON_ARRIVAL:
+                send_on_arrival()
             arrived.set()
+
+        tx = bus.publisher(bus.keys.radio_tx(args.link))
+        stats = bus.publisher(bus.keys.radio_stats(args.link))
+        sent_frames = sent_bytes = window_frames = window_bytes = 0
+        window_start = next_stats = time.monotonic()
+        sending = threading.Lock()    # one frame at a time, from the loop or from a command's arrival
+
+        def send_due(now: float) -> None:
+            """The frame the scheduler has now, if any, onto the port and radio/<link>/tx (under ``sending``)."""
+            nonlocal sent_frames, sent_bytes, window_frames, window_bytes
+            with lock:
+                try:
+                    frame = scheduler.next_frame(now, time.time_ns())
+                except ValueError as exc:   # a command the encoder refuses: drop them, keep the link
+                    scheduler.pending.clear()
+                    bus.drops.failed("radio frame", exc)
+                    frame = None
+            if frame is None:
+                return
+            if not port.write(frame.data):
+                with lock:
+                    scheduler.failed(frame)
+                return
+            sent_ns = time.time_ns()
+            with lock:
+                scheduler.sent(frame, now)
+                received = [heard[1] if (heard := heard_ns.get(c.robot_id)) and heard[0] == c.stamp_ns
+                            else 0 for c in frame.commands]
+            sent_frames += 1
+            sent_bytes += len(frame.data)
+            window_frames += 1
+            window_bytes += len(frame.data)
+            latencies_ms.extend((sent_ns - c.stamp_ns) / 1e6 for c, new in zip(frame.commands, frame.new) if new)
+            tx.put(RadioTx(seq=tx.next_seq(), stamp_ns=min(c.stamp_ns for c in frame.commands),
+                           link=args.link, data=frame.data, sent_ns=sent_ns,
+                           robot_ids=[c.robot_id for c in frame.commands], received_ns=received))
+
+        def send_on_arrival() -> None:
+            """A command the channel can take now goes out from the thread that brought it: no
+            other thread to wake on the way (docs/latency.md); else the loop sends it when due."""
+            if not sending.acquire(blocking=False):
+                return
+            try:
+                now = time.monotonic()
+                with lock:
+                    due = scheduler.holdoff_s(now) <= 0
+                if due:
+                    send_due(now)
+            finally:
+                sending.release()
 
         bus.subscribe(bus.keys.cmd("*"), on_command, max_age_s=CMD_STALE_S)
         bus.subscribe(bus.keys.halt(), lambda key, request: on_halt(request))
-        tx = bus.publisher(bus.keys.radio_tx(args.link))
-        stats = bus.publisher(bus.keys.radio_stats(args.link))
         log.info("link %s for robots %s on %s; one frame every %.1f ms at most",
                  args.link, robot_ids, args.port, scheduler.min_interval_s * 1e3)
-        sent_frames = sent_bytes = window_frames = window_bytes = 0
-        window_start = next_stats = time.monotonic()
         try:
             while not stop.is_set():
                 with lock:
@@ -172,44 +223,19 @@ def main(argv: list[str]) -> int:
                     arrived.wait(WAIT_PERIOD_S)
                 arrived.clear()
                 now = time.monotonic()
-                with lock:
-                    try:
-                        frame = scheduler.next_frame(now, time.time_ns())
-                    except ValueError as exc:   # a command the encoder refuses: drop them, keep the link
-                        scheduler.pending.clear()
-                        bus.drops.failed("radio frame", exc)
-                        frame = None
-                if frame is not None:
-                    if port.write(frame.data):
-                        sent_ns = time.time_ns()
-                        with lock:
-                            scheduler.sent(frame, now)
-                        sent_frames += 1
-                        sent_bytes += len(frame.data)
-                        window_frames += 1
-                        window_bytes += len(frame.data)
-                        latencies_ms.extend((sent_ns - c.stamp_ns) / 1e6
-                                            for c, new in zip(frame.commands, frame.new) if new)
-                        with lock:
-                            received = [heard[1] if (heard := heard_ns.get(c.robot_id)) and heard[0] == c.stamp_ns
-                                        else 0 for c in frame.commands]
-                        tx.put(RadioTx(seq=tx.next_seq(), stamp_ns=min(c.stamp_ns for c in frame.commands),
-                                       link=args.link, data=frame.data, sent_ns=sent_ns,
-                                       robot_ids=[c.robot_id for c in frame.commands], received_ns=received))
-                    else:
-                        with lock:
-                            scheduler.failed(frame)
-                if now >= next_stats:
-                    elapsed = max(1e-6, now - window_start)
-                    lat = np.array(latencies_ms) if latencies_ms else np.zeros(1)
-                    stats.put(LinkStats(seq=stats.next_seq(), stamp_ns=time.time_ns(), link=args.link,
-                                        bytes_per_s=window_bytes / elapsed, frames_per_s=window_frames / elapsed,
-                                        frames_sent=sent_frames, commands_dropped=scheduler.dropped,
-                                        port_open=port.handle is not None,
-                                        latency_ms_p50=float(np.percentile(lat, 50)),
-                                        latency_ms_p99=float(np.percentile(lat, 99))))
-                    window_start, window_frames, window_bytes = now, 0, 0
-                    next_stats = now + 1.0 / args.stats_hz
+                with sending:   # the counters and latencies are the arrival thread's too
+                    send_due(now)
+                    if now >= next_stats:
+                        elapsed = max(1e-6, now - window_start)
+                        lat = np.array(latencies_ms) if latencies_ms else np.zeros(1)
+                        stats.put(LinkStats(seq=stats.next_seq(), stamp_ns=time.time_ns(), link=args.link,
+                                            bytes_per_s=window_bytes / elapsed, frames_per_s=window_frames / elapsed,
+                                            frames_sent=sent_frames, commands_dropped=scheduler.dropped,
+                                            port_open=port.handle is not None,
+                                            latency_ms_p50=float(np.percentile(lat, 50)),
+                                            latency_ms_p99=float(np.percentile(lat, 99))))
+                        window_start, window_frames, window_bytes = now, 0, 0
+                        next_stats = now + 1.0 / args.stats_hz
         finally:
             port.close()
     log.info("stopped after %d frames, %d bytes, %d commands dropped", sent_frames, sent_bytes, scheduler.dropped)
