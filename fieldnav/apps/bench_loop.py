@@ -16,8 +16,8 @@ carry (docs/latency.md), all wall clock on one machine:
 
 The configurations run one after the other in the same invocation, so they compare
 on the same (possibly busy) machine: ``plain`` is the loop as it was before the
-latency work (vision a process of its own, and FIELDNAV_LOOP=plain in every child's
-environment), ``fast`` the topology as it is.
+latency work (vision a process of its own, no real-time priorities, and
+FIELDNAV_LOOP=plain in every child's environment), ``fast`` the topology as it is.
 """
 from __future__ import annotations
 
@@ -54,6 +54,13 @@ def topology_path(robots: int) -> Path:
 def configuration_env(name: str) -> dict:
     """The environment that selects a configuration in every child (fieldnav/core/bus.py)."""
     return {ENV_LOOP: name}
+
+
+def plain_topology(topology: Topology) -> Topology:
+    """The loop before docs/latency.md's work: vision separate, ordinary scheduling."""
+    topology = separate_vision(topology)
+    return dataclasses.replace(topology, processes=tuple(dataclasses.replace(p, realtime_priority=0)
+                                                         for p in topology.processes))
 
 
 def separate_vision(topology: Topology) -> Topology:
@@ -144,7 +151,7 @@ def run_configuration(name: str, robots: int, fps: float, seconds: float, run_di
 
     topology = load_topology(topology_path(robots))
     if name == "plain":
-        topology = separate_vision(topology)
+        topology = plain_topology(topology)
     topology = dataclasses.replace(topology, router=f"tcp/127.0.0.1:{free_tcp_port()}",
                                    rates=dataclasses.replace(topology.rates, camera_fps=fps,
                                                              radio_max_hz=radio_max_hz or topology.rates.radio_max_hz))

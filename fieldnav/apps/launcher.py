@@ -24,6 +24,7 @@ import time
 from datetime import datetime
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 from fieldnav.core.bus import ENV_HOST, ENV_LABEL, ENV_ROLE, Bus, BusOptions
 from fieldnav.core.keys import check_namespace
@@ -52,6 +53,27 @@ def _die_with_parent() -> None:
     except OSError:
         pass
     os.setpgrp()
+
+
+def _before_exec(realtime_priority: int) -> Callable[[], None]:
+    """What the child does before exec: die with the launcher, and take its real-time
+    priority if it has one (inherited by every thread it starts; refused without
+    CAP_SYS_NICE, which the launcher then reports)."""
+    def run() -> None:
+        _die_with_parent()
+        if realtime_priority:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(realtime_priority))
+            except OSError:
+                pass
+    return run
+
+
+def runs_realtime(pid: int) -> bool:
+    try:
+        return os.sched_getscheduler(pid) == os.SCHED_FIFO
+    except OSError:     # gone already: its exit is reported on its own
+        return True
 
 
 def endpoint_host_port(endpoint: str) -> tuple[str, int]:
@@ -144,6 +166,7 @@ class Launcher:
         self._status_pub = None
         self._next_status = 0.0
         self._stopping = False
+        self._said_not_realtime = False
 
     def _say(self, text: str) -> None:
         print(f"[up] {text}", file=sys.stderr, flush=True)
@@ -164,8 +187,14 @@ class Launcher:
     def _spawn(self, process: Process, log_path: Path) -> subprocess.Popen:
         argv = command_line(self.topology, process, self.run_dir)
         env = {**self.env, ENV_ROLE: KINDS[process.service].role, ENV_LABEL: process.label, ENV_HOST: process.host}
-        return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL, env=env, preexec_fn=_die_with_parent)
+        popen = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                 stdin=subprocess.DEVNULL, env=env, preexec_fn=_before_exec(process.realtime_priority))
+        if process.realtime_priority and not runs_realtime(popen.pid) and not self._said_not_realtime:
+            self._said_not_realtime = True
+            self._say(f"realtime_priority not applied ({process.label} and any other): SCHED_FIFO needs "
+                      f"CAP_SYS_NICE (root, or `setcap cap_sys_nice+ep` on the Python binary); "
+                      f"running at ordinary priority")
+        return popen
 
     def _watch_output(self, child: Child) -> None:
         thread = threading.Thread(target=self._pump, args=(child, child.popen), daemon=True)

@@ -31,9 +31,13 @@ if TYPE_CHECKING:   # the topology module reads this table; these names are for 
 
 # Fields every [[processes]] entry may carry, whatever its service: how the launcher
 # supervises it. restart: "always" (any exit), "on-failure" (non-zero exit or a signal),
-# "never"; max_restarts: restarts after which a process that keeps exiting is left down.
+# "never"; max_restarts: restarts after which a process that keeps exiting is left down;
+# realtime_priority: 1-99 runs it (every thread) under Linux's SCHED_FIFO at that priority, so
+# the machine's other work cannot hold up the control loop (docs/latency.md); 0, the
+# default, is the ordinary scheduler.
 RESTART_POLICIES = ("always", "on-failure", "never")
-COMMON_FIELDS = ("service", "host", "restart", "max_restarts")
+COMMON_FIELDS = ("service", "host", "restart", "max_restarts", "realtime_priority")
+REALTIME_PRIORITY_MAX = 99   # Linux's highest SCHED_FIFO priority
 DEFAULT_RESTART = "on-failure"
 DEFAULT_MAX_RESTARTS = 5
 

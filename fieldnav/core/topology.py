@@ -12,8 +12,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from fieldnav.core.keys import Keys
-from fieldnav.core.processes import (COMMON_FIELDS, DEFAULT_MAX_RESTARTS, DEFAULT_RESTART, KINDS, RESTART_POLICIES,
-                                     inline_vision)
+from fieldnav.core.processes import (COMMON_FIELDS, DEFAULT_MAX_RESTARTS, DEFAULT_RESTART, KINDS,
+                                     REALTIME_PRIORITY_MAX, RESTART_POLICIES, inline_vision)
 from fieldnav.core.scene import SceneError, load_scene
 from fieldnav.core.tomlfields import FieldError, Table, load_toml
 from fieldnav.core.topics import published_by
@@ -70,6 +70,7 @@ class Process:
     where: str                    # "processes[3]", for messages
     restart: str = DEFAULT_RESTART            # when the launcher restarts it (processes.RESTART_POLICIES)
     max_restarts: int = DEFAULT_MAX_RESTARTS  # restarts before a process that keeps exiting is left down
+    realtime_priority: int = 0                # SCHED_FIFO priority the launcher asks for; 0: ordinary scheduling
 
     @property
     def label(self) -> str:
@@ -188,6 +189,7 @@ def parse_topology(data: dict, source: Path) -> Topology:
             raise t.fail(t.name("host"), f"no host named {host!r} in [hosts] ({', '.join(hosts)})")
         restart = t.string("restart", DEFAULT_RESTART, choices=RESTART_POLICIES)
         max_restarts = t.integer("max_restarts", DEFAULT_MAX_RESTARTS, min=0, max=1000)
+        realtime_priority = t.integer("realtime_priority", 0, min=0, max=REALTIME_PRIORITY_MAX)
         options = {k: v for k, v in t.data.items() if k not in COMMON_FIELDS}
         if kind.needs_link:
             link = t.string("link")
@@ -205,7 +207,7 @@ def parse_topology(data: dict, source: Path) -> Topology:
                 options[path_field] = str((base / t.string(path_field)).resolve())
         if "inline_vision" in options:
             options["inline_vision"] = t.boolean("inline_vision")
-        processes.append(Process(service, host, options, t.where, restart, max_restarts))
+        processes.append(Process(service, host, options, t.where, restart, max_restarts, realtime_priority))
     _check_one_vision_per_camera(processes, top)
 
     scene = None
