@@ -51,6 +51,25 @@ def test_demo_with_vision_inline_in_the_field_emulator_reaches_the_goal(tmp_path
     assert "vision inline for robots [1] onto field/poses" in (run / "logs" / "field-emu-cam0.log").read_text()
 
 
+def test_a_process_with_a_realtime_priority_runs_under_sched_fifo(tmp_path, free_port):
+    """The demo's loop processes ask for SCHED_FIFO (realtime_priority); the others do not.
+    Where the launcher may not grant it (no CAP_SYS_NICE) it says so and goes on."""
+    topology = _demo_topology(free_port())
+    asked = {p.label: p.realtime_priority for p in topology.processes}
+    assert asked == {"router": 10, "robot-emu:radio0": 0, "field-emu:cam0": 10, "planner": 10, "radio:radio0": 10,
+                     "console": 0}
+    topology = dataclasses.replace(topology, processes=tuple(p for p in topology.processes
+                                                             if p.service in ("router", "planner")))
+    with Launcher(topology, tmp_path, echo=False) as launcher:
+        policies = {c.process.label: os.sched_getscheduler(c.popen.pid) for c in launcher.children}
+        priorities = {c.process.label: os.sched_getparam(c.popen.pid).sched_priority for c in launcher.children}
+    permitted = os.geteuid() == 0
+    if permitted:
+        assert policies == {"router": os.SCHED_FIFO, "planner": os.SCHED_FIFO} and set(priorities.values()) == {10}
+    else:
+        assert set(policies.values()) == {os.SCHED_OTHER}
+
+
 def _demo_topology(port: int):
     topology = load_topology(REPO / "deploy" / "demo.toml")
     return dataclasses.replace(topology, router=f"tcp/127.0.0.1:{port}")

@@ -85,6 +85,7 @@ def test_commands_carry_endpoints_and_namespace(tmp_path):
     ('[[processes]]\nservice = "vision"\nfps = 3\n', "processes[0].fps: unknown field"),
     ('[[processes]]\nservice = "planner"\nrobots = [9]\n', "processes[0].robots: robot 9 is not in"),
     ('[rates]\ncamera_fps = -1\n', "rates.camera_fps: must be > 0"),
+    ('[[processes]]\nservice = "planner"\nrealtime_priority = 100\n', "processes[0].realtime_priority"),
     ('[[robots]]\nid = 1\nlink = "radio0"\n', "robots[1].id: robot id 1 is used twice"),
     ('[[robots]]\nid = 4\nlink = "radio0"\n[[processes]]\nservice = "robot-emu"\nlink = "radio0"\n',
      "robots[1].id: robot 4 is emulated but scene.toml has no start pose for it (robots there: 1)"),
