@@ -1,7 +1,7 @@
 """``fieldnav demo``: the whole loop, emulated, as separate processes over Zenoh.
 
-Starts the demo topology (router, robot emulator, field/camera emulator, vision,
-planner, radio) on loopback with a free port, watches it from its own Zenoh
+Starts the demo topology (router, robot emulator, field/camera emulator with vision
+inline, planner, radio, console) on loopback with a free port, watches it from its own Zenoh
 session, and records a run folder: motion-history image, annotated movie, trace
 CSV, plots and ``summary.json``. Stops when the robot reaches the goal or the time
 limit passes; exits 0 only if the goal was reached without a collision.
