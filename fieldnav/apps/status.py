@@ -86,6 +86,7 @@ def survey(bus: Bus, window_s: float = WINDOW_S) -> list[dict]:
                 "label": p.label, "role": p.role, "host": p.host, "pid": p.pid, "alive": False,
                 "running": p.running, "restarts": p.restarts, "last_exit_code": p.last_exit_code,
                 "last_error": p.last_error, "keys": list(p.keys), "launcher": status.host}
+    supervised = {(r["host"], r["pid"]): r for r in list(rows.values())}
     for token in tokens:
         row = rows.get((token["label"], token["host"]))
         if row is None:
@@ -96,6 +97,10 @@ def survey(bus: Bus, window_s: float = WINDOW_S) -> list[dict]:
                 "label": token["label"], "role": token["role"], "host": token["host"], "pid": token["pid"],
                 "alive": False, "running": None, "restarts": None, "last_exit_code": None, "last_error": "",
                 "keys": keys, "launcher": None}
+            # A second session of a supervised process (vision inline in field-emu): its launcher's word.
+            host_process = supervised.get((token["host"], token["pid"]))
+            if host_process is not None:
+                row.update({k: host_process[k] for k in ("running", "restarts", "last_exit_code", "launcher")})
         if row["pid"] in (token["pid"], 0) or not row["alive"]:
             row["alive"] = True
             row["pid"] = token["pid"]
