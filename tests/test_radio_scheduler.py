@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from fieldnav.core.messages import WheelCommand
 from fieldnav.services.radio.packet import frame_bytes
-from fieldnav.services.radio.scheduler import (CMD_STALE_S, EXIT_CONFIRM_S, REPEAT_PERIOD_S, REPEAT_WINDOW_S,
+from fieldnav.services.radio.scheduler import (CMD_STALE_S, EXIT_CONFIRM_S, GATHER_S, REPEAT_PERIOD_S, REPEAT_WINDOW_S,
                                                LinkScheduler, air_time_s)
 
 NS = 1_000_000_000
@@ -247,3 +247,35 @@ def test_a_repeat_never_holds_off_the_next_command_of_a_steady_planner():
                 repeats += 1
     assert len(delays) == 40 and max(delays[2:]) < 1e-9     # the first command has no period to go by
     assert repeats >= 30                      # still repeated against loss, half-way between commands
+
+
+def test_a_frame_waits_briefly_for_the_rest_of_one_poses_commands():
+    """The planner sends robot 1's, 2's and 3's commands for one frame a fraction of a
+    millisecond apart: one radio frame carries all three, not robot 1 alone."""
+    s = LinkScheduler([1, 2, 3])
+    for rid in (1, 2, 3):                       # a frame earlier: every robot is being driven
+        s.offer(cmd(rid, 1, 9.9), 9.9)
+    s.sent(s.next_frame(9.9, int(9.9 * NS)), 9.9)
+    t = 10.0
+    s.offer(cmd(1, 2, t), t)
+    assert s.next_frame(t, int(t * NS)) is None and 0 < s.holdoff_s(t) <= GATHER_S
+    s.offer(cmd(2, 2, t), t + 0.0003)
+    assert s.next_frame(t + 0.0003, int(t * NS)) is None
+    s.offer(cmd(3, 2, t), t + 0.0006)
+    frame = s.next_frame(t + 0.0006, int(t * NS))      # the last one came: at once
+    assert [c.robot_id for c in frame.commands] == [1, 2, 3] and all(frame.new)
+    s.sent(frame, t + 0.0006)
+    # Robot 3's command of the next frame never comes: the others go after GATHER_S, no later.
+    t = 10.1
+    s.offer(cmd(1, 3, t), t)
+    s.offer(cmd(2, 3, t), t)
+    assert s.next_frame(t + GATHER_S / 2, int(t * NS)) is None
+    frame = s.next_frame(t + GATHER_S, int(t * NS))
+    assert [c.robot_id for c in frame.commands] == [1, 2]
+    # The loop before (FIELDNAV_LOOP=plain): robot 1 alone, at once.
+    plain = LinkScheduler([1, 2, 3], gathers_commands_of_a_frame=False)
+    for rid in (1, 2, 3):
+        plain.offer(cmd(rid, 1, 9.9), 9.9)
+    plain.sent(plain.next_frame(9.9, int(9.9 * NS)), 9.9)
+    plain.offer(cmd(1, 2, 10.0), 10.0)
+    assert [c.robot_id for c in plain.next_frame(10.0, 10 * NS).commands] == [1]

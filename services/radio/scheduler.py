@@ -29,6 +29,11 @@ EXIT_CONFIRM_S = _firmware.FW_EXIT_CONFIRM_MS / 1000   # the two frames of an ex
 # the next command is due within the channel's interval plus this guard for jitter
 # (or is late by less than half a period).
 REPEAT_GUARD_S = 0.005
+# The planner sends one command per robot for each poses, one after the other (same
+# stamp_ns). A frame sent at the first would carry that robot alone, and the others would
+# wait for the channel's next frame (20 ms at 9600 baud). So a frame waits for the rest
+# of one poses' drive commands, at most this long after the first of them arrived.
+GATHER_S = 0.002
 
 
 def air_time_s(n_bytes: int, baud: int) -> float:
@@ -62,9 +67,11 @@ class LinkScheduler:
     dropped: int = 0
     seq: int = 0
     last_frame_s: float = -1e9
-    # False: repeats every REPEAT_PERIOD_S whatever the planner's period (the loop before
-    # docs/latency.md; `fieldnav bench loop` compares the two).
+    # False: repeats every REPEAT_PERIOD_S whatever the planner's period, and no waiting
+    # for the rest of one poses' commands (the loop before docs/latency.md; `fieldnav bench
+    # loop` compares the two).
     repeats_between_commands: bool = True
+    gathers_commands_of_a_frame: bool = True
 
     def __post_init__(self) -> None:
         pair_gap_s = air_time_s(frame_bytes(len(self.robot_ids)), self.baud)
@@ -103,12 +110,30 @@ class LinkScheduler:
         return now_s - p.sent_s >= min(REPEAT_PERIOD_S, p.period_s / 2)
 
     def holdoff_s(self, now_s: float) -> float:
-        """How long the channel is still busy with the previous frame. The second frame of
-        an exit pair follows at the air time, whatever max_hz says."""
+        """How long the channel is still busy with the previous frame (the second frame of
+        an exit pair follows at the air time, whatever max_hz says), or the next frame
+        still waits for the rest of one poses' commands."""
         interval_s = self.min_interval_s
         if any(p.pair_second_due for p in self.pending.values()):
             interval_s = air_time_s(frame_bytes(len(self.robot_ids)), self.baud)
-        return max(0.0, interval_s - (now_s - self.last_frame_s))
+        return max(0.0, interval_s - (now_s - self.last_frame_s), self._gathering_s(now_s))
+
+    def _gathering_s(self, now_s: float) -> float:
+        """How much longer to wait for the drive commands planned from the same poses as
+        the newest unsent one: robots driven lately whose command is older still."""
+        if not self.gathers_commands_of_a_frame:
+            return 0.0
+        fresh = [p for p in self.pending.values()
+                 if p.sent_s is None and p.command.ctrl == "drive" and not p.pair_second_due]
+        if not fresh:
+            return 0.0
+        newest = max(p.command.stamp_ns for p in fresh)
+        awaited = [p for p in self.pending.values() if p.command.stamp_ns < newest
+                   and p.command.ctrl == "drive" and now_s - p.arrived_s <= REPEAT_WINDOW_S]
+        if not awaited:
+            return 0.0
+        first_s = min(p.arrived_s for p in fresh if p.command.stamp_ns == newest)
+        return max(0.0, GATHER_S - (now_s - first_s))
 
     def next_frame(self, now_s: float, now_ns: int) -> Frame | None:
         """The frame to send now, or None (channel busy, or nothing fresh to say)."""

@@ -114,7 +114,8 @@ def main(argv: list[str]) -> int:
     stop = stop_event_on_signals()
     try:
         scheduler = LinkScheduler(robot_ids, baud=args.baud, max_hz=args.max_hz,
-                                  repeats_between_commands=os.environ.get("FIELDNAV_LOOP") != "plain")
+                                  repeats_between_commands=os.environ.get("FIELDNAV_LOOP") != "plain",
+                                  gathers_commands_of_a_frame=os.environ.get("FIELDNAV_LOOP") != "plain")
     except ValueError as exc:        # the baud rate leaves no time for an exit pair
         parser.error(str(exc))
     lock = threading.Lock()          # the scheduler is fed by Zenoh's thread and read by ours
