@@ -41,6 +41,7 @@ INTEGRATION: dict[str, object] = {
     "test_bus.py": {"test_good_messages_arrive_and_bad_ones_are_counted", "test_session_closes_without_hanging",
                     "test_frames_decode_in_place_as_views_and_publishers_know_their_audience"},
     "test_camera_service.py": {"test_camera_service_publishes_the_file_and_survives_its_end"},
+    "test_inline_vision.py": {"test_a_camera_with_vision_inline_publishes_poses_and_still_its_frames"},
     "test_planner_service.py": {"test_planner_follows_poses_and_takes_parameter_changes_live"},
     "test_vision_calibration.py": {
         "test_vision_service_reloads_a_changed_config_and_keeps_the_old_one_on_a_broken_file"},

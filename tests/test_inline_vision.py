@@ -95,3 +95,51 @@ def test_inline_vision_gives_the_separate_vision_s_poses_on_the_same_frames(case
     assert sorted(r.id for r in mine.robots) == sorted(r.id for r in scene.robots)
     truth = {rid: (x, y) for x, y, _, rid in robots}
     assert all(math.hypot(r.x_mm - truth[r.id][0], r.y_mm - truth[r.id][1]) < 15.0 for r in mine.robots)
+
+
+def test_a_camera_with_vision_inline_publishes_poses_and_still_its_frames(tmp_path, free_port):
+    """`fieldnav camera --inline-vision` on an image sequence (lossless, as a camera's raw
+    frames): poses of every frame it reads, from its vision session, and the same frames
+    on camera/<cam>/frame for the console and the recorder."""
+    import subprocess
+    import sys
+    import time
+
+    import cv2
+
+    from fieldnav.core.bus import Bus, BusOptions
+    from fieldnav.core.messages import CameraFrame
+
+    scene = load_scene(REPO / "scenes" / "demo.toml")
+    start = scene.robots[0]
+    renderer = Renderer(scene, load_vision_config().marker, seed=0)
+    truth = [(start.x_mm + 15.0 * n, start.y_mm, start.theta_rad, start.id) for n in range(5)]
+    for n, pose in enumerate(truth):
+        cv2.imwrite(str(tmp_path / f"frame_{n:03d}.png"), renderer.render([pose], n / 10))
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    poses: list[FieldPoses] = []
+    frames: list[CameraFrame] = []
+    with Bus("test", BusOptions(listen=[endpoint], mode="router")) as bus:
+        bus.subscribe(bus.keys.poses(), lambda _k, m: poses.append(m))
+        bus.subscribe(bus.keys.frame("cam0"), lambda _k, m: frames.append(m))
+        proc = subprocess.Popen([sys.executable, "-m", "fieldnav", "camera", "--connect", endpoint,
+                                 "--source", str(tmp_path / "frame_%03d.png"), "--fps", "10",
+                                 "--mm-per-px", f"{scene.camera.mm_per_px:g}", "--inline-vision", "--robots", "1",
+                                 "--start", f"1={start.x_mm:g},{start.y_mm:g},{math.degrees(start.theta_rad):g}"],
+                                stderr=subprocess.PIPE, text=True)
+        try:
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline and (len(poses) < 4 or len(frames) < 4):
+                time.sleep(0.05)
+        finally:
+            proc.terminate()
+            _, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0, err[-2000:]
+    assert len(poses) >= 4 and len(frames) >= 4, err[-2000:]
+    assert "vision inline for robots [1] onto field/poses" in err
+    by_stamp = {f.stamp_ns: f for f in frames}
+    for p in poses[:4]:
+        robot = p.robots[0]
+        assert p.cam == "cam0" and p.valid and not robot.missing and p.goal is not None
+        assert p.stamp_ns in by_stamp and p.vision_in_ns >= p.stamp_ns and p.published_ns >= p.vision_in_ns
+        assert min(math.hypot(robot.x_mm - x, robot.y_mm - y) for x, y, _, _ in truth) < 10.0
