@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 import threading
 import time
 from collections import deque
@@ -21,7 +20,7 @@ from collections import deque
 import numpy as np
 import serial
 
-from fieldnav.core.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
+from fieldnav.core.bus import Bus, BusOptions, add_bus_arguments, plain_loop, resolve_mode
 from fieldnav.core.control import HaltState
 from fieldnav.core.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
 from fieldnav.core.messages import HaltRequest, LinkStats, RadioTx, WheelCommand
@@ -34,7 +33,7 @@ WAIT_PERIOD_S = 0.02
 LATENCY_WINDOW = 500      # latency samples kept for the statistics
 # A command the channel can take at once is written from the Zenoh thread that delivers it
 # (FIELDNAV_LOOP=plain: by the loop's thread, woken for it, as before; docs/latency.md).
-SEND_ON_ARRIVAL = os.environ.get("FIELDNAV_LOOP") != "plain"
+SEND_ON_ARRIVAL = not plain_loop()
 
 
 class SerialPort:
@@ -114,8 +113,7 @@ def main(argv: list[str]) -> int:
     stop = stop_event_on_signals()
     try:
         scheduler = LinkScheduler(robot_ids, baud=args.baud, max_hz=args.max_hz,
-                                  repeats_between_commands=os.environ.get("FIELDNAV_LOOP") != "plain",
-                                  gathers_commands_of_a_frame=os.environ.get("FIELDNAV_LOOP") != "plain")
+                                  repeats_between_commands=not plain_loop(), gathers_commands_of_a_frame=not plain_loop())
     except ValueError as exc:        # the baud rate leaves no time for an exit pair
         parser.error(str(exc))
     lock = threading.Lock()          # the scheduler is fed by Zenoh's thread and read by ours
