@@ -196,7 +196,8 @@ def print_table(rows: list[dict]) -> None:
             cells = [f"{s[k]:>8.2f}" if s[k] is not None else f"{'-':>8}" for k in ("p50_ms", "p99_ms", "max_ms")]
             print(f"{row['configuration']:<14} {hop:<20} {s['samples']:>8} {' '.join(cells)}")
     r = rows[0]
-    print(f"({r['robots']} robot(s), {r['fps']:g} fps, {r['processes']} processes, {r['baud']} baud, radio at most "
+    processes = ", ".join(f"{row['configuration']} {row['processes']}" for row in rows)
+    print(f"({r['robots']} robot(s), {r['fps']:g} fps, processes: {processes}; {r['baud']} baud, radio at most "
           f"{r['radio_max_hz']:g} frames/s, {r['seconds']:g} s measured per configuration; load average "
           f"after each: {'; '.join(' '.join(f'{v:g}' for v in row['load_average']) for row in rows)})")
 
