@@ -37,6 +37,39 @@ def test_demo_reaches_the_goal_without_collision(tmp_path):
           f"capture->serial median {latency['median']} ms p99 {latency['p99']} ms")
 
 
+def test_demo_with_vision_inline_in_the_field_emulator_reaches_the_goal(tmp_path):
+    """deploy/demo.toml runs vision inside field-emu (inline_vision): no vision process, the
+    poses come from the emulator's own vision session, and the loop still drives home."""
+    run = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "fieldnav", "demo", "--topology", str(REPO / "deploy" / "demo.toml"),
+                           "--out", str(run)], capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["reached"] is True and summary["collisions"] == 0
+    logs = sorted(p.name for p in (run / "logs").glob("*.log"))
+    assert "field-emu-cam0.log" in logs and not [name for name in logs if name.startswith("vision")]
+    assert "vision inline for robots [1] onto field/poses" in (run / "logs" / "field-emu-cam0.log").read_text()
+
+
+def test_a_process_with_a_realtime_priority_runs_under_sched_fifo(tmp_path, free_port):
+    """The demo's loop processes ask for SCHED_FIFO (realtime_priority); the others do not.
+    Where the launcher may not grant it (no CAP_SYS_NICE) it says so and goes on."""
+    topology = _demo_topology(free_port())
+    asked = {p.label: p.realtime_priority for p in topology.processes}
+    assert asked == {"router": 10, "robot-emu:radio0": 0, "field-emu:cam0": 10, "planner": 10, "radio:radio0": 10,
+                     "console": 0}
+    topology = dataclasses.replace(topology, processes=tuple(p for p in topology.processes
+                                                             if p.service in ("router", "planner")))
+    with Launcher(topology, tmp_path, echo=False) as launcher:
+        policies = {c.process.label: os.sched_getscheduler(c.popen.pid) for c in launcher.children}
+        priorities = {c.process.label: os.sched_getparam(c.popen.pid).sched_priority for c in launcher.children}
+    permitted = os.geteuid() == 0
+    if permitted:
+        assert policies == {"router": os.SCHED_FIFO, "planner": os.SCHED_FIFO} and set(priorities.values()) == {10}
+    else:
+        assert set(policies.values()) == {os.SCHED_OTHER}
+
+
 def _demo_topology(port: int):
     topology = load_topology(REPO / "deploy" / "demo.toml")
     return dataclasses.replace(topology, router=f"tcp/127.0.0.1:{port}")

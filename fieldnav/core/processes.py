@@ -31,15 +31,19 @@ if TYPE_CHECKING:   # the topology module reads this table; these names are for 
 
 # Fields every [[processes]] entry may carry, whatever its service: how the launcher
 # supervises it. restart: "always" (any exit), "on-failure" (non-zero exit or a signal),
-# "never"; max_restarts: restarts after which a process that keeps exiting is left down.
+# "never"; max_restarts: restarts after which a process that keeps exiting is left down;
+# realtime_priority: 1-99 runs it (every thread) under Linux's SCHED_FIFO at that priority, so
+# the machine's other work cannot hold up the control loop (docs/latency.md); 0, the
+# default, is the ordinary scheduler.
 RESTART_POLICIES = ("always", "on-failure", "never")
-COMMON_FIELDS = ("service", "host", "restart", "max_restarts")
+COMMON_FIELDS = ("service", "host", "restart", "max_restarts", "realtime_priority")
+REALTIME_PRIORITY_MAX = 99   # Linux's highest SCHED_FIFO priority
 DEFAULT_RESTART = "on-failure"
 DEFAULT_MAX_RESTARTS = 5
 
 Flags = Callable[["Topology", "Process", Path], list[str]]
 Instances = Callable[["Topology", "Process"], dict[str, list[str]]]
-Publishes = Callable[["Topology", "Process"], tuple[str, ...]]
+Withholds = Callable[["Topology", "Process"], tuple[str, ...]]
 
 
 @dataclass(frozen=True)
@@ -55,8 +59,15 @@ class ProcessKind:
     needs_scene: bool = False          # it needs the topology's (or its own) scene file
     flags: Flags = lambda topology, process, run_dir: []
     instances: Instances = lambda topology, process: {}
-    # The topic names (topics.py) it publishes in this topology; None: every one its role may.
-    publishes: Publishes | None = None
+    # Topics its roles may publish that it does not publish in this topology (the
+    # vision role's field/poses or field/poses/<cam>, whichever fusion leaves it).
+    withholds: Withholds = lambda topology, process: ()
+    # Roles a process of this kind also speaks as, from a session of its own: a capture
+    # process running vision inline is also the vision role (publishes field/poses).
+    also_roles: Callable[["Process"], tuple[str, ...]] = lambda process: ()
+
+    def roles(self, process: "Process") -> tuple[str, ...]:
+        return (self.role, *self.also_roles(process))
 
 
 def pty_path(run_dir: Path, link: str) -> Path:
@@ -72,18 +83,32 @@ def _planner_robots(topology: "Topology", process: "Process") -> list[int]:
     return process.options.get("robots") or [r.id for r in topology.robots]
 
 
+def inline_vision(process: "Process") -> bool:
+    """A capture process (field-emu, camera) that runs vision on its own frames
+    (``inline_vision = true``): no frame crosses the bus on the way to the planner."""
+    return bool(process.options.get("inline_vision", False))
+
+
+def _inline_vision_roles(process: "Process") -> tuple[str, ...]:
+    return ("vision",) if inline_vision(process) else ()
+
+
 def _field_emu_flags(topology, process, run_dir):
     o = process.options
     flags = ["--scene", o.get("scene", str(topology.scene)), "--cam", o.get("cam", "cam0"),
              "--fps", f"{topology.rates.camera_fps:g}", "--seed", str(o.get("seed", 0))]
-    return flags + (["--config", o["config"]] if "config" in o else [])
+    flags += ["--config", o["config"]] if "config" in o else []
+    return flags + (["--inline-vision", *_tracking_flags(topology)] if inline_vision(process) else [])
 
 
 def _camera_flags(topology, process, run_dir):
     o = process.options
     flags = ["--source", str(o["source"]), "--cam", o.get("cam", "cam0"), "--fps", f"{topology.rates.camera_fps:g}"]
     flags += ["--loop"] if o.get("loop") is True else []
-    return flags + (["--mm-per-px", str(o["mm_per_px"])] if "mm_per_px" in o else [])
+    flags += ["--mm-per-px", str(o["mm_per_px"])] if "mm_per_px" in o else []
+    if inline_vision(process):
+        flags += ["--inline-vision", *_tracking_flags(topology), *(["--config", o["config"]] if "config" in o else [])]
+    return flags
 
 
 def _robot_emu_flags(topology, process, run_dir):
@@ -103,6 +128,12 @@ def fused(topology: "Topology") -> bool:
     return any(p.service == "fusion" for p in topology.processes)
 
 
+def _vision_withholds(topology, process) -> tuple[str, ...]:
+    """Vision (alone or inline in a capture process) publishes field/poses, or with a
+    fusion process its own camera's field/poses/<cam>."""
+    return ("poses",) if fused(topology) else ("cam_poses",)
+
+
 def _start_flags(topology) -> list[str]:
     """Where the robots start: vision and fusion bind ids to them (thesis 3.3.1)."""
     if topology.scene is None:
@@ -113,10 +144,15 @@ def _start_flags(topology) -> list[str]:
             for flag in ("--start", f"{start.id}={start.x_mm:g},{start.y_mm:g},{math.degrees(start.theta_rad):g}")]
 
 
+def _tracking_flags(topology) -> list[str]:
+    """Which robots vision tracks, where they start and where it publishes, wherever vision runs."""
+    flags = ["--robots", _ids(r.id for r in topology.robots), *_start_flags(topology)]
+    return flags + (["--fusion"] if fused(topology) else [])
+
+
 def _vision_flags(topology, process, run_dir):
     o = process.options
-    flags = ["--cam", o.get("cam", "cam0"), "--robots", _ids(r.id for r in topology.robots)]
-    flags += _start_flags(topology) + (["--fusion"] if fused(topology) else [])
+    flags = ["--cam", o.get("cam", "cam0"), *_tracking_flags(topology)]
     return flags + (["--config", o["config"]] if "config" in o else [])
 
 
@@ -167,16 +203,18 @@ PROCESS_KINDS: tuple[ProcessKind, ...] = (
                                         "link": [p.options["link"]]}),
     ProcessKind("field-emu", "fieldnav.services.field_emu.service:main",
                 "emulated field and overhead camera: renders the scene with the robots' ground truth",
-                role="field-emu", start_rank=20, fields=("cam", "scene", "seed", "config"),
-                path_fields=("scene", "config"), needs_scene=True, flags=_field_emu_flags, instances=_cam),
+                role="field-emu", start_rank=20, fields=("cam", "scene", "seed", "config", "inline_vision"),
+                path_fields=("scene", "config"), needs_scene=True, flags=_field_emu_flags, instances=_cam,
+                also_roles=_inline_vision_roles, withholds=_vision_withholds),
     ProcessKind("camera", "fieldnav.services.camera.service:main",
                 "a real camera (device index, video file or stream URL) through OpenCV",
-                role="camera", start_rank=30, fields=("cam", "source", "mm_per_px", "loop"), flags=_camera_flags,
-                instances=_cam),
+                role="camera", start_rank=30, fields=("cam", "source", "mm_per_px", "loop", "config", "inline_vision"),
+                path_fields=("config",), flags=_camera_flags, instances=_cam, also_roles=_inline_vision_roles,
+                withholds=_vision_withholds),
     ProcessKind("vision", "fieldnav.services.vision.main:main", "finds robots, goal and obstacles in camera frames",
                 role="vision", start_rank=40, fields=("cam", "config"), path_fields=("config",),
                 flags=_vision_flags, instances=_cam,
-                publishes=lambda t, p: ("cam_poses",) if fused(t) else ("poses",)),
+                withholds=_vision_withholds),
     ProcessKind("fusion", "fieldnav.services.fusion.service:main",
                 "merges the cameras' poses into one field/poses: overlaps averaged, ids kept across seams",
                 role="fusion", start_rank=45, flags=_fusion_flags),

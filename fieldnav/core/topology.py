@@ -12,7 +12,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from fieldnav.core.keys import Keys
-from fieldnav.core.processes import COMMON_FIELDS, DEFAULT_MAX_RESTARTS, DEFAULT_RESTART, KINDS, RESTART_POLICIES
+from fieldnav.core.processes import (COMMON_FIELDS, DEFAULT_MAX_RESTARTS, DEFAULT_RESTART, KINDS,
+                                     REALTIME_PRIORITY_MAX, RESTART_POLICIES, inline_vision)
 from fieldnav.core.scene import SceneError, load_scene
 from fieldnav.core.tomlfields import FieldError, Table, load_toml
 from fieldnav.core.topics import published_by
@@ -69,6 +70,7 @@ class Process:
     where: str                    # "processes[3]", for messages
     restart: str = DEFAULT_RESTART            # when the launcher restarts it (processes.RESTART_POLICIES)
     max_restarts: int = DEFAULT_MAX_RESTARTS  # restarts before a process that keeps exiting is left down
+    realtime_priority: int = 0                # SCHED_FIFO priority the launcher asks for; 0: ordinary scheduling
 
     @property
     def label(self) -> str:
@@ -112,10 +114,11 @@ class Topology:
         for p in self.processes:
             kind = KINDS[p.service]
             instances = kind.instances(self, p)
-            names = None if kind.publishes is None else kind.publishes(self, p)
-            for topic in (t for t in published_by(kind.role) if names is None or t.name in names):
-                for values in _combinations(topic.placeholders, instances):
-                    rows.append((topic.key(keys.namespace, **values), p.label, self.rate_text(topic.rate)))
+            withheld = kind.withholds(self, p)
+            for role in kind.roles(p):
+                for topic in (t for t in published_by(role) if t.name not in withheld):
+                    for values in _combinations(topic.placeholders, instances):
+                        rows.append((topic.key(keys.namespace, **values), p.label, self.rate_text(topic.rate)))
         return rows
 
 
@@ -125,6 +128,16 @@ def _combinations(placeholders: tuple[str, ...], instances: dict[str, list[str]]
     for name in placeholders:
         combos = [{**c, name: value} for c in combos for value in instances.get(name, ["*"])]
     return combos
+
+
+def _check_one_vision_per_camera(processes: list[Process], top: Table) -> None:
+    """A camera's frames are seen by one vision: a vision process, or its capture process inline."""
+    inline = {p.options.get("cam", "cam0"): p for p in processes if inline_vision(p)}
+    for p in processes:
+        cam = p.options.get("cam", "cam0")
+        if p.service == "vision" and cam in inline:
+            raise top.fail(p.where, f"camera {cam!r} already has vision inline in {inline[cam].where} "
+                                    f"({inline[cam].service}); drop this vision or its inline_vision")
 
 
 def parse_topology(data: dict, source: Path) -> Topology:
@@ -177,6 +190,7 @@ def parse_topology(data: dict, source: Path) -> Topology:
             raise t.fail(t.name("host"), f"no host named {host!r} in [hosts] ({', '.join(hosts)})")
         restart = t.string("restart", DEFAULT_RESTART, choices=RESTART_POLICIES)
         max_restarts = t.integer("max_restarts", DEFAULT_MAX_RESTARTS, min=0, max=1000)
+        realtime_priority = t.integer("realtime_priority", 0, min=0, max=REALTIME_PRIORITY_MAX)
         options = {k: v for k, v in t.data.items() if k not in COMMON_FIELDS}
         if kind.needs_link:
             link = t.string("link")
@@ -192,7 +206,10 @@ def parse_topology(data: dict, source: Path) -> Topology:
         for path_field in kind.path_fields:
             if path_field in options:
                 options[path_field] = str((base / t.string(path_field)).resolve())
-        processes.append(Process(service, host, options, t.where, restart, max_restarts))
+        if "inline_vision" in options:
+            options["inline_vision"] = t.boolean("inline_vision")
+        processes.append(Process(service, host, options, t.where, restart, max_restarts, realtime_priority))
+    _check_one_vision_per_camera(processes, top)
 
     scene = None
     if top.has("scene"):

@@ -19,10 +19,15 @@ It answers ``camera/<cam>/control`` (camera/switch.py): stop (nothing published;
 device or stream is released, a file keeps its place), start, and a new source,
 opened before the old one is let go, so a source that cannot be opened ("no such
 device 7", "file not found: …") is refused and the old one stays in use.
+
+With ``--inline-vision`` the camera process runs vision on each frame it publishes
+(as ssl-vision does) and puts ``field/poses`` on the bus before the frame, which the
+console and the recorder still get (services/vision/service.py, docs/latency.md).
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import threading
 import time
@@ -36,7 +41,9 @@ from fieldnav.core.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
 from fieldnav.core.control import declare_answering_queryable
 from fieldnav.core.lifecycle import setup_logging, stop_event_on_signals
 from fieldnav.core.messages import CameraControl, CameraFrame
+from fieldnav.core.tomlfields import FieldError
 from fieldnav.services.camera.switch import EMULATED, CameraSwitch
+from fieldnav.services.vision.service import add_vision_arguments, open_inline_vision, vision_setup
 
 RETRY_S = 1.0        # a closed or failed source is reopened this often
 WAIT_PERIOD_S = 0.1  # how often the publishing loop looks at the stop request
@@ -258,6 +265,10 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--loop", action="store_true", help="play a video file again at its end (default: once)")
     parser.add_argument("--mm-per-px", type=float, default=0.0,
                         help="known orthographic scale to pass to vision (default 0: unknown)")
+    parser.add_argument("--inline-vision", action="store_true",
+                        help="run vision on each frame in this process and publish field/poses first")
+    parser.add_argument("--config", help="with --inline-vision: vision configuration file (default: the packaged one)")
+    add_vision_arguments(parser)
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
     resolve_mode(args)
@@ -269,13 +280,20 @@ def main(argv: list[str]) -> int:
     if missing_file(source_spec):
         log.error("--source %s: file not found", args.source)
         return 2
+    try:
+        setup = vision_setup(args) if args.inline_vision else None
+    except FieldError as exc:
+        log.error("%s", exc)
+        return 2
     cv2.setNumThreads(1)
     source = CameraSource(source_spec, log, loop=args.loop)
     newest = NewestFrame()
     stop = stop_event_on_signals()
     min_spacing_s = MIN_SPACING_FRACTION / args.fps if args.fps else 0.0
     reader = threading.Thread(target=read_frames, name="camera-reader", daemon=True, args=(source, newest, stop))
-    with Bus("camera", BusOptions.from_args(args)) as bus:
+    with Bus("camera", BusOptions.from_args(args)) as bus, \
+            (open_inline_vision(setup, args.cam, BusOptions.from_args(args), log) if setup
+             else contextlib.nullcontext()) as vision:
         frames = bus.publisher(bus.keys.frame(args.cam))
         switch = CameraSwitch("camera", args.cam, args.source, source.switch, source.set_running)
         declare_answering_queryable(bus, bus.keys.camera_control(args.cam), CameraControl, switch.handle,
@@ -299,9 +317,16 @@ def main(argv: list[str]) -> int:
             if not switch.running:     # read just before a stop: not shown after it
                 continue
             last_put = time.monotonic()
-            frames.put(CameraFrame(seq=frames.next_seq(), stamp_ns=stamp_ns, cam=args.cam,
-                                   width=image.shape[1], height=image.shape[0],
-                                   data=np.ascontiguousarray(image).tobytes(), mm_per_px=args.mm_per_px))
+            seq = frames.next_seq()
+            if vision is not None:   # the poses go out first; the frame's encoding waits for them
+                vision.take_config_changes()
+                vision.publish(frames.key, image, frame_seq=seq, stamp_ns=stamp_ns, cam=args.cam,
+                               mm_per_px=args.mm_per_px, received_ns=time.time_ns())
+            if frames.has_subscribers():   # nobody to receive it (vision inline, no console): not encoded
+                frames.put(CameraFrame(seq=seq, stamp_ns=stamp_ns, cam=args.cam,
+                                       width=image.shape[1], height=image.shape[0],
+                                       data=memoryview(np.ascontiguousarray(image)).cast("B"),
+                                       mm_per_px=args.mm_per_px))
         reader.join(timeout=2.0)
     source.close()
     ending = "at the end of file" if source.ended else "after"

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 import threading
 import time
 from collections import deque
@@ -23,7 +22,7 @@ from collections import deque
 import numpy as np
 import serial
 
-from fieldnav.core.bus import Bus, BusOptions, add_bus_arguments, resolve_mode
+from fieldnav.core.bus import Bus, BusOptions, add_bus_arguments, plain_loop, resolve_mode
 from fieldnav.core.control import HaltState, declare_answering_queryable, rejected
 from fieldnav.core.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
 from fieldnav.core.messages import HaltRequest, LinkStats, ParamsAnswer, RadioTx, SerialControl, WheelCommand
@@ -34,6 +33,9 @@ from fieldnav.services.radio.scheduler import CMD_STALE_S, LinkScheduler
 REOPEN_PERIOD_S = 0.5     # how often a vanished port is tried again
 WAIT_PERIOD_S = 0.02
 LATENCY_WINDOW = 500      # latency samples kept for the statistics
+# A command the channel can take at once is written from the Zenoh thread that delivers it
+# (FIELDNAV_LOOP=plain: by the loop's thread, woken for it, as before; docs/latency.md).
+SEND_ON_ARRIVAL = not plain_loop()
 
 
 class SerialPort:
@@ -139,7 +141,7 @@ def main(argv: list[str]) -> int:
     stop = stop_event_on_signals()
     try:
         scheduler = LinkScheduler(robot_ids, baud=args.baud, max_hz=args.max_hz,
-                                  repeats_between_commands=os.environ.get("FIELDNAV_LOOP") != "plain")
+                                  repeats_between_commands=not plain_loop(), gathers_commands_of_a_frame=not plain_loop())
     except ValueError as exc:        # the baud rate leaves no time for an exit pair
         parser.error(str(exc))
     lock = threading.Lock()          # the scheduler is fed by Zenoh's thread and read by ours
@@ -148,6 +150,7 @@ def main(argv: list[str]) -> int:
     port.open()     # say now, not at the first command, when the port is not there
     latencies_ms: deque[float] = deque(maxlen=LATENCY_WINDOW)
     halts = HaltState(robot_ids)
+    heard_ns: dict[int, tuple[int, int]] = {}   # robot id -> (stamp_ns, wall-clock ns heard) of its last command
 
     def on_halt(request: HaltRequest) -> None:
         with lock:
@@ -160,6 +163,7 @@ def main(argv: list[str]) -> int:
     with Bus(f"radio:{args.link}", BusOptions.from_args(args)) as bus:
 
         def on_command(key: str, command: WheelCommand) -> None:
+            arrived_ns = time.time_ns()
             if bus.keys.cmd(command.robot_id) != key:
                 bus.drops.drop(key, f"robot_id {command.robot_id} does not match the key")
                 return
@@ -174,10 +178,63 @@ def main(argv: list[str]) -> int:
                 else:
                     refused = False
                     scheduler.offer(command, time.monotonic())
+                    heard_ns[command.robot_id] = (command.stamp_ns, arrived_ns)
             if refused:
                 bus.drops.drop(key, f"robot {command.robot_id} is halted: drive refused")
                 return
+            if SEND_ON_ARRIVAL:
+                send_on_arrival()
             arrived.set()
+
+        tx = bus.publisher(bus.keys.radio_tx(args.link))
+        stats = bus.publisher(bus.keys.radio_stats(args.link))
+        sent_frames = sent_bytes = window_frames = window_bytes = 0
+        window_start = next_stats = time.monotonic()
+        sending = threading.Lock()    # one frame at a time, from the loop or from a command's arrival
+
+        def send_due(now: float) -> None:
+            """The frame the scheduler has now, if any, onto the port and radio/<link>/tx (under ``sending``)."""
+            nonlocal sent_frames, sent_bytes, window_frames, window_bytes
+            with lock:
+                try:
+                    frame = scheduler.next_frame(now, time.time_ns())
+                except ValueError as exc:   # a command the encoder refuses: drop them, keep the link
+                    scheduler.pending.clear()
+                    bus.drops.failed("radio frame", exc)
+                    frame = None
+            if frame is None:
+                return
+            if not port.write(frame.data):
+                with lock:
+                    scheduler.failed(frame)
+                return
+            sent_ns = time.time_ns()
+            with lock:
+                scheduler.sent(frame, now)
+                received = [heard[1] if (heard := heard_ns.get(c.robot_id)) and heard[0] == c.stamp_ns
+                            else 0 for c in frame.commands]
+            sent_frames += 1
+            sent_bytes += len(frame.data)
+            window_frames += 1
+            window_bytes += len(frame.data)
+            latencies_ms.extend((sent_ns - c.stamp_ns) / 1e6 for c, new in zip(frame.commands, frame.new) if new)
+            tx.put(RadioTx(seq=tx.next_seq(), stamp_ns=min(c.stamp_ns for c in frame.commands),
+                           link=args.link, data=frame.data, sent_ns=sent_ns,
+                           robot_ids=[c.robot_id for c in frame.commands], received_ns=received))
+
+        def send_on_arrival() -> None:
+            """A command the channel can take now goes out from the thread that brought it: no
+            other thread to wake on the way (docs/latency.md); else the loop sends it when due."""
+            if not sending.acquire(blocking=False):
+                return
+            try:
+                now = time.monotonic()
+                with lock:
+                    due = scheduler.holdoff_s(now) <= 0
+                if due:
+                    send_due(now)
+            finally:
+                sending.release()
 
         bus.subscribe(bus.keys.cmd("*"), on_command, max_age_s=CMD_STALE_S)
         bus.subscribe(bus.keys.halt(), lambda key, request: on_halt(request))
@@ -202,12 +259,8 @@ def main(argv: list[str]) -> int:
 
         declare_answering_queryable(bus, bus.keys.radio_control(args.link), SerialControl, on_serial_control,
                                     serial_options)
-        tx = bus.publisher(bus.keys.radio_tx(args.link))
-        stats = bus.publisher(bus.keys.radio_stats(args.link))
         log.info("link %s for robots %s on %s; one frame every %.1f ms at most",
                  args.link, robot_ids, args.port, scheduler.min_interval_s * 1e3)
-        sent_frames = sent_bytes = window_frames = window_bytes = 0
-        window_start = next_stats = time.monotonic()
         try:
             while not stop.is_set():
                 with lock:
@@ -218,41 +271,19 @@ def main(argv: list[str]) -> int:
                     arrived.wait(WAIT_PERIOD_S)
                 arrived.clear()
                 now = time.monotonic()
-                with lock:
-                    try:
-                        frame = scheduler.next_frame(now, time.time_ns())
-                    except ValueError as exc:   # a command the encoder refuses: drop them, keep the link
-                        scheduler.pending.clear()
-                        bus.drops.failed("radio frame", exc)
-                        frame = None
-                if frame is not None:
-                    if port.write(frame.data):
-                        sent_ns = time.time_ns()
-                        with lock:
-                            scheduler.sent(frame, now)
-                        sent_frames += 1
-                        sent_bytes += len(frame.data)
-                        window_frames += 1
-                        window_bytes += len(frame.data)
-                        latencies_ms.extend((sent_ns - c.stamp_ns) / 1e6
-                                            for c, new in zip(frame.commands, frame.new) if new)
-                        tx.put(RadioTx(seq=tx.next_seq(), stamp_ns=min(c.stamp_ns for c in frame.commands),
-                                       link=args.link, data=frame.data, sent_ns=sent_ns,
-                                       robot_ids=[c.robot_id for c in frame.commands]))
-                    else:
-                        with lock:
-                            scheduler.failed(frame)
-                if now >= next_stats:
-                    elapsed = max(1e-6, now - window_start)
-                    lat = np.array(latencies_ms) if latencies_ms else np.zeros(1)
-                    stats.put(LinkStats(seq=stats.next_seq(), stamp_ns=time.time_ns(), link=args.link,
-                                        bytes_per_s=window_bytes / elapsed, frames_per_s=window_frames / elapsed,
-                                        frames_sent=sent_frames, commands_dropped=scheduler.dropped,
-                                        port_open=port.handle is not None,
-                                        latency_ms_p50=float(np.percentile(lat, 50)),
-                                        latency_ms_p99=float(np.percentile(lat, 99))))
-                    window_start, window_frames, window_bytes = now, 0, 0
-                    next_stats = now + 1.0 / args.stats_hz
+                with sending:   # the counters and latencies are the arrival thread's too
+                    send_due(now)
+                    if now >= next_stats:
+                        elapsed = max(1e-6, now - window_start)
+                        lat = np.array(latencies_ms) if latencies_ms else np.zeros(1)
+                        stats.put(LinkStats(seq=stats.next_seq(), stamp_ns=time.time_ns(), link=args.link,
+                                            bytes_per_s=window_bytes / elapsed, frames_per_s=window_frames / elapsed,
+                                            frames_sent=sent_frames, commands_dropped=scheduler.dropped,
+                                            port_open=port.handle is not None,
+                                            latency_ms_p50=float(np.percentile(lat, 50)),
+                                            latency_ms_p99=float(np.percentile(lat, 99))))
+                        window_start, window_frames, window_bytes = now, 0, 0
+                        next_stats = now + 1.0 / args.stats_hz
         finally:
             port.close()
     log.info("stopped after %d frames, %d bytes, %d commands dropped", sent_frames, sent_bytes, scheduler.dropped)
