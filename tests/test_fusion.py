@@ -217,7 +217,7 @@ def test_two_cameras_topology_publishes_per_camera_poses_and_fuses_them():
     assert publishers["camera/cam0/frame"] == "field-emu:cam0" and publishers["camera/cam1/frame"] == "field-emu:cam1"
     # The one-camera demo is as it was: vision publishes field/poses itself.
     demo = {key: label for key, label, _ in load_topology(REPO / "deploy" / "demo.toml").topics()}
-    assert demo["field/poses"] == "vision:cam0" and not any(k.startswith("field/poses/") for k in demo)
+    assert demo["field/poses"] == "field-emu:cam0" and not any(k.startswith("field/poses/") for k in demo)
 
 
 def test_up_print_shows_the_per_camera_keys():

@@ -123,7 +123,7 @@ def test_a_camera_with_vision_inline_publishes_poses_and_still_its_frames(tmp_pa
         bus.subscribe(bus.keys.poses(), lambda _k, m: poses.append(m))
         bus.subscribe(bus.keys.frame("cam0"), lambda _k, m: frames.append(m))
         proc = subprocess.Popen([sys.executable, "-m", "fieldnav", "camera", "--connect", endpoint,
-                                 "--source", str(tmp_path / "frame_%03d.png"), "--fps", "10",
+                                 "--source", str(tmp_path / "frame_%03d.png"), "--loop",
                                  "--mm-per-px", f"{scene.camera.mm_per_px:g}", "--inline-vision", "--robots", "1",
                                  "--start", f"1={start.x_mm:g},{start.y_mm:g},{math.degrees(start.theta_rad):g}"],
                                 stderr=subprocess.PIPE, text=True)
