@@ -53,13 +53,15 @@ class Grid:
         return self.clearance_mm >= robot_radius_mm
 
 
-def rasterise(field_size_mm: tuple[float, float], cell_mm: float, polygons=(), circles=()) -> Grid:
+def rasterise(field_size_mm: tuple[float, float], cell_mm: float, polygons=(), circles=(),
+              supersample: int = 4) -> Grid:
     """The grid of a field with these obstacles: polygons as (N, 2) vertex arrays in mm,
-    circles as (x_mm, y_mm, radius_mm).  The edges of the field are obstacles too."""
+    circles as (x_mm, y_mm, radius_mm).  The edges of the field are obstacles too.
+    Drawn at ``supersample`` times the resolution, so that thin walls and narrow gaps keep
+    their size (the clearance is exact to cell_mm / supersample)."""
     width, height = field_size_mm
     cols, rows = int(math.ceil(width / cell_mm)), int(math.ceil(height / cell_mm))
-    # Drawn at SUB times the resolution, so that thin walls and narrow gaps keep their size.
-    sub = 4
+    sub = supersample
     scale = sub / cell_mm
     occupied = np.zeros((rows * sub, cols * sub), np.uint8)
     for vertices in polygons:
@@ -109,21 +111,19 @@ def astar(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
     if not (free[start] and free[goal]):
         return None
     rows, cols = free.shape
-    free_flat = free.ravel()
-    pen = None if penalty is None else penalty.ravel()
+    free_flat = free.ravel().tolist()
+    pen = None if penalty is None else penalty.ravel().tolist()
     gr, gc = goal
     g_cost = {start[0] * cols + start[1]: 0.0}
     parent: dict[int, int] = {}
     closed = set()
     goal_index = gr * cols + gc
 
-    def h(r: int, c: int) -> float:   # octile distance: admissible for these step costs (penalty >= 0)
-        dr, dc = abs(r - gr), abs(c - gc)
-        return max(dr, dc) + (SQRT2 - 1.0) * min(dr, dc)
-
-    heap = [(h(*start), 0.0, start[0] * cols + start[1])]
+    diagonal = SQRT2 - 1.0   # octile distance: admissible for these step costs (penalty >= 0)
+    heap = [(0.0, 0.0, start[0] * cols + start[1])]
+    push, pop = heapq.heappush, heapq.heappop
     while heap:
-        _, g, index = heapq.heappop(heap)
+        _, g, index = pop(heap)
         if index in closed:
             continue
         if index == goal_index:
@@ -142,12 +142,12 @@ def astar(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
                 continue
             if dr and dc and not (free_flat[r * cols + nc] and free_flat[nr * cols + c]):
                 continue
-            step = length if pen is None else length * (1.0 + pen[n])
-            cost = g + step
+            cost = g + (length if pen is None else length * (1.0 + pen[n]))
             if cost < g_cost.get(n, math.inf):
                 g_cost[n] = cost
                 parent[n] = index
-                heapq.heappush(heap, (cost + h(nr, nc), cost, n))
+                ar, ac = abs(nr - gr), abs(nc - gc)
+                push(heap, (cost + (ar + diagonal * ac if ar > ac else ac + diagonal * ar), cost, n))
     return None
 
 
@@ -161,8 +161,9 @@ def path_length_mm(grid: Grid, path: list[tuple[int, int]]) -> float:
 def line_is_free(free: np.ndarray, a: tuple[int, int], b: tuple[int, int]) -> bool:
     """Whether every cell on the straight segment between two cells is free (sampled at half a cell)."""
     n = int(max(abs(b[0] - a[0]), abs(b[1] - a[1])) * 2) + 1
-    rows = np.rint(np.linspace(a[0], b[0], n + 1)).astype(int)
-    cols = np.rint(np.linspace(a[1], b[1], n + 1)).astype(int)
+    t = np.arange(n + 1) / n
+    rows = np.rint(a[0] + t * (b[0] - a[0])).astype(int)
+    cols = np.rint(a[1] + t * (b[1] - a[1])).astype(int)
     return bool(free[rows, cols].all())
 
 

@@ -41,9 +41,11 @@ PREFER_CLEAR_MM = 120.0       # cells within this of the blocked zone cost more 
 CLEAR_PENALTY = 2.0           # ... up to this many times more, so that the plan keeps to the middle
 PATH_HYSTERESIS = 0.3         # the previous path's cells cost this much less (fraction of a step)
 LOOKAHEAD_MM = 260.0          # the sub-goal this far along the path
-REPLAN_PERIOD_S = 3.0         # replan at least this often (moving obstacles)
-STRAY_MM = 120.0              # ... and when the robot is this far from its path
-OBSTACLE_SHIFT_MM = 30.0      # ... and when an obstacle's centre moved this much (vision jitters less)
+REPLAN_PERIOD_S = 2.0         # replan at least this often (a shorter way round what moved) ...
+STRAY_MM = 120.0              # ... and when the robot is this far from its path, or the body no longer fits on it
+SAME_OBSTACLES_MM = 0.5       # obstacles that moved less than this keep the grid (static scenes in --truth)
+GOAL_SHIFT_MM = 20.0          # ... and when the goal moved this much (vision's goal jitters by a few mm)
+NO_PATH_RETRY_S = 0.5         # no way seen: look again this often
 OA_FULL_MM = 8.0              # the OA layer's weight is 1 at this edge-to-point distance ...
 OA_NONE_MM = 35.0             # ... and 0 from this one
 NO_FIELD_MM = (4000.0, 4000.0)  # the grid's extent when the field is not known
@@ -53,7 +55,7 @@ FALLBACK = Variant("hybrid-reactive", "closest_point", "modified", True, "distan
 @dataclass
 class HybridMemory:
     grid: Grid | None = None
-    signature: np.ndarray | None = None
+    seen: np.ndarray | None = None             # the fingerprint of the obstacles the grid was made from
     goal: tuple[float, float] | None = None
     path_mm: np.ndarray | None = None          # (K, 2) field points, start to goal
     body_free: np.ndarray | None = None        # cells where the robot's body fits (line of sight to the carrot)
@@ -61,52 +63,70 @@ class HybridMemory:
     plans: int = 0
 
 
-def _signature(perception: Perception) -> np.ndarray:
-    return np.array([(o.x_mm, o.y_mm, o.radius_mm) for o in perception.obstacles], float).reshape(-1, 3)
+def _fingerprint(perception: Perception) -> np.ndarray:
+    """What the grid is made of, in brief: each obstacle's centre, size and outline length, and the field."""
+    field = perception.field_size_mm or NO_FIELD_MM
+    rows = [(o.x_mm, o.y_mm, o.radius_mm, float(len(o.contour_mm))) for o in perception.obstacles]
+    return np.array([(field[0], field[1], 0.0, 0.0)] + rows, float)
 
 
-def _grid(perception: Perception, field_size_mm) -> Grid:
+def _grid(perception: Perception) -> Grid:
     polygons, circles = [], []
     for o in perception.obstacles:
         if len(o.contour_mm) >= 3:
             polygons.append(np.asarray(o.contour_mm, float))
         else:
             circles.append((o.x_mm, o.y_mm, o.radius_mm))
-    return rasterise(field_size_mm, CELL_MM, polygons, circles)
+    return rasterise(perception.field_size_mm or NO_FIELD_MM, CELL_MM, polygons, circles, supersample=2)
 
 
-def _needs_replan(memory: HybridMemory, perception: Perception, signature: np.ndarray, now_s: float) -> bool:
-    if memory.path_mm is None or memory.goal != perception.goal_xy_mm:
-        return True
-    if now_s - memory.planned_s >= REPLAN_PERIOD_S:
-        return True
-    if memory.signature is None or memory.signature.shape != signature.shape:
-        return True
-    if len(signature) and np.max(np.hypot(*(signature[:, :2] - memory.signature[:, :2]).T)) > OBSTACLE_SHIFT_MM:
+def _path_is_blocked(memory: HybridMemory, perception: Perception, grid: Grid) -> bool:
+    """Whether the body no longer fits somewhere on the rest of the path (the robot's own
+    cell excepted: it may stand inside the margin)."""
+    path = memory.path_mm
+    xy = np.asarray(perception.robot_xy_mm)
+    i = int(np.argmin(np.hypot(*(path - xy).T)))
+    rest = path[i + 1:]
+    # The last stretch, from the last free cell into the goal disc, may pass where the body does not fit.
+    reach_mm = perception.goal_radius_mm + perception.robot_radius_mm + 2.0 * CELL_MM
+    rest = rest[np.hypot(*(rest - perception.goal_xy_mm).T) > reach_mm]
+    if not len(rest):
+        return False
+    rows = ((rest[:, 1] + grid.field_size_mm[1] / 2) // grid.cell_mm).astype(int).clip(0, grid.shape[0] - 1)
+    cols = ((rest[:, 0] + grid.field_size_mm[0] / 2) // grid.cell_mm).astype(int).clip(0, grid.shape[1] - 1)
+    return not bool(memory.body_free[rows, cols].all())
+
+
+def _needs_replan(memory: HybridMemory, perception: Perception, grid: Grid, now_s: float) -> bool:
+    """Replan for a new goal, a blocked path, a robot off its path, or every REPLAN_PERIOD_S.
+
+    Not on every change of what vision sees: its outlines jitter by a few mm from frame
+    to frame, and A* on every frame cost more than everything else the runner does.
+    """
+    goal_moved = memory.goal is None or math.dist(memory.goal, perception.goal_xy_mm) > GOAL_SHIFT_MM
+    if memory.path_mm is None:
+        return goal_moved or now_s - memory.planned_s >= NO_PATH_RETRY_S
+    if goal_moved or now_s - memory.planned_s >= REPLAN_PERIOD_S:
         return True
     xy = np.asarray(perception.robot_xy_mm)
-    return float(np.min(np.hypot(*(memory.path_mm - xy).T))) > STRAY_MM
+    if float(np.min(np.hypot(*(memory.path_mm - xy).T))) > STRAY_MM:
+        return True
+    return _path_is_blocked(memory, perception, grid)
 
 
-def _plan(memory: HybridMemory, perception: Perception, signature: np.ndarray, now_s: float) -> None:
-    field_size = perception.field_size_mm or NO_FIELD_MM
-    grid = memory.grid if (memory.grid is not None and memory.signature is not None
-                           and memory.signature.shape == signature.shape
-                           and np.allclose(memory.signature, signature, atol=OBSTACLE_SHIFT_MM)) \
-        else _grid(perception, field_size)
+def _plan(memory: HybridMemory, perception: Perception, grid: Grid, now_s: float) -> None:
     radius = perception.robot_radius_mm
     free = grid.free(radius + PLAN_MARGIN_MM)
     # Away from walls costs less; 0 from PREFER_CLEAR_MM beyond the blocked zone.
     penalty = CLEAR_PENALTY * np.clip(1.0 - (grid.clearance_mm - radius - PLAN_MARGIN_MM) / PREFER_CLEAR_MM, 0.0, 1.0)
-    if memory.path_mm is not None and memory.goal == perception.goal_xy_mm:
+    if memory.path_mm is not None and math.dist(memory.goal, perception.goal_xy_mm) <= GOAL_SHIFT_MM:
         for x, y in memory.path_mm:
             penalty[grid.cell_of(x, y)] -= PATH_HYSTERESIS
     reach_cells = int((perception.goal_radius_mm + radius) // CELL_MM)
     start = nearest_free(free, grid.cell_of(*perception.robot_xy_mm), 8)
     goal = nearest_free(free, grid.cell_of(*perception.goal_xy_mm), max(3, reach_cells))
     path = None if start is None or goal is None else astar(free, start, goal, np.maximum(penalty, -0.5))
-    memory.grid, memory.signature, memory.goal, memory.planned_s = grid, signature, perception.goal_xy_mm, now_s
-    memory.body_free = grid.free(radius)
+    memory.goal, memory.planned_s = perception.goal_xy_mm, now_s
     memory.plans += 1
     if path is None:
         memory.path_mm = None
@@ -157,9 +177,15 @@ def hybrid(perception: Perception, params: ControllerParams, state: NavigatorSta
     if r_goal < params.goal_tolerance_mm:
         return stop(trace)
 
-    signature = _signature(perception)
-    if _needs_replan(memory, perception, signature, now_s):
-        _plan(memory, perception, signature, now_s)
+    seen = _fingerprint(perception)
+    if memory.grid is None or memory.seen is None or memory.seen.shape != seen.shape \
+            or float(np.max(np.abs(memory.seen - seen))) > SAME_OBSTACLES_MM:
+        # A few ms: the seen obstacles rasterised again whenever they changed; A* only when needed.
+        grid = _grid(perception)
+        memory.grid, memory.seen, memory.body_free = grid, seen, grid.free(perception.robot_radius_mm)
+    grid = memory.grid
+    if _needs_replan(memory, perception, grid, now_s):
+        _plan(memory, perception, grid, now_s)
     if memory.path_mm is None:   # no way on the grid as seen: the thesis's controller, until one appears
         return decide_variant(perception, params, state, now_s, FALLBACK)
     (cx, cy), remaining = _carrot(memory, perception)
