@@ -5,13 +5,20 @@ avoidance", IEEE Robotics & Automation Magazine 4(1), 1997.
 
 Search space (section 3): circular arcs (v, omega), restricted to
 - the dynamic window V_d = [v_a - a_v dt, v_a + a_v dt] x [w_a - a_w dt, w_a + a_w dt]
-  (eq. 15), the velocities reachable within one control period dt from the current ones;
-- admissible velocities V_a (eq. 14): v <= sqrt(2 dist(v, w) a_v), w likewise, where
-  dist is the distance along the arc before the body touches an outline point, from
-  our own check along the simulated arc (sampled every SIM_STEP_S over SIM_HORIZON_S).
+  (eq. 15), the velocities reachable within one control period dt from the current ones
+  (the ones it commanded: the firmware's PI loop follows them within a frame);
+- admissible velocities V_a (eq. 14): v <= sqrt(2 dist(v, w) a_v), where dist(v, w) is the
+  distance along the arc before the body touches an outline point, from our own check
+  along the simulated arc (sampled every SIM_STEP_S over SIM_HORIZON_S). An arc that
+  would touch later is admissible as long as the robot can still brake before it: that
+  is what lets DWA drive close past obstacles. An arc only counts as touching where the
+  gap shrinks below zero, so a robot already within SAFETY_MM can still turn away.
 Objective (eq. 16): G = sigma(ALPHA heading + BETA dist + GAMMA velocity), each term
-normalised to [0, 1] over the window. When no sample is admissible the robot stops
-(PythonRobotics' dwa drives on with the best collision-bound sample).
+normalised to [0, 1] over the admissible samples: heading is 180 deg minus the angle
+between the robot's heading and the goal at the arc's pose after HEADING_AT_S, dist the
+free distance along the arc (capped at DIST_CAP_MM), velocity v. Pure DWA is local:
+a goal straight behind a wall is a local minimum (Fox et al., section 6), which is what
+this baseline shows on the U-traps.
 """
 from __future__ import annotations
 
@@ -32,8 +39,10 @@ V_SAMPLES, W_SAMPLES = 7, 15
 SIM_HORIZON_S = 2.0          # arcs are simulated this far ahead ...
 SIM_STEP_S = 0.1             # ... at this step
 CHECK_RANGE_MM = 600.0       # outline points beyond this from the centre cannot be reached in the horizon
-SAFETY_MM = 8.0              # the body plus this counts as touching
-DIST_CAP_MM = 400.0          # the dist term saturates here
+SAFETY_MM = 15.0             # the body plus this counts as touching
+LATENCY_S = 0.25             # vision's delay plus a frame plus the radio: how long v goes on before a stop acts
+DIST_CAP_MM = 400.0          # the dist term saturates here (and an arc free over the horizon counts this free)
+HEADING_AT_S = 1.0           # the heading term is read at the arc's pose this far ahead
 ALPHA, BETA, GAMMA = 0.8, 0.2, 0.3   # heading, clearance, velocity weights (eq. 16)
 
 
@@ -74,30 +83,29 @@ def dwa(perception: Perception, params: ControllerParams, state: NavigatorState,
                  y0 - (V / Wsafe)[:, None] * (np.cos(th) - math.cos(th0)))
     seen = perception.sense_points(CHECK_RANGE_MM, math.pi)
     body = perception.robot_radius_mm + SAFETY_MM
+    steps = len(t)
     if len(seen.x_mm):
-        px, py = seen.x_mm[::2], seen.y_mm[::2]
+        px, py = seen.x_mm[::2], seen.y_mm[::2]   # every other outline point: 20 mm apart at most
+        gap_now = float(np.min(np.hypot(px - x0, py - y0))) - body
         gap = np.min(np.hypot(x[..., None] - px, y[..., None] - py), axis=2) - body   # (K, S)
-        hit = gap < 0.0
-        first_hit = np.where(hit.any(axis=1), np.argmax(hit, axis=1), len(t))
-        dist = np.where(first_hit < len(t), V * t[np.minimum(first_hit, len(t) - 1)] - V * SIM_STEP_S, np.inf)
-        dist = np.maximum(dist, 0.0)
-        clearance = np.min(gap, axis=1)
+        hit = (gap < 0.0) & (gap < gap_now - 1.0)
+        first_hit = np.where(hit.any(axis=1), np.argmax(hit, axis=1), steps)
+        # Free distance along the arc: up to the last sample before the touch.
+        dist = np.where(first_hit < steps, np.abs(V) * t[0] * first_hit, DIST_CAP_MM)
     else:
-        dist = np.full(len(V), np.inf)
-        clearance = np.full(len(V), np.inf)
-    # Admissible (eq. 14): the robot can still stop before the point it would hit.
-    admissible = V <= np.sqrt(2.0 * np.minimum(dist, 1e9) * ACCEL_MM_S2)
-    admissible &= clearance > -SAFETY_MM if len(seen.x_mm) else admissible
-    # A sample that turns on the spot is safe unless the body already overlaps.
+        dist = np.full(len(V), DIST_CAP_MM)
+    # Admissible (eq. 14): the robot can still brake to a stop before the point it would touch.
+    # The pose is a frame old and the command takes a frame to act: the robot drives on at v meanwhile.
+    admissible = V <= np.sqrt(2.0 * np.maximum(dist - V * LATENCY_S, 0.0) * ACCEL_MM_S2) + 1e-9
     if not admissible.any():
         memory.update(v=0.0, w=0.0)
         trace.update(v_mm_s=0.0)
         return stop(trace)
     gx, gy = perception.goal_xy_mm
-    end_heading = np.arctan2(gy - y[:, -1], gx - x[:, -1])
-    heading_term = 1.0 - np.abs(wrap_angle_array(end_heading - th[:, -1])) / math.pi
-    dist_term = np.minimum(np.where(np.isfinite(dist), dist, DIST_CAP_MM), DIST_CAP_MM)
-    dist_term = np.minimum(dist_term, np.maximum(clearance, 0.0) * 4.0)
+    k_heading = max(0, min(steps - 1, int(round(HEADING_AT_S / SIM_STEP_S)) - 1))
+    hx, hy, hth = x[:, k_heading], y[:, k_heading], th[:, k_heading]
+    heading_term = 1.0 - np.abs(wrap_angle_array(np.arctan2(gy - hy, gx - hx) - hth)) / math.pi
+    dist_term = np.minimum(dist, DIST_CAP_MM)
     G = (ALPHA * _normalised(heading_term, admissible) + BETA * _normalised(dist_term, admissible)
          + GAMMA * _normalised(V, admissible))
     G[~admissible] = -np.inf
@@ -106,7 +114,7 @@ def dwa(perception: Perception, params: ControllerParams, state: NavigatorState,
     memory.update(v=v, w=w)
     vl, vr = v - w * params.wheel_base_mm / 2, v + w * params.wheel_base_mm / 2
     trace.update(v_mm_s=v, vl_mm_s=vl, vr_mm_s=vr, theta_ref_rad=w / params.turn_gain_per_s,
-                 obs_dist_mm=float(clearance[k]) if math.isfinite(clearance[k]) else math.inf)
+                 obs_dist_mm=float(dist[k]))
     return Decision(vl, vr, "drive", trace)
 
 
