@@ -6,8 +6,9 @@ detected. This navigator detects it the way the scenario judge does (outcomes.py
 much motion, no progress toward the goal) and then follows the obstacle's boundary,
 keeping it on one side, until it stands nearer the goal than where it gave up and
 the way to the goal is clear: the leave rule of Lumelsky and Stepanov's Bug2.
-Boundary following looks all round (the overhead camera sees the whole field); the
-layered controller keeps its half-disc sensor.
+Boundary following looks all round (the overhead camera sees the whole field), at the
+layered controller's speed cap near obstacles (2.5.2); the layered controller keeps its
+half-disc sensor.
 
 It is also the worked example of a plug-in navigator: one function with the
 navigator signature, registered by name, with its memory in ``state.memory``.
@@ -26,9 +27,10 @@ from .controller import Decision, NavigatorState, decide
 from .motion_control import wheel_speeds
 from .params import ControllerParams
 from .perception import Perception
-from .speed_laws import SPEED_LAWS
+from .speed_laws import SPEED_LAWS, proximity_speed_cap
 
 FOLLOW_GAP_MM = 70.0           # keep the robot's edge this far from the wall it follows
+FOLLOW_SLOW_FROM_MM = 45.0     # following slows down from this gap to V_min at the params' slowdown_stop_mm
 FOLLOW_RANGE_MM = 400.0        # wall points farther than this from the centre are not followed
 GAP_GAIN_RAD_PER_MM = 0.01     # heading correction per mm of gap error ...
 GAP_CORRECTION_LIMIT_RAD = math.radians(50)  # ... at most this much
@@ -112,7 +114,12 @@ def escape(perception: Perception, params: ControllerParams, state: NavigatorSta
         return layered
 
     theta_ref, wall_gap = follow_boundary(perception, params, points)
-    v = SPEED_LAWS["distance_cos"](max(gap, params.goal_tolerance_mm), theta_ref, params)
+    # Capped near the wall (2.5.2), below the gap it keeps: in a narrow gap the nearest point
+    # jumps from one side to the other and the steering with it. Not at the gap itself: slower
+    # following all along made the way round a U too slow for the trap judge.
+    cap = proximity_speed_cap(wall_gap, params.replace(slowdown_full_mm=max(FOLLOW_SLOW_FROM_MM,
+                                                                              params.slowdown_stop_mm + 1.0)))
+    v = min(SPEED_LAWS["distance_cos"](max(gap, params.goal_tolerance_mm), theta_ref, params), cap)
     vl, vr = wheel_speeds(v, theta_ref, params)
     trace = dict(layered.trace, variant=f"escape(following) {layered.trace['variant']}",
                  theta_ref_rad=theta_ref, v_mm_s=v, vl_mm_s=vl, vr_mm_s=vr, weight_oa=1.0, weight_gtr=0.0)
