@@ -148,7 +148,7 @@ def test_planner_set_changes_the_commands_and_refuses_bad_changes(demo):
         assert len(bad.stderr.strip().splitlines()) == 1 and "Traceback" not in bad.stderr
     assert launcher.check() == []                  # the planner kept running ...
     answer = control.ask_params(bus, bus.keys.params(), {}, 5.0)
-    assert answer.applied and answer.values["max_speed_mm_s"] == 50 and answer.values["navigator"] == "layered"
+    assert answer.applied and answer.values["max_speed_mm_s"] == 50 and answer.values["navigator"] == "hybrid"
     assert control.ask_params(bus, bus.keys.params(), {"max_speed_mm_s": 130}, 5.0).applied
 
 

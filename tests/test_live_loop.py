@@ -262,7 +262,7 @@ def test_up_reports_a_process_that_exits_unexpectedly(tmp_path, free_port):
     topo = tmp_path / "t.toml"
     text = (REPO / "deploy" / "demo.toml").read_text().replace("tcp/127.0.0.1:7447", f"tcp/127.0.0.1:{free_port()}")
     text = text.replace('scene = "../scenes/demo.toml"', f'scene = "{REPO / "scenes" / "demo.toml"}"')
-    topo.write_text(text.replace('navigator = "layered"', 'navigator = "no_such_navigator"'))
+    topo.write_text(text.replace('navigator = "hybrid"', 'navigator = "no_such_navigator"'))
     up = subprocess.Popen([sys.executable, "-m", "fieldnav", "up", str(topo), "--run-dir", str(tmp_path / "run")],
                           stderr=subprocess.PIPE, text=True)
     lines = []

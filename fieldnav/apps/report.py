@@ -32,7 +32,7 @@ IMAGE_DIR = "images"
 IMAGE_JPEG_QUALITY = 85  # OpenCV JPEG quality, 0-100
 EXPECTATIONS = ("reached", "not_reached", "collided", "trapped")
 # Beyond the thesis (issue #12): teams on one field, and the ball; one row each, with the
-# scene's own variant (``[extra] variant``, default thesis), after the thesis's table.
+# scene's own variant (``[extra] variant``, default hybrid: sim/variants.py), after the thesis's table.
 TEAM_SCENES = ("team2-swap", "team2-corridor", "team4-cross", "team8-circle", "team11-circle", "chase")
 
 

@@ -21,7 +21,8 @@ from pathlib import Path
 from fieldnav.sim.presets import PRESETS, get_preset
 from fieldnav.core.scene import Scene, SceneError
 from fieldnav.core.scene import load_scene
-from fieldnav.sim.experiments import is_reported, reported_scenario_names, resolve_scene, scenario_names, scene_dir
+from fieldnav.sim.experiments import (faithful_variant, is_reported, reported_scenario_names, resolve_scene,
+                                      scenario_names, scene_dir)
 from fieldnav.services.planner.registry import NavigatorError
 from fieldnav.sim.variants import VARIANTS, variant_setup
 
@@ -156,7 +157,7 @@ def main(argv: list[str]) -> int:
         print(table_header(), flush=True)
     stated = matching = 0
     for scene in scenes:
-        variant = args.variant or scene.extra.get("variant", "thesis")
+        variant = args.variant or faithful_variant(scene)
         result = run_one(scene, variant, args.preset, args.seed, args.truth, out, show)
         expect = expectation(scene)
         agrees = expect is not None and matches_thesis(result.outcome, expect)

@@ -105,10 +105,17 @@ def _vision_flags(topology, process, run_dir):
     return flags + (["--config", o["config"]] if "config" in o else [])
 
 
+DEFAULT_NAVIGATOR = "hybrid"   # services/planner/hybrid.py; "layered" is the thesis's controller
+
+
 def _planner_flags(topology, process, run_dir):
     o = process.options
     ids = _planner_robots(topology, process)
-    flags = ["--robots", _ids(ids), "--navigator", o.get("navigator", "layered")]
+    flags = ["--robots", _ids(ids), "--navigator", o.get("navigator", DEFAULT_NAVIGATOR)]
+    if topology.scene is not None:   # the field's edges are walls (services/planner/field_walls.py)
+        from fieldnav.core.scene import load_scene
+        width, height = load_scene(topology.scene).field_size_mm
+        flags += ["--field-mm", f"{width:g},{height:g}"]
     for robot in topology.robots:
         if robot.goal_mm is not None and robot.id in ids:
             flags += ["--goal", f"{robot.id}={robot.goal_mm[0]:g},{robot.goal_mm[1]:g}"]

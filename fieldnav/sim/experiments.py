@@ -15,7 +15,7 @@ import numpy as np
 from fieldnav.sim.lockstep import RunResult, run_scenario
 from fieldnav.sim.presets import get_preset
 from fieldnav.core.scene import Scene, SceneError, load_scene
-from fieldnav.sim.variants import variant_setup
+from fieldnav.sim.variants import DEFAULT_VARIANT, variant_setup
 
 
 def scene_dir() -> Path:
@@ -67,8 +67,9 @@ class ExperimentRun:
 
 
 def faithful_variant(scene: Scene) -> str:
-    """The variant the thesis ran this experiment with (the scene's ``[extra] variant``)."""
-    return str(scene.extra.get("variant", "thesis"))
+    """The variant the thesis ran this experiment with (the scene's ``[extra] variant``);
+    for a scene that is no thesis experiment and names none, the default navigator."""
+    return str(scene.extra.get("variant", DEFAULT_VARIANT))
 
 
 def run_experiment(scene: Scene, variant: str | None = None, *, preset: str = "thesis-lab",

@@ -10,6 +10,10 @@ from __future__ import annotations
 from fieldnav.services.planner.params import ControllerParams, load_params
 from fieldnav.services.planner.registry import NavigatorError, get_navigator, list_navigators
 
+# The variant of a scene that names none (``[extra] variant``): the planner's default navigator.
+# The thesis's experiments each name their own (the faithful variant).
+DEFAULT_VARIANT = "hybrid"
+
 # name -> (navigator, parameter overrides, what it is)
 VARIANTS: dict[str, tuple[str, dict, str]] = {
     "thesis": ("layered", {}, "pies + modified arbitration + goal-distance rule + r·cosθ speed (4.3.6)"),

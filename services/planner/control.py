@@ -98,8 +98,9 @@ def answer_change(settings: PlannerSettings, seq: int, values: dict, wheel_limit
     return new, ParamsAnswer(seq=seq, stamp_ns=now_ns, service=SERVICE, applied=True, values=new.values())
 
 
-def goal_problem(request: GoalRequest, key_robot_id: int, robot_ids: tuple[int, ...]) -> str | None:
-    """Why a goal request is refused, or None when it is taken."""
+def goal_problem(request: GoalRequest, key_robot_id: int, robot_ids: tuple[int, ...],
+                 field_size_mm: tuple[float, float] | None = None) -> str | None:
+    """Why a goal request is refused, or None when it is taken (a goal off the known field is refused)."""
     if request.robot_id != key_robot_id:
         return f"robot_id {request.robot_id} does not match the key"
     if request.robot_id not in robot_ids:
@@ -108,4 +109,12 @@ def goal_problem(request: GoalRequest, key_robot_id: int, robot_ids: tuple[int, 
         value = getattr(request, name)
         if not math.isfinite(value) or abs(value) > GOAL_LIMIT_MM:
             return f"{name} {value:g} is outside ±{GOAL_LIMIT_MM:g} mm"
-    return None
+    return field_goal_problem(field_size_mm, request.x_mm, request.y_mm)
+
+
+def field_goal_problem(field_size_mm: tuple[float, float] | None, x_mm: float, y_mm: float) -> str | None:
+    """Why a goal off the field is refused (the field's edges are walls: field_walls.py), or None."""
+    if field_size_mm is None or (abs(x_mm) <= field_size_mm[0] / 2 and abs(y_mm) <= field_size_mm[1] / 2):
+        return None
+    return (f"goal ({x_mm:g}, {y_mm:g}) mm is off the field "
+            f"({field_size_mm[0]:g} x {field_size_mm[1]:g} mm, centred on the origin)")

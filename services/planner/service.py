@@ -19,7 +19,8 @@ from fieldnav.core.bus import Bus, BusOptions, Latest, add_bus_arguments, resolv
 from fieldnav.core.lifecycle import add_robots_argument, setup_logging, stop_event_on_signals
 from fieldnav.core.control import HaltState, declare_params_queryable
 from fieldnav.core.messages import FieldPoses, GoalRequest, HaltRequest, ParamsChange
-from fieldnav.services.planner.control import PlannerSettings, answer_change, goal_problem, robot_wheel_limit_mm_s
+from fieldnav.services.planner.control import (PlannerSettings, answer_change, field_goal_problem, goal_problem,
+                                               robot_wheel_limit_mm_s)
 from fieldnav.services.planner.params import load_params
 from fieldnav.services.planner.planning import perceive, plan_robot, stop_command
 from fieldnav.services.planner.registry import get_navigator, new_state
@@ -40,13 +41,27 @@ def parse_goal(text: str) -> tuple[int, tuple[float, float]]:
         raise ValueError(f"--goal: expected ID=X_MM,Y_MM, got {text!r}") from None
 
 
+def parse_field_size(text: str) -> tuple[float, float]:
+    """``3000,2000`` -> (3000.0, 2000.0), both positive."""
+    try:
+        width, height = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected W_MM,H_MM, got {text!r}") from None
+    if not (width > 0 and height > 0):
+        raise argparse.ArgumentTypeError(f"both sizes must be positive, got {text!r}")
+    return width, height
+
+
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fieldnav planner", description=__doc__.splitlines()[0])
     add_robots_argument(parser, "robot ids to drive (default: 1)")
-    parser.add_argument("--navigator", default="layered",
-                        help="navigator name, or module:function of a plug-in (default: layered, the thesis's "
-                             "controller with every part from the parameters; hybrid: A* sub-goals followed "
-                             "with the thesis's layers)")
+    parser.add_argument("--navigator", default="hybrid",
+                        help="navigator name, or module:function of a plug-in (default: hybrid, A* sub-goals "
+                             "followed with the thesis's layers; layered: the thesis's controller with every "
+                             "part from the parameters)")
+    parser.add_argument("--field-mm", type=parse_field_size, metavar="W,H",
+                        help="the field's size (mm, centred on the origin): its edges are walls, goals off it "
+                             "are refused (the launcher passes the topology's scene's)")
     parser.add_argument("--params", help="controller parameter file (default: the packaged one)")
     parser.add_argument("--goal", action="append", default=[], metavar="ID=X,Y",
                         help="drive robot ID to this field point (mm) instead of the goal vision sees (repeatable)")
@@ -58,6 +73,9 @@ def main(argv: list[str]) -> int:
         params = load_params(args.params)
         navigator = get_navigator(args.navigator)
         goals = dict(parse_goal(g) for g in args.goal)
+        for rid, (x, y) in goals.items():
+            if (problem := field_goal_problem(args.field_mm, x, y)) is not None:
+                raise ValueError(f"--goal {rid}: {problem}")
     except (FieldError, ValueError, LookupError) as exc:
         log.error("%s", exc)
         return 2
@@ -101,7 +119,7 @@ def main(argv: list[str]) -> int:
                      request.robot_ids or "all", halted or "none")
 
         def on_goal(key: str, request: GoalRequest) -> None:
-            problem = goal_problem(request, bus.keys.robot_id_of(key), robot_ids)
+            problem = goal_problem(request, bus.keys.robot_id_of(key), robot_ids, args.field_mm)
             if problem is not None:
                 bus.drops.drop(key, f"goal refused: {problem}")
                 return
@@ -139,7 +157,8 @@ def main(argv: list[str]) -> int:
                     continue
                 try:
                     command, trace = plan_robot(now.navigator, now.params, states[rid],
-                                                perceive(poses, rid, frame_goals.get(rid)), rid, 0, poses.stamp_ns)
+                                                perceive(poses, rid, frame_goals.get(rid), field_size_mm=args.field_mm),
+                                                rid, 0, poses.stamp_ns)
                 except Exception as exc:   # e.g. a malformed contour, an overflow: stop rather than guess, go on
                     bus.drops.drop(bus.keys.poses(), f"cannot plan robot {rid}: {exc}")
                     command, trace = stop_command(rid, 0, poses.stamp_ns), None
