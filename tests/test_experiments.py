@@ -301,3 +301,9 @@ def test_scenario_cli_refuses_an_unknown_variant_in_one_line(command, capsys):
     assert scenario_main(command + ["--variant", "no_such_variant"]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "no_such_variant" in err and "closest_point_no_rule" in err
+
+
+@pytest.mark.parametrize("name", ["exp09-goal-near-obstacle", "exp12-u-trap", "trap-escape"])
+def test_hybrid_solves_what_the_thesis_s_controller_could_not_through_vision(name):
+    result = run(name, "hybrid", truth=False).result
+    assert result.outcome == "reached" and result.min_clearance_mm > 0

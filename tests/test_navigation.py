@@ -60,3 +60,86 @@ def test_barn_score_arithmetic():
     assert barn_score(True, 10.0, 40.0) == pytest.approx(0.25)
     assert barn_score(True, 10.0, 200.0) == pytest.approx(0.125)  # slower than 8 OT counts as 8 OT
     assert barn_score(True, math.inf, 10.0) == 0.0
+
+
+# --- the navigators on the benchmark's worlds ----------------------------------------------
+
+def _bench(variant: str, truth: bool, per_kind: int, seed: int = 0) -> list[dict]:
+    from fieldnav.apps.bench_nav import run_world
+    return [run_world(world, variant, truth, seed) for world in generate_worlds(per_kind, seed)]
+
+
+@pytest.mark.parametrize("truth, per_kind", [(True, 2), (False, 1)], ids=["truth", "vision"])
+def test_hybrid_reaches_every_reachable_bench_world_inside_the_field_without_touching(truth, per_kind):
+    runs = _bench("hybrid", truth, per_kind)
+    assert {r["kind"] for r in runs} == set(nav_worlds.KINDS)
+    failed = [(r["world"], r["outcome"], r["detail"]) for r in runs if r["reachable"] and r["outcome"] != "reached"]
+    assert failed == []          # the judge counts leaving the field, or touching anything, as a collision
+    assert all(r["min_clearance_mm"] > 0 for r in runs)
+    assert float(np.median([r["path_ratio"] for r in runs])) <= 1.2
+
+
+def test_dwa_neither_stands_still_nor_touches_on_a_goal_near_world():
+    # It stopped dead in front of every obstacle: an arc that would touch within its
+    # 2 s horizon was inadmissible even where the robot could brake in time.
+    run = next(r for r in _bench("dwa", True, 1) if r["kind"] == "goal_near")
+    assert run["outcome"] == "reached" and run["min_clearance_mm"] > 0
+
+
+def _wall_ahead(gap_mm: float, theta_rad: float = 0.0, goal_mm: tuple[float, float] | None = None):
+    """A robot at the origin, a long wall across its way gap_mm from its edge, the goal behind it."""
+    from fieldnav.core.messages import Obstacle
+    from fieldnav.services.planner.perception import Perception
+    x = ROBOT_RADIUS_MM + gap_mm
+    wall = [(x, -600.0), (x + 80.0, -600.0), (x + 80.0, 600.0), (x, 600.0)]
+    return Perception(robot_xy_mm=(0.0, 0.0), robot_theta_rad=theta_rad, goal_xy_mm=goal_mm or (x + 600.0, 0.0),
+                      goal_radius_mm=30.0,
+                      obstacles=[Obstacle(x_mm=x + 40.0, y_mm=0.0, radius_mm=600.0, contour_mm=wall)])
+
+
+def test_dwa_admits_an_arc_that_would_touch_later_while_it_can_still_brake():
+    from fieldnav.services.planner.dwa import dwa
+    from fieldnav.services.planner.params import load_params
+    from fieldnav.services.planner.registry import new_state
+    # At full speed toward a wall 150 mm away: every arc of the window reaches it within the
+    # 2 s horizon, yet braking takes 21 mm (eq. 14). It used to stop dead here.
+    state = new_state()
+    state.memory["dwa"] = {"v": 130.0, "w": 0.0}
+    decision = dwa(_wall_ahead(150.0, goal_mm=(300.0, 900.0)), load_params(), state, 0.0)
+    assert decision.ctrl == "drive" and decision.vl_mm_s + decision.vr_mm_s > 2 * 80.0
+    # Inside the safety margin it may still turn away along the wall, toward the goal on its left.
+    close = dwa(_wall_ahead(5.0, goal_mm=(-100.0, 800.0)), load_params(), new_state(), 0.0)
+    assert close.ctrl == "drive" and close.vr_mm_s > close.vl_mm_s
+
+
+def test_escape_follows_a_wall_slowly_when_it_is_near():
+    from fieldnav.services.planner import escape as esc
+    from fieldnav.services.planner.params import load_params
+    from fieldnav.services.planner.registry import new_state
+    params = load_params()
+    for gap_mm, limit in ((15.0, 0.3), (esc.FOLLOW_GAP_MM, 1.0)):
+        state = new_state()
+        state.memory["escape"] = esc.EscapeMemory(following=True, gap_at_start_mm=0.0)   # never leaves
+        decision = esc.escape(_wall_ahead(gap_mm, theta_rad=math.pi / 2), params, state, 0.0)
+        v = decision.trace["v_mm_s"]
+        assert "following" in decision.trace["variant"] and v <= limit * params.max_speed_mm_s + 1e-6, (gap_mm, v)
+
+
+def test_the_live_planner_knows_the_field_from_the_topology_and_refuses_goals_off_it():
+    from pathlib import Path
+
+    from fieldnav.core.messages import GoalRequest
+    from fieldnav.core.processes import command_line
+    from fieldnav.core.topology import load_topology
+    from fieldnav.services.planner.control import goal_problem
+
+    repo = Path(__file__).resolve().parents[1]
+    topology = load_topology(repo / "deploy" / "demo.toml")
+    planner = next(p for p in topology.processes if p.service == "planner")
+    argv = command_line(topology, planner, Path("/tmp/run"))
+    assert argv[argv.index("--field-mm") + 1] == "1920,1440" and argv[argv.index("--navigator") + 1] == "hybrid"
+    inside = GoalRequest(seq=1, stamp_ns=1, robot_id=1, x_mm=900.0, y_mm=-700.0)
+    outside = GoalRequest(seq=1, stamp_ns=1, robot_id=1, x_mm=1000.0, y_mm=0.0)
+    assert goal_problem(inside, 1, (1,), (1920.0, 1440.0)) is None
+    assert "off the field" in goal_problem(outside, 1, (1,), (1920.0, 1440.0))
+    assert goal_problem(outside, 1, (1,)) is None      # no field known: anything within the limits
