@@ -38,7 +38,6 @@ CONTROL_PERIOD_S = 0.1       # dt: one camera frame at 10 fps
 V_SAMPLES, W_SAMPLES = 7, 15
 SIM_HORIZON_S = 2.0          # arcs are simulated this far ahead ...
 SIM_STEP_S = 0.1             # ... at this step
-CHECK_RANGE_MM = 600.0       # outline points beyond this from the centre cannot be reached in the horizon
 SAFETY_MM = 15.0             # the body plus this counts as touching
 LATENCY_S = 0.25             # vision's delay plus a frame plus the radio: how long v goes on before a stop acts
 DIST_CAP_MM = 400.0          # the dist term saturates here (and an arc free over the horizon counts this free)
@@ -81,11 +80,12 @@ def dwa(perception: Perception, params: ControllerParams, state: NavigatorState,
                  x0 + (V / Wsafe)[:, None] * (np.sin(th) - math.sin(th0)))
     y = np.where(small[:, None], y0 + V[:, None] * t * math.sin(th0),
                  y0 - (V / Wsafe)[:, None] * (np.cos(th) - math.cos(th0)))
-    seen = perception.sense_points(CHECK_RANGE_MM, math.pi)
     body = perception.robot_radius_mm + SAFETY_MM
+    # Outline points beyond the farthest any arc reaches in the horizon cannot be touched.
+    seen = perception.sense_points(float(np.max(np.abs(V), initial=0.0)) * SIM_HORIZON_S + body + 20.0, math.pi)
     steps = len(t)
     if len(seen.x_mm):
-        px, py = seen.x_mm[::2], seen.y_mm[::2]   # every other outline point: 20 mm apart at most
+        px, py = seen.x_mm[::3], seen.y_mm[::3]   # every third outline point: 30 mm apart, 1 mm of sagitta on the body
         gap_now = float(np.min(np.hypot(px - x0, py - y0))) - body
         gap = np.min(np.hypot(x[..., None] - px, y[..., None] - py), axis=2) - body   # (K, S)
         hit = (gap < 0.0) & (gap < gap_now - 1.0)
