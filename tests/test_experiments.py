@@ -307,3 +307,14 @@ def test_scenario_cli_refuses_an_unknown_variant_in_one_line(command, capsys):
 def test_hybrid_solves_what_the_thesis_s_controller_could_not_through_vision(name):
     result = run(name, "hybrid", truth=False).result
     assert result.outcome == "reached" and result.min_clearance_mm > 0
+
+
+def test_report_s_bench_nav_section_has_the_table_and_a_picture_of_every_failure(tmp_path):
+    from fieldnav.apps.report import nav_section
+    (tmp_path / "images").mkdir()
+    lines = nav_section(tmp_path, tmp_path / "images", "thesis-lab", True, per_kind=1, variants=["closest_point"])
+    text = "\n".join(lines)
+    assert "closest_point  all        truth    2/4   50%" in text     # the U-trap and the passage fail
+    pictures = [line for line in lines if line.startswith("![closest_point ")]
+    assert [p.split("]")[0] for p in pictures] == ["![closest_point u_trap-0", "![closest_point passage-0"]
+    assert all((tmp_path / line.split("(")[1].rstrip(")")).stat().st_size > 10_000 for line in pictures)

@@ -19,8 +19,9 @@ import time
 DEFAULT_VARIANTS = ("thesis", "closest_point", "escape", "vfh", "dwa", "hybrid")
 
 
-def run_world(world, variant: str, truth: bool, seed: int, preset_name: str = "thesis-lab") -> dict:
-    """One run of one world: its outcome and its figures."""
+def run_world(world, variant: str, truth: bool, seed: int, preset_name: str = "thesis-lab",
+              record_dir=None) -> dict:
+    """One run of one world: its outcome and its figures (``record_dir``: its run folder, no movie)."""
     from fieldnav.sim.lockstep import run_scenario
     from fieldnav.sim.nav_worlds import barn_score
     from fieldnav.sim.presets import get_preset
@@ -29,7 +30,7 @@ def run_world(world, variant: str, truth: bool, seed: int, preset_name: str = "t
     preset = get_preset(preset_name)
     navigator, params = variant_setup(variant)
     result = run_scenario(world.scene, navigator=navigator, params=params, preset=preset, seed=seed,
-                          truth=truth, variant_label=variant, movie=False)
+                          truth=truth, variant_label=variant, record_dir=record_dir, movie=False)
     top_speed = min(params.max_speed_mm_s, preset.top_speed_mm_s)
     optimal_s = world.optimal_mm / top_speed
     success = result.outcome == "reached"

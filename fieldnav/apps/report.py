@@ -6,6 +6,8 @@ reports for that experiment.  The last column says whether the scenario's faithf
 variant (the one the thesis ran, ``[extra] variant``) came out as the thesis says, and
 if not, why (``[extra] differs_why``, written where the difference is understood).
 Under the table, one motion-history image per scenario: the faithful variant's path.
+After it, beyond the thesis: the team scenes, and ``fieldnav bench nav``'s table with the
+motion history of every world a navigator failed.
 
 A scene states the thesis's result in machine-readable form as ``[extra] expect``:
 ``reached``, ``not_reached``, ``collided`` or ``trapped``.
@@ -33,6 +35,7 @@ IMAGE_JPEG_QUALITY = 85  # OpenCV JPEG quality, 0-100
 EXPECTATIONS = ("reached", "not_reached", "collided", "trapped")
 # Beyond the thesis (issue #12): teams on one field, and the ball; one row each, with the
 # scene's own variant (``[extra] variant``, default hybrid: sim/variants.py), after the thesis's table.
+NAV_WORLDS_PER_KIND = 1   # the report's `bench nav` worlds of each kind (the full table is in docs/navigation.md)
 TEAM_SCENES = ("team2-swap", "team2-corridor", "team4-cross", "team8-circle", "team11-circle", "chase")
 
 
@@ -128,9 +131,47 @@ def write_report(out_dir: Path, preset: str = "thesis-lab", truth: bool = False,
                   f"`{result.variant}`: {result.outcome}.", "", f"![{name}]({image.as_posix()})", ""]
     if scenarios is None:
         lines += team_section(preset, truth)
+        lines += nav_section(out_dir, images, preset, truth)
     report = out_dir / REPORT_MD
     report.write_text("\n".join(lines), encoding="utf-8")
     return report
+
+
+def nav_section(out_dir: Path, images: Path, preset: str, truth: bool, per_kind: int = NAV_WORLDS_PER_KIND,
+                variants=None) -> list[str]:
+    """``fieldnav bench nav`` on a few worlds of each kind, and the motion history of every failure."""
+    from fieldnav.apps.bench_nav import DEFAULT_VARIANTS, format_table, run_world, table
+    from fieldnav.sim.nav_worlds import KINDS, generate_worlds
+
+    variants = list(variants or DEFAULT_VARIANTS)
+    worlds = generate_worlds(per_kind, 0)
+    runs, failures = [], []
+    with tempfile.TemporaryDirectory(prefix="fieldnav-report-nav-") as scratch:
+        for variant in variants:
+            print(f"report: bench nav {variant}", file=sys.stderr, flush=True)
+            for world in worlds:
+                record = Path(scratch) / f"{variant}-{world.scene.name}"
+                run = run_world(world, variant, truth, 0, preset, record_dir=record)
+                runs.append(run)
+                if run["reachable"] and run["outcome"] != "reached":
+                    image = images / f"nav-{variant}-{world.scene.name}.jpg"
+                    history = cv2.imread(str(record / MOTION_HISTORY_PNG))
+                    cv2.imwrite(str(image), history, [cv2.IMWRITE_JPEG_QUALITY, IMAGE_JPEG_QUALITY])
+                    failures.append((run, image.relative_to(out_dir)))
+    mode = "--truth " if truth else ""
+    lines = ["## Beyond the thesis: navigators on generated worlds (issue #13)", "",
+             f"`fieldnav bench nav {mode}--worlds {per_kind}` (seed 0; docs/navigation.md): success of the "
+             "reachable worlds, collisions, trapped, timeouts, median path / optimal and minimum clearance "
+             "of the successful runs, mean BARN score, the runner's median speed-up.", "",
+             "```", format_table(table(runs, variants, KINDS)), "```", "",
+             "### Motion histories of the failures", ""]
+    if not failures:
+        lines += ["None.", ""]
+    for run, image in failures:
+        lines += [f"#### `{run['variant']}` on {run['world']}", "",
+                  f"{run['detail']}: {run['outcome']} after {run['time_s']:.1f} s.", "",
+                  f"![{run['variant']} {run['world']}]({image.as_posix()})", ""]
+    return lines
 
 
 def team_section(preset: str, truth: bool) -> list[str]:
