@@ -2,8 +2,9 @@
 
 The thesis's controller is purely reactive and cannot leave a U (4.3.4, 5.2: "sub-goals
 ... once the situation is detected"). This navigator always plans: A* on the
-occupancy grid of what the robot sees (every obstacle outline vision reports, other
-robots as discs, the field's edges), inflated by the robot's radius (global_plan.py),
+occupancy grid of what the robot sees (every obstacle outline vision reports and the
+field's edges; other robots are left to team avoidance, registry.py), inflated by the
+robot's radius (global_plan.py),
 and drives toward a sub-goal on that path (a carrot LOOKAHEAD_MM ahead, as pure
 pursuit: Coulter 1992) with the thesis's DTG layer (2.4.2, 2.15). The OA layer
 (2.4.1, 2.8) on the closest point still guards the body, but only within a short
@@ -13,9 +14,10 @@ the OA layer off when the goal is nearer than the obstacle, so a goal beside a w
 is reached. Speed: r cos(theta_ref) (2.23) on the distance left along the path,
 capped near obstacles (2.5.2).
 
-Replanned when the obstacles move, the robot strays from the path, the path is
-blocked, or every REPLAN_PERIOD_S; the previous path's cells are made cheaper
-(PATH_HYSTERESIS) so that two near-equal ways round an obstacle do not alternate.
+A* runs when the goal moved, the body no longer fits on the rest of the path (what was
+seen changed), the robot strayed from the path, or every REPLAN_PERIOD_S, not on every
+frame: vision's outlines and goal jitter by a few mm. The previous path's cells are made
+cheaper (PATH_HYSTERESIS) so that two near-equal ways round an obstacle do not alternate.
 """
 from __future__ import annotations
 
