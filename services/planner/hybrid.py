@@ -15,8 +15,8 @@ is reached. Speed: r cos(theta_ref) (2.23) on the distance left along the path,
 capped near obstacles (2.5.2).
 
 A* runs when the goal moved, the body no longer fits on the rest of the path (what was
-seen changed), the robot strayed from the path, or every REPLAN_PERIOD_S, not on every
-frame: vision's outlines and goal jitter by a few mm. The previous path's cells are made
+seen changed), the robot strayed from the path, or every REPLAN_PERIOD_S while what it
+sees changes, not on every frame: vision's outlines and goal jitter by a few mm. The previous path's cells are made
 cheaper (PATH_HYSTERESIS) so that two near-equal ways round an obstacle do not alternate.
 """
 from __future__ import annotations
@@ -43,7 +43,7 @@ PREFER_CLEAR_MM = 120.0       # cells within this of the blocked zone cost more 
 CLEAR_PENALTY = 2.0           # ... up to this many times more, so that the plan keeps to the middle
 PATH_HYSTERESIS = 0.3         # the previous path's cells cost this much less (fraction of a step)
 LOOKAHEAD_MM = 260.0          # the sub-goal this far along the path
-REPLAN_PERIOD_S = 2.0         # replan at least this often (a shorter way round what moved) ...
+REPLAN_PERIOD_S = 2.0         # replan this often while what it sees changes (a shorter way round what moved) ...
 STRAY_MM = 120.0              # ... and when the robot is this far from its path, or the body no longer fits on it
 SAME_OBSTACLES_MM = 0.5       # obstacles that moved less than this keep the grid (static scenes in --truth)
 GOAL_SHIFT_MM = 20.0          # ... and when the goal moved this much (vision's goal jitters by a few mm)
@@ -58,6 +58,8 @@ FALLBACK = Variant("hybrid-reactive", "closest_point", "modified", True, "distan
 class HybridMemory:
     grid: Grid | None = None
     seen: np.ndarray | None = None             # the fingerprint of the obstacles the grid was made from
+    grids: int = 0                             # grids made so far ...
+    planned_on: int = -1                       # ... and the one the path was planned on
     goal: tuple[float, float] | None = None
     path_mm: np.ndarray | None = None          # (K, 2) field points, start to goal
     body_free: np.ndarray | None = None        # cells where the robot's body fits (line of sight to the carrot)
@@ -108,7 +110,7 @@ def _needs_replan(memory: HybridMemory, perception: Perception, grid: Grid, now_
     goal_moved = memory.goal is None or math.dist(memory.goal, perception.goal_xy_mm) > GOAL_SHIFT_MM
     if memory.path_mm is None:
         return goal_moved or now_s - memory.planned_s >= NO_PATH_RETRY_S
-    if goal_moved or now_s - memory.planned_s >= REPLAN_PERIOD_S:
+    if goal_moved or (now_s - memory.planned_s >= REPLAN_PERIOD_S and memory.planned_on != memory.grids):
         return True
     xy = np.asarray(perception.robot_xy_mm)
     if float(np.min(np.hypot(*(memory.path_mm - xy).T))) > STRAY_MM:
@@ -128,7 +130,7 @@ def _plan(memory: HybridMemory, perception: Perception, grid: Grid, now_s: float
     start = nearest_free(free, grid.cell_of(*perception.robot_xy_mm), 8)
     goal = nearest_free(free, grid.cell_of(*perception.goal_xy_mm), max(3, reach_cells))
     path = None if start is None or goal is None else astar(free, start, goal, np.maximum(penalty, -0.5))
-    memory.goal, memory.planned_s = perception.goal_xy_mm, now_s
+    memory.goal, memory.planned_s, memory.planned_on = perception.goal_xy_mm, now_s, memory.grids
     memory.plans += 1
     if path is None:
         memory.path_mm = None
@@ -185,6 +187,7 @@ def hybrid(perception: Perception, params: ControllerParams, state: NavigatorSta
         # A few ms: the seen obstacles rasterised again whenever they changed; A* only when needed.
         grid = _grid(perception)
         memory.grid, memory.seen, memory.body_free = grid, seen, grid.free(perception.robot_radius_mm)
+        memory.grids += 1
     grid = memory.grid
     if _needs_replan(memory, perception, grid, now_s):
         _plan(memory, perception, grid, now_s)
