@@ -143,3 +143,27 @@ def test_the_live_planner_knows_the_field_from_the_topology_and_refuses_goals_of
     assert goal_problem(inside, 1, (1,), (1920.0, 1440.0)) is None
     assert "off the field" in goal_problem(outside, 1, (1,), (1920.0, 1440.0))
     assert goal_problem(outside, 1, (1,)) is None      # no field known: anything within the limits
+
+
+def test_hybrid_replans_after_the_command_and_gives_the_same_commands_either_way():
+    """hybrid's grid and A* work for the next frame is left in state.deferred (the planner
+    service runs it once the command is out); run then or at the next decision, the
+    commands are the same."""
+    from fieldnav.services.planner.hybrid import hybrid
+    from fieldnav.services.planner.params import load_params
+    from fieldnav.services.planner.registry import new_state
+    params = load_params()
+    # The wall creeps 10 mm nearer every frame (as vision's outlines move): a new grid each time.
+    frames = [_wall_ahead(400.0 - 10.0 * k, goal_mm=(700.0, 300.0)) for k in range(12)]
+    after_sending, state = [], new_state()
+    for k, perception in enumerate(frames):
+        decision = hybrid(perception, params, state, k * 0.1)
+        after_sending.append((decision.vl_mm_s, decision.vr_mm_s))
+        assert (len(state.deferred) == 1) == (k > 0)   # the first plan is made before the first decision
+        state.run_deferred()
+    at_next_decision, state = [], new_state()
+    for k, perception in enumerate(frames):
+        decision = hybrid(perception, params, state, k * 0.1)
+        at_next_decision.append((decision.vl_mm_s, decision.vr_mm_s))
+    assert after_sending == at_next_decision
+    assert state.memory["hybrid"].grids > 5

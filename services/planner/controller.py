@@ -39,6 +39,15 @@ class NavigatorState:
     last_decision_s: float | None = None
     # Free-form memory for plug-in navigators (e.g. a sub-goal, hysteresis on a side).
     memory: dict = field(default_factory=dict)
+    # Work that serves the next decision, not this one (hybrid's grid and A* replans): the
+    # planner service runs it after the command is out, so it is off the loop's latency;
+    # otherwise the navigator runs it at the start of its next decision. Either way it
+    # runs between the two decisions on the same inputs, so the commands are the same.
+    deferred: list = field(default_factory=list)
+
+    def run_deferred(self) -> None:
+        while self.deferred:
+            self.deferred.pop(0)()
 
 
 @dataclass(frozen=True)

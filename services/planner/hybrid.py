@@ -167,8 +167,21 @@ def _carrot(memory: HybridMemory, perception: Perception) -> tuple[tuple[float, 
     return (float(path[j][0]), float(path[j][1])), remaining
 
 
+def _refresh(memory: HybridMemory, perception: Perception, now_s: float) -> None:
+    """The grid made again when the seen obstacles changed, and a new plan where one is due."""
+    seen = _fingerprint(perception)
+    if memory.grid is None or memory.seen is None or memory.seen.shape != seen.shape \
+            or float(np.max(np.abs(memory.seen - seen))) > SAME_OBSTACLES_MM:
+        grid = _grid(perception)
+        memory.grid, memory.seen, memory.body_free = grid, seen, grid.free(perception.robot_radius_mm)
+        memory.grids += 1
+    if _needs_replan(memory, perception, memory.grid, now_s):
+        _plan(memory, perception, memory.grid, now_s)
+
+
 def hybrid(perception: Perception, params: ControllerParams, state: NavigatorState, now_s: float) -> Decision:
     """Plan on the seen grid, follow the plan with the thesis's layers (module docstring)."""
+    state.run_deferred()   # the last frame's refresh, if its caller did not run it after sending
     memory: HybridMemory = state.memory.setdefault("hybrid", HybridMemory())
     state.decisions += 1
     state.last_decision_s = now_s
@@ -181,16 +194,12 @@ def hybrid(perception: Perception, params: ControllerParams, state: NavigatorSta
     if r_goal < params.goal_tolerance_mm:
         return stop(trace)
 
-    seen = _fingerprint(perception)
-    if memory.grid is None or memory.seen is None or memory.seen.shape != seen.shape \
-            or float(np.max(np.abs(memory.seen - seen))) > SAME_OBSTACLES_MM:
-        # A few ms: the seen obstacles rasterised again whenever they changed; A* only when needed.
-        grid = _grid(perception)
-        memory.grid, memory.seen, memory.body_free = grid, seen, grid.free(perception.robot_radius_mm)
-        memory.grids += 1
-    grid = memory.grid
-    if _needs_replan(memory, perception, grid, now_s):
-        _plan(memory, perception, grid, now_s)
+    goal_moved = memory.goal is None or math.dist(memory.goal, perception.goal_xy_mm) > GOAL_SHIFT_MM
+    if memory.grid is None or memory.path_mm is None or goal_moved:
+        _refresh(memory, perception, now_s)    # nothing to follow yet: plan before deciding
+    else:
+        # A few ms: grid and plan follow what this frame saw from the next decision on.
+        state.deferred.append(lambda: _refresh(memory, perception, now_s))
     if memory.path_mm is None:   # no way on the grid as seen: the thesis's controller, until one appears
         return decide_variant(perception, params, state, now_s, FALLBACK)
     (cx, cy), remaining = _carrot(memory, perception)

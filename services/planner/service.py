@@ -170,6 +170,11 @@ def main(argv: list[str]) -> int:
                 if trace is not None:
                     trace.seq = command.seq
                     trace_pubs[rid].put(trace)
+            for rid in robot_ids:      # the navigators' work for the next frame, now the commands are out
+                try:
+                    states[rid].run_deferred()
+                except Exception as exc:
+                    bus.drops.drop(bus.keys.poses(), f"cannot prepare robot {rid}'s next decision: {exc}")
             return True
 
         def on_poses(key: str, poses: FieldPoses) -> None:
