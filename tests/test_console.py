@@ -182,10 +182,13 @@ def test_stop_halts_the_robot_and_resume_drives_on(system):
     goal = system.far_goal()
     system.api_goal(*goal)
     assert _wait(system.driving, 10.0), "the robot was not driving before Stop"
-    clicked = time.monotonic()
+    # From the click itself as the page saw it (wall clock, one machine), not from when
+    # Playwright began checking the button was clickable.
+    page.evaluate("document.getElementById('stop-all').addEventListener("
+                  "'click', () => { window.stopClickedAtMs = Date.now(); }, {capture: true})")
     page.get_by_role("button", name="Stop all robots").click()
     assert _wait(system.still, 3.0, 0.002), "the robot never stood still after Stop"
-    stop_s = time.monotonic() - clicked
+    stop_s = time.time() - page.evaluate("window.stopClickedAtMs") / 1e3
     print(f"\nconsole Stop: click -> wheels under {STILL_MM_S:g} mm/s in {stop_s * 1e3:.0f} ms")
     # Halted until Resume: it stays still for 2 s (the planner keeps commanding on every frame).
     held = time.monotonic()
@@ -198,7 +201,7 @@ def test_stop_halts_the_robot_and_resume_drives_on(system):
     assert _wait(lambda: system.distance_to(*goal) < before - 100, 10.0), "Resume did not drive on to the goal"
     assert system.errors == []
     # Last, so that a slow stop on a loaded machine does not leave the robot halted for the tests after.
-    assert stop_s < 1.0
+    assert stop_s < 0.3, f"Stop took {stop_s * 1e3:.0f} ms from the click (the issue: 0.3 s)"
 
 
 def _planner_dialog(page):
