@@ -3,8 +3,9 @@
 Runs the demo topology twice on free ports: once without its console entry, once with
 the console and a page's worth of streaming (a WebSocket client that reads every frame
 and state message, as an open page does). Latency is the radio's own measure on every
-packet it writes: ``sent_ns - stamp_ns`` of ``radio/<link>/tx`` (camera capture to bytes
-on the serial port). The two runs share the machine with whatever else runs on it, so
+command's first transmission: ``sent_ns - stamp_ns`` of ``radio/<link>/tx`` (camera
+capture to bytes on the serial port; the radio's repeats of a command against loss,
+half-way to the next, are not the loop's latency). The two runs share the machine with whatever else runs on it, so
 compare them within one invocation.
 """
 from __future__ import annotations
@@ -53,7 +54,12 @@ def run_once(topology_path: Path, with_console: bool, warmup_s: float, seconds: 
     counts = {"frames": 0, "states": 0}
     measuring = threading.Event()
 
+    sent_before: set[int] = set()   # stamps of the frames whose commands went out already
+
     def on_tx(key: str, tx: RadioTx) -> None:
+        if tx.stamp_ns in sent_before:
+            return
+        sent_before.add(tx.stamp_ns)
         if measuring.is_set() and tx.sent_ns and tx.stamp_ns:
             latencies.append((tx.sent_ns - tx.stamp_ns) / 1e6)
 
@@ -103,7 +109,7 @@ def main(argv: list[str]) -> int:
             print(json.dumps(row))
         else:
             print(f"capture->serial, console {row['console']:<9}: median {row['median_ms']} ms, p99 {row['p99_ms']} ms "
-                  f"over {row['packets']} packets" + (f" ({row['frames_streamed']} frames streamed)"
+                  f"over {row["packets"]} commands" + (f" ({row['frames_streamed']} frames streamed)"
                                                       if row["console"] != "none" else ""))
         if row["failures"]:
             print(f"fieldnav bench console: {'; '.join(row['failures'])}", file=sys.stderr)
