@@ -109,7 +109,7 @@ def main(argv: list[str]) -> int:
             print(json.dumps(row))
         else:
             print(f"capture->serial, console {row['console']:<9}: median {row['median_ms']} ms, p99 {row['p99_ms']} ms "
-                  f"over {row["packets"]} commands" + (f" ({row['frames_streamed']} frames streamed)"
+                  f"over {row['packets']} commands" + (f" ({row['frames_streamed']} frames streamed)"
                                                       if row["console"] != "none" else ""))
         if row["failures"]:
             print(f"fieldnav bench console: {'; '.join(row['failures'])}", file=sys.stderr)
