@@ -1,4 +1,5 @@
-"""Plane geometry shared by every floor: angles, polygon areas, circle outlines."""
+"""Plane geometry shared by every floor: angles, polygon areas, circle outlines, the
+image centre an overhead camera puts the field origin at."""
 from __future__ import annotations
 
 import math
@@ -6,6 +7,14 @@ import math
 import numpy as np
 
 MIN_CIRCLE_OUTLINE_POINTS = 12   # even a tiny circle keeps a recognisable outline
+
+
+def image_centre_px(width_px: int, height_px: int) -> tuple[float, float]:
+    """The geometric centre of a width × height image with pixel centres on integers
+    (as OpenCV's moments count them): pixel (u, v) covers u - ½ … u + ½, so the image
+    spans -½ … W - ½ and its centre is ((W - 1)/2, (H - 1)/2). The uncalibrated
+    overhead camera looks down at the field origin there (DESIGN.md §2)."""
+    return (width_px - 1) / 2.0, (height_px - 1) / 2.0
 
 
 def wrap_angle(angle_rad: float) -> float:

@@ -1,8 +1,8 @@
 """Where a field point lands in the overhead image, for drawing on frames.
 
 With the uncalibrated orthographic camera (DESIGN.md §2) the field centre is the
-image centre: x_mm = (u - W/2) * mm_per_px, y_mm = (H/2 - v) * mm_per_px, with
-(u, v) pixel centres as in OpenCV moments. Field y points up, image v points down,
+image's geometric centre: x_mm = (u - (W-1)/2) * mm_per_px, y_mm = ((H-1)/2 - v) * mm_per_px,
+with (u, v) pixel centres on integers as in OpenCV moments (``image_centre_px``). Field y points up, image v points down,
 so angles flip sign on the way into the image.
 
 OpenCV draws with integer coordinates; passing them multiplied by 2**DRAW_SHIFT
@@ -15,6 +15,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from fieldnav.core.geometry import image_centre_px
 
 DRAW_SHIFT = 4  # fractional bits of OpenCV drawing coordinates (1/16 pixel)
 _DRAW_SCALE = 1 << DRAW_SHIFT
@@ -40,14 +42,14 @@ class FieldToImage:
             raise ValueError(f"mm_per_px must be a positive number, got {self.mm_per_px!r}")
 
     def pixel(self, x_mm: float, y_mm: float) -> tuple[float, float]:
-        return (x_mm / self.mm_per_px + self.width_px / 2.0,
-                self.height_px / 2.0 - y_mm / self.mm_per_px)
+        cu, cv = image_centre_px(self.width_px, self.height_px)
+        return x_mm / self.mm_per_px + cu, cv - y_mm / self.mm_per_px
 
     def pixels(self, xy_mm: np.ndarray) -> np.ndarray:
         """N×2 field points (mm) to N×2 image points (u, v), float."""
         xy = np.asarray(xy_mm, dtype=float).reshape(-1, 2)
-        return np.column_stack((xy[:, 0] / self.mm_per_px + self.width_px / 2.0,
-                                self.height_px / 2.0 - xy[:, 1] / self.mm_per_px))
+        cu, cv = image_centre_px(self.width_px, self.height_px)
+        return np.column_stack((xy[:, 0] / self.mm_per_px + cu, cv - xy[:, 1] / self.mm_per_px))
 
     def length_px(self, length_mm: float) -> float:
         return length_mm / self.mm_per_px

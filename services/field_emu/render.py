@@ -3,8 +3,8 @@
 Thesis 3.3: a light floor, an orange goal, red obstacles and robots whose dark top
 plate carries a green patch behind and a blue patch ahead of the centre. The camera
 is orthographic and looks straight down at the field centre, so
-u = W/2 + x/mm_per_px and v = H/2 - y/mm_per_px (pixel centres at integers, as in
-OpenCV moments).
+u = (W-1)/2 + x/mm_per_px and v = (H-1)/2 - y/mm_per_px (pixel centres at integers, as in
+OpenCV moments: the field origin is the image's geometric centre, ``image_centre_px``).
 
 Camera effects, from ``scene.camera``: a lighting gain map (global brightness, a
 linear gradient left to right, vignetting towards the corners), Gaussian optical
@@ -45,6 +45,7 @@ import cv2
 import numpy as np
 
 from fieldnav._render_kernels import ffi, lib
+from fieldnav.core.geometry import image_centre_px
 from fieldnav.core.scene import ObstacleShape, Scene
 from fieldnav.services.vision.config import MarkerConfig
 
@@ -176,6 +177,7 @@ class Renderer:
         self.seed = int(seed)
         self.width, self.height = cam.width_px, cam.height_px
         self.mm_per_px = cam.mm_per_px
+        self._centre = image_centre_px(self.width, self.height)   # the field origin, pixels
         self._circles: dict[int, np.ndarray] = {}  # vertex count → unit circle
         self._moving = tuple(o for o in scene.obstacles if o.motion is not None)
         static = tuple(o for o in scene.obstacles if o.motion is None)
@@ -211,15 +213,15 @@ class Renderer:
     # --- geometry -------------------------------------------------------------------
 
     def to_pixel(self, x_mm: float, y_mm: float) -> tuple[float, float]:
-        return self.width / 2.0 + x_mm / self.mm_per_px, self.height / 2.0 - y_mm / self.mm_per_px
+        return self._centre[0] + x_mm / self.mm_per_px, self._centre[1] - y_mm / self.mm_per_px
 
     def _hi_points(self, origin_px: tuple[int, int], points_mm: np.ndarray) -> np.ndarray:
         """Field mm → supersampled pixel coordinates (float) in a canvas whose pixel (0, 0)
         is output pixel origin_px. Output pixel u covers supersampled pixels s·u … s·u+s-1,
         whose centre is s·u + (s-1)/2."""
         s = SUPERSAMPLE
-        offset = np.array([s * (self.width / 2.0 - origin_px[0]) + (s - 1) / 2.0,
-                           s * (self.height / 2.0 - origin_px[1]) + (s - 1) / 2.0])
+        offset = np.array([s * (self._centre[0] - origin_px[0]) + (s - 1) / 2.0,
+                           s * (self._centre[1] - origin_px[1]) + (s - 1) / 2.0])
         return offset + points_mm * np.array([s / self.mm_per_px, -s / self.mm_per_px])
 
     def _fill(self, canvas: np.ndarray, points_hi: np.ndarray, bgr) -> None:

@@ -24,6 +24,7 @@ from collections import deque
 import cv2
 import numpy as np
 
+from fieldnav.core.geometry import image_centre_px
 from fieldnav.core.messages import Goal, Obstacle
 from fieldnav.services.vision.config import Geometry
 
@@ -32,7 +33,7 @@ class Orthographic:
     def __init__(self, width: int, height: int, mm_per_px: float):
         self.width, self.height = width, height
         self.mm_per_px = float(mm_per_px)
-        self._centre = np.array([width / 2.0, height / 2.0])
+        self._centre = np.array(image_centre_px(width, height))
         self._flip = np.array([mm_per_px, -mm_per_px])
 
     def to_field(self, uv: np.ndarray) -> np.ndarray:
@@ -44,8 +45,8 @@ class Orthographic:
 
     def point_to_field(self, u: float, v: float) -> tuple[float, float]:
         """One pixel → field mm: to_field's arithmetic on plain floats (no array to build)."""
-        s = self.mm_per_px
-        return (u - self.width / 2.0) * s, (v - self.height / 2.0) * -s
+        s, (cu, cv) = self.mm_per_px, self._centre.tolist()
+        return (u - cu) * s, (v - cv) * -s
 
     def mm_per_px_at(self, u: float, v: float) -> float:
         return self.mm_per_px
