@@ -17,8 +17,9 @@ Per frame, converting to HSV and looking up three channels are six passes over t
 pixels. Since bits(p) depends on p's BGR colour alone, it is computed once for all
 2^24 colours (OpenCV's own HSV conversion, so nothing about it is re-derived) into a
 16 MiB table, and a frame then costs one lookup per pixel (colour_lookup.c), some
-2.5x cheaper on the windows vision measures. Tables are shared by classifiers with
-the same thresholds, and kept on disk (~/.cache/fieldnav, or $XDG_CACHE_HOME) so that
+2.5x cheaper on the windows vision measures. The floor's colour (``floor_model``), when
+known, is folded in too: colours on the floor's colour line belong to no class.
+Tables are shared by classifiers with the same thresholds and floor, and kept on disk (~/.cache/fieldnav, or $XDG_CACHE_HOME) so that
 a new process maps one in instead of building it.
 """
 from __future__ import annotations
@@ -35,6 +36,7 @@ import numpy as np
 
 from fieldnav._vision_kernels import ffi, lib
 from fieldnav.services.vision.config import HUE_MAX, ColourThreshold
+from fieldnav.services.vision.floor_model import FLOOR_DISTANCE_LEVELS, FLOOR_MIN_BRIGHTNESS, FloorBgr, floor_pixels
 
 MAX_CLASSES = 8            # one bit each in an 8-bit image
 TABLES_KEPT = 2            # 16 MiB each: a service's current and previous configuration
@@ -73,16 +75,16 @@ def classify_by_hsv(bgr: np.ndarray, tables: tuple[np.ndarray, np.ndarray, np.nd
 
 
 @functools.lru_cache(maxsize=TABLES_KEPT)
-def colour_table(thresholds: tuple[ColourThreshold, ...]) -> np.ndarray:
+def colour_table(thresholds: tuple[ColourThreshold, ...], floor_bgr: FloorBgr | None = None) -> np.ndarray:
     """Class bits of every BGR colour, indexed by B | G << 8 | R << 16 (table_colours):
     mapped from the disk cache, or built (~60-120 ms) and stored there."""
-    path = table_cache_path(thresholds)
+    path = table_cache_path(thresholds, floor_bgr)
     try:
         if path.stat().st_size == TABLE_BYTES:
             return np.memmap(path, dtype=np.uint8, mode="r", shape=(TABLE_BYTES,))
     except OSError:
         pass   # not there (yet), or not readable: build it
-    table = build_colour_table(thresholds)
+    table = build_colour_table(thresholds, floor_bgr)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         # Written whole beside its place, then renamed: a reader never sees half a table.
@@ -102,10 +104,12 @@ def _prune(folder: Path) -> None:
         old.unlink(missing_ok=True)
 
 
-def table_cache_path(thresholds: tuple[ColourThreshold, ...]) -> Path:
+def table_cache_path(thresholds: tuple[ColourThreshold, ...], floor_bgr: FloorBgr | None = None) -> Path:
     """Where the table for these thresholds is kept: named by what makes it (the
-    thresholds, OpenCV's version, whose HSV conversion it holds, and the format)."""
-    key = hashlib.sha256(repr((TABLE_FORMAT, cv2.__version__, thresholds)).encode()).hexdigest()[:20]
+    thresholds, the floor colour, OpenCV's version, whose HSV conversion it holds,
+    and the format)."""
+    made_of = (TABLE_FORMAT, cv2.__version__, thresholds) + ((floor_bgr, FLOOR_DISTANCE_LEVELS, FLOOR_MIN_BRIGHTNESS) if floor_bgr else ())
+    key = hashlib.sha256(repr(made_of).encode()).hexdigest()[:20]
     cache = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return Path(cache) / "fieldnav" / f"colour-table-{key}.u8"
 
@@ -117,13 +121,15 @@ def table_colours(first: int, count: int) -> np.ndarray:
     return np.arange(first, first + count, dtype="<u4").view(np.uint8).reshape(-1, 4096, 4)
 
 
-def build_colour_table(thresholds: tuple[ColourThreshold, ...]) -> np.ndarray:
+def build_colour_table(thresholds: tuple[ColourThreshold, ...], floor_bgr: FloorBgr | None = None) -> np.ndarray:
     tables = channel_tables(thresholds)
     table = np.empty(TABLE_BYTES, np.uint8)
     # In blocks of TABLE_BLOCK_COLOURS that stay in cache: 4x faster than all at once.
     for first in range(0, TABLE_BYTES, TABLE_BLOCK_COLOURS):
-        bgra = table_colours(first, TABLE_BLOCK_COLOURS)
-        bits = classify_by_hsv(cv2.cvtColor(bgra, cv2.COLOR_BGRA2BGR), tables)
+        bgr = cv2.cvtColor(table_colours(first, TABLE_BLOCK_COLOURS), cv2.COLOR_BGRA2BGR)
+        bits = classify_by_hsv(bgr, tables)
+        if floor_bgr is not None:
+            bits[floor_pixels(bgr, floor_bgr)] = 0
         table[first:first + TABLE_BLOCK_COLOURS] = bits.reshape(-1)
     table.flags.writeable = False
     return table
@@ -136,13 +142,14 @@ def _address(array: np.ndarray, ctype: str):
 class ColourClassifier:
     """BGR image → uint8 image whose bit k is set where colour class k matches."""
 
-    def __init__(self, classes: list[tuple[str, ColourThreshold]]):
+    def __init__(self, classes: list[tuple[str, ColourThreshold]], floor_bgr: FloorBgr | None = None):
         if len(classes) > MAX_CLASSES:
             raise ValueError(f"at most {MAX_CLASSES} colour classes, got {len(classes)}")
         self.names = [name for name, _ in classes]
         self.bit = {name: 1 << k for k, name in enumerate(self.names)}
         self.thresholds = tuple(t for _, t in classes)
-        self._table = colour_table(self.thresholds)
+        self.floor_bgr = floor_bgr   # colours on this floor's colour line are in no class
+        self._table = colour_table(self.thresholds, floor_bgr)
         self._table_ptr = ffi.cast("const uint8_t *", self._table.ctypes.data)
 
     @property

@@ -45,13 +45,19 @@ last frame's finds):
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
 from fieldnav.core.messages import FieldPoses
 from fieldnav.services.vision.colour_classes import ColourClassifier
 from fieldnav.services.vision.config import VisionConfig
-from fieldnav.services.vision.field_mapping import (LearnedScale, goal_in_field, mapping_for, obstacles_in_field,
-                                                    pair_poses)
+from fieldnav.services.vision.field_mapping import goal_in_field, mapping_for, obstacles_in_field, pair_poses
+from fieldnav.services.vision.floor_model import FloorModel
+from fieldnav.services.vision.scale import RobustScale, ScaleEstimate
+from fieldnav.services.vision.stages.blob_checks import checked
+from fieldnav.services.vision.stages.edge_cut import split_cut
+from fieldnav.services.vision.stages.highlights import recentre_patches
 from fieldnav.services.vision.stages.blobs import WINDOW_PAD_PX, Blob, Found, Rect  # noqa: F401 (re-exported)
 from fieldnav.services.vision.stages.candidates import (candidate_rects, coarse_factor, predicted_robot_rects,
                                                         tracked_rects)
@@ -65,6 +71,20 @@ from fieldnav.services.vision.ball import ball_in_field
 STRATEGIES = ("windowed", "full_frame")
 
 
+@dataclass
+class PixelReport:
+    """What a frame showed, in image pixels, whether or not the scale is known; and
+    where the scale came from: "calibration", "given", "patches" (with its estimate)
+    or "none"."""
+
+    robots_px: list[tuple[float, float]] = field(default_factory=list)      # whole robots' centres
+    edge_cut_px: list[tuple[float, float]] = field(default_factory=list)    # robots cut by the image edge
+    goal_px: list[tuple[float, float]] = field(default_factory=list)
+    obstacles_px: list[tuple[float, float]] = field(default_factory=list)
+    scale_source: str = "none"
+    scale: ScaleEstimate | None = None
+
+
 class VisionPipeline:
     """Frame → FieldPoses. Keeps only the tracker, the learned scale and last frame's
     finds between frames."""
@@ -76,7 +96,9 @@ class VisionPipeline:
         self.strategy = strategy
         self.cam = cam
         self.tracker = RobotTracker(list(robot_ids) if robot_ids is not None else [1], config.tracker)
-        self._scale = LearnedScale(config.search.scale_average_frames)
+        self._scale = RobustScale(config.search.scale_average_frames)
+        self._floor = FloorModel()
+        self.report = PixelReport()            # what the last frame showed, in pixels
         self._previous: Found | None = None    # what the last frame found, for its windows
         self._frames_since_full_pass = 0
         self._all_robots_seen = False          # every tracked robot was in the last frame
@@ -86,51 +108,70 @@ class VisionPipeline:
         """Use a new configuration from the next frame on; tracks and learned scale stay."""
         self.config = config
         self.tracker.config = config.tracker
-        self.classifier = ColourClassifier(config.colour_classes())
-        self._min_area = min_areas(config.area, self.classifier.names)
-        self._components = WindowComponents(self.classifier, self._min_area)
+        self._set_classifier()
         self._id_of = {f"id_{p.robot_id}": p.robot_id for p in config.id_patches}
 
     def process(self, image: np.ndarray, stamp_ns: int, seq: int, mm_per_px: float = 0.0,
                 latency_s: float = 0.0) -> FieldPoses:
         """One frame captured at stamp_ns. mm_per_px: the orthographic scale if known
         (ignored when the configuration holds a calibration). latency_s: measured time
-        from capture until now, added to tracker.predict_latency_s for the prediction."""
+        from capture until now, added to tracker.predict_latency_s for the prediction.
+
+        With no scale (none given, no calibration, none measured yet) the result has
+        valid = False, mm_per_px = 0 and no robot, goal or obstacle: there are no
+        millimetres to give. What was seen in pixels is in ``self.report``."""
         if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
             raise ValueError(f"expected an HxWx3 uint8 BGR image, got shape {image.shape} {image.dtype}")
         if image.strides[1:] != (3, 1):
             image = np.ascontiguousarray(image)   # the C kernels read rows of adjacent pixels
+        if self._floor.observe(image):
+            self._set_classifier()
         height, width = image.shape[:2]
         geometry = self.config.geometry
         calibrated = geometry.homography is not None
         given = mm_per_px if mm_per_px > 0 else None
         mapping = mapping_for(geometry, width, height, given or self._scale.value())
         if self.strategy == "full_frame":
-            found, pairs = full_frame_blobs(image, self.config.colour_classes(), self._min_area), None
+            found = full_frame_blobs(image, self.config.colour_classes(), self._min_area, self.classifier.floor_bgr)
         else:
-            found, pairs = self._detect_windowed(image, mapping, stamp_ns)
-        if pairs is None:
-            pairs = self._pairs(found, width, mapping)
+            found, _ = self._detect_windowed(image, mapping, stamp_ns)
+        marker = self.config.marker
+        found = checked(found, mapping, marker, width, height)
+        recentre_patches(image, found, self.classifier, mapping, marker.patch_radius_mm)
+        pairs, cut = split_cut(self._pairs(found, width, mapping), width, height, mapping, marker.patch_radius_mm)
 
         if not calibrated and given is None:
-            self._scale.add([p.spacing_px for p in pairs], self.config.marker.patch_spacing_mm)
+            self._scale.add([p.spacing_px for p in pairs], marker.patch_spacing_mm)
             mapping = mapping_for(geometry, width, height, self._scale.value())
         valid = mapping is not None
-        if mapping is None:  # nothing to measure the scale against yet: values are pixels
-            mapping = mapping_for(geometry, width, height, 1.0)
+        source = "calibration" if calibrated else "given" if given is not None else "patches" if valid else "none"
+        self.report = PixelReport(robots_px=[p.centre for p in pairs], edge_cut_px=[p.centre for p in cut],
+                                  goal_px=[(b.u, b.v) for b in found.of("goal")],
+                                  obstacles_px=[(b.u, b.v) for b in found.of("obstacle")],
+                                  scale_source=source, scale=self._scale.estimate() if source == "patches" else None)
+        if not valid:
+            pairs, found = [], Found()
 
-        marker, tolerance = self.config.marker, self.config.search.spacing_tolerance
-        detections = [Detection(x, y, theta, confidence=confidence(p, mapping if valid else None, marker, tolerance),
+        tolerance = self.config.search.spacing_tolerance
+        detections = [Detection(x, y, theta, confidence=confidence(p, mapping, marker, tolerance),
                                 robot_id=self._id_of.get(p.id_name))
-                      for p, (x, y, theta) in zip(pairs, pair_poses(pairs, mapping))]
+                      for p, (x, y, theta) in zip(pairs, pair_poses(pairs, mapping) if pairs else [])]
         predict_s = self.config.tracker.predict_latency_s + max(0.0, latency_s)
         robots = self.tracker.update(detections, stamp_ns, predict_s)
         self._all_robots_seen = all(not r.missing for r in robots)
-        goal_blobs, ball = ball_in_field(found.of("goal"), mapping if valid else None, self.config.ball_max_radius_mm)
+        if not valid:
+            return FieldPoses(seq=seq, stamp_ns=stamp_ns, cam=self.cam, robots=robots, mm_per_px=0.0, valid=False)
+        goal_blobs, ball = ball_in_field(found.of("goal"), mapping, self.config.ball_max_radius_mm)
         return FieldPoses(seq=seq, stamp_ns=stamp_ns, cam=self.cam, robots=robots, ball=ball,
                           goal=goal_in_field(goal_blobs, mapping),
                           obstacles=obstacles_in_field(found.of("obstacle"), mapping),
-                          mm_per_px=mapping.mm_per_px if valid else 0.0, valid=valid)
+                          mm_per_px=mapping.mm_per_px, valid=True)
+
+    def _set_classifier(self) -> None:
+        """The classifier for the configuration's classes and the floor as now known."""
+        self.classifier = ColourClassifier(self.config.colour_classes(), self._floor.floor_bgr)
+        self._min_area = min_areas(self.config.area, self.classifier.names)
+        self._components = WindowComponents(self.classifier, self._min_area)
 
     def _pairs(self, found: Found, width: int, mapping) -> list[PatchPair]:
         """The frame's robots in pixels (pairing stage), named by their id patches."""

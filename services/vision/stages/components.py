@@ -17,6 +17,7 @@ import numpy as np
 
 from fieldnav.services.vision.colour_classes import MAX_CLASSES, ColourClassifier
 from fieldnav.services.vision.config import AreaThresholds, ColourThreshold
+from fieldnav.services.vision.floor_model import FloorBgr, floor_pixels
 from fieldnav.services.vision.stages.blobs import Blob, Found, Rect
 from fieldnav.services.vision.window_components import ComponentFinder
 
@@ -104,12 +105,17 @@ def find_blobs(mask: np.ndarray, min_area: int, origin: tuple[int, int] = (0, 0)
 
 
 def full_frame_blobs(image: np.ndarray, thresholds: list[tuple[str, ColourThreshold]],
-                     min_area: dict[str, int]) -> Found:
-    """Every class over the whole BGR image: blobs of at least min_area, obstacles outlined."""
+                     min_area: dict[str, int], floor_bgr: FloorBgr | None = None) -> Found:
+    """Every class over the whole BGR image: blobs of at least min_area, obstacles
+    outlined; pixels on the floor's colour line (``floor_model``) in no class."""
     hsv = cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
+    not_floor = None if floor_bgr is None else np.where(floor_pixels(image, floor_bgr), 0, 255).astype(np.uint8)
     found = Found()
     for name, t in thresholds:
-        blobs, labels = find_blobs(colour_mask(hsv, t), min_area[name], with_labels=name == OUTLINED)
+        mask = colour_mask(hsv, t)
+        if not_floor is not None:
+            mask = cv2.bitwise_and(mask, not_floor)
+        blobs, labels = find_blobs(mask, min_area[name], with_labels=name == OUTLINED)
         if labels is not None:
             for b in blobs:
                 b.contour = outline(labels, b, (0, 0))

@@ -1,0 +1,66 @@
+"""Highlights inside a patch: specular spots (saturated, washed-out pixels) bite holes
+into a patch's colour class and pull its centroid away from the spot (issue #15: up
+to 7 mm and 8.5° of heading).
+
+A patch blob is re-measured when it fills less of its bounding ellipse than
+FULL_FILL (a whole disc fills it): its centroid becomes that of every pixel within
+RECENTRE_REACH × the patch radius of it that is of its class or a highlight
+(brightest channel ≥ HIGHLIGHT_MIN_LEVEL and below the class's saturation floor),
+RECENTRE_ROUNDS times. Around a patch lies the robot's dark body, which is neither,
+so the disc holds the patch and its highlights only.
+"""
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from fieldnav.services.vision.colour_classes import ColourClassifier
+from fieldnav.services.vision.stages.blobs import Blob, Found
+
+FULL_FILL = 0.9              # area / (π/4 · bounding box w · h) of a patch that needs no re-measuring
+HIGHLIGHT_MIN_LEVEL = 200    # grey levels, brightest channel
+RECENTRE_REACH = 1.15        # × patch radius
+RECENTRE_ROUNDS = 2
+PATCH_CLASSES = ("rear_patch", "front_patch")
+
+
+def _fill(b: Blob) -> float:
+    w, h = b.rect[2] - b.rect[0], b.rect[3] - b.rect[1]
+    return b.area / (math.pi / 4.0 * w * h)
+
+
+def recentre(image: np.ndarray, b: Blob, classifier: ColourClassifier, name: str, radius_px: float) -> None:
+    """Moves b's centroid to that of its class and highlight pixels near it."""
+    height, width = image.shape[:2]
+    sat_floor = classifier.thresholds[classifier.names.index(name)].sat_min
+    bit = classifier.bit[name]
+    reach = RECENTRE_REACH * radius_px
+    u, v = b.u, b.v
+    for _ in range(RECENTRE_ROUNDS):
+        u0, v0 = max(0, int(math.floor(u - reach))), max(0, int(math.floor(v - reach)))
+        u1, v1 = min(width, int(math.ceil(u + reach)) + 1), min(height, int(math.ceil(v + reach)) + 1)
+        window = np.ascontiguousarray(image[v0:v1, u0:u1])
+        hsv = cv2.cvtColor(window, cv2.COLOR_BGR2HSV)
+        highlight = (hsv[:, :, 2] >= HIGHLIGHT_MIN_LEVEL) & (hsv[:, :, 1] < sat_floor)
+        member = ((classifier.classify(window) & bit) > 0) | highlight
+        vv, uu = np.mgrid[v0:v1, u0:u1]
+        member &= (uu - u) ** 2 + (vv - v) ** 2 <= reach * reach
+        count = int(member.sum())
+        if count == 0:
+            return
+        u, v = float(uu[member].mean()), float(vv[member].mean())
+    b.u, b.v = u, v
+
+
+def recentre_patches(image: np.ndarray, found: Found, classifier: ColourClassifier, mapping,
+                     patch_radius_mm: float) -> None:
+    """Re-measures, in place, every patch blob that a highlight may have bitten."""
+    for name in PATCH_CLASSES:
+        for b in found.of(name):
+            if _fill(b) >= FULL_FILL:
+                continue
+            radius = (patch_radius_mm / mapping.mm_per_px_at(b.u, b.v) if mapping is not None
+                      else max(b.rect[2] - b.rect[0], b.rect[3] - b.rect[1]) / 2.0)
+            recentre(image, b, classifier, name, radius)
