@@ -9,7 +9,8 @@ import pytest
 
 from fieldnav.services.vision.colour_classes import ColourClassifier
 from fieldnav.services.vision.config import AreaThresholds, load_vision_config
-from fieldnav.services.vision.field_mapping import (LearnedScale, Orthographic, goal_in_field, obstacles_in_field,
+from fieldnav.services.vision.scale import RobustScale
+from fieldnav.services.vision.field_mapping import (Orthographic, goal_in_field, obstacles_in_field,
                                                     pair_poses)
 from fieldnav.services.vision.stages.blobs import WINDOW_PAD_PX, Blob, Found
 from fieldnav.services.vision.stages.candidates import (candidate_rects, coarse_factor, predicted_robot_rects,
@@ -75,11 +76,12 @@ def test_tracked_and_predicted_windows():
     previous = Found({"goal": [blob(50, 40)], "obstacle": [blob(10, 10)]})
     assert tracked_rects(previous, 3) == [(42, 32, 59, 49), (2, 2, 19, 19)]
     mapping = Orthographic(640, 480, MM_PER_PX)
-    pair = PatchPair(blob(300, 240), blob(340, 240))                       # centre (320, 240): field (0, 0)
+    pair = PatchPair(blob(300, 240), blob(340, 240))                       # centre (320, 240): field (1.5, -1.5)
     predictions = {1: (0.0, 0.0, 0.0, 50.0), 2: (300.0, -150.0, 0.0, 60.0)}  # 1 is found, 2 is not
     (rect,) = predicted_robot_rects(predictions, [pair], mapping, MARKER.body_radius_mm, 640)
     reach = math.ceil((60.0 + MARKER.body_radius_mm) / MM_PER_PX)
-    assert rect == (420 - reach, 290 - reach, 420 + reach + 1, 290 + reach + 1)   # field (300, -150) is pixel (420, 290)
+    # field (300, -150) is pixel (419.5, 289.5): the origin is the image's centre, (319.5, 239.5)
+    assert rect == (419 - reach, 289 - reach, 419 + reach + 1, 289 + reach + 1)
 
 
 # --- windows ----------------------------------------------------------------------------
@@ -196,7 +198,7 @@ def test_pairing_makes_a_pose_with_the_right_heading():
     (pair,) = pair_patches([rear], [front], 0.08 * 640, mapping, MARKER, 0.3)
     assert pair.rear is rear and pair.front is front
     ((x, y, heading),) = pair_poses([pair], mapping)
-    assert (x, y) == pytest.approx(((400 - 320) * MM_PER_PX, (240 - 200) * MM_PER_PX))
+    assert (x, y) == pytest.approx(((400 - 319.5) * MM_PER_PX, (239.5 - 200) * MM_PER_PX))   # origin: image centre
     assert heading == pytest.approx(theta)
     assert confidence(pair, mapping, MARKER, 0.3) > 0.9
     # Backwards (front patch behind): heading turned round.
@@ -240,17 +242,17 @@ def test_id_patches_name_the_pair_whose_body_they_lie_on():
 # --- field mapping ----------------------------------------------------------------------
 
 def test_field_mapping_of_goal_obstacles_and_the_learned_scale():
-    mapping = Orthographic(640, 480, 2.0)
+    mapping = Orthographic(640, 480, 2.0)     # field origin at pixel (319.5, 239.5)
     assert goal_in_field([], mapping) is None
-    goal = goal_in_field([Blob(50, 10.0, 10.0, (0, 0, 1, 1)), Blob(314, 330.0, 230.0, (0, 0, 1, 1))], mapping)
+    goal = goal_in_field([Blob(50, 10.0, 10.0, (0, 0, 1, 1)), Blob(314, 329.5, 229.5, (0, 0, 1, 1))], mapping)
     assert (goal.x_mm, goal.y_mm) == (20.0, 20.0) and goal.radius_mm == pytest.approx(2.0 * math.sqrt(314 / math.pi))
-    square = Blob(100, 325.0, 245.0, (320, 240, 330, 250),
+    square = Blob(100, 324.5, 244.5, (320, 240, 330, 250),
                   contour=np.array([[320, 240], [320, 249], [329, 249], [329, 240]]))
     (obstacle,) = obstacles_in_field([square], mapping)
     assert (obstacle.x_mm, obstacle.y_mm) == (10.0, -10.0)
-    assert obstacle.contour_mm == [[0.0, 0.0], [0.0, -18.0], [18.0, -18.0], [18.0, 0.0]]
-    scale = LearnedScale(frames=3)
+    assert obstacle.contour_mm == [[1.0, -1.0], [1.0, -19.0], [19.0, -19.0], [19.0, -1.0]]
+    scale = RobustScale(frames=3)
     assert scale.value() is None
     scale.add([40.0, 0.0], 80.0)         # a zero spacing is no estimate
-    scale.add([20.0, 16.0, 32.0], 80.0)  # the oldest falls out: median of 4, 5, 2.5
-    assert scale.value() == 4.0
+    scale.add([20.0, 16.0, 32.0], 80.0)  # median of 2, 4, 5, 2.5
+    assert scale.value() == 3.25

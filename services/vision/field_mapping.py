@@ -11,15 +11,14 @@ Two cameras (DESIGN.md §2):
   homography maps the undistorted pixel to the floor (Hartley & Zisserman,
   "Multiple View Geometry", §4.1: x ~ H·u in homogeneous coordinates).
 
-The pipeline's last stage (after ``stages/``) is here too: ``LearnedScale`` (the
-uncalibrated camera's scale from the robots' patch spacing), and robots (patch
-pairs), goal and obstacles (blobs) from pixels into field millimetres
-(``pair_poses``, ``goal_in_field``, ``obstacles_in_field``).
+The pipeline's last stage (after ``stages/``) is here too: robots (patch pairs),
+goal and obstacles (blobs) from pixels into field millimetres (``pair_poses``,
+``goal_in_field``, ``obstacles_in_field``). The uncalibrated camera's scale, measured
+from the robots' patch spacing, is ``scale.RobustScale``.
 """
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import cv2
 import numpy as np
@@ -103,23 +102,6 @@ def mapping_for(geometry: Geometry, width: int, height: int, mm_per_px: float | 
     if geometry.homography is not None:
         return Projective(width, height, geometry)
     return Orthographic(width, height, mm_per_px) if mm_per_px else None
-
-
-class LearnedScale:
-    """mm per pixel measured from the robots: the nominal patch spacing over each
-    pair's measured one, the median over the last `frames` frames' pairs (thesis 3.3.1)."""
-
-    def __init__(self, frames: int):
-        self._estimates: deque[float] = deque(maxlen=frames)
-
-    def add(self, spacings_px, spacing_mm: float) -> None:
-        self._estimates.extend(spacing_mm / d for d in spacings_px if d > 0)
-
-    def value(self) -> float | None:
-        """None until a pair has been seen."""
-        if not self._estimates:
-            return None
-        return float(np.median(self._estimates))
 
 
 def pair_poses(pairs, mapping) -> list[tuple[float, float, float]]:

@@ -66,11 +66,19 @@ def start_pose(text: str) -> tuple[int, float, float, float]:
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(
         prog="fieldnav vision", description=__doc__.splitlines()[0],
-        epilog="fieldnav vision calibrate ...: calibrate the field geometry and colours "
-               "(fieldnav vision calibrate --help)")
+        epilog="Where the scale and calibration come from, first that applies: a [geometry] homography in "
+               "--config (written by fieldnav vision calibrate ...: geometry and colours, see its --help); "
+               "--scale-mm-per-px; the mm_per_px a camera frame carries (the emulated camera's, or "
+               "fieldnav camera --mm-per-px); else measured from the robots' patch spacing (median over "
+               "recent frames, outliers rejected). Until one is known, field/poses carries valid=false "
+               "and no positions. Pixel (u, v) centres are integers; the field origin is the image "
+               "centre ((W-1)/2, (H-1)/2).")
     parser.add_argument("--cam", default="cam0", help="camera name (key camera/<cam>/frame; default: %(default)s)")
     add_robots_argument(parser, "robot ids to track (default: 1)")
     parser.add_argument("--config", help="vision configuration file (default: the packaged one)")
+    parser.add_argument("--scale-mm-per-px", type=float, default=0.0, metavar="MM",
+                        help="the camera's known scale, mm per pixel (overrides the frames'; "
+                             "0, the default: the frames' own, else measured from the patches)")
     parser.add_argument("--start", action="append", default=[], type=start_pose, metavar="ID=X,Y,THETA_DEG",
                         help="where a robot starts (mm, degrees): its track begins there, so the first "
                              "frame binds the id to the right robot (thesis 3.3.1); repeatable")
@@ -85,6 +93,9 @@ def main(argv: list[str]) -> int:
         config = load_vision_config(args.config)
     except FieldError as exc:
         log.error("%s", exc)
+        return 2
+    if not (args.scale_mm_per_px >= 0 and math.isfinite(args.scale_mm_per_px)):
+        log.error("--scale-mm-per-px: must be a number >= 0, got %g", args.scale_mm_per_px)
         return 2
     robot_ids = args.robots
     unknown = [rid for rid, *_ in args.start if rid not in robot_ids]
@@ -133,7 +144,8 @@ def main(argv: list[str]) -> int:
                     latency_s = (time.time_ns() - frame.stamp_ns) / 1e9 + last_process_s
                 try:
                     result = pipeline.process(image, stamp_ns=frame.stamp_ns, seq=poses.next_seq(),
-                                              mm_per_px=frame.mm_per_px, latency_s=latency_s)
+                                              mm_per_px=args.scale_mm_per_px or frame.mm_per_px,
+                                              latency_s=latency_s)
                 except Exception as exc:  # a bug on one frame: say so downstream, keep watching
                     log.exception("frame %d could not be processed", frame.seq)
                     bus.drops.drop(key, f"vision failed: {exc!r}")

@@ -9,7 +9,10 @@ the services, so CPU time is the time the frame takes on an idle core), the best
 of several passes over the frames, so that other load on a shared machine
 inflates it as little as possible.
 
-Accuracy (``--accuracy``): the table of ``accuracy.py`` on the generated test set.
+Accuracy (``--accuracy``): the table of ``accuracy.py`` on the generated test set,
+then the held-out table (``heldout_accuracy.py``): frames drawn by an independent
+generator (``heldout.py``) under each camera effect alone and all at once, with the
+scale given and from the patches.
 """
 from __future__ import annotations
 
@@ -22,6 +25,7 @@ import cv2
 
 from fieldnav.services.vision.tools import testset
 from fieldnav.services.vision.tools.accuracy import evaluate, format_table
+from fieldnav.services.vision.tools.heldout_accuracy import evaluate_heldout, format_heldout_table
 from fieldnav.services.vision.config import VisionConfig, VisionConfigError, load_vision_config
 from fieldnav.services.vision.pipeline import VisionPipeline
 
@@ -74,10 +78,13 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--accuracy", action="store_true", help="print the accuracy table instead of speed")
     parser.add_argument("--cases", type=int, default=100, help="accuracy: frames per resolution (default 100)")
     parser.add_argument("--seed", type=int, default=0, help="accuracy: test set seed")
+    parser.add_argument("--heldout-seeds", type=int, default=10,
+                        help="accuracy: held-out frames (seeds) per condition and scale source (default 10)")
     parser.add_argument("--config", help="vision TOML overriding fieldnav/data/vision.toml")
     args = parser.parse_args(argv)
-    if args.frames < 1 or args.passes < 1 or args.cases < 1:
-        print("fieldnav bench vision: --frames, --passes and --cases must be >= 1", file=sys.stderr)
+    if args.frames < 1 or args.passes < 1 or args.cases < 1 or args.heldout_seeds < 0:
+        print("fieldnav bench vision: --frames, --passes and --cases must be >= 1, --heldout-seeds >= 0",
+              file=sys.stderr)
         return 2
     try:
         config = load_vision_config(args.config)
@@ -87,11 +94,15 @@ def main(argv: list[str]) -> int:
     cv2.setNumThreads(1)
     if args.accuracy:
         rows = accuracy(config, args.cases, args.seed)
+        heldout = evaluate_heldout(config, args.heldout_seeds, first_seed=args.seed) if args.heldout_seeds else []
         if args.json:
-            for row in rows:
+            for row in rows + heldout:
                 print(json.dumps(row.as_dict()))
         else:
             print(format_table(rows))
+            if heldout:
+                print()
+                print(format_heldout_table(heldout))
         return 0
     rows = speed(config, args.frames, args.passes)
     if args.json:

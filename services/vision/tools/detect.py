@@ -50,9 +50,11 @@ def name_robots(poses, expected: list[int] | None, by_patch: bool) -> tuple[list
     return named, ids[len(named):]
 
 
-def detections_json(poses, expected: list[int] | None = None, by_patch: bool = False) -> dict:
+def detections_json(poses, expected: list[int] | None = None, by_patch: bool = False, report=None) -> dict:
+    """The frame's finds; with no scale known (``scale_known`` false) no millimetres at
+    all, and what was seen only in pixels (``pixels``)."""
     robots, missing = name_robots(poses, expected, by_patch)
-    return {
+    out = {
         "robots": [{"id": r.id, "x_mm": r.x_mm, "y_mm": r.y_mm, "theta_rad": r.theta_rad} for r in robots],
         "missing": missing,
         "goal": None if poses.goal is None else {"x_mm": poses.goal.x_mm, "y_mm": poses.goal.y_mm},
@@ -61,6 +63,13 @@ def detections_json(poses, expected: list[int] | None = None, by_patch: bool = F
         "mm_per_px": poses.mm_per_px,
         "scale_known": poses.valid,
     }
+    if report is not None:
+        out["scale_source"] = report.scale_source
+        if report.scale is not None:
+            out["mm_per_px_sigma"] = report.scale.sigma_mm_per_px
+        out["pixels"] = {"robots": report.robots_px, "edge_cut_robots": report.edge_cut_px,
+                         "goal": report.goal_px, "obstacles": report.obstacles_px}
+    return out
 
 
 def bench(image, config, mm_per_px: float, frames: int) -> dict[str, float]:
@@ -108,8 +117,9 @@ def main(argv: list[str]) -> int:
     by_patch = bool(config.id_patches)
     search_ids = args.robots if by_patch and args.robots else (
         [p.robot_id for p in config.id_patches] if by_patch else list(range(1, 1 + max(MAX_TEAM, len(args.robots or [])))))
-    poses = VisionPipeline(config, robot_ids=search_ids).process(image, stamp_ns=0, seq=0, mm_per_px=args.mm_per_px)
-    print(json.dumps(detections_json(poses, args.robots, by_patch)))
+    pipeline = VisionPipeline(config, robot_ids=search_ids)
+    poses = pipeline.process(image, stamp_ns=0, seq=0, mm_per_px=args.mm_per_px)
+    print(json.dumps(detections_json(poses, args.robots, by_patch, pipeline.report)))
     if args.bench > 0:
         figures = bench(image, config, args.mm_per_px, args.bench)
         print(" ".join(f"{k}={v:.3f}ms/frame" for k, v in figures.items())
