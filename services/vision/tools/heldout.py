@@ -115,7 +115,7 @@ class HeldoutFrame:
     outlines_mm: list[np.ndarray] = field(default_factory=list)
 
 
-class _Canvas:
+class FieldCanvas:
     """A supersampled BGR canvas addressed in field millimetres."""
 
     def __init__(self, width: int, height: int, mm_per_px: float, floor_bgr):
@@ -245,7 +245,7 @@ def heldout_frame(condition: str, seed: int, marker: MarkerConfig, frame: int = 
     cast = effects.cast if effects.cast != "*" else str(camera_rng.choice(["warm", "cool"]))
     light_rng = np.random.default_rng([seed, key, 0])
     half_w, half_h = (width - 1) / 2.0 * s, (height - 1) / 2.0 * s
-    canvas = _Canvas(width, height, s, FLOORS_BGR[floor])
+    canvas = FieldCanvas(width, height, s, FLOORS_BGR[floor])
     placer = _Placer(rng, half_w, half_h)
     n_robots = int(rng.integers(effects.robots[0], effects.robots[1] + 1))
     body = marker.body_radius_mm

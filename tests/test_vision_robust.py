@@ -1,0 +1,169 @@
+"""Vision on images it did not draw itself (issue #15): one test per defect the issue
+found, then the held-out generator's conditions with asserted bounds."""
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from fieldnav.core.geometry import image_centre_px
+from fieldnav.core.scene import parse_scene
+from fieldnav.runfolder.field_to_image import FieldToImage
+from fieldnav.services.field_emu.render import Renderer
+from fieldnav.services.vision.config import load_vision_config
+from fieldnav.services.vision.field_mapping import Orthographic
+from fieldnav.services.vision.pipeline import VisionPipeline
+from fieldnav.services.vision.scale import RobustScale
+from fieldnav.services.vision.tools.detect import detections_json
+from fieldnav.services.vision.tools.heldout import FieldCanvas
+from fieldnav.services.vision.tools.heldout_accuracy import evaluate_condition
+
+CONFIG = load_vision_config()
+MARKER = CONFIG.marker
+S = 3.0                      # mm per pixel of the test images
+W, H = 640, 480
+FLOOR = (150, 150, 150)
+
+
+def to_px(x_mm: float, y_mm: float) -> tuple[float, float]:
+    cu, cv = image_centre_px(W, H)
+    return cu + x_mm / S, cv - y_mm / S
+
+
+def disc(canvas: FieldCanvas, x_mm: float, y_mm: float, r_mm: float, bgr) -> None:
+    canvas.disc(x_mm, y_mm, r_mm, bgr)
+
+
+def robot(canvas: FieldCanvas, x: float, y: float, theta: float) -> None:
+    d = MARKER.patch_offset_mm
+    disc(canvas, x, y, MARKER.body_radius_mm, MARKER.body_bgr)
+    disc(canvas, x - d * math.cos(theta), y - d * math.sin(theta), MARKER.patch_radius_mm, MARKER.rear_patch_bgr)
+    disc(canvas, x + d * math.cos(theta), y + d * math.sin(theta), MARKER.patch_radius_mm, MARKER.front_patch_bgr)
+
+
+def field(floor=FLOOR) -> FieldCanvas:
+    """A supersampled drawing of the field (the held-out generator's, not the emulated camera's)."""
+    return FieldCanvas(W, H, S, floor)
+
+
+def photo(canvas: FieldCanvas) -> np.ndarray:
+    return np.clip(canvas.image() + 0.5, 0, 255).astype(np.uint8)
+
+
+def seen(canvas, mm_per_px=S):
+    image = canvas if isinstance(canvas, np.ndarray) else photo(canvas)
+    pipeline = VisionPipeline(CONFIG, robot_ids=[1, 2, 3])
+    return pipeline.process(image, 0, 0, mm_per_px), pipeline
+
+
+def test_the_field_origin_is_the_image_centre_in_vision_the_camera_and_drawing():
+    assert image_centre_px(W, H) == (319.5, 239.5)
+    assert Orthographic(W, H, S).point_to_field(319.5, 239.5) == (0.0, 0.0)
+    assert FieldToImage(W, H, S).pixel(0.0, 0.0) == (319.5, 239.5)
+    scene = parse_scene({"camera": {"width_px": W, "height_px": H, "mm_per_px": S},
+                         "robot": {"id": 1, "x_mm": 0.0, "y_mm": 0.0}, "goal": {"x_mm": 300.0, "y_mm": 0.0}}, "t")
+    assert Renderer(scene, MARKER).to_pixel(0.0, 0.0) == (319.5, 239.5)
+    # A robot drawn at the origin by a drawing that knows nothing of vision is found there.
+    image = field()
+    robot(image, 0.0, 0.0, 0.3)
+    poses, _ = seen(image)
+    (r,) = [r for r in poses.robots if not r.missing]
+    assert math.hypot(r.x_mm, r.y_mm) < 0.3
+
+
+def test_a_robot_cut_by_the_image_edge_is_flagged_given_no_pose_and_no_scale():
+    image = field()
+    robot(image, 0.0, 0.0, 0.0)
+    right_edge_mm = (W - 1) / 2 * S
+    robot(image, right_edge_mm - 45.0, 100.0, 0.0)     # its front patch partly out of the view
+    poses, pipeline = seen(image)
+    found = [r for r in poses.robots if not r.missing]
+    assert len(found) == 1 and math.hypot(found[0].x_mm, found[0].y_mm) < 0.5
+    assert len(pipeline.report.edge_cut_px) == 1 and pipeline.report.edge_cut_px[0][0] > W - 30
+    # Without a scale, only the whole robot measures it.
+    poses, pipeline = seen(image, mm_per_px=0.0)
+    assert pipeline.report.scale_source == "patches" and pipeline.report.scale.samples == 1
+    assert poses.mm_per_px == pytest.approx(S, rel=0.01)
+
+
+@pytest.mark.parametrize("du,dv,radius", [(5, -4, 3), (-3, 5, 4)])
+def test_a_highlight_on_a_patch_moves_neither_centre_nor_heading(du, dv, radius):
+    canvas = field()
+    robot(canvas, 0.0, 0.0, 0.0)
+    image = photo(canvas)
+    front_u, front_v = to_px(MARKER.patch_offset_mm, 0.0)
+    # A saturated spot on the front patch's rim (px off its centre): measured as the patch
+    # with a bite out of it, the heading was 1.3° and 1.9° off, the centre 1.2 and 1.9 mm.
+    cv2.circle(image, (int(front_u + du), int(front_v + dv)), radius, (255, 255, 255), -1)
+    poses, _ = seen(image)
+    (r,) = [r for r in poses.robots if not r.missing]
+    assert abs(math.degrees(r.theta_rad)) < 0.5
+    assert math.hypot(r.x_mm, r.y_mm) < 0.5
+
+
+def test_a_blob_the_size_of_the_field_is_neither_goal_nor_obstacle():
+    # A red (obstacle-coloured) floor: too saturated for a floor model, so the red class
+    # covers the image — one blob the size of the field.
+    image = field(floor=MARKER.obstacle_bgr)
+    robot(image, 0.0, 0.0, 0.0)
+    poses, _ = seen(image)
+    assert poses.obstacles == [] and poses.goal is None
+    # And an orange one is no goal.
+    image = field(floor=MARKER.goal_bgr)
+    robot(image, 0.0, 0.0, 0.0)
+    poses, _ = seen(image)
+    assert poses.goal is None and poses.obstacles == []
+
+
+def test_a_warm_lit_beige_floor_does_not_leak_into_the_goal_class():
+    image = field(floor=(117, 176, 230))            # beige under warm light: orange-ish, saturation ~125
+    robot(image, -300.0, 0.0, 0.0)
+    disc(image, 400.0, 200.0, 45.0, MARKER.goal_bgr)
+    disc(image, 100.0, -250.0, 80.0, MARKER.obstacle_bgr)
+    poses, _ = seen(image)
+    assert poses.goal is not None and math.hypot(poses.goal.x_mm - 400.0, poses.goal.y_mm - 200.0) < 1.0
+    (o,) = poses.obstacles
+    assert math.hypot(o.x_mm - 100.0, o.y_mm + 250.0) < 1.0
+
+
+def test_without_a_scale_there_are_no_millimetres():
+    image = field()
+    disc(image, 200.0, 100.0, 45.0, MARKER.goal_bgr)
+    disc(image, -200.0, -100.0, 80.0, MARKER.obstacle_bgr)
+    poses, pipeline = seen(image, mm_per_px=0.0)
+    assert not poses.valid and poses.mm_per_px == 0.0
+    assert poses.goal is None and poses.obstacles == [] and all(r.missing for r in poses.robots)
+    report = detections_json(poses, report=pipeline.report)
+    assert report["scale_known"] is False and report["robots"] == [] and report["goal"] is None
+    assert report["scale_source"] == "none"
+    (goal_px,) = report["pixels"]["goal"]
+    assert goal_px == pytest.approx(to_px(200.0, 100.0), abs=0.2)
+
+
+def test_the_robust_scale_rejects_outliers_and_reports_its_uncertainty():
+    scale = RobustScale(frames=10)
+    assert scale.estimate() is None
+    rng = np.random.default_rng(1)
+    spacings = list(80.0 / (3.0 + rng.normal(0, 0.01, 40)))
+    scale.add(spacings + [80.0 / 3.78, 80.0 / 2.2], 80.0)      # two bad pairs
+    e = scale.estimate()
+    assert e.rejected >= 2 and e.samples + e.rejected == 42   # both bad pairs (and a normal tail, maybe)
+    assert e.mm_per_px == pytest.approx(3.0, abs=0.01) and 0 < e.sigma_mm_per_px < 0.005
+
+
+@pytest.mark.parametrize("condition,scale_given,p95_mm,p95_deg", [
+    ("plain", True, 3.0, 2.0),
+    ("warm cast, pinkish floor", True, 3.0, 2.0),
+    ("specular spots", True, 3.0, 2.0),
+    ("robots at the edge", True, 3.0, 2.0),
+    ("JPEG q40", False, 6.0, 2.0),
+    ("all at once", True, 5.0, 3.0),
+])
+def test_held_out_frames_are_found_within_bounds(condition, scale_given, p95_mm, p95_deg):
+    row = evaluate_condition(condition, CONFIG, seeds=3, scale_given=scale_given)
+    assert row.robots > 0 and row.robots_missed == 0 and row.phantom_robots == 0
+    assert row.goals_missed == 0 and row.phantom_goals == 0
+    assert row.p95_position_mm <= p95_mm and row.p95_heading_deg <= p95_deg
+    assert row.frames_without_scale == 0
