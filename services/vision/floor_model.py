@@ -11,8 +11,8 @@ class:
     |c|² − (c·F)² / |F|²  ≤  FLOOR_DISTANCE_LEVELS²      (the squared distance from the line)
     c·F ≥ FLOOR_MIN_BRIGHTNESS · |F|²                    (at least that bright, along the line)
 
-computed in integers, so that the colour table (``colour_classes``) and the
-full-frame baseline exclude exactly the same pixels. Painted marker colours are
+computed by one function for the colour table (``colour_classes``) and the
+full-frame baseline, so that both exclude exactly the same pixels. Painted marker colours are
 saturated and lie far from any floor line a camera sees (> 100 levels for the
 defaults, > 38 even at 40 % light); sensor noise of σ 8 levels leaves a floor pixel
 within 24 levels of its line 99 % of the time (Rayleigh), and the rest are specks
@@ -43,15 +43,17 @@ FloorBgr = tuple[int, int, int]
 
 
 def floor_pixels(bgr: np.ndarray, floor_bgr: FloorBgr) -> np.ndarray:
-    """True where a colour (…×3 uint8 or integer, BGR) lies within FLOOR_DISTANCE_LEVELS
-    of the line from black through floor_bgr."""
-    c = np.asarray(bgr).astype(np.int64)
-    f = np.array(floor_bgr, dtype=np.int64)
-    ff = int(f @ f)
-    dot = c @ f
-    cc = np.einsum("...k,...k->...", c, c)
-    bright_enough = dot >= FLOOR_MIN_BRIGHTNESS * ff
-    return (cc * ff - dot * dot <= FLOOR_DISTANCE_LEVELS ** 2 * ff) & bright_enough
+    """True where a colour (…×3 uint8, BGR) lies within FLOOR_DISTANCE_LEVELS of the
+    line from black through floor_bgr, at least FLOOR_MIN_BRIGHTNESS along it.
+    Element-wise float32 in a fixed order, so that the same colour always gives the
+    same answer (the colour table and the full-frame baseline both call this)."""
+    c = np.asarray(bgr, dtype=np.float32)
+    b, g, r = c[..., 0], c[..., 1], c[..., 2]
+    fb, fg, fr = (np.float32(v) for v in floor_bgr)
+    ff = np.float32(fb * fb + fg * fg + fr * fr)
+    dot = b * fb + g * fg + r * fr
+    distance_sq = b * b + g * g + r * r - dot * dot / ff
+    return (distance_sq <= np.float32(FLOOR_DISTANCE_LEVELS ** 2)) & (dot >= np.float32(FLOOR_MIN_BRIGHTNESS) * ff)
 
 
 class FloorModel:

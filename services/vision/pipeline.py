@@ -55,7 +55,7 @@ from fieldnav.services.vision.config import VisionConfig
 from fieldnav.services.vision.field_mapping import goal_in_field, mapping_for, obstacles_in_field, pair_poses
 from fieldnav.services.vision.floor_model import FloorModel
 from fieldnav.services.vision.scale import RobustScale, ScaleEstimate
-from fieldnav.services.vision.stages.blob_checks import checked
+from fieldnav.services.vision.stages.blob_checks import PATCH_CLASSES, checked
 from fieldnav.services.vision.stages.edge_cut import split_cut
 from fieldnav.services.vision.stages.highlights import recentre_patches
 from fieldnav.services.vision.stages.blobs import WINDOW_PAD_PX, Blob, Found, Rect  # noqa: F401 (re-exported)
@@ -133,12 +133,18 @@ class VisionPipeline:
         mapping = mapping_for(geometry, width, height, given or self._scale.value())
         if self.strategy == "full_frame":
             found = full_frame_blobs(image, self.config.colour_classes(), self._min_area, self.classifier.floor_bgr)
+            pairs = None
         else:
-            found, _ = self._detect_windowed(image, mapping, stamp_ns)
+            found, pairs = self._detect_windowed(image, mapping, stamp_ns)
         marker = self.config.marker
         found = checked(found, mapping, marker, width, height)
-        recentre_patches(image, found, self.classifier, mapping, marker.patch_radius_mm)
-        pairs, cut = split_cut(self._pairs(found, width, mapping), width, height, mapping, marker.patch_radius_mm)
+        recentre_patches(image, found, self.classifier, mapping, marker.patch_radius_mm)   # moves blobs in place
+        if pairs is None:
+            pairs = self._pairs(found, width, mapping)
+        else:   # paired on the way: keep the pairs whose patches passed the checks
+            kept = {id(b) for name in PATCH_CLASSES for b in found.of(name)}
+            pairs = [p for p in pairs if id(p.rear) in kept and id(p.front) in kept]
+        pairs, cut = split_cut(pairs, width, height, mapping, marker.patch_radius_mm)
 
         if not calibrated and given is None:
             self._scale.add([p.spacing_px for p in pairs], marker.patch_spacing_mm)

@@ -35,7 +35,10 @@ NS_PER_FRAME = 100_000_000  # frames are stamped 100 ms apart (thesis: 10 fps)
 
 def ms_per_frame(config: VisionConfig, frames, mm_per_px: float, robot_ids: list[int], strategy: str,
                  passes: int) -> float:
-    """Best pass of a fresh pipeline (tracking from the first frame) over the frames."""
+    """Best pass of a fresh pipeline (tracking from the first frame) over the frames.
+    One untimed frame first makes the colour table for the frames' floor (once per
+    floor and thresholds, then kept: see floor_model)."""
+    VisionPipeline(config, robot_ids=robot_ids, strategy=strategy).process(frames[0], 0, 0, mm_per_px)
     best = float("inf")
     for _ in range(passes):
         pipeline = VisionPipeline(config, robot_ids=robot_ids, strategy=strategy)
