@@ -10,7 +10,9 @@ one blob of the whole image, reported as the goal or as a 676 mm obstacle).
   of at most GOAL_MAX_ASPECT.
 - Obstacles: at most OBSTACLE_MAX_IMAGE_FRACTION of the image, and not spanning
   nearly all of it both ways (OBSTACLE_MAX_SPAN_FRACTION): the field itself is
-  never an obstacle.
+  never an obstacle; with the scale known, at least OBSTACLE_MIN_RADIUS_MM in
+  area-equivalent radius (smaller red specks — a blurred, compressed orange edge
+  — are no obstacle a robot must avoid).
 """
 from __future__ import annotations
 
@@ -25,6 +27,7 @@ GOAL_MIN_FILL = 0.5                  # blob area / bounding-box area (a disc: 0.
 GOAL_MAX_ASPECT = 2.0                # long side / short side of the bounding box
 OBSTACLE_MAX_IMAGE_FRACTION = 0.25
 OBSTACLE_MAX_SPAN_FRACTION = 0.9     # of the image's width and of its height at once
+OBSTACLE_MIN_RADIUS_MM = 15.0        # area-equivalent; below a golf ball's 21.5 mm
 PATCH_CLASSES = ("rear_patch", "front_patch")
 
 
@@ -38,9 +41,11 @@ def plausible_goal(b: Blob, image_px: int) -> bool:
             and max(w, h) <= GOAL_MAX_ASPECT * min(w, h))
 
 
-def plausible_obstacle(b: Blob, width: int, height: int) -> bool:
+def plausible_obstacle(b: Blob, width: int, height: int, mapping) -> bool:
     w, h = _box(b)
     spans_all = w >= OBSTACLE_MAX_SPAN_FRACTION * width and h >= OBSTACLE_MAX_SPAN_FRACTION * height
+    if mapping is not None and math.sqrt(b.area / math.pi) * mapping.mm_per_px_at(b.u, b.v) < OBSTACLE_MIN_RADIUS_MM:
+        return False
     return b.area <= OBSTACLE_MAX_IMAGE_FRACTION * width * height and not spans_all
 
 
@@ -58,7 +63,7 @@ def checked(found: Found, mapping, marker: MarkerConfig, width: int, height: int
         if name == "goal":
             blobs = [b for b in blobs if plausible_goal(b, width * height)]
         elif name == "obstacle":
-            blobs = [b for b in blobs if plausible_obstacle(b, width, height)]
+            blobs = [b for b in blobs if plausible_obstacle(b, width, height, mapping)]
         elif name in PATCH_CLASSES:
             blobs = [b for b in blobs if plausible_patch(b, mapping, marker)]
         out.add(name, blobs)
