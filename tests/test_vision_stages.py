@@ -254,5 +254,5 @@ def test_field_mapping_of_goal_obstacles_and_the_learned_scale():
     scale = RobustScale(frames=3)
     assert scale.value() is None
     scale.add([40.0, 0.0], 80.0)         # a zero spacing is no estimate
-    scale.add([20.0, 16.0, 32.0], 80.0)  # median of 2, 4, 5, 2.5
-    assert scale.value() == 3.25
+    scale.add([20.0, 16.0, 32.0], 80.0)  # 2, 4, 5, 2.5: none an outlier, their mean
+    assert scale.value() == pytest.approx(3.375)

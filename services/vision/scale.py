@@ -5,9 +5,10 @@ Each whole pair (not cut by the image edge) of each frame gives one estimate,
 spacing_mm / spacing_px; the last `window` estimates are kept. Outliers — a pair
 whose patch a highlight bit, a mismatched pair — are rejected by the median
 absolute deviation: estimates further than MAD_REJECT scaled MADs (1.4826 · MAD, σ
-for normal data) from the median are dropped, and the scale is the median of the
-rest, reported with its standard error (1.2533 σ / √n, the median's). With no
-estimate there is no scale: no millimetres, not a guess.
+for normal data) from the median are dropped, and the scale is the mean of the rest
+(clipped so, the mean is as robust as the median and, on what is left, 1.25 times
+as precise), reported with its standard error σ / √n. With no estimate there is no
+scale: no millimetres, not a guess.
 """
 from __future__ import annotations
 
@@ -19,7 +20,6 @@ import numpy as np
 
 MAD_REJECT = 3.0            # scaled MADs from the median beyond which an estimate is an outlier
 MAD_TO_SIGMA = 1.4826       # σ of normal data per MAD
-MEDIAN_EFFICIENCY = 1.2533  # standard error of the median / (σ / √n), normal data
 ESTIMATES_PER_FRAME = 11    # the window holds `frames` frames of a full team
 
 
@@ -50,8 +50,9 @@ class RobustScale:
             median = float(np.median(x))
             mad = float(np.median(np.abs(x - median))) * MAD_TO_SIGMA
             kept = x[np.abs(x - median) <= MAD_REJECT * mad] if mad > 0 else x
-            value = float(np.median(kept))
-            sigma = (MEDIAN_EFFICIENCY * float(np.std(kept)) / math.sqrt(len(kept))) if len(kept) > 1 else value
+            value = float(np.mean(kept))
+            # One estimate says nothing of its spread: its uncertainty is all of it.
+            sigma = float(np.std(kept, ddof=1)) / math.sqrt(len(kept)) if len(kept) > 1 else value
             self._cached = ScaleEstimate(value, sigma, len(kept), len(x) - len(kept))
         return self._cached
 

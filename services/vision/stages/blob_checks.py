@@ -3,8 +3,8 @@ and shape can be that thing (issue #15: a floor that leaked into a class once ma
 one blob of the whole image, reported as the goal or as a 676 mm obstacle).
 
 - Patches (rear, front): with the scale known, an area within PATCH_AREA_RANGE of
-  the painted disc's (a highlight may bite out half; blur and a merged neighbour
-  may double it).
+  the painted disc's (a highlight may bite out half; 9 px of motion blur over a
+  small patch at 4.5 mm/px makes it 2.5 times as large).
 - Goal: at most GOAL_MAX_IMAGE_FRACTION of the image, and disc-like: it fills at
   least GOAL_MIN_FILL of its bounding box (a disc fills π/4) with an aspect ratio
   of at most GOAL_MAX_ASPECT.
@@ -21,7 +21,7 @@ import math
 from fieldnav.services.vision.config import MarkerConfig
 from fieldnav.services.vision.stages.blobs import Blob, Found
 
-PATCH_AREA_RANGE = (0.3, 2.5)        # × the painted patch's area in pixels
+PATCH_AREA_RANGE = (0.3, 4.0)        # × the painted patch's area in pixels
 GOAL_MAX_IMAGE_FRACTION = 0.05       # of the image's pixels
 GOAL_MIN_FILL = 0.5                  # blob area / bounding-box area (a disc: 0.785)
 GOAL_MAX_ASPECT = 2.0                # long side / short side of the bounding box

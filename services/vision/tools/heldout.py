@@ -300,7 +300,7 @@ def heldout_frame(condition: str, seed: int, marker: MarkerConfig, frame: int = 
             canvas.disc(x, y, size, marker.obstacle_bgr)
             obstacles.append((x, y, size))
             continue
-        points = (_rect(x, y, 2 * size, size * float(rng.uniform(0.4, 0.9)), float(rng.uniform(0, math.pi)))
+        points = (_rect(x, y, 2 * size, size * float(rng.uniform(0.6, 0.9)), float(rng.uniform(0, math.pi)))
                   if kind == 1 else _ell(x, y, 2 * size, size * 0.55, float(rng.uniform(0, 2 * math.pi))))
         canvas.polygon(points, marker.obstacle_bgr)
         obstacles.append(_centroid_and_radius(points))

@@ -24,7 +24,7 @@ from fieldnav.services.vision.tools.accuracy import (MATCH_OBSTACLE_FRACTION, MA
                                                      _greedy_match, _p95, angle_error_deg)
 from fieldnav.services.vision.tools.heldout import CONDITIONS, CUT, VISIBLE, HeldoutFrame, heldout_frame
 
-CLIP_FRAMES = 4     # frames per seed when the scale is measured from the patches
+CLIP_FRAMES = 8     # frames per seed when the scale is measured from the patches
 
 
 @dataclass
