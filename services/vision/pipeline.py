@@ -57,7 +57,7 @@ from fieldnav.services.vision.floor_model import FloorModel
 from fieldnav.services.vision.scale import RobustScale, ScaleEstimate
 from fieldnav.services.vision.stages.blob_checks import PATCH_CLASSES, checked
 from fieldnav.services.vision.stages.edge_cut import split_cut
-from fieldnav.services.vision.stages.highlights import recentre_patches
+from fieldnav.services.vision.stages.highlights import join_split_obstacles, recentre_patches
 from fieldnav.services.vision.stages.blobs import WINDOW_PAD_PX, Blob, Found, Rect  # noqa: F401 (re-exported)
 from fieldnav.services.vision.stages.candidates import (candidate_rects, coarse_factor, predicted_robot_rects,
                                                         tracked_rects)
@@ -139,6 +139,7 @@ class VisionPipeline:
         marker = self.config.marker
         found = checked(found, mapping, marker, width, height)
         recentre_patches(image, found, self.classifier, mapping, marker.patch_radius_mm)   # moves blobs in place
+        join_split_obstacles(image, found, self.classifier)
         if pairs is None:
             pairs = self._pairs(found, width, mapping)
         else:   # paired on the way: keep the pairs whose patches passed the checks

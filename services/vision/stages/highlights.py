@@ -8,6 +8,11 @@ RECENTRE_REACH × the patch radius of it that is of its class or a highlight
 (brightest channel ≥ HIGHLIGHT_MIN_LEVEL and below the class's saturation floor),
 RECENTRE_ROUNDS times. Around a patch lies the robot's dark body, which is neither,
 so the disc holds the patch and its highlights only.
+
+A highlight across a thin obstacle splits it in two blobs: obstacle blobs whose
+bounding boxes come within SPLIT_GAP_PX of each other with at least
+SPLIT_MIN_HIGHLIGHT_PX highlight pixels in the box joining them are joined into one
+(areas added, centroids area-weighted, outlines' convex hull).
 """
 from __future__ import annotations
 
@@ -24,6 +29,13 @@ HIGHLIGHT_MIN_LEVEL = 200    # grey levels, brightest channel
 RECENTRE_REACH = 1.15        # × patch radius
 RECENTRE_ROUNDS = 2
 PATCH_CLASSES = ("rear_patch", "front_patch")
+SPLIT_GAP_PX = 6             # bounding boxes this close may be one obstacle split by a highlight
+SPLIT_MIN_HIGHLIGHT_PX = 3   # highlight pixels between them that make them one
+
+
+def _highlights(window: np.ndarray, sat_floor: int) -> np.ndarray:
+    hsv = cv2.cvtColor(np.ascontiguousarray(window), cv2.COLOR_BGR2HSV)
+    return (hsv[:, :, 2] >= HIGHLIGHT_MIN_LEVEL) & (hsv[:, :, 1] < sat_floor)
 
 
 def _fill(b: Blob) -> float:
@@ -42,8 +54,7 @@ def recentre(image: np.ndarray, b: Blob, classifier: ColourClassifier, name: str
         u0, v0 = max(0, int(math.floor(u - reach))), max(0, int(math.floor(v - reach)))
         u1, v1 = min(width, int(math.ceil(u + reach)) + 1), min(height, int(math.ceil(v + reach)) + 1)
         window = np.ascontiguousarray(image[v0:v1, u0:u1])
-        hsv = cv2.cvtColor(window, cv2.COLOR_BGR2HSV)
-        highlight = (hsv[:, :, 2] >= HIGHLIGHT_MIN_LEVEL) & (hsv[:, :, 1] < sat_floor)
+        highlight = _highlights(window, sat_floor)
         member = ((classifier.classify(window) & bit) > 0) | highlight
         vv, uu = np.mgrid[v0:v1, u0:u1]
         member &= (uu - u) ** 2 + (vv - v) ** 2 <= reach * reach
@@ -64,3 +75,36 @@ def recentre_patches(image: np.ndarray, found: Found, classifier: ColourClassifi
             radius = (patch_radius_mm / mapping.mm_per_px_at(b.u, b.v) if mapping is not None
                       else max(b.rect[2] - b.rect[0], b.rect[3] - b.rect[1]) / 2.0)
             recentre(image, b, classifier, name, radius)
+
+
+def _gap(a: Blob, b: Blob) -> int:
+    return max(a.rect[0] - b.rect[2], b.rect[0] - a.rect[2], a.rect[1] - b.rect[3], b.rect[1] - a.rect[3], 0)
+
+
+def join_split_obstacles(image: np.ndarray, found: Found, classifier: ColourClassifier, name: str = "obstacle") -> None:
+    """Joins, in place, obstacle blobs that a highlight split (see the module's text)."""
+    blobs = found.of(name)
+    if len(blobs) < 2:
+        return
+    sat_floor = classifier.thresholds[classifier.names.index(name)].sat_min
+    joined = True
+    while joined:
+        joined = False
+        for i, a in enumerate(blobs):
+            for b in blobs[i + 1:]:
+                if _gap(a, b) > SPLIT_GAP_PX:
+                    continue
+                u0, v0 = min(a.rect[0], b.rect[0]), min(a.rect[1], b.rect[1])
+                u1, v1 = max(a.rect[2], b.rect[2]), max(a.rect[3], b.rect[3])
+                if int(_highlights(image[v0:v1, u0:u1], sat_floor).sum()) < SPLIT_MIN_HIGHLIGHT_PX:
+                    continue
+                area = a.area + b.area
+                a.u, a.v = (a.u * a.area + b.u * b.area) / area, (a.v * a.area + b.v * b.area) / area
+                a.area, a.rect = area, (u0, v0, u1, v1)
+                if a.contour is not None and b.contour is not None:
+                    a.contour = cv2.convexHull(np.vstack((a.contour, b.contour)).astype(np.int32)).reshape(-1, 2)
+                blobs.remove(b)
+                joined = True
+                break
+            if joined:
+                break
