@@ -103,6 +103,18 @@ def test_a_highlight_on_a_patch_moves_neither_centre_nor_heading(du, dv, radius)
     assert math.hypot(r.x_mm, r.y_mm) < 0.5
 
 
+def test_a_highlight_across_a_thin_obstacle_leaves_it_one_obstacle():
+    canvas = field()
+    canvas.polygon(np.array([[-60.0, -15.0], [60.0, -15.0], [60.0, 15.0], [-60.0, 15.0]]) + (200.0, 100.0),
+                   MARKER.obstacle_bgr)
+    image = photo(canvas)
+    u, v = to_px(200.0, 100.0)
+    cv2.rectangle(image, (int(u) - 1, int(v) - 8), (int(u) + 1, int(v) + 8), (255, 255, 255), -1)   # cuts it in two
+    poses, _ = seen(image)
+    (o,) = poses.obstacles
+    assert math.hypot(o.x_mm - 200.0, o.y_mm - 100.0) < 1.0
+
+
 def test_a_blob_the_size_of_the_field_is_neither_goal_nor_obstacle():
     # A red (obstacle-coloured) floor: too saturated for a floor model, so the red class
     # covers the image — one blob the size of the field.
