@@ -5,7 +5,8 @@ to 7 mm and 8.5° of heading).
 A patch blob is re-measured when it fills less of its bounding ellipse than
 FULL_FILL (a whole disc fills it): its centroid becomes that of every pixel within
 RECENTRE_REACH × the patch radius of it that is of its class or a highlight
-(brightest channel ≥ HIGHLIGHT_MIN_LEVEL and below the class's saturation floor),
+(brightest channel ≥ HIGHLIGHT_MIN_LEVEL, below the class's saturation floor, and
+not on the floor's colour line),
 RECENTRE_ROUNDS times. Around a patch lies the robot's dark body, which is neither,
 so the disc holds the patch and its highlights only.
 
@@ -22,10 +23,11 @@ import cv2
 import numpy as np
 
 from fieldnav.services.vision.colour_classes import ColourClassifier
+from fieldnav.services.vision.floor_model import floor_pixels
 from fieldnav.services.vision.stages.blobs import Blob, Found
 
 FULL_FILL = 0.9              # area / (π/4 · bounding box w · h) of a patch that needs no re-measuring
-HIGHLIGHT_MIN_LEVEL = 200    # grey levels, brightest channel
+HIGHLIGHT_MIN_LEVEL = 235    # grey levels, brightest channel: near the sensor's clipping
 RECENTRE_REACH = 1.15        # × patch radius
 RECENTRE_ROUNDS = 2
 PATCH_CLASSES = ("rear_patch", "front_patch")
@@ -33,9 +35,12 @@ SPLIT_GAP_PX = 6             # bounding boxes this close may be one obstacle spl
 SPLIT_MIN_HIGHLIGHT_PX = 3   # highlight pixels between them that make them one
 
 
-def _highlights(window: np.ndarray, sat_floor: int) -> np.ndarray:
-    hsv = cv2.cvtColor(np.ascontiguousarray(window), cv2.COLOR_BGR2HSV)
-    return (hsv[:, :, 2] >= HIGHLIGHT_MIN_LEVEL) & (hsv[:, :, 1] < sat_floor)
+def _highlights(window: np.ndarray, sat_floor: int, floor_bgr) -> np.ndarray:
+    """Bright, washed-out pixels that are not the floor (a bright floor is no highlight)."""
+    window = np.ascontiguousarray(window)
+    hsv = cv2.cvtColor(window, cv2.COLOR_BGR2HSV)
+    bright = (hsv[:, :, 2] >= HIGHLIGHT_MIN_LEVEL) & (hsv[:, :, 1] < sat_floor)
+    return bright if floor_bgr is None else bright & ~floor_pixels(window, floor_bgr)
 
 
 def _fill(b: Blob) -> float:
@@ -54,7 +59,7 @@ def recentre(image: np.ndarray, b: Blob, classifier: ColourClassifier, name: str
         u0, v0 = max(0, int(math.floor(u - reach))), max(0, int(math.floor(v - reach)))
         u1, v1 = min(width, int(math.ceil(u + reach)) + 1), min(height, int(math.ceil(v + reach)) + 1)
         window = np.ascontiguousarray(image[v0:v1, u0:u1])
-        highlight = _highlights(window, sat_floor)
+        highlight = _highlights(window, sat_floor, classifier.floor_bgr)
         member = ((classifier.classify(window) & bit) > 0) | highlight
         vv, uu = np.mgrid[v0:v1, u0:u1]
         member &= (uu - u) ** 2 + (vv - v) ** 2 <= reach * reach
@@ -96,7 +101,7 @@ def join_split_obstacles(image: np.ndarray, found: Found, classifier: ColourClas
                     continue
                 u0, v0 = min(a.rect[0], b.rect[0]), min(a.rect[1], b.rect[1])
                 u1, v1 = max(a.rect[2], b.rect[2]), max(a.rect[3], b.rect[3])
-                if int(_highlights(image[v0:v1, u0:u1], sat_floor).sum()) < SPLIT_MIN_HIGHLIGHT_PX:
+                if int(_highlights(image[v0:v1, u0:u1], sat_floor, classifier.floor_bgr).sum()) < SPLIT_MIN_HIGHLIGHT_PX:
                     continue
                 area = a.area + b.area
                 a.u, a.v = (a.u * a.area + b.u * b.area) / area, (a.v * a.area + b.v * b.area) / area
