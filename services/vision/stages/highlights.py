@@ -5,8 +5,8 @@ to 7 mm and 8.5° of heading).
 A patch blob is re-measured when it fills less of its bounding ellipse than
 FULL_FILL (a whole disc fills it): its centroid becomes that of every pixel within
 RECENTRE_REACH × the patch radius of it that is of its class or a highlight
-(brightest channel ≥ HIGHLIGHT_MIN_LEVEL, below the class's saturation floor, and
-not on the floor's colour line),
+(brightest channel ≥ HIGHLIGHT_MIN_LEVEL and HIGHLIGHT_ABOVE_FLOOR above the floor's,
+below the class's saturation floor),
 RECENTRE_ROUNDS times. Around a patch lies the robot's dark body, which is neither,
 so the disc holds the patch and its highlights only.
 
@@ -23,11 +23,12 @@ import cv2
 import numpy as np
 
 from fieldnav.services.vision.colour_classes import ColourClassifier
-from fieldnav.services.vision.floor_model import floor_pixels
 from fieldnav.services.vision.stages.blobs import Blob, Found
 
 FULL_FILL = 0.9              # area / (π/4 · bounding box w · h) of a patch that needs no re-measuring
-HIGHLIGHT_MIN_LEVEL = 235    # grey levels, brightest channel: near the sensor's clipping
+HIGHLIGHT_MIN_LEVEL = 200    # grey levels, brightest channel
+HIGHLIGHT_ABOVE_FLOOR = 20   # grey levels above the floor's brightest channel
+HIGHLIGHT_MAX_LEVEL = 250    # the level asked never exceeds this
 RECENTRE_REACH = 1.15        # × patch radius
 RECENTRE_ROUNDS = 2
 PATCH_CLASSES = ("rear_patch", "front_patch")
@@ -36,11 +37,10 @@ SPLIT_MIN_HIGHLIGHT_PX = 3   # highlight pixels between them that make them one
 
 
 def _highlights(window: np.ndarray, sat_floor: int, floor_bgr) -> np.ndarray:
-    """Bright, washed-out pixels that are not the floor (a bright floor is no highlight)."""
-    window = np.ascontiguousarray(window)
-    hsv = cv2.cvtColor(window, cv2.COLOR_BGR2HSV)
-    bright = (hsv[:, :, 2] >= HIGHLIGHT_MIN_LEVEL) & (hsv[:, :, 1] < sat_floor)
-    return bright if floor_bgr is None else bright & ~floor_pixels(window, floor_bgr)
+    """Bright, washed-out pixels, brighter than the floor (a bright floor is no highlight)."""
+    level = HIGHLIGHT_MIN_LEVEL if floor_bgr is None else max(HIGHLIGHT_MIN_LEVEL, max(floor_bgr) + HIGHLIGHT_ABOVE_FLOOR)
+    hsv = cv2.cvtColor(np.ascontiguousarray(window), cv2.COLOR_BGR2HSV)
+    return (hsv[:, :, 2] >= min(level, HIGHLIGHT_MAX_LEVEL)) & (hsv[:, :, 1] < sat_floor)
 
 
 def _fill(b: Blob) -> float:
