@@ -11,9 +11,9 @@ RECENTRE_ROUNDS times. Around a patch lies the robot's dark body, which is neith
 so the disc holds the patch and its highlights only.
 
 A highlight across a thin obstacle splits it in two blobs: obstacle blobs whose
-bounding boxes come within SPLIT_GAP_PX of each other with at least
-SPLIT_MIN_HIGHLIGHT_PX highlight pixels in the box joining them are joined into one
-(areas added, centroids area-weighted, outlines' convex hull).
+outlines come within SPLIT_GAP_PX of each other with at least SPLIT_MIN_HIGHLIGHT_PX
+highlight pixels on the shortest segment between them are joined into one (areas
+added, centroids area-weighted, outlines' convex hull).
 """
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ RECENTRE_REACH = 1.15        # × patch radius
 RECENTRE_ROUNDS = 2
 PATCH_CLASSES = ("rear_patch", "front_patch")
 SPLIT_GAP_PX = 6             # bounding boxes this close may be one obstacle split by a highlight
-SPLIT_MIN_HIGHLIGHT_PX = 3   # highlight pixels between them that make them one
+SPLIT_MIN_HIGHLIGHT_PX = 2   # highlight pixels on the segment between them that make them one
 
 
 def _highlights(window: np.ndarray, sat_floor: int, floor_bgr) -> np.ndarray:
@@ -82,8 +82,22 @@ def recentre_patches(image: np.ndarray, found: Found, classifier: ColourClassifi
             recentre(image, b, classifier, name, radius)
 
 
-def _gap(a: Blob, b: Blob) -> int:
-    return max(a.rect[0] - b.rect[2], b.rect[0] - a.rect[2], a.rect[1] - b.rect[3], b.rect[1] - a.rect[3], 0)
+def _bridged(image: np.ndarray, a: Blob, b: Blob, sat_floor: int, floor_bgr) -> bool:
+    """Whether a highlight bridges a and b: their outlines' nearest vertices lie within
+    SPLIT_GAP_PX, and at least SPLIT_MIN_HIGHLIGHT_PX of the pixels on the segment
+    between them are highlights."""
+    if a.contour is None or b.contour is None:
+        return False
+    d = np.linalg.norm(a.contour[:, None, :].astype(float) - b.contour[None, :, :].astype(float), axis=2)
+    i, j = np.unravel_index(int(np.argmin(d)), d.shape)
+    if d[i, j] > SPLIT_GAP_PX:
+        return False
+    steps = max(2, int(math.ceil(d[i, j])) + 1)
+    line = np.linspace(a.contour[i], b.contour[j], steps).round().astype(int)
+    height, width = image.shape[:2]
+    line = line[(line[:, 0] >= 0) & (line[:, 0] < width) & (line[:, 1] >= 0) & (line[:, 1] < height)]
+    pixels = image[line[:, 1], line[:, 0]].reshape(1, -1, 3)
+    return int(_highlights(pixels, sat_floor, floor_bgr).sum()) >= SPLIT_MIN_HIGHLIGHT_PX
 
 
 def join_split_obstacles(image: np.ndarray, found: Found, classifier: ColourClassifier, name: str = "obstacle") -> None:
@@ -97,17 +111,15 @@ def join_split_obstacles(image: np.ndarray, found: Found, classifier: ColourClas
         joined = False
         for i, a in enumerate(blobs):
             for b in blobs[i + 1:]:
-                if _gap(a, b) > SPLIT_GAP_PX:
-                    continue
-                u0, v0 = min(a.rect[0], b.rect[0]), min(a.rect[1], b.rect[1])
-                u1, v1 = max(a.rect[2], b.rect[2]), max(a.rect[3], b.rect[3])
-                if int(_highlights(image[v0:v1, u0:u1], sat_floor, classifier.floor_bgr).sum()) < SPLIT_MIN_HIGHLIGHT_PX:
+                near = max(a.rect[0] - b.rect[2], b.rect[0] - a.rect[2], a.rect[1] - b.rect[3], b.rect[1] - a.rect[3])
+                if near > SPLIT_GAP_PX or not _bridged(image, a, b, sat_floor, classifier.floor_bgr):
                     continue
                 area = a.area + b.area
                 a.u, a.v = (a.u * a.area + b.u * b.area) / area, (a.v * a.area + b.v * b.area) / area
-                a.area, a.rect = area, (u0, v0, u1, v1)
-                if a.contour is not None and b.contour is not None:
-                    a.contour = cv2.convexHull(np.vstack((a.contour, b.contour)).astype(np.int32)).reshape(-1, 2)
+                a.area = area
+                a.rect = (min(a.rect[0], b.rect[0]), min(a.rect[1], b.rect[1]),
+                          max(a.rect[2], b.rect[2]), max(a.rect[3], b.rect[3]))
+                a.contour = cv2.convexHull(np.vstack((a.contour, b.contour)).astype(np.int32)).reshape(-1, 2)
                 blobs.remove(b)
                 joined = True
                 break
