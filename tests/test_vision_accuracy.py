@@ -60,6 +60,7 @@ def test_bench_json_has_one_object_per_configuration(capsys):
 
 
 def test_bench_accuracy_table_prints(capsys):
-    assert bench.main(["--accuracy", "--cases", "2"]) == 0
+    assert bench.main(["--accuracy", "--cases", "2", "--heldout-seeds", "1"]) == 0
     out = capsys.readouterr().out
     assert "p95 position mm" in out and "640×480" in out and "1280×960" in out and "scale from patches" in out
+    assert "| all at once | given | 1 |" in out and "| JPEG q40 | from patches | 8 |" in out
