@@ -3,10 +3,11 @@
 Thesis 3.3: a light floor, an orange goal, red obstacles and robots whose dark top
 plate carries a green patch behind and a blue patch ahead of the centre. The camera
 is orthographic and looks straight down at the field centre, so
-u = W/2 + x/mm_per_px and v = H/2 - y/mm_per_px (pixel centres at integers, as in
-OpenCV moments). One of several cameras (scene ``[[cameras]]``, a ``CameraView``)
-looks down at its own centre c instead: u = W/2 + (x - c_x)/mm_per_px,
-v = H/2 - (y - c_y)/mm_per_px, its W x H its own.
+u = (W-1)/2 + x/mm_per_px and v = (H-1)/2 - y/mm_per_px (pixel centres at integers, as in
+OpenCV moments: the field origin is the image's geometric centre, ``image_centre_px``).
+One of several cameras (scene ``[[cameras]]``, a ``CameraView``) looks down at its own
+centre c instead: u = (W-1)/2 + (x - c_x)/mm_per_px, v = (H-1)/2 - (y - c_y)/mm_per_px,
+its W x H its own.
 
 Camera effects, from ``scene.camera``: a lighting gain map (global brightness, a
 linear gradient left to right, vignetting towards the corners), Gaussian optical
@@ -47,6 +48,7 @@ import cv2
 import numpy as np
 
 from fieldnav._render_kernels import ffi, lib
+from fieldnav.core.geometry import image_centre_px
 from fieldnav.core.scene import CameraView, ObstacleShape, Scene
 from fieldnav.services.vision.config import MarkerConfig
 
@@ -180,9 +182,10 @@ class Renderer:
         self.view = view or CameraView("cam0", (0.0, 0.0), cam.width_px, cam.height_px)
         self.width, self.height = self.view.width_px, self.view.height_px
         self.mm_per_px = cam.mm_per_px
-        # The pixel under the field origin (pixel centres at integers).
-        self._origin_u = self.width / 2.0 - self.view.centre_mm[0] / self.mm_per_px
-        self._origin_v = self.height / 2.0 + self.view.centre_mm[1] / self.mm_per_px
+        # The pixel under the field origin (pixel centres at integers, image_centre_px).
+        centre_u, centre_v = image_centre_px(self.width, self.height)
+        self._origin_u = centre_u - self.view.centre_mm[0] / self.mm_per_px
+        self._origin_v = centre_v + self.view.centre_mm[1] / self.mm_per_px
         self._circles: dict[int, np.ndarray] = {}  # vertex count → unit circle
         self._moving = tuple(o for o in scene.obstacles if o.motion is not None)
         static = tuple(o for o in scene.obstacles if o.motion is None)

@@ -176,10 +176,18 @@ def open_inline_vision(setup: VisionSetup, cam: str, options: BusOptions, log):
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(
         prog="fieldnav vision", description=__doc__.splitlines()[0],
-        epilog="fieldnav vision calibrate ...: calibrate the field geometry and colours "
-               "(fieldnav vision calibrate --help)")
+        epilog="Where the scale and calibration come from, first that applies: a [geometry] homography in "
+               "--config (written by fieldnav vision calibrate ...: geometry and colours, see its --help); "
+               "--scale-mm-per-px; the mm_per_px a camera frame carries (the emulated camera's, or "
+               "fieldnav camera --mm-per-px); else measured from the robots' patch spacing over the last "
+               "frames (outliers rejected by their median absolute deviation). Until one is known, field/poses carries valid=false "
+               "and no positions. Pixel (u, v) centres are integers; the field origin is the image "
+               "centre ((W-1)/2, (H-1)/2).")
     parser.add_argument("--cam", default="cam0", help="camera name (key camera/<cam>/frame; default: %(default)s)")
     parser.add_argument("--config", help="vision configuration file (default: the packaged one)")
+    parser.add_argument("--scale-mm-per-px", type=float, default=0.0, metavar="MM",
+                        help="the camera's known scale, mm per pixel (overrides the frames'; "
+                             "0, the default: the frames' own, else measured from the patches)")
     add_vision_arguments(parser)
     add_bus_arguments(parser)
     args = parser.parse_args(argv)
@@ -190,6 +198,9 @@ def main(argv: list[str]) -> int:
         setup = vision_setup(args)
     except FieldError as exc:
         log.error("%s", exc)
+        return 2
+    if not (args.scale_mm_per_px >= 0 and math.isfinite(args.scale_mm_per_px)):
+        log.error("--scale-mm-per-px: must be a number >= 0, got %g", args.scale_mm_per_px)
         return 2
     stop = stop_event_on_signals()
     frames: Latest[tuple[int, CameraFrame]] = Latest()   # (arrival wall-clock ns, frame)
@@ -214,6 +225,6 @@ def main(argv: list[str]) -> int:
                     bus.drops.drop(key, str(exc))
                     continue
                 vision.publish(key, image, frame_seq=frame.seq, stamp_ns=frame.stamp_ns, cam=frame.cam,
-                               mm_per_px=frame.mm_per_px, received_ns=arrived_ns)
+                               mm_per_px=args.scale_mm_per_px or frame.mm_per_px, received_ns=arrived_ns)
     log.info("stopped after %d frames", vision.poses.seq)
     return 0

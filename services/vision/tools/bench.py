@@ -13,7 +13,10 @@ inflates it as little as possible.
 row's cost over the one-robot row of its resolution, measured in the same run.
 ``--id-patterns``: the robots wear id patterns and vision reads them.
 
-Accuracy (``--accuracy``): the table of ``accuracy.py`` on the generated test set.
+Accuracy (``--accuracy``): the table of ``accuracy.py`` on the generated test set,
+then the held-out table (``heldout_accuracy.py``): frames drawn by an independent
+generator (``heldout.py``) under each camera effect alone and all at once, with the
+scale given and from the patches.
 """
 from __future__ import annotations
 
@@ -27,6 +30,7 @@ import cv2
 from fieldnav.core.lifecycle import robot_id_list
 from fieldnav.services.vision.tools import testset
 from fieldnav.services.vision.tools.accuracy import evaluate, format_table
+from fieldnav.services.vision.tools.heldout_accuracy import evaluate_heldout, format_heldout_table
 from fieldnav.services.vision.config import VisionConfig, VisionConfigError, load_vision_config, with_id_patterns
 from fieldnav.services.vision.pipeline import VisionPipeline
 
@@ -37,7 +41,10 @@ NS_PER_FRAME = 100_000_000  # frames are stamped 100 ms apart (thesis: 10 fps)
 
 def ms_per_frame(config: VisionConfig, frames, mm_per_px: float, robot_ids: list[int], strategy: str,
                  passes: int) -> float:
-    """Best pass of a fresh pipeline (tracking from the first frame) over the frames."""
+    """Best pass of a fresh pipeline (tracking from the first frame) over the frames.
+    One untimed frame first makes the colour table for the frames' floor (once per
+    floor and thresholds, then kept: see floor_model)."""
+    VisionPipeline(config, robot_ids=robot_ids, strategy=strategy).process(frames[0], 0, 0, mm_per_px)
     best = float("inf")
     for _ in range(passes):
         pipeline = VisionPipeline(config, robot_ids=robot_ids, strategy=strategy)
@@ -84,14 +91,17 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--accuracy", action="store_true", help="print the accuracy table instead of speed")
     parser.add_argument("--cases", type=int, default=100, help="accuracy: frames per resolution (default 100)")
     parser.add_argument("--seed", type=int, default=0, help="accuracy: test set seed")
+    parser.add_argument("--heldout-seeds", type=int, default=10,
+                        help="accuracy: held-out frames (seeds) per condition and scale source (default 10)")
     parser.add_argument("--config", help="vision TOML overriding fieldnav/data/vision.toml")
     parser.add_argument("--robots", type=robot_id_list, default=list(TEAM_SIZES), metavar="N,N,...",
                         help="speed: team sizes to measure at each resolution (default 1,11; at most 11)")
     parser.add_argument("--id-patterns", action="store_true",
                         help="speed: the robots wear id patterns ([id_pattern], docs/vision.md) and vision reads them")
     args = parser.parse_args(argv)
-    if args.frames < 1 or args.passes < 1 or args.cases < 1:
-        print("fieldnav bench vision: --frames, --passes and --cases must be >= 1", file=sys.stderr)
+    if args.frames < 1 or args.passes < 1 or args.cases < 1 or args.heldout_seeds < 0:
+        print("fieldnav bench vision: --frames, --passes and --cases must be >= 1, --heldout-seeds >= 0",
+              file=sys.stderr)
         return 2
     if not all(1 <= n <= len(testset.bench_loop_centres(11)) for n in args.robots):
         print(f"fieldnav bench vision: --robots: team sizes must be 1-11, got {args.robots}", file=sys.stderr)
@@ -104,11 +114,15 @@ def main(argv: list[str]) -> int:
     cv2.setNumThreads(1)
     if args.accuracy:
         rows = accuracy(config, args.cases, args.seed)
+        heldout = evaluate_heldout(config, args.heldout_seeds, first_seed=args.seed) if args.heldout_seeds else []
         if args.json:
-            for row in rows:
+            for row in rows + heldout:
                 print(json.dumps(row.as_dict()))
         else:
             print(format_table(rows))
+            if heldout:
+                print()
+                print(format_heldout_table(heldout))
         return 0
     configurations = [(w, h, n) for w, h in testset.RESOLUTIONS for n in args.robots]
     rows = speed(config, args.frames, args.passes, configurations, id_patterns=args.id_patterns)
