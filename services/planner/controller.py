@@ -47,6 +47,9 @@ class Decision:
     vr_mm_s: float
     ctrl: str      # "drive" | "stop"
     trace: dict    # exactly TRACE_FIELDS
+    # Where the navigator wants to go, in the robot's frame (rad), when it knows better
+    # than theta_ref, which saturates at 90 degrees (2.15): team avoidance's v_pref.
+    wish_bearing_rad: float | None = None
 
     def trace_message(self, seq: int, stamp_ns: int, robot_id: int) -> ControllerTrace:
         return ControllerTrace(seq=seq, stamp_ns=stamp_ns, robot_id=robot_id, **self.trace)

@@ -215,6 +215,9 @@ def hybrid(perception: Perception, params: ControllerParams, state: NavigatorSta
         trace.update(obs_fr=o_fr, obs_ftheta=o_ft, obs_dist_mm=view.distance_mm, theta_oa_rad=theta_oa,
                      obs_point_mm=list(view.point_xy_mm))
     theta_ref = arbitration.combine(theta_oa, theta_dtg, weight_oa, params.weight_exponent)
+    # Where the robot wants to go, not how hard it turns: theta_dtg saturates at 90 degrees
+    # (2.15) for a sub-goal behind, and team avoidance's v_pref must point at the sub-goal.
+    wish_bearing = theta_ref if abs(carrot_bearing) <= math.pi / 2 else carrot_bearing
 
     # Speed (2.23) on the distance left along the path, capped near obstacles (2.5.2).
     v = SPEED_LAWS["distance_cos"](max(min(remaining, r_goal + 200.0), r_goal), theta_ref, params)
@@ -223,4 +226,4 @@ def hybrid(perception: Perception, params: ControllerParams, state: NavigatorSta
     vl, vr = wheel_speeds(v, theta_ref, params)
     trace.update(goal_fr=g_fr, goal_ftheta=g_ft, theta_dtg_rad=theta_dtg, weight_oa=weight_oa,
                  weight_gtr=1.0 - weight_oa, theta_ref_rad=theta_ref, v_mm_s=v, vl_mm_s=vl, vr_mm_s=vr)
-    return Decision(vl, vr, "drive", trace)
+    return Decision(vl, vr, "drive", trace, wish_bearing_rad=wish_bearing)

@@ -50,6 +50,7 @@ from .perception import Perception
 SAFETY_MARGIN_MM = 30.0
 # Added to the robot's radius against still obstacle points.
 STATIC_MARGIN_MM = 15.0
+MARGIN_LEFT_MM = 3.0            # nearer than radius + margin already: judged with the margin that is left, less this
 NEIGHBOUR_RANGE_MM = 900.0      # robots farther than this (centre to centre) are ignored
 STATIC_RANGE_MM = 300.0         # obstacle outline points farther than this are ignored
 HORIZON_S = 4.0                 # collisions later than this do not count
@@ -109,11 +110,19 @@ def with_team_avoidance(navigator):
 
 
 def preferred_velocity(perception: Perception, decision: Decision) -> np.ndarray:
-    """v_pref: the layered controller's wish as a field-frame velocity (heading + theta_ref, speed V)."""
+    """v_pref: the layered controller's wish as a field-frame velocity (heading + theta_ref, speed V).
+
+    A navigator that knows where it wants to go (hybrid: the bearing of its sub-goal) says
+    so in ``Decision.wish_bearing_rad``; theta_ref saturates at 90 degrees (2.15), and a v_pref
+    square to the heading while the sub-goal lies behind sends the robot sideways.
+    """
     if decision.ctrl != "drive":
         return np.zeros(2)
     v = float(decision.trace.get("v_mm_s", 0.0))
-    heading = perception.robot_theta_rad + float(decision.trace.get("theta_ref_rad", 0.0))
+    bearing = decision.wish_bearing_rad
+    if bearing is None:
+        bearing = decision.trace.get("theta_ref_rad", 0.0)
+    heading = perception.robot_theta_rad + float(bearing)
     return np.array([v * math.cos(heading), v * math.sin(heading)])
 
 
@@ -157,6 +166,18 @@ def time_to_edge(me: np.ndarray, candidates: np.ndarray, half_mm: tuple[float, f
     return t
 
 
+def _margin_left(touch_mm: np.ndarray, margin_mm: float, distance_mm: np.ndarray) -> np.ndarray:
+    """The radius each velocity obstacle is judged with: the touching distance plus the margin,
+    or plus what is left of it when the robot is already nearer than that.
+
+    Inside the enlarged disc every velocity that closes in at all collides at once (tc = 0);
+    a robot wedged between two or three neighbours then finds every candidate equally bad
+    and drives on along v_pref into one of them. With what is left of the margin, closing in
+    slowly on one still costs less than closing in fast on another.
+    """
+    return np.maximum(touch_mm, np.minimum(touch_mm + margin_mm, distance_mm - MARGIN_LEFT_MM))
+
+
 def avoid(perception: Perception, params: ControllerParams, base: Decision, *, assertive: bool = False) -> Decision:
     """The base decision, changed so the robot keeps clear of the other robots (RVO, module doc)."""
     me = np.asarray(perception.robot_xy_mm, dtype=float)
@@ -170,14 +191,15 @@ def avoid(perception: Perception, params: ControllerParams, base: Decision, *, a
         others = np.array([(n.x_mm, n.y_mm) for n in near]) - me
         v_others = np.array([(n.vx_mm_s, n.vy_mm_s) for n in near])
         margin_mm = ASSERTIVE_MARGIN_MM if assertive else SAFETY_MARGIN_MM
-        radii = np.array([perception.robot_radius_mm + n.radius_mm + margin_mm for n in near])
+        touch_mm = np.array([perception.robot_radius_mm + n.radius_mm for n in near])
+        radii = _margin_left(touch_mm, margin_mm, np.hypot(*others.T))
         # RVO (van den Berg 2008, definition 5): 2 v' - v_A against v_B.
         relative = (2.0 * candidates - v_me)[:, None, :] - v_others[None, :, :]
         tc = np.minimum(tc, time_to_collision(others, relative, radii).min(axis=1))
     points = perception.without_neighbours().sense_points(STATIC_RANGE_MM, math.pi)
     if len(points.x_mm):
         walls = np.stack([points.x_mm, points.y_mm], axis=1) - me
-        radii = np.full(len(walls), perception.robot_radius_mm + STATIC_MARGIN_MM)
+        radii = _margin_left(np.full(len(walls), perception.robot_radius_mm), STATIC_MARGIN_MM, np.hypot(*walls.T))
         relative = np.broadcast_to(candidates[:, None, :], (len(candidates), len(walls), 2))
         tc = np.minimum(tc, time_to_collision(walls, relative, radii).min(axis=1))
     if perception.field_half_mm is not None:
