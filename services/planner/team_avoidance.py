@@ -50,7 +50,7 @@ from .perception import Perception
 SAFETY_MARGIN_MM = 30.0
 # Added to the robot's radius against still obstacle points.
 STATIC_MARGIN_MM = 15.0
-MARGIN_LEFT_MM = 3.0            # nearer than radius + margin already: judged with the margin that is left, less this
+WEDGED_TC_S = 0.05              # tc of a velocity closing in on a neighbour already within the margin: at most this
 NEIGHBOUR_RANGE_MM = 900.0      # robots farther than this (centre to centre) are ignored
 STATIC_RANGE_MM = 300.0         # obstacle outline points farther than this are ignored
 HORIZON_S = 4.0                 # collisions later than this do not count
@@ -166,16 +166,24 @@ def time_to_edge(me: np.ndarray, candidates: np.ndarray, half_mm: tuple[float, f
     return t
 
 
-def _margin_left(touch_mm: np.ndarray, margin_mm: float, distance_mm: np.ndarray) -> np.ndarray:
-    """The radius each velocity obstacle is judged with: the touching distance plus the margin,
-    or plus what is left of it when the robot is already nearer than that.
+def _within_margin(tc_s: np.ndarray, relative_xy: np.ndarray, relative_v: np.ndarray, touch_mm: np.ndarray,
+                   inside: np.ndarray) -> np.ndarray:
+    """tc against neighbours already nearer than touch + margin, ranked by the time to touch.
 
-    Inside the enlarged disc every velocity that closes in at all collides at once (tc = 0);
-    a robot wedged between two or three neighbours then finds every candidate equally bad
-    and drives on along v_pref into one of them. With what is left of the margin, closing in
-    slowly on one still costs less than closing in fast on another.
+    Inside the enlarged disc every velocity that closes in at all scores tc = 0; a robot
+    wedged between two or three neighbours then finds every candidate equally bad and
+    drives on along v_pref into one of them. There tc becomes WEDGED_TC_S t / (t + 1 s),
+    t the time to touch (gap / closing speed): still far worse than any velocity that
+    opens the gap, but closing in slowly on one beats closing in fast on another.
     """
-    return np.maximum(touch_mm, np.minimum(touch_mm + margin_mm, distance_mm - MARGIN_LEFT_MM))
+    if not inside.any():
+        return tc_s
+    touch_s = time_to_collision(relative_xy[inside], relative_v[:, inside], touch_mm[inside])
+    with np.errstate(invalid="ignore"):
+        squashed = WEDGED_TC_S * np.where(np.isinf(touch_s), 1.0, touch_s / (touch_s + 1.0))
+    out = tc_s.copy()
+    out[:, inside] = np.where(tc_s[:, inside] == 0.0, squashed, tc_s[:, inside])
+    return out
 
 
 def avoid(perception: Perception, params: ControllerParams, base: Decision, *, assertive: bool = False) -> Decision:
@@ -192,14 +200,19 @@ def avoid(perception: Perception, params: ControllerParams, base: Decision, *, a
         v_others = np.array([(n.vx_mm_s, n.vy_mm_s) for n in near])
         margin_mm = ASSERTIVE_MARGIN_MM if assertive else SAFETY_MARGIN_MM
         touch_mm = np.array([perception.robot_radius_mm + n.radius_mm for n in near])
-        radii = _margin_left(touch_mm, margin_mm, np.hypot(*others.T))
+        radii = touch_mm + margin_mm
         # RVO (van den Berg 2008, definition 5): 2 v' - v_A against v_B.
         relative = (2.0 * candidates - v_me)[:, None, :] - v_others[None, :, :]
-        tc = np.minimum(tc, time_to_collision(others, relative, radii).min(axis=1))
+        tc_each = time_to_collision(others, relative, radii)
+        # Within the margin each robot takes all of the effort (a plain velocity obstacle):
+        # there 2 v' - v_A counts standing still as backing off, which it is not.
+        full = candidates[:, None, :] - v_others[None, :, :]
+        tc_each = _within_margin(tc_each, others, full, touch_mm, np.hypot(*others.T) < radii)
+        tc = np.minimum(tc, tc_each.min(axis=1))
     points = perception.without_neighbours().sense_points(STATIC_RANGE_MM, math.pi)
     if len(points.x_mm):
         walls = np.stack([points.x_mm, points.y_mm], axis=1) - me
-        radii = _margin_left(np.full(len(walls), perception.robot_radius_mm), STATIC_MARGIN_MM, np.hypot(*walls.T))
+        radii = np.full(len(walls), perception.robot_radius_mm + STATIC_MARGIN_MM)
         relative = np.broadcast_to(candidates[:, None, :], (len(candidates), len(walls), 2))
         tc = np.minimum(tc, time_to_collision(walls, relative, radii).min(axis=1))
     if perception.field_half_mm is not None:
