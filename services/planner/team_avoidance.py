@@ -50,6 +50,7 @@ from .perception import Perception
 SAFETY_MARGIN_MM = 30.0
 # Added to the robot's radius against still obstacle points.
 STATIC_MARGIN_MM = 15.0
+RECIPROCAL_SPEED_MM_S = 30.0    # a neighbour this fast or faster takes half of the effort (RVO); a still one none
 WEDGED_TC_S = 0.05              # tc of a velocity closing in on a neighbour already within the margin: at most this
 NEIGHBOUR_RANGE_MM = 900.0      # robots farther than this (centre to centre) are ignored
 STATIC_RANGE_MM = 300.0         # obstacle outline points farther than this are ignored
@@ -76,6 +77,7 @@ ASSERTIVE_MARGIN_MM = 15.0      # ... and squeezes through where the full margin
 # A robot parked on its target has nothing to lose by stepping aside: it is this many
 # times as wary of the robots coming its way, so it makes room before they have to stop.
 PARKED_WARINESS = 3.0
+RETREAT_COST = 0.5              # extra penalty per mm/s of a velocity's component away from v_pref
 
 
 def patience_s(perception: Perception) -> float:
@@ -166,6 +168,16 @@ def time_to_edge(me: np.ndarray, candidates: np.ndarray, half_mm: tuple[float, f
     return t
 
 
+def _executed(perception: Perception, candidates: np.ndarray) -> np.ndarray:
+    """The velocity the body moves with while it follows each candidate (_drive_along): along
+    its heading at |v'| cos(error), none while it turns on the spot."""
+    theta = perception.robot_theta_rad
+    error = np.arctan2(candidates[:, 1], candidates[:, 0]) - theta
+    error = (error + math.pi) % (2.0 * math.pi) - math.pi
+    speed = np.hypot(*candidates.T) * np.cos(error) * (np.abs(error) <= MAX_DRIVE_ERROR_RAD)
+    return np.stack([speed * math.cos(theta), speed * math.sin(theta)], axis=1)
+
+
 def _within_margin(tc_s: np.ndarray, relative_xy: np.ndarray, relative_v: np.ndarray, touch_mm: np.ndarray,
                    inside: np.ndarray) -> np.ndarray:
     """tc against neighbours already nearer than touch + margin, ranked by the time to touch.
@@ -201,12 +213,18 @@ def avoid(perception: Perception, params: ControllerParams, base: Decision, *, a
         margin_mm = ASSERTIVE_MARGIN_MM if assertive else SAFETY_MARGIN_MM
         touch_mm = np.array([perception.robot_radius_mm + n.radius_mm for n in near])
         radii = touch_mm + margin_mm
-        # RVO (van den Berg 2008, definition 5): 2 v' - v_A against v_B.
-        relative = (2.0 * candidates - v_me)[:, None, :] - v_others[None, :, :]
+        # RVO (van den Berg 2008, definition 5): 2 v' - v_A against v_B, i.e. each takes half of
+        # the effort; but a neighbour that stands (turning on the spot, held in a jam) takes
+        # none, and against it v' itself counts (a plain velocity obstacle).
+        share = np.clip(np.hypot(*v_others.T) / RECIPROCAL_SPEED_MM_S, 0.0, 1.0)
+        relative = (candidates[:, None, :] + share[None, :, None] * (candidates - v_me)[:, None, :]
+                    - v_others[None, :, :])
         tc_each = time_to_collision(others, relative, radii)
-        # Within the margin each robot takes all of the effort (a plain velocity obstacle):
-        # there 2 v' - v_A counts standing still as backing off, which it is not.
-        full = candidates[:, None, :] - v_others[None, :, :]
+        # Within the margin each robot takes all of the effort (a plain velocity obstacle:
+        # there 2 v' - v_A counts standing still as backing off, which it is not), and a
+        # velocity counts as the body will move on it (_executed): no margin is left for
+        # the unicycle's tracking error.
+        full = _executed(perception, candidates)[:, None, :] - v_others[None, :, :]
         tc_each = _within_margin(tc_each, others, full, touch_mm, np.hypot(*others.T) < radii)
         tc = np.minimum(tc, tc_each.min(axis=1))
     points = perception.without_neighbours().sense_points(STATIC_RANGE_MM, math.pi)
@@ -228,6 +246,11 @@ def avoid(perception: Perception, params: ControllerParams, base: Decision, *, a
     turn = (turn + math.pi) % (2.0 * math.pi) - math.pi
     moving = np.hypot(*candidates.T) > 1e-6
     penalty += moving * (TURN_COST_MM_S * np.abs(turn) + LEFT_TURN_COST_MM_S * np.maximum(turn, 0.0))
+    # Backing away from where it wants to go costs extra: a robot that gives way to one of
+    # higher priority steps aside (keeping right) instead of being herded back for metres.
+    if np.any(v_pref):
+        heading_pref = v_pref / np.hypot(*v_pref)
+        penalty += RETREAT_COST * np.maximum(0.0, -(candidates @ heading_pref))
     if assertive:
         penalty += IMPATIENCE_MM_S * (1.0 - np.hypot(*candidates.T) / params.max_speed_mm_s)
     best = candidates[int(np.argmin(penalty))]
