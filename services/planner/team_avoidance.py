@@ -68,6 +68,9 @@ MAX_DRIVE_ERROR_RAD = math.radians(75.0)  # farther off the heading than this: t
 # the number of lower-id robots near it, so one robot moves first and the others give way.
 STUCK_SPEED_FRACTION = 0.25
 PATIENCE_S = 1.5
+# Only the lower-id robots this near (centre to centre) count: those in the same jam. With all
+# of an 11-robot circle counted, the last robots waited 15 s and were judged trapped.
+JAM_RANGE_MM = 500.0
 ASSERTIVE_FRACTION = 0.15
 # A robot that waits behind one that stands still (parked on its own target) sees going
 # round it cost as much as waiting (RVO eq. 9 is local); out of patience, standing still
@@ -85,7 +88,7 @@ def patience_s(perception: Perception) -> float:
     ahead = sum(1 for n in perception.neighbours
                 if n.id and n.id < perception.robot_id
                 and math.hypot(n.x_mm - perception.robot_xy_mm[0], n.y_mm - perception.robot_xy_mm[1])
-                <= NEIGHBOUR_RANGE_MM)
+                <= JAM_RANGE_MM)
     return PATIENCE_S * (1 + ahead)
 
 
