@@ -51,6 +51,7 @@ SAFETY_MARGIN_MM = 30.0
 # Added to the robot's radius against still obstacle points.
 STATIC_MARGIN_MM = 15.0
 RECIPROCAL_SPEED_MM_S = 30.0    # a neighbour this fast or faster takes half of the effort (RVO); a still one none
+BRAKE_GAP_MM = 12.0             # nearer to a neighbour than this (body to body), never drive on toward it
 WEDGED_TC_S = 0.05              # tc of a velocity closing in on a neighbour already within the margin: at most this
 NEIGHBOUR_RANGE_MM = 900.0      # robots farther than this (centre to centre) are ignored
 STATIC_RANGE_MM = 300.0         # obstacle outline points farther than this are ignored
@@ -260,6 +261,22 @@ def avoid(perception: Perception, params: ControllerParams, base: Decision, *, a
     return _drive_along(perception, params, base, best, float(tc[int(np.argmin(penalty))]))
 
 
+def _closing_on_a_touching_neighbour(perception: Perception, v_mm_s: float) -> bool:
+    """Whether driving on along the heading at v closes in on a neighbour nearer than BRAKE_GAP_MM.
+
+    The last guard: the velocity obstacles judge the velocity the unicycle is asked for,
+    on poses one vision delay old; within a few mm the tracking error and that delay are
+    all that is left, and going on along the heading closes the gap."""
+    x, y = perception.robot_xy_mm
+    hx, hy = math.cos(perception.robot_theta_rad), math.sin(perception.robot_theta_rad)
+    for n in perception.neighbours:
+        dx, dy = n.x_mm - x, n.y_mm - y
+        gap = math.hypot(dx, dy) - perception.robot_radius_mm - n.radius_mm
+        if gap < BRAKE_GAP_MM and (v_mm_s * hx - n.vx_mm_s) * dx + (v_mm_s * hy - n.vy_mm_s) * dy > 0.0:
+            return True
+    return False
+
+
 def _drive_along(perception: Perception, params: ControllerParams, base: Decision, velocity: np.ndarray,
                  tc_s: float) -> Decision:
     """Wheel references that make the unicycle follow a field-frame velocity (Snape 2010; 2.21-2.22)."""
@@ -272,6 +289,8 @@ def _drive_along(perception: Perception, params: ControllerParams, base: Decisio
     error = math.atan2(velocity[1], velocity[0]) - perception.robot_theta_rad
     error = (error + math.pi) % (2.0 * math.pi) - math.pi
     v = speed * math.cos(error) if abs(error) <= MAX_DRIVE_ERROR_RAD else 0.0
+    if v > 0.0 and _closing_on_a_touching_neighbour(perception, v):
+        v = 0.0
     vl, vr = wheel_speeds(v, error, params)
     trace.update(theta_ref_rad=error, v_mm_s=v, vl_mm_s=vl, vr_mm_s=vr)
     return Decision(vl, vr, "drive", trace)
