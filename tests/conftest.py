@@ -75,6 +75,7 @@ INTEGRATION: dict[str, object] = {
                         "test_replay_into_a_bare_router_gives_the_recorded_bytes", "test_replay_restamps_to_now",
                         "test_a_run_folder_from_a_recording", "test_foxglove_bridge_advertises_its_channels",
                         "test_the_demo_records_run_mcap_and_its_run_folder_can_be_made_again"},
+    "test_team_lockstep.py": {"test_eleven_robots_swap_across_the_circle_with_hybrid_through_vision"},
     "test_team.py": {"test_a_large_team_gets_through_seen_by_vision",
                      "test_eleven_robots_swap_across_the_circle_with_perfect_perception",
                      "test_the_live_team_demo_brings_every_robot_home_without_touching",

@@ -61,3 +61,16 @@ def test_the_run_is_reached_when_the_last_robot_of_the_team_arrives():
     # Robot 2 starts on its goal: reached at once; robot 1 drives on to its own.
     assert result.outcome == "reached"
     assert result.robots[1].time_s < result.robots[0].time_s
+
+
+def test_eleven_robots_swap_across_the_circle_with_hybrid_through_vision():
+    """Pinned (issue #12): hybrid, the default navigator, once left robot 8 trapped in the jam
+    in the middle: theta_ref saturated at 90 degrees made v_pref point sideways while its
+    sub-goal lay behind, and a robot wedged within the margin of three neighbours found
+    every velocity equally bad and drove on into one of them."""
+    navigator, params = variant_setup("hybrid")
+    result = run_scenario(load_scene(SCENES / "team11-circle.toml"), navigator=navigator, params=params,
+                          preset=get_preset("thesis-lab"), truth=False)
+    assert [r.outcome for r in result.robots] == ["reached"] * 11, result.as_dict()["robots"]
+    assert result.outcome == "reached"
+    assert result.min_clearance_mm > 5.0      # never touching: not even a graze
