@@ -50,6 +50,9 @@ from .perception import Perception
 SAFETY_MARGIN_MM = 30.0
 # Added to the robot's radius against still obstacle points.
 STATIC_MARGIN_MM = 15.0
+RECIPROCAL_SPEED_MM_S = 30.0    # a neighbour this fast or faster takes half of the effort (RVO); a still one none
+BRAKE_GAP_MM = 12.0             # nearer to a neighbour than this (body to body), never drive on toward it
+WEDGED_TC_S = 0.05              # tc of a velocity closing in on a neighbour already within the margin: at most this
 NEIGHBOUR_RANGE_MM = 900.0      # robots farther than this (centre to centre) are ignored
 STATIC_RANGE_MM = 300.0         # obstacle outline points farther than this are ignored
 HORIZON_S = 4.0                 # collisions later than this do not count
@@ -66,6 +69,9 @@ MAX_DRIVE_ERROR_RAD = math.radians(75.0)  # farther off the heading than this: t
 # the number of lower-id robots near it, so one robot moves first and the others give way.
 STUCK_SPEED_FRACTION = 0.25
 PATIENCE_S = 1.5
+# Only the lower-id robots this near (centre to centre) count: those in the same jam. With all
+# of an 11-robot circle counted, the last robots waited 15 s and were judged trapped.
+JAM_RANGE_MM = 500.0
 ASSERTIVE_FRACTION = 0.15
 # A robot that waits behind one that stands still (parked on its own target) sees going
 # round it cost as much as waiting (RVO eq. 9 is local); out of patience, standing still
@@ -75,6 +81,7 @@ ASSERTIVE_MARGIN_MM = 15.0      # ... and squeezes through where the full margin
 # A robot parked on its target has nothing to lose by stepping aside: it is this many
 # times as wary of the robots coming its way, so it makes room before they have to stop.
 PARKED_WARINESS = 3.0
+RETREAT_COST = 0.5              # extra penalty per mm/s of a velocity's component away from v_pref
 
 
 def patience_s(perception: Perception) -> float:
@@ -82,7 +89,7 @@ def patience_s(perception: Perception) -> float:
     ahead = sum(1 for n in perception.neighbours
                 if n.id and n.id < perception.robot_id
                 and math.hypot(n.x_mm - perception.robot_xy_mm[0], n.y_mm - perception.robot_xy_mm[1])
-                <= NEIGHBOUR_RANGE_MM)
+                <= JAM_RANGE_MM)
     return PATIENCE_S * (1 + ahead)
 
 
@@ -109,11 +116,19 @@ def with_team_avoidance(navigator):
 
 
 def preferred_velocity(perception: Perception, decision: Decision) -> np.ndarray:
-    """v_pref: the layered controller's wish as a field-frame velocity (heading + theta_ref, speed V)."""
+    """v_pref: the layered controller's wish as a field-frame velocity (heading + theta_ref, speed V).
+
+    A navigator that knows where it wants to go (hybrid: the bearing of its sub-goal) says
+    so in ``Decision.wish_bearing_rad``; theta_ref saturates at 90 degrees (2.15), and a v_pref
+    square to the heading while the sub-goal lies behind sends the robot sideways.
+    """
     if decision.ctrl != "drive":
         return np.zeros(2)
     v = float(decision.trace.get("v_mm_s", 0.0))
-    heading = perception.robot_theta_rad + float(decision.trace.get("theta_ref_rad", 0.0))
+    bearing = decision.wish_bearing_rad
+    if bearing is None:
+        bearing = decision.trace.get("theta_ref_rad", 0.0)
+    heading = perception.robot_theta_rad + float(bearing)
     return np.array([v * math.cos(heading), v * math.sin(heading)])
 
 
@@ -157,6 +172,36 @@ def time_to_edge(me: np.ndarray, candidates: np.ndarray, half_mm: tuple[float, f
     return t
 
 
+def _executed(perception: Perception, candidates: np.ndarray) -> np.ndarray:
+    """The velocity the body moves with while it follows each candidate (_drive_along): along
+    its heading at |v'| cos(error), none while it turns on the spot."""
+    theta = perception.robot_theta_rad
+    error = np.arctan2(candidates[:, 1], candidates[:, 0]) - theta
+    error = (error + math.pi) % (2.0 * math.pi) - math.pi
+    speed = np.hypot(*candidates.T) * np.cos(error) * (np.abs(error) <= MAX_DRIVE_ERROR_RAD)
+    return np.stack([speed * math.cos(theta), speed * math.sin(theta)], axis=1)
+
+
+def _within_margin(tc_s: np.ndarray, relative_xy: np.ndarray, relative_v: np.ndarray, touch_mm: np.ndarray,
+                   inside: np.ndarray) -> np.ndarray:
+    """tc against neighbours already nearer than touch + margin, ranked by the time to touch.
+
+    Inside the enlarged disc every velocity that closes in at all scores tc = 0; a robot
+    wedged between two or three neighbours then finds every candidate equally bad and
+    drives on along v_pref into one of them. There tc becomes WEDGED_TC_S t / (t + 1 s),
+    t the time to touch (gap / closing speed): still far worse than any velocity that
+    opens the gap, but closing in slowly on one beats closing in fast on another.
+    """
+    if not inside.any():
+        return tc_s
+    touch_s = time_to_collision(relative_xy[inside], relative_v[:, inside], touch_mm[inside])
+    with np.errstate(invalid="ignore"):
+        squashed = WEDGED_TC_S * np.where(np.isinf(touch_s), 1.0, touch_s / (touch_s + 1.0))
+    out = tc_s.copy()
+    out[:, inside] = np.where(tc_s[:, inside] == 0.0, squashed, tc_s[:, inside])
+    return out
+
+
 def avoid(perception: Perception, params: ControllerParams, base: Decision, *, assertive: bool = False) -> Decision:
     """The base decision, changed so the robot keeps clear of the other robots (RVO, module doc)."""
     me = np.asarray(perception.robot_xy_mm, dtype=float)
@@ -170,10 +215,22 @@ def avoid(perception: Perception, params: ControllerParams, base: Decision, *, a
         others = np.array([(n.x_mm, n.y_mm) for n in near]) - me
         v_others = np.array([(n.vx_mm_s, n.vy_mm_s) for n in near])
         margin_mm = ASSERTIVE_MARGIN_MM if assertive else SAFETY_MARGIN_MM
-        radii = np.array([perception.robot_radius_mm + n.radius_mm + margin_mm for n in near])
-        # RVO (van den Berg 2008, definition 5): 2 v' - v_A against v_B.
-        relative = (2.0 * candidates - v_me)[:, None, :] - v_others[None, :, :]
-        tc = np.minimum(tc, time_to_collision(others, relative, radii).min(axis=1))
+        touch_mm = np.array([perception.robot_radius_mm + n.radius_mm for n in near])
+        radii = touch_mm + margin_mm
+        # RVO (van den Berg 2008, definition 5): 2 v' - v_A against v_B, i.e. each takes half of
+        # the effort; but a neighbour that stands (turning on the spot, held in a jam) takes
+        # none, and against it v' itself counts (a plain velocity obstacle).
+        share = np.clip(np.hypot(*v_others.T) / RECIPROCAL_SPEED_MM_S, 0.0, 1.0)
+        relative = (candidates[:, None, :] + share[None, :, None] * (candidates - v_me)[:, None, :]
+                    - v_others[None, :, :])
+        tc_each = time_to_collision(others, relative, radii)
+        # Within the margin each robot takes all of the effort (a plain velocity obstacle:
+        # there 2 v' - v_A counts standing still as backing off, which it is not), and a
+        # velocity counts as the body will move on it (_executed): no margin is left for
+        # the unicycle's tracking error.
+        full = _executed(perception, candidates)[:, None, :] - v_others[None, :, :]
+        tc_each = _within_margin(tc_each, others, full, touch_mm, np.hypot(*others.T) < radii)
+        tc = np.minimum(tc, tc_each.min(axis=1))
     points = perception.without_neighbours().sense_points(STATIC_RANGE_MM, math.pi)
     if len(points.x_mm):
         walls = np.stack([points.x_mm, points.y_mm], axis=1) - me
@@ -193,10 +250,31 @@ def avoid(perception: Perception, params: ControllerParams, base: Decision, *, a
     turn = (turn + math.pi) % (2.0 * math.pi) - math.pi
     moving = np.hypot(*candidates.T) > 1e-6
     penalty += moving * (TURN_COST_MM_S * np.abs(turn) + LEFT_TURN_COST_MM_S * np.maximum(turn, 0.0))
+    # Backing away from where it wants to go costs extra: a robot that gives way to one of
+    # higher priority steps aside (keeping right) instead of being herded back for metres.
+    if np.any(v_pref):
+        heading_pref = v_pref / np.hypot(*v_pref)
+        penalty += RETREAT_COST * np.maximum(0.0, -(candidates @ heading_pref))
     if assertive:
         penalty += IMPATIENCE_MM_S * (1.0 - np.hypot(*candidates.T) / params.max_speed_mm_s)
     best = candidates[int(np.argmin(penalty))]
     return _drive_along(perception, params, base, best, float(tc[int(np.argmin(penalty))]))
+
+
+def _closing_on_a_touching_neighbour(perception: Perception, v_mm_s: float) -> bool:
+    """Whether driving on along the heading at v closes in on a neighbour nearer than BRAKE_GAP_MM.
+
+    The last guard: the velocity obstacles judge the velocity the unicycle is asked for,
+    on poses one vision delay old; within a few mm the tracking error and that delay are
+    all that is left, and going on along the heading closes the gap."""
+    x, y = perception.robot_xy_mm
+    hx, hy = math.cos(perception.robot_theta_rad), math.sin(perception.robot_theta_rad)
+    for n in perception.neighbours:
+        dx, dy = n.x_mm - x, n.y_mm - y
+        gap = math.hypot(dx, dy) - perception.robot_radius_mm - n.radius_mm
+        if gap < BRAKE_GAP_MM and (v_mm_s * hx - n.vx_mm_s) * dx + (v_mm_s * hy - n.vy_mm_s) * dy > 0.0:
+            return True
+    return False
 
 
 def _drive_along(perception: Perception, params: ControllerParams, base: Decision, velocity: np.ndarray,
@@ -211,6 +289,8 @@ def _drive_along(perception: Perception, params: ControllerParams, base: Decisio
     error = math.atan2(velocity[1], velocity[0]) - perception.robot_theta_rad
     error = (error + math.pi) % (2.0 * math.pi) - math.pi
     v = speed * math.cos(error) if abs(error) <= MAX_DRIVE_ERROR_RAD else 0.0
+    if v > 0.0 and _closing_on_a_touching_neighbour(perception, v):
+        v = 0.0
     vl, vr = wheel_speeds(v, error, params)
     trace.update(theta_ref_rad=error, v_mm_s=v, vl_mm_s=vl, vr_mm_s=vr)
     return Decision(vl, vr, "drive", trace)
