@@ -51,7 +51,7 @@ SAFETY_MARGIN_MM = 30.0
 # Added to the robot's radius against still obstacle points.
 STATIC_MARGIN_MM = 15.0
 RECIPROCAL_SPEED_MM_S = 30.0    # a neighbour this fast or faster takes half of the effort (RVO); a still one none
-BRAKE_GAP_MM = 12.0             # nearer to a neighbour than this (body to body), never drive on toward it
+BRAKE_GAP_MM = 20.0             # nearer to a neighbour than this (body to body), never drive on toward it
 WEDGED_TC_S = 0.05              # tc of a velocity closing in on a neighbour already within the margin: at most this
 NEIGHBOUR_RANGE_MM = 900.0      # robots farther than this (centre to centre) are ignored
 STATIC_RANGE_MM = 300.0         # obstacle outline points farther than this are ignored
