@@ -326,7 +326,9 @@ def test_robots_crossing_the_seam_keep_their_ids_and_a_continuous_pose(tmp_path)
             per_camera[m.key.rsplit("/", 1)[1]].append(message)
         else:
             truths[message.robot_id].append(message)
-    for cam, (lo, hi) in {"cam0": (-500, 100), "cam1": (-100, 450)}.items():
+    # Each camera sees the robots well into the overlap (|x| < 180 mm), up to where their
+    # patches near its image edge and vision sets them apart as cut (stages/edge_cut.py).
+    for cam, (lo, hi) in {"cam0": (-500, 50), "cam1": (-50, 450)}.items():
         xs = [r.x_mm for p in per_camera[cam] for r in p.robots if not r.missing]
         assert min(xs) < lo and max(xs) > hi, f"{cam} saw robots only from {min(xs):.0f} to {max(xs):.0f} mm"
     fused.sort(key=lambda p: p.stamp_ns)
