@@ -287,8 +287,10 @@ def test_three_robots_on_one_radio_link_reach_their_own_targets(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert [r["id"] for r in summary["robots"]] == [1, 2, 3]
     assert all(r["reached"] and r["collisions"] == 0 for r in summary["robots"]), summary["robots"]
-    # Every firmware heard the same frames, each carrying the three entries.
-    assert len({r["firmware_link"]["frames_ok"] for r in summary["robots"]}) == 1
+    # Every firmware heard the same frames, each carrying the three entries (but the last:
+    # the run stops the emulators one after the other, with a frame on the wire).
+    heard = [r["firmware_link"]["frames_ok"] for r in summary["robots"]]
+    assert min(heard) > 0 and max(heard) - min(heard) <= 1, heard
 
 
 def test_up_reports_a_process_that_exits_unexpectedly(tmp_path, free_port):
