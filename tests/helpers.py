@@ -1,6 +1,7 @@
 """Small helpers the integration tests share (importable as ``helpers``: pytest puts tests/ on the path)."""
 from __future__ import annotations
 
+import threading
 import time
 from typing import Callable, TypeVar
 
@@ -20,6 +21,27 @@ def wait_until(predicate: Callable[[], T], timeout_s: float = 10.0, period_s: fl
             return value
         time.sleep(period_s)
     return None
+
+
+class SampleCounter:
+    """Counts the samples on a key without decoding them (frames are only counted)."""
+
+    def __init__(self, session, key: str) -> None:
+        self.count = 0
+        self._lock = threading.Lock()
+        self._sub = session.declare_subscriber(key, self._on_sample)
+
+    def _on_sample(self, sample) -> None:
+        with self._lock:
+            self.count += 1
+
+    def during(self, seconds: float) -> int:
+        before = self.count
+        time.sleep(seconds)
+        return self.count - before
+
+    def close(self) -> None:
+        self._sub.undeclare()
 
 
 # --- radio frames for the parser's fuzz tests ---------------------------------------------

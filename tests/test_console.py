@@ -15,7 +15,6 @@ import os
 import pty
 import shutil
 import signal
-import threading
 import time
 import tty
 from pathlib import Path
@@ -29,7 +28,7 @@ from fieldnav.core.bus import Bus, BusOptions, Latest
 from fieldnav.core.messages import RobotTruth, WheelCommand
 from fieldnav.core.processes import pty_path
 from fieldnav.core.topology import load_topology
-from helpers import wait_until as _wait
+from helpers import SampleCounter, wait_until as _wait
 
 REPO = Path(__file__).resolve().parents[1]
 CHROMIUM = "/usr/bin/chromium"
@@ -90,27 +89,6 @@ class System:
         """A goal across the field from the robot, clear of the obstacle at (-120, 0)."""
         t = self.truth()
         return (-650.0, 450.0) if t.x_mm > 0 else (650.0, 450.0)
-
-
-class FrameCounter:
-    """Counts one camera's frames on the bus without decoding them."""
-
-    def __init__(self, bus: Bus, cam: str) -> None:
-        self.count = 0
-        self._lock = threading.Lock()
-        self._sub = bus.session.declare_subscriber(bus.keys.frame(cam), self._on_sample)
-
-    def _on_sample(self, sample) -> None:
-        with self._lock:
-            self.count += 1
-
-    def during(self, seconds: float) -> int:
-        before = self.count
-        time.sleep(seconds)
-        return self.count - before
-
-    def close(self) -> None:
-        self._sub.undeclare()
 
 
 def write_video(path: Path, size, level: int, fps: float = 10.0, frames: int = 20) -> Path:
@@ -312,7 +290,7 @@ def _use_source(page, kind: str, value: str = "") -> None:
 
 
 def test_the_camera_stops_and_starts_from_the_page(system):
-    page, frames = system.page, FrameCounter(system.bus, "cam0")
+    page, frames = system.page, SampleCounter(system.bus.session, system.bus.keys.frame("cam0"))
     _close_dialogs(page)
     try:
         assert page.locator("#cam-select").input_value() == "cam0"

@@ -11,7 +11,6 @@ import signal
 import subprocess
 import sys
 import termios
-import threading
 import time
 import tty
 from pathlib import Path
@@ -21,29 +20,11 @@ import pytest
 from fieldnav.core import control
 from fieldnav.core.bus import Bus, BusOptions
 from fieldnav.core.messages import WheelCommand
-from helpers import wait_until
+from helpers import SampleCounter, wait_until
 
 REPO = Path(__file__).resolve().parents[1]
 FIELDNAV = [sys.executable, "-m", "fieldnav"]
 ANSWER_TIMEOUT_S = 5.0   # a loaded machine answers in well under this
-
-
-class FrameCounter:
-    """Counts the samples on a key (raw: frames are not decoded, they are only counted)."""
-
-    def __init__(self, bus: Bus, key: str) -> None:
-        self.count = 0
-        self._lock = threading.Lock()
-        self._sub = bus.session.declare_subscriber(key, self._on_sample)
-
-    def _on_sample(self, sample) -> None:
-        with self._lock:
-            self.count += 1
-
-    def during(self, seconds: float) -> int:
-        before = self.count
-        time.sleep(seconds)
-        return self.count - before
 
 
 def _stop(proc: subprocess.Popen) -> str:
@@ -55,7 +36,7 @@ def _stop(proc: subprocess.Popen) -> str:
 def test_field_emu_camera_stops_starts_and_refuses_a_real_source(free_port):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     with Bus("test", BusOptions(listen=[endpoint], mode="router")) as bus:
-        frames = FrameCounter(bus, bus.keys.frame("cam0"))
+        frames = SampleCounter(bus.session, bus.keys.frame("cam0"))
         proc = subprocess.Popen(FIELDNAV + ["field-emu", "--connect", endpoint, "--scene", str(REPO / "scenes/demo.toml"),
                                             "--cam", "cam0", "--fps", "10"], stderr=subprocess.PIPE, text=True)
         key = bus.keys.camera_control("cam0")

@@ -205,33 +205,36 @@ def build_app(core: ConsoleCore, capture: Capture, settings: Settings) -> Starle
             raise ValueError(f"{field} must be a {kind.__name__}" + (" of 1-1024 characters" if kind is str else ""))
         return value
 
-    async def camera(request: Request) -> Response:
-        """Start, stop or switch a camera; the camera service's (or emulated field's) answer."""
+    async def device_answer(request: Request, read_fields, ask, nobody_answered: str) -> Response:
+        """One device query: the request's fields read (400 naming a bad one), asked over the bus,
+        and the device's own answer; ``nobody_answered`` is formatted with the first field."""
         try:
-            data = await body(request)
-            cam, running, source = name(data, "cam"), optional(data, "running", bool), optional(data, "source", str)
+            fields = read_fields(await body(request))
         except ValueError as exc:
             return _json_error(400, str(exc))
-        answer = await run_in_threadpool(core.camera, cam, running, source)
+        answer = await run_in_threadpool(ask, *fields)
         if answer is None:
-            return JSONResponse({"ok": False, "applied": False,
-                                 "reason": f"no camera {cam} answered: is its field-emu or camera process running?"})
+            return JSONResponse({"ok": False, "applied": False, "reason": nobody_answered.format(fields[0])})
         return JSONResponse(_answer_json(answer))
+
+    def camera_fields(data: dict) -> tuple:
+        return name(data, "cam"), optional(data, "running", bool), optional(data, "source", str)
+
+    def radio_fields(data: dict) -> tuple:
+        link, port, baud = name(data, "link"), optional(data, "port", str), optional(data, "baud", int)
+        if baud is not None and not 50 <= baud <= 4_000_000:
+            raise ValueError("baud must be 50-4000000")
+        return link, port, baud
+
+    async def camera(request: Request) -> Response:
+        """Start, stop or switch a camera; the camera service's (or emulated field's) answer."""
+        return await device_answer(request, camera_fields, core.camera,
+                                   "no camera {} answered: is its field-emu or camera process running?")
 
     async def radio(request: Request) -> Response:
         """New serial options for a radio link; the radio's answer."""
-        try:
-            data = await body(request)
-            link, port, baud = name(data, "link"), optional(data, "port", str), optional(data, "baud", int)
-            if baud is not None and not 50 <= baud <= 4_000_000:
-                raise ValueError("baud must be 50-4000000")
-        except ValueError as exc:
-            return _json_error(400, str(exc))
-        answer = await run_in_threadpool(core.radio, link, port, baud)
-        if answer is None:
-            return JSONResponse({"ok": False, "applied": False,
-                                 "reason": f"no radio on link {link} answered: is its radio process running?"})
-        return JSONResponse(_answer_json(answer))
+        return await device_answer(request, radio_fields, core.radio,
+                                   "no radio on link {} answered: is its radio process running?")
 
     async def preview(request: Request) -> Response:
         try:
