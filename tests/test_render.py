@@ -9,7 +9,7 @@ import pytest
 from fieldnav.core.scene import parse_scene
 import cv2
 
-from fieldnav.services.field_emu.render import FrameCanvas, Renderer, blend_onto, expose_into
+from fieldnav.services.field_emu.render import CanvasBank, FrameCanvas, Renderer, blend_onto, expose_into
 from fieldnav.services.vision.config import load_vision_config
 
 MARKER = load_vision_config().marker
@@ -68,6 +68,21 @@ def test_a_reused_canvas_gets_the_same_frames_as_fresh_ones():
         layers.add(r.noise_layer(t) == layer_held)
         assert np.array_equal(r.render(robots, t, out=canvas), r.render(robots, t)), f"frame {k}"
     assert layers == {True, False}   # both the partial restore and the full copy ran
+
+
+def test_a_canvas_bank_draws_each_layer_on_its_own_canvas_and_gets_fresh_frames():
+    """field-emu and the lockstep runner draw every frame into a CanvasBank: each noise layer
+    comes back to the canvas it last had, and the frames equal freshly rendered ones."""
+    r = Renderer(make_scene(noise_sigma=3.0), MARKER, seed=3)
+    bank = CanvasBank((480, 640, 3))
+    buffers = {}
+    for k in range(30):
+        t = 0.1 * k
+        robots = [(-300.0 + 12.0 * k, -150.0 + 5.0 * k, 0.2 * k, 1)]
+        image = r.render(robots, t, out=bank)
+        assert buffers.setdefault(r.noise_layer(t), image.ctypes.data) == image.ctypes.data
+        assert np.array_equal(image, r.render(robots, t)), f"frame {k}"
+    assert len(buffers) > 1
 
 
 def test_pixel_kernels_compute_exactly_the_array_expressions_they_replace():

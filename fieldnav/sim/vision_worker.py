@@ -35,7 +35,7 @@ import numpy as np
 
 from fieldnav.core.messages import FieldPoses, decoder, encode
 from fieldnav.core.scene import Scene
-from fieldnav.services.field_emu.render import FrameCanvas, FramePatches, Renderer
+from fieldnav.services.field_emu.render import CanvasBank, FramePatches, Renderer
 from fieldnav.services.vision.config import MarkerConfig, VisionConfig
 from fieldnav.services.vision.pipeline import VisionPipeline
 
@@ -75,9 +75,7 @@ def read_frame_message(message: bytes) -> tuple[FramePatches, int, int]:
         at += size
     return FramePatches(layer, windows), stamp_ns, seq
 _RENDERERS: dict = {}      # what a Renderer draws once, kept across runs of the same scene
-# Frame shape → noise layer → the canvas last drawn with that layer, kept across runs
-# (fresh frame buffers would cost a page fault per 4 KiB on first use).
-_CANVASES: dict[tuple, dict[int, FrameCanvas]] = {}
+_CANVASES: dict[tuple, CanvasBank] = {}    # frame shape → its canvases, kept across runs
 
 
 def cached_renderer(scene: Scene, marker: MarkerConfig, seed: int) -> Renderer:
@@ -132,13 +130,10 @@ class FrameSeer:
                 self.pipeline.tracker.seed(start.id, start.x_mm, start.y_mm, start.theta_rad, stamp_ns=0)
         self.mm_per_px = scene.camera.mm_per_px
         self._shape = (scene.camera.height_px, scene.camera.width_px, 3)
-        self._canvases = _CANVASES.setdefault(self._shape, {})
+        self._canvases = _CANVASES.setdefault(self._shape, CanvasBank(self._shape))
 
     def see(self, patches: FramePatches, stamp_ns: int, seq: int) -> FieldPoses:
-        canvas = self._canvases.get(patches.layer)
-        if canvas is None:
-            canvas = self._canvases[patches.layer] = FrameCanvas(np.empty(self._shape, np.uint8))
-        image = self.renderer.compose(patches, out=canvas)
+        image = self.renderer.compose(patches, out=self._canvases)
         return self.pipeline.process(image, stamp_ns=stamp_ns, seq=seq, mm_per_px=self.mm_per_px)
 
 

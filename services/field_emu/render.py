@@ -131,6 +131,23 @@ class FrameCanvas:
         return self.renderer is renderer and self.layer == layer
 
 
+class CanvasBank:
+    """One FrameCanvas per noise layer, made on first use and drawn into again and again:
+    a frame on the canvas that last held its layer restores only the windows drawn since,
+    and no frame pays for a fresh buffer (a page fault per 4 KiB on first use). A frame
+    drawn on a bank's canvas is overwritten when its layer comes round again."""
+
+    def __init__(self, shape: tuple[int, int, int]) -> None:
+        self.shape = shape
+        self._by_layer: dict[int, FrameCanvas] = {}
+
+    def canvas(self, layer: int) -> FrameCanvas:
+        canvas = self._by_layer.get(layer)
+        if canvas is None:
+            canvas = self._by_layer[layer] = FrameCanvas(np.empty(self.shape, np.uint8))
+        return canvas
+
+
 def _address(array: np.ndarray, ctype: str):
     return ffi.cast(ctype, array.__array_interface__["data"][0])
 
@@ -381,14 +398,15 @@ class Renderer:
                 out.append(((u0, v0, u1, v1), thing))
         return out
 
-    def render(self, robots: Iterable, t_s: float, out: np.ndarray | FrameCanvas | None = None,
+    def render(self, robots: Iterable, t_s: float, out: np.ndarray | FrameCanvas | CanvasBank | None = None,
                ball=None) -> np.ndarray:
         """One frame, HxWx3 uint8 BGR, of the robots at the given poses at time t_s.
 
         robots: (x_mm, y_mm, theta_rad[, robot_id]) tuples or objects with x_mm, y_mm,
         theta_rad (and robot_id or id); the id picks the robot's id patch, if any.
         out: an HxWx3 uint8 array to draw into instead of a new one, or a FrameCanvas,
-        which also saves restoring what has not changed.
+        which also saves restoring what has not changed, or a CanvasBank (its canvas
+        for the frame's noise layer).
         """
         return self.compose(self.draw_moving(robots, t_s, ball), out)
 
@@ -426,8 +444,10 @@ class Renderer:
             windows.append(((u0, v0, u1, v1), pixels))
         return FramePatches(layer, windows)
 
-    def compose(self, patches: FramePatches, out: np.ndarray | FrameCanvas | None = None) -> np.ndarray:
+    def compose(self, patches: FramePatches, out: np.ndarray | FrameCanvas | CanvasBank | None = None) -> np.ndarray:
         """The frame: the static scene with the patches' noise layer, the patches pasted on."""
+        if isinstance(out, CanvasBank):
+            out = out.canvas(patches.layer)
         static = self._static_frames[patches.layer]
         if static is None:
             static = self._static_frames[patches.layer] = self._add_noise(self._static_lit, self._noise[patches.layer])

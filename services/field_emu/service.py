@@ -31,7 +31,7 @@ from fieldnav.core.tomlfields import FieldError
 from fieldnav.services.camera.switch import EMULATED, CameraSwitch, emulated_only
 from fieldnav.services.field_emu.ball import BallState, Pusher, step_ball
 from fieldnav.services.field_emu.capture import pose_at
-from fieldnav.services.field_emu.render import Renderer
+from fieldnav.services.field_emu.render import CanvasBank, Renderer
 from fieldnav.services.vision.config import load_vision_config
 from fieldnav.services.vision.service import add_vision_arguments, open_inline_vision, vision_setup
 
@@ -86,6 +86,7 @@ def main(argv: list[str]) -> int:
         return 2
     fps = args.fps or scene.camera.fps
     renderer = Renderer(scene, marker, seed=args.seed, view=view)
+    canvases = CanvasBank((renderer.height, renderer.width, 3))   # each frame is handed on before it is drawn over
     stop = stop_event_on_signals()
     truths: Latest[RobotTruth] = Latest()
     with Bus("field-emu", BusOptions.from_args(args)) as bus, \
@@ -118,7 +119,8 @@ def main(argv: list[str]) -> int:
                 stop.wait(period_s)
                 continue
             try:
-                image = renderer.render([pose_at(t, stamp_ns) for t in robots], time.monotonic() - start, ball=ball)
+                image = renderer.render([pose_at(t, stamp_ns) for t in robots], time.monotonic() - start, ball=ball,
+                                        out=canvases)
                 seq = frames.next_seq()
                 if vision is not None:   # the poses go out first; the frame's encoding waits for them
                     vision.take_config_changes()
