@@ -48,6 +48,7 @@ INTEGRATION: dict[str, object] = {
                                "test_camera_service_is_stopped_started_and_switched_from_the_bus",
                                "test_a_missing_file_is_named_at_start"},
     "test_inline_vision.py": {"test_a_camera_with_vision_inline_publishes_poses_and_still_its_frames"},
+    "test_vision_robust.py": {"test_a_subscriber_sees_where_the_scale_came_from_and_how_sure_it_is"},
     "test_planner_service.py": {"test_planner_follows_poses_and_takes_parameter_changes_live"},
     "test_vision_calibration.py": {
         "test_vision_service_reloads_a_changed_config_and_keeps_the_old_one_on_a_broken_file"},

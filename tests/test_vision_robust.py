@@ -179,3 +179,75 @@ def test_held_out_frames_are_found_within_bounds(condition, scale_given, p95_mm,
     assert row.goals_missed == 0 and row.phantom_goals == 0
     assert row.p95_position_mm <= p95_mm and row.p95_heading_deg <= p95_deg
     assert row.frames_without_scale == 0
+
+
+def test_a_subscriber_sees_where_the_scale_came_from_and_how_sure_it_is(free_port):
+    """Over real Zenoh: frames without a scale (an uncalibrated camera) give poses whose
+    mm_per_px is measured from the patches, with its standard error; a given scale is
+    published as given, with no error."""
+    import subprocess
+    import sys
+    import time
+
+    from fieldnav.core.bus import Bus, BusOptions, Latest
+    from fieldnav.core.messages import CameraFrame, FieldPoses
+    from fieldnav.services.vision.tools.heldout import heldout_frame
+
+    drawn = [heldout_frame("2-4.5 mm/px", 1, MARKER, frame=k) for k in range(4)]   # one camera, 4 frames
+    true_scale = drawn[0].mm_per_px
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+
+    def published(extra_args: list[str]) -> FieldPoses | None:
+        poses: Latest[FieldPoses] = Latest()
+        with Bus("test", BusOptions(listen=[endpoint], mode="router")) as bus:
+            bus.subscribe(bus.keys.poses(), poses.put)
+            frames = bus.publisher(bus.keys.frame("cam0"))
+            proc = subprocess.Popen([sys.executable, "-m", "fieldnav", "vision", "--connect", endpoint, "--cam", "cam0",
+                                     "--robots", "1,2,3,4", *extra_args], stderr=subprocess.PIPE, text=True)
+            latest = None
+            try:
+                deadline = time.monotonic() + 30
+                n = 0
+                while time.monotonic() < deadline:
+                    image = drawn[n % len(drawn)].image
+                    n += 1
+                    frames.put(CameraFrame(seq=frames.next_seq(), stamp_ns=time.time_ns(), cam="cam0",
+                                           width=image.shape[1], height=image.shape[0], data=image.tobytes(),
+                                           mm_per_px=0.0))
+                    time.sleep(0.05)
+                    latest = poses.snapshot().get(bus.keys.poses())
+                    if latest is not None and latest.seq >= 8:
+                        break
+            finally:
+                proc.terminate()
+                _, err = proc.communicate(timeout=10)
+            assert proc.returncode == 0, err[-2000:]
+        return latest
+
+    measured = published([])
+    assert measured is not None, "no poses from vision"
+    assert measured.valid and measured.scale_source == "patches"
+    assert measured.mm_per_px == pytest.approx(true_scale, rel=0.01)
+    # Several frames of four robots: a real spread, well under a per cent of the scale.
+    assert 0.0 < measured.mm_per_px_sigma < 0.005 * true_scale
+    given = published(["--scale-mm-per-px", f"{true_scale:.6f}"])
+    assert given is not None and given.valid and given.scale_source == "given"
+    assert given.mm_per_px == pytest.approx(true_scale, rel=1e-6) and given.mm_per_px_sigma == 0.0
+
+
+def test_the_inline_vision_path_fills_the_scale_s_source_and_uncertainty():
+    from fieldnav.services.vision.frame_detector import FrameDetector
+    from fieldnav.services.vision.tools.heldout import heldout_frame
+
+    detector = FrameDetector(VisionPipeline(CONFIG, robot_ids=[1, 2, 3, 4]), clock_ns=lambda: 0, perf_ns=lambda: 0)
+    frames = [heldout_frame("plain", 2, MARKER, frame=k) for k in range(3)]
+    for k, frame in enumerate(frames):
+        poses = detector.detect(frame.image, stamp_ns=k, seq=k, cam="cam0", mm_per_px=0.0, received_ns=k)
+    assert poses.scale_source == "patches" and poses.mm_per_px == pytest.approx(3.0, rel=0.005)
+    assert 0.0 < poses.mm_per_px_sigma < 0.01
+    poses = detector.detect(frames[0].image, stamp_ns=9, seq=9, cam="cam0", mm_per_px=3.0, received_ns=9)
+    assert (poses.scale_source, poses.mm_per_px, poses.mm_per_px_sigma) == ("given", 3.0, 0.0)
+    empty = np.full_like(frames[0].image, 150)
+    poses = FrameDetector(VisionPipeline(CONFIG), clock_ns=lambda: 0, perf_ns=lambda: 0).detect(
+        empty, stamp_ns=0, seq=0, cam="cam0", mm_per_px=0.0, received_ns=0)
+    assert (poses.valid, poses.scale_source, poses.mm_per_px_sigma) == (False, "none", 0.0)

@@ -65,6 +65,9 @@ Point = Annotated[list[Mm], Meta(min_length=2, max_length=2)]
 # enum proto_mode in firmware/include/protocol.h but the reserved one
 # (tests/test_firmware_constants.py checks that they agree).
 Ctrl = Literal["drive", "stop", "exit"]
+# Where a frame's mm_per_px came from (docs/vision.md, "Robust scale"); "" from a sender
+# that does not say.
+ScaleSource = Literal["", "calibration", "given", "patches", "none"]
 
 
 class CameraFrame(msgspec.Struct, kw_only=True):
@@ -156,6 +159,12 @@ class FieldPoses(msgspec.Struct, kw_only=True):
     # field mm, in order round the outline); on field/poses/<cam> only, so that fusion
     # trusts a robot less as it nears the edge of a camera's sight. Empty: not given.
     view_mm: Annotated[list[Point], Meta(max_length=256)] = msgspec.field(default_factory=list)
+    # How mm_per_px is known: from a calibration, given (an operator's or the camera's
+    # figure; both taken as exact, sigma 0), measured from the robots' patch spacing
+    # ("patches": mm_per_px_sigma is its standard error, mm per pixel), or not at all
+    # ("none": valid is false).
+    scale_source: ScaleSource = ""
+    mm_per_px_sigma: MmPerPx = 0.0
 
 
 class WheelCommand(msgspec.Struct, kw_only=True):

@@ -172,12 +172,14 @@ class VisionPipeline:
         robots = self.tracker.update(detections, stamp_ns, predict_s)
         self._all_robots_seen = all(not r.missing for r in robots)
         if not valid:
-            return FieldPoses(seq=seq, stamp_ns=stamp_ns, cam=self.cam, robots=robots, mm_per_px=0.0, valid=False)
+            return FieldPoses(seq=seq, stamp_ns=stamp_ns, cam=self.cam, robots=robots, mm_per_px=0.0, valid=False,
+                              scale_source="none")
         goal_blobs, ball = ball_in_field(found.of("goal"), mapping, self.config.ball_max_radius_mm)
         return FieldPoses(seq=seq, stamp_ns=stamp_ns, cam=self.cam, robots=robots, ball=ball,
                           goal=goal_in_field(goal_blobs, mapping),
                           obstacles=obstacles_in_field(found.of("obstacle"), mapping),
-                          mm_per_px=mapping.mm_per_px, valid=True)
+                          mm_per_px=mapping.mm_per_px, valid=True, scale_source=source,
+                          mm_per_px_sigma=self.report.scale.sigma_mm_per_px if self.report.scale else 0.0)
 
     def _set_classifier(self) -> None:
         """The classifier for the configuration's classes and the floor as now known."""
