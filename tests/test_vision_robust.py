@@ -17,7 +17,7 @@ from fieldnav.services.vision.field_mapping import Orthographic
 from fieldnav.services.vision.pipeline import VisionPipeline
 from fieldnav.services.vision.scale import RobustScale
 from fieldnav.services.vision.tools.detect import detections_json
-from fieldnav.services.vision.tools.heldout import FieldCanvas
+from fieldnav.services.vision.tools.heldout import FieldCanvas, heldout_frame
 from fieldnav.services.vision.tools.heldout_accuracy import evaluate_condition
 
 CONFIG = load_vision_config()
@@ -113,6 +113,44 @@ def test_a_highlight_across_a_thin_obstacle_leaves_it_one_obstacle():
     poses, _ = seen(image)
     (o,) = poses.obstacles
     assert math.hypot(o.x_mm - 200.0, o.y_mm - 100.0) < 1.0
+
+
+@pytest.mark.parametrize("seed,frame", [(7, 0), (95, 3)])
+def test_a_spot_cutting_a_thin_rectangle_wider_than_a_few_pixels_leaves_it_one_obstacle(seed, frame):
+    # All effects at once at 4.4 mm/px: a blurred specular spot across a 9 px wide
+    # rectangle, in the dim half of the light, cut it into two (1 missed, 2 phantoms).
+    drawn = heldout_frame("all at once", seed, MARKER, frame=frame)
+    poses = VisionPipeline(CONFIG, robot_ids=list(range(1, 12))).process(drawn.image, 0, 0, drawn.mm_per_px)
+    assert len(poses.obstacles) == len(drawn.obstacles)
+    for x, y, r in drawn.obstacles:
+        assert min(math.hypot(o.x_mm - x, o.y_mm - y) for o in poses.obstacles) <= max(15.0, r / 4)
+
+
+def blurred_on_beige(canvas: FieldCanvas) -> np.ndarray:
+    kernel = np.zeros((9, 9), np.float32)
+    kernel[4, :] = 1.0 / 9.0                            # 9 px of motion blur across the gap
+    return np.clip(cv2.filter2D(canvas.image(), -1, kernel) + 0.5, 0, 255).astype(np.uint8)
+
+
+def test_separate_obstacles_stay_separate_across_a_blurred_gap_a_spot_and_a_white_line():
+    beige = (150, 185, 205)
+    canvas = field(floor=beige)
+    left = np.array([[-60.0, -15.0], [0.0, -15.0], [0.0, 15.0], [-60.0, 15.0]])
+    canvas.polygon(left + (150.0, 100.0), MARKER.obstacle_bgr)
+    canvas.polygon(left + (228.0, 100.0), MARKER.obstacle_bgr)        # 18 mm (6 px) apart, blurred to 4
+    image = blurred_on_beige(canvas)
+    for x_mm in (120.0, 198.0):                                       # a spot on each
+        u, v = to_px(x_mm, 100.0)
+        cv2.circle(image, (int(u), int(v)), 2, (255, 255, 255), -1)
+    poses, _ = seen(image)
+    assert len(poses.obstacles) == 2
+    # A white line on the field (tape) touching both: light-coloured, but running past them.
+    canvas = field()
+    canvas.polygon(left + (150.0, 100.0), MARKER.obstacle_bgr)
+    canvas.polygon(left + (240.0, 100.0), MARKER.obstacle_bgr)
+    canvas.polygon(np.array([[150.0, -200.0], [180.0, -200.0], [180.0, 300.0], [150.0, 300.0]]), (245, 245, 245))
+    poses, _ = seen(canvas)
+    assert len(poses.obstacles) == 2
 
 
 def test_a_blob_the_size_of_the_field_is_neither_goal_nor_obstacle():

@@ -10,10 +10,19 @@ below the class's saturation floor),
 RECENTRE_ROUNDS times. Around a patch lies the robot's dark body, which is neither,
 so the disc holds the patch and its highlights only.
 
-A highlight across a thin obstacle splits it in two blobs: obstacle blobs whose
-outlines come within SPLIT_GAP_PX of each other with at least SPLIT_MIN_HIGHLIGHT_PX
-highlight pixels on the shortest segment between them are joined into one (areas
-added, centroids area-weighted, outlines' convex hull).
+A highlight across a thin obstacle splits it in two blobs. Light added to a surface
+only brightens it and washes its colour out, so the pixels of a spot are of no class,
+less saturated than the class's floor, and brighter than both the class's pixels and
+the floor around them (the median levels in a window BRIDGE_WINDOW_PAD_PX around the
+two pieces); a blend of obstacle and floor — a blurred edge, the gap between two
+obstacles — lies between the two levels and is never such a pixel, nor is a colour on
+the floor's colour line (``floor_model``) less than FLOOR_DISTANCE_LEVELS above the
+floor. Two obstacle blobs whose bounding boxes come within SPLIT_GAP_PX are joined
+into one (areas added, centroids area-weighted, outlines' convex hull) when such
+pixels connect them (8-connected, with the class's pixels) and the bridge looks like
+a spot on them: it holds a core HIGHLIGHT_CORE_ABOVE levels brighter still, covers
+at most BRIDGE_MAX_FRACTION of the pieces' area, and stays inside the window (a white
+line running past them is no spot).
 """
 from __future__ import annotations
 
@@ -23,6 +32,7 @@ import cv2
 import numpy as np
 
 from fieldnav.services.vision.colour_classes import ColourClassifier
+from fieldnav.services.vision.floor_model import FLOOR_DISTANCE_LEVELS, floor_pixels
 from fieldnav.services.vision.stages.blobs import Blob, Found
 
 FULL_FILL = 0.9              # area / (π/4 · bounding box w · h) of a patch that needs no re-measuring
@@ -32,8 +42,10 @@ HIGHLIGHT_MAX_LEVEL = 250    # the level asked never exceeds this
 RECENTRE_REACH = 1.15        # × patch radius
 RECENTRE_ROUNDS = 2
 PATCH_CLASSES = ("rear_patch", "front_patch")
-SPLIT_GAP_PX = 6             # bounding boxes this close may be one obstacle split by a highlight
-SPLIT_MIN_HIGHLIGHT_PX = 2   # highlight pixels on the segment between them that make them one
+SPLIT_GAP_PX = 12            # bounding boxes this close may be one obstacle split by a highlight
+BRIDGE_WINDOW_PAD_PX = 10    # around the two pieces: a bright region reaching further is no spot on them
+BRIDGE_MAX_FRACTION = 0.5    # of the two pieces' area: more is not a spot on them
+HIGHLIGHT_CORE_ABOVE = 40    # grey levels above the class and the floor around it
 
 
 def _highlights(window: np.ndarray, sat_floor: int, floor_bgr) -> np.ndarray:
@@ -82,22 +94,49 @@ def recentre_patches(image: np.ndarray, found: Found, classifier: ColourClassifi
             recentre(image, b, classifier, name, radius)
 
 
-def _bridged(image: np.ndarray, a: Blob, b: Blob, sat_floor: int, floor_bgr) -> bool:
-    """Whether a highlight bridges a and b: their outlines' nearest vertices lie within
-    SPLIT_GAP_PX, and at least SPLIT_MIN_HIGHLIGHT_PX of the pixels on the segment
-    between them are highlights."""
-    if a.contour is None or b.contour is None:
-        return False
-    d = np.linalg.norm(a.contour[:, None, :].astype(float) - b.contour[None, :, :].astype(float), axis=2)
-    i, j = np.unravel_index(int(np.argmin(d)), d.shape)
-    if d[i, j] > SPLIT_GAP_PX:
-        return False
-    steps = max(2, int(math.ceil(d[i, j])) + 1)
-    line = np.linspace(a.contour[i], b.contour[j], steps).round().astype(int)
+def _bridging_highlight(image: np.ndarray, a: Blob, b: Blob, classifier: ColourClassifier, name: str) -> bool:
+    """Whether a specular spot, and only a spot, separates a and b (see the module's text)."""
     height, width = image.shape[:2]
-    line = line[(line[:, 0] >= 0) & (line[:, 0] < width) & (line[:, 1] >= 0) & (line[:, 1] < height)]
-    pixels = image[line[:, 1], line[:, 0]].reshape(1, -1, 3)
-    return int(_highlights(pixels, sat_floor, floor_bgr).sum()) >= SPLIT_MIN_HIGHLIGHT_PX
+    pad = BRIDGE_WINDOW_PAD_PX
+    u0, v0 = max(0, min(a.rect[0], b.rect[0]) - pad), max(0, min(a.rect[1], b.rect[1]) - pad)
+    u1, v1 = min(width, max(a.rect[2], b.rect[2]) + pad), min(height, max(a.rect[3], b.rect[3]) + pad)
+    window = np.ascontiguousarray(image[v0:v1, u0:u1])
+    bits = classifier.classify(window)
+    ours = (bits & classifier.bit[name]) > 0
+    hsv = cv2.cvtColor(window, cv2.COLOR_BGR2HSV)
+    value = hsv[:, :, 2].astype(np.int16)
+    floor = (floor_pixels(window, classifier.floor_bgr) if classifier.floor_bgr is not None
+             else np.zeros(ours.shape, bool))
+    # Light added to a surface only brightens it: brighter than both the class and the
+    # floor around it (a blend of the two, a blurred edge, lies between them).
+    level = float(np.median(value[ours]))
+    if floor.any():
+        level = max(level, float(np.median(value[floor])))
+    sat_floor = classifier.thresholds[classifier.names.index(name)].sat_min
+    # The floor's own colour brighter still (white, under a grey floor) is light, not paint.
+    paint = floor & (value <= level + FLOOR_DISTANCE_LEVELS)
+    lit = (bits == 0) & ~paint & (hsv[:, :, 1] < sat_floor) & (value > level)
+    count, labels = cv2.connectedComponents((ours | lit).astype(np.uint8), connectivity=8)
+
+    def label_of(blob: Blob) -> set[int]:
+        at = blob.contour - (u0, v0)
+        inside = (at[:, 0] >= 0) & (at[:, 0] < u1 - u0) & (at[:, 1] >= 0) & (at[:, 1] < v1 - v0)
+        at = at[inside]
+        found = labels[at[:, 1], at[:, 0]]
+        return {int(k) for k in found[ours[at[:, 1], at[:, 0]]]}
+
+    shared = label_of(a) & label_of(b)
+    for k in shared:
+        bridge = lit & (labels == k)
+        if not bridge.any():
+            continue
+        vv, uu = np.nonzero(bridge)
+        touches_border = (uu.min() == 0 or vv.min() == 0 or uu.max() == u1 - u0 - 1 or vv.max() == v1 - v0 - 1)
+        spot_like = int(bridge.sum()) <= BRIDGE_MAX_FRACTION * (a.area + b.area)
+        core = int((value[bridge] >= min(level + HIGHLIGHT_CORE_ABOVE, 255)).sum())
+        if spot_like and not touches_border and core > 0:
+            return True
+    return False
 
 
 def join_split_obstacles(image: np.ndarray, found: Found, classifier: ColourClassifier, name: str = "obstacle") -> None:
@@ -105,14 +144,14 @@ def join_split_obstacles(image: np.ndarray, found: Found, classifier: ColourClas
     blobs = found.of(name)
     if len(blobs) < 2:
         return
-    sat_floor = classifier.thresholds[classifier.names.index(name)].sat_min
     joined = True
     while joined:
         joined = False
         for i, a in enumerate(blobs):
             for b in blobs[i + 1:]:
                 near = max(a.rect[0] - b.rect[2], b.rect[0] - a.rect[2], a.rect[1] - b.rect[3], b.rect[1] - a.rect[3])
-                if near > SPLIT_GAP_PX or not _bridged(image, a, b, sat_floor, classifier.floor_bgr):
+                if (near > SPLIT_GAP_PX or a.contour is None or b.contour is None
+                        or not _bridging_highlight(image, a, b, classifier, name)):
                     continue
                 area = a.area + b.area
                 a.u, a.v = (a.u * a.area + b.u * b.area) / area, (a.v * a.area + b.v * b.area) / area
