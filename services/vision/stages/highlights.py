@@ -31,7 +31,7 @@ import math
 import cv2
 import numpy as np
 
-from fieldnav.services.vision.colour_classes import ColourClassifier
+from fieldnav.services.vision.colour_classes import ColourClassifier, hue_accepts
 from fieldnav.services.vision.floor_model import FLOOR_DISTANCE_LEVELS, floor_pixels
 from fieldnav.services.vision.stages.blobs import Blob, Found
 
@@ -55,6 +55,18 @@ def _highlights(window: np.ndarray, sat_floor: int, floor_bgr) -> np.ndarray:
     return (hsv[:, :, 2] >= min(level, HIGHLIGHT_MAX_LEVEL)) & (hsv[:, :, 1] < sat_floor)
 
 
+def _washed_out(window: np.ndarray, hsv: np.ndarray, bits: np.ndarray, level: float, sat_floor: int,
+                floor_bgr) -> np.ndarray:
+    """Pixels light was added to: of no class, less saturated than the class's floor and
+    brighter than `level` (the surface's own), and not the floor's colour (unless
+    brighter than it by more than noise: white under a grey floor is light, not paint)."""
+    value = hsv[:, :, 2]
+    washed = (bits == 0) & (hsv[:, :, 1] < sat_floor) & (value > level)
+    if floor_bgr is not None:
+        washed &= ~(floor_pixels(window, floor_bgr) & (value <= level + FLOOR_DISTANCE_LEVELS))
+    return washed
+
+
 def _fill(b: Blob) -> float:
     w, h = b.rect[2] - b.rect[0], b.rect[3] - b.rect[1]
     return b.area / (math.pi / 4.0 * w * h)
@@ -63,7 +75,8 @@ def _fill(b: Blob) -> float:
 def recentre(image: np.ndarray, b: Blob, classifier: ColourClassifier, name: str, radius_px: float) -> None:
     """Moves b's centroid to that of its class and highlight pixels near it."""
     height, width = image.shape[:2]
-    sat_floor = classifier.thresholds[classifier.names.index(name)].sat_min
+    threshold = classifier.thresholds[classifier.names.index(name)]
+    sat_floor = threshold.sat_min
     bit = classifier.bit[name]
     reach = RECENTRE_REACH * radius_px
     u, v = b.u, b.v
@@ -72,7 +85,14 @@ def recentre(image: np.ndarray, b: Blob, classifier: ColourClassifier, name: str
         u1, v1 = min(width, int(math.ceil(u + reach)) + 1), min(height, int(math.ceil(v + reach)) + 1)
         window = np.ascontiguousarray(image[v0:v1, u0:u1])
         highlight = _highlights(window, sat_floor, classifier.floor_bgr)
-        member = ((classifier.classify(window) & bit) > 0) | highlight
+        bits = classifier.classify(window)
+        ours = (bits & bit) > 0
+        member = ours | highlight
+        if ours.any():   # a spot keeps the hue of white light's surface: washed out, of the class's hue
+            hsv = cv2.cvtColor(window, cv2.COLOR_BGR2HSV)
+            level = float(np.median(hsv[:, :, 2][ours]))
+            member |= (_washed_out(window, hsv, bits, level, sat_floor, classifier.floor_bgr)
+                       & hue_accepts(threshold, hsv[:, :, 0]))
         vv, uu = np.mgrid[v0:v1, u0:u1]
         member &= (uu - u) ** 2 + (vv - v) ** 2 <= reach * reach
         count = int(member.sum())
@@ -89,8 +109,9 @@ def recentre_patches(image: np.ndarray, found: Found, classifier: ColourClassifi
         for b in found.of(name):
             if _fill(b) >= FULL_FILL:
                 continue
-            radius = (patch_radius_mm / mapping.mm_per_px_at(b.u, b.v) if mapping is not None
-                      else max(b.rect[2] - b.rect[0], b.rect[3] - b.rect[1]) / 2.0)
+            extent = max(b.rect[2] - b.rect[0], b.rect[3] - b.rect[1]) / 2.0
+            # Blur spreads a patch past its painted disc: reach over all of it.
+            radius = max(patch_radius_mm / mapping.mm_per_px_at(b.u, b.v), extent) if mapping is not None else extent
             recentre(image, b, classifier, name, radius)
 
 
@@ -113,9 +134,7 @@ def _bridging_highlight(image: np.ndarray, a: Blob, b: Blob, classifier: ColourC
     if floor.any():
         level = max(level, float(np.median(value[floor])))
     sat_floor = classifier.thresholds[classifier.names.index(name)].sat_min
-    # The floor's own colour brighter still (white, under a grey floor) is light, not paint.
-    paint = floor & (value <= level + FLOOR_DISTANCE_LEVELS)
-    lit = (bits == 0) & ~paint & (hsv[:, :, 1] < sat_floor) & (value > level)
+    lit = _washed_out(window, hsv, bits, level, sat_floor, classifier.floor_bgr)
     count, labels = cv2.connectedComponents((ours | lit).astype(np.uint8), connectivity=8)
 
     def label_of(blob: Blob) -> set[int]:
