@@ -210,6 +210,7 @@ def test_the_robust_scale_rejects_outliers_and_reports_its_uncertainty():
     ("robots at the edge", True, 3.0, 2.0),
     ("JPEG q40", False, 6.0, 2.0),
     ("all at once", True, 5.0, 3.0),
+    ("all at once", False, 10.0, 3.0),
 ])
 def test_held_out_frames_are_found_within_bounds(condition, scale_given, p95_mm, p95_deg):
     row = evaluate_condition(condition, CONFIG, seeds=3, scale_given=scale_given)
@@ -217,6 +218,8 @@ def test_held_out_frames_are_found_within_bounds(condition, scale_given, p95_mm,
     assert row.goals_missed == 0 and row.phantom_goals == 0
     assert row.p95_position_mm <= p95_mm and row.p95_heading_deg <= p95_deg
     assert row.frames_without_scale == 0
+    if scale_given:
+        assert row.obstacles_missed == 0 and row.phantom_obstacles == 0
 
 
 def test_a_subscriber_sees_where_the_scale_came_from_and_how_sure_it_is(free_port):
