@@ -292,3 +292,16 @@ def test_the_inline_vision_path_fills_the_scale_s_source_and_uncertainty():
     poses = FrameDetector(VisionPipeline(CONFIG), clock_ns=lambda: 0, perf_ns=lambda: 0).detect(
         empty, stamp_ns=0, seq=0, cam="cam0", mm_per_px=0.0, received_ns=0)
     assert (poses.valid, poses.scale_source, poses.mm_per_px_sigma) == (False, "none", 0.0)
+
+
+def test_a_red_speck_is_no_obstacle_in_the_frame_that_first_gives_the_scale():
+    # Checked before any scale was known, a speck has no size in mm; the frame's own
+    # pairs then give the scale, and the speck must be checked again (12 mm < 15 mm).
+    image = field()
+    robot(image, -200.0, 0.0, 0.4)
+    disc(image, 250.0, 150.0, 12.0, MARKER.obstacle_bgr)
+    disc(image, 250.0, -200.0, 80.0, MARKER.obstacle_bgr)
+    poses, pipeline = seen(image, mm_per_px=0.0)
+    assert pipeline.report.scale_source == "patches" and poses.valid
+    (o,) = poses.obstacles
+    assert math.hypot(o.x_mm - 250.0, o.y_mm + 200.0) < 2.0

@@ -154,7 +154,9 @@ class VisionPipeline:
 
         if not calibrated and given is None:
             self._scale.add([p.spacing_px for p in pairs], marker.patch_spacing_mm)
-            mapping = mapping_for(geometry, width, height, self._scale.value())
+            unchecked, mapping = mapping is None, mapping_for(geometry, width, height, self._scale.value())
+            if unchecked and mapping is not None:   # the first scale: now sizes in mm can be checked
+                found = checked(found, mapping, marker, width, height)
         valid = mapping is not None
         source = "calibration" if calibrated else "given" if given is not None else "patches" if valid else "none"
         self.report = PixelReport(robots_px=[p.centre for p in pairs], edge_cut_px=[p.centre for p in cut],
