@@ -4,11 +4,14 @@ to 7 mm and 8.5° of heading).
 
 A patch blob is re-measured when it fills less of its bounding ellipse than
 FULL_FILL (a whole disc fills it): its centroid becomes that of every pixel within
-RECENTRE_REACH × the patch radius of it that is of its class or a highlight
-(brightest channel ≥ HIGHLIGHT_MIN_LEVEL and HIGHLIGHT_ABOVE_FLOOR above the floor's,
-below the class's saturation floor),
-RECENTRE_ROUNDS times. Around a patch lies the robot's dark body, which is neither,
-so the disc holds the patch and its highlights only.
+RECENTRE_REACH × the patch radius (the painted one, or the blob's blurred extent if
+larger) of it that is of its class, a highlight (brightest channel ≥
+HIGHLIGHT_MIN_LEVEL and HIGHLIGHT_ABOVE_FLOOR above the floor's, below the class's
+saturation floor), or washed out with the class's hue (of no class, below its
+saturation floor, brighter than the patch's median level, not the floor's colour:
+where a spot in dim light is not bright enough to be a highlight), RECENTRE_ROUNDS
+times. Around a patch lies the robot's dark body, which is none of these, so the
+disc holds the patch and its highlights only.
 
 A highlight across a thin obstacle splits it in two blobs. Light added to a surface
 only brightens it and washes its colour out, so the pixels of a spot are of no class,
@@ -88,7 +91,7 @@ def recentre(image: np.ndarray, b: Blob, classifier: ColourClassifier, name: str
         bits = classifier.classify(window)
         ours = (bits & bit) > 0
         member = ours | highlight
-        if ours.any():   # a spot keeps the hue of white light's surface: washed out, of the class's hue
+        if ours.any():   # white light added to a surface keeps its hue: washed out, of the class's hue
             hsv = cv2.cvtColor(window, cv2.COLOR_BGR2HSV)
             level = float(np.median(hsv[:, :, 2][ours]))
             member |= (_washed_out(window, hsv, bits, level, sat_floor, classifier.floor_bgr)
@@ -135,7 +138,7 @@ def _bridging_highlight(image: np.ndarray, a: Blob, b: Blob, classifier: ColourC
         level = max(level, float(np.median(value[floor])))
     sat_floor = classifier.thresholds[classifier.names.index(name)].sat_min
     lit = _washed_out(window, hsv, bits, level, sat_floor, classifier.floor_bgr)
-    count, labels = cv2.connectedComponents((ours | lit).astype(np.uint8), connectivity=8)
+    _, labels = cv2.connectedComponents((ours | lit).astype(np.uint8), connectivity=8)
 
     def label_of(blob: Blob) -> set[int]:
         at = blob.contour - (u0, v0)
