@@ -17,7 +17,7 @@ from fieldnav.services.vision.field_mapping import Orthographic
 from fieldnav.services.vision.pipeline import VisionPipeline
 from fieldnav.services.vision.scale import RobustScale
 from fieldnav.services.vision.tools.detect import detections_json
-from fieldnav.services.vision.tools.heldout import FieldCanvas
+from fieldnav.services.vision.tools.heldout import FieldCanvas, heldout_frame
 from fieldnav.services.vision.tools.heldout_accuracy import evaluate_condition
 
 CONFIG = load_vision_config()
@@ -115,6 +115,44 @@ def test_a_highlight_across_a_thin_obstacle_leaves_it_one_obstacle():
     assert math.hypot(o.x_mm - 200.0, o.y_mm - 100.0) < 1.0
 
 
+@pytest.mark.parametrize("seed,frame", [(7, 0), (95, 3)])
+def test_a_spot_cutting_a_thin_rectangle_wider_than_a_few_pixels_leaves_it_one_obstacle(seed, frame):
+    # All effects at once at 4.4 mm/px: a blurred specular spot across a 9 px wide
+    # rectangle, in the dim half of the light, cut it into two (1 missed, 2 phantoms).
+    drawn = heldout_frame("all at once", seed, MARKER, frame=frame)
+    poses = VisionPipeline(CONFIG, robot_ids=list(range(1, 12))).process(drawn.image, 0, 0, drawn.mm_per_px)
+    assert len(poses.obstacles) == len(drawn.obstacles)
+    for x, y, r in drawn.obstacles:
+        assert min(math.hypot(o.x_mm - x, o.y_mm - y) for o in poses.obstacles) <= max(15.0, r / 4)
+
+
+def blurred_on_beige(canvas: FieldCanvas) -> np.ndarray:
+    kernel = np.zeros((9, 9), np.float32)
+    kernel[4, :] = 1.0 / 9.0                            # 9 px of motion blur across the gap
+    return np.clip(cv2.filter2D(canvas.image(), -1, kernel) + 0.5, 0, 255).astype(np.uint8)
+
+
+def test_separate_obstacles_stay_separate_across_a_blurred_gap_a_spot_and_a_white_line():
+    beige = (150, 185, 205)
+    canvas = field(floor=beige)
+    left = np.array([[-60.0, -15.0], [0.0, -15.0], [0.0, 15.0], [-60.0, 15.0]])
+    canvas.polygon(left + (150.0, 100.0), MARKER.obstacle_bgr)
+    canvas.polygon(left + (228.0, 100.0), MARKER.obstacle_bgr)        # 18 mm (6 px) apart, blurred to 4
+    image = blurred_on_beige(canvas)
+    for x_mm in (120.0, 198.0):                                       # a spot on each
+        u, v = to_px(x_mm, 100.0)
+        cv2.circle(image, (int(u), int(v)), 2, (255, 255, 255), -1)
+    poses, _ = seen(image)
+    assert len(poses.obstacles) == 2
+    # A white line on the field (tape) touching both: light-coloured, but running past them.
+    canvas = field()
+    canvas.polygon(left + (150.0, 100.0), MARKER.obstacle_bgr)
+    canvas.polygon(left + (240.0, 100.0), MARKER.obstacle_bgr)
+    canvas.polygon(np.array([[150.0, -200.0], [180.0, -200.0], [180.0, 300.0], [150.0, 300.0]]), (245, 245, 245))
+    poses, _ = seen(canvas)
+    assert len(poses.obstacles) == 2
+
+
 def test_a_blob_the_size_of_the_field_is_neither_goal_nor_obstacle():
     # A red (obstacle-coloured) floor: too saturated for a floor model, so the red class
     # covers the image — one blob the size of the field.
@@ -172,6 +210,7 @@ def test_the_robust_scale_rejects_outliers_and_reports_its_uncertainty():
     ("robots at the edge", True, 3.0, 2.0),
     ("JPEG q40", False, 6.0, 2.0),
     ("all at once", True, 5.0, 3.0),
+    ("all at once", False, 10.0, 3.0),
 ])
 def test_held_out_frames_are_found_within_bounds(condition, scale_given, p95_mm, p95_deg):
     row = evaluate_condition(condition, CONFIG, seeds=3, scale_given=scale_given)
@@ -179,3 +218,90 @@ def test_held_out_frames_are_found_within_bounds(condition, scale_given, p95_mm,
     assert row.goals_missed == 0 and row.phantom_goals == 0
     assert row.p95_position_mm <= p95_mm and row.p95_heading_deg <= p95_deg
     assert row.frames_without_scale == 0
+    if scale_given:
+        assert row.obstacles_missed == 0 and row.phantom_obstacles == 0
+
+
+def test_a_subscriber_sees_where_the_scale_came_from_and_how_sure_it_is(free_port):
+    """Over real Zenoh: frames without a scale (an uncalibrated camera) give poses whose
+    mm_per_px is measured from the patches, with its standard error; a given scale is
+    published as given, with no error."""
+    import subprocess
+    import sys
+    import time
+
+    from fieldnav.core.bus import Bus, BusOptions, Latest
+    from fieldnav.core.messages import CameraFrame, FieldPoses
+    from fieldnav.services.vision.tools.heldout import heldout_frame
+
+    drawn = [heldout_frame("2-4.5 mm/px", 1, MARKER, frame=k) for k in range(4)]   # one camera, 4 frames
+    true_scale = drawn[0].mm_per_px
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+
+    def published(extra_args: list[str]) -> FieldPoses | None:
+        poses: Latest[FieldPoses] = Latest()
+        with Bus("test", BusOptions(listen=[endpoint], mode="router")) as bus:
+            bus.subscribe(bus.keys.poses(), poses.put)
+            frames = bus.publisher(bus.keys.frame("cam0"))
+            proc = subprocess.Popen([sys.executable, "-m", "fieldnav", "vision", "--connect", endpoint, "--cam", "cam0",
+                                     "--robots", "1,2,3,4", *extra_args], stderr=subprocess.PIPE, text=True)
+            latest = None
+            try:
+                deadline = time.monotonic() + 30
+                n = 0
+                while time.monotonic() < deadline:
+                    image = drawn[n % len(drawn)].image
+                    n += 1
+                    frames.put(CameraFrame(seq=frames.next_seq(), stamp_ns=time.time_ns(), cam="cam0",
+                                           width=image.shape[1], height=image.shape[0], data=image.tobytes(),
+                                           mm_per_px=0.0))
+                    time.sleep(0.05)
+                    latest = poses.snapshot().get(bus.keys.poses())
+                    if latest is not None and latest.seq >= 8:
+                        break
+            finally:
+                proc.terminate()
+                _, err = proc.communicate(timeout=10)
+            assert proc.returncode == 0, err[-2000:]
+        return latest
+
+    measured = published([])
+    assert measured is not None, "no poses from vision"
+    assert measured.valid and measured.scale_source == "patches"
+    assert measured.mm_per_px == pytest.approx(true_scale, rel=0.01)
+    # Several frames of four robots: a real spread, well under a per cent of the scale.
+    assert 0.0 < measured.mm_per_px_sigma < 0.005 * true_scale
+    given = published(["--scale-mm-per-px", f"{true_scale:.6f}"])
+    assert given is not None and given.valid and given.scale_source == "given"
+    assert given.mm_per_px == pytest.approx(true_scale, rel=1e-6) and given.mm_per_px_sigma == 0.0
+
+
+def test_the_inline_vision_path_fills_the_scale_s_source_and_uncertainty():
+    from fieldnav.services.vision.frame_detector import FrameDetector
+    from fieldnav.services.vision.tools.heldout import heldout_frame
+
+    detector = FrameDetector(VisionPipeline(CONFIG, robot_ids=[1, 2, 3, 4]), clock_ns=lambda: 0, perf_ns=lambda: 0)
+    frames = [heldout_frame("plain", 2, MARKER, frame=k) for k in range(3)]
+    for k, frame in enumerate(frames):
+        poses = detector.detect(frame.image, stamp_ns=k, seq=k, cam="cam0", mm_per_px=0.0, received_ns=k)
+    assert poses.scale_source == "patches" and poses.mm_per_px == pytest.approx(3.0, rel=0.005)
+    assert 0.0 < poses.mm_per_px_sigma < 0.01
+    poses = detector.detect(frames[0].image, stamp_ns=9, seq=9, cam="cam0", mm_per_px=3.0, received_ns=9)
+    assert (poses.scale_source, poses.mm_per_px, poses.mm_per_px_sigma) == ("given", 3.0, 0.0)
+    empty = np.full_like(frames[0].image, 150)
+    poses = FrameDetector(VisionPipeline(CONFIG), clock_ns=lambda: 0, perf_ns=lambda: 0).detect(
+        empty, stamp_ns=0, seq=0, cam="cam0", mm_per_px=0.0, received_ns=0)
+    assert (poses.valid, poses.scale_source, poses.mm_per_px_sigma) == (False, "none", 0.0)
+
+
+def test_a_red_speck_is_no_obstacle_in_the_frame_that_first_gives_the_scale():
+    # Checked before any scale was known, a speck has no size in mm; the frame's own
+    # pairs then give the scale, and the speck must be checked again (12 mm < 15 mm).
+    image = field()
+    robot(image, -200.0, 0.0, 0.4)
+    disc(image, 250.0, 150.0, 12.0, MARKER.obstacle_bgr)
+    disc(image, 250.0, -200.0, 80.0, MARKER.obstacle_bgr)
+    poses, pipeline = seen(image, mm_per_px=0.0)
+    assert pipeline.report.scale_source == "patches" and poses.valid
+    (o,) = poses.obstacles
+    assert math.hypot(o.x_mm - 250.0, o.y_mm + 200.0) < 2.0
