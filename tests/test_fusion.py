@@ -59,6 +59,18 @@ def test_overlap_is_averaged_by_confidence():
     assert fused.cam == "cam0+cam1" and not robot.missing
 
 
+def test_the_merged_poses_say_whose_scale_they_carry_and_how_sure_it_is():
+    fusion = PoseFusion([1])
+    left = _poses("cam0", T0, LEFT, _robot(1, 0.0))
+    left.scale_source, left.mm_per_px_sigma = "calibration", 0.0
+    fusion.update(left, 1)
+    right = _poses("cam1", T0, RIGHT, _robot(1, 0.0))
+    right.mm_per_px, right.scale_source, right.mm_per_px_sigma = 3.2, "patches", 0.02
+    fused = fusion.update(right, 2)
+    assert (fused.mm_per_px, fused.scale_source, fused.mm_per_px_sigma) == (3.2, "patches", 0.02)
+    assert PoseFusion([1]).update(FieldPoses(seq=1, stamp_ns=T0, cam="cam0", valid=False), 1).scale_source == "none"
+
+
 def test_a_camera_weighs_less_near_its_image_edge():
     p = FusionParams()
     assert edge_weight(p.edge_margin_mm, p.edge_margin_mm, p.blend_mm) == 0.0

@@ -155,11 +155,15 @@ class PoseFusion:
         fresh = [c for c in self.cameras.values()
                  if self.stamp_ns - c.poses.stamp_ns <= self.params.max_age_s * NS_PER_S and c.poses.valid]
         robots = [self._fuse(rid, [c.sightings[rid] for c in fresh if rid in c.sightings]) for rid in self.robot_ids]
+        # The coarsest camera's scale stands for the merged poses, with where it came from.
+        coarsest = max((c.poses for c in fresh), key=lambda p: p.mm_per_px, default=None)
         return FieldPoses(
             seq=seq, stamp_ns=self.stamp_ns, cam="+".join(sorted(c.poses.cam for c in fresh))[:64] or poses.cam,
             robots=robots, goal=self._goal([c.poses for c in fresh]), ball=self._ball([c.poses for c in fresh]),
             obstacles=merge_obstacles([c.poses.obstacles for c in fresh]),
-            mm_per_px=max((c.poses.mm_per_px for c in fresh), default=0.0), valid=bool(fresh),
+            mm_per_px=coarsest.mm_per_px if coarsest else 0.0, valid=bool(fresh),
+            scale_source=coarsest.scale_source if coarsest else "none",
+            mm_per_px_sigma=coarsest.mm_per_px_sigma if coarsest else 0.0,
             process_ns=poses.process_ns, vision_in_ns=poses.vision_in_ns)
 
     # --- robots -----------------------------------------------------------------------
