@@ -29,11 +29,9 @@ MATCH_OBSTACLE_MIN_MM = 15.0
 MATCH_OBSTACLE_FRACTION = 0.25
 
 
-@dataclass
-class AccuracyRow:
-    width: int
-    height: int
-    mm_per_px: float
+@dataclass(kw_only=True)
+class RobotScores:
+    """What every accuracy table reports of the robots and the goal."""
     scale_given: bool
     frames: int
     robots: int
@@ -45,13 +43,21 @@ class AccuracyRow:
     max_heading_deg: float
     goals_missed: int
     p95_goal_mm: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(kw_only=True)
+class AccuracyRow(RobotScores):
+    """The emulated camera's test set at one resolution and scale."""
+    width: int
+    height: int
+    mm_per_px: float
     obstacles: int
     obstacle_recall: float
     obstacle_precision: float
     p95_obstacle_centroid_mm: float
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def area_centroid_and_radius(o: ObstacleShape) -> tuple[float, float, float]:

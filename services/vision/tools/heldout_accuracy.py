@@ -16,38 +16,25 @@ MATCH_ROBOT_MM from the truth; obstacles match as in ``accuracy.py``.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 from fieldnav.services.vision.config import VisionConfig
 from fieldnav.services.vision.pipeline import VisionPipeline
 from fieldnav.services.vision.tools.accuracy import (MATCH_OBSTACLE_FRACTION, MATCH_OBSTACLE_MIN_MM, MATCH_ROBOT_MM,
-                                                     _greedy_match, _p95, angle_error_deg)
+                                                     RobotScores, _greedy_match, _p95, angle_error_deg)
 from fieldnav.services.vision.tools.heldout import CONDITIONS, CUT, VISIBLE, HeldoutFrame, heldout_frame
 
 CLIP_FRAMES = 8     # frames per seed when the scale is measured from the patches
 
 
-@dataclass
-class HeldoutRow:
+@dataclass(kw_only=True)
+class HeldoutRow(RobotScores):
+    """One held-out condition."""
     condition: str
-    scale_given: bool
-    frames: int
-    robots: int
-    robots_missed: int
-    phantom_robots: int
-    p95_position_mm: float
-    max_position_mm: float
-    p95_heading_deg: float
-    max_heading_deg: float
-    goals_missed: int
     phantom_goals: int
-    p95_goal_mm: float
     obstacles_missed: int
     phantom_obstacles: int
     frames_without_scale: int
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 class _Tally:
@@ -94,10 +81,13 @@ class _Tally:
         self.phantom_obs += len(seen.obstacles) - len(matched)
 
     def row(self, condition: str, scale_given: bool) -> HeldoutRow:
-        return HeldoutRow(condition, scale_given, self.frames, self.robots, self.missed, self.phantoms,
-                          _p95(self.pos), max(self.pos, default=0.0), _p95(self.head), max(self.head, default=0.0),
-                          self.goals_missed, self.phantom_goals, _p95(self.goal), self.obs_missed, self.phantom_obs,
-                          self.no_scale)
+        return HeldoutRow(condition=condition, scale_given=scale_given, frames=self.frames, robots=self.robots,
+                          robots_missed=self.missed, phantom_robots=self.phantoms,
+                          p95_position_mm=_p95(self.pos), max_position_mm=max(self.pos, default=0.0),
+                          p95_heading_deg=_p95(self.head), max_heading_deg=max(self.head, default=0.0),
+                          goals_missed=self.goals_missed, phantom_goals=self.phantom_goals, p95_goal_mm=_p95(self.goal),
+                          obstacles_missed=self.obs_missed, phantom_obstacles=self.phantom_obs,
+                          frames_without_scale=self.no_scale)
 
 
 def _robot_ids(frame: HeldoutFrame) -> list[int]:
