@@ -51,41 +51,96 @@ class TrapDetector:
     track_s: float = TRAP_TRACK_S
     recent_s: float = TRAP_RECENT_S
     history: deque = field(default_factory=deque)   # (t_s, goal_gap_mm, path_mm) within the window
-    track: deque = field(default_factory=deque)     # (t_s, x_mm, y_mm) within track_s
+    track: "_Track" = field(default_factory=lambda: _Track())   # positions within track_s
     best_before_window_mm: float = math.inf
+    # The window's goal gaps as a sliding minimum: (index in history, gap), gaps increasing.
+    _least_gaps: deque = field(default_factory=deque, repr=False)
+    _added: int = field(default=0, repr=False)
+    _dropped: int = field(default=0, repr=False)
 
     def update(self, t_s: float, goal_gap_mm: float, path_mm: float,
                x_mm: float = math.nan, y_mm: float = math.nan) -> bool:
-        """Whether the robot is trapped now; without a position the going-round test is left out."""
+        """Whether the robot is trapped now; without a position the going-round test is left out.
+        Ask at increasing times."""
         self.history.append((t_s, goal_gap_mm, path_mm))
-        self.track.append((t_s, x_mm, y_mm))
+        while self._least_gaps and self._least_gaps[-1][1] >= goal_gap_mm:
+            self._least_gaps.pop()
+        self._least_gaps.append((self._added, goal_gap_mm))
+        self._added += 1
+        self.track.append(t_s, x_mm, y_mm)
         while self.history and self.history[0][0] < t_s - self.window_s:
             gap = self.history.popleft()[1]
+            if self._least_gaps[0][0] == self._dropped:
+                self._least_gaps.popleft()
+            self._dropped += 1
             self.best_before_window_mm = min(self.best_before_window_mm, gap)
-        while self.track and self.track[0][0] < t_s - max(self.track_s, self.window_s):
-            self.track.popleft()
+        self.track.drop_before(t_s - max(self.track_s, self.window_s))
         if not math.isfinite(self.best_before_window_mm):
             return False  # not a full window yet
-        best_in_window = min(h[1] for h in self.history)
+        best_in_window = self._least_gaps[0][1]
         travelled = path_mm - self.history[0][2]
         if best_in_window <= self.best_before_window_mm - self.progress_mm or travelled < self.min_path_mm:
             return False
-        return self.revisit_fraction <= 0.0 or self._revisited() >= self.revisit_fraction
+        return self.revisit_fraction <= 0.0 or self._revisited(t_s) >= self.revisit_fraction
 
-    def _revisited(self) -> float:
+    def _revisited(self, t_s: float) -> float:
         """Share of the last recent_s of positions that lie on the track before them.
 
         The recent part only: a robot that looped and is now getting out is not trapped.
         """
-        track = np.array(self.track)
-        if not np.isfinite(track[:, 1:]).all():
+        track = self.track
+        if track.unknown_positions:
             return 1.0  # no positions given: judge by progress alone
-        t, xy = track[:, 0], track[:, 1:]
-        recent = t >= t[-1] - self.recent_s
-        gaps = xy[recent][:, None, :] - xy[None, :, :]
-        near = np.hypot(gaps[..., 0], gaps[..., 1]) < REVISIT_RADIUS_MM
-        older = t[None, :] < t[recent][:, None] - REVISIT_AGE_S
-        return float(np.mean(np.any(near & older, axis=1)))
+        t, x, y, latest = track.columns()
+        recent = np.flatnonzero(t >= t[-1] - self.recent_s)
+        unasked = recent[np.isnan(latest[recent])]
+        if len(unasked):
+            # For each position, the newest earlier one (REVISIT_AGE_S older at least) that it
+            # lies near: worked out once, since the track only gains newer positions and loses
+            # its oldest ones.
+            gaps_x = x[unasked][:, None] - x[None, :]
+            gaps_y = y[unasked][:, None] - y[None, :]
+            on_track = (np.hypot(gaps_x, gaps_y) < REVISIT_RADIUS_MM) & \
+                (t[None, :] < t[unasked][:, None] - REVISIT_AGE_S)
+            latest[unasked] = np.where(on_track, t[None, :], -np.inf).max(axis=1)
+        # On the track as it is now: that earlier position is still on it.
+        return float(np.mean(latest[recent] >= t_s - max(self.track_s, self.window_s)))
+
+
+class _Track:
+    """Positions in time order, with the oldest dropped as time goes on; for each, once asked,
+    the time of the newest earlier position it lies near (NaN: not asked yet)."""
+
+    def __init__(self, capacity: int = 512) -> None:
+        self._data = np.empty((capacity, 4))
+        self._head = self._tail = 0
+        self.unknown_positions = 0      # positions not given (NaN) still on the track
+
+    def __len__(self) -> int:
+        return self._tail - self._head
+
+    def append(self, t_s: float, x_mm: float, y_mm: float) -> None:
+        if self._tail == len(self._data):
+            live = self._data[self._head:self._tail]
+            grown = np.empty((max(len(self._data), 2 * len(live)), 4))
+            grown[:len(live)] = live
+            self._data, self._head, self._tail = grown, 0, len(live)
+        self._data[self._tail] = (t_s, x_mm, y_mm, math.nan)
+        self._tail += 1
+        if not (math.isfinite(x_mm) and math.isfinite(y_mm)):
+            self.unknown_positions += 1
+
+    def drop_before(self, t_s: float) -> None:
+        data = self._data
+        while self._head < self._tail and data[self._head, 0] < t_s:
+            if not (math.isfinite(data[self._head, 1]) and math.isfinite(data[self._head, 2])):
+                self.unknown_positions -= 1
+            self._head += 1
+
+    def columns(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(t, x, y, newest-near-earlier) views of the positions on the track; the last is writable."""
+        live = self._data[self._head:self._tail]
+        return live[:, 0], live[:, 1], live[:, 2], live[:, 3]
 
 
 @dataclass

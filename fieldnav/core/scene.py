@@ -6,6 +6,7 @@ degrees in the file for people and held in radians here.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,16 +58,37 @@ class ObstacleShape:
         )
 
     def outline_mm(self, spacing_mm: float = 10.0) -> np.ndarray:
-        """Boundary points (N×2, mm), at most spacing_mm apart."""
+        """Boundary points (N×2, mm), at most spacing_mm apart; read-only (shared)."""
+        return _outline(self, spacing_mm)
+
+    def equal_area_radius_mm(self) -> float:
+        """The radius of the circle of equal area (a circle's own), as vision reports an obstacle's size."""
         if self.kind == "circle":
-            return circle_outline(self.center_mm[0], self.center_mm[1], self.radius_mm, spacing_mm)
-        pts = np.asarray(self.vertices_mm, dtype=float)
+            return self.radius_mm
+        return _equal_area_radius_mm(self.vertices_mm)
+
+
+# The ground truth asks for a still obstacle's outline every camera frame (--truth):
+# worked out once per shape (a moving obstacle is a new shape every frame, hence the bound).
+@functools.lru_cache(maxsize=256)
+def _outline(shape: ObstacleShape, spacing_mm: float) -> np.ndarray:
+    if shape.kind == "circle":
+        points = circle_outline(shape.center_mm[0], shape.center_mm[1], shape.radius_mm, spacing_mm)
+    else:
+        pts = np.asarray(shape.vertices_mm, dtype=float)
         out = []
         for p, q in zip(pts, np.roll(pts, -1, axis=0)):
             n = max(1, int(math.ceil(np.hypot(*(q - p)) / spacing_mm)))
             t = np.arange(n)[:, None] / n
             out.append(p + t * (q - p))
-        return np.vstack(out)
+        points = np.vstack(out)
+    points.flags.writeable = False
+    return points
+
+
+@functools.lru_cache(maxsize=256)
+def _equal_area_radius_mm(vertices_mm: tuple) -> float:
+    return math.sqrt(abs(polygon_area(vertices_mm)) / math.pi)
 
 
 @dataclass(frozen=True)

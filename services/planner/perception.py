@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fieldnav.core.body import ROBOT_RADIUS_MM
-from fieldnav.core.geometry import circle_outline, polygon_area, wrap_angle, wrap_angles
+from fieldnav.core.geometry import circle_outline, wrap_angle, wrap_angles
 from fieldnav.core.messages import FieldPoses, Obstacle
 
 from .field_walls import field_wall_points
@@ -148,13 +148,8 @@ class Perception:
         x, y, theta = _pose_of(robot)
         obstacles = []
         for shape in scene.obstacles_at(t_s):
-            outline = shape.outline_mm()
-            if shape.kind == "circle":
-                radius = shape.radius_mm
-            else:  # the radius of the circle of equal area, as vision would report it
-                radius = math.sqrt(abs(polygon_area(shape.vertices_mm)) / math.pi)
             obstacles.append(Obstacle(x_mm=shape.center_mm[0], y_mm=shape.center_mm[1],
-                                      radius_mm=radius, contour_mm=outline))
+                                      radius_mm=shape.equal_area_radius_mm(), contour_mm=shape.outline_mm()))
         neighbours = []
         for other in other_robots:
             ox, oy, _ = _pose_of(other)
@@ -215,12 +210,17 @@ class Perception:
         _, x, y, owners = self._outline()
         dx = x - self.robot_xy_mm[0]
         dy = y - self.robot_xy_mm[1]
+        distance_sq = dx * dx + dy * dy
+        # The range first: most outline points (the field's edges, far obstacles) lie outside
+        # it, and the bearing's arctan2 is the costly part.
+        near = np.flatnonzero(distance_sq <= range_mm * range_mm)
+        dx, dy = dx[near], dy[near]
         # Rotating into the robot's frame makes arctan2 return the bearing already wrapped.
         c, s = math.cos(self.robot_theta_rad), math.sin(self.robot_theta_rad)
         bearing = np.arctan2(dy * c - dx * s, dx * c + dy * s)
-        distance_sq = dx * dx + dy * dy
-        seen = (distance_sq <= range_mm * range_mm) & (np.abs(bearing) <= half_angle_rad)
-        return SensedPoints(x[seen], y[seen], np.sqrt(distance_sq[seen]), bearing[seen], owners[seen])
+        ahead = np.abs(bearing) <= half_angle_rad
+        seen = near[ahead]
+        return SensedPoints(x[seen], y[seen], np.sqrt(distance_sq[seen]), bearing[ahead], owners[seen])
 
     def sense_circles(self, range_mm: float, half_angle_rad: float) -> SensedCircles:
         """Circles whose centre is within ±half_angle and whose edge is within range_mm (thesis 3.3.3)."""

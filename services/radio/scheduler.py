@@ -13,6 +13,7 @@ FW_EXIT_CONFIRM_MS (PROTOCOL.md, "Exit needs two frames"); its repeats are pairs
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 from fieldnav._firmware import lib as _firmware
@@ -39,6 +40,12 @@ GATHER_S = 0.002
 def air_time_s(n_bytes: int, baud: int) -> float:
     """Seconds a frame occupies the channel (8N1: 10 bits per byte)."""
     return n_bytes * BITS_PER_SERIAL_BYTE / baud
+
+
+@functools.lru_cache(maxsize=64)
+def frame_air_time_s(n_robots: int, baud: int) -> float:
+    """Seconds a frame for n_robots occupies the channel (asked on every 10 ms tick of the lockstep runner)."""
+    return air_time_s(frame_bytes(n_robots), baud)
 
 
 @dataclass
@@ -81,7 +88,7 @@ class LinkScheduler:
 
     @property
     def min_interval_s(self) -> float:
-        return max(1.0 / self.max_hz, air_time_s(frame_bytes(len(self.robot_ids)), self.baud))
+        return max(1.0 / self.max_hz, frame_air_time_s(len(self.robot_ids), self.baud))
 
     def offer(self, command: WheelCommand, now_s: float) -> None:
         """A new command from the planner; only robots of this link are taken."""
@@ -115,7 +122,7 @@ class LinkScheduler:
         still waits for the rest of one poses' commands."""
         interval_s = self.min_interval_s
         if any(p.pair_second_due for p in self.pending.values()):
-            interval_s = air_time_s(frame_bytes(len(self.robot_ids)), self.baud)
+            interval_s = frame_air_time_s(len(self.robot_ids), self.baud)
         return max(0.0, interval_s - (now_s - self.last_frame_s), self._gathering_s(now_s))
 
     def _gathering_s(self, now_s: float) -> float:
