@@ -339,7 +339,7 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
             _transmit(w)
         # One firmware tick for each robot: PI loop, motors, kinematics; then the judge.
         for robot in emulated:
-            robot.step(TICK_S)
+            robot.tick()
         if w.ball is not None:   # pushed by whoever touches it; touching the ball is no collision
             w.ball = step_ball(w.ball, TICK_S, [Pusher(r.x_mm, r.y_mm, *true_velocity(r)) for r in emulated],
                                half_field)

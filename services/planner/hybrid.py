@@ -65,6 +65,11 @@ class HybridMemory:
     body_free: np.ndarray | None = None        # cells where the robot's body fits (line of sight to the carrot)
     planned_s: float = -math.inf
     plans: int = 0
+    # Asked several times a frame, of the same path: the robot's distance to each path point,
+    # for the position it was worked out at ...
+    distances: tuple | None = None             # (path, robot xy, (K,) distances)
+    # ... and which path points the body does not fit on, for the grid it was worked out on.
+    unfit: tuple | None = None                 # (path, grids, indices of those points)
 
 
 def _fingerprint(perception: Perception) -> np.ndarray:
@@ -84,24 +89,37 @@ def _grid(perception: Perception) -> Grid:
     return rasterise(perception.field_size_mm or NO_FIELD_MM, CELL_MM, polygons, circles, supersample=2)
 
 
-def _path_is_blocked(memory: HybridMemory, perception: Perception, grid: Grid) -> bool:
+def _distances_to_path(memory: HybridMemory, xy: tuple[float, float]) -> np.ndarray:
+    """The robot's distance to each point of the path (kept for the next question at the same place)."""
+    cached = memory.distances
+    if cached is None or cached[0] is not memory.path_mm or cached[1] != xy:
+        cached = memory.distances = (memory.path_mm, xy, np.hypot(*(memory.path_mm - np.asarray(xy)).T))
+    return cached[2]
+
+
+def _unfit_points(memory: HybridMemory) -> np.ndarray:
+    """Indices of the path points whose cell the body does not fit in, on the current grid."""
+    cached = memory.unfit
+    if cached is None or cached[0] is not memory.path_mm or cached[1] != memory.grids:
+        grid, path = memory.grid, memory.path_mm
+        rows = ((path[:, 1] + grid.field_size_mm[1] / 2) // grid.cell_mm).astype(int).clip(0, grid.shape[0] - 1)
+        cols = ((path[:, 0] + grid.field_size_mm[0] / 2) // grid.cell_mm).astype(int).clip(0, grid.shape[1] - 1)
+        cached = memory.unfit = (path, memory.grids, np.flatnonzero(~memory.body_free[rows, cols]))
+    return cached[2]
+
+
+def _path_is_blocked(memory: HybridMemory, perception: Perception) -> bool:
     """Whether the body no longer fits somewhere on the rest of the path (the robot's own
     cell excepted: it may stand inside the margin)."""
-    path = memory.path_mm
-    xy = np.asarray(perception.robot_xy_mm)
-    i = int(np.argmin(np.hypot(*(path - xy).T)))
-    rest = path[i + 1:]
+    i = int(np.argmin(_distances_to_path(memory, perception.robot_xy_mm)))
+    unfit = _unfit_points(memory)
+    ahead = memory.path_mm[unfit[unfit > i]]
     # The last stretch, from the last free cell into the goal disc, may pass where the body does not fit.
     reach_mm = perception.goal_radius_mm + perception.robot_radius_mm + 2.0 * CELL_MM
-    rest = rest[np.hypot(*(rest - perception.goal_xy_mm).T) > reach_mm]
-    if not len(rest):
-        return False
-    rows = ((rest[:, 1] + grid.field_size_mm[1] / 2) // grid.cell_mm).astype(int).clip(0, grid.shape[0] - 1)
-    cols = ((rest[:, 0] + grid.field_size_mm[0] / 2) // grid.cell_mm).astype(int).clip(0, grid.shape[1] - 1)
-    return not bool(memory.body_free[rows, cols].all())
+    return bool((np.hypot(*(ahead - perception.goal_xy_mm).T) > reach_mm).any())
 
 
-def _needs_replan(memory: HybridMemory, perception: Perception, grid: Grid, now_s: float) -> bool:
+def _needs_replan(memory: HybridMemory, perception: Perception, now_s: float) -> bool:
     """Replan for a new goal, a blocked path, a robot off its path, or every REPLAN_PERIOD_S.
 
     Not on every change of what vision sees: its outlines jitter by a few mm from frame
@@ -112,10 +130,9 @@ def _needs_replan(memory: HybridMemory, perception: Perception, grid: Grid, now_
         return goal_moved or now_s - memory.planned_s >= NO_PATH_RETRY_S
     if goal_moved or (now_s - memory.planned_s >= REPLAN_PERIOD_S and memory.planned_on != memory.grids):
         return True
-    xy = np.asarray(perception.robot_xy_mm)
-    if float(np.min(np.hypot(*(memory.path_mm - xy).T))) > STRAY_MM:
+    if float(np.min(_distances_to_path(memory, perception.robot_xy_mm))) > STRAY_MM:
         return True
-    return _path_is_blocked(memory, perception, grid)
+    return _path_is_blocked(memory, perception)
 
 
 def _plan(memory: HybridMemory, perception: Perception, grid: Grid, now_s: float) -> None:
@@ -153,7 +170,7 @@ def _carrot(memory: HybridMemory, perception: Perception) -> tuple[tuple[float, 
     """(sub-goal, distance left along the path from the robot)."""
     path = memory.path_mm
     xy = np.asarray(perception.robot_xy_mm)
-    i = int(np.argmin(np.hypot(*(path - xy).T)))
+    i = int(np.argmin(_distances_to_path(memory, perception.robot_xy_mm)))
     steps = np.hypot(*np.diff(path[i:], axis=0).T) if len(path) - i > 1 else np.zeros(0)
     along = np.concatenate([[0.0], np.cumsum(steps)])
     remaining = float(along[-1]) + float(np.hypot(*(path[i] - xy)))
@@ -175,7 +192,7 @@ def _refresh(memory: HybridMemory, perception: Perception, now_s: float) -> None
         grid = _grid(perception)
         memory.grid, memory.seen, memory.body_free = grid, seen, grid.free(perception.robot_radius_mm)
         memory.grids += 1
-    if _needs_replan(memory, perception, memory.grid, now_s):
+    if _needs_replan(memory, perception, now_s):
         _plan(memory, perception, memory.grid, now_s)
 
 

@@ -144,6 +144,10 @@ class LinkScheduler:
 
     def next_frame(self, now_s: float, now_ns: int) -> Frame | None:
         """The frame to send now, or None (channel busy, or nothing fresh to say)."""
+        # Asked on every 10 ms tick in the lockstep runner: a channel still busy with the last
+        # frame's air time (the least any holdoff is) needs no closer look.
+        if now_s - self.last_frame_s < frame_air_time_s(len(self.robot_ids), self.baud):
+            return None
         if self.holdoff_s(now_s) > 0:
             return None
         chosen, new = [], []

@@ -25,6 +25,11 @@ LEFT, RIGHT = lib.HAL_LEFT, lib.HAL_RIGHT
 _DUTY_OFFSET = 128                            # fw_host_tick packs each duty as duty + 128
 
 
+def unpack_duties(packed: int) -> tuple[int, int]:
+    """(left, right) duty % from fw_host_tick's packed result."""
+    return (packed >> 8) - _DUTY_OFFSET, (packed & 0xFF) - _DUTY_OFFSET
+
+
 @dataclass(frozen=True)
 class AcceptedCommand:
     """One entry of a valid frame, as the firmware's parser decoded it."""
@@ -97,8 +102,12 @@ class Firmware:
 
     def tick(self, clock_ms: int, left_count: int, right_count: int) -> tuple[int, int]:
         """Run the 10 ms timer task with these HAL inputs; returns (left, right) duty %."""
-        packed = self._tick(self._state, clock_ms & 0xFFFFFFFF, left_count, right_count)
-        return (packed >> 8) - _DUTY_OFFSET, (packed & 0xFF) - _DUTY_OFFSET
+        return unpack_duties(self._tick(self._state, clock_ms & 0xFFFFFFFF, left_count, right_count))
+
+    def host_tick(self):
+        """(fw_host_tick, this firmware's state): the tick as one C call, for a caller that runs
+        it every 10 ms and unpacks the duties itself (unpack_duties)."""
+        return self._tick, self._state
 
     def set_clock_ms(self, clock_ms: int) -> None:
         lib.hal_host_set_clock_ms(self._hal, clock_ms & 0xFFFFFFFF)

@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, field
 
 from fieldnav.core.body import WHEEL_BASE_MM
-from fieldnav.services.robot_emu.firmware import TICK_MS, Firmware
+from fieldnav.services.robot_emu.firmware import TICK_MS, Firmware, unpack_duties
 from fieldnav.services.robot_emu.kinematics import integrate_arc
 from fieldnav.services.robot_emu.motor import MotorParams, WheelDrive
 
@@ -67,7 +67,8 @@ class EmulatedRobot:
         self._counts_per_rad = params.encoder_counts_per_rev / (2.0 * math.pi)
         self._radius_mm = params.wheel_radius_mm
         self._wheel_base_mm = params.wheel_base_mm
-        self._tick = self.firmware.tick
+        # The firmware's one-call tick, called straight: it runs 100 times a simulated second.
+        self._host_tick, self._fw_state = self.firmware.host_tick()
         self.duty_pct = (0, 0)
 
     # -- inputs -------------------------------------------------------------------
@@ -84,16 +85,17 @@ class EmulatedRobot:
         n = int(total / TICK_S + _TICK_ROUNDING)
         self._remainder_s = max(0.0, total - n * TICK_S)
         for _ in range(n):
-            self._one_tick()
+            self.tick()
         return n
 
-    def _one_tick(self) -> None:
+    def tick(self) -> None:
+        """One firmware tick (TICK_S), whatever remainder step() keeps."""
         left, right = self.left, self.right
         per_rad = self._counts_per_rad
         # Encoders count whole steps of the wheel angle (quantisation).
-        duty_left, duty_right = self._tick(self._ticks * TICK_MS,
-                                           math.floor(left.angle_rad * per_rad),
-                                           math.floor(right.angle_rad * per_rad))
+        packed = self._host_tick(self._fw_state, (self._ticks * TICK_MS) & 0xFFFFFFFF,
+                                 math.floor(left.angle_rad * per_rad), math.floor(right.angle_rad * per_rad))
+        duty_left, duty_right = unpack_duties(packed)
         radius = self._radius_mm
         left_mm = left.advance(duty_left) * radius
         right_mm = right.advance(duty_right) * radius
