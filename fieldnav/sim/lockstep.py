@@ -102,13 +102,18 @@ def perceive_truth(scene: Scene, robot: EmulatedRobot, others: list[EmulatedRobo
     th = robot.theta_rad + rng.normal(0.0, preset.heading_sigma_rad) if preset.heading_sigma_rad else robot.theta_rad
     return Perception.from_scene(scene, (x, y, th, *true_velocity(robot), robot.robot_id), t_s,
                                  other_robots=[(o.x_mm, o.y_mm, o.theta_rad, *true_velocity(o), o.robot_id)
-                                               for o in others])
+                                               for o in others], robot_omega_rad_s=true_turn_rate(robot))
 
 
 def true_velocity(robot: EmulatedRobot) -> tuple[float, float]:
     """The robot's velocity in the field frame (mm/s), from its wheels' true speeds (2.3.1)."""
     v = 0.5 * (robot.true_vl_mm_s + robot.true_vr_mm_s)
     return v * math.cos(robot.theta_rad), v * math.sin(robot.theta_rad)
+
+
+def true_turn_rate(robot: EmulatedRobot) -> float:
+    """The robot's turn rate (rad/s), from its wheels' true speeds (2.3.1)."""
+    return (robot.true_vr_mm_s - robot.true_vl_mm_s) / robot.params.wheel_base_mm
 
 
 def add_pose_noise(poses: FieldPoses, rng: np.random.Generator, preset: Preset) -> FieldPoses:
@@ -269,10 +274,14 @@ def _camera_frame(w: LockstepWorld, record_dir: Path | None, movie: bool) -> Non
 def _plan(w: LockstepWorld, stamp_ns: int, seen) -> None:
     """Poses reach the planner: the same planning step as the live service, the commands to the radio."""
     poses = None if w.truth else add_pose_noise(w.vision.result(seen), w.rng, w.preset)
+    age_s = (w.t_ns - stamp_ns) / 1e9     # the vision delay, as the live planner measures it by the stamp
     for i, robot in enumerate(w.robots):
         robot_id, goal_mm = robot.start.id, robot.start.goal_mm
-        perception = (with_goal(seen[i], goal_mm) if w.truth
-                      else perceive(poses, robot_id, goal_mm, field_size_mm=w.scene.field_size_mm))
+        if w.truth:
+            perception = with_goal(seen[i], goal_mm)
+            perception.age_s = age_s
+        else:
+            perception = perceive(poses, robot_id, goal_mm, field_size_mm=w.scene.field_size_mm, age_s=age_s)
         command, trace = plan_robot(w.navigator, w.params, robot.state, perception, robot_id, w.frames, stamp_ns)
         if trace is not None:
             robot.latest_trace = trace

@@ -64,6 +64,10 @@ class ControllerParams:
     proximity_none_mm: float     # ... falling linearly to 0 here; 0 switches the floor off
     slowdown_stop_mm: float      # the speed cap is V_min at this obstacle distance ...
     slowdown_full_mm: float      # ... rising linearly to V_max here; 0 switches the cap off
+    # Latency compensation (latency.py; hybrid only): decide on the pose predicted to when the
+    # command acts, the frame's age plus command_delay_ms ahead.
+    compensate_latency: bool
+    command_delay_ms: float      # planner to wheels: the radio frame and the firmware's next tick
 
     @property
     def sensor_half_angle_rad(self) -> float:
@@ -113,6 +117,8 @@ def _params_from_table(t: Table) -> ControllerParams:
         proximity_none_mm=t.number("proximity_none_mm", min=0.0),
         slowdown_stop_mm=t.number("slowdown_stop_mm", min=0.0),
         slowdown_full_mm=t.number("slowdown_full_mm", min=0.0),
+        compensate_latency=t.boolean("compensate_latency"),
+        command_delay_ms=t.number("command_delay_ms", min=0.0, max=1000.0),
     )
     if p.proximity_none_mm and p.proximity_none_mm <= p.proximity_full_mm:
         raise t.fail("proximity_none_mm", f"must be > proximity_full_mm ({p.proximity_full_mm:g}) or 0, "

@@ -90,8 +90,11 @@ class Perception:
     # The other robots with their velocities (team avoidance, team_avoidance.py); each is
     # also the last entries of ``obstacles``, as a circle, for the navigators that know no team.
     neighbours: list[Neighbour] = field(default_factory=list)
-    # This robot's own velocity in the field frame, when the tracker (or the truth) gives it.
+    # This robot's own velocity in the field frame and turn rate, when the tracker (or the truth) gives them.
     robot_velocity_mm_s: tuple[float, float] = (0.0, 0.0)
+    robot_omega_rad_s: float = 0.0
+    # How old the frame is when the planner decides (s): latency compensation (latency.py).
+    age_s: float = 0.0
     # This robot's id and each neighbour's: team avoidance gives way by id (0: unknown).
     robot_id: int = 0
     # The ball, when vision (or the truth) sees one: the chase behaviour's (chase.py).
@@ -131,12 +134,14 @@ class Perception:
                    goal_xy_mm=None if goal is None else (goal.x_mm, goal.y_mm),
                    goal_radius_mm=0.0 if goal is None else goal.radius_mm,
                    obstacles=obstacles, robot_radius_mm=robot_radius_mm, field_size_mm=field_size_mm,
-                   neighbours=neighbours, robot_velocity_mm_s=(me.vx_mm_s, me.vy_mm_s), robot_id=robot_id,
+                   neighbours=neighbours, robot_velocity_mm_s=(me.vx_mm_s, me.vy_mm_s),
+                   robot_omega_rad_s=me.omega_rad_s, robot_id=robot_id,
                    ball_xy_mm=None if poses.ball is None else (poses.ball.x_mm, poses.ball.y_mm))
 
     @classmethod
     def from_scene(cls, scene, robot, t_s: float, *, other_robots=(),
-                   robot_radius_mm: float = ROBOT_RADIUS_MM, field_walls: bool = True) -> "Perception":
+                   robot_radius_mm: float = ROBOT_RADIUS_MM, field_walls: bool = True,
+                   robot_omega_rad_s: float = 0.0) -> "Perception":
         """The ground-truth view: obstacles where the scene puts them at t_s.
 
         ``robot`` (and each of ``other_robots``) is anything with x_mm, y_mm, theta_rad
@@ -159,7 +164,8 @@ class Perception:
                    goal_xy_mm=None if scene.goal is None else tuple(scene.goal),
                    goal_radius_mm=0.0 if scene.goal is None else scene.goal_radius_mm, obstacles=obstacles,
                    robot_radius_mm=robot_radius_mm, field_size_mm=scene.field_size_mm if field_walls else None,
-                   neighbours=neighbours, robot_velocity_mm_s=_velocity_of(robot), robot_id=_id_of(robot))
+                   neighbours=neighbours, robot_velocity_mm_s=_velocity_of(robot),
+                   robot_omega_rad_s=robot_omega_rad_s, robot_id=_id_of(robot))
 
     def without_neighbours(self) -> "Perception":
         """The same view with the other robots left out (they are the last obstacles)."""

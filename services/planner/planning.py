@@ -12,11 +12,15 @@ from fieldnav.services.planner.perception import Perception
 
 
 def perceive(poses: FieldPoses, robot_id: int, goal_mm: tuple[float, float] | None = None, *,
-             field_size_mm: tuple[float, float] | None = None) -> Perception | None:
+             field_size_mm: tuple[float, float] | None = None, age_s: float = 0.0) -> Perception | None:
     """This robot's view of one vision frame; ``goal_mm`` replaces the goal vision saw
     (each robot of a team gets its own target). None when the robot is not in the frame.
-    ``field_size_mm``: the field's edges are walls (field_walls.py)."""
-    return with_goal(Perception.from_poses(poses, robot_id, field_size_mm=field_size_mm), goal_mm)
+    ``field_size_mm``: the field's edges are walls (field_walls.py). ``age_s``: how old the
+    frame is now, at the decision (latency compensation, latency.py)."""
+    perception = with_goal(Perception.from_poses(poses, robot_id, field_size_mm=field_size_mm), goal_mm)
+    if perception is not None:
+        perception.age_s = age_s
+    return perception
 
 
 def with_goal(perception: Perception | None, goal_mm: tuple[float, float] | None) -> Perception | None:

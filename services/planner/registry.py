@@ -35,6 +35,7 @@ from .vfh import vfh_plus
 from .dwa import dwa
 from .params import ControllerParams
 from .perception import Perception
+from .latency import with_latency_compensation
 from .team_avoidance import with_team_avoidance
 
 Navigator = Callable[[Perception, ControllerParams, NavigatorState, float], Decision]
@@ -131,4 +132,4 @@ register("escape")(with_team_avoidance(thesis_blind(escape)))   # trap detection
 register("chase")(with_team_avoidance(chase))     # to the ball, and push it to the target (chase.py)
 register("vfh")(vfh_plus)   # VFH+ (Ulrich & Borenstein 1998), a baseline (vfh.py)
 register("dwa")(dwa)   # the dynamic window approach (Fox, Burgard & Thrun 1997), a baseline (dwa.py)
-register("hybrid")(with_team_avoidance(hybrid))   # A* sub-goals on the seen grid, followed with the thesis's layers (hybrid.py)
+register("hybrid")(with_latency_compensation(with_team_avoidance(hybrid)))   # A* sub-goals on the seen grid, followed with the thesis's layers (hybrid.py)

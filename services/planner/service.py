@@ -155,8 +155,10 @@ def main(argv: list[str]) -> int:
                     send_stop(rid, poses.stamp_ns)
                     continue
                 try:
+                    age_s = (time.time_ns() - poses.stamp_ns) / 1e9   # capture to now: latency compensation
                     command, trace = plan_robot(now.navigator, now.params, states[rid],
-                                                perceive(poses, rid, frame_goals.get(rid), field_size_mm=args.field_mm),
+                                                perceive(poses, rid, frame_goals.get(rid), field_size_mm=args.field_mm,
+                                                         age_s=age_s),
                                                 rid, 0, poses.stamp_ns)
                 except Exception as exc:   # e.g. a malformed contour, an overflow: stop rather than guess, go on
                     bus.drops.drop(bus.keys.poses(), f"cannot plan robot {rid}: {exc}")
