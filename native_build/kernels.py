@@ -4,7 +4,8 @@
 - ``fieldnav._vision_kernels``: vision's colour lookup (services/vision/colour_lookup.c)
   and the connected components of each class in windows (vision/window_components.c);
 - ``fieldnav._render_kernels``: the emulated camera's disc blending and exposure
-  (services/field_emu/render_kernels.c).
+  (services/field_emu/render_kernels.c);
+- ``fieldnav._planner_kernels``: A* on the planning grid (services/planner/grid_astar.c).
 
 The declarations cffi needs are read from the C headers themselves (cbuild.declarations),
 so they are written once. Out-of-line API mode: the compiler checks them against the code.
@@ -30,7 +31,9 @@ def kernel_builder(module: str, folder: str, names: list[str]):
 
 vision_ffi = kernel_builder("fieldnav._vision_kernels", "vision", ["colour_lookup", "window_components"])
 render_ffi = kernel_builder("fieldnav._render_kernels", "field_emu", ["render_kernels"])
+planner_ffi = kernel_builder("fieldnav._planner_kernels", "planner", ["grid_astar"])
 
 if __name__ == "__main__":
     vision_ffi.compile(verbose=True)
     render_ffi.compile(verbose=True)
+    planner_ffi.compile(verbose=True)

@@ -54,6 +54,52 @@ def test_astar_goes_round_a_wall_and_the_field_edges_are_walls():
     assert astar(free, closed.cell_of(-1000, 0), closed.cell_of(1000, 0)) is None
 
 
+
+def _cheapest_cost(free, start, goal, penalty):
+    """Dijkstra over the same step costs as global_plan.astar: an independent reference."""
+    import heapq
+    rows, cols = free.shape
+    best = {start: 0.0}
+    heap = [(0.0, start)]
+    while heap:
+        g, (r, c) = heapq.heappop(heap)
+        if (r, c) == goal:
+            return g
+        if g > best[(r, c)]:
+            continue
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                nr, nc = r + dr, c + dc
+                if (dr or dc) and 0 <= nr < rows and 0 <= nc < cols and free[nr, nc] \
+                        and not (dr and dc and not (free[r, nc] and free[nr, c])):
+                    cost = g + math.hypot(dr, dc) * (1.0 + penalty[nr, nc])
+                    if cost < best.get((nr, nc), math.inf):
+                        best[(nr, nc)] = cost
+                        heapq.heappush(heap, (cost, (nr, nc)))
+    return math.inf
+
+
+def test_astar_finds_a_cheapest_path_of_free_steps_that_cut_no_corner():
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        rows, cols = int(rng.integers(4, 40)), int(rng.integers(4, 60))
+        free = rng.random((rows, cols)) > 0.3
+        penalty = rng.uniform(0.0, 1.5, (rows, cols))     # the octile heuristic is admissible for these
+        cells = np.argwhere(free)
+        start, goal = (tuple(int(v) for v in cells[rng.integers(len(cells))]) for _ in range(2))
+        path = astar(free, start, goal, penalty)
+        best = _cheapest_cost(free, start, goal, penalty)
+        if path is None:
+            assert best == math.inf
+            continue
+        assert path[0] == start and path[-1] == goal
+        cost = 0.0
+        for (r, c), (nr, nc) in zip(path, path[1:]):
+            assert free[nr, nc] and max(abs(nr - r), abs(nc - c)) == 1
+            assert not (nr != r and nc != c and not (free[r, nc] and free[nr, c]))
+            cost += math.hypot(nr - r, nc - c) * (1.0 + penalty[nr, nc])
+        assert cost == pytest.approx(best, rel=1e-9)
+
 def test_barn_score_arithmetic():
     assert barn_score(False, 10.0, 25.0) == 0.0
     assert barn_score(True, 10.0, 10.0) == pytest.approx(0.5)     # faster than 2 OT counts as 2 OT

@@ -16,14 +16,14 @@ away from walls without changing which cells are free.
 """
 from __future__ import annotations
 
-import heapq
 import math
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-SQRT2 = math.sqrt(2.0)
+from fieldnav._planner_kernels import ffi as _astar_ffi, lib as _astar_lib
+
 
 
 @dataclass(frozen=True)
@@ -97,58 +97,30 @@ def nearest_free(free: np.ndarray, cell: tuple[int, int], max_cells: int = 10) -
     return int(best[0]), int(best[1])
 
 
-_STEPS = ((1, 0, 1.0), (-1, 0, 1.0), (0, 1, 1.0), (0, -1, 1.0),
-          (1, 1, SQRT2), (1, -1, SQRT2), (-1, 1, SQRT2), (-1, -1, SQRT2))
-
-
 def astar(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
           penalty: np.ndarray | None = None) -> list[tuple[int, int]] | None:
     """The cheapest 8-connected path of free cells from start to goal (both included), or None.
 
     A step costs its length in cells (1 or sqrt 2) times (1 + penalty of the cell entered).
-    Diagonal steps may not cut a blocked corner.
+    Diagonal steps may not cut a blocked corner. The search is C (grid_astar.c): the
+    hybrid navigator replans on the runner's clock, and in Python one plan cost as much
+    as twenty frames of everything else.
     """
     if not (free[start] and free[goal]):
         return None
     rows, cols = free.shape
-    free_flat = free.ravel().tolist()
-    pen = None if penalty is None else penalty.ravel().tolist()
-    gr, gc = goal
-    g_cost = {start[0] * cols + start[1]: 0.0}
-    parent: dict[int, int] = {}
-    closed = set()
-    goal_index = gr * cols + gc
-
-    diagonal = SQRT2 - 1.0   # octile distance: admissible for these step costs (penalty >= 0)
-    heap = [(0.0, 0.0, start[0] * cols + start[1])]
-    push, pop = heapq.heappush, heapq.heappop
-    while heap:
-        _, g, index = pop(heap)
-        if index in closed:
-            continue
-        if index == goal_index:
-            path = [index]
-            while path[-1] in parent:
-                path.append(parent[path[-1]])
-            return [divmod(i, cols) for i in reversed(path)]
-        closed.add(index)
-        r, c = divmod(index, cols)
-        for dr, dc, length in _STEPS:
-            nr, nc = r + dr, c + dc
-            if not (0 <= nr < rows and 0 <= nc < cols):
-                continue
-            n = nr * cols + nc
-            if not free_flat[n] or n in closed:
-                continue
-            if dr and dc and not (free_flat[r * cols + nc] and free_flat[nr * cols + c]):
-                continue
-            cost = g + (length if pen is None else length * (1.0 + pen[n]))
-            if cost < g_cost.get(n, math.inf):
-                g_cost[n] = cost
-                parent[n] = index
-                ar, ac = abs(nr - gr), abs(nc - gc)
-                push(heap, (cost + (ar + diagonal * ac if ar > ac else ac + diagonal * ar), cost, n))
-    return None
+    cells = np.ascontiguousarray(free, dtype=np.uint8)
+    cost = None if penalty is None else np.ascontiguousarray(penalty, dtype=np.float64)
+    path = np.empty(rows * cols, np.int32)
+    n = _astar_lib.grid_astar(_astar_ffi.from_buffer("uint8_t[]", cells),
+                              _astar_ffi.NULL if cost is None else _astar_ffi.from_buffer("double[]", cost),
+                              rows, cols, start[0] * cols + start[1], goal[0] * cols + goal[1],
+                              _astar_ffi.from_buffer("int32_t[]", path), len(path))
+    if n < 0:
+        raise MemoryError("astar: out of memory")
+    if n == 0:
+        return None
+    return [divmod(int(i), cols) for i in path[:n]]
 
 
 def path_length_mm(grid: Grid, path: list[tuple[int, int]]) -> float:
