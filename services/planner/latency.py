@@ -19,6 +19,7 @@ decide on what the frame showed, as the thesis's controller did.
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 import math
@@ -54,15 +55,18 @@ def predicted(perception: Perception, dt_s: float) -> Perception:
         return perception
     dx, dy = arc_displacement_mm(*perception.robot_velocity_mm_s, perception.robot_omega_rad_s, dt_s)
     x, y = perception.robot_xy_mm
-    neighbours = [dataclasses.replace(n, x_mm=n.x_mm + n.vx_mm_s * dt_s, y_mm=n.y_mm + n.vy_mm_s * dt_s)
-                  for n in perception.neighbours]
-    obstacles = perception.obstacles
-    if neighbours:   # each neighbour is also the last obstacles, as a circle (Perception.neighbours)
-        obstacles = obstacles[:len(obstacles) - len(neighbours)] + [_circle(n) for n in neighbours]
-    return dataclasses.replace(
-        perception, robot_xy_mm=(x + dx, y + dy),
-        robot_theta_rad=wrap_angle(perception.robot_theta_rad + perception.robot_omega_rad_s * dt_s),
-        neighbours=neighbours, obstacles=obstacles, age_s=perception.age_s - dt_s)
+    # A shallow copy keeps the outline points worked out for the frame: the obstacles are the same ones.
+    ahead = copy.copy(perception)
+    ahead.robot_xy_mm = (x + dx, y + dy)
+    ahead.robot_theta_rad = wrap_angle(perception.robot_theta_rad + perception.robot_omega_rad_s * dt_s)
+    ahead.age_s = perception.age_s - dt_s
+    if perception.neighbours:   # each neighbour is also the last obstacles, as a circle (Perception.neighbours)
+        ahead.neighbours = [dataclasses.replace(n, x_mm=n.x_mm + n.vx_mm_s * dt_s, y_mm=n.y_mm + n.vy_mm_s * dt_s)
+                            for n in perception.neighbours]
+        kept = perception.obstacles[:len(perception.obstacles) - len(ahead.neighbours)]
+        ahead.obstacles = kept + [_circle(n) for n in ahead.neighbours]
+        ahead._outline_cache = None
+    return ahead
 
 
 def _circle(n: Neighbour) -> Obstacle:
