@@ -103,8 +103,8 @@ def astar(free: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
 
     A step costs its length in cells (1 or sqrt 2) times (1 + penalty of the cell entered).
     Diagonal steps may not cut a blocked corner. The search is C (grid_astar.c): the
-    hybrid navigator replans on the runner's clock, and in Python one plan cost as much
-    as twenty frames of everything else.
+    hybrid navigator replans on every robot's clock, and in Python one plan cost several
+    frames' worth of the lockstep runner's other work.
     """
     if not (free[start] and free[goal]):
         return None
