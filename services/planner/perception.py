@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fieldnav.core.body import ROBOT_RADIUS_MM
-from fieldnav.core.geometry import circle_outline, polygon_area, wrap_angle, wrap_angles
+from fieldnav.core.geometry import circle_outline, wrap_angle, wrap_angles
 from fieldnav.core.messages import FieldPoses, Obstacle
 
 from .field_walls import field_wall_points
@@ -90,8 +90,11 @@ class Perception:
     # The other robots with their velocities (team avoidance, team_avoidance.py); each is
     # also the last entries of ``obstacles``, as a circle, for the navigators that know no team.
     neighbours: list[Neighbour] = field(default_factory=list)
-    # This robot's own velocity in the field frame, when the tracker (or the truth) gives it.
+    # This robot's own velocity in the field frame and turn rate, when the tracker (or the truth) gives them.
     robot_velocity_mm_s: tuple[float, float] = (0.0, 0.0)
+    robot_omega_rad_s: float = 0.0
+    # How old the frame is when the planner decides (s): latency compensation (latency.py).
+    age_s: float = 0.0
     # This robot's id and each neighbour's: team avoidance gives way by id (0: unknown).
     robot_id: int = 0
     # The ball, when vision (or the truth) sees one: the chase behaviour's (chase.py).
@@ -131,12 +134,14 @@ class Perception:
                    goal_xy_mm=None if goal is None else (goal.x_mm, goal.y_mm),
                    goal_radius_mm=0.0 if goal is None else goal.radius_mm,
                    obstacles=obstacles, robot_radius_mm=robot_radius_mm, field_size_mm=field_size_mm,
-                   neighbours=neighbours, robot_velocity_mm_s=(me.vx_mm_s, me.vy_mm_s), robot_id=robot_id,
+                   neighbours=neighbours, robot_velocity_mm_s=(me.vx_mm_s, me.vy_mm_s),
+                   robot_omega_rad_s=me.omega_rad_s, robot_id=robot_id,
                    ball_xy_mm=None if poses.ball is None else (poses.ball.x_mm, poses.ball.y_mm))
 
     @classmethod
     def from_scene(cls, scene, robot, t_s: float, *, other_robots=(),
-                   robot_radius_mm: float = ROBOT_RADIUS_MM, field_walls: bool = True) -> "Perception":
+                   robot_radius_mm: float = ROBOT_RADIUS_MM, field_walls: bool = True,
+                   robot_omega_rad_s: float = 0.0) -> "Perception":
         """The ground-truth view: obstacles where the scene puts them at t_s.
 
         ``robot`` (and each of ``other_robots``) is anything with x_mm, y_mm, theta_rad
@@ -148,13 +153,8 @@ class Perception:
         x, y, theta = _pose_of(robot)
         obstacles = []
         for shape in scene.obstacles_at(t_s):
-            outline = shape.outline_mm()
-            if shape.kind == "circle":
-                radius = shape.radius_mm
-            else:  # the radius of the circle of equal area, as vision would report it
-                radius = math.sqrt(abs(polygon_area(shape.vertices_mm)) / math.pi)
             obstacles.append(Obstacle(x_mm=shape.center_mm[0], y_mm=shape.center_mm[1],
-                                      radius_mm=radius, contour_mm=outline))
+                                      radius_mm=shape.equal_area_radius_mm(), contour_mm=shape.outline_mm()))
         neighbours = []
         for other in other_robots:
             ox, oy, _ = _pose_of(other)
@@ -164,7 +164,8 @@ class Perception:
                    goal_xy_mm=None if scene.goal is None else tuple(scene.goal),
                    goal_radius_mm=0.0 if scene.goal is None else scene.goal_radius_mm, obstacles=obstacles,
                    robot_radius_mm=robot_radius_mm, field_size_mm=scene.field_size_mm if field_walls else None,
-                   neighbours=neighbours, robot_velocity_mm_s=_velocity_of(robot), robot_id=_id_of(robot))
+                   neighbours=neighbours, robot_velocity_mm_s=_velocity_of(robot),
+                   robot_omega_rad_s=robot_omega_rad_s, robot_id=_id_of(robot))
 
     def without_neighbours(self) -> "Perception":
         """The same view with the other robots left out (they are the last obstacles)."""
@@ -215,12 +216,17 @@ class Perception:
         _, x, y, owners = self._outline()
         dx = x - self.robot_xy_mm[0]
         dy = y - self.robot_xy_mm[1]
+        distance_sq = dx * dx + dy * dy
+        # The range first: most outline points (the field's edges, far obstacles) lie outside
+        # it, and the bearing's arctan2 is the costly part.
+        near = np.flatnonzero(distance_sq <= range_mm * range_mm)
+        dx, dy = dx[near], dy[near]
         # Rotating into the robot's frame makes arctan2 return the bearing already wrapped.
         c, s = math.cos(self.robot_theta_rad), math.sin(self.robot_theta_rad)
         bearing = np.arctan2(dy * c - dx * s, dx * c + dy * s)
-        distance_sq = dx * dx + dy * dy
-        seen = (distance_sq <= range_mm * range_mm) & (np.abs(bearing) <= half_angle_rad)
-        return SensedPoints(x[seen], y[seen], np.sqrt(distance_sq[seen]), bearing[seen], owners[seen])
+        ahead = np.abs(bearing) <= half_angle_rad
+        seen = near[ahead]
+        return SensedPoints(x[seen], y[seen], np.sqrt(distance_sq[seen]), bearing[ahead], owners[seen])
 
     def sense_circles(self, range_mm: float, half_angle_rad: float) -> SensedCircles:
         """Circles whose centre is within ±half_angle and whose edge is within range_mm (thesis 3.3.3)."""
