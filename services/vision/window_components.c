@@ -126,7 +126,57 @@ static int32_t label_runs(scratch_t *s, int width, int height, uint8_t bit)
     return next;
 }
 
-int window_components(const uint8_t *table, const uint8_t *image, int image_width, int image_height,
+/* Asks for every window's pixels at once: a new frame is not in the cache, and a
+ * window's rows are short stretches far apart, so read one by one each waits for
+ * memory in turn, where asked for together they arrive together. */
+static void prefetch_windows(const uint8_t *image, ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows)
+{
+#if defined(__GNUC__)
+    enum { CACHE_LINE_BYTES = 64 };
+    for (int k = 0; k < n_windows; k++) {
+        const int32_t *w = windows + 4 * k;
+        for (int32_t v = w[1]; v < w[3]; v++) {
+            const uint8_t *row = image + v * image_row_bytes;
+            for (ptrdiff_t at = 3 * (ptrdiff_t)w[0]; at < 3 * (ptrdiff_t)w[2] + CACHE_LINE_BYTES; at += CACHE_LINE_BYTES)
+                __builtin_prefetch(row + (at < 3 * (ptrdiff_t)w[2] ? at : 3 * (ptrdiff_t)w[2] - 1));
+        }
+    }
+#else
+    (void)image; (void)image_row_bytes; (void)windows; (void)n_windows;
+#endif
+}
+
+static inline uint32_t cell_index(const uint8_t *bgr)
+{
+    const unsigned k = 8 - WC_CELL_SHIFT;
+    return ((uint32_t)bgr[0] >> WC_CELL_SHIFT) | ((uint32_t)(bgr[1] >> WC_CELL_SHIFT) << k)
+           | ((uint32_t)(bgr[2] >> WC_CELL_SHIFT) << (2 * k));
+}
+
+void colour_summary(const uint8_t *table, uint8_t *summary)
+{
+    const uint32_t cubes = 256 / WC_CELL_LEVELS;
+    for (uint32_t r0 = 0; r0 < cubes; r0++)
+        for (uint32_t g0 = 0; g0 < cubes; g0++)
+            for (uint32_t b0 = 0; b0 < cubes; b0++) {
+                const uint8_t corner[3] = {(uint8_t)(b0 * WC_CELL_LEVELS), (uint8_t)(g0 * WC_CELL_LEVELS),
+                                           (uint8_t)(r0 * WC_CELL_LEVELS)};
+                const uint8_t first = table[colour_index(corner)];
+                uint8_t shared = first;
+                for (uint32_t r = 0; r < WC_CELL_LEVELS && shared != WC_MIXED; r++)
+                    for (uint32_t g = 0; g < WC_CELL_LEVELS && shared != WC_MIXED; g++) {
+                        const uint8_t *run = table + colour_index(corner) + (r << 16) + (g << 8);
+                        for (uint32_t b = 0; b < WC_CELL_LEVELS; b++)
+                            if (run[b] != first) {
+                                shared = WC_MIXED;
+                                break;
+                            }
+                    }
+                summary[cell_index(corner)] = shared;
+            }
+}
+
+int window_components(const uint8_t *table, const uint8_t *summary, const uint8_t *image, int image_width, int image_height,
                       ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows,
                       const int32_t *floor_by_class, int label_class,
                       int32_t *label_images, wc_component_t *components, int max_components)
@@ -142,6 +192,7 @@ int window_components(const uint8_t *table, const uint8_t *image, int image_widt
         if (w[3] - w[1] > tallest)
             tallest = w[3] - w[1];
     }
+    prefetch_windows(image, image_row_bytes, windows, n_windows);
     scratch_t s = {0};
     if (!reserve(&s, largest, tallest)) {
         release(&s);
@@ -161,7 +212,8 @@ int window_components(const uint8_t *table, const uint8_t *image, int image_widt
             uint8_t *q = s.bits + (ptrdiff_t)v * width;
             uint8_t row = 0;
             for (int u = 0; u < width; u++, p += 3) {
-                q[u] = table[colour_index(p)];
+                const uint8_t shared = summary[cell_index(p)];
+                q[u] = shared != WC_MIXED ? shared : table[colour_index(p)];
                 row |= q[u];
             }
             int lo = 0, hi = width;

@@ -6,6 +6,17 @@
 
 #define WC_MAX_CLASSES 8
 
+/* The colour table's summary: one entry per cube of WC_CELL_LEVELS^3 colours (the
+ * top 8 - WC_CELL_SHIFT bits of B, G and R), holding the class bits that every colour
+ * of the cube shares, or WC_MIXED where they differ (or all are WC_MIXED: then
+ * the table itself answers). Most of a window is floor and robot body, whose noisy
+ * colours sit in cubes of no class: the summary (32 KiB) stays in the cache where
+ * the 16 MiB table would not, and gives those pixels' bits without touching it. */
+#define WC_CELL_SHIFT 3
+#define WC_CELL_LEVELS (1 << WC_CELL_SHIFT)
+#define WC_SUMMARY_BYTES (1 << (3 * (8 - WC_CELL_SHIFT)))
+#define WC_MIXED 0xFF
+
 /* One connected component of one colour class inside one window. */
 typedef struct wc_component {
     int32_t window;                 /* index of its window */
@@ -16,10 +27,14 @@ typedef struct wc_component {
     double u, v;                    /* centroid, image pixels */
 } wc_component_t;
 
+/* Fills summary (WC_SUMMARY_BYTES) from table (see WC_CELL_SHIFT). */
+void colour_summary(const uint8_t *table, uint8_t *summary);
+
 /* The 8-connected components of every colour class in each window of an image.
  *
  * Window k is windows[4k .. 4k+3] = u0, v0, u1, v1 (image pixels, exclusive ends).
- * A pixel's classes are table[B | G << 8 | R << 16]; a pixel belongs to class c's
+ * A pixel's classes are table[B | G << 8 | R << 16] (read through summary, made by
+ * colour_summary from the same table); a pixel belongs to class c's
  * components when its bit c is set. Components of class c smaller than
  * floor_by_class[c] pixels are left out. Components are listed window by window,
  * class by class, each class's in the raster order of their first pixel.
@@ -33,7 +48,7 @@ typedef struct wc_component {
  * Returns the number of components found (only the first max_components are
  * written: call again with more room if it is larger), -(k + 1) if window k does not
  * fit the image, or -1000000 if scratch memory could not be allocated. */
-int window_components(const uint8_t *table, const uint8_t *image, int image_width, int image_height,
+int window_components(const uint8_t *table, const uint8_t *summary, const uint8_t *image, int image_width, int image_height,
                       ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows,
                       const int32_t *floor_by_class, int label_class,
                       int32_t *label_images, wc_component_t *components, int max_components);

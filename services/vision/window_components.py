@@ -1,12 +1,15 @@
 """The connected components of each colour class in windows of a frame, in one call
 (window_components.c): the windowed pipeline's measuring step.
 
-Each window is classified with the colour table and labelled per class present in
-it, straight from the frame; for each component of at least its class's floor area
+Each window is classified with the colour table (through its summary, one entry
+per cube of 8 x 8 x 8 colours, which keeps the lookups of floor and body pixels in
+the cache) and labelled per class present in it, straight from the frame; for each component of at least its class's floor area
 come its window, class, area, bounding box, centroid and, for one class (the
 obstacles, whose outline is wanted), a label image per window.
 """
 from __future__ import annotations
+
+import collections
 
 import numpy as np
 
@@ -19,9 +22,31 @@ COMPONENT_DTYPE = np.dtype([("window", "i4"), ("colour_class", "i4"), ("area", "
 assert COMPONENT_DTYPE.itemsize == ffi.sizeof("wc_component_t")
 INITIAL_ROOM = 256       # components there is room for at first; more is made when a frame needs it
 NO_ALLOCATION = -1000000
+SUMMARIES_KEPT = 4       # 32 KiB each, one per colour table in use (tables are kept two at a time)
 
 Component = tuple[int, int, int, int, int, int, int, int, float, float]
 # window, class index, area, u0, v0, u1, v1 (exclusive), label, u, v
+
+
+_summaries: collections.OrderedDict = collections.OrderedDict()   # (thresholds, floor) → summary, newest last
+
+
+def colour_summary(classifier: ColourClassifier) -> np.ndarray:
+    """The classifier's colour table summarised per cube of colours (window_components.h;
+    WC_MIXED where the table itself must answer). Made once per table, a pass over its
+    16 MiB, and shared like the table by every classifier of the same thresholds and
+    floor (colour_classes.colour_table)."""
+    key = (classifier.thresholds, classifier.floor_bgr)
+    summary = _summaries.get(key)
+    if summary is None:
+        summary = np.empty(lib.WC_SUMMARY_BYTES, np.uint8)
+        lib.colour_summary(classifier.table_pointer, ffi.from_buffer("uint8_t[]", summary))
+        summary.flags.writeable = False
+        _summaries[key] = summary
+        while len(_summaries) > SUMMARIES_KEPT:
+            _summaries.popitem(last=False)
+    _summaries.move_to_end(key)
+    return summary
 
 
 class ComponentFinder:
@@ -33,6 +58,8 @@ class ComponentFinder:
         if len(floor_by_class) != MAX_CLASSES:
             raise ValueError(f"floor_by_class needs one area per class bit ({MAX_CLASSES}), got {len(floor_by_class)}")
         self.classifier = classifier
+        self._summary = colour_summary(classifier)
+        self._summary_ptr = ffi.from_buffer("uint8_t[]", self._summary)
         self.label_class = label_class
         self._floors = np.array(floor_by_class, np.int32)
         self._floors_ptr = ffi.from_buffer("int32_t[]", self._floors)
@@ -56,7 +83,7 @@ class ComponentFinder:
         spec = np.array(windows, np.int32)
         while True:
             found = lib.window_components(
-                self.classifier.table_pointer, ffi.cast("const uint8_t *", image.ctypes.data), width, height,
+                self.classifier.table_pointer, self._summary_ptr, ffi.cast("const uint8_t *", image.ctypes.data), width, height,
                 image.strides[0], ffi.from_buffer("int32_t[]", spec), len(windows), self._floors_ptr,
                 self.label_class, ffi.from_buffer("int32_t[]", self._labels),
                 ffi.cast("wc_component_t *", ffi.from_buffer(self._out)), len(self._out))
