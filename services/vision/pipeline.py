@@ -206,7 +206,8 @@ class VisionPipeline:
         f = coarse_factor(s, self.config.marker, mapping)
 
         def measured(rects: list[Rect]) -> Found:
-            return measure_windows(lambda windows: self._components.measure(image, windows), rects, width, height, f)
+            return measure_windows(lambda windows: self._components.measure_reaching(image, windows), rects, width,
+                                   height, f)
 
         previous = self._previous
         # A robot that is missing is searched for in the whole image, every frame.

@@ -135,10 +135,13 @@ static void prefetch_windows(const uint8_t *image, ptrdiff_t image_row_bytes, co
     enum { CACHE_LINE_BYTES = 64 };
     for (int k = 0; k < n_windows; k++) {
         const int32_t *w = windows + 4 * k;
+        if (w[2] <= w[0])
+            continue;
         for (int32_t v = w[1]; v < w[3]; v++) {
             const uint8_t *row = image + v * image_row_bytes;
-            for (ptrdiff_t at = 3 * (ptrdiff_t)w[0]; at < 3 * (ptrdiff_t)w[2] + CACHE_LINE_BYTES; at += CACHE_LINE_BYTES)
-                __builtin_prefetch(row + (at < 3 * (ptrdiff_t)w[2] ? at : 3 * (ptrdiff_t)w[2] - 1));
+            for (ptrdiff_t at = 3 * (ptrdiff_t)w[0]; at < 3 * (ptrdiff_t)w[2]; at += CACHE_LINE_BYTES)
+                __builtin_prefetch(row + at);
+            __builtin_prefetch(row + 3 * (ptrdiff_t)w[2] - 1);
         }
     }
 #else
@@ -179,7 +182,7 @@ void colour_summary(const uint8_t *table, uint8_t *summary)
 int window_components(const uint8_t *table, const uint8_t *summary, const uint8_t *image, int image_width, int image_height,
                       ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows,
                       const int32_t *floor_by_class, int label_class,
-                      int32_t *label_images, wc_component_t *components, int max_components)
+                      int32_t *label_images, wc_component_t *components, int max_components, int32_t *sides)
 {
     ptrdiff_t largest = 0, tallest = 0;
     for (int k = 0; k < n_windows; k++) {
@@ -204,6 +207,11 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
     for (int k = 0; k < n_windows; k++) {
         const int32_t wu0 = windows[4 * k], wv0 = windows[4 * k + 1];
         const int width = windows[4 * k + 2] - wu0, height = windows[4 * k + 3] - wv0;
+        /* The window's sides a component may run off: those that are not the image's. */
+        const int32_t open_sides = (wu0 > 0 ? WC_LEFT : 0) | (wv0 > 0 ? WC_TOP : 0)
+                                   | (wu0 + width < image_width ? WC_RIGHT : 0)
+                                   | (wv0 + height < image_height ? WC_BOTTOM : 0);
+        int32_t reached = 0;
         int32_t *const window_labels = label_images + label_offset;
         label_offset += (ptrdiff_t)width * height;
         uint8_t present = 0;
@@ -265,6 +273,8 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
                 const accumulator_t *sum = &s.sums[f];
                 if (sum->area < floor_by_class[c])
                     continue;
+                reached |= (sum->u0 == 0 ? WC_LEFT : 0) | (sum->v0 == 0 ? WC_TOP : 0)
+                           | (sum->u1 == width - 1 ? WC_RIGHT : 0) | (sum->v1 == height - 1 ? WC_BOTTOM : 0);
                 if (found < max_components) {
                     wc_component_t *out = &components[found];
                     out->window = k;
@@ -281,6 +291,8 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
                 found++;
             }
         }
+        if (sides)
+            sides[k] = reached & open_sides;
     }
     release(&s);
     return found;

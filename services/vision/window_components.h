@@ -17,6 +17,12 @@
 #define WC_SUMMARY_BYTES (1 << (3 * (8 - WC_CELL_SHIFT)))
 #define WC_MIXED 0xFF
 
+/* A window's sides, as bits. */
+#define WC_LEFT 1
+#define WC_TOP 2
+#define WC_RIGHT 4
+#define WC_BOTTOM 8
+
 /* One connected component of one colour class inside one window. */
 typedef struct wc_component {
     int32_t window;                 /* index of its window */
@@ -45,12 +51,16 @@ void colour_summary(const uint8_t *table, uint8_t *summary);
  * label l > 0 on the pixels of that window's l-th component of the class (counting
  * the small ones too), 0 elsewhere; components carry their label.
  *
+ * sides (NULL: not wanted) receives per window the sides (WC_LEFT | WC_TOP |
+ * WC_RIGHT | WC_BOTTOM) that any component listed reaches, other than the image's own
+ * edges: where its window cuts something off.
+ *
  * Returns the number of components found (only the first max_components are
  * written: call again with more room if it is larger), -(k + 1) if window k does not
  * fit the image, or -1000000 if scratch memory could not be allocated. */
 int window_components(const uint8_t *table, const uint8_t *summary, const uint8_t *image, int image_width, int image_height,
                       ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows,
                       const int32_t *floor_by_class, int label_class,
-                      int32_t *label_images, wc_component_t *components, int max_components);
+                      int32_t *label_images, wc_component_t *components, int max_components, int32_t *sides);
 
 #endif

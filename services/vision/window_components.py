@@ -24,6 +24,8 @@ INITIAL_ROOM = 256       # components there is room for at first; more is made w
 NO_ALLOCATION = -1000000
 SUMMARIES_KEPT = 4       # 32 KiB each, one per colour table in use (tables are kept two at a time)
 
+SIDE_LEFT, SIDE_TOP, SIDE_RIGHT, SIDE_BOTTOM = lib.WC_LEFT, lib.WC_TOP, lib.WC_RIGHT, lib.WC_BOTTOM
+
 Component = tuple[int, int, int, int, int, int, int, int, float, float]
 # window, class index, area, u0, v0, u1, v1 (exclusive), label, u, v
 
@@ -71,22 +73,31 @@ class ComponentFinder:
         """Components in each window (u0, v0, u1, v1) of an HxWx3 uint8 image: window
         by window, class by class, each class's in raster order of their first pixel;
         and, per window holding the label class, its label image."""
+        components, images, _ = self.find_reaching(image, windows)
+        return components, images
+
+    def find_reaching(self, image: np.ndarray, windows: list[tuple[int, int, int, int]]
+                      ) -> tuple[list[Component], dict[int, np.ndarray], list[int]]:
+        """What ``find`` gives, and per window the sides (SIDE_LEFT | SIDE_TOP |
+        SIDE_RIGHT | SIDE_BOTTOM) that a component reaches, other than the image's
+        edges: where the window may cut something off."""
         height, width = image.shape[:2]
         if image.ndim != 3 or image.shape[2] != 3 or image.strides[1:] != (3, 1) or image.dtype != np.uint8:
             raise ValueError(f"expected an HxWx3 uint8 BGR image with rows of adjacent pixels, "
                              f"got shape {image.shape} {image.dtype} strides {image.strides}")
-        sizes = [(u1 - u0, v1 - v0) for u0, v0, u1, v1 in windows]
         if self.label_class >= 0:
-            pixels = sum(max(0, w) * max(0, h) for w, h in sizes)
+            pixels = sum(max(0, u1 - u0) * max(0, v1 - v0) for u0, v0, u1, v1 in windows)
             if pixels > self._labels.size:
                 self._labels = np.empty(pixels, np.int32)
         spec = np.array(windows, np.int32)
+        sides = np.empty(len(windows), np.int32)
         while True:
             found = lib.window_components(
-                self.classifier.table_pointer, self._summary_ptr, ffi.cast("const uint8_t *", image.ctypes.data), width, height,
-                image.strides[0], ffi.from_buffer("int32_t[]", spec), len(windows), self._floors_ptr,
+                self.classifier.table_pointer, self._summary_ptr, ffi.cast("const uint8_t *", image.ctypes.data),
+                width, height, image.strides[0], ffi.from_buffer("int32_t[]", spec), len(windows), self._floors_ptr,
                 self.label_class, ffi.from_buffer("int32_t[]", self._labels),
-                ffi.cast("wc_component_t *", ffi.from_buffer(self._out)), len(self._out))
+                ffi.cast("wc_component_t *", ffi.from_buffer(self._out)), len(self._out),
+                ffi.from_buffer("int32_t[]", sides))
             if found == NO_ALLOCATION:
                 raise MemoryError(f"window_components: no scratch memory for windows {windows}")
             if found < 0:
@@ -99,8 +110,9 @@ class ComponentFinder:
         if self.label_class >= 0:
             offset = 0
             with_labels = {c[0] for c in components if c[1] == self.label_class}
-            for k, (w, h) in enumerate(sizes):
+            for k, (u0, v0, u1, v1) in enumerate(windows):
+                w, h = u1 - u0, v1 - v0
                 if k in with_labels:
                     images[k] = self._labels[offset:offset + w * h].reshape(h, w)
                 offset += w * h
-        return components, images
+        return components, images, sides.tolist()

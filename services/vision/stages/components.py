@@ -5,7 +5,9 @@ centroid and extent (thesis 3.3.1), and the obstacles' outlines (3.3.3).
   (``window_components``), the pixels' classes from one lookup table
   (``colour_classes``). Per window: the blobs of at least their class's minimum
   area, and every component of at least TOUCH_AREA_FRACTION of it (windows use
-  those to see whether something runs off their edge).
+  those to see whether something runs off their edge); ``measure_reaching``: the
+  same blobs, and which sides of its window those components reach, from the C call
+  itself.
 - ``full_frame_blobs``: the straightforward baseline: HSV of the whole image, one
   ``inRange`` mask per class (``colour_mask``), OpenCV's connected components on
   each (``find_blobs``).
@@ -56,6 +58,7 @@ class WindowComponents:
         floors += [1 << 30] * (MAX_CLASSES - len(floors))
         self.outlined_class = self.names.index(OUTLINED)
         self._finder = ComponentFinder(classifier, floors, self.outlined_class)
+        self._min_area_by_class = [min_area[name] for name in self.names]
 
     def measure(self, image: np.ndarray, rects: list[Rect]) -> list[tuple[Found, list[Blob]]]:
         """Measure non-overlapping windows inside the image, all in one call
@@ -76,6 +79,23 @@ class WindowComponents:
                     blob.contour = outline(label_images[k], blob, rects[k][:2])
                 found.add(name, [blob])
         return results
+
+    def measure_reaching(self, image: np.ndarray, rects: list[Rect]) -> list[tuple[Found, int]]:
+        """What ``measure`` gives, with per window, instead of the components that may
+        reach its edges, the sides they reach (window_components.SIDE_* bits; the
+        image's own edges left out), found in the same C call."""
+        if not rects:
+            return []
+        components, label_images, sides = self._finder.find_reaching(image, rects)
+        found = [Found() for _ in rects]
+        names, min_area, outlined = self.names, self._min_area_by_class, self.outlined_class
+        for k, c, area, u0, v0, u1, v1, label, u, v in components:
+            if area >= min_area[c]:
+                blob = Blob(area, u, v, (u0, v0, u1, v1), label)
+                if c == outlined:
+                    blob.contour = outline(label_images[k], blob, rects[k][:2])
+                found[k].add(names[c], [blob])
+        return list(zip(found, sides))
 
 
 # --- the full-frame baseline -----------------------------------------------------------

@@ -13,12 +13,15 @@ from __future__ import annotations
 from typing import Callable
 
 from fieldnav.services.vision.stages.blobs import WINDOW_PAD_PX, Blob, Found, Rect, clip, overlap
+from fieldnav.services.vision.window_components import SIDE_BOTTOM, SIDE_LEFT, SIDE_RIGHT, SIDE_TOP
 
 MAX_WINDOW_GROWTH = 8   # times a window may grow to hold its whole object
 
-# Measures non-overlapping windows inside the image: per window, its blobs and every
-# component kept for the edge test (also those too small to be blobs).
-Measure = Callable[[list[Rect]], list[tuple[Found, list[Blob]]]]
+# Measures non-overlapping windows inside the image: per window, its blobs and either
+# the sides (SIDE_* bits) that a component reaches, other than the image's edges
+# (WindowComponents.measure_reaching, in C), or every component kept for that test,
+# also those too small to be blobs (WindowComponents.measure; ``reached_sides``).
+Measure = Callable[[list[Rect]], list[tuple[Found, int | list[Blob]]]]
 
 
 def merge_rects(rects: list[Rect]) -> list[Rect]:
@@ -61,6 +64,18 @@ def window_rects(rects: list[Rect], width: int, height: int) -> list[Rect]:
     return merge_rects([r for r in (clip(r, width, height) for r in rects) if r[0] < r[2] and r[1] < r[3]])
 
 
+def reached_sides(rect: Rect, blobs: list[Blob], width: int, height: int) -> int:
+    """The sides of window rect (SIDE_* bits) that any of the blobs reaches, other
+    than the edges of the width × height image (what window_components.c gives)."""
+    u0, v0, u1, v1 = rect
+    sides = 0
+    for blob in blobs:
+        r0, s0, r1, s1 = blob.rect
+        sides |= ((SIDE_LEFT if r0 == u0 and u0 > 0 else 0) | (SIDE_TOP if s0 == v0 and v0 > 0 else 0)
+                  | (SIDE_RIGHT if r1 == u1 and u1 < width else 0) | (SIDE_BOTTOM if s1 == v1 and v1 < height else 0))
+    return sides
+
+
 def measure_windows(measure: Measure, rects: list[Rect], width: int, height: int, f: int) -> Found:
     """Measure every class in each window; a window with a component cut by its
     edge grows on that side (by 2f + WINDOW_PAD_PX, f the candidate grid's step) and
@@ -70,21 +85,17 @@ def measure_windows(measure: Measure, rects: list[Rect], width: int, height: int
     step = 2 * f + WINDOW_PAD_PX
     for attempt in range(MAX_WINDOW_GROWTH + 1):
         regrow = []
-        for rect, (found, edge_blobs) in zip(pending, measure(pending)):
-            u0, v0, u1, v1 = rect
+        for rect, (found, sides) in zip(pending, measure(pending)):
+            if not isinstance(sides, int):
+                sides = reached_sides(rect, sides, width, height)
+            if not sides:
+                done[rect] = found
+                continue
             # Each side a component reaches (and that is not the image's edge) moves out by a step.
-            a0, b0, a1, b1 = rect
-            for blob in edge_blobs:
-                r0, s0, r1, s1 = blob.rect
-                if r0 == u0 and u0 > 0:
-                    a0 = u0 - step
-                if s0 == v0 and v0 > 0:
-                    b0 = v0 - step
-                if r1 == u1 and u1 < width:
-                    a1 = u1 + step
-                if s1 == v1 and v1 < height:
-                    b1 = v1 + step
-            grown = clip((a0, b0, a1, b1), width, height)
+            u0, v0, u1, v1 = rect
+            grown = clip((u0 - step if sides & SIDE_LEFT else u0, v0 - step if sides & SIDE_TOP else v0,
+                          u1 + step if sides & SIDE_RIGHT else u1, v1 + step if sides & SIDE_BOTTOM else v1),
+                         width, height)
             if grown != rect and attempt < MAX_WINDOW_GROWTH:
                 regrow.append(grown)
             else:
