@@ -16,10 +16,10 @@ from fieldnav.services.vision.pipeline import VisionPipeline
 from fieldnav.services.vision.stages.candidates import candidate_rects, coarse_factor
 from fieldnav.services.vision.stages.blobs import Blob
 from fieldnav.services.vision.stages.components import TOUCH_AREA_FRACTION, WindowComponents, min_areas
-from fieldnav.services.vision.stages.windows import measure_windows, reached_sides, window_rects
+from fieldnav.services.vision.stages.windows import measure_windows, merge_rects, reached_sides, window_rects
 from fieldnav.services.vision.field_mapping import Orthographic
 from fieldnav.services.vision.tools import testset
-from fieldnav.services.vision.window_components import ComponentFinder, colour_summary
+from fieldnav.services.vision.window_components import ComponentFinder, colour_summary, merge_windows
 
 CONFIG = load_vision_config()
 FRAMES = 6
@@ -118,3 +118,16 @@ def test_the_pipeline_finds_every_robot_in_every_frame_as_the_full_frame_pipelin
         # The same pixels, their centroids summed in another order: equal to rounding.
         assert np.array([(r.x_mm, r.y_mm, r.theta_rad) for r in a.robots]) == pytest.approx(
             np.array([(r.x_mm, r.y_mm, r.theta_rad) for r in b.robots]), abs=1e-9)
+
+
+def test_c_and_python_merges_of_windows_agree():
+    rng = np.random.default_rng(4)
+    for n in [0, 1, 2, 5, 20, 60] * 5:
+        u0, v0 = rng.integers(0, 600, n), rng.integers(0, 440, n)
+        rects = [(int(a), int(b), int(a + w), int(b + h))
+                 for a, b, w, h in zip(u0, v0, rng.integers(1, 80, n), rng.integers(1, 80, n))]
+        assert merge_windows(rects) == merge_rects(rects), rects
+    # Equal u0 (the sort must keep the given order), touching only, and a chain.
+    for rects in ([(5, 0, 10, 10), (5, 20, 10, 30), (5, 5, 10, 25)], [(0, 0, 10, 10), (10, 0, 20, 10)],
+                  [(0, 0, 10, 10), (8, 0, 20, 4), (15, 3, 30, 9)], [(30, 30, 40, 40), (0, 0, 10, 10), (5, 5, 35, 35)]):
+        assert merge_windows(rects) == merge_rects(rects), rects

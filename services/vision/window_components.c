@@ -297,3 +297,70 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
     release(&s);
     return found;
 }
+
+/* Stable insertion sort of rectangle indices by their u0 (few rectangles: a frame's). */
+static void order_by_u0(const int32_t *rects, int32_t *order, int n)
+{
+    for (int i = 0; i < n; i++) {
+        int j = i;
+        while (j > 0 && rects[4 * order[j - 1]] > rects[4 * i]) {
+            order[j] = order[j - 1];
+            j--;
+        }
+        order[j] = i;
+    }
+}
+
+int merge_windows(int32_t *rects, int n)
+{
+    if (n < 2)
+        return n;
+    int32_t *order = malloc(sizeof(int32_t) * (size_t)n), *parent = malloc(sizeof(int32_t) * (size_t)n);
+    int32_t *group = malloc(sizeof(int32_t) * (size_t)n), *merged = malloc(sizeof(int32_t) * 4 * (size_t)n);
+    if (!order || !parent || !group || !merged) {
+        free(order); free(parent); free(group); free(merged);
+        return -1;
+    }
+    for (int joined = 1; joined;) {
+        joined = 0;
+        for (int k = 0; k < n; k++)
+            parent[k] = k;
+        order_by_u0(rects, order, n);
+        for (int i = 0; i < n; i++) {
+            const int32_t *a = rects + 4 * order[i];
+            for (int j = i + 1; j < n; j++) {
+                const int32_t *b = rects + 4 * order[j];
+                if (b[0] >= a[2])
+                    break;   /* sorted by u0: no later rectangle reaches back over a */
+                if (b[1] < a[3] && a[1] < b[3]) {
+                    join(parent, order[i], order[j]);
+                    joined = 1;
+                }
+            }
+        }
+        if (!joined)
+            break;
+        /* One rectangle per set, in the order of each set's first member. */
+        int groups = 0;
+        for (int k = 0; k < n; k++)
+            group[k] = -1;
+        for (int k = 0; k < n; k++) {
+            const int32_t root = root_of(parent, k);
+            const int32_t *r = rects + 4 * k;
+            if (group[root] < 0) {
+                group[root] = groups++;
+                memcpy(merged + 4 * group[root], r, 4 * sizeof(int32_t));
+                continue;
+            }
+            int32_t *m = merged + 4 * group[root];
+            if (r[0] < m[0]) m[0] = r[0];
+            if (r[1] < m[1]) m[1] = r[1];
+            if (r[2] > m[2]) m[2] = r[2];
+            if (r[3] > m[3]) m[3] = r[3];
+        }
+        memcpy(rects, merged, sizeof(int32_t) * 4 * (size_t)groups);
+        n = groups;
+    }
+    free(order); free(parent); free(group); free(merged);
+    return n;
+}

@@ -63,4 +63,11 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
                       const int32_t *floor_by_class, int label_class,
                       int32_t *label_images, wc_component_t *components, int max_components, int32_t *sides);
 
+/* Joins overlapping rectangles (rects[4k .. 4k+3] = u0, v0, u1, v1, exclusive ends)
+ * until none overlap, in place, as stages/windows.merge_rects does: each round joins
+ * every set of rectangles linked by overlaps into their union, listed in the order
+ * of each set's first rectangle. Returns how many are left, or -1 if scratch memory
+ * could not be allocated. */
+int merge_windows(int32_t *rects, int n);
+
 #endif

@@ -116,3 +116,15 @@ class ComponentFinder:
                     images[k] = self._labels[offset:offset + w * h].reshape(h, w)
                 offset += w * h
         return components, images, sides.tolist()
+
+
+def merge_windows(rects: list[tuple[int, int, int, int]]) -> list[tuple[int, int, int, int]]:
+    """Overlapping rectangles joined until none overlap (window_components.c's
+    merge_windows; the same as stages/windows.merge_rects, in one call)."""
+    if len(rects) < 2:
+        return list(rects)
+    spec = np.array(rects, np.int32)
+    n = lib.merge_windows(ffi.from_buffer("int32_t[]", spec), len(rects))
+    if n < 0:
+        raise MemoryError(f"merge_windows: no scratch memory for {len(rects)} rectangles")
+    return list(map(tuple, spec[:n].tolist()))

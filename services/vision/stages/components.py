@@ -87,15 +87,15 @@ class WindowComponents:
         if not rects:
             return []
         components, label_images, sides = self._finder.find_reaching(image, rects)
-        found = [Found() for _ in rects]
+        by_name: list[dict[str, list[Blob]]] = [{} for _ in rects]   # per window, as Found.blobs
         names, min_area, outlined = self.names, self._min_area_by_class, self.outlined_class
         for k, c, area, u0, v0, u1, v1, label, u, v in components:
             if area >= min_area[c]:
                 blob = Blob(area, u, v, (u0, v0, u1, v1), label)
                 if c == outlined:
                     blob.contour = outline(label_images[k], blob, rects[k][:2])
-                found[k].add(names[c], [blob])
-        return list(zip(found, sides))
+                by_name[k].setdefault(names[c], []).append(blob)
+        return [(Found(blobs), reached) for blobs, reached in zip(by_name, sides)]
 
 
 # --- the full-frame baseline -----------------------------------------------------------

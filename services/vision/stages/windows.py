@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import Callable
 
 from fieldnav.services.vision.stages.blobs import WINDOW_PAD_PX, Blob, Found, Rect, clip, overlap
-from fieldnav.services.vision.window_components import SIDE_BOTTOM, SIDE_LEFT, SIDE_RIGHT, SIDE_TOP
+from fieldnav.services.vision.window_components import SIDE_BOTTOM, SIDE_LEFT, SIDE_RIGHT, SIDE_TOP, merge_windows
 
 MAX_WINDOW_GROWTH = 8   # times a window may grow to hold its whole object
 
@@ -26,7 +26,8 @@ Measure = Callable[[list[Rect]], list[tuple[Found, int | list[Blob]]]]
 
 def merge_rects(rects: list[Rect]) -> list[Rect]:
     """Union overlapping rectangles until none overlap, so each pixel is measured once.
-    A sweep along u finds the overlapping pairs; each round joins whole groups."""
+    A sweep along u finds the overlapping pairs; each round joins whole groups. (The
+    reference: the pipeline's windows are merged the same way in C, merge_windows.)"""
     rects = list(rects)
     while True:
         parent = list(range(len(rects)))
@@ -61,7 +62,8 @@ def merge_rects(rects: list[Rect]) -> list[Rect]:
 def window_rects(rects: list[Rect], width: int, height: int) -> list[Rect]:
     """The rectangles as windows of a width × height image: clipped to it, empty ones
     dropped, overlapping ones merged."""
-    return merge_rects([r for r in (clip(r, width, height) for r in rects) if r[0] < r[2] and r[1] < r[3]])
+    clipped = [(max(0, u0), max(0, v0), min(width, u1), min(height, v1)) for u0, v0, u1, v1 in rects]   # as clip
+    return merge_windows([r for r in clipped if r[0] < r[2] and r[1] < r[3]])
 
 
 def reached_sides(rect: Rect, blobs: list[Blob], width: int, height: int) -> int:
@@ -103,16 +105,16 @@ def measure_windows(measure: Measure, rects: list[Rect], width: int, height: int
         if not regrow:
             break
         # Grown windows may now meet finished ones: measure their union again.
-        pending = merge_rects(regrow)
+        pending = merge_windows(regrow)
         while True:
             absorbed = [d for d in done if any(overlap(d, p) for p in pending)]
             if not absorbed:
                 break
             for d in absorbed:
                 del done[d]
-            pending = merge_rects(pending + absorbed)
-    total = Found()
+            pending = merge_windows(pending + absorbed)
+    total: dict[str, list[Blob]] = {}   # as Found.add, window by window
     for found in done.values():
         for name, blobs in found.blobs.items():
-            total.add(name, blobs)
-    return total
+            total.setdefault(name, []).extend(blobs)
+    return Found(total)
