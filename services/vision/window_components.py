@@ -85,11 +85,12 @@ class ComponentFinder:
         if image.ndim != 3 or image.shape[2] != 3 or image.strides[1:] != (3, 1) or image.dtype != np.uint8:
             raise ValueError(f"expected an HxWx3 uint8 BGR image with rows of adjacent pixels, "
                              f"got shape {image.shape} {image.dtype} strides {image.strides}")
+        spec = np.array(windows, np.int32).reshape(-1, 4)
+        sizes = (spec[:, 2] - spec[:, 0]) * (spec[:, 3] - spec[:, 1])   # a window that does not fit is refused below
         if self.label_class >= 0:
-            pixels = sum(max(0, u1 - u0) * max(0, v1 - v0) for u0, v0, u1, v1 in windows)
+            pixels = int(np.maximum(sizes, 0).sum())
             if pixels > self._labels.size:
                 self._labels = np.empty(pixels, np.int32)
-        spec = np.array(windows, np.int32)
         sides = np.empty(len(windows), np.int32)
         while True:
             found = lib.window_components(
@@ -105,16 +106,15 @@ class ComponentFinder:
             if found <= len(self._out):
                 break
             self._out = np.empty(found, COMPONENT_DTYPE)
-        components = self._out[:found].tolist()
+        out = self._out[:found]
+        components = out.tolist()
         images = {}
         if self.label_class >= 0:
-            offset = 0
-            with_labels = {c[0] for c in components if c[1] == self.label_class}
-            for k, (u0, v0, u1, v1) in enumerate(windows):
-                w, h = u1 - u0, v1 - v0
-                if k in with_labels:
-                    images[k] = self._labels[offset:offset + w * h].reshape(h, w)
-                offset += w * h
+            with_labels = np.unique(out["window"][out["colour_class"] == self.label_class]).tolist()
+            offsets = np.cumsum(sizes) - sizes
+            for k in with_labels:
+                u0, v0, u1, v1 = windows[k]
+                images[k] = self._labels[offsets[k]:offsets[k] + sizes[k]].reshape(v1 - v0, u1 - u0)
         return components, images, sides.tolist()
 
 
@@ -124,7 +124,25 @@ def merge_windows(rects: list[tuple[int, int, int, int]]) -> list[tuple[int, int
     if len(rects) < 2:
         return list(rects)
     spec = np.array(rects, np.int32)
-    n = lib.merge_windows(ffi.from_buffer("int32_t[]", spec), len(rects))
+    n = lib.merge_windows(ffi.from_buffer("int32_t[]", spec), len(spec))
     if n < 0:
         raise MemoryError(f"merge_windows: no scratch memory for {len(rects)} rectangles")
+    return list(map(tuple, spec[:n].tolist()))
+
+
+def clip_and_merge(rects: list[tuple[int, int, int, int]], width: int, height: int) -> list[tuple[int, int, int, int]]:
+    """The rectangles clipped to a width x height image, those left empty dropped, the
+    rest merged (merge_windows): stages/windows.window_rects in numpy and C."""
+    if not rects:
+        return []
+    spec = np.array(rects, np.int64)
+    np.maximum(spec[:, :2], 0, out=spec[:, :2])
+    np.minimum(spec[:, 2], width, out=spec[:, 2])
+    np.minimum(spec[:, 3], height, out=spec[:, 3])
+    spec = spec[(spec[:, 0] < spec[:, 2]) & (spec[:, 1] < spec[:, 3])].astype(np.int32)
+    if len(spec) < 2:
+        return list(map(tuple, spec.tolist()))
+    n = lib.merge_windows(ffi.from_buffer("int32_t[]", spec), len(spec))
+    if n < 0:
+        raise MemoryError(f"merge_windows: no scratch memory for {len(spec)} rectangles")
     return list(map(tuple, spec[:n].tolist()))

@@ -13,7 +13,8 @@ from __future__ import annotations
 from typing import Callable
 
 from fieldnav.services.vision.stages.blobs import WINDOW_PAD_PX, Blob, Found, Rect, clip, overlap
-from fieldnav.services.vision.window_components import SIDE_BOTTOM, SIDE_LEFT, SIDE_RIGHT, SIDE_TOP, merge_windows
+from fieldnav.services.vision.window_components import (SIDE_BOTTOM, SIDE_LEFT, SIDE_RIGHT, SIDE_TOP, clip_and_merge,
+                                                         merge_windows)
 
 MAX_WINDOW_GROWTH = 8   # times a window may grow to hold its whole object
 
@@ -62,8 +63,7 @@ def merge_rects(rects: list[Rect]) -> list[Rect]:
 def window_rects(rects: list[Rect], width: int, height: int) -> list[Rect]:
     """The rectangles as windows of a width × height image: clipped to it, empty ones
     dropped, overlapping ones merged."""
-    clipped = [(max(0, u0), max(0, v0), min(width, u1), min(height, v1)) for u0, v0, u1, v1 in rects]   # as clip
-    return merge_windows([r for r in clipped if r[0] < r[2] and r[1] < r[3]])
+    return clip_and_merge(rects, width, height)   # in numpy and C: clip, drop the empty, merge_windows
 
 
 def reached_sides(rect: Rect, blobs: list[Blob], width: int, height: int) -> int:
@@ -87,7 +87,11 @@ def measure_windows(measure: Measure, rects: list[Rect], width: int, height: int
     step = 2 * f + WINDOW_PAD_PX
     for attempt in range(MAX_WINDOW_GROWTH + 1):
         regrow = []
-        for rect, (found, sides) in zip(pending, measure(pending)):
+        measured = measure(pending)
+        if attempt == 0 and all(sides == 0 for _, sides in measured):   # nothing cut off: the usual frame
+            done = dict(zip(pending, (found for found, _ in measured)))
+            break
+        for rect, (found, sides) in zip(pending, measured):
             if not isinstance(sides, int):
                 sides = reached_sides(rect, sides, width, height)
             if not sides:
