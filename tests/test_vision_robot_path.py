@@ -19,7 +19,7 @@ from fieldnav.services.vision.stages.components import TOUCH_AREA_FRACTION, Wind
 from fieldnav.services.vision.stages.windows import measure_windows, merge_rects, reached_sides, window_rects
 from fieldnav.services.vision.field_mapping import Orthographic
 from fieldnav.services.vision.tools import testset
-from fieldnav.services.vision.window_components import ComponentFinder, colour_summary, merge_windows
+from fieldnav.services.vision.window_components import ComponentFinder, classify, colour_summary, merge_windows
 
 CONFIG = load_vision_config()
 FRAMES = 6
@@ -131,3 +131,11 @@ def test_c_and_python_merges_of_windows_agree():
     for rects in ([(5, 0, 10, 10), (5, 20, 10, 30), (5, 5, 10, 25)], [(0, 0, 10, 10), (10, 0, 20, 10)],
                   [(0, 0, 10, 10), (8, 0, 20, 4), (15, 3, 30, 9)], [(30, 30, 40, 40), (0, 0, 10, 10), (5, 5, 35, 35)]):
         assert merge_windows(rects) == merge_rects(rects), rects
+
+
+def test_the_candidate_grid_read_through_the_summary_has_the_tables_classes(rendered):
+    _, frames, classifier, _ = rendered
+    for image in frames:
+        for f in (1, 5, 8):
+            grid = image[f // 2::f, f // 2::f]
+            assert np.array_equal(classify(classifier, grid), classifier.classify(grid))

@@ -179,6 +179,19 @@ void colour_summary(const uint8_t *table, uint8_t *summary)
             }
 }
 
+void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t *src, ptrdiff_t src_row_bytes,
+                    ptrdiff_t src_pixel_bytes, int width, int height, uint8_t *dst, ptrdiff_t dst_row_bytes)
+{
+    for (int v = 0; v < height; v++) {
+        const uint8_t *p = src + v * src_row_bytes;
+        uint8_t *q = dst + v * dst_row_bytes;
+        for (int u = 0; u < width; u++, p += src_pixel_bytes) {
+            const uint8_t shared = summary[cell_index(p)];
+            q[u] = shared != WC_MIXED ? shared : table[colour_index(p)];
+        }
+    }
+}
+
 int window_components(const uint8_t *table, const uint8_t *summary, const uint8_t *image, int image_width, int image_height,
                       ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows,
                       const int32_t *floor_by_class, int label_class,

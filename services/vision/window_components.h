@@ -36,6 +36,12 @@ typedef struct wc_component {
 /* Fills summary (WC_SUMMARY_BYTES) from table (see WC_CELL_SHIFT). */
 void colour_summary(const uint8_t *table, uint8_t *summary);
 
+/* Class bits of each pixel of a width x height BGR image (which may be strided: any
+ * row and pixel steps), as colour_lookup (colour_lookup.h) gives them, read through
+ * the summary. */
+void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t *src, ptrdiff_t src_row_bytes,
+                    ptrdiff_t src_pixel_bytes, int width, int height, uint8_t *dst, ptrdiff_t dst_row_bytes);
+
 /* The 8-connected components of every colour class in each window of an image.
  *
  * Window k is windows[4k .. 4k+3] = u0, v0, u1, v1 (image pixels, exclusive ends).

@@ -51,6 +51,22 @@ def colour_summary(classifier: ColourClassifier) -> np.ndarray:
     return summary
 
 
+def classify(classifier: ColourClassifier, bgr: np.ndarray) -> np.ndarray:
+    """classifier.classify(bgr) (an HxWx3 uint8 image or strided view of one, with
+    adjacent channels), read through the table's summary: the same bits, with fewer
+    reads of the 16 MiB table (the candidate pass's grid)."""
+    if bgr.ndim != 3 or bgr.shape[2] != 3 or bgr.dtype != np.uint8 or bgr.strides[2] != 1:
+        raise ValueError(f"expected an HxWx3 uint8 BGR image with adjacent channels, "
+                         f"got shape {bgr.shape} {bgr.dtype} strides {bgr.strides}")
+    height, width = bgr.shape[:2]
+    out = np.empty((height, width), np.uint8)
+    if height and width:
+        lib.summary_lookup(classifier.table_pointer, ffi.from_buffer("uint8_t[]", colour_summary(classifier)),
+                           ffi.cast("const uint8_t *", bgr.ctypes.data), bgr.strides[0], bgr.strides[1], width, height,
+                           ffi.cast("uint8_t *", out.ctypes.data), out.strides[0])
+    return out
+
+
 class ComponentFinder:
     """Finds the components of every class in windows of frames; keeps its buffers."""
 

@@ -19,6 +19,7 @@ from fieldnav.services.vision.colour_classes import ColourClassifier
 from fieldnav.services.vision.config import MarkerConfig, SearchConfig
 from fieldnav.services.vision.stages.blobs import WINDOW_PAD_PX, Found, Rect
 from fieldnav.services.vision.stages.pairing import PatchPair
+from fieldnav.services.vision.window_components import classify
 
 
 def coarse_factor(search: SearchConfig, marker: MarkerConfig, mapping) -> int:
@@ -43,8 +44,8 @@ def candidate_rects(classifier: ColourClassifier, image: np.ndarray, f: int) -> 
     the grid pixels between them may have missed."""
     offset = f // 2
     # Candidate pass on a sparse grid: pixel j·f + f//2 of each row and column
-    # (a strided view, which the classifier reads in place).
-    bits = classifier.classify(image[offset::f, offset::f])
+    # (a strided view, read in place through the colour table's summary).
+    bits = classify(classifier, image[offset::f, offset::f])
     rows, cols = bits.shape
     # One candidate per region of any class (windows measure every class anyway), of
     # the grid grown by one pixel: nearby regions join (one rectangle for a robot,
