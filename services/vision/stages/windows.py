@@ -1,12 +1,16 @@
 """Stage 2, windows: candidate rectangles → measured windows.
 
 ``window_rects`` clips the rectangles to the image, drops those left empty and
-merges overlapping ones, so that each pixel is measured once. ``measure_windows``
-measures them (with the ``measure`` it is given: stage 3's components, or anything
-with its signature) and grows every window in which a component reaches an edge
-that is not the image's, until the objects fit (at most MAX_WINDOW_GROWTH times),
-merging grown windows with any they now meet; what the final windows hold is the
-frame's ``Found``.
+merges overlapping ones, so that each pixel is measured once (in numpy and C:
+``window_components.clip_and_merge``; ``merge_rects`` is the same merge in Python,
+the reference it is tested against). ``measure_windows`` measures them (with the
+``measure`` it is given: stage 3's components, or anything with its signature) and
+grows every window in which a component reaches an edge that is not the image's,
+until the objects fit (at most MAX_WINDOW_GROWTH times), merging grown windows with
+any they now meet; what the final windows hold is the frame's ``Found``. Which
+sides a component reaches comes from the C call itself (stage 3's
+``measure_reaching``) or, from a measure that gives the components, from
+``reached_sides``.
 """
 from __future__ import annotations
 
