@@ -192,7 +192,8 @@ void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t 
     }
 }
 
-int window_components(const uint8_t *table, const uint8_t *summary, const uint8_t *image, int image_width, int image_height,
+int window_components(const uint8_t *table, const uint8_t *summary, const uint8_t *image,
+                      int image_width, int image_height,
                       ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows,
                       const int32_t *floor_by_class, int label_class,
                       int32_t *label_images, wc_component_t *components, int max_components, int32_t *sides)
@@ -376,4 +377,19 @@ int merge_windows(int32_t *rects, int n)
     }
     free(order); free(parent); free(group); free(merged);
     return n;
+}
+
+int clip_and_merge_windows(int32_t *rects, int n, int width, int height)
+{
+    int kept = 0;
+    for (int k = 0; k < n; k++) {
+        int32_t *r = rects + 4 * k, *out = rects + 4 * kept;
+        const int32_t u0 = r[0] > 0 ? r[0] : 0, v0 = r[1] > 0 ? r[1] : 0;
+        const int32_t u1 = r[2] < width ? r[2] : width, v1 = r[3] < height ? r[3] : height;
+        if (u0 < u1 && v0 < v1) {
+            out[0] = u0; out[1] = v0; out[2] = u1; out[3] = v1;
+            kept++;
+        }
+    }
+    return merge_windows(rects, kept);
 }

@@ -64,7 +64,8 @@ void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t 
  * Returns the number of components found (only the first max_components are
  * written: call again with more room if it is larger), -(k + 1) if window k does not
  * fit the image, or -1000000 if scratch memory could not be allocated. */
-int window_components(const uint8_t *table, const uint8_t *summary, const uint8_t *image, int image_width, int image_height,
+int window_components(const uint8_t *table, const uint8_t *summary, const uint8_t *image,
+                      int image_width, int image_height,
                       ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows,
                       const int32_t *floor_by_class, int label_class,
                       int32_t *label_images, wc_component_t *components, int max_components, int32_t *sides);
@@ -75,5 +76,9 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
  * of each set's first rectangle. Returns how many are left, or -1 if scratch memory
  * could not be allocated. */
 int merge_windows(int32_t *rects, int n);
+
+/* The rectangles clipped to a width x height image, those left empty dropped (the
+ * rest keep their order), then merge_windows; in place, returns how many are left. */
+int clip_and_merge_windows(int32_t *rects, int n, int width, int height);
 
 #endif

@@ -3,9 +3,12 @@
 
 Each window is classified with the colour table (through its summary, one entry
 per cube of 8 x 8 x 8 colours, which keeps the lookups of floor and body pixels in
-the cache) and labelled per class present in it, straight from the frame; for each component of at least its class's floor area
-come its window, class, area, bounding box, centroid and, for one class (the
-obstacles, whose outline is wanted), a label image per window.
+the cache) and labelled per class present in it, straight from the frame; for each
+component of at least its class's floor area come its window, class, area,
+bounding box, centroid and, for one class (the obstacles, whose outline is wanted),
+a label image per window; and per window the sides its components reach. Also
+here: the windows' clipping and merging (``clip_and_merge``) and the summary's
+lookup for the candidate pass's grid (``classify``).
 """
 from __future__ import annotations
 
@@ -101,12 +104,11 @@ class ComponentFinder:
         if image.ndim != 3 or image.shape[2] != 3 or image.strides[1:] != (3, 1) or image.dtype != np.uint8:
             raise ValueError(f"expected an HxWx3 uint8 BGR image with rows of adjacent pixels, "
                              f"got shape {image.shape} {image.dtype} strides {image.strides}")
-        spec = np.array(windows, np.int32).reshape(-1, 4)
-        sizes = (spec[:, 2] - spec[:, 0]) * (spec[:, 3] - spec[:, 1])   # a window that does not fit is refused below
         if self.label_class >= 0:
-            pixels = int(np.maximum(sizes, 0).sum())
+            pixels = sum(max(0, u1 - u0) * max(0, v1 - v0) for u0, v0, u1, v1 in windows)
             if pixels > self._labels.size:
                 self._labels = np.empty(pixels, np.int32)
+        spec = np.array(windows, np.int32)
         sides = np.empty(len(windows), np.int32)
         while True:
             found = lib.window_components(
@@ -122,15 +124,17 @@ class ComponentFinder:
             if found <= len(self._out):
                 break
             self._out = np.empty(found, COMPONENT_DTYPE)
-        out = self._out[:found]
-        components = out.tolist()
+        components = self._out[:found].tolist()
         images = {}
         if self.label_class >= 0:
-            with_labels = np.unique(out["window"][out["colour_class"] == self.label_class]).tolist()
-            offsets = np.cumsum(sizes) - sizes
-            for k in with_labels:
-                u0, v0, u1, v1 = windows[k]
-                images[k] = self._labels[offsets[k]:offsets[k] + sizes[k]].reshape(v1 - v0, u1 - u0)
+            label_class = self.label_class
+            with_labels = {c[0] for c in components if c[1] == label_class}
+            offset = 0
+            for k, (u0, v0, u1, v1) in enumerate(windows):
+                w, h = u1 - u0, v1 - v0
+                if k in with_labels:
+                    images[k] = self._labels[offset:offset + w * h].reshape(h, w)
+                offset += w * h
         return components, images, sides.tolist()
 
 
@@ -148,17 +152,11 @@ def merge_windows(rects: list[tuple[int, int, int, int]]) -> list[tuple[int, int
 
 def clip_and_merge(rects: list[tuple[int, int, int, int]], width: int, height: int) -> list[tuple[int, int, int, int]]:
     """The rectangles clipped to a width x height image, those left empty dropped, the
-    rest merged (merge_windows): stages/windows.window_rects in numpy and C."""
+    rest merged (merge_windows): stages/windows.window_rects in one C call."""
     if not rects:
         return []
-    spec = np.array(rects, np.int64)
-    np.maximum(spec[:, :2], 0, out=spec[:, :2])
-    np.minimum(spec[:, 2], width, out=spec[:, 2])
-    np.minimum(spec[:, 3], height, out=spec[:, 3])
-    spec = spec[(spec[:, 0] < spec[:, 2]) & (spec[:, 1] < spec[:, 3])].astype(np.int32)
-    if len(spec) < 2:
-        return list(map(tuple, spec.tolist()))
-    n = lib.merge_windows(ffi.from_buffer("int32_t[]", spec), len(spec))
+    spec = np.array(rects, np.int32)
+    n = lib.clip_and_merge_windows(ffi.from_buffer("int32_t[]", spec), len(spec), width, height)
     if n < 0:
         raise MemoryError(f"merge_windows: no scratch memory for {len(spec)} rectangles")
     return list(map(tuple, spec[:n].tolist()))

@@ -52,18 +52,17 @@ def candidate_rects(classifier: ColourClassifier, image: np.ndarray, f: int) -> 
     # not one per patch and dot, makes a team cheap), and each box is taken back in
     # by that pixel, except at the grid's border where it could not grow.
     contours, _ = cv2.findContours(cv2.dilate(bits, GRID_NEIGHBOURS), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    if not contours:
-        return []
     pad = f + WINDOW_PAD_PX
-    j0, i0, w, h = np.array([cv2.boundingRect(contour) for contour in contours]).T
-    j1, i1 = j0 + w - 1, i0 + h - 1
-    j0, i0 = j0 + (j0 > 0), i0 + (i0 > 0)
-    j1, i1 = j1 - (j1 < cols - 1), i1 - (i1 < rows - 1)
-    # Sparse pixel j is full pixel offset + j·f; the object may reach up to
-    # f - 1 pixels beyond the outermost sparse pixels that saw it.
-    rects = np.stack((offset + j0 * f - pad, offset + i0 * f - pad, offset + j1 * f + pad + 1,
-                      offset + i1 * f + pad + 1), axis=1)
-    return list(map(tuple, rects.tolist()))
+    rects = []
+    for contour in contours:
+        j0, i0, w, h = cv2.boundingRect(contour)
+        j1, i1 = j0 + w - 1, i0 + h - 1
+        j0, i0 = j0 + (j0 > 0), i0 + (i0 > 0)
+        j1, i1 = j1 - (j1 < cols - 1), i1 - (i1 < rows - 1)
+        # Sparse pixel j is full pixel offset + j·f; the object may reach up to
+        # f - 1 pixels beyond the outermost sparse pixels that saw it.
+        rects.append((offset + j0 * f - pad, offset + i0 * f - pad, offset + j1 * f + pad + 1, offset + i1 * f + pad + 1))
+    return rects
 
 
 def tracked_rects(previous: Found, pad_px: int) -> list[Rect]:
@@ -77,18 +76,17 @@ def predicted_robot_rects(predictions: dict[int, tuple[float, float, float, floa
     """Squares around each prediction (x_mm, y_mm, theta, gate_mm) with no pair's
     centre inside its gate, reaching the gate plus a robot's body (at most the image
     width)."""
-    unmatched = list(predictions.values())
-    if pairs and unmatched:
-        # Every prediction against every pair's centre at once.
-        centres = np.array([mapping.point_to_field(*p.centre) for p in pairs])
-        predicted = np.array(unmatched)
-        dx = centres[None, :, 0] - predicted[:, None, 0]
-        dy = centres[None, :, 1] - predicted[:, None, 1]
-        gate_sq = predicted[:, 3] * predicted[:, 3]
-        found = (dx * dx + dy * dy <= gate_sq[:, None]).any(axis=1)
-        unmatched = [unmatched[k] for k in np.flatnonzero(~found).tolist()]
+    centres = [mapping.point_to_field(*p.centre) for p in pairs]
     rects = []
-    for x, y, _, gate_mm in unmatched:
+    for x, y, _, gate_mm in predictions.values():
+        gate_sq = gate_mm * gate_mm
+        near = False
+        for cx, cy in centres:   # a plain loop: cheaper than any() over a generator
+            if (cx - x) * (cx - x) + (cy - y) * (cy - y) <= gate_sq:
+                near = True
+                break
+        if near:
+            continue
         (u, v), = mapping.to_image(np.array([[x, y]]))
         if not (math.isfinite(u) and math.isfinite(v)):
             continue
