@@ -1,7 +1,7 @@
 """Stage 2, windows: candidate rectangles → measured windows.
 
 ``window_rects`` clips the rectangles to the image, drops those left empty and
-merges overlapping ones, so that each pixel is measured once (in numpy and C:
+merges overlapping ones, so that each pixel is measured once (in C:
 ``window_components.clip_and_merge``; ``merge_rects`` is the same merge in Python,
 the reference it is tested against). ``measure_windows`` measures them (with the
 ``measure`` it is given: stage 3's components, or anything with its signature) and
@@ -67,7 +67,7 @@ def merge_rects(rects: list[Rect]) -> list[Rect]:
 def window_rects(rects: list[Rect], width: int, height: int) -> list[Rect]:
     """The rectangles as windows of a width × height image: clipped to it, empty ones
     dropped, overlapping ones merged."""
-    return clip_and_merge(rects, width, height)   # in numpy and C: clip, drop the empty, merge_windows
+    return clip_and_merge(rects, width, height)   # in C: clip, drop the empty, merge_windows
 
 
 def reached_sides(rect: Rect, blobs: list[Blob], width: int, height: int) -> int:
