@@ -126,10 +126,77 @@ static int32_t label_runs(scratch_t *s, int width, int height, uint8_t bit)
     return next;
 }
 
-int window_components(const uint8_t *table, const uint8_t *image, int image_width, int image_height,
+/* Asks for every window's pixels at once: a new frame is not in the cache, and a
+ * window's rows are short stretches far apart, so read one by one each waits for
+ * memory in turn, where asked for together they arrive together. */
+static void prefetch_windows(const uint8_t *image, ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows)
+{
+#if defined(__GNUC__)
+    enum { CACHE_LINE_BYTES = 64 };
+    for (int k = 0; k < n_windows; k++) {
+        const int32_t *w = windows + 4 * k;
+        if (w[2] <= w[0])
+            continue;
+        for (int32_t v = w[1]; v < w[3]; v++) {
+            const uint8_t *row = image + v * image_row_bytes;
+            for (ptrdiff_t at = 3 * (ptrdiff_t)w[0]; at < 3 * (ptrdiff_t)w[2]; at += CACHE_LINE_BYTES)
+                __builtin_prefetch(row + at);
+            __builtin_prefetch(row + 3 * (ptrdiff_t)w[2] - 1);
+        }
+    }
+#else
+    (void)image; (void)image_row_bytes; (void)windows; (void)n_windows;
+#endif
+}
+
+static inline uint32_t cell_index(const uint8_t *bgr)
+{
+    const unsigned k = 8 - WC_CELL_SHIFT;
+    return ((uint32_t)bgr[0] >> WC_CELL_SHIFT) | ((uint32_t)(bgr[1] >> WC_CELL_SHIFT) << k)
+           | ((uint32_t)(bgr[2] >> WC_CELL_SHIFT) << (2 * k));
+}
+
+void colour_summary(const uint8_t *table, uint8_t *summary)
+{
+    const uint32_t cubes = 256 / WC_CELL_LEVELS;
+    for (uint32_t r0 = 0; r0 < cubes; r0++)
+        for (uint32_t g0 = 0; g0 < cubes; g0++)
+            for (uint32_t b0 = 0; b0 < cubes; b0++) {
+                const uint8_t corner[3] = {(uint8_t)(b0 * WC_CELL_LEVELS), (uint8_t)(g0 * WC_CELL_LEVELS),
+                                           (uint8_t)(r0 * WC_CELL_LEVELS)};
+                const uint8_t first = table[colour_index(corner)];
+                uint8_t shared = first;
+                for (uint32_t r = 0; r < WC_CELL_LEVELS && shared != WC_MIXED; r++)
+                    for (uint32_t g = 0; g < WC_CELL_LEVELS && shared != WC_MIXED; g++) {
+                        const uint8_t *run = table + colour_index(corner) + (r << 16) + (g << 8);
+                        for (uint32_t b = 0; b < WC_CELL_LEVELS; b++)
+                            if (run[b] != first) {
+                                shared = WC_MIXED;
+                                break;
+                            }
+                    }
+                summary[cell_index(corner)] = shared;
+            }
+}
+
+void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t *src, ptrdiff_t src_row_bytes,
+                    ptrdiff_t src_pixel_bytes, int width, int height, uint8_t *dst, ptrdiff_t dst_row_bytes)
+{
+    for (int v = 0; v < height; v++) {
+        const uint8_t *p = src + v * src_row_bytes;
+        uint8_t *q = dst + v * dst_row_bytes;
+        for (int u = 0; u < width; u++, p += src_pixel_bytes) {
+            const uint8_t shared = summary[cell_index(p)];
+            q[u] = shared != WC_MIXED ? shared : table[colour_index(p)];
+        }
+    }
+}
+
+int window_components(const uint8_t *table, const uint8_t *summary, const uint8_t *image,
+                      int image_width, int image_height,
                       ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows,
                       const int32_t *floor_by_class, int label_class,
-                      int32_t *label_images, wc_component_t *components, int max_components)
+                      int32_t *label_images, wc_component_t *components, int max_components, int32_t *sides)
 {
     ptrdiff_t largest = 0, tallest = 0;
     for (int k = 0; k < n_windows; k++) {
@@ -142,6 +209,7 @@ int window_components(const uint8_t *table, const uint8_t *image, int image_widt
         if (w[3] - w[1] > tallest)
             tallest = w[3] - w[1];
     }
+    prefetch_windows(image, image_row_bytes, windows, n_windows);
     scratch_t s = {0};
     if (!reserve(&s, largest, tallest)) {
         release(&s);
@@ -153,6 +221,11 @@ int window_components(const uint8_t *table, const uint8_t *image, int image_widt
     for (int k = 0; k < n_windows; k++) {
         const int32_t wu0 = windows[4 * k], wv0 = windows[4 * k + 1];
         const int width = windows[4 * k + 2] - wu0, height = windows[4 * k + 3] - wv0;
+        /* The window's sides a component may run off: those that are not the image's. */
+        const int32_t open_sides = (wu0 > 0 ? WC_LEFT : 0) | (wv0 > 0 ? WC_TOP : 0)
+                                   | (wu0 + width < image_width ? WC_RIGHT : 0)
+                                   | (wv0 + height < image_height ? WC_BOTTOM : 0);
+        int32_t reached = 0;
         int32_t *const window_labels = label_images + label_offset;
         label_offset += (ptrdiff_t)width * height;
         uint8_t present = 0;
@@ -161,7 +234,8 @@ int window_components(const uint8_t *table, const uint8_t *image, int image_widt
             uint8_t *q = s.bits + (ptrdiff_t)v * width;
             uint8_t row = 0;
             for (int u = 0; u < width; u++, p += 3) {
-                q[u] = table[colour_index(p)];
+                const uint8_t shared = summary[cell_index(p)];
+                q[u] = shared != WC_MIXED ? shared : table[colour_index(p)];
                 row |= q[u];
             }
             int lo = 0, hi = width;
@@ -213,6 +287,8 @@ int window_components(const uint8_t *table, const uint8_t *image, int image_widt
                 const accumulator_t *sum = &s.sums[f];
                 if (sum->area < floor_by_class[c])
                     continue;
+                reached |= (sum->u0 == 0 ? WC_LEFT : 0) | (sum->v0 == 0 ? WC_TOP : 0)
+                           | (sum->u1 == width - 1 ? WC_RIGHT : 0) | (sum->v1 == height - 1 ? WC_BOTTOM : 0);
                 if (found < max_components) {
                     wc_component_t *out = &components[found];
                     out->window = k;
@@ -229,7 +305,91 @@ int window_components(const uint8_t *table, const uint8_t *image, int image_widt
                 found++;
             }
         }
+        if (sides)
+            sides[k] = reached & open_sides;
     }
     release(&s);
     return found;
+}
+
+/* Stable insertion sort of rectangle indices by their u0 (few rectangles: a frame's). */
+static void order_by_u0(const int32_t *rects, int32_t *order, int n)
+{
+    for (int i = 0; i < n; i++) {
+        int j = i;
+        while (j > 0 && rects[4 * order[j - 1]] > rects[4 * i]) {
+            order[j] = order[j - 1];
+            j--;
+        }
+        order[j] = i;
+    }
+}
+
+int merge_windows(int32_t *rects, int n)
+{
+    if (n < 2)
+        return n;
+    int32_t *order = malloc(sizeof(int32_t) * (size_t)n), *parent = malloc(sizeof(int32_t) * (size_t)n);
+    int32_t *group = malloc(sizeof(int32_t) * (size_t)n), *merged = malloc(sizeof(int32_t) * 4 * (size_t)n);
+    if (!order || !parent || !group || !merged) {
+        free(order); free(parent); free(group); free(merged);
+        return -1;
+    }
+    for (int joined = 1; joined;) {
+        joined = 0;
+        for (int k = 0; k < n; k++)
+            parent[k] = k;
+        order_by_u0(rects, order, n);
+        for (int i = 0; i < n; i++) {
+            const int32_t *a = rects + 4 * order[i];
+            for (int j = i + 1; j < n; j++) {
+                const int32_t *b = rects + 4 * order[j];
+                if (b[0] >= a[2])
+                    break;   /* sorted by u0: no later rectangle reaches back over a */
+                if (b[1] < a[3] && a[1] < b[3]) {
+                    join(parent, order[i], order[j]);
+                    joined = 1;
+                }
+            }
+        }
+        if (!joined)
+            break;
+        /* One rectangle per set, in the order of each set's first member. */
+        int groups = 0;
+        for (int k = 0; k < n; k++)
+            group[k] = -1;
+        for (int k = 0; k < n; k++) {
+            const int32_t root = root_of(parent, k);
+            const int32_t *r = rects + 4 * k;
+            if (group[root] < 0) {
+                group[root] = groups++;
+                memcpy(merged + 4 * group[root], r, 4 * sizeof(int32_t));
+                continue;
+            }
+            int32_t *m = merged + 4 * group[root];
+            if (r[0] < m[0]) m[0] = r[0];
+            if (r[1] < m[1]) m[1] = r[1];
+            if (r[2] > m[2]) m[2] = r[2];
+            if (r[3] > m[3]) m[3] = r[3];
+        }
+        memcpy(rects, merged, sizeof(int32_t) * 4 * (size_t)groups);
+        n = groups;
+    }
+    free(order); free(parent); free(group); free(merged);
+    return n;
+}
+
+int clip_and_merge_windows(int32_t *rects, int n, int width, int height)
+{
+    int kept = 0;
+    for (int k = 0; k < n; k++) {
+        int32_t *r = rects + 4 * k, *out = rects + 4 * kept;
+        const int32_t u0 = r[0] > 0 ? r[0] : 0, v0 = r[1] > 0 ? r[1] : 0;
+        const int32_t u1 = r[2] < width ? r[2] : width, v1 = r[3] < height ? r[3] : height;
+        if (u0 < u1 && v0 < v1) {
+            out[0] = u0; out[1] = v0; out[2] = u1; out[3] = v1;
+            kept++;
+        }
+    }
+    return merge_windows(rects, kept);
 }

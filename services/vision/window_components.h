@@ -6,6 +6,23 @@
 
 #define WC_MAX_CLASSES 8
 
+/* The colour table's summary: one entry per cube of WC_CELL_LEVELS^3 colours (the
+ * top 8 - WC_CELL_SHIFT bits of B, G and R), holding the class bits that every colour
+ * of the cube shares, or WC_MIXED where they differ (or all are WC_MIXED: then
+ * the table itself answers). Most of a window is floor and robot body, whose noisy
+ * colours sit in cubes of no class: the summary (32 KiB) stays in the cache where
+ * the 16 MiB table would not, and gives those pixels' bits without touching it. */
+#define WC_CELL_SHIFT 3
+#define WC_CELL_LEVELS (1 << WC_CELL_SHIFT)
+#define WC_SUMMARY_BYTES (1 << (3 * (8 - WC_CELL_SHIFT)))
+#define WC_MIXED 0xFF
+
+/* A window's sides, as bits. */
+#define WC_LEFT 1
+#define WC_TOP 2
+#define WC_RIGHT 4
+#define WC_BOTTOM 8
+
 /* One connected component of one colour class inside one window. */
 typedef struct wc_component {
     int32_t window;                 /* index of its window */
@@ -16,10 +33,20 @@ typedef struct wc_component {
     double u, v;                    /* centroid, image pixels */
 } wc_component_t;
 
+/* Fills summary (WC_SUMMARY_BYTES) from table (see WC_CELL_SHIFT). */
+void colour_summary(const uint8_t *table, uint8_t *summary);
+
+/* Class bits of each pixel of a width x height BGR image (which may be strided: any
+ * row and pixel steps), as colour_lookup (colour_lookup.h) gives them, read through
+ * the summary. */
+void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t *src, ptrdiff_t src_row_bytes,
+                    ptrdiff_t src_pixel_bytes, int width, int height, uint8_t *dst, ptrdiff_t dst_row_bytes);
+
 /* The 8-connected components of every colour class in each window of an image.
  *
  * Window k is windows[4k .. 4k+3] = u0, v0, u1, v1 (image pixels, exclusive ends).
- * A pixel's classes are table[B | G << 8 | R << 16]; a pixel belongs to class c's
+ * A pixel's classes are table[B | G << 8 | R << 16] (read through summary, made by
+ * colour_summary from the same table); a pixel belongs to class c's
  * components when its bit c is set. Components of class c smaller than
  * floor_by_class[c] pixels are left out. Components are listed window by window,
  * class by class, each class's in the raster order of their first pixel.
@@ -30,12 +57,28 @@ typedef struct wc_component {
  * label l > 0 on the pixels of that window's l-th component of the class (counting
  * the small ones too), 0 elsewhere; components carry their label.
  *
+ * sides (NULL: not wanted) receives per window the sides (WC_LEFT | WC_TOP |
+ * WC_RIGHT | WC_BOTTOM) that any component listed reaches, other than the image's own
+ * edges: where its window cuts something off.
+ *
  * Returns the number of components found (only the first max_components are
  * written: call again with more room if it is larger), -(k + 1) if window k does not
  * fit the image, or -1000000 if scratch memory could not be allocated. */
-int window_components(const uint8_t *table, const uint8_t *image, int image_width, int image_height,
+int window_components(const uint8_t *table, const uint8_t *summary, const uint8_t *image,
+                      int image_width, int image_height,
                       ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows,
                       const int32_t *floor_by_class, int label_class,
-                      int32_t *label_images, wc_component_t *components, int max_components);
+                      int32_t *label_images, wc_component_t *components, int max_components, int32_t *sides);
+
+/* Joins overlapping rectangles (rects[4k .. 4k+3] = u0, v0, u1, v1, exclusive ends)
+ * until none overlap, in place, as stages/windows.merge_rects does: each round joins
+ * every set of rectangles linked by overlaps into their union, listed in the order
+ * of each set's first rectangle. Returns how many are left, or -1 if scratch memory
+ * could not be allocated. */
+int merge_windows(int32_t *rects, int n);
+
+/* The rectangles clipped to a width x height image, those left empty dropped (the
+ * rest keep their order), then merge_windows; in place, returns how many are left. */
+int clip_and_merge_windows(int32_t *rects, int n, int width, int height);
 
 #endif

@@ -1,12 +1,18 @@
 """The connected components of each colour class in windows of a frame, in one call
 (window_components.c): the windowed pipeline's measuring step.
 
-Each window is classified with the colour table and labelled per class present in
-it, straight from the frame; for each component of at least its class's floor area
-come its window, class, area, bounding box, centroid and, for one class (the
-obstacles, whose outline is wanted), a label image per window.
+Each window is classified with the colour table (through its summary, one entry
+per cube of 8 x 8 x 8 colours, which keeps the lookups of floor and body pixels in
+the cache) and labelled per class present in it, straight from the frame; for each
+component of at least its class's floor area come its window, class, area,
+bounding box, centroid and, for one class (the obstacles, whose outline is wanted),
+a label image per window; and per window the sides its components reach. Also
+here: the windows' clipping and merging (``clip_and_merge``) and the summary's
+lookup for the candidate pass's grid (``classify``).
 """
 from __future__ import annotations
+
+import collections
 
 import numpy as np
 
@@ -19,9 +25,49 @@ COMPONENT_DTYPE = np.dtype([("window", "i4"), ("colour_class", "i4"), ("area", "
 assert COMPONENT_DTYPE.itemsize == ffi.sizeof("wc_component_t")
 INITIAL_ROOM = 256       # components there is room for at first; more is made when a frame needs it
 NO_ALLOCATION = -1000000
+SUMMARIES_KEPT = 4       # 32 KiB each, one per colour table in use (tables are kept two at a time)
+
+SIDE_LEFT, SIDE_TOP, SIDE_RIGHT, SIDE_BOTTOM = lib.WC_LEFT, lib.WC_TOP, lib.WC_RIGHT, lib.WC_BOTTOM
 
 Component = tuple[int, int, int, int, int, int, int, int, float, float]
 # window, class index, area, u0, v0, u1, v1 (exclusive), label, u, v
+
+
+_summaries: collections.OrderedDict = collections.OrderedDict()   # (thresholds, floor) → summary, newest last
+
+
+def colour_summary(classifier: ColourClassifier) -> np.ndarray:
+    """The classifier's colour table summarised per cube of colours (window_components.h;
+    WC_MIXED where the table itself must answer). Made once per table, a pass over its
+    16 MiB, and shared like the table by every classifier of the same thresholds and
+    floor (colour_classes.colour_table)."""
+    key = (classifier.thresholds, classifier.floor_bgr)
+    summary = _summaries.get(key)
+    if summary is None:
+        summary = np.empty(lib.WC_SUMMARY_BYTES, np.uint8)
+        lib.colour_summary(classifier.table_pointer, ffi.from_buffer("uint8_t[]", summary))
+        summary.flags.writeable = False
+        _summaries[key] = summary
+        while len(_summaries) > SUMMARIES_KEPT:
+            _summaries.popitem(last=False)
+    _summaries.move_to_end(key)
+    return summary
+
+
+def classify(classifier: ColourClassifier, bgr: np.ndarray) -> np.ndarray:
+    """classifier.classify(bgr) (an HxWx3 uint8 image or strided view of one, with
+    adjacent channels), read through the table's summary: the same bits, with fewer
+    reads of the 16 MiB table (the candidate pass's grid)."""
+    if bgr.ndim != 3 or bgr.shape[2] != 3 or bgr.dtype != np.uint8 or bgr.strides[2] != 1:
+        raise ValueError(f"expected an HxWx3 uint8 BGR image with adjacent channels, "
+                         f"got shape {bgr.shape} {bgr.dtype} strides {bgr.strides}")
+    height, width = bgr.shape[:2]
+    out = np.empty((height, width), np.uint8)
+    if height and width:
+        lib.summary_lookup(classifier.table_pointer, ffi.from_buffer("uint8_t[]", colour_summary(classifier)),
+                           ffi.cast("const uint8_t *", bgr.ctypes.data), bgr.strides[0], bgr.strides[1], width, height,
+                           ffi.cast("uint8_t *", out.ctypes.data), out.strides[0])
+    return out
 
 
 class ComponentFinder:
@@ -33,6 +79,8 @@ class ComponentFinder:
         if len(floor_by_class) != MAX_CLASSES:
             raise ValueError(f"floor_by_class needs one area per class bit ({MAX_CLASSES}), got {len(floor_by_class)}")
         self.classifier = classifier
+        self._summary = colour_summary(classifier)
+        self._summary_ptr = ffi.from_buffer("uint8_t[]", self._summary)
         self.label_class = label_class
         self._floors = np.array(floor_by_class, np.int32)
         self._floors_ptr = ffi.from_buffer("int32_t[]", self._floors)
@@ -44,22 +92,31 @@ class ComponentFinder:
         """Components in each window (u0, v0, u1, v1) of an HxWx3 uint8 image: window
         by window, class by class, each class's in raster order of their first pixel;
         and, per window holding the label class, its label image."""
+        components, images, _ = self.find_reaching(image, windows)
+        return components, images
+
+    def find_reaching(self, image: np.ndarray, windows: list[tuple[int, int, int, int]]
+                      ) -> tuple[list[Component], dict[int, np.ndarray], list[int]]:
+        """What ``find`` gives, and per window the sides (SIDE_LEFT | SIDE_TOP |
+        SIDE_RIGHT | SIDE_BOTTOM) that a component reaches, other than the image's
+        edges: where the window may cut something off."""
         height, width = image.shape[:2]
         if image.ndim != 3 or image.shape[2] != 3 or image.strides[1:] != (3, 1) or image.dtype != np.uint8:
             raise ValueError(f"expected an HxWx3 uint8 BGR image with rows of adjacent pixels, "
                              f"got shape {image.shape} {image.dtype} strides {image.strides}")
-        sizes = [(u1 - u0, v1 - v0) for u0, v0, u1, v1 in windows]
         if self.label_class >= 0:
-            pixels = sum(max(0, w) * max(0, h) for w, h in sizes)
+            pixels = sum(max(0, u1 - u0) * max(0, v1 - v0) for u0, v0, u1, v1 in windows)
             if pixels > self._labels.size:
                 self._labels = np.empty(pixels, np.int32)
         spec = np.array(windows, np.int32)
+        sides = np.empty(len(windows), np.int32)
         while True:
             found = lib.window_components(
-                self.classifier.table_pointer, ffi.cast("const uint8_t *", image.ctypes.data), width, height,
-                image.strides[0], ffi.from_buffer("int32_t[]", spec), len(windows), self._floors_ptr,
+                self.classifier.table_pointer, self._summary_ptr, ffi.cast("const uint8_t *", image.ctypes.data),
+                width, height, image.strides[0], ffi.from_buffer("int32_t[]", spec), len(windows), self._floors_ptr,
                 self.label_class, ffi.from_buffer("int32_t[]", self._labels),
-                ffi.cast("wc_component_t *", ffi.from_buffer(self._out)), len(self._out))
+                ffi.cast("wc_component_t *", ffi.from_buffer(self._out)), len(self._out),
+                ffi.from_buffer("int32_t[]", sides))
             if found == NO_ALLOCATION:
                 raise MemoryError(f"window_components: no scratch memory for windows {windows}")
             if found < 0:
@@ -70,10 +127,36 @@ class ComponentFinder:
         components = self._out[:found].tolist()
         images = {}
         if self.label_class >= 0:
+            label_class = self.label_class
+            with_labels = {c[0] for c in components if c[1] == label_class}
             offset = 0
-            with_labels = {c[0] for c in components if c[1] == self.label_class}
-            for k, (w, h) in enumerate(sizes):
+            for k, (u0, v0, u1, v1) in enumerate(windows):
+                w, h = u1 - u0, v1 - v0
                 if k in with_labels:
                     images[k] = self._labels[offset:offset + w * h].reshape(h, w)
                 offset += w * h
-        return components, images
+        return components, images, sides.tolist()
+
+
+def merge_windows(rects: list[tuple[int, int, int, int]]) -> list[tuple[int, int, int, int]]:
+    """Overlapping rectangles joined until none overlap (window_components.c's
+    merge_windows; the same as stages/windows.merge_rects, in one call)."""
+    if len(rects) < 2:
+        return list(rects)
+    spec = np.array(rects, np.int32)
+    n = lib.merge_windows(ffi.from_buffer("int32_t[]", spec), len(spec))
+    if n < 0:
+        raise MemoryError(f"merge_windows: no scratch memory for {len(rects)} rectangles")
+    return list(map(tuple, spec[:n].tolist()))
+
+
+def clip_and_merge(rects: list[tuple[int, int, int, int]], width: int, height: int) -> list[tuple[int, int, int, int]]:
+    """The rectangles clipped to a width x height image, those left empty dropped, the
+    rest merged (merge_windows): stages/windows.window_rects in one C call."""
+    if not rects:
+        return []
+    spec = np.array(rects, np.int32)
+    n = lib.clip_and_merge_windows(ffi.from_buffer("int32_t[]", spec), len(spec), width, height)
+    if n < 0:
+        raise MemoryError(f"merge_windows: no scratch memory for {len(spec)} rectangles")
+    return list(map(tuple, spec[:n].tolist()))

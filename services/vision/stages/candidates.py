@@ -19,6 +19,7 @@ from fieldnav.services.vision.colour_classes import ColourClassifier
 from fieldnav.services.vision.config import MarkerConfig, SearchConfig
 from fieldnav.services.vision.stages.blobs import WINDOW_PAD_PX, Found, Rect
 from fieldnav.services.vision.stages.pairing import PatchPair
+from fieldnav.services.vision.window_components import classify
 
 
 def coarse_factor(search: SearchConfig, marker: MarkerConfig, mapping) -> int:
@@ -43,8 +44,8 @@ def candidate_rects(classifier: ColourClassifier, image: np.ndarray, f: int) -> 
     the grid pixels between them may have missed."""
     offset = f // 2
     # Candidate pass on a sparse grid: pixel j·f + f//2 of each row and column
-    # (a strided view, which the classifier reads in place).
-    bits = classifier.classify(image[offset::f, offset::f])
+    # (a strided view, read in place through the colour table's summary).
+    bits = classify(classifier, image[offset::f, offset::f])
     rows, cols = bits.shape
     # One candidate per region of any class (windows measure every class anyway), of
     # the grid grown by one pixel: nearby regions join (one rectangle for a robot,
@@ -79,7 +80,12 @@ def predicted_robot_rects(predictions: dict[int, tuple[float, float, float, floa
     rects = []
     for x, y, _, gate_mm in predictions.values():
         gate_sq = gate_mm * gate_mm
-        if any((cx - x) * (cx - x) + (cy - y) * (cy - y) <= gate_sq for cx, cy in centres):
+        near = False
+        for cx, cy in centres:   # a plain loop: cheaper than any() over a generator
+            if (cx - x) * (cx - x) + (cy - y) * (cy - y) <= gate_sq:
+                near = True
+                break
+        if near:
             continue
         (u, v), = mapping.to_image(np.array([[x, y]]))
         if not (math.isfinite(u) and math.isfinite(v)):
