@@ -58,6 +58,9 @@ STATIC_RANGE_MM = 300.0         # obstacle outline points farther than this are 
 HORIZON_S = 4.0                 # collisions later than this do not count
 AGGRESSIVENESS_MM = 250.0       # w of RVO eq. 9: mm/s of deviation worth 1/s of time to collision
 LEFT_TURN_COST_MM_S = 25.0      # rule of the road: extra penalty per radian a velocity turns left of v_pref
+# HRVO's side (passing_sides): the relative velocity must lean this far to the left of the
+# line of centres for a pass on the left; less (head-on, tracker noise): keep right.
+PASS_LEFT_MIN_MM_S = 15.0
 TURN_COST_MM_S = 8.0            # a small cost per radian off v_pref either way: prefer small dodges
 HEADINGS = 36                   # sampled directions (10 degree steps) ...
 SPEED_FRACTIONS = (0.2, 0.45, 0.7, 1.0)   # ... at these fractions of the top speed, and standing still
@@ -138,6 +141,21 @@ def candidate_velocities(v_pref: np.ndarray, top_speed_mm_s: float) -> np.ndarra
     speeds = np.asarray(SPEED_FRACTIONS) * top_speed_mm_s
     grid = np.stack([np.outer(speeds, np.cos(angles)).ravel(), np.outer(speeds, np.sin(angles)).ravel()], axis=1)
     return np.vstack([v_pref[None, :], np.zeros((1, 2)), grid])
+
+
+def passing_sides(relative_xy: np.ndarray, relative_v: np.ndarray) -> np.ndarray:
+    """+1 where this robot passes the neighbour on the left, -1 on the right (HRVO's side).
+
+    Snape et al. 2011 (section IV-A) take the side the velocities already lean to: A
+    passes B on the left when v_A - v_B points left of the line from A to B, i.e.
+    det(p_B - p_A, v_A - v_B) > 0.  B computes det(p_A - p_B, v_B - v_A), the same
+    number, so the two agree without talking.  Near zero (head-on, or both standing in
+    a jam) the sign is noise; there the rule of the road decides: both pass on the
+    right unless the lean to the left is at least PASS_LEFT_MIN_MM_S.
+    """
+    distance = np.maximum(np.hypot(*relative_xy.T), 1e-9)
+    lateral_mm_s = (relative_xy[:, 0] * relative_v[:, 1] - relative_xy[:, 1] * relative_v[:, 0]) / distance
+    return np.where(lateral_mm_s > PASS_LEFT_MIN_MM_S, 1.0, -1.0)
 
 
 def time_to_collision(relative_xy: np.ndarray, relative_v: np.ndarray, radius_mm: np.ndarray) -> np.ndarray:
@@ -221,9 +239,18 @@ def avoid(perception: Perception, params: ControllerParams, base: Decision, *, a
         # the effort; but a neighbour that stands (turning on the spot, held in a jam) takes
         # none, and against it v' itself counts (a plain velocity obstacle).
         share = np.clip(np.hypot(*v_others.T) / RECIPROCAL_SPEED_MM_S, 0.0, 1.0)
-        relative = (candidates[:, None, :] + share[None, :, None] * (candidates - v_me)[:, None, :]
-                    - v_others[None, :, :])
-        tc_each = time_to_collision(others, relative, radii)
+        reciprocal = (candidates[:, None, :] + share[None, :, None] * (candidates - v_me)[:, None, :]
+                      - v_others[None, :, :])
+        plain = candidates[:, None, :] - v_others[None, :, :]
+        # HRVO (Snape et al. 2011, section IV): on the side this robot passes the other on
+        # (passing_side) the RVO's leg bounds the obstacle, on the other side the VO's: a
+        # velocity that crosses over to the other side is judged as if this robot alone
+        # dodged, so both robots keep to the side they agree on.
+        left_of_centre = (others[None, :, 0] * reciprocal[..., 1] - others[None, :, 1] * reciprocal[..., 0]) > 0.0
+        sides = passing_sides(others, v_me[None, :] - v_others)
+        on_own_side = left_of_centre == (sides > 0.0)[None, :]
+        tc_each = np.where(on_own_side, time_to_collision(others, reciprocal, radii),
+                           time_to_collision(others, plain, radii))
         # Within the margin each robot takes all of the effort (a plain velocity obstacle:
         # there 2 v' - v_A counts standing still as backing off, which it is not), and a
         # velocity counts as the body will move on it (_executed): no margin is left for
