@@ -79,6 +79,53 @@ def test_in_a_jam_the_lowest_id_runs_out_of_patience_first():
     assert team_avoidance.patience_s(first) < team_avoidance.patience_s(last)
 
 
+def test_hrvo_both_robots_pick_the_same_side_and_keep_right_when_head_on():
+    import numpy as np
+    a, b = np.array([0.0, 0.0]), np.array([500.0, 40.0])
+    v_a, v_b = np.array([100.0, 60.0]), np.array([-100.0, 0.0])
+    # A's velocity relative to B leans left of the line to B: A passes B on the left, and B,
+    # judging the same two robots from its side, passes A on the left too.
+    side_a = team_avoidance.passing_sides((b - a)[None, :], (v_a - v_b)[None, :])
+    side_b = team_avoidance.passing_sides((a - b)[None, :], (v_b - v_a)[None, :])
+    assert side_a[0] == side_b[0] == 1.0
+    # Exactly head-on, or both standing: the rule of the road, both keep right.
+    head_on_side = team_avoidance.passing_sides(np.array([[500.0, 0.0]]), np.array([[200.0, 0.0]]))
+    standing = team_avoidance.passing_sides(np.array([[500.0, 0.0]]), np.array([[0.0, 0.0]]))
+    assert head_on_side[0] == standing[0] == -1.0
+
+
+def deadlocked_pair(robot_id: int) -> Perception:
+    """Two robots standing 20 mm apart (body to body), each wanting to drive through the other."""
+    from fieldnav.core.body import ROBOT_RADIUS_MM
+    centres = 2 * ROBOT_RADIUS_MM + 20.0
+    me, other, goal = ((0.0, 0.0), (centres, 0.0), (800.0, 0.0)) if robot_id == 1 else \
+        ((centres, 0.0), (0.0, 0.0), (-800.0 + centres, 0.0))
+    return Perception(robot_xy_mm=me, robot_theta_rad=0.0 if robot_id == 1 else math.pi, goal_xy_mm=goal,
+                      goal_radius_mm=0.0, obstacles=[], neighbours=[Neighbour(*other, id=3 - robot_id)],
+                      robot_id=robot_id)
+
+
+def test_in_a_deadlock_the_higher_id_backs_off_and_the_lower_id_does_not():
+    memory = {1: {"deadlocked_s": {}, "yield_to": 0, "yield_until_s": -math.inf},
+              2: {"deadlocked_s": {}, "yield_to": 0, "yield_until_s": -math.inf}}
+    step_s = 0.1
+    yielding = {1: [], 2: []}
+    for k in range(int((team_avoidance.DEADLOCK_S + 0.5) / step_s)):
+        for rid in (1, 2):
+            yielding[rid].append(team_avoidance.giving_way_to(deadlocked_pair(rid), memory[rid], step_s, k * step_s))
+    assert all(n is None for n in yielding[1])
+    first = next(k for k, n in enumerate(yielding[2]) if n is not None)
+    assert first * step_s == pytest.approx(team_avoidance.DEADLOCK_S, abs=step_s + 1e-9)
+    assert yielding[2][first].id == 1
+    # Giving way, robot 2 (facing robot 1) turns round to back off along the line, away from
+    # robot 1; without the rule it wants to drive on towards it.
+    params = load_params()
+    base = get_navigator("thesis").__wrapped__(deadlocked_pair(2).without_neighbours(), params, new_state(), 0.0)
+    backing = team_avoidance.avoid(deadlocked_pair(2), params, base, yield_from=yielding[2][first])
+    assert abs(backing.trace["theta_ref_rad"]) > math.radians(120.0) and backing.trace["v_mm_s"] == 0.0
+    assert abs(base.trace["theta_ref_rad"]) < math.radians(10.0)
+
+
 def test_truth_perception_carries_the_other_robots_velocities_and_ids():
     scene = load_scene(SCENES / "team2-swap.toml")
     p = Perception.from_scene(scene, (0.0, 0.0, 0.0, 50.0, 0.0, 1), 0.0,

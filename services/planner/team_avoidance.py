@@ -43,7 +43,7 @@ import numpy as np
 from .controller import Decision, NavigatorState
 from .motion_control import wheel_speeds
 from .params import ControllerParams
-from .perception import Perception
+from .perception import Neighbour, Perception
 
 # Added to the sum of two robots' radii: tracking error of the unicycle (Snape 2010),
 # the vision delay (100 ms at 130 mm/s is 13 mm each) and pose noise.
@@ -84,6 +84,12 @@ ASSERTIVE_MARGIN_MM = 15.0      # ... and squeezes through where the full margin
 # A robot parked on its target has nothing to lose by stepping aside: it is this many
 # times as wary of the robots coming its way, so it makes room before they have to stop.
 PARKED_WARINESS = 3.0
+# The deadlock rule (giving_way_to): both robots slower than this ...
+STILL_MM_S = 20.0
+DEADLOCK_GAP_MM = 60.0          # ... and nearer than this (body to body) ...
+DEADLOCK_S = 1.5                # ... for this long: the higher id gives way ...
+YIELD_S = 2.0                   # ... backing off for this long ...
+YIELD_SPEED_FRACTION = 0.45     # ... at this fraction of the top speed
 RETREAT_COST = 0.5              # extra penalty per mm/s of a velocity's component away from v_pref
 
 
@@ -96,6 +102,34 @@ def patience_s(perception: Perception) -> float:
     return PATIENCE_S * (1 + ahead)
 
 
+def giving_way_to(perception: Perception, memory: dict, dt_s: float, now_s: float) -> "Neighbour | None":
+    """The neighbour this robot backs away from now (the deadlock rule), or None.
+
+    Two robots that have both stood (tracker speed under STILL_MM_S) within
+    DEADLOCK_GAP_MM of each other for DEADLOCK_S are deadlocked: neither velocity
+    obstacle lets either move.  The higher id gives way: for YIELD_S it backs off along
+    the line between them (still avoiding everything else), and the lower id, seeing
+    it leave, passes.  Both judge the same speeds and the same gap, so they agree
+    on the deadlock; the ids say who moves.
+    """
+    me = perception.robot_xy_mm
+    still_me = math.hypot(*perception.robot_velocity_mm_s) < STILL_MM_S
+    before, deadlocked = memory["deadlocked_s"], {}
+    for n in perception.neighbours:
+        gap_mm = math.hypot(n.x_mm - me[0], n.y_mm - me[1]) - perception.robot_radius_mm - n.radius_mm
+        if n.id and still_me and gap_mm < DEADLOCK_GAP_MM and math.hypot(n.vx_mm_s, n.vy_mm_s) < STILL_MM_S:
+            deadlocked[n.id] = before.get(n.id, 0.0) + dt_s
+    memory["deadlocked_s"] = deadlocked
+    if now_s >= memory["yield_until_s"]:
+        lower = [rid for rid, t in deadlocked.items() if rid < perception.robot_id and t >= DEADLOCK_S]
+        if lower:
+            memory["yield_to"], memory["yield_until_s"] = min(lower), now_s + YIELD_S
+            deadlocked.clear()
+    if now_s < memory["yield_until_s"]:
+        return next((n for n in perception.neighbours if n.id == memory["yield_to"]), None)
+    return None
+
+
 def with_team_avoidance(navigator):
     """The navigator, with other robots avoided by reciprocal velocity obstacles."""
 
@@ -103,11 +137,13 @@ def with_team_avoidance(navigator):
     def navigate(perception: Perception, params: ControllerParams, state: NavigatorState, now_s: float) -> Decision:
         if not perception.neighbours:
             return navigator(perception, params, state, now_s)
-        memory = state.memory.setdefault("team", {"stuck_s": 0.0, "last_s": now_s})
+        memory = state.memory.setdefault("team", {"stuck_s": 0.0, "last_s": now_s, "deadlocked_s": {},
+                                                  "yield_to": 0, "yield_until_s": -math.inf})
         dt_s = min(max(now_s - memory["last_s"], 0.0), 1.0)
         memory["last_s"] = now_s
         base = navigator(perception.without_neighbours(), params, state, now_s)
-        decision = avoid(perception, params, base, assertive=memory["stuck_s"] > patience_s(perception))
+        decision = avoid(perception, params, base, assertive=memory["stuck_s"] > patience_s(perception),
+                         yield_from=giving_way_to(perception, memory, dt_s, now_s))
         # Waiting while the controller wants to drive: a jam, which the robots of
         # highest priority (lowest id) leave first (patience_s).
         held = base.ctrl == "drive" and abs(decision.trace["v_mm_s"]) < STUCK_SPEED_FRACTION * params.max_speed_mm_s
@@ -220,11 +256,16 @@ def _within_margin(tc_s: np.ndarray, relative_xy: np.ndarray, relative_v: np.nda
     return out
 
 
-def avoid(perception: Perception, params: ControllerParams, base: Decision, *, assertive: bool = False) -> Decision:
-    """The base decision, changed so the robot keeps clear of the other robots (RVO, module doc)."""
+def avoid(perception: Perception, params: ControllerParams, base: Decision, *, assertive: bool = False,
+          yield_from: Neighbour | None = None) -> Decision:
+    """The base decision, changed so the robot keeps clear of the other robots (RVO, module doc);
+    ``yield_from``: the neighbour to back away from instead (the deadlock rule, giving_way_to)."""
     me = np.asarray(perception.robot_xy_mm, dtype=float)
     v_me = np.asarray(perception.robot_velocity_mm_s, dtype=float)
     v_pref = preferred_velocity(perception, base)
+    if yield_from is not None:
+        away = me - np.array([yield_from.x_mm, yield_from.y_mm])
+        v_pref = YIELD_SPEED_FRACTION * params.max_speed_mm_s * away / max(float(np.hypot(*away)), 1e-9)
     candidates = candidate_velocities(v_pref, params.max_speed_mm_s)
 
     near = [n for n in perception.neighbours if math.hypot(n.x_mm - me[0], n.y_mm - me[1]) <= NEIGHBOUR_RANGE_MM]
