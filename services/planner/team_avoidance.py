@@ -51,7 +51,11 @@ SAFETY_MARGIN_MM = 30.0
 # Added to the robot's radius against still obstacle points.
 STATIC_MARGIN_MM = 15.0
 RECIPROCAL_SPEED_MM_S = 30.0    # a neighbour this fast or faster takes half of the effort (RVO); a still one none
-BRAKE_GAP_MM = 20.0             # nearer to a neighbour than this (body to body), never drive on toward it
+# The last guard (closing_speed_limit_mm_s): close on a neighbour no faster than the gap
+# beyond CONTACT_FLOOR_MM (body to body) shrinks in REACTION_S; a vision delay (100 ms),
+# a frame (100 ms) and the motors' ramp take about that long.
+CONTACT_FLOOR_MM = 10.0
+REACTION_S = 0.3
 WEDGED_TC_S = 0.05              # tc of a velocity closing in on a neighbour already within the margin: at most this
 NEIGHBOUR_RANGE_MM = 900.0      # robots farther than this (centre to centre) are ignored
 STATIC_RANGE_MM = 300.0         # obstacle outline points farther than this are ignored
@@ -329,20 +333,32 @@ def avoid(perception: Perception, params: ControllerParams, base: Decision, *, a
     return _drive_along(perception, params, base, best, float(tc[int(np.argmin(penalty))]))
 
 
-def _closing_on_a_touching_neighbour(perception: Perception, v_mm_s: float) -> bool:
-    """Whether driving on along the heading at v closes in on a neighbour nearer than BRAKE_GAP_MM.
+def closing_speed_limit_mm_s(perception: Perception) -> float:
+    """The fastest the robot may drive along its heading without closing on a neighbour
+    faster than (gap - CONTACT_FLOOR_MM) / REACTION_S (inf: no neighbour limits it).
 
     The last guard: the velocity obstacles judge the velocity the unicycle is asked for,
-    on poses one vision delay old; within a few mm the tracking error and that delay are
-    all that is left, and going on along the heading closes the gap."""
+    on poses one vision delay old, and a command takes a frame and the motors' ramp to
+    take effect; within a few cm that tracking error and that delay are all that is
+    left.  Limiting the closing speed by the gap (time to touch at least REACTION_S)
+    slows the robot gradually instead of at one brake distance, where which robot of
+    a jam is stopped changed with every millimetre of the threshold."""
     x, y = perception.robot_xy_mm
     hx, hy = math.cos(perception.robot_theta_rad), math.sin(perception.robot_theta_rad)
+    limit = math.inf
     for n in perception.neighbours:
         dx, dy = n.x_mm - x, n.y_mm - y
-        gap = math.hypot(dx, dy) - perception.robot_radius_mm - n.radius_mm
-        if gap < BRAKE_GAP_MM and (v_mm_s * hx - n.vx_mm_s) * dx + (v_mm_s * hy - n.vy_mm_s) * dy > 0.0:
-            return True
-    return False
+        distance = math.hypot(dx, dy)
+        if distance > NEIGHBOUR_RANGE_MM or distance < 1e-9:
+            continue
+        ux, uy = dx / distance, dy / distance
+        towards = hx * ux + hy * uy                  # closing speed per mm/s driven along the heading
+        if towards <= 0.0:
+            continue
+        gap_mm = distance - perception.robot_radius_mm - n.radius_mm
+        allowed_mm_s = max(0.0, gap_mm - CONTACT_FLOOR_MM) / REACTION_S + (n.vx_mm_s * ux + n.vy_mm_s * uy)
+        limit = min(limit, max(0.0, allowed_mm_s / towards))
+    return limit
 
 
 def _drive_along(perception: Perception, params: ControllerParams, base: Decision, velocity: np.ndarray,
@@ -357,8 +373,7 @@ def _drive_along(perception: Perception, params: ControllerParams, base: Decisio
     error = math.atan2(velocity[1], velocity[0]) - perception.robot_theta_rad
     error = (error + math.pi) % (2.0 * math.pi) - math.pi
     v = speed * math.cos(error) if abs(error) <= MAX_DRIVE_ERROR_RAD else 0.0
-    if v > 0.0 and _closing_on_a_touching_neighbour(perception, v):
-        v = 0.0
+    v = min(v, closing_speed_limit_mm_s(perception)) if v > 0.0 else v
     vl, vr = wheel_speeds(v, error, params)
     trace.update(theta_ref_rad=error, v_mm_s=v, vl_mm_s=vl, vr_mm_s=vr)
     return Decision(vl, vr, "drive", trace)
