@@ -74,3 +74,37 @@ def test_eleven_robots_swap_across_the_circle_with_hybrid_through_vision():
     assert [r.outcome for r in result.robots] == ["reached"] * 11, result.as_dict()["robots"]
     assert result.outcome == "reached"
     assert result.min_clearance_mm > 5.0      # never touching: not even a graze
+
+
+def run_hybrid(name: str, *, truth: bool, seed: int = 0):
+    navigator, params = variant_setup("hybrid")
+    return run_scenario(load_scene(SCENES / f"{name}.toml"), navigator=navigator, params=params,
+                        preset=get_preset("thesis-lab"), truth=truth, seed=seed)
+
+
+def assert_every_robot_reached_untouched(result, robots: int):
+    assert [r.outcome for r in result.robots] == ["reached"] * robots, result.as_dict()["robots"]
+    assert result.outcome == "reached"
+    assert result.min_clearance_mm > 5.0      # never touching: not even a graze
+
+
+@pytest.mark.parametrize("truth", [False, True], ids=["vision", "truth"])
+@pytest.mark.parametrize("name", ["team2-swap", "team2-corridor"])
+def test_two_robots_head_on_pass_each_other_with_hybrid(name, truth):
+    """The symmetric cases: a swap in the open and a head-on meeting between walls 580 mm
+    apart. HRVO's rule of the road (both pass on the right) decides the side."""
+    assert_every_robot_reached_untouched(run_hybrid(name, truth=truth), 2)
+
+
+def test_eight_robots_swap_across_the_circle_with_hybrid_through_vision_seed_0():
+    """Pinned (issue #12): robots 1 and 4 once held each other 10 mm apart in the middle until
+    the time ran out: both velocity obstacles forbade every velocity, and which of them a
+    20 mm brake distance stopped decided the run. HRVO's agreed side and the deadlock rule
+    (the higher id backs off) let them through."""
+    assert_every_robot_reached_untouched(run_hybrid("team8-circle", truth=False, seed=0), 8)
+
+
+def test_the_live_team_scene_with_hybrid_and_perfect_perception():
+    """Pinned (issue #12): robot 9 was herded back from the middle and judged trapped, with
+    every seed (--truth has no noise)."""
+    assert_every_robot_reached_untouched(run_hybrid("team", truth=True), 11)

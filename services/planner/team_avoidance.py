@@ -18,10 +18,24 @@ other robots are handled as what they are, agents that move and that avoid too:
   velocity the layered controller wants (its heading theta_ref and speed V).
   Still obstacles near the robot are velocity obstacles too (not reciprocal: the
   full v', not 2 v' - v_A), so that dodging a robot does not run into a wall.
-* A rule of the road breaks the symmetry that RVO leaves (two robots exactly head-on
-  score a pass on the left and on the right the same): turning left costs more than
-  turning right, so both keep right, as drivers do (the "reciprocal dance" of RVO
-  section VII is what this removes).
+* Hybrid reciprocal velocity obstacles (J. Snape, J. van den Berg, S. J. Guy,
+  D. Manocha, "The Hybrid Reciprocal Velocity Obstacle", IEEE T-RO 27(4), 2011) break
+  the symmetry RVO leaves: two robots that both dodge to the same side of each other
+  ("reciprocal dances", their section III) meet again.  The HRVO is the RVO with one
+  side replaced by the VO's (their section IV-A, apex where the RVO's side meets the
+  VO's): on the side A passes B on, a velocity is judged reciprocally (2 v' - v_A
+  against v_B); across the line of centres, as if A alone dodged (v' against v_B).
+  The side is the one the velocities lean to, det(p_B - p_A, v_A - v_B) > 0: left,
+  which B computes the same from its side; when the lean is small (head-on, both
+  standing) a rule of the road decides: both pass on the right (passing_sides).
+  A small extra cost of turning left of v_pref keeps the dodge itself to the right.
+* A deadlock rule (giving_way_to): two robots that have both stood, close together,
+  for DEADLOCK_S are held by each other's obstacle; the higher id backs off along the
+  line between them while the lower id passes.  And a robot held for longer than its
+  patience (longer for more lower ids near it) pushes on with a smaller margin.
+* The last guard (closing_speed_limit_mm_s): the speed along the heading is limited
+  so that no neighbour's gap closes in less than REACTION_S (vision delay, frame and
+  motor ramp), instead of one brake distance.
 * The differential drive follows the holonomic v' as in J. Snape, J. van den Berg,
   S. Guy, D. Manocha, "Smooth and collision-free navigation for multiple robots under
   differential-drive constraints" (IROS 2010): the heading error to v' is the
