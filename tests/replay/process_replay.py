@@ -3,7 +3,7 @@ planner's pure step and the radio's scheduler and encoder, compared with pinned 
 
 Each case is three files here: ``NAME.mcap`` (``field/poses``, ``robot/*/cmd`` and
 ``radio/*/tx`` of a real ``fieldnav demo`` run), ``NAME.case.json`` (navigator, robots,
-goals, links: what the demo's planner and radio were started with) and ``NAME.ref.json``
+goals, links, the field's size: what the demo's planner and radio were started with) and ``NAME.ref.json``
 (the commands and radio bytes this code made from those poses when the references were
 last updated). The clock is simulated from the stamps: each poses message is planned at
 its own stamp, and the radio is ticked every ``TICK_NS`` until the next one, so a run is
@@ -43,13 +43,15 @@ class Case:
     links: dict[str, list[int]]
     baud: int = 9600
     max_hz: float = 50.0
+    field_mm: tuple[float, float] | None = None    # the planner's --field-mm: the field's edges are walls
 
     @classmethod
     def load(cls, name: str, folder: Path = HERE) -> "Case":
         data = json.loads((folder / f"{name}.case.json").read_text())
         return cls(name, data["navigator"], list(data["robots"]),
                    {int(k): tuple(v) for k, v in data.get("goals", {}).items()},
-                   {k: list(v) for k, v in data["links"].items()}, data.get("baud", 9600), data.get("max_hz", 50.0))
+                   {k: list(v) for k, v in data["links"].items()}, data.get("baud", 9600), data.get("max_hz", 50.0),
+                   tuple(data["field_mm"]) if "field_mm" in data else None)
 
 
 def run_case(case: Case, params=None, folder: Path = HERE) -> dict:
@@ -68,8 +70,8 @@ def run_case(case: Case, params=None, folder: Path = HERE) -> dict:
         for rid in case.robots:
             seqs[rid] += 1
             try:
-                command, _trace = plan_robot(navigator, params, states[rid], perceive(message, rid, case.goals.get(rid)),
-                                             rid, seqs[rid], now_ns)
+                perception = perceive(message, rid, case.goals.get(rid), field_size_mm=case.field_mm)
+                command, _trace = plan_robot(navigator, params, states[rid], perception, rid, seqs[rid], now_ns)
             except ValueError:      # the service stops a robot it cannot plan for; so does the replay
                 command = stop_command(rid, seqs[rid], now_ns)
             commands.append({"robot": rid, "seq": command.seq, "t_ns": now_ns - t0,
