@@ -105,6 +105,12 @@ def deadlocked_pair(robot_id: int) -> Perception:
                       robot_id=robot_id)
 
 
+def wish(robot_id: int, speed_mm_s: float = 130.0):
+    """v_pref of deadlocked_pair's robot: straight through the other."""
+    import numpy as np
+    return np.array([speed_mm_s if robot_id == 1 else -speed_mm_s, 0.0])
+
+
 def test_in_a_deadlock_the_higher_id_backs_off_and_the_lower_id_does_not():
     memory = {1: {"deadlocked_s": {}, "yield_to": 0, "yield_until_s": -math.inf},
               2: {"deadlocked_s": {}, "yield_to": 0, "yield_until_s": -math.inf}}
@@ -112,7 +118,8 @@ def test_in_a_deadlock_the_higher_id_backs_off_and_the_lower_id_does_not():
     yielding = {1: [], 2: []}
     for k in range(int((team_avoidance.DEADLOCK_S + 0.5) / step_s)):
         for rid in (1, 2):
-            yielding[rid].append(team_avoidance.giving_way_to(deadlocked_pair(rid), memory[rid], step_s, k * step_s))
+            yielding[rid].append(team_avoidance.giving_way_to(deadlocked_pair(rid), wish(rid), memory[rid], step_s,
+                                                              k * step_s))
     assert all(n is None for n in yielding[1])
     first = next(k for k, n in enumerate(yielding[2]) if n is not None)
     assert first * step_s == pytest.approx(team_avoidance.DEADLOCK_S, abs=step_s + 1e-9)
@@ -124,6 +131,12 @@ def test_in_a_deadlock_the_higher_id_backs_off_and_the_lower_id_does_not():
     backing = team_avoidance.avoid(deadlocked_pair(2), params, base, yield_from=yielding[2][first])
     assert abs(backing.trace["theta_ref_rad"]) > math.radians(120.0) and backing.trace["v_mm_s"] == 0.0
     assert abs(base.trace["theta_ref_rad"]) < math.radians(10.0)
+
+
+def test_robots_parked_side_by_side_are_no_deadlock():
+    memory = {"deadlocked_s": {}, "yield_to": 0, "yield_until_s": -math.inf}
+    for k in range(int(3.0 * team_avoidance.DEADLOCK_S / 0.1)):
+        assert team_avoidance.giving_way_to(deadlocked_pair(2), wish(2, 0.0), memory, 0.1, k * 0.1) is None
 
 
 def test_truth_perception_carries_the_other_robots_velocities_and_ids():

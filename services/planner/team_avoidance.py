@@ -120,22 +120,27 @@ def patience_s(perception: Perception) -> float:
     return PATIENCE_S * (1 + ahead)
 
 
-def giving_way_to(perception: Perception, memory: dict, dt_s: float, now_s: float) -> "Neighbour | None":
+def giving_way_to(perception: Perception, v_pref: np.ndarray, memory: dict, dt_s: float,
+                  now_s: float) -> "Neighbour | None":
     """The neighbour this robot backs away from now (the deadlock rule), or None.
 
     Two robots that have both stood (tracker speed under STILL_MM_S) within
-    DEADLOCK_GAP_MM of each other for DEADLOCK_S are deadlocked: neither velocity
-    obstacle lets either move.  The higher id gives way: for YIELD_S it backs off along
-    the line between them (still avoiding everything else), and the lower id, seeing
-    it leave, passes.  Both judge the same speeds and the same gap, so they agree
-    on the deadlock; the ids say who moves.
+    DEADLOCK_GAP_MM of each other for DEADLOCK_S, while this one wants to go towards
+    the other (v_pref), are deadlocked: neither velocity obstacle lets either move.
+    The higher id gives way: for YIELD_S it backs off along the line between them
+    (still avoiding everything else), and the lower id, seeing it leave, passes.  Both
+    judge the same speeds and the same gap, so they agree on the deadlock; the ids
+    say who moves.  Robots parked side by side (no wish) are left alone.
     """
     me = perception.robot_xy_mm
     still_me = math.hypot(*perception.robot_velocity_mm_s) < STILL_MM_S
     before, deadlocked = memory["deadlocked_s"], {}
     for n in perception.neighbours:
-        gap_mm = math.hypot(n.x_mm - me[0], n.y_mm - me[1]) - perception.robot_radius_mm - n.radius_mm
-        if n.id and still_me and gap_mm < DEADLOCK_GAP_MM and math.hypot(n.vx_mm_s, n.vy_mm_s) < STILL_MM_S:
+        dx, dy = n.x_mm - me[0], n.y_mm - me[1]
+        gap_mm = math.hypot(dx, dy) - perception.robot_radius_mm - n.radius_mm
+        wants_through = v_pref[0] * dx + v_pref[1] * dy > 0.0
+        if (n.id and still_me and wants_through and gap_mm < DEADLOCK_GAP_MM
+                and math.hypot(n.vx_mm_s, n.vy_mm_s) < STILL_MM_S):
             deadlocked[n.id] = before.get(n.id, 0.0) + dt_s
     memory["deadlocked_s"] = deadlocked
     if now_s >= memory["yield_until_s"]:
@@ -161,7 +166,8 @@ def with_team_avoidance(navigator):
         memory["last_s"] = now_s
         base = navigator(perception.without_neighbours(), params, state, now_s)
         decision = avoid(perception, params, base, assertive=memory["stuck_s"] > patience_s(perception),
-                         yield_from=giving_way_to(perception, memory, dt_s, now_s))
+                         yield_from=giving_way_to(perception, preferred_velocity(perception, base), memory,
+                                                  dt_s, now_s))
         # Waiting while the controller wants to drive: a jam, which the robots of
         # highest priority (lowest id) leave first (patience_s).
         held = base.ctrl == "drive" and abs(decision.trace["v_mm_s"]) < STUCK_SPEED_FRACTION * params.max_speed_mm_s
