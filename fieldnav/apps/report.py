@@ -177,7 +177,7 @@ def nav_section(out_dir: Path, images: Path, preset: str, truth: bool, per_kind:
 def team_section(preset: str, truth: bool) -> list[str]:
     """The team and ball scenes: every robot's outcome, in one row per scene."""
     lines = ["## Beyond the thesis: teams and the ball", "",
-             "Robots avoid each other by reciprocal velocity obstacles (services/planner/team_avoidance.py); "
+             "Robots avoid each other by hybrid reciprocal velocity obstacles (services/planner/team_avoidance.py); "
              "`chase` pushes the ball to its robot's target (a scene with a ball is reached when the ball is home).",
              "", "| scenario | variant | robots | run | every robot (id: outcome, time, least gap) |",
              "| --- | --- | --- | --- | --- |"]
