@@ -139,6 +139,25 @@ def test_robots_parked_side_by_side_are_no_deadlock():
         assert team_avoidance.giving_way_to(deadlocked_pair(2), wish(2, 0.0), memory, 0.1, k * 0.1) is None
 
 
+def test_the_closing_speed_is_limited_by_the_gap_not_cut_at_one_brake_distance():
+    from fieldnav.core.body import ROBOT_RADIUS_MM
+
+    def limit(gap_mm: float, bearing_deg: float = 0.0, vx_other: float = 0.0) -> float:
+        d = 2 * ROBOT_RADIUS_MM + gap_mm
+        b = math.radians(bearing_deg)
+        p = Perception(robot_xy_mm=(0.0, 0.0), robot_theta_rad=0.0, goal_xy_mm=(1000.0, 0.0), goal_radius_mm=0.0,
+                       obstacles=[], neighbours=[Neighbour(d * math.cos(b), d * math.sin(b), vx_other, 0.0, id=2)])
+        return team_avoidance.closing_speed_limit_mm_s(p)
+
+    floor, reaction = team_avoidance.CONTACT_FLOOR_MM, team_avoidance.REACTION_S
+    assert limit(floor + 30.0) == pytest.approx(30.0 / reaction)          # slower the nearer ...
+    assert limit(floor + 15.0) == pytest.approx(15.0 / reaction)
+    assert limit(floor) == 0.0 and limit(floor - 5.0) == 0.0               # ... none at the floor
+    assert limit(floor + 15.0, bearing_deg=60.0) == pytest.approx(2.0 * 15.0 / reaction)  # oblique: half closes
+    assert limit(floor + 15.0, vx_other=50.0) == pytest.approx(15.0 / reaction + 50.0)    # it drives away too
+    assert math.isinf(limit(5.0, bearing_deg=120.0))                      # behind the heading: no limit
+
+
 def test_truth_perception_carries_the_other_robots_velocities_and_ids():
     scene = load_scene(SCENES / "team2-swap.toml")
     p = Perception.from_scene(scene, (0.0, 0.0, 0.0, 50.0, 0.0, 1), 0.0,

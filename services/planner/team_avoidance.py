@@ -308,7 +308,7 @@ def avoid(perception: Perception, params: ControllerParams, base: Decision, *, a
                       - v_others[None, :, :])
         plain = candidates[:, None, :] - v_others[None, :, :]
         # HRVO (Snape et al. 2011, section IV): on the side this robot passes the other on
-        # (passing_side) the RVO's leg bounds the obstacle, on the other side the VO's: a
+        # (passing_sides) the RVO's leg bounds the obstacle, on the other side the VO's: a
         # velocity that crosses over to the other side is judged as if this robot alone
         # dodged, so both robots keep to the side they agree on.
         left_of_centre = (others[None, :, 0] * reciprocal[..., 1] - others[None, :, 1] * reciprocal[..., 0]) > 0.0
@@ -336,7 +336,7 @@ def avoid(perception: Perception, params: ControllerParams, base: Decision, *, a
 
     w_mm = AGGRESSIVENESS_MM * (ASSERTIVE_FRACTION if assertive else PARKED_WARINESS if base.ctrl == "stop" else 1.0)
     penalty = w_mm / np.maximum(tc, 1e-3) + np.hypot(*(candidates - v_pref).T)
-    # The rule of the road (module doc): leftward dodges cost more than rightward ones.
+    # Leftward dodges cost a little more than rightward ones (module doc: the dodge itself keeps right).
     reference = math.atan2(v_pref[1], v_pref[0]) if np.any(v_pref) else perception.robot_theta_rad
     turn = np.arctan2(candidates[:, 1], candidates[:, 0]) - reference
     turn = (turn + math.pi) % (2.0 * math.pi) - math.pi
