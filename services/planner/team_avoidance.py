@@ -66,10 +66,10 @@ SAFETY_MARGIN_MM = 30.0
 STATIC_MARGIN_MM = 15.0
 RECIPROCAL_SPEED_MM_S = 30.0    # a neighbour this fast or faster takes half of the effort (RVO); a still one none
 # The last guard (closing_speed_limit_mm_s): close on a neighbour no faster than the gap
-# beyond CONTACT_FLOOR_MM (body to body) shrinks in REACTION_S; a vision delay (100 ms),
-# a frame (100 ms) and the motors' ramp take about that long.
+# beyond CONTACT_FLOOR_MM (body to body) shrinks in REACTION_S: a vision delay (100 ms),
+# a frame (100 ms) and the motors' ramp down from top speed take about that long.
 CONTACT_FLOOR_MM = 10.0
-REACTION_S = 0.3
+REACTION_S = 0.5
 WEDGED_TC_S = 0.05              # tc of a velocity closing in on a neighbour already within the margin: at most this
 NEIGHBOUR_RANGE_MM = 900.0      # robots farther than this (centre to centre) are ignored
 STATIC_RANGE_MM = 300.0         # obstacle outline points farther than this are ignored
