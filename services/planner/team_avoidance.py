@@ -18,10 +18,24 @@ other robots are handled as what they are, agents that move and that avoid too:
   velocity the layered controller wants (its heading theta_ref and speed V).
   Still obstacles near the robot are velocity obstacles too (not reciprocal: the
   full v', not 2 v' - v_A), so that dodging a robot does not run into a wall.
-* A rule of the road breaks the symmetry that RVO leaves (two robots exactly head-on
-  score a pass on the left and on the right the same): turning left costs more than
-  turning right, so both keep right, as drivers do (the "reciprocal dance" of RVO
-  section VII is what this removes).
+* Hybrid reciprocal velocity obstacles (J. Snape, J. van den Berg, S. J. Guy,
+  D. Manocha, "The Hybrid Reciprocal Velocity Obstacle", IEEE T-RO 27(4), 2011) break
+  the symmetry RVO leaves: two robots that both dodge to the same side of each other
+  ("reciprocal dances", their section III) meet again.  The HRVO is the RVO with one
+  side replaced by the VO's (their section IV-A, apex where the RVO's side meets the
+  VO's): on the side A passes B on, a velocity is judged reciprocally (2 v' - v_A
+  against v_B); across the line of centres, as if A alone dodged (v' against v_B).
+  The side is the one the velocities lean to, det(p_B - p_A, v_A - v_B) > 0: left,
+  which B computes the same from its side; when the lean is small (head-on, both
+  standing) a rule of the road decides: both pass on the right (passing_sides).
+  A small extra cost of turning left of v_pref keeps the dodge itself to the right.
+* A deadlock rule (giving_way_to): two robots that have both stood, close together,
+  for DEADLOCK_S are held by each other's obstacle; the higher id backs off along the
+  line between them while the lower id passes.  And a robot held for longer than its
+  patience (longer for more lower ids near it) pushes on with a smaller margin.
+* The last guard (closing_speed_limit_mm_s): the speed along the heading is limited
+  so that no neighbour's gap closes in less than REACTION_S (vision delay, frame and
+  motor ramp), instead of one brake distance.
 * The differential drive follows the holonomic v' as in J. Snape, J. van den Berg,
   S. Guy, D. Manocha, "Smooth and collision-free navigation for multiple robots under
   differential-drive constraints" (IROS 2010): the heading error to v' is the
@@ -43,7 +57,7 @@ import numpy as np
 from .controller import Decision, NavigatorState
 from .motion_control import wheel_speeds
 from .params import ControllerParams
-from .perception import Perception
+from .perception import Neighbour, Perception
 
 # Added to the sum of two robots' radii: tracking error of the unicycle (Snape 2010),
 # the vision delay (100 ms at 130 mm/s is 13 mm each) and pose noise.
@@ -51,13 +65,20 @@ SAFETY_MARGIN_MM = 30.0
 # Added to the robot's radius against still obstacle points.
 STATIC_MARGIN_MM = 15.0
 RECIPROCAL_SPEED_MM_S = 30.0    # a neighbour this fast or faster takes half of the effort (RVO); a still one none
-BRAKE_GAP_MM = 20.0             # nearer to a neighbour than this (body to body), never drive on toward it
+# The last guard (closing_speed_limit_mm_s): close on a neighbour no faster than the gap
+# beyond CONTACT_FLOOR_MM (body to body) shrinks in REACTION_S: a vision delay (100 ms),
+# a frame (100 ms) and the motors' ramp down from top speed take about that long.
+CONTACT_FLOOR_MM = 10.0
+REACTION_S = 0.5
 WEDGED_TC_S = 0.05              # tc of a velocity closing in on a neighbour already within the margin: at most this
 NEIGHBOUR_RANGE_MM = 900.0      # robots farther than this (centre to centre) are ignored
 STATIC_RANGE_MM = 300.0         # obstacle outline points farther than this are ignored
 HORIZON_S = 4.0                 # collisions later than this do not count
 AGGRESSIVENESS_MM = 250.0       # w of RVO eq. 9: mm/s of deviation worth 1/s of time to collision
 LEFT_TURN_COST_MM_S = 25.0      # rule of the road: extra penalty per radian a velocity turns left of v_pref
+# HRVO's side (passing_sides): the relative velocity must lean this far to the left of the
+# line of centres for a pass on the left; less (head-on, tracker noise): keep right.
+PASS_LEFT_MIN_MM_S = 15.0
 TURN_COST_MM_S = 8.0            # a small cost per radian off v_pref either way: prefer small dodges
 HEADINGS = 36                   # sampled directions (10 degree steps) ...
 SPEED_FRACTIONS = (0.2, 0.45, 0.7, 1.0)   # ... at these fractions of the top speed, and standing still
@@ -81,6 +102,12 @@ ASSERTIVE_MARGIN_MM = 15.0      # ... and squeezes through where the full margin
 # A robot parked on its target has nothing to lose by stepping aside: it is this many
 # times as wary of the robots coming its way, so it makes room before they have to stop.
 PARKED_WARINESS = 3.0
+# The deadlock rule (giving_way_to): both robots slower than this ...
+STILL_MM_S = 20.0
+DEADLOCK_GAP_MM = 60.0          # ... and nearer than this (body to body) ...
+DEADLOCK_S = 1.5                # ... for this long: the higher id gives way ...
+YIELD_S = 2.0                   # ... backing off for this long ...
+YIELD_SPEED_FRACTION = 0.45     # ... at this fraction of the top speed
 RETREAT_COST = 0.5              # extra penalty per mm/s of a velocity's component away from v_pref
 
 
@@ -93,6 +120,39 @@ def patience_s(perception: Perception) -> float:
     return PATIENCE_S * (1 + ahead)
 
 
+def giving_way_to(perception: Perception, v_pref: np.ndarray, memory: dict, dt_s: float,
+                  now_s: float) -> "Neighbour | None":
+    """The neighbour this robot backs away from now (the deadlock rule), or None.
+
+    Two robots that have both stood (tracker speed under STILL_MM_S) within
+    DEADLOCK_GAP_MM of each other for DEADLOCK_S, while this one wants to go towards
+    the other (v_pref), are deadlocked: neither velocity obstacle lets either move.
+    The higher id gives way: for YIELD_S it backs off along the line between them
+    (still avoiding everything else), and the lower id, seeing it leave, passes.  Both
+    judge the same speeds and the same gap, so they agree on the deadlock; the ids
+    say who moves.  Robots parked side by side (no wish) are left alone.
+    """
+    me = perception.robot_xy_mm
+    still_me = math.hypot(*perception.robot_velocity_mm_s) < STILL_MM_S
+    before, deadlocked = memory["deadlocked_s"], {}
+    for n in perception.neighbours:
+        dx, dy = n.x_mm - me[0], n.y_mm - me[1]
+        gap_mm = math.hypot(dx, dy) - perception.robot_radius_mm - n.radius_mm
+        wants_through = v_pref[0] * dx + v_pref[1] * dy > 0.0
+        if (n.id and still_me and wants_through and gap_mm < DEADLOCK_GAP_MM
+                and math.hypot(n.vx_mm_s, n.vy_mm_s) < STILL_MM_S):
+            deadlocked[n.id] = before.get(n.id, 0.0) + dt_s
+    memory["deadlocked_s"] = deadlocked
+    if now_s >= memory["yield_until_s"]:
+        lower = [rid for rid, t in deadlocked.items() if rid < perception.robot_id and t >= DEADLOCK_S]
+        if lower:
+            memory["yield_to"], memory["yield_until_s"] = min(lower), now_s + YIELD_S
+            deadlocked.clear()
+    if now_s < memory["yield_until_s"]:
+        return next((n for n in perception.neighbours if n.id == memory["yield_to"]), None)
+    return None
+
+
 def with_team_avoidance(navigator):
     """The navigator, with other robots avoided by reciprocal velocity obstacles."""
 
@@ -100,11 +160,14 @@ def with_team_avoidance(navigator):
     def navigate(perception: Perception, params: ControllerParams, state: NavigatorState, now_s: float) -> Decision:
         if not perception.neighbours:
             return navigator(perception, params, state, now_s)
-        memory = state.memory.setdefault("team", {"stuck_s": 0.0, "last_s": now_s})
+        memory = state.memory.setdefault("team", {"stuck_s": 0.0, "last_s": now_s, "deadlocked_s": {},
+                                                  "yield_to": 0, "yield_until_s": -math.inf})
         dt_s = min(max(now_s - memory["last_s"], 0.0), 1.0)
         memory["last_s"] = now_s
         base = navigator(perception.without_neighbours(), params, state, now_s)
-        decision = avoid(perception, params, base, assertive=memory["stuck_s"] > patience_s(perception))
+        decision = avoid(perception, params, base, assertive=memory["stuck_s"] > patience_s(perception),
+                         yield_from=giving_way_to(perception, preferred_velocity(perception, base), memory,
+                                                  dt_s, now_s))
         # Waiting while the controller wants to drive: a jam, which the robots of
         # highest priority (lowest id) leave first (patience_s).
         held = base.ctrl == "drive" and abs(decision.trace["v_mm_s"]) < STUCK_SPEED_FRACTION * params.max_speed_mm_s
@@ -138,6 +201,21 @@ def candidate_velocities(v_pref: np.ndarray, top_speed_mm_s: float) -> np.ndarra
     speeds = np.asarray(SPEED_FRACTIONS) * top_speed_mm_s
     grid = np.stack([np.outer(speeds, np.cos(angles)).ravel(), np.outer(speeds, np.sin(angles)).ravel()], axis=1)
     return np.vstack([v_pref[None, :], np.zeros((1, 2)), grid])
+
+
+def passing_sides(relative_xy: np.ndarray, relative_v: np.ndarray) -> np.ndarray:
+    """+1 where this robot passes the neighbour on the left, -1 on the right (HRVO's side).
+
+    Snape et al. 2011 (section IV-A) take the side the velocities already lean to: A
+    passes B on the left when v_A - v_B points left of the line from A to B, i.e.
+    det(p_B - p_A, v_A - v_B) > 0.  B computes det(p_A - p_B, v_B - v_A), the same
+    number, so the two agree without talking.  Near zero (head-on, or both standing in
+    a jam) the sign is noise; there the rule of the road decides: both pass on the
+    right unless the lean to the left is at least PASS_LEFT_MIN_MM_S.
+    """
+    distance = np.maximum(np.hypot(*relative_xy.T), 1e-9)
+    lateral_mm_s = (relative_xy[:, 0] * relative_v[:, 1] - relative_xy[:, 1] * relative_v[:, 0]) / distance
+    return np.where(lateral_mm_s > PASS_LEFT_MIN_MM_S, 1.0, -1.0)
 
 
 def time_to_collision(relative_xy: np.ndarray, relative_v: np.ndarray, radius_mm: np.ndarray) -> np.ndarray:
@@ -202,11 +280,16 @@ def _within_margin(tc_s: np.ndarray, relative_xy: np.ndarray, relative_v: np.nda
     return out
 
 
-def avoid(perception: Perception, params: ControllerParams, base: Decision, *, assertive: bool = False) -> Decision:
-    """The base decision, changed so the robot keeps clear of the other robots (RVO, module doc)."""
+def avoid(perception: Perception, params: ControllerParams, base: Decision, *, assertive: bool = False,
+          yield_from: Neighbour | None = None) -> Decision:
+    """The base decision, changed so the robot keeps clear of the other robots (RVO, module doc);
+    ``yield_from``: the neighbour to back away from instead (the deadlock rule, giving_way_to)."""
     me = np.asarray(perception.robot_xy_mm, dtype=float)
     v_me = np.asarray(perception.robot_velocity_mm_s, dtype=float)
     v_pref = preferred_velocity(perception, base)
+    if yield_from is not None:
+        away = me - np.array([yield_from.x_mm, yield_from.y_mm])
+        v_pref = YIELD_SPEED_FRACTION * params.max_speed_mm_s * away / max(float(np.hypot(*away)), 1e-9)
     candidates = candidate_velocities(v_pref, params.max_speed_mm_s)
 
     near = [n for n in perception.neighbours if math.hypot(n.x_mm - me[0], n.y_mm - me[1]) <= NEIGHBOUR_RANGE_MM]
@@ -221,9 +304,18 @@ def avoid(perception: Perception, params: ControllerParams, base: Decision, *, a
         # the effort; but a neighbour that stands (turning on the spot, held in a jam) takes
         # none, and against it v' itself counts (a plain velocity obstacle).
         share = np.clip(np.hypot(*v_others.T) / RECIPROCAL_SPEED_MM_S, 0.0, 1.0)
-        relative = (candidates[:, None, :] + share[None, :, None] * (candidates - v_me)[:, None, :]
-                    - v_others[None, :, :])
-        tc_each = time_to_collision(others, relative, radii)
+        reciprocal = (candidates[:, None, :] + share[None, :, None] * (candidates - v_me)[:, None, :]
+                      - v_others[None, :, :])
+        plain = candidates[:, None, :] - v_others[None, :, :]
+        # HRVO (Snape et al. 2011, section IV): on the side this robot passes the other on
+        # (passing_sides) the RVO's leg bounds the obstacle, on the other side the VO's: a
+        # velocity that crosses over to the other side is judged as if this robot alone
+        # dodged, so both robots keep to the side they agree on.
+        left_of_centre = (others[None, :, 0] * reciprocal[..., 1] - others[None, :, 1] * reciprocal[..., 0]) > 0.0
+        sides = passing_sides(others, v_me[None, :] - v_others)
+        on_own_side = left_of_centre == (sides > 0.0)[None, :]
+        tc_each = np.where(on_own_side, time_to_collision(others, reciprocal, radii),
+                           time_to_collision(others, plain, radii))
         # Within the margin each robot takes all of the effort (a plain velocity obstacle:
         # there 2 v' - v_A counts standing still as backing off, which it is not), and a
         # velocity counts as the body will move on it (_executed): no margin is left for
@@ -244,7 +336,7 @@ def avoid(perception: Perception, params: ControllerParams, base: Decision, *, a
 
     w_mm = AGGRESSIVENESS_MM * (ASSERTIVE_FRACTION if assertive else PARKED_WARINESS if base.ctrl == "stop" else 1.0)
     penalty = w_mm / np.maximum(tc, 1e-3) + np.hypot(*(candidates - v_pref).T)
-    # The rule of the road (module doc): leftward dodges cost more than rightward ones.
+    # Leftward dodges cost a little more than rightward ones (module doc: the dodge itself keeps right).
     reference = math.atan2(v_pref[1], v_pref[0]) if np.any(v_pref) else perception.robot_theta_rad
     turn = np.arctan2(candidates[:, 1], candidates[:, 0]) - reference
     turn = (turn + math.pi) % (2.0 * math.pi) - math.pi
@@ -261,20 +353,32 @@ def avoid(perception: Perception, params: ControllerParams, base: Decision, *, a
     return _drive_along(perception, params, base, best, float(tc[int(np.argmin(penalty))]))
 
 
-def _closing_on_a_touching_neighbour(perception: Perception, v_mm_s: float) -> bool:
-    """Whether driving on along the heading at v closes in on a neighbour nearer than BRAKE_GAP_MM.
+def closing_speed_limit_mm_s(perception: Perception) -> float:
+    """The fastest the robot may drive along its heading without closing on a neighbour
+    faster than (gap - CONTACT_FLOOR_MM) / REACTION_S (inf: no neighbour limits it).
 
     The last guard: the velocity obstacles judge the velocity the unicycle is asked for,
-    on poses one vision delay old; within a few mm the tracking error and that delay are
-    all that is left, and going on along the heading closes the gap."""
+    on poses one vision delay old, and a command takes a frame and the motors' ramp to
+    take effect; within a few cm that tracking error and that delay are all that is
+    left.  Limiting the closing speed by the gap (time to touch at least REACTION_S)
+    slows the robot gradually instead of at one brake distance, where which robot of
+    a jam is stopped changed with every millimetre of the threshold."""
     x, y = perception.robot_xy_mm
     hx, hy = math.cos(perception.robot_theta_rad), math.sin(perception.robot_theta_rad)
+    limit = math.inf
     for n in perception.neighbours:
         dx, dy = n.x_mm - x, n.y_mm - y
-        gap = math.hypot(dx, dy) - perception.robot_radius_mm - n.radius_mm
-        if gap < BRAKE_GAP_MM and (v_mm_s * hx - n.vx_mm_s) * dx + (v_mm_s * hy - n.vy_mm_s) * dy > 0.0:
-            return True
-    return False
+        distance = math.hypot(dx, dy)
+        if distance > NEIGHBOUR_RANGE_MM or distance < 1e-9:
+            continue
+        ux, uy = dx / distance, dy / distance
+        towards = hx * ux + hy * uy                  # closing speed per mm/s driven along the heading
+        if towards <= 0.0:
+            continue
+        gap_mm = distance - perception.robot_radius_mm - n.radius_mm
+        allowed_mm_s = max(0.0, gap_mm - CONTACT_FLOOR_MM) / REACTION_S + (n.vx_mm_s * ux + n.vy_mm_s * uy)
+        limit = min(limit, max(0.0, allowed_mm_s / towards))
+    return limit
 
 
 def _drive_along(perception: Perception, params: ControllerParams, base: Decision, velocity: np.ndarray,
@@ -289,8 +393,7 @@ def _drive_along(perception: Perception, params: ControllerParams, base: Decisio
     error = math.atan2(velocity[1], velocity[0]) - perception.robot_theta_rad
     error = (error + math.pi) % (2.0 * math.pi) - math.pi
     v = speed * math.cos(error) if abs(error) <= MAX_DRIVE_ERROR_RAD else 0.0
-    if v > 0.0 and _closing_on_a_touching_neighbour(perception, v):
-        v = 0.0
+    v = min(v, closing_speed_limit_mm_s(perception)) if v > 0.0 else v
     vl, vr = wheel_speeds(v, error, params)
     trace.update(theta_ref_rad=error, v_mm_s=v, vl_mm_s=vl, vr_mm_s=vr)
     return Decision(vl, vr, "drive", trace)
