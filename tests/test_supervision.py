@@ -105,6 +105,27 @@ def test_a_child_that_keeps_failing_is_left_down_after_max_restarts(tmp_path, fr
     assert up.returncode == 1
 
 
+def test_keep_cores_awake_runs_an_idle_priority_poller_on_every_core_until_up_stops(tmp_path, free_port):
+    topo = tmp_path / "awake.toml"
+    topo.write_text(f'name = "awake"\nrouter = "tcp/127.0.0.1:{free_port()}"\nkeep_cores_awake = true\n'
+                    f'[[processes]]\nservice = "router"\n')
+    up = _up(topo, "--out", str(tmp_path / "run"))
+    cores = sorted(os.sched_getaffinity(0))
+    try:
+        lines = _read_until(up, [f"keeping {len(cores)} cores awake", "processes running"], 20)
+        assert any(f"keeping {len(cores)} cores awake" in line for line in lines), lines
+        pollers = [pid for pid, args in _children(up.pid).items() if "while True: pass" in args]
+        assert len(pollers) == len(cores)
+        assert all(os.sched_getscheduler(pid) == os.SCHED_IDLE for pid in pollers)
+        assert sorted(cpu for pid in pollers for cpu in os.sched_getaffinity(pid)) == cores   # one per core
+    finally:
+        _finish(up)
+    assert up.returncode == 0
+    for pid in pollers:
+        assert not Path(f"/proc/{pid}").exists() or "zombie" in Path(f"/proc/{pid}/status").read_text(), \
+            f"poller {pid} outlived up"
+
+
 def test_up_refuses_a_router_port_that_is_taken(tmp_path, free_port):
     port = free_port()
     with socket.socket() as holder:

@@ -98,6 +98,13 @@ def test_bad_topologies_name_the_field(tmp_path, extra, message):
     assert message in str(info.value)
 
 
+def test_keep_cores_awake_is_a_yes_or_no_and_defaults_to_no(tmp_path):
+    assert load_topology(write(tmp_path, BASE)).keep_cores_awake is False
+    assert load_topology(write(tmp_path, "keep_cores_awake = true\n" + BASE)).keep_cores_awake is True
+    with pytest.raises(TopologyError, match=r"keep_cores_awake: expected true or false, got 'yes'"):
+        load_topology(write(tmp_path, 'keep_cores_awake = "yes"\n' + BASE))
+
+
 def test_missing_file_and_bad_toml(tmp_path):
     with pytest.raises(TopologyError, match="file not found"):
         load_topology(tmp_path / "absent.toml")

@@ -57,10 +57,10 @@ def configuration_env(name: str) -> dict:
 
 
 def plain_topology(topology: Topology) -> Topology:
-    """The loop before docs/latency.md's work: vision separate, ordinary scheduling."""
+    """The loop before docs/latency.md's work: vision separate, ordinary scheduling, idle cores halting."""
     topology = separate_vision(topology)
-    return dataclasses.replace(topology, processes=tuple(dataclasses.replace(p, realtime_priority=0)
-                                                         for p in topology.processes))
+    return dataclasses.replace(topology, keep_cores_awake=False,
+                               processes=tuple(dataclasses.replace(p, realtime_priority=0) for p in topology.processes))
 
 
 def separate_vision(topology: Topology) -> Topology:

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from fieldnav.apps.awake_cores import AwakeCores
 from fieldnav.core.bus import ENV_HOST, ENV_LABEL, ENV_ROLE, Bus, BusOptions
 from fieldnav.core.keys import check_namespace
 from fieldnav.apps.keys import ensure_topology_keys
@@ -158,6 +159,7 @@ class Launcher:
         self.env = {**os.environ, "PYTHONUNBUFFERED": "1", **(extra_env or {})}
         self.children: list[Child] = []
         self.failures: list[str] = []
+        self.awake_cores = AwakeCores()
         self._pump_threads: list[threading.Thread] = []
         self._keys = {}                      # label -> the keys it publishes, from the topic table
         for key, label, _rate in topology.topics():
@@ -204,6 +206,9 @@ class Launcher:
     def start(self) -> None:
         (self.run_dir / "logs").mkdir(parents=True, exist_ok=True)
         ensure_topology_keys(self.topology)
+        if self.topology.keep_cores_awake:
+            self._say(f"keeping {self.awake_cores.start()} cores awake (an idle-priority poller on each; "
+                      f"docs/latency.md)")
         for process in self.topology.processes_for(self.host):
             router_at = None
             if process.service == "router":
@@ -341,6 +346,7 @@ class Launcher:
                 child.popen.wait()
         for thread in self._pump_threads:
             thread.join(timeout=1.0)
+        self.awake_cores.stop()
 
     def __enter__(self) -> "Launcher":
         try:

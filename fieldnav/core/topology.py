@@ -91,6 +91,9 @@ class Topology:
     processes: tuple[Process, ...]
     hosts: dict[str, str] = field(default_factory=dict)
     security: Security | None = None
+    # The launcher keeps its machine's cores from idling while the topology runs
+    # (apps/awake_cores.py: one SCHED_IDLE poller per core; docs/latency.md).
+    keep_cores_awake: bool = False
 
     def robots_on(self, link: str) -> list[int]:
         return [r.id for r in self.robots if r.link == link]
@@ -143,7 +146,7 @@ def _check_one_vision_per_camera(processes: list[Process], top: Table) -> None:
 def parse_topology(data: dict, source: Path) -> Topology:
     top = Table(data, str(source), error=TopologyError)
     top.check_known({"name", "namespace", "router", "scene", "rates", "links", "robots", "processes", "hosts",
-                     "security"})
+                     "security", "keep_cores_awake"})
     base = source.parent
 
     r = top.table("rates", {})
@@ -275,6 +278,7 @@ def parse_topology(data: dict, source: Path) -> Topology:
         processes=tuple(processes),
         hosts=hosts,
         security=security,
+        keep_cores_awake=top.boolean("keep_cores_awake", False),
     )
 
 
