@@ -45,7 +45,7 @@ PATH_HYSTERESIS = 0.3         # the previous path's cells cost this much less (f
 LOOKAHEAD_MM = 260.0          # the sub-goal this far along the path
 REPLAN_PERIOD_S = 2.0         # replan this often while what it sees changes (a shorter way round what moved) ...
 STRAY_MM = 120.0              # ... and when the robot is this far from its path, or the body no longer fits on it
-SAME_OBSTACLES_MM = 0.5       # obstacles that moved less than this keep the grid (static scenes in --truth)
+SAME_OBSTACLES_MM = 2.0       # obstacles that moved less than this keep the grid: a tenth of a cell, well inside PLAN_MARGIN_MM
 GOAL_SHIFT_MM = 20.0          # ... and when the goal moved this much (vision's goal jitters by a few mm)
 NO_PATH_RETRY_S = 0.5         # no way seen: look again this often
 OA_FULL_MM = 8.0              # the OA layer's weight is 1 at this edge-to-point distance ...
@@ -73,10 +73,11 @@ class HybridMemory:
 
 
 def _fingerprint(perception: Perception) -> np.ndarray:
-    """What the grid is made of, in brief: each obstacle's centre, size and outline length, and the field."""
+    """What the grid is made of, in brief: each obstacle's centre and size, and the field (not the
+    outline's point count, which vision's polygon fit changes from frame to frame)."""
     field = perception.field_size_mm or NO_FIELD_MM
-    rows = [(o.x_mm, o.y_mm, o.radius_mm, float(len(o.contour_mm))) for o in perception.obstacles]
-    return np.array([(field[0], field[1], 0.0, 0.0)] + rows, float)
+    rows = [(o.x_mm, o.y_mm, o.radius_mm) for o in perception.obstacles]
+    return np.array([(field[0], field[1], 0.0)] + rows, float)
 
 
 def _grid(perception: Perception) -> Grid:
