@@ -98,9 +98,13 @@ def test_bad_topologies_name_the_field(tmp_path, extra, message):
     assert message in str(info.value)
 
 
-def test_keep_cores_awake_is_a_yes_or_no_and_defaults_to_no(tmp_path):
+def test_keep_cores_awake_is_a_yes_or_no_and_defaults_to_no_and_up_print_says_so(tmp_path, capsys):
+    from fieldnav.apps.launcher import print_plan
     assert load_topology(write(tmp_path, BASE)).keep_cores_awake is False
-    assert load_topology(write(tmp_path, "keep_cores_awake = true\n" + BASE)).keep_cores_awake is True
+    awake = load_topology(write(tmp_path, "keep_cores_awake = true\n" + BASE))
+    assert awake.keep_cores_awake is True
+    print_plan(awake, None, tmp_path)
+    assert "keep_cores_awake: an idle-priority poller on each of this machine's cores" in capsys.readouterr().out
     with pytest.raises(TopologyError, match=r"keep_cores_awake: expected true or false, got 'yes'"):
         load_topology(write(tmp_path, 'keep_cores_awake = "yes"\n' + BASE))
 

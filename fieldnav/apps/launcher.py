@@ -406,6 +406,8 @@ def default_run_dir(kind: str, name: str) -> Path:
 def print_plan(topology: Topology, host: str | None, run_dir: Path) -> None:
     print(f"topology {topology.name} ({topology.source}), processes connect to {topology.router}, "
           f"namespace {topology.namespace or '(none)'}")
+    if topology.keep_cores_awake:
+        print("keep_cores_awake: an idle-priority poller on each of this machine's cores while it runs")
     print("\nprocesses:")
     for p in topology.processes_for(host):
         print(f"  {p.label:<18} host={p.host:<10} {' '.join(command_line(topology, p, run_dir)[3:])}")
