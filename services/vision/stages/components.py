@@ -21,6 +21,7 @@ from fieldnav.services.vision.colour_classes import MAX_CLASSES, ColourClassifie
 from fieldnav.services.vision.config import AreaThresholds, ColourThreshold
 from fieldnav.services.vision.floor_model import FloorBgr, floor_pixels
 from fieldnav.services.vision.stages.blobs import Blob, Found, Rect
+from fieldnav.services.vision.stages.window_memo import Measured, WindowMemo
 from fieldnav.services.vision.window_components import ComponentFinder
 
 CONTOUR_TOLERANCE_PX = 1.0   # approxPolyDP: simplified outline within 1 px of the pixels
@@ -59,6 +60,7 @@ class WindowComponents:
         self.outlined_class = self.names.index(OUTLINED)
         self._finder = ComponentFinder(classifier, floors, self.outlined_class)
         self._min_area_by_class = [min_area[name] for name in self.names]
+        self._memo = WindowMemo()
 
     def measure(self, image: np.ndarray, rects: list[Rect]) -> list[tuple[Found, list[Blob]]]:
         """Measure non-overlapping windows inside the image, all in one call
@@ -83,19 +85,39 @@ class WindowComponents:
     def measure_reaching(self, image: np.ndarray, rects: list[Rect]) -> list[tuple[Found, int]]:
         """What ``measure`` gives, with per window, instead of the components that may
         reach its edges, the sides they reach (window_components.SIDE_* bits; the
-        image's own edges left out), found in the same C call."""
+        image's own edges left out), found in the same C call. A large window whose
+        pixels were measured a few frames ago is not measured again (``window_memo``)."""
         if not rects:
             return []
+        measured: list[Measured | None] = [None] * len(rects)
+        keys = [self._memo.key(image, rect) for rect in rects]
+        for k, key in enumerate(keys):
+            if key is not None:
+                measured[k] = self._memo.get(key, image)
+        todo = [k for k, m in enumerate(measured) if m is None]
+        if todo:
+            for k, m in zip(todo, self._measure_reaching(image, [rects[k] for k in todo])):
+                measured[k] = m
+                if keys[k] is not None:
+                    self._memo.put(keys[k], image, m)
+        # Fresh blobs every frame: later stages move and join them in place.
+        return [(Found({name: [Blob(a, u, v, rect, label, None if contour is None else contour.copy())
+                            for a, u, v, rect, label, contour in specs] for name, specs in blobs}), reached)
+                for blobs, reached in measured]
+
+    def _measure_reaching(self, image: np.ndarray, rects: list[Rect]) -> list[Measured]:
+        """measure_reaching's answer for each window, from one C call, as ``Measured``."""
         components, label_images, sides = self._finder.find_reaching(image, rects)
-        by_name: list[dict[str, list[Blob]]] = [{} for _ in rects]   # per window, as Found.blobs
+        by_name: list[dict[str, list[tuple]]] = [{} for _ in rects]
         names, min_area, outlined = self.names, self._min_area_by_class, self.outlined_class
         for k, c, area, u0, v0, u1, v1, label, u, v in components:
             if area >= min_area[c]:
-                blob = Blob(area, u, v, (u0, v0, u1, v1), label)
-                if c == outlined:
-                    blob.contour = outline(label_images[k], blob, rects[k][:2])
-                by_name[k].setdefault(names[c], []).append(blob)
-        return [(Found(blobs), reached) for blobs, reached in zip(by_name, sides)]
+                rect = (u0, v0, u1, v1)
+                contour = outline(label_images[k], Blob(area, u, v, rect, label), rects[k][:2]) if c == outlined \
+                    else None
+                by_name[k].setdefault(names[c], []).append((area, u, v, rect, label, contour))
+        return [(tuple((name, tuple(specs)) for name, specs in blobs.items()), reached)
+                for blobs, reached in zip(by_name, sides)]
 
 
 # --- the full-frame baseline -----------------------------------------------------------

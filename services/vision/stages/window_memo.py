@@ -1,0 +1,66 @@
+"""Stage 3's memory of large windows: a window whose pixels are, byte for byte, those
+of a window measured a few frames ago at the same place gets that measurement again.
+
+A window's components (window_components.c) and outlines are a pure function of its
+place, its pixels, the colour table and the area floors; the last two belong to one
+``WindowComponents``, which keeps this memo. Nothing is assumed about the scene: a
+hit is proven by comparing every pixel with the stored copy. A camera's sensor noise
+makes every frame new (no hits: the look-up costs a few microseconds a large
+window); frames drawn from a bank of noise layers (the emulated camera,
+field_emu/render.py) repeat what stands still, such as a large static obstacle, a
+window of which costs the kernel a third of a millisecond and its outline a tenth.
+"""
+from __future__ import annotations
+
+import collections
+
+import cv2
+import numpy as np
+
+from fieldnav.services.vision.stages.blobs import Rect
+
+MEMO_MIN_AREA_PX = 4096     # smaller windows cost the kernel less than remembering them (tens of µs)
+MEMO_ENTRIES = 32           # windows remembered (a static obstacle under 8 noise layers takes 8)
+SAMPLES_PER_SIDE = 8        # pixels per row and column of the sample a window is looked up by
+
+# What a window measured: per class name, its blobs' (area, u, v, rect, label, contour);
+# and the sides of the window its components reach.
+Measured = tuple[tuple[tuple[str, tuple[tuple, ...]], ...], int]
+
+
+class WindowMemo:
+    """The last MEMO_ENTRIES large windows measured, by place and pixels."""
+
+    def __init__(self) -> None:
+        # (rect, sampled pixels) → (a copy of the window's pixels, what they measured); oldest first.
+        self._entries: collections.OrderedDict = collections.OrderedDict()
+
+    @staticmethod
+    def key(image: np.ndarray, rect: Rect) -> tuple | None:
+        """The window's look-up key (its place and a sparse grid of its pixels), or None
+        for a window too small to remember."""
+        u0, v0, u1, v1 = rect
+        width, height = u1 - u0, v1 - v0
+        if width * height < MEMO_MIN_AREA_PX:
+            return None
+        sample = image[v0:v1:max(1, height // SAMPLES_PER_SIDE), u0:u1:max(1, width // SAMPLES_PER_SIDE)]
+        return rect, sample.tobytes()
+
+    def get(self, key: tuple, image: np.ndarray) -> Measured | None:
+        """What the window measured when its pixels were these same ones, if remembered."""
+        entry = self._entries.get(key)
+        if entry is None:
+            return None
+        pixels, measured = entry
+        u0, v0, u1, v1 = key[0]
+        if cv2.norm(image[v0:v1, u0:u1], pixels, cv2.NORM_INF) != 0:
+            return None   # the sample matched, some other pixel did not
+        self._entries.move_to_end(key)
+        return measured
+
+    def put(self, key: tuple, image: np.ndarray, measured: Measured) -> None:
+        u0, v0, u1, v1 = key[0]
+        self._entries[key] = (image[v0:v1, u0:u1].copy(), measured)
+        self._entries.move_to_end(key)
+        while len(self._entries) > MEMO_ENTRIES:
+            self._entries.popitem(last=False)
