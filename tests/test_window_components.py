@@ -11,8 +11,8 @@ from fieldnav.services.vision.config import ColourThreshold
 from fieldnav.services.vision.window_components import ComponentFinder
 
 
-def components_in_windows(classifier, image, windows, floors, label_class=-1):
-    return ComponentFinder(classifier, floors, label_class).find(image, windows)
+def components_in_windows(classifier, image, windows, floors, mask_class=-1, mask_min_area=1):
+    return ComponentFinder(classifier, floors, mask_class, mask_min_area).find(image, windows)
 
 # Four classes that overlap in hue, so some pixels carry two classes.
 CLASSES = [("a", ColourThreshold(0, 60, 60, 40)), ("b", ColourThreshold(40, 100, 60, 40)),
@@ -54,22 +54,39 @@ def test_components_of_every_class_in_every_window_match_opencv(seed):
     bits = classifier.classify(image)
     windows = [(0, 0, 120, 90), (10, 5, 70, 60), (50, 40, 51, 41), (100, 0, 120, 90), (30, 30, 30, 40)]
     floors = [1, 3, 1, 6, 1, 1, 1, 1]
-    components, label_images = components_in_windows(classifier, image, windows, floors, label_class=1)
+    components, masks = components_in_windows(classifier, image, windows, floors, mask_class=1, mask_min_area=5)
     assert [c[0] for c in components] == sorted(c[0] for c in components)       # window by window
     for k, (u0, v0, u1, v1) in enumerate(windows):
         for c in range(len(CLASSES)):
             mine = sorted((area, a0, b0, a1, b1, round(u, 9), round(v, 9))
                           for w, cls, area, a0, b0, a1, b1, _, u, v in components if w == k and cls == c)
             assert mine == opencv_components(bits[v0:v1, u0:u1], 1 << c, (u0, v0), floors[c]), (k, c)
-    # Label images: each class-1 component's pixels carry its label, and nothing else does.
-    for w, cls, area, a0, b0, a1, b1, label, _, _ in components:
-        if cls == 1:
-            u0, v0 = windows[w][:2]
-            labels = label_images[w]
-            assert np.count_nonzero(labels == label) == area
-            assert (bits[v0:v0 + labels.shape[0], u0:u0 + labels.shape[1]][labels == label] & 2).all()
-            ys, xs = np.nonzero(labels == label)
-            assert (xs.min() + u0, ys.min() + v0, xs.max() + u0 + 1, ys.max() + v0 + 1) == (a0, b0, a1, b1)
+    # Masks: each class-1 component of at least 5 pixels has one, of its bounding box,
+    # set on its own pixels (as OpenCV labels them) and nowhere else.
+    assert set(masks) == {i for i, c in enumerate(components) if c[1] == 1 and c[2] >= 5}
+    assert masks   # the speckles hold some
+    for i, mask in masks.items():
+        w, _, area, a0, b0, a1, b1, _, _, _ = components[i]
+        u0, v0, u1, v1 = windows[w]
+        _, labels, stats, _ = cv2.connectedComponentsWithStats((bits[v0:v1, u0:u1] & 2).astype(np.uint8),
+                                                               connectivity=8)
+        (label,) = [n for n, s in enumerate(stats) if n and (s[0] + u0, s[1] + v0, s[2], s[3], s[4])
+                    == (a0, b0, a1 - a0, b1 - b0, area)]
+        assert mask.shape == (b1 - b0, a1 - a0)
+        assert np.array_equal(mask, np.where(labels[b0 - v0:b1 - v0, a0 - u0:a1 - u0] == label, 255, 0))
+
+
+def test_masks_that_do_not_fit_the_first_room_are_made_room_for():
+    rng = np.random.default_rng(7)
+    image = speckled_image(rng, 300, 400)
+    classifier = ColourClassifier(CLASSES)
+    finder = ComponentFinder(classifier, [1] * 8, 1, 1)
+    finder._masks = np.empty(16, np.uint8)   # less than the first mask needs
+    components, masks = finder.find(image, [(0, 0, 400, 300)])
+    again, same = ComponentFinder(classifier, [1] * 8, 1, 1).find(image, [(0, 0, 400, 300)])
+    assert components == again and masks.keys() == same.keys()
+    assert all(np.array_equal(masks[i], same[i]) for i in masks)
+    assert sum(m.size for m in masks.values()) > 16
 
 
 def test_components_come_in_the_raster_order_of_their_first_pixel():

@@ -47,7 +47,7 @@ static int32_t join(int32_t *parent, int32_t a, int32_t b)
  * running sums. */
 typedef struct scratch {
     uint8_t *bits;
-    int32_t *run_start, *run_end, *run_label, *row_first, *parent, *final;
+    int32_t *run_start, *run_end, *run_label, *row_first, *parent, *final, *mask_at;
     accumulator_t *sums;
     /* Per row of the window: the classes present in it, and the first and one-past-
      * last column holding any class (a robot's window is mostly floor and body: the
@@ -59,7 +59,7 @@ typedef struct scratch {
 static void release(scratch_t *s)
 {
     free(s->bits); free(s->run_start); free(s->run_end); free(s->run_label);
-    free(s->row_first); free(s->parent); free(s->final); free(s->sums);
+    free(s->row_first); free(s->parent); free(s->final); free(s->mask_at); free(s->sums);
     free(s->row_classes); free(s->row_lo); free(s->row_hi);
 }
 
@@ -74,11 +74,12 @@ static int reserve(scratch_t *s, ptrdiff_t area, ptrdiff_t rows)
     s->row_first = malloc(sizeof(int32_t) * ((size_t)rows + 2));
     s->parent = malloc(sizeof(int32_t) * runs);
     s->final = malloc(sizeof(int32_t) * runs);
+    s->mask_at = malloc(sizeof(int32_t) * runs);
     s->sums = malloc(sizeof(accumulator_t) * runs);
     s->row_classes = malloc((size_t)rows + 1);
     s->row_lo = malloc(sizeof(int32_t) * ((size_t)rows + 1));
     s->row_hi = malloc(sizeof(int32_t) * ((size_t)rows + 1));
-    return s->bits && s->run_start && s->run_end && s->run_label && s->row_first && s->parent && s->final && s->sums
+    return s->bits && s->run_start && s->run_end && s->run_label && s->row_first && s->parent && s->final && s->mask_at && s->sums
         && s->row_classes && s->row_lo && s->row_hi;
 }
 
@@ -195,8 +196,9 @@ void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t 
 int window_components(const uint8_t *table, const uint8_t *summary, const uint8_t *image,
                       int image_width, int image_height,
                       ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows,
-                      const int32_t *floor_by_class, int label_class,
-                      int32_t *label_images, wc_component_t *components, int max_components, int32_t *sides)
+                      const int32_t *floor_by_class, int mask_class, int32_t mask_min_area,
+                      uint8_t *masks, ptrdiff_t mask_room, ptrdiff_t *mask_bytes,
+                      wc_component_t *components, int max_components, int32_t *sides)
 {
     ptrdiff_t largest = 0, tallest = 0;
     for (int k = 0; k < n_windows; k++) {
@@ -217,7 +219,7 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
     }
 
     int found = 0;
-    ptrdiff_t label_offset = 0;   /* window k's label image follows those of windows 0 .. k-1 */
+    ptrdiff_t mask_used = 0;   /* bytes of masks so far, those that fit masks and those that do not */
     for (int k = 0; k < n_windows; k++) {
         const int32_t wu0 = windows[4 * k], wv0 = windows[4 * k + 1];
         const int width = windows[4 * k + 2] - wu0, height = windows[4 * k + 3] - wv0;
@@ -226,8 +228,6 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
                                    | (wu0 + width < image_width ? WC_RIGHT : 0)
                                    | (wv0 + height < image_height ? WC_BOTTOM : 0);
         int32_t reached = 0;
-        int32_t *const window_labels = label_images + label_offset;
-        label_offset += (ptrdiff_t)width * height;
         uint8_t present = 0;
         for (int v = 0; v < height; v++) {
             const uint8_t *p = image + (wv0 + v) * image_row_bytes + 3 * (ptrdiff_t)wu0;
@@ -259,9 +259,6 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
              * first pixel), and the moments, run by run. */
             memset(s.final, 0, sizeof(int32_t) * (size_t)next);
             int32_t count = 0;
-            int32_t *label_image = c == label_class ? window_labels : NULL;
-            if (label_image)
-                memset(label_image, 0, sizeof(int32_t) * (size_t)width * (size_t)height);
             for (int v = 0; v < height; v++) {
                 for (int32_t r = s.row_first[v]; r < s.row_first[v + 1]; r++) {
                     const int32_t root = root_of(s.parent, s.run_label[r]);
@@ -278,11 +275,35 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
                     if (a < sum->u0) sum->u0 = (int32_t)a;
                     if (b - 1 > sum->u1) sum->u1 = (int32_t)(b - 1);
                     sum->v1 = v;                                /* rows come in order */
-                    if (label_image)
-                        for (int64_t u = a; u < b; u++)
-                            label_image[(ptrdiff_t)v * width + u] = f;
                 }
             }
+            /* The mask class's large components: each a mask of its bounding box, its runs set. */
+            int any_mask = 0;
+            if (c == mask_class)
+                for (int32_t f = 1; f <= count; f++) {
+                    const accumulator_t *sum = &s.sums[f];
+                    s.mask_at[f] = -1;
+                    if (sum->area < mask_min_area || sum->area < floor_by_class[c])
+                        continue;
+                    const ptrdiff_t bytes = (ptrdiff_t)(sum->u1 - sum->u0 + 1) * (sum->v1 - sum->v0 + 1);
+                    if (mask_used + bytes <= mask_room) {
+                        s.mask_at[f] = (int32_t)mask_used;
+                        memset(masks + mask_used, 0, (size_t)bytes);
+                        any_mask = 1;
+                    }
+                    mask_used += bytes;
+                }
+            if (any_mask)
+                for (int v = 0; v < height; v++)
+                    for (int32_t r = s.row_first[v]; r < s.row_first[v + 1]; r++) {
+                        const int32_t f = s.final[root_of(s.parent, s.run_label[r])];
+                        if (s.mask_at[f] < 0)
+                            continue;
+                        const accumulator_t *sum = &s.sums[f];
+                        const ptrdiff_t row = (ptrdiff_t)(v - sum->v0) * (sum->u1 - sum->u0 + 1);
+                        memset(masks + s.mask_at[f] + row + (s.run_start[r] - sum->u0), 0xFF,
+                               (size_t)(s.run_end[r] - s.run_start[r]));
+                    }
             for (int32_t f = 1; f <= count; f++) {
                 const accumulator_t *sum = &s.sums[f];
                 if (sum->area < floor_by_class[c])
@@ -299,6 +320,7 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
                     out->u1 = wu0 + sum->u1 + 1;
                     out->v1 = wv0 + sum->v1 + 1;
                     out->label = f;
+                    out->mask = c == mask_class ? s.mask_at[f] : -1;
                     out->u = wu0 + (double)sum->sum_u / (double)sum->area;
                     out->v = wv0 + (double)sum->sum_v / (double)sum->area;
                 }
@@ -309,6 +331,8 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
             sides[k] = reached & open_sides;
     }
     release(&s);
+    if (mask_bytes)
+        *mask_bytes = mask_used;
     return found;
 }
 

@@ -29,7 +29,8 @@ typedef struct wc_component {
     int32_t colour_class;           /* its class: bit number in the class bits */
     int32_t area;                   /* pixels */
     int32_t u0, v0, u1, v1;         /* bounding box, image pixels, u1 and v1 exclusive */
-    int32_t label;                  /* its label in the window's label image (label classes only) */
+    int32_t label;                  /* its number among its window's components of its class, from 1 */
+    int32_t mask;                   /* where its mask starts in masks (mask class only), or -1 */
     double u, v;                    /* centroid, image pixels */
 } wc_component_t;
 
@@ -51,11 +52,13 @@ void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t 
  * floor_by_class[c] pixels are left out. Components are listed window by window,
  * class by class, each class's in the raster order of their first pixel.
  *
- * For class label_class (-1: none), label_images receives the label image of each
- * window holding it (window k's after those of windows 0 .. k-1, row by row, u1 - u0
- * wide; label_images has room for all windows' pixels):
- * label l > 0 on the pixels of that window's l-th component of the class (counting
- * the small ones too), 0 elsewhere; components carry their label.
+ * Components carry their number (label) among their window's components of their
+ * class, the small ones counted too, in the order listed. For class mask_class
+ * (-1: none), each component listed of at least mask_min_area pixels gets a mask of
+ * its bounding box in masks (row by row, u1 - u0 wide: 0xFF on its pixels, 0
+ * elsewhere, other components' pixels too), starting at its `mask`; masks hold
+ * mask_room bytes, and *mask_bytes (NULL: not wanted) receives the bytes all the
+ * masks needed: those that do not fit have mask -1 (call again with more room).
  *
  * sides (NULL: not wanted) receives per window the sides (WC_LEFT | WC_TOP |
  * WC_RIGHT | WC_BOTTOM) that any component listed reaches, other than the image's own
@@ -67,8 +70,9 @@ void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t 
 int window_components(const uint8_t *table, const uint8_t *summary, const uint8_t *image,
                       int image_width, int image_height,
                       ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows,
-                      const int32_t *floor_by_class, int label_class,
-                      int32_t *label_images, wc_component_t *components, int max_components, int32_t *sides);
+                      const int32_t *floor_by_class, int mask_class, int32_t mask_min_area,
+                      uint8_t *masks, ptrdiff_t mask_room, ptrdiff_t *mask_bytes,
+                      wc_component_t *components, int max_components, int32_t *sides);
 
 /* Joins overlapping rectangles (rects[4k .. 4k+3] = u0, v0, u1, v1, exclusive ends)
  * until none overlap, in place, as stages/windows.merge_rects does: each round joins

@@ -6,7 +6,7 @@ per cube of 8 x 8 x 8 colours, which keeps the lookups of floor and body pixels 
 the cache) and labelled per class present in it, straight from the frame; for each
 component of at least its class's floor area come its window, class, area,
 bounding box, centroid and, for one class (the obstacles, whose outline is wanted),
-a label image per window; and per window the sides its components reach. Also
+a mask of each large one's bounding box; and per window the sides its components reach. Also
 here: the windows' clipping and merging (``clip_and_merge``) and the summary's
 lookup for the candidate pass's grid (``classify``).
 """
@@ -21,16 +21,19 @@ from fieldnav.services.vision.colour_classes import MAX_CLASSES, ColourClassifie
 
 # Laid out as wc_component_t.
 COMPONENT_DTYPE = np.dtype([("window", "i4"), ("colour_class", "i4"), ("area", "i4"), ("u0", "i4"), ("v0", "i4"),
-                            ("u1", "i4"), ("v1", "i4"), ("label", "i4"), ("u", "f8"), ("v", "f8")], align=True)
+                            ("u1", "i4"), ("v1", "i4"), ("label", "i4"), ("mask", "i4"), ("u", "f8"), ("v", "f8")],
+                           align=True)
 assert COMPONENT_DTYPE.itemsize == ffi.sizeof("wc_component_t")
+COMPONENT_FIELDS = [name for name in COMPONENT_DTYPE.names if name != "mask"]   # a Component's, in order
 INITIAL_ROOM = 256       # components there is room for at first; more is made when a frame needs it
+INITIAL_MASK_BYTES = 1 << 16   # room for masks at first; more is made when a frame needs it
 NO_ALLOCATION = -1000000
 SUMMARIES_KEPT = 4       # 32 KiB each, one per colour table in use (tables are kept two at a time)
 
 SIDE_LEFT, SIDE_TOP, SIDE_RIGHT, SIDE_BOTTOM = lib.WC_LEFT, lib.WC_TOP, lib.WC_RIGHT, lib.WC_BOTTOM
 
 Component = tuple[int, int, int, int, int, int, int, int, float, float]
-# window, class index, area, u0, v0, u1, v1 (exclusive), label, u, v
+# window, class index, area, u0, v0, u1, v1 (exclusive), label (its number in its window's class), u, v
 
 
 _summaries: collections.OrderedDict = collections.OrderedDict()   # (thresholds, floor) → summary, newest last
@@ -73,27 +76,31 @@ def classify(classifier: ColourClassifier, bgr: np.ndarray) -> np.ndarray:
 class ComponentFinder:
     """Finds the components of every class in windows of frames; keeps its buffers."""
 
-    def __init__(self, classifier: ColourClassifier, floor_by_class: list[int], label_class: int = -1) -> None:
-        """floor_by_class[c]: the smallest area kept for class c; label_class: the class
-        whose label images are wanted (-1: none)."""
+    def __init__(self, classifier: ColourClassifier, floor_by_class: list[int], mask_class: int = -1,
+                 mask_min_area: int = 1) -> None:
+        """floor_by_class[c]: the smallest area kept for class c; mask_class: the class
+        whose components of at least mask_min_area pixels come with a mask (-1: none)."""
         if len(floor_by_class) != MAX_CLASSES:
             raise ValueError(f"floor_by_class needs one area per class bit ({MAX_CLASSES}), got {len(floor_by_class)}")
         self.classifier = classifier
         self._summary = colour_summary(classifier)
         self._summary_ptr = ffi.from_buffer("uint8_t[]", self._summary)
-        self.label_class = label_class
+        self.mask_class = mask_class
+        self.mask_min_area = mask_min_area
         self._floors = np.array(floor_by_class, np.int32)
         self._floors_ptr = ffi.from_buffer("int32_t[]", self._floors)
         self._out = np.empty(INITIAL_ROOM, COMPONENT_DTYPE)
-        self._labels = np.empty(1, np.int32)
+        self._masks = np.empty(INITIAL_MASK_BYTES, np.uint8)
+        self._mask_bytes = ffi.new("ptrdiff_t *")
 
     def find(self, image: np.ndarray, windows: list[tuple[int, int, int, int]]
              ) -> tuple[list[Component], dict[int, np.ndarray]]:
         """Components in each window (u0, v0, u1, v1) of an HxWx3 uint8 image: window
         by window, class by class, each class's in raster order of their first pixel;
-        and, per window holding the label class, its label image."""
-        components, images, _ = self.find_reaching(image, windows)
-        return components, images
+        and, by index in that list, the mask class's large components' masks: their
+        bounding box, 255 on their pixels and 0 elsewhere (valid until the next call)."""
+        components, masks, _ = self.find_reaching(image, windows)
+        return components, masks
 
     def find_reaching(self, image: np.ndarray, windows: list[tuple[int, int, int, int]]
                       ) -> tuple[list[Component], dict[int, np.ndarray], list[int]]:
@@ -104,38 +111,34 @@ class ComponentFinder:
         if image.ndim != 3 or image.shape[2] != 3 or image.strides[1:] != (3, 1) or image.dtype != np.uint8:
             raise ValueError(f"expected an HxWx3 uint8 BGR image with rows of adjacent pixels, "
                              f"got shape {image.shape} {image.dtype} strides {image.strides}")
-        if self.label_class >= 0:
-            pixels = sum(max(0, u1 - u0) * max(0, v1 - v0) for u0, v0, u1, v1 in windows)
-            if pixels > self._labels.size:
-                self._labels = np.empty(pixels, np.int32)
         spec = np.array(windows, np.int32)
         sides = np.empty(len(windows), np.int32)
         while True:
             found = lib.window_components(
                 self.classifier.table_pointer, self._summary_ptr, ffi.cast("const uint8_t *", image.ctypes.data),
                 width, height, image.strides[0], ffi.from_buffer("int32_t[]", spec), len(windows), self._floors_ptr,
-                self.label_class, ffi.from_buffer("int32_t[]", self._labels),
-                ffi.cast("wc_component_t *", ffi.from_buffer(self._out)), len(self._out),
+                self.mask_class, self.mask_min_area, ffi.from_buffer("uint8_t[]", self._masks), self._masks.size,
+                self._mask_bytes, ffi.cast("wc_component_t *", ffi.from_buffer(self._out)), len(self._out),
                 ffi.from_buffer("int32_t[]", sides))
             if found == NO_ALLOCATION:
                 raise MemoryError(f"window_components: no scratch memory for windows {windows}")
             if found < 0:
                 raise ValueError(f"window {windows[-found - 1]} does not fit a {width}x{height} image")
-            if found <= len(self._out):
+            if found <= len(self._out) and self._mask_bytes[0] <= self._masks.size:
                 break
-            self._out = np.empty(found, COMPONENT_DTYPE)
-        components = self._out[:found].tolist()
-        images = {}
-        if self.label_class >= 0:
-            label_class = self.label_class
-            with_labels = {c[0] for c in components if c[1] == label_class}
-            offset = 0
-            for k, (u0, v0, u1, v1) in enumerate(windows):
-                w, h = u1 - u0, v1 - v0
-                if k in with_labels:
-                    images[k] = self._labels[offset:offset + w * h].reshape(h, w)
-                offset += w * h
-        return components, images, sides.tolist()
+            if found > len(self._out):
+                self._out = np.empty(found, COMPONENT_DTYPE)
+            if self._mask_bytes[0] > self._masks.size:
+                self._masks = np.empty(self._mask_bytes[0], np.uint8)
+        rows = self._out[:found]
+        components = rows[COMPONENT_FIELDS].tolist()
+        masks = {}
+        if self.mask_class >= 0:
+            for i in np.flatnonzero(rows["mask"] >= 0).tolist():
+                _, _, _, u0, v0, u1, v1, *_ = components[i]
+                at = int(rows["mask"][i])
+                masks[i] = self._masks[at:at + (u1 - u0) * (v1 - v0)].reshape(v1 - v0, u1 - u0)
+        return components, masks, sides.tolist()
 
 
 def merge_windows(rects: list[tuple[int, int, int, int]]) -> list[tuple[int, int, int, int]]:

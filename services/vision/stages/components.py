@@ -41,10 +41,15 @@ def outline(labels: np.ndarray, blob: Blob, origin: tuple[int, int]) -> np.ndarr
     labels: a label image whose pixel (0, 0) is full-image pixel origin."""
     u0, v0, u1, v1 = blob.rect
     du, dv = origin
-    one = cv2.compare(labels[v0 - dv:v1 - dv, u0 - du:u1 - du], blob.label, cv2.CMP_EQ)
-    contours, _ = cv2.findContours(one, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    return mask_outline(cv2.compare(labels[v0 - dv:v1 - dv, u0 - du:u1 - du], blob.label, cv2.CMP_EQ), blob.rect)
+
+
+def mask_outline(mask: np.ndarray, rect: Rect) -> np.ndarray:
+    """The outer contour of a blob given as a uint8 mask of its bounding box rect (255
+    on its pixels), simplified to CONTOUR_TOLERANCE_PX, full-image pixels."""
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     longest = max(contours, key=cv2.contourArea)
-    return cv2.approxPolyDP(longest, CONTOUR_TOLERANCE_PX, True).reshape(-1, 2) + np.array([u0, v0])
+    return cv2.approxPolyDP(longest, CONTOUR_TOLERANCE_PX, True).reshape(-1, 2) + np.array(rect[:2])
 
 
 class WindowComponents:
@@ -58,7 +63,7 @@ class WindowComponents:
         floors = [max(1, int(min_area[name] * TOUCH_AREA_FRACTION)) for name in self.names]
         floors += [1 << 30] * (MAX_CLASSES - len(floors))
         self.outlined_class = self.names.index(OUTLINED)
-        self._finder = ComponentFinder(classifier, floors, self.outlined_class)
+        self._finder = ComponentFinder(classifier, floors, self.outlined_class, min_area[OUTLINED])
         self._min_area_by_class = [min_area[name] for name in self.names]
         self._memo = WindowMemo()
 
@@ -68,17 +73,17 @@ class WindowComponents:
         component of at least its class's floor area."""
         if not rects:
             return []
-        components, label_images = self._finder.find(image, rects)
+        components, masks = self._finder.find(image, rects)
         results = [(Found(), []) for _ in rects]
         names = self.names
-        for k, c, area, u0, v0, u1, v1, label, u, v in components:
+        for i, (k, c, area, u0, v0, u1, v1, label, u, v) in enumerate(components):
             name = names[c]
             blob = Blob(area, u, v, (u0, v0, u1, v1), label)
             found, edge = results[k]
             edge.append(blob)
             if area >= self.min_area[name]:
                 if c == self.outlined_class:
-                    blob.contour = outline(label_images[k], blob, rects[k][:2])
+                    blob.contour = mask_outline(masks[i], blob.rect)
                 found.add(name, [blob])
         return results
 
@@ -107,14 +112,13 @@ class WindowComponents:
 
     def _measure_reaching(self, image: np.ndarray, rects: list[Rect]) -> list[Measured]:
         """measure_reaching's answer for each window, from one C call, as ``Measured``."""
-        components, label_images, sides = self._finder.find_reaching(image, rects)
+        components, masks, sides = self._finder.find_reaching(image, rects)
         by_name: list[dict[str, list[tuple]]] = [{} for _ in rects]
         names, min_area, outlined = self.names, self._min_area_by_class, self.outlined_class
-        for k, c, area, u0, v0, u1, v1, label, u, v in components:
+        for i, (k, c, area, u0, v0, u1, v1, label, u, v) in enumerate(components):
             if area >= min_area[c]:
                 rect = (u0, v0, u1, v1)
-                contour = outline(label_images[k], Blob(area, u, v, rect, label), rects[k][:2]) if c == outlined \
-                    else None
+                contour = mask_outline(masks[i], rect) if c == outlined else None
                 by_name[k].setdefault(names[c], []).append((area, u, v, rect, label, contour))
         return [(tuple((name, tuple(specs)) for name, specs in blobs.items()), reached)
                 for blobs, reached in zip(by_name, sides)]
