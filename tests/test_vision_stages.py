@@ -256,3 +256,43 @@ def test_field_mapping_of_goal_obstacles_and_the_learned_scale():
     scale.add([40.0, 0.0], 80.0)         # a zero spacing is no estimate
     scale.add([20.0, 16.0, 32.0], 80.0)  # 2, 4, 5, 2.5: none an outlier, their mean
     assert scale.value() == pytest.approx(3.375)
+
+
+# --- components: large windows remembered by their pixels (window_memo) ------------------
+
+def large_obstacle_image(rng) -> np.ndarray:
+    """A 200 x 120 px L of obstacle red, a patch beside it, on noisy grey."""
+    image = np.clip(rng.normal(GREY[0], 3.0, (160, 240, 3)), 0, 255).astype(np.uint8)
+    image[20:140, 20:50] = MARKER.obstacle_bgr
+    image[110:140, 20:220] = MARKER.obstacle_bgr
+    image[40:50, 120:130] = MARKER.rear_patch_bgr
+    return image
+
+
+def found_rows(found: Found) -> list[tuple]:
+    return [(name, b.area, b.u, b.v, b.rect, b.label, None if b.contour is None else b.contour.tolist())
+            for name, blobs in found.blobs.items() for b in blobs]
+
+
+def test_a_large_window_seen_again_is_answered_from_memory_only_if_every_pixel_is_the_same(classifier):
+    min_area = min_areas(CONFIG.area, classifier.names)
+    components = WindowComponents(classifier, min_area)
+    image = large_obstacle_image(np.random.default_rng(3))
+    window = [(10, 10, 230, 150)]
+    first = components.measure_reaching(image, window)
+    measured = []
+    kernel = components._finder.find_reaching
+    components._finder.find_reaching = lambda *a: measured.append(a) or kernel(*a)
+    again = components.measure_reaching(image.copy(), window)
+    assert not measured                                             # from memory
+    assert [(found_rows(f), s) for f, s in again] == [(found_rows(f), s) for f, s in first]
+    assert again[0][0].of("obstacle")[0] is not first[0][0].of("obstacle")[0]   # fresh blobs to change
+    # One pixel off the sampled grid is changed: the window is measured again, and the
+    # L is one pixel smaller, as a fresh measurement says.
+    changed = image.copy()
+    changed[139, 217] = GREY
+    answer = components.measure_reaching(changed, window)
+    assert len(measured) == 1
+    fresh = WindowComponents(classifier, min_area).measure_reaching(changed, window)
+    assert [(found_rows(f), s) for f, s in answer] == [(found_rows(f), s) for f, s in fresh]
+    assert answer[0][0].of("obstacle")[0].area == first[0][0].of("obstacle")[0].area - 1
