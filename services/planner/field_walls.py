@@ -37,7 +37,9 @@ def _edges(width: float, height: float, spacing: float) -> list[np.ndarray]:
         for (ax, ay), (bx, by) in zip(corners, corners[1:] + corners[:1]):
             n = max(1, int(math.ceil(math.hypot(bx - ax, by - ay) / spacing)))
             t = np.arange(n)[:, None] / n
-            edges.append(np.array([ax, ay]) + t * np.array([bx - ax, by - ay]))
+            edge = np.array([ax, ay]) + t * np.array([bx - ax, by - ay])
+            edge.flags.writeable = False   # shared by every caller: nobody may change it
+            edges.append(edge)
         _CACHE[key] = edges
     return _CACHE[key]
 

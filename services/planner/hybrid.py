@@ -70,6 +70,13 @@ class HybridMemory:
     distances: tuple | None = None             # (path, robot xy, (K,) distances)
     # ... and which path points the body does not fit on, for the grid it was worked out on.
     unfit: tuple | None = None                 # (path, grids, indices of those points)
+    # From frame to frame, while the path and the robot's nearest point on it stay: the
+    # distances along the path from that point ...
+    along: tuple | None = None                 # (path, index, (K - index,) distances)
+    # ... and the line-of-sight answers between cells, for the body_free they were read from.
+    sight: tuple | None = None                 # (body_free, {(cell, cell): free})
+
+SIGHT_ANSWERS_KEPT = 4096     # line-of-sight answers remembered per grid, forgotten all at once beyond
 
 
 def _fingerprint(perception: Perception) -> np.ndarray:
@@ -172,15 +179,26 @@ def _carrot(memory: HybridMemory, perception: Perception) -> tuple[tuple[float, 
     path = memory.path_mm
     xy = np.asarray(perception.robot_xy_mm)
     i = int(np.argmin(_distances_to_path(memory, perception.robot_xy_mm)))
-    steps = np.hypot(*np.diff(path[i:], axis=0).T) if len(path) - i > 1 else np.zeros(0)
-    along = np.concatenate([[0.0], np.cumsum(steps)])
+    if memory.along is None or memory.along[0] is not path or memory.along[1] != i:
+        steps = np.hypot(*np.diff(path[i:], axis=0).T) if len(path) - i > 1 else np.zeros(0)
+        memory.along = (path, i, np.concatenate([[0.0], np.cumsum(steps)]))
+    along = memory.along[2]
     remaining = float(along[-1]) + float(np.hypot(*(path[i] - xy)))
     j = i + int(np.searchsorted(along, LOOKAHEAD_MM))
     j = min(j, len(path) - 1)
     grid, free = memory.grid, memory.body_free
+    if memory.sight is None or memory.sight[0] is not free or len(memory.sight[1]) >= SIGHT_ANSWERS_KEPT:
+        memory.sight = (free, {})
+    answers = memory.sight[1]
     here = grid.cell_of(*xy)
     # The farthest point up to the lookahead the robot can drive to straight.
-    while j > i and not line_is_free(free, here, grid.cell_of(*path[j])):
+    while j > i:
+        there = grid.cell_of(*path[j])
+        seen = answers.get((here, there))
+        if seen is None:
+            seen = answers[(here, there)] = line_is_free(free, here, there)
+        if seen:
+            break
         j -= 1
     return (float(path[j][0]), float(path[j][1])), remaining
 

@@ -191,7 +191,7 @@ class Perception:
 
     def _outline(self) -> tuple:
         if self._outline_cache is None:
-            chunks, owners = [], []
+            chunks = []
             for i, o in enumerate(self.obstacles):
                 contour = _contour_array(o.contour_mm, i)
                 if contour.size == 0:
@@ -199,16 +199,9 @@ class Perception:
                 else:
                     contour = densified(contour)
                 chunks.append(contour)
-                owners.append(np.full(len(contour), i, dtype=np.intp))
             if self.field_size_mm is not None:   # the edges: owners after the obstacles, one per edge
-                for k, edge in enumerate(field_wall_points(self.field_size_mm)):
-                    chunks.append(edge)
-                    owners.append(np.full(len(edge), len(self.obstacles) + k, dtype=np.intp))
-            points = np.vstack(chunks) if chunks else np.empty((0, 2))
-            owner = np.concatenate(owners) if owners else np.empty(0, dtype=np.intp)
-            # Contiguous columns: the per-frame arithmetic below runs on them.
-            self._outline_cache = (points, np.ascontiguousarray(points[:, 0]),
-                                   np.ascontiguousarray(points[:, 1]), owner)
+                chunks += field_wall_points(self.field_size_mm)
+            self._outline_cache = _stacked_outline(chunks)
         return self._outline_cache
 
     def sense_points(self, range_mm: float, half_angle_rad: float) -> SensedPoints:
@@ -240,6 +233,28 @@ class Perception:
         bearing = wrap_angles(np.arctan2(dy, dx) - self.robot_theta_rad)
         seen = (surface <= range_mm) & (np.abs(bearing) <= half_angle_rad)
         return SensedCircles(centres[seen], surface[seen], bearing[seen], np.flatnonzero(seen))
+
+
+_STACKED: list = [None]   # the last outline stacked: (its chunks, the stack)
+
+
+def _stacked_outline(chunks: list[np.ndarray]) -> tuple:
+    """The chunks' points stacked, with contiguous columns (the per-frame arithmetic runs on
+    them) and each point's owner (its chunk's index); the last frame's again when it was made
+    of the same chunks (densified and field_wall_points hand out the same arrays for the
+    same outlines: a still obstacle's, frame after frame)."""
+    last = _STACKED[0]
+    if last is not None and len(last[0]) == len(chunks) and all(a is b for a, b in zip(last[0], chunks)):
+        return last[1]
+    points = np.vstack(chunks) if chunks else np.empty((0, 2))
+    owner = np.repeat(np.arange(len(chunks), dtype=np.intp), [len(c) for c in chunks]) if chunks \
+        else np.empty(0, dtype=np.intp)
+    stack = (points, np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1]), owner)
+    for array in stack:
+        array.flags.writeable = False   # shared between perceptions: nobody may change it
+    if all(not c.flags.writeable for c in chunks):   # only arrays nobody changes are matched by identity
+        _STACKED[0] = (chunks, stack)
+    return stack
 
 
 _DENSIFIED: dict[bytes, np.ndarray] = {}
