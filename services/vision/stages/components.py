@@ -7,7 +7,9 @@ centroid and extent (thesis 3.3.1), and the obstacles' outlines (3.3.3).
   area, and every component of at least TOUCH_AREA_FRACTION of it (windows use
   those to see whether something runs off their edge); ``measure_reaching``: the
   same blobs, and which sides of its window those components reach, from the C call
-  itself.
+  itself; a large window whose pixels it measured a few frames before, byte for
+  byte, it answers from memory (``window_memo``). Obstacles are outlined from the
+  masks the C call gives of them (``mask_outline``).
 - ``full_frame_blobs``: the straightforward baseline: HSV of the whole image, one
   ``inRange`` mask per class (``colour_mask``), OpenCV's connected components on
   each (``find_blobs``).

@@ -5,10 +5,10 @@ A window's components (window_components.c) and outlines are a pure function of 
 place, its pixels, the colour table and the area floors; the last two belong to one
 ``WindowComponents``, which keeps this memo. Nothing is assumed about the scene: a
 hit is proven by comparing every pixel with the stored copy. A camera's sensor noise
-makes every frame new (no hits: the look-up costs a few microseconds a large
+makes every frame new (no hits; the look-up reads a sparse sample of a large
 window); frames drawn from a bank of noise layers (the emulated camera,
-field_emu/render.py) repeat what stands still, such as a large static obstacle, a
-window of which costs the kernel a third of a millisecond and its outline a tenth.
+field_emu/render.py) repeat what stands still, such as a large static obstacle, whose
+window is the costliest one of a frame to measure (docs/navigation.md has figures).
 """
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ import numpy as np
 
 from fieldnav.services.vision.stages.blobs import Rect
 
-MEMO_MIN_AREA_PX = 4096     # smaller windows cost the kernel less than remembering them (tens of µs)
+MEMO_MIN_AREA_PX = 4096     # smaller windows cost the kernel about what remembering them would
 MEMO_ENTRIES = 32           # windows remembered (a static obstacle under 8 noise layers takes 8)
 SAMPLES_PER_SIDE = 8        # pixels per row and column of the sample a window is looked up by
 
