@@ -47,16 +47,29 @@ def test_accuracy_meets_the_targets(rows, index):
 
 
 def test_bench_json_has_one_object_per_configuration(capsys):
-    assert bench.main(["--json", "--frames", "2", "--passes", "1"]) == 0
+    assert bench.main(["--json", "--frames", "2", "--passes", "3", "--baseline-passes", "1"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
     objects = [json.loads(line) for line in lines]
     assert [(o["width"], o["height"], o["robots"]) for o in objects] == \
         [(640, 480, 1), (640, 480, 11), (1280, 960, 1), (1280, 960, 11)]
     for o in objects:
-        assert set(o) == {"width", "height", "robots", "ms_per_frame", "baseline_ms_per_frame", "ratio"}
+        assert set(o) == {"width", "height", "robots", "ms_per_frame", "baseline_ms_per_frame", "ratio",
+                          "median_paired_ratio_to_one_robot"}
         assert o["ms_per_frame"] > 0 and o["baseline_ms_per_frame"] > 0
         assert o["ratio"] == pytest.approx(o["baseline_ms_per_frame"] / o["ms_per_frame"], rel=0.01)
+        paired = o["median_paired_ratio_to_one_robot"]
+        assert (paired is None) if o["robots"] == 1 else paired > 0
     print("\n" + "\n".join(lines))
+
+
+def test_bench_pairs_each_pass_with_the_one_robot_pass_of_its_round():
+    """The ratio is the median of per-round ratios, not a ratio of bests: a one-robot
+    pass slowed by the machine pairs only with the pass beside it."""
+    one_robot = [2.0, 1.0, 2.0]     # the second round ran on a faster CPU, then the 11-robot pass on a slower one
+    eleven = [2.6, 2.0, 2.6]
+    assert min(eleven) / min(one_robot) == pytest.approx(2.0)
+    assert bench.median_paired_ratio(one_robot, eleven) == pytest.approx(1.3)   # of 1.3, 2.0, 1.3
+    assert bench.median_paired_ratio([1.0, 2.0], [1.5, 2.0]) == pytest.approx(1.25)
 
 
 def test_bench_accuracy_table_prints(capsys):
