@@ -126,26 +126,23 @@ static int32_t label_runs(scratch_t *s, int width, int height, uint8_t bit)
     return next;
 }
 
-/* Asks for every window's pixels at once: a new frame is not in the cache, and a
- * window's rows are short stretches far apart, so read one by one each waits for
- * memory in turn, where asked for together they arrive together. */
-static void prefetch_windows(const uint8_t *image, ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows)
+/* Asks for one row of a window's pixels ahead of its classification. A new frame is
+ * not in the cache and a window's rows are short stretches far apart, which the
+ * hardware's own prefetcher does not foresee; asked for PREFETCH_ROWS_AHEAD rows
+ * before they are read, they arrive while the rows between are classified (asked
+ * for all at once at the start of the call, most were not there in time: more
+ * rows than the memory system keeps in flight). */
+enum { PREFETCH_ROWS_AHEAD = 3 };
+
+static inline void prefetch_row(const uint8_t *row, int width)
 {
 #if defined(__GNUC__)
     enum { CACHE_LINE_BYTES = 64 };
-    for (int k = 0; k < n_windows; k++) {
-        const int32_t *w = windows + 4 * k;
-        if (w[2] <= w[0])
-            continue;
-        for (int32_t v = w[1]; v < w[3]; v++) {
-            const uint8_t *row = image + v * image_row_bytes;
-            for (ptrdiff_t at = 3 * (ptrdiff_t)w[0]; at < 3 * (ptrdiff_t)w[2]; at += CACHE_LINE_BYTES)
-                __builtin_prefetch(row + at);
-            __builtin_prefetch(row + 3 * (ptrdiff_t)w[2] - 1);
-        }
-    }
+    for (ptrdiff_t at = 0; at < 3 * (ptrdiff_t)width; at += CACHE_LINE_BYTES)
+        __builtin_prefetch(row + at);
+    __builtin_prefetch(row + 3 * (ptrdiff_t)width - 1);
 #else
-    (void)image; (void)image_row_bytes; (void)windows; (void)n_windows;
+    (void)row; (void)width;
 #endif
 }
 
@@ -209,7 +206,6 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
         if (w[3] - w[1] > tallest)
             tallest = w[3] - w[1];
     }
-    prefetch_windows(image, image_row_bytes, windows, n_windows);
     scratch_t s = {0};
     if (!reserve(&s, largest, tallest)) {
         release(&s);
@@ -229,8 +225,13 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
         int32_t *const window_labels = label_images + label_offset;
         label_offset += (ptrdiff_t)width * height;
         uint8_t present = 0;
+        const uint8_t *const window_pixels = image + wv0 * image_row_bytes + 3 * (ptrdiff_t)wu0;
+        for (int v = 0; v < PREFETCH_ROWS_AHEAD && v < height; v++)
+            prefetch_row(window_pixels + v * image_row_bytes, width);
         for (int v = 0; v < height; v++) {
-            const uint8_t *p = image + (wv0 + v) * image_row_bytes + 3 * (ptrdiff_t)wu0;
+            const uint8_t *p = window_pixels + v * image_row_bytes;
+            if (v + PREFETCH_ROWS_AHEAD < height)
+                prefetch_row(p + PREFETCH_ROWS_AHEAD * image_row_bytes, width);
             uint8_t *q = s.bits + (ptrdiff_t)v * width;
             uint8_t row = 0;
             for (int u = 0; u < width; u++, p += 3) {
