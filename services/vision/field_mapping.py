@@ -32,7 +32,8 @@ class Orthographic:
     def __init__(self, width: int, height: int, mm_per_px: float):
         self.width, self.height = width, height
         self.mm_per_px = float(mm_per_px)
-        self._centre = np.array(image_centre_px(width, height))
+        self._centre_u, self._centre_v = image_centre_px(width, height)
+        self._centre = np.array((self._centre_u, self._centre_v))
         self._flip = np.array([mm_per_px, -mm_per_px])
 
     def to_field(self, uv: np.ndarray) -> np.ndarray:
@@ -44,8 +45,8 @@ class Orthographic:
 
     def point_to_field(self, u: float, v: float) -> tuple[float, float]:
         """One pixel → field mm: to_field's arithmetic on plain floats (no array to build)."""
-        s, (cu, cv) = self.mm_per_px, self._centre.tolist()
-        return (u - cu) * s, (v - cv) * -s
+        s = self.mm_per_px
+        return (u - self._centre_u) * s, (v - self._centre_v) * -s
 
     def mm_per_px_at(self, u: float, v: float) -> float:
         return self.mm_per_px

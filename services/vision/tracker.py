@@ -50,7 +50,7 @@ class Detection:
     robot_id: int | None = None   # from an id colour patch, when the robot wears one
 
 
-@dataclass
+@dataclass(slots=True)
 class _Track:
     x_mm: float
     y_mm: float
@@ -79,6 +79,7 @@ class RobotTracker:
         if len(set(robot_ids)) != len(robot_ids):
             raise ValueError(f"robot ids must be unique, got {robot_ids}")
         self.robot_ids = list(robot_ids)
+        self._known_ids = frozenset(robot_ids)
         self.config = config
         self._tracks: dict[int, _Track] = {}
         self._predicted: tuple[int, dict] | None = None   # predictions' last answer, until a track changes
@@ -111,14 +112,15 @@ class RobotTracker:
         Poses are predicted predict_s seconds past stamp_ns."""
         self._drop_lost(stamp_ns)
         predicted = self.predictions(stamp_ns)
-        assigned = self._associate(detections, stamp_ns)
+        assigned = self._associate(detections, predicted)
         self._predicted = None
         poses = []
         for rid in self.robot_ids:
-            if rid not in assigned:
+            i = assigned.get(rid)
+            if i is None:
                 poses.append(missing_pose(rid))
                 continue
-            det = detections[assigned[rid]]
+            det = detections[i]
             t = self._filter(rid, det, stamp_ns, predicted.get(rid))
             poses.append(RobotPose(id=rid, x_mm=det.x_mm + t.vx_mm_s * predict_s,
                                    y_mm=det.y_mm + t.vy_mm_s * predict_s,
@@ -133,11 +135,13 @@ class RobotTracker:
             del self._tracks[rid]
             self._predicted = None
 
-    def _associate(self, detections: list[Detection], stamp_ns: int) -> dict[int, int]:
-        """robot id → detection index (the order in the module docstring)."""
+    def _associate(self, detections: list[Detection],
+                   predicted: dict[int, tuple[float, float, float, float]]) -> dict[int, int]:
+        """robot id → detection index (the order in the module docstring); predicted:
+        predictions() at the frame's stamp."""
         assigned: dict[int, int] = {}
         used: set[int] = set()
-        known = set(self.robot_ids)
+        known = self._known_ids
         for i, d in enumerate(detections):
             if d.robot_id in known and d.robot_id not in assigned:
                 assigned[d.robot_id] = i
@@ -145,9 +149,9 @@ class RobotTracker:
         pairs = []
         # The open detections sorted along x: each track looks only at those within its
         # gate along x (a team's gates hold one robot each, so this is ~linear, not N²).
-        open_detections = sorted((d.x_mm, d.y_mm, i, d.robot_id) for i, d in enumerate(detections) if i not in used)
+        open_detections = sorted([(d.x_mm, d.y_mm, i, d.robot_id) for i, d in enumerate(detections) if i not in used])
         xs = [o[0] for o in open_detections]
-        for rid, (x, y, _, gate) in self.predictions(stamp_ns).items():
+        for rid, (x, y, _, gate) in predicted.items():
             if rid in assigned:
                 continue
             gate_sq = gate * gate

@@ -131,9 +131,12 @@ class ComponentFinder:
             with_labels = {c[0] for c in components if c[1] == label_class}
             offset = 0
             for k, (u0, v0, u1, v1) in enumerate(windows):
+                if not with_labels:
+                    break
                 w, h = u1 - u0, v1 - v0
                 if k in with_labels:
                     images[k] = self._labels[offset:offset + w * h].reshape(h, w)
+                    with_labels.discard(k)
                 offset += w * h
         return components, images, sides.tolist()
 

@@ -10,7 +10,7 @@ Rect = tuple[int, int, int, int]  # u0, v0, u1, v1: columns u0..u1-1, rows v0..v
 WINDOW_PAD_PX = 2   # around a candidate's extent, for blurred edges
 
 
-@dataclass
+@dataclass(slots=True)
 class Blob:
     """A connected component: area (px), centroid and extent in full-image pixels."""
 

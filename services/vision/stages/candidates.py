@@ -76,7 +76,7 @@ def predicted_robot_rects(predictions: dict[int, tuple[float, float, float, floa
     """Squares around each prediction (x_mm, y_mm, theta, gate_mm) with no pair's
     centre inside its gate, reaching the gate plus a robot's body (at most the image
     width)."""
-    centres = [mapping.point_to_field(*p.centre) for p in pairs]
+    centres = mapping.to_field(np.array([p.centre for p in pairs])).tolist() if pairs else []
     rects = []
     for x, y, _, gate_mm in predictions.values():
         gate_sq = gate_mm * gate_mm

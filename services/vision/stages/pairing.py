@@ -16,7 +16,7 @@ from fieldnav.services.vision.config import MarkerConfig
 from fieldnav.services.vision.stages.blobs import Blob
 
 
-@dataclass
+@dataclass(slots=True)
 class PatchPair:
     """A robot in pixels: rear and front patch centroids, and its id patch if any."""
 
@@ -93,14 +93,12 @@ def confidences(pairs: list[PatchPair], mapping, marker: MarkerConfig, spacing_t
     """confidence of every pair, all at once (numpy)."""
     if not pairs:
         return []
-    rear = np.array([p.rear.area for p in pairs], dtype=float)
-    front = np.array([p.front.area for p in pairs], dtype=float)
     if mapping is None:
-        return (np.minimum(rear, front) / np.maximum(rear, front)).tolist()
-    scale = np.array([mapping.mm_per_px_at(*p.centre) for p in pairs])
+        return [min(p.rear.area, p.front.area) / max(p.rear.area, p.front.area) for p in pairs]
+    rear, front, spacing, scale = np.array([(p.rear.area, p.front.area, p.spacing_px, mapping.mm_per_px_at(*p.centre))
+                                            for p in pairs], dtype=float).T
     expected = math.pi * (marker.patch_radius_mm / scale) ** 2
     nominal = marker.patch_spacing_mm / scale
-    spacing = np.array([p.spacing_px for p in pairs])
     terms = np.stack((np.minimum(rear, expected) / np.maximum(rear, expected),
                       np.minimum(front, expected) / np.maximum(front, expected),
                       np.maximum(0.0, 1.0 - np.abs(spacing - nominal) / (spacing_tolerance * nominal))))
