@@ -39,7 +39,7 @@ from fieldnav.services.vision.config import TrackerConfig
 NS_PER_S = 1_000_000_000
 
 
-@dataclass
+@dataclass(slots=True)
 class Detection:
     """A robot seen in one frame, field frame."""
 
@@ -185,8 +185,9 @@ class RobotTracker:
         px, py, pth = predicted[:3] if predicted is not None else track.predicted(stamp_ns)
         rx, ry, rth = det.x_mm - px, det.y_mm - py, wrap_angle(det.theta_rad - pth)
         track.x_mm, track.y_mm, track.theta_rad = px + a * rx, py + a * ry, wrap_angle(pth + a * rth)
-        track.vx_mm_s += b / dt * rx
-        track.vy_mm_s += b / dt * ry
-        track.omega_rad_s += b / dt * rth
+        rate_gain = b / dt
+        track.vx_mm_s += rate_gain * rx
+        track.vy_mm_s += rate_gain * ry
+        track.omega_rad_s += rate_gain * rth
         track.last_seen_ns = stamp_ns
         return track

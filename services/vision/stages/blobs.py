@@ -22,7 +22,7 @@ class Blob:
     contour: np.ndarray | None = None  # obstacles: simplified outer outline, full-image px
 
 
-@dataclass
+@dataclass(slots=True)
 class Found:
     """Everything measured in one frame, in pixels, by class name."""
 

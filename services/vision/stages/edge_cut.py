@@ -27,8 +27,9 @@ def split_cut(pairs: list[PatchPair], width: int, height: int, mapping,
               patch_radius_mm: float) -> tuple[list[PatchPair], list[PatchPair]]:
     """(whole pairs, pairs cut by the image edge)."""
     whole, cut = [], []
+    scale_at = None if mapping is None else mapping.mm_per_px_at
     for p in pairs:
-        radius = None if mapping is None else patch_radius_mm / mapping.mm_per_px_at(*p.centre)
-        (cut if patch_cut(p.rear, width, height, radius) or patch_cut(p.front, width, height, radius)
-         else whole).append(p)
+        rear, front = p.rear, p.front
+        radius = None if scale_at is None else patch_radius_mm / scale_at(*p.centre)
+        (cut if patch_cut(rear, width, height, radius) or patch_cut(front, width, height, radius) else whole).append(p)
     return whole, cut

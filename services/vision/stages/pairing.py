@@ -43,8 +43,9 @@ def pair_patches(rears: list[Blob], fronts: list[Blob], half_window_px: float, m
     robot's."""
     if not rears or not fronts:
         return []
-    rear_uv = np.array([(r.u, r.v) for r in rears])
-    front_uv = np.array([(f.u, f.v) for f in fronts])
+    # Flat lists: numpy reads them faster than lists of pairs.
+    rear_uv = np.array([c for r in rears for c in (r.u, r.v)]).reshape(-1, 2)
+    front_uv = np.array([c for f in fronts for c in (f.u, f.v)]).reshape(-1, 2)
     du = front_uv[None, :, 0] - rear_uv[:, None, 0]
     dv = front_uv[None, :, 1] - rear_uv[:, None, 1]
     ok = (np.abs(du) <= half_window_px) & (np.abs(dv) <= half_window_px)
