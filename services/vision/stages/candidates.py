@@ -11,6 +11,7 @@ to the image) around what may be an object, from three sources:
 from __future__ import annotations
 
 import math
+from bisect import bisect_left, bisect_right
 
 import cv2
 import numpy as np
@@ -35,6 +36,7 @@ def coarse_factor(search: SearchConfig, marker: MarkerConfig, mapping) -> int:
 
 
 GRID_NEIGHBOURS = np.ones((3, 3), np.uint8)   # grid pixels within one step join a candidate
+ROUNDING_MARGIN_MM = 1.0   # predicted_robot_rects: widens the search along x far beyond any rounding
 
 
 def candidate_rects(classifier: ColourClassifier, image: np.ndarray, f: int) -> list[Rect]:
@@ -76,12 +78,19 @@ def predicted_robot_rects(predictions: dict[int, tuple[float, float, float, floa
     """Squares around each prediction (x_mm, y_mm, theta, gate_mm) with no pair's
     centre inside its gate, reaching the gate plus a robot's body (at most the image
     width)."""
-    centres = mapping.to_field(np.array([p.centre for p in pairs])).tolist() if pairs else []
+    # The pairs' centres sorted along x: each prediction tests only those within its
+    # gate along x (widened by ROUNDING_MARGIN_MM, so that rounding at the bounds cannot
+    # leave out a centre that the exact test keeps): a team costs ~linear, not N².
+    # (A centre off the field's plane, not finite, is near no prediction.)
+    in_field = mapping.to_field(np.array([c for p in pairs for c in p.centre])).tolist() if pairs else []
+    centres = sorted(c for c in in_field if math.isfinite(c[0]) and math.isfinite(c[1]))
+    xs = [cx for cx, _ in centres]
     rects = []
     for x, y, _, gate_mm in predictions.values():
         gate_sq = gate_mm * gate_mm
         near = False
-        for cx, cy in centres:   # a plain loop: cheaper than any() over a generator
+        for cx, cy in centres[bisect_left(xs, x - gate_mm - ROUNDING_MARGIN_MM):
+                              bisect_right(xs, x + gate_mm + ROUNDING_MARGIN_MM)]:
             if (cx - x) * (cx - x) + (cy - y) * (cy - y) <= gate_sq:
                 near = True
                 break
