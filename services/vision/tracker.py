@@ -163,10 +163,11 @@ class RobotTracker:
             if rid not in assigned and i not in used:
                 assigned[rid] = i
                 used.add(i)
-        free = [i for i, d in enumerate(detections) if i not in used and d.robot_id is None]
-        for rid in self.robot_ids:
-            if rid not in assigned and rid not in self._tracks and free:
-                assigned[rid] = free.pop(0)
+        if len(assigned) < len(self.robot_ids):
+            free = [i for i, d in enumerate(detections) if i not in used and d.robot_id is None]
+            for rid in self.robot_ids:
+                if rid not in assigned and rid not in self._tracks and free:
+                    assigned[rid] = free.pop(0)
         return assigned
 
     def _filter(self, rid: int, det: Detection, stamp_ns: int,

@@ -51,7 +51,8 @@ def pair_patches(rears: list[Blob], fronts: list[Blob], half_window_px: float, m
     ok = (np.abs(du) <= half_window_px) & (np.abs(dv) <= half_window_px)
     key = np.hypot(du, dv)
     if mapping is not None:
-        nominal_px = np.array([marker.patch_spacing_mm / mapping.mm_per_px_at(r.u, r.v) for r in rears])[:, None]
+        spacing_mm, scale_at = marker.patch_spacing_mm, mapping.mm_per_px_at
+        nominal_px = np.array([spacing_mm / scale_at(r.u, r.v) for r in rears])[:, None]
         key = np.abs(key - nominal_px)
         ok &= key <= spacing_tolerance * nominal_px
     ri, fi = np.nonzero(ok)
