@@ -84,6 +84,32 @@ def test_tracked_and_predicted_windows():
     assert rect == (419 - reach, 289 - reach, 419 + reach + 1, 289 + reach + 1)
 
 
+def test_predicted_windows_test_every_pair_near_a_prediction():
+    """Each prediction looks only at the pair centres within its gate along x: the same
+    predictions come out as from testing every pair, also with centres on the gate."""
+    mapping = Orthographic(640, 480, MM_PER_PX)
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        pairs = []
+        for _ in range(int(rng.integers(0, 12))):
+            u, v = rng.uniform(20, 620), rng.uniform(20, 460)
+            pairs.append(PatchPair(blob(u - 10, v), blob(u + 10, v)))
+        predictions = {}
+        for rid in range(1, int(rng.integers(1, 12)) + 1):
+            if pairs and rng.random() < 0.5:   # on the gate of a pair's centre, along x or y
+                x, y = mapping.point_to_field(*pairs[int(rng.integers(len(pairs)))].centre)
+                gate = float(rng.uniform(30, 90))
+                x, y = (x + gate, y) if rng.random() < 0.5 else (x, y - gate)
+            else:
+                x, y, gate = rng.uniform(-900, 900), rng.uniform(-700, 700), float(rng.uniform(30, 90))
+            predictions[rid] = (x, y, 0.0, gate)
+        centres = [mapping.point_to_field(*p.centre) for p in pairs]
+        unmatched = {rid: (x, y, theta, gate) for rid, (x, y, theta, gate) in predictions.items()
+                     if not any((cx - x) * (cx - x) + (cy - y) * (cy - y) <= gate * gate for cx, cy in centres)}
+        assert (predicted_robot_rects(predictions, pairs, mapping, MARKER.body_radius_mm, 640)
+                == predicted_robot_rects(unmatched, [], mapping, MARKER.body_radius_mm, 640))
+
+
 # --- windows ----------------------------------------------------------------------------
 
 def test_windows_merge_overlapping_candidates_and_refuse_those_that_do_not_fit():
