@@ -19,8 +19,7 @@ from fieldnav.services.vision.stages.components import TOUCH_AREA_FRACTION, Wind
 from fieldnav.services.vision.stages.windows import measure_windows, merge_rects, reached_sides, window_rects
 from fieldnav.services.vision.field_mapping import Orthographic
 from fieldnav.services.vision.tools import testset
-from fieldnav.services.vision.window_components import (SUB_CUBES, SUMMARY_CUBES, ComponentFinder, classify,
-                                                         colour_summary, merge_windows)
+from fieldnav.services.vision.window_components import ComponentFinder, classify, colour_summary, merge_windows
 
 CONFIG = load_vision_config()
 FRAMES = 6
@@ -48,22 +47,11 @@ def test_the_summary_answers_only_for_cubes_whose_colours_share_their_classes(re
     _, _, classifier, _ = rendered
     summary = colour_summary(classifier)
     table = np.asarray(colour_table(classifier.thresholds, classifier.floor_bgr))
-    cubes = table.reshape(32, 8, 32, 8, 32, 8)   # R, G, B (index B | G << 8 | R << 16): cube, level in it
-    low, high = cubes.min(axis=(1, 3, 5)), cubes.max(axis=(1, 3, 5))
+    table = table.reshape(32, 8, 32, 8, 32, 8)   # R, G, B (index B | G << 8 | R << 16): cube, level in it
+    low, high = table.min(axis=(1, 3, 5)), table.max(axis=(1, 3, 5))
     shared = np.where(low == high, low, MIXED).reshape(-1)
-    assert np.array_equal(summary[:SUMMARY_CUBES], shared)
-    mixed = np.flatnonzero(shared == MIXED)
-    assert 0 < len(mixed) < SUMMARY_CUBES / 2   # both kinds occur
-    # The second level: per mixed cube (in cube order), its 4 x 4 x 4 sub-cubes of 2 x 2 x 2 colours.
-    numbers = summary[SUMMARY_CUBES:3 * SUMMARY_CUBES].view(np.uint16)
-    assert np.array_equal(numbers[mixed], np.arange(len(mixed)))
-    blocks = summary[3 * SUMMARY_CUBES:].reshape(len(mixed), SUB_CUBES)
-    subs = table.reshape(32, 4, 2, 32, 4, 2, 32, 4, 2)
-    sub_low, sub_high = subs.min(axis=(2, 5, 8)), subs.max(axis=(2, 5, 8))
-    sub_shared = np.where(sub_low == sub_high, sub_low, MIXED)   # R cube, R sub, G cube, G sub, B cube, B sub
-    by_cube = sub_shared.transpose(0, 2, 4, 1, 3, 5).reshape(SUMMARY_CUBES, SUB_CUBES)   # sub index: R, G, B
-    assert np.array_equal(blocks, by_cube[mixed])
-    assert 0 < np.count_nonzero(blocks == MIXED) < blocks.size / 2
+    assert np.array_equal(summary, shared)
+    assert 0 < np.count_nonzero(summary == MIXED) < summary.size / 2   # both kinds occur
 
 
 def test_c_and_python_components_agree_in_the_pipelines_windows(rendered):

@@ -153,81 +153,27 @@ static inline uint32_t cell_index(const uint8_t *bgr)
            | ((uint32_t)(bgr[2] >> WC_CELL_SHIFT) << (2 * k));
 }
 
-/* A colour's sub-cube within its cube (the second level's index in the cube's block). */
-static inline uint32_t sub_cube_index(const uint8_t *bgr)
+void colour_summary(const uint8_t *table, uint8_t *summary)
 {
-    const unsigned k = WC_CELL_SHIFT - WC_SUB_SHIFT, mask = (1u << k) - 1;
-    return (((uint32_t)bgr[0] >> WC_SUB_SHIFT) & mask) | ((((uint32_t)bgr[1] >> WC_SUB_SHIFT) & mask) << k)
-           | ((((uint32_t)bgr[2] >> WC_SUB_SHIFT) & mask) << (2 * k));
-}
-
-static inline const uint16_t *block_numbers(const uint8_t *summary)
-{
-    return (const uint16_t *)(const void *)(summary + WC_SUMMARY_BYTES);
-}
-
-static inline const uint8_t *blocks(const uint8_t *summary)
-{
-    return summary + 3 * WC_SUMMARY_BYTES;
-}
-
-/* The classes all colours of the box [b0, b0 + n) x [g0, g0 + n) x [r0, r0 + n) share
- * in the table, or WC_MIXED. */
-static uint8_t shared_classes(const uint8_t *table, uint32_t b0, uint32_t g0, uint32_t r0, uint32_t n)
-{
-    const uint8_t first = table[b0 | g0 << 8 | r0 << 16];
-    for (uint32_t r = r0; r < r0 + n; r++)
-        for (uint32_t g = g0; g < g0 + n; g++) {
-            const uint8_t *run = table + (b0 | g << 8 | r << 16);
-            for (uint32_t b = 0; b < n; b++)
-                if (run[b] != first)
-                    return WC_MIXED;
-        }
-    return first;
-}
-
-int colour_summary(const uint8_t *table, uint8_t *summary)
-{
-    const uint32_t cubes = 256 / WC_CELL_LEVELS, subs = WC_CELL_LEVELS / WC_SUB_LEVELS;
-    uint16_t *numbers = (uint16_t *)(void *)(summary + WC_SUMMARY_BYTES);
-    uint8_t *block = summary + 3 * WC_SUMMARY_BYTES;
-    int mixed = 0;
+    const uint32_t cubes = 256 / WC_CELL_LEVELS;
     for (uint32_t r0 = 0; r0 < cubes; r0++)
         for (uint32_t g0 = 0; g0 < cubes; g0++)
             for (uint32_t b0 = 0; b0 < cubes; b0++) {
                 const uint8_t corner[3] = {(uint8_t)(b0 * WC_CELL_LEVELS), (uint8_t)(g0 * WC_CELL_LEVELS),
                                            (uint8_t)(r0 * WC_CELL_LEVELS)};
-                const uint32_t cell = cell_index(corner);
-                summary[cell] = shared_classes(table, corner[0], corner[1], corner[2], WC_CELL_LEVELS);
-                numbers[cell] = 0;
-                if (summary[cell] != WC_MIXED)
-                    continue;
-                numbers[cell] = (uint16_t)mixed;
-                for (uint32_t r = 0; r < subs; r++)
-                    for (uint32_t g = 0; g < subs; g++)
-                        for (uint32_t b = 0; b < subs; b++) {
-                            const uint8_t sub[3] = {(uint8_t)(corner[0] + b * WC_SUB_LEVELS),
-                                                    (uint8_t)(corner[1] + g * WC_SUB_LEVELS),
-                                                    (uint8_t)(corner[2] + r * WC_SUB_LEVELS)};
-                            block[sub_cube_index(sub)] = shared_classes(table, sub[0], sub[1], sub[2], WC_SUB_LEVELS);
-                        }
-                block += WC_SUB_CUBES;
-                mixed++;
+                const uint8_t first = table[colour_index(corner)];
+                uint8_t shared = first;
+                for (uint32_t r = 0; r < WC_CELL_LEVELS && shared != WC_MIXED; r++)
+                    for (uint32_t g = 0; g < WC_CELL_LEVELS && shared != WC_MIXED; g++) {
+                        const uint8_t *run = table + colour_index(corner) + (r << 16) + (g << 8);
+                        for (uint32_t b = 0; b < WC_CELL_LEVELS; b++)
+                            if (run[b] != first) {
+                                shared = WC_MIXED;
+                                break;
+                            }
+                    }
+                summary[cell_index(corner)] = shared;
             }
-    return mixed;
-}
-
-/* A pixel's class bits: from its cube's entry, else its sub-cube's, else the table. */
-static inline uint8_t classes_of(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr)
-{
-    const uint32_t cell = cell_index(bgr);
-    uint8_t bits = summary[cell];
-    if (bits == WC_MIXED) {
-        bits = blocks(summary)[(size_t)block_numbers(summary)[cell] * WC_SUB_CUBES + sub_cube_index(bgr)];
-        if (bits == WC_MIXED)
-            bits = table[colour_index(bgr)];
-    }
-    return bits;
 }
 
 void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t *src, ptrdiff_t src_row_bytes,
@@ -236,8 +182,10 @@ void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t 
     for (int v = 0; v < height; v++) {
         const uint8_t *p = src + v * src_row_bytes;
         uint8_t *q = dst + v * dst_row_bytes;
-        for (int u = 0; u < width; u++, p += src_pixel_bytes)
-            q[u] = classes_of(table, summary, p);
+        for (int u = 0; u < width; u++, p += src_pixel_bytes) {
+            const uint8_t shared = summary[cell_index(p)];
+            q[u] = shared != WC_MIXED ? shared : table[colour_index(p)];
+        }
     }
 }
 
@@ -287,7 +235,8 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
             uint8_t *q = s.bits + (ptrdiff_t)v * width;
             uint8_t row = 0;
             for (int u = 0; u < width; u++, p += 3) {
-                q[u] = classes_of(table, summary, p);
+                const uint8_t shared = summary[cell_index(p)];
+                q[u] = shared != WC_MIXED ? shared : table[colour_index(p)];
                 row |= q[u];
             }
             int lo = 0, hi = width;

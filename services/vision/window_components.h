@@ -17,19 +17,6 @@
 #define WC_SUMMARY_BYTES (1 << (3 * (8 - WC_CELL_SHIFT)))
 #define WC_MIXED 0xFF
 
-/* The summary's second level, for the pixels in WC_MIXED cubes (a cube on a class's
- * border, where patches' and obstacles' edges fall): per such cube, one block of
- * WC_SUB_CUBES bytes (one cache line), an entry per sub-cube of WC_SUB_LEVELS^3
- * colours by the same rule, so that only a sub-cube itself mixed (~1 in 10 of those
- * pixels) reads the 16 MiB table, whose lines such pixels would each miss.
- * The summary buffer holds WC_SUMMARY_BYTES cube entries, then per cube its block's
- * number (uint16, for WC_MIXED cubes), then the blocks: WC_SUMMARY_BUFFER_BYTES at
- * most (the blocks of the cubes that are mixed are written, in cube order). */
-#define WC_SUB_SHIFT 1
-#define WC_SUB_LEVELS (1 << WC_SUB_SHIFT)
-#define WC_SUB_CUBES (1 << (3 * (WC_CELL_SHIFT - WC_SUB_SHIFT)))
-#define WC_SUMMARY_BUFFER_BYTES (3 * WC_SUMMARY_BYTES + WC_SUB_CUBES * WC_SUMMARY_BYTES)
-
 /* A window's sides, as bits. */
 #define WC_LEFT 1
 #define WC_TOP 2
@@ -46,10 +33,8 @@ typedef struct wc_component {
     double u, v;                    /* centroid, image pixels */
 } wc_component_t;
 
-/* Fills summary (a buffer of WC_SUMMARY_BUFFER_BYTES) from table: the cubes' entries
- * and the second level (see WC_CELL_SHIFT, WC_SUB_SHIFT). Returns the number of
- * WC_MIXED cubes. */
-int colour_summary(const uint8_t *table, uint8_t *summary);
+/* Fills summary (WC_SUMMARY_BYTES) from table (see WC_CELL_SHIFT). */
+void colour_summary(const uint8_t *table, uint8_t *summary);
 
 /* Class bits of each pixel of a width x height BGR image (which may be strided: any
  * row and pixel steps), as colour_lookup (colour_lookup.h) gives them, read through

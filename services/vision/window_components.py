@@ -3,8 +3,7 @@
 
 Each window is classified with the colour table (through its summary, one entry
 per cube of 8 x 8 x 8 colours, which keeps the lookups of floor and body pixels in
-the cache, and for the cubes on a class's border one per sub-cube of 2 x 2 x 2) and
-labelled per class present in it, straight from the frame; for each
+the cache) and labelled per class present in it, straight from the frame; for each
 component of at least its class's floor area come its window, class, area,
 bounding box, centroid and, for one class (the obstacles, whose outline is wanted),
 a label image per window; and per window the sides its components reach. Also
@@ -26,9 +25,7 @@ COMPONENT_DTYPE = np.dtype([("window", "i4"), ("colour_class", "i4"), ("area", "
 assert COMPONENT_DTYPE.itemsize == ffi.sizeof("wc_component_t")
 INITIAL_ROOM = 256       # components there is room for at first; more is made when a frame needs it
 NO_ALLOCATION = -1000000
-SUMMARIES_KEPT = 4       # ~0.4 MiB each, one per colour table in use (tables are kept two at a time)
-SUMMARY_CUBES = lib.WC_SUMMARY_BYTES   # the summary's first entries: one per cube of colours
-SUB_CUBES = lib.WC_SUB_CUBES           # second level: entries per mixed cube
+SUMMARIES_KEPT = 4       # 32 KiB each, one per colour table in use (tables are kept two at a time)
 
 SIDE_LEFT, SIDE_TOP, SIDE_RIGHT, SIDE_BOTTOM = lib.WC_LEFT, lib.WC_TOP, lib.WC_RIGHT, lib.WC_BOTTOM
 
@@ -40,18 +37,15 @@ _summaries: collections.OrderedDict = collections.OrderedDict()   # (thresholds,
 
 
 def colour_summary(classifier: ColourClassifier) -> np.ndarray:
-    """The classifier's colour table summarised per cube of colours, and per sub-cube
-    of the cubes whose colours differ (window_components.h: the first SUMMARY_CUBES
-    entries, WC_MIXED where the second level or the table itself must answer; then
-    the second level). Made once per table, a pass over its 16 MiB, and shared like
-    the table by every classifier of the same thresholds and floor
-    (colour_classes.colour_table)."""
+    """The classifier's colour table summarised per cube of colours (window_components.h;
+    WC_MIXED where the table itself must answer). Made once per table, a pass over its
+    16 MiB, and shared like the table by every classifier of the same thresholds and
+    floor (colour_classes.colour_table)."""
     key = (classifier.thresholds, classifier.floor_bgr)
     summary = _summaries.get(key)
     if summary is None:
-        room = np.empty(lib.WC_SUMMARY_BUFFER_BYTES, np.uint8)
-        mixed = lib.colour_summary(classifier.table_pointer, ffi.from_buffer("uint8_t[]", room))
-        summary = room[:3 * SUMMARY_CUBES + mixed * SUB_CUBES].copy()   # the blocks of the mixed cubes only
+        summary = np.empty(lib.WC_SUMMARY_BYTES, np.uint8)
+        lib.colour_summary(classifier.table_pointer, ffi.from_buffer("uint8_t[]", summary))
         summary.flags.writeable = False
         _summaries[key] = summary
         while len(_summaries) > SUMMARIES_KEPT:
