@@ -13,6 +13,7 @@ lookup for the candidate pass's grid (``classify``).
 from __future__ import annotations
 
 import collections
+import itertools
 
 import numpy as np
 
@@ -70,6 +71,12 @@ def classify(classifier: ColourClassifier, bgr: np.ndarray) -> np.ndarray:
     return out
 
 
+def int32_rows(rects: list[tuple[int, int, int, int]]) -> np.ndarray:
+    """The rectangles as an N x 4 int32 array (read from one flat iterator: numpy takes
+    several microseconds longer to read a list of tuples)."""
+    return np.fromiter(itertools.chain.from_iterable(rects), np.int32, 4 * len(rects)).reshape(-1, 4)
+
+
 class ComponentFinder:
     """Finds the components of every class in windows of frames; keeps its buffers."""
 
@@ -108,7 +115,7 @@ class ComponentFinder:
             pixels = sum(max(0, u1 - u0) * max(0, v1 - v0) for u0, v0, u1, v1 in windows)
             if pixels > self._labels.size:
                 self._labels = np.empty(pixels, np.int32)
-        spec = np.array(windows, np.int32)
+        spec = int32_rows(windows)
         sides = np.empty(len(windows), np.int32)
         while True:
             found = lib.window_components(
@@ -146,7 +153,7 @@ def merge_windows(rects: list[tuple[int, int, int, int]]) -> list[tuple[int, int
     merge_windows; the same as stages/windows.merge_rects, in one call)."""
     if len(rects) < 2:
         return list(rects)
-    spec = np.array(rects, np.int32)
+    spec = int32_rows(rects)
     n = lib.merge_windows(ffi.from_buffer("int32_t[]", spec), len(spec))
     if n < 0:
         raise MemoryError(f"merge_windows: no scratch memory for {len(rects)} rectangles")
@@ -158,7 +165,7 @@ def clip_and_merge(rects: list[tuple[int, int, int, int]], width: int, height: i
     rest merged (merge_windows): stages/windows.window_rects in one C call."""
     if not rects:
         return []
-    spec = np.array(rects, np.int32)
+    spec = int32_rows(rects)
     n = lib.clip_and_merge_windows(ffi.from_buffer("int32_t[]", spec), len(spec), width, height)
     if n < 0:
         raise MemoryError(f"merge_windows: no scratch memory for {len(spec)} rectangles")
