@@ -109,7 +109,8 @@ def pair_poses(pairs, mapping) -> list[tuple[float, float, float]]:
     """Robots in the field, (x_mm, y_mm, theta_rad) per pair (rear and front patch
     blobs with u, v): centre = midpoint of the mapped patches, heading = rear → front."""
     # A flat list: numpy reads it faster than one of pairs.
-    ends = mapping.to_field(np.array([c for p in pairs for c in (p.rear.u, p.rear.v, p.front.u, p.front.v)])).reshape(-1, 4)
+    uv = np.array([c for p in pairs for c in (p.rear.u, p.rear.v, p.front.u, p.front.v)])
+    ends = mapping.to_field(uv).reshape(-1, 4)
     return [((rx + fx) / 2.0, (ry + fy) / 2.0, math.atan2(fy - ry, fx - rx)) for rx, ry, fx, fy in ends.tolist()]
 
 

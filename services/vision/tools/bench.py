@@ -135,8 +135,8 @@ def main(argv: list[str]) -> int:
                         help="speed: the robots wear id patterns ([id_pattern], docs/vision.md) and vision reads them")
     args = parser.parse_args(argv)
     if args.frames < 1 or args.passes < 1 or args.baseline_passes < 1 or args.cases < 1 or args.heldout_seeds < 0:
-        print("fieldnav bench vision: --frames, --passes, --baseline-passes and --cases must be >= 1, --heldout-seeds >= 0",
-              file=sys.stderr)
+        print("fieldnav bench vision: --frames, --passes, --baseline-passes and --cases must be >= 1, "
+              "--heldout-seeds >= 0", file=sys.stderr)
         return 2
     if not all(1 <= n <= len(testset.bench_loop_centres(11)) for n in args.robots):
         print(f"fieldnav bench vision: --robots: team sizes must be 1-11, got {args.robots}", file=sys.stderr)
