@@ -32,7 +32,8 @@ class Orthographic:
     def __init__(self, width: int, height: int, mm_per_px: float):
         self.width, self.height = width, height
         self.mm_per_px = float(mm_per_px)
-        self._centre = np.array(image_centre_px(width, height))
+        self._centre_u, self._centre_v = image_centre_px(width, height)
+        self._centre = np.array((self._centre_u, self._centre_v))
         self._flip = np.array([mm_per_px, -mm_per_px])
 
     def to_field(self, uv: np.ndarray) -> np.ndarray:
@@ -44,8 +45,8 @@ class Orthographic:
 
     def point_to_field(self, u: float, v: float) -> tuple[float, float]:
         """One pixel → field mm: to_field's arithmetic on plain floats (no array to build)."""
-        s, (cu, cv) = self.mm_per_px, self._centre.tolist()
-        return (u - cu) * s, (v - cv) * -s
+        s = self.mm_per_px
+        return (u - self._centre_u) * s, (v - self._centre_v) * -s
 
     def mm_per_px_at(self, u: float, v: float) -> float:
         return self.mm_per_px
@@ -107,7 +108,9 @@ def mapping_for(geometry: Geometry, width: int, height: int, mm_per_px: float | 
 def pair_poses(pairs, mapping) -> list[tuple[float, float, float]]:
     """Robots in the field, (x_mm, y_mm, theta_rad) per pair (rear and front patch
     blobs with u, v): centre = midpoint of the mapped patches, heading = rear → front."""
-    ends = mapping.to_field(np.array([(b.u, b.v) for p in pairs for b in (p.rear, p.front)])).reshape(-1, 4)
+    # A flat list: numpy reads it faster than one of pairs.
+    uv = np.array([c for p in pairs for c in (p.rear.u, p.rear.v, p.front.u, p.front.v)])
+    ends = mapping.to_field(uv).reshape(-1, 4)
     return [((rx + fx) / 2.0, (ry + fy) / 2.0, math.atan2(fy - ry, fx - rx)) for rx, ry, fx, fy in ends.tolist()]
 
 

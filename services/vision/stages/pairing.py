@@ -16,7 +16,7 @@ from fieldnav.services.vision.config import MarkerConfig
 from fieldnav.services.vision.stages.blobs import Blob
 
 
-@dataclass
+@dataclass(slots=True)
 class PatchPair:
     """A robot in pixels: rear and front patch centroids, and its id patch if any."""
 
@@ -43,14 +43,16 @@ def pair_patches(rears: list[Blob], fronts: list[Blob], half_window_px: float, m
     robot's."""
     if not rears or not fronts:
         return []
-    rear_uv = np.array([(r.u, r.v) for r in rears])
-    front_uv = np.array([(f.u, f.v) for f in fronts])
+    # Flat lists: numpy reads them faster than lists of pairs.
+    rear_uv = np.array([c for r in rears for c in (r.u, r.v)]).reshape(-1, 2)
+    front_uv = np.array([c for f in fronts for c in (f.u, f.v)]).reshape(-1, 2)
     du = front_uv[None, :, 0] - rear_uv[:, None, 0]
     dv = front_uv[None, :, 1] - rear_uv[:, None, 1]
     ok = (np.abs(du) <= half_window_px) & (np.abs(dv) <= half_window_px)
     key = np.hypot(du, dv)
     if mapping is not None:
-        nominal_px = np.array([marker.patch_spacing_mm / mapping.mm_per_px_at(r.u, r.v) for r in rears])[:, None]
+        spacing_mm, scale_at = marker.patch_spacing_mm, mapping.mm_per_px_at
+        nominal_px = np.array([spacing_mm / scale_at(r.u, r.v) for r in rears])[:, None]
         key = np.abs(key - nominal_px)
         ok &= key <= spacing_tolerance * nominal_px
     ri, fi = np.nonzero(ok)
@@ -93,14 +95,12 @@ def confidences(pairs: list[PatchPair], mapping, marker: MarkerConfig, spacing_t
     """confidence of every pair, all at once (numpy)."""
     if not pairs:
         return []
-    rear = np.array([p.rear.area for p in pairs], dtype=float)
-    front = np.array([p.front.area for p in pairs], dtype=float)
     if mapping is None:
-        return (np.minimum(rear, front) / np.maximum(rear, front)).tolist()
-    scale = np.array([mapping.mm_per_px_at(*p.centre) for p in pairs])
+        return [min(p.rear.area, p.front.area) / max(p.rear.area, p.front.area) for p in pairs]
+    rear, front, spacing, scale = np.array([(p.rear.area, p.front.area, p.spacing_px, mapping.mm_per_px_at(*p.centre))
+                                            for p in pairs], dtype=float).T
     expected = math.pi * (marker.patch_radius_mm / scale) ** 2
     nominal = marker.patch_spacing_mm / scale
-    spacing = np.array([p.spacing_px for p in pairs])
     terms = np.stack((np.minimum(rear, expected) / np.maximum(rear, expected),
                       np.minimum(front, expected) / np.maximum(front, expected),
                       np.maximum(0.0, 1.0 - np.abs(spacing - nominal) / (spacing_tolerance * nominal))))
