@@ -25,7 +25,7 @@ COMPONENT_DTYPE = np.dtype([("window", "i4"), ("colour_class", "i4"), ("area", "
                             ("u1", "i4"), ("v1", "i4"), ("label", "i4"), ("mask", "i4"), ("u", "f8"), ("v", "f8")],
                            align=True)
 assert COMPONENT_DTYPE.itemsize == ffi.sizeof("wc_component_t")
-MASK_FIELD = COMPONENT_DTYPE.names.index("mask")   # left out of a Component
+COMPONENT_FIELDS = [name for name in COMPONENT_DTYPE.names if name != "mask"]   # a Component's, in order
 INITIAL_ROOM = 256       # components there is room for at first; more is made when a frame needs it
 INITIAL_MASK_BYTES = 1 << 16   # room for masks at first; more is made when a frame needs it
 NO_ALLOCATION = -1000000
@@ -137,14 +137,13 @@ class ComponentFinder:
                 self._out = np.empty(found, COMPONENT_DTYPE)
             if self._mask_bytes[0] > self._masks.size:
                 self._masks = np.empty(self._mask_bytes[0], np.uint8)
-        rows = self._out[:found].tolist()
-        components = [row[:MASK_FIELD] + row[MASK_FIELD + 1:] for row in rows]
+        out = self._out[:found]
+        components = out[COMPONENT_FIELDS].tolist()
         masks = {}
-        for i, row in enumerate(rows):
-            at = row[MASK_FIELD]
-            if at >= 0:
-                _, _, _, u0, v0, u1, v1, *_ = row
-                masks[i] = self._masks[at:at + (u1 - u0) * (v1 - v0)].reshape(v1 - v0, u1 - u0)
+        for i in np.flatnonzero(out["mask"] >= 0).tolist():
+            _, _, _, u0, v0, u1, v1, *_ = components[i]
+            at = int(out["mask"][i])
+            masks[i] = self._masks[at:at + (u1 - u0) * (v1 - v0)].reshape(v1 - v0, u1 - u0)
         return components, masks, sides.tolist()
 
 

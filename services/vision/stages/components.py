@@ -96,34 +96,51 @@ class WindowComponents:
         pixels were measured a few frames ago is not measured again (``window_memo``)."""
         if not rects:
             return []
-        measured: list[Measured | None] = [None] * len(rects)
-        keys = [self._memo.key(image, rect) for rect in rects]
-        for k, key in enumerate(keys):
+        results: list[tuple[Found, int] | None] = [None] * len(rects)
+        keys: dict[int, tuple] = {}   # window index → its memo key: the large windows only
+        for k, rect in enumerate(rects):
+            key = self._memo.key(image, rect)
             if key is not None:
-                measured[k] = self._memo.get(key, image)
-        todo = [k for k, m in enumerate(measured) if m is None]
+                remembered = self._memo.get(key, image)
+                if remembered is None:
+                    keys[k] = key
+                else:
+                    results[k] = _found_of(remembered)
+        todo = [k for k, result in enumerate(results) if result is None]
         if todo:
-            for k, m in zip(todo, self._measure_reaching(image, [rects[k] for k in todo])):
-                measured[k] = m
-                if keys[k] is not None:
-                    self._memo.put(keys[k], image, m)
-        # Fresh blobs every frame: later stages move and join them in place.
-        return [(Found({name: [Blob(a, u, v, rect, label, None if contour is None else contour.copy())
-                            for a, u, v, rect, label, contour in specs] for name, specs in blobs}), reached)
-                for blobs, reached in measured]
+            for k, result in zip(todo, self._measure_reaching(image, [rects[k] for k in todo])):
+                results[k] = result
+                if k in keys:
+                    self._memo.put(keys[k], image, _measured_of(result))
+        return results
 
-    def _measure_reaching(self, image: np.ndarray, rects: list[Rect]) -> list[Measured]:
-        """measure_reaching's answer for each window, from one C call, as ``Measured``."""
+    def _measure_reaching(self, image: np.ndarray, rects: list[Rect]) -> list[tuple[Found, int]]:
+        """measure_reaching's answer for each window, from one C call."""
         components, masks, sides = self._finder.find_reaching(image, rects)
-        by_name: list[dict[str, list[tuple]]] = [{} for _ in rects]
+        by_name: list[dict[str, list[Blob]]] = [{} for _ in rects]   # per window, as Found.blobs
         names, min_area, outlined = self.names, self._min_area_by_class, self.outlined_class
         for i, (k, c, area, u0, v0, u1, v1, label, u, v) in enumerate(components):
             if area >= min_area[c]:
-                rect = (u0, v0, u1, v1)
-                contour = mask_outline(masks[i], rect) if c == outlined else None
-                by_name[k].setdefault(names[c], []).append((area, u, v, rect, label, contour))
-        return [(tuple((name, tuple(specs)) for name, specs in blobs.items()), reached)
-                for blobs, reached in zip(by_name, sides)]
+                blob = Blob(area, u, v, (u0, v0, u1, v1), label)
+                if c == outlined:
+                    blob.contour = mask_outline(masks[i], blob.rect)
+                by_name[k].setdefault(names[c], []).append(blob)
+        return [(Found(blobs), reached) for blobs, reached in zip(by_name, sides)]
+
+
+def _measured_of(result: tuple[Found, int]) -> Measured:
+    """A window's answer as the memo keeps it: plain values, the outlines copied (later
+    stages move and join the blobs in place)."""
+    found, reached = result
+    return (tuple((name, tuple((b.area, b.u, b.v, b.rect, b.label, None if b.contour is None else b.contour.copy())
+                               for b in blobs)) for name, blobs in found.blobs.items()), reached)
+
+
+def _found_of(measured: Measured) -> tuple[Found, int]:
+    """Fresh blobs from what the memo kept (later stages move and join them in place)."""
+    blobs, reached = measured
+    return (Found({name: [Blob(a, u, v, rect, label, None if contour is None else contour.copy())
+                          for a, u, v, rect, label, contour in specs] for name, specs in blobs}), reached)
 
 
 # --- the full-frame baseline -----------------------------------------------------------
