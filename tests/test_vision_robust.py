@@ -82,9 +82,11 @@ def test_a_robot_cut_by_the_image_edge_is_flagged_given_no_pose_and_no_scale():
     found = [r for r in poses.robots if not r.missing]
     assert len(found) == 1 and math.hypot(found[0].x_mm, found[0].y_mm) < 0.5
     assert len(pipeline.report.edge_cut_px) == 1 and pipeline.report.edge_cut_px[0][0] > W - 30
-    # Without a scale, only the whole robot measures it.
+    # Without a scale, only the whole robots measure it (three: the fewest that give one).
+    robot(image, -400.0, 250.0, 1.0)
+    robot(image, -400.0, -250.0, -2.0)
     poses, pipeline = seen(image, mm_per_px=0.0)
-    assert pipeline.report.scale_source == "patches" and pipeline.report.scale.samples == 1
+    assert pipeline.report.scale_source == "patches" and pipeline.report.scale.samples == 3
     assert poses.mm_per_px == pytest.approx(S, rel=0.01)
 
 
@@ -203,6 +205,43 @@ def test_the_robust_scale_rejects_outliers_and_reports_its_uncertainty():
     assert e.mm_per_px == pytest.approx(3.0, abs=0.01) and 0 < e.sigma_mm_per_px < 0.005
 
 
+def test_one_pair_gives_no_scale_until_others_agree_and_outvote_a_bitten_one():
+    scale = RobustScale(frames=10)
+    spacing_mm, true = 80.0, 4.4
+    reach_px = 400.0                                    # a 640×480 view's corner
+    scale.add([spacing_mm / true * 1.087], spacing_mm)   # one pair, a highlight made it 8.7 % long
+    assert scale.estimate() is not None and scale.settled(reach_px) is None
+    scale.add([spacing_mm / true * 0.998], spacing_mm)   # a second one disagreeing: which is right?
+    assert scale.settled(reach_px) is None
+    scale.add([spacing_mm / true * s for s in (1.002, 0.999, 1.001)], spacing_mm)
+    e = scale.settled(reach_px)
+    assert e is not None and e.rejected == 1 and e.mm_per_px == pytest.approx(true, rel=0.003)
+    assert e.sigma_mm_per_px * reach_px <= 12.0
+
+
+def test_three_pairs_agreeing_to_a_hundredth_of_a_pixel_do_not_make_the_scale_surer_than_the_pixel_grid():
+    scale = RobustScale(frames=10)
+    scale.add([20.0, 20.0, 20.0], 80.0)
+    e = scale.estimate()
+    assert e.mm_per_px == 4.0 and e.sigma_mm_per_px == pytest.approx(0.05 * 4.0 * 4.0 / 80.0 / math.sqrt(3))
+
+
+def test_a_clip_whose_first_pair_a_highlight_bit_gives_no_millimetres_then_the_right_ones():
+    # Seed 8 of every effect at once: the first frame's only whole pair is 8.7 % long
+    # (a spot on a patch in the dim corner); given as the scale, it put the frame's
+    # robot, goal and obstacles beyond their match radii, and the next frame 2 % off.
+    first = heldout_frame("all at once", 8, MARKER, frame=0)
+    pipeline = VisionPipeline(CONFIG, robot_ids=list(range(1, 12)))
+    poses = pipeline.process(first.image, 0, 0, 0.0)
+    assert not poses.valid and poses.mm_per_px == 0.0 and poses.goal is None and poses.obstacles == []
+    assert pipeline.report.scale_source == "none" and len(pipeline.report.robots_px) == 1
+    row = evaluate_condition("all at once", CONFIG, seeds=1, scale_given=False, first_seed=8)
+    assert row.frames_without_scale >= 1 and row.robots > 0
+    assert (row.robots_missed, row.phantom_robots, row.goals_missed, row.phantom_goals) == (0, 0, 0, 0)
+    assert (row.obstacles_missed, row.phantom_obstacles) == (0, 0)
+    assert row.max_position_mm <= 12.0
+
+
 @pytest.mark.parametrize("condition,scale_given,p95_mm,p95_deg", [
     ("plain", True, 3.0, 2.0),
     ("warm cast, pinkish floor", True, 3.0, 2.0),
@@ -217,7 +256,8 @@ def test_held_out_frames_are_found_within_bounds(condition, scale_given, p95_mm,
     assert row.robots > 0 and row.robots_missed == 0 and row.phantom_robots == 0
     assert row.goals_missed == 0 and row.phantom_goals == 0
     assert row.p95_position_mm <= p95_mm and row.p95_heading_deg <= p95_deg
-    assert row.frames_without_scale == 0
+    # From the patches, the first frames of a clip may have no scale yet (scale.py); a single effect's never.
+    assert row.frames_without_scale <= (row.frames // 4 if condition == "all at once" else 0)
     if scale_given:
         assert row.obstacles_missed == 0 and row.phantom_obstacles == 0
 
@@ -296,9 +336,11 @@ def test_the_inline_vision_path_fills_the_scale_s_source_and_uncertainty():
 
 def test_a_red_speck_is_no_obstacle_in_the_frame_that_first_gives_the_scale():
     # Checked before any scale was known, a speck has no size in mm; the frame's own
-    # pairs then give the scale, and the speck must be checked again (12 mm < 15 mm).
+    # pairs (three: the fewest that give a scale) then give it, and the speck must be
+    # checked again (12 mm < 15 mm).
     image = field()
-    robot(image, -200.0, 0.0, 0.4)
+    for x, y, theta in ((-200.0, 0.0, 0.4), (-450.0, 300.0, 2.0), (-400.0, -300.0, -1.0)):
+        robot(image, x, y, theta)
     disc(image, 250.0, 150.0, 12.0, MARKER.obstacle_bgr)
     disc(image, 250.0, -200.0, 80.0, MARKER.obstacle_bgr)
     poses, pipeline = seen(image, mm_per_px=0.0)

@@ -40,11 +40,12 @@ and outputs, read top to bottom), the last one in ``field_mapping``; this class 
 composes them and keeps what lasts between frames (the tracker, the learned scale,
 last frame's finds):
 
-  candidates → windows → components → pairing → field mapping → tracker
+  candidates → windows → components → pairing → rescue → field mapping → tracker
   (full_frame: components over the whole frame → pairing → ...)
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -66,6 +67,7 @@ from fieldnav.services.vision.stages.components import (WindowComponents, colour
 from fieldnav.services.vision.id_patterns import PATTERN_CLASSES
 from fieldnav.services.vision.stages.identity import pattern_name, read_patterns
 from fieldnav.services.vision.stages.pairing import PatchPair, confidences, name_pairs, pair_patches
+from fieldnav.services.vision.stages.rescue import rescue_washed_out_patches
 from fieldnav.services.vision.stages.windows import measure_windows
 from fieldnav.services.vision.tracker import Detection, RobotTracker
 from fieldnav.services.vision.ball import ball_in_field
@@ -135,7 +137,8 @@ class VisionPipeline:
         geometry = self.config.geometry
         calibrated = geometry.homography is not None
         given = mm_per_px if mm_per_px > 0 else None
-        mapping = mapping_for(geometry, width, height, given or self._scale.value())
+        reach_px = math.hypot(width - 1, height - 1) / 2.0   # the view's corner from its centre
+        mapping = mapping_for(geometry, width, height, given or self._learned_scale(reach_px))
         if self.strategy == "full_frame":
             found = full_frame_blobs(image, self.config.colour_classes(), self._min_area, self.classifier.floor_bgr)
             pairs = None
@@ -154,15 +157,18 @@ class VisionPipeline:
 
         if not calibrated and given is None:
             self._scale.add([p.spacing_px for p in pairs], marker.patch_spacing_mm)
-            unchecked, mapping = mapping is None, mapping_for(geometry, width, height, self._scale.value())
+            unchecked, mapping = mapping is None, mapping_for(geometry, width, height, self._learned_scale(reach_px))
             if unchecked and mapping is not None:   # the first scale: now sizes in mm can be checked
                 found = checked(found, mapping, marker, width, height)
         valid = mapping is not None
+        if valid:   # patches whose partner a highlight washed out; after the scale, which they do not feed
+            pairs = pairs + rescue_washed_out_patches(image, found, pairs + cut, self.classifier, mapping, marker,
+                                                      self.config.search.spacing_tolerance)
         source = "calibration" if calibrated else "given" if given is not None else "patches" if valid else "none"
         self.report = PixelReport(robots_px=[p.centre for p in pairs], edge_cut_px=[p.centre for p in cut],
                                   goal_px=[(b.u, b.v) for b in found.of("goal")],
                                   obstacles_px=[(b.u, b.v) for b in found.of("obstacle")],
-                                  scale_source=source, scale=self._scale.estimate() if source == "patches" else None)
+                                  scale_source=source, scale=self._scale.settled(reach_px) if source == "patches" else None)
         if not valid:
             pairs, found = [], Found()
 
@@ -182,6 +188,11 @@ class VisionPipeline:
                           obstacles=obstacles_in_field(found.of("obstacle"), mapping),
                           mm_per_px=mapping.mm_per_px, valid=True, scale_source=source,
                           mm_per_px_sigma=self.report.scale.sigma_mm_per_px if self.report.scale else 0.0)
+
+    def _learned_scale(self, reach_px: float) -> float | None:
+        """mm per px from the patches, once the estimates agree (``scale.py``), else None."""
+        e = self._scale.settled(reach_px)
+        return None if e is None else e.mm_per_px
 
     def _set_classifier(self) -> None:
         """The classifier for the configuration's classes and the floor as now known."""

@@ -51,14 +51,14 @@ BRIDGE_MAX_FRACTION = 0.5    # of the two pieces' area: more is not a spot on th
 HIGHLIGHT_CORE_ABOVE = 40    # grey levels above the class and the floor around it
 
 
-def _highlights(window: np.ndarray, sat_floor: int, floor_bgr) -> np.ndarray:
+def highlight_pixels(window: np.ndarray, sat_floor: int, floor_bgr) -> np.ndarray:
     """Bright, washed-out pixels, brighter than the floor (a bright floor is no highlight)."""
     level = HIGHLIGHT_MIN_LEVEL if floor_bgr is None else max(HIGHLIGHT_MIN_LEVEL, max(floor_bgr) + HIGHLIGHT_ABOVE_FLOOR)
     hsv = cv2.cvtColor(np.ascontiguousarray(window), cv2.COLOR_BGR2HSV)
     return (hsv[:, :, 2] >= min(level, HIGHLIGHT_MAX_LEVEL)) & (hsv[:, :, 1] < sat_floor)
 
 
-def _washed_out(window: np.ndarray, hsv: np.ndarray, bits: np.ndarray, level: float, sat_floor: int,
+def washed_out_pixels(window: np.ndarray, hsv: np.ndarray, bits: np.ndarray, level: float, sat_floor: int,
                 floor_bgr) -> np.ndarray:
     """Pixels light was added to: of no class, less saturated than the class's floor and
     brighter than `level` (the surface's own), and not the floor's colour (unless
@@ -87,14 +87,14 @@ def recentre(image: np.ndarray, b: Blob, classifier: ColourClassifier, name: str
         u0, v0 = max(0, int(math.floor(u - reach))), max(0, int(math.floor(v - reach)))
         u1, v1 = min(width, int(math.ceil(u + reach)) + 1), min(height, int(math.ceil(v + reach)) + 1)
         window = np.ascontiguousarray(image[v0:v1, u0:u1])
-        highlight = _highlights(window, sat_floor, classifier.floor_bgr)
+        highlight = highlight_pixels(window, sat_floor, classifier.floor_bgr)
         bits = classifier.classify(window)
         ours = (bits & bit) > 0
         member = ours | highlight
         if ours.any():   # white light added to a surface keeps its hue: washed out, of the class's hue
             hsv = cv2.cvtColor(window, cv2.COLOR_BGR2HSV)
             level = float(np.median(hsv[:, :, 2][ours]))
-            member |= (_washed_out(window, hsv, bits, level, sat_floor, classifier.floor_bgr)
+            member |= (washed_out_pixels(window, hsv, bits, level, sat_floor, classifier.floor_bgr)
                        & hue_accepts(threshold, hsv[:, :, 0]))
         vv, uu = np.mgrid[v0:v1, u0:u1]
         member &= (uu - u) ** 2 + (vv - v) ** 2 <= reach * reach
@@ -137,7 +137,7 @@ def _bridging_highlight(image: np.ndarray, a: Blob, b: Blob, classifier: ColourC
     if floor.any():
         level = max(level, float(np.median(value[floor])))
     sat_floor = classifier.thresholds[classifier.names.index(name)].sat_min
-    lit = _washed_out(window, hsv, bits, level, sat_floor, classifier.floor_bgr)
+    lit = washed_out_pixels(window, hsv, bits, level, sat_floor, classifier.floor_bgr)
     _, labels = cv2.connectedComponents((ours | lit).astype(np.uint8), connectivity=8)
 
     def label_of(blob: Blob) -> set[int]:

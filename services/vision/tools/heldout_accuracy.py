@@ -12,6 +12,13 @@ and is not is missed; a detection matching no true robot, or one whose patch the
 image edge cuts (such a robot must be flagged and given no pose), is a phantom. The
 goal is missed when none is reported, a phantom when the one reported is more than
 MATCH_ROBOT_MM from the truth; obstacles match as in ``accuracy.py``.
+
+A frame without a scale (from the patches, before they agree on one: ``scale.py``)
+gives no millimetres and says so (``FieldPoses.valid`` false). It is scored as that,
+not as its robots, goal and obstacles missed: the row counts such frames and the
+robots that must be seen in them (``frames_without_scale``, ``robots_without_scale``);
+every other figure is over the frames with a scale, where a robot not found is
+missed as before.
 """
 from __future__ import annotations
 
@@ -35,40 +42,57 @@ class HeldoutRow(RobotScores):
     obstacles_missed: int
     phantom_obstacles: int
     frames_without_scale: int
+    robots_without_scale: int   # robots that must be seen, in the frames without a scale
 
 
 class _Tally:
     def __init__(self):
         self.pos, self.head, self.goal = [], [], []
         self.frames = self.robots = self.missed = self.phantoms = 0
-        self.goals_missed = self.phantom_goals = self.obs_missed = self.phantom_obs = self.no_scale = 0
+        self.goals_missed = self.phantom_goals = self.obs_missed = self.phantom_obs = 0
+        self.no_scale = self.robots_no_scale = 0
 
-    def score(self, frame: HeldoutFrame, seen) -> None:
+    def score(self, frame: HeldoutFrame, seen) -> list[str]:
+        """Scores one frame; gives what it got wrong (missed and phantom things), if anything."""
         self.frames += 1
-        self.no_scale += 0 if seen.valid else 1
+        if not seen.valid:
+            self.no_scale += 1
+            self.robots_no_scale += sum(1 for t in frame.robots if t.expect == VISIBLE)
+            return []
+        faults = []
         found = [r for r in seen.robots if not r.missing]
         matches = _greedy_match([(math.hypot(f.x_mm - t.x_mm, f.y_mm - t.y_mm), ti, fi)
                                  for ti, t in enumerate(frame.robots) for fi, f in enumerate(found)
                                  if math.hypot(f.x_mm - t.x_mm, f.y_mm - t.y_mm) <= MATCH_ROBOT_MM])
         matched_truths = {ti for _, ti, _ in matches}
         self.robots += sum(1 for t in frame.robots if t.expect == VISIBLE)
-        self.missed += sum(1 for ti, t in enumerate(frame.robots) if t.expect == VISIBLE and ti not in matched_truths)
-        self.phantoms += len(found) - len(matches)
+        for ti, t in enumerate(frame.robots):
+            if t.expect == VISIBLE and ti not in matched_truths:
+                self.missed += 1
+                faults.append(f"robot missed at ({t.x_mm:.0f}, {t.y_mm:.0f}) mm")
+        matched_found = {fi for _, _, fi in matches}
+        for fi, f in enumerate(found):
+            if fi not in matched_found:
+                self.phantoms += 1
+                faults.append(f"phantom robot at ({f.x_mm:.0f}, {f.y_mm:.0f}) mm")
         for dist, ti, fi in matches:
             truth = frame.robots[ti]
             if truth.expect == CUT:
                 self.phantoms += 1
+                faults.append(f"robot cut by the edge given a pose at ({truth.x_mm:.0f}, {truth.y_mm:.0f}) mm")
             elif truth.expect == VISIBLE:
                 self.pos.append(dist)
                 self.head.append(angle_error_deg(found[fi].theta_rad, truth.theta_rad))
         gx, gy, _ = frame.goal
         if seen.goal is None:
             self.goals_missed += 1
+            faults.append("goal missed")
         else:
             d = math.hypot(seen.goal.x_mm - gx, seen.goal.y_mm - gy)
             if d > MATCH_ROBOT_MM:
                 self.phantom_goals += 1
                 self.goals_missed += 1
+                faults.append(f"goal {d:.0f} mm off")
             else:
                 self.goal.append(d)
         costs = []
@@ -79,6 +103,10 @@ class _Tally:
         matched = _greedy_match(costs)
         self.obs_missed += len(frame.obstacles) - len(matched)
         self.phantom_obs += len(seen.obstacles) - len(matched)
+        if len(matched) < max(len(frame.obstacles), len(seen.obstacles)):
+            faults.append(f"obstacles {len(frame.obstacles) - len(matched)} missed, "
+                          f"{len(seen.obstacles) - len(matched)} phantom")
+        return faults
 
     def row(self, condition: str, scale_given: bool) -> HeldoutRow:
         return HeldoutRow(condition=condition, scale_given=scale_given, frames=self.frames, robots=self.robots,
@@ -87,7 +115,7 @@ class _Tally:
                           p95_heading_deg=_p95(self.head), max_heading_deg=max(self.head, default=0.0),
                           goals_missed=self.goals_missed, phantom_goals=self.phantom_goals, p95_goal_mm=_p95(self.goal),
                           obstacles_missed=self.obs_missed, phantom_obstacles=self.phantom_obs,
-                          frames_without_scale=self.no_scale)
+                          frames_without_scale=self.no_scale, robots_without_scale=self.robots_no_scale)
 
 
 def _robot_ids(frame: HeldoutFrame) -> list[int]:
@@ -112,6 +140,19 @@ def evaluate_condition(condition: str, config: VisionConfig, seeds: int, scale_g
     return tally.row(condition, scale_given)
 
 
+def evaluate_frames_given(condition: str, config: VisionConfig, seeds: int, frames: int,
+                          first_seed: int = 0) -> tuple[HeldoutRow, list[tuple[int, int, str]]]:
+    """Frames 0 … frames-1 of each seed, each by a fresh pipeline with the scale given
+    (``heldout_sweep``): the row, and (seed, frame, what) for everything got wrong."""
+    tally, faults = _Tally(), []
+    for seed in range(first_seed, first_seed + seeds):
+        for k in range(frames):
+            frame = heldout_frame(condition, seed, config.marker, frame=k)
+            seen = VisionPipeline(config, robot_ids=_robot_ids(frame)).process(frame.image, 0, 0, frame.mm_per_px)
+            faults += [(seed, k, what) for what in tally.score(frame, seen)]
+    return tally.row(condition, True), faults
+
+
 def evaluate_heldout(config: VisionConfig, seeds: int, conditions=None, first_seed: int = 0) -> list[HeldoutRow]:
     rows = []
     for condition in conditions or CONDITIONS:
@@ -122,14 +163,14 @@ def evaluate_heldout(config: VisionConfig, seeds: int, conditions=None, first_se
 
 def format_heldout_table(rows: list[HeldoutRow]) -> str:
     head = ("| held-out condition | scale | frames | robots (missed / phantom) | p95 position mm (max) "
-            "| p95 heading ° (max) | goal missed / phantom, p95 mm | obstacles missed / phantom |")
+            "| p95 heading ° (max) | goal missed / phantom, p95 mm | obstacles missed / phantom "
+            "| frames without scale (robots in them) |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
         scale = "given" if r.scale_given else "from patches"
-        if r.frames_without_scale:
-            scale += f" ({r.frames_without_scale} frames without)"
         lines.append(f"| {r.condition} | {scale} | {r.frames} | {r.robots} ({r.robots_missed} / {r.phantom_robots}) "
                      f"| {r.p95_position_mm:.2f} ({r.max_position_mm:.2f}) | {r.p95_heading_deg:.2f} "
                      f"({r.max_heading_deg:.2f}) | {r.goals_missed} / {r.phantom_goals}, {r.p95_goal_mm:.2f} "
-                     f"| {r.obstacles_missed} / {r.phantom_obstacles} |")
+                     f"| {r.obstacles_missed} / {r.phantom_obstacles} "
+                     f"| {r.frames_without_scale} ({r.robots_without_scale}) |")
     return "\n".join(lines)

@@ -1,0 +1,120 @@
+"""Stage 5, rescue: a robot one of whose patches a specular spot washed out (issue
+#15: over 1000 frames of every held-out effect at once, seven robots missed).
+
+A spot on a small patch (4-4.5 mm/px: a radius of 6 px) can push nearly all of it
+below the saturation its class needs, or leave only a broken ring of it, each piece
+smaller than a patch: no blob is left, and pairing (stage 4) leaves the other patch
+alone. For each rear or front patch that no pair holds,
+``rescue_washed_out_patches`` looks at the patch spacing around it for what is left
+of its partner: pixels of the partner's class, highlights (``highlights``: bright and
+washed out) and washed-out pixels of that class's hue, each at most the patch radius
+(× RING_REACH) off the circle of the nominal spacing round the lonely patch. Their
+8-connected components are candidates; one is taken for the partner when it looks
+like a patch:
+
+- its area is MIN_AREA_FRACTION to MAX_AREA_FRACTION of the painted patch's,
+- it fills at least MIN_FILL of its bounding ellipse (a white line does not),
+- at least MIN_HUE_PIXELS of it carry the class's hue (a spot on the dark body or
+  the floor is white, not green or blue),
+- its centre, re-measured as ``highlights.recentre`` does for a bitten patch, lies
+  within the pairing's spacing tolerance of the nominal spacing,
+- no blob of its class lies within a patch radius of it (that one was pairing's to
+  take),
+- and it is not cut by the image edge (``edge_cut``).
+
+The nearest to the nominal spacing wins. Nothing happens, at the cost of one set of
+ids, when every patch is paired: the usual frame. Rescued pairs give poses but
+are kept out of the learned scale (the caller adds them after it) and get no id
+patch's name.
+"""
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from fieldnav.services.vision.colour_classes import ColourClassifier, hue_accepts
+from fieldnav.services.vision.config import MarkerConfig
+from fieldnav.services.vision.stages.blobs import Blob, Found
+from fieldnav.services.vision.stages.edge_cut import patch_cut
+from fieldnav.services.vision.stages.highlights import highlight_pixels, recentre, washed_out_pixels
+from fieldnav.services.vision.stages.pairing import PatchPair
+
+RING_REACH = 1.3            # × patch radius: how far off the spacing circle a rear patch's pixels may lie
+MIN_AREA_FRACTION = 0.35    # of the painted patch's area (px): a washed-out patch may shrink this far
+MAX_AREA_FRACTION = 1.8     # blur and the spot's halo spread it up to this
+MIN_FILL = 0.5              # area / (π/4 · bounding box w · h)
+MIN_HUE_PIXELS = 3          # pixels of the rear class or, washed out, of its hue
+REAR, FRONT = "rear_patch", "front_patch"
+
+
+def _candidate(image: np.ndarray, other: Blob, same: list[Blob], classifier: ColourClassifier, name: str,
+               spacing_px: float, radius_px: float, tolerance: float) -> Blob | None:
+    """The washed-out patch of class name at the spacing round the other patch, if one
+    fits (see the module's text); same: that class's blobs."""
+    height, width = image.shape[:2]
+    reach = spacing_px + RING_REACH * radius_px
+    u0, v0 = max(0, int(math.floor(other.u - reach))), max(0, int(math.floor(other.v - reach)))
+    u1, v1 = min(width, int(math.ceil(other.u + reach)) + 1), min(height, int(math.ceil(other.v + reach)) + 1)
+    if u0 >= u1 or v0 >= v1:
+        return None
+    window = np.ascontiguousarray(image[v0:v1, u0:u1])
+    threshold = classifier.thresholds[classifier.names.index(name)]
+    bits = classifier.classify(window)
+    ours = (bits & classifier.bit[name]) > 0
+    hsv = cv2.cvtColor(window, cv2.COLOR_BGR2HSV)
+    of_hue = hue_accepts(threshold, hsv[:, :, 0])
+    # Washed out: brighter than the class's own pixels here, or than its value floor when none are left.
+    level = float(np.median(hsv[:, :, 2][ours])) if ours.any() else float(threshold.val_min)
+    washed = washed_out_pixels(window, hsv, bits, level, threshold.sat_min, classifier.floor_bgr) & of_hue
+    member = ours | washed | highlight_pixels(window, threshold.sat_min, classifier.floor_bgr)
+    vv, uu = np.mgrid[v0:v1, u0:u1]
+    off_circle = np.abs(np.hypot(uu - other.u, vv - other.v) - spacing_px)
+    member &= off_circle <= RING_REACH * radius_px
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(member.astype(np.uint8), connectivity=8)
+    expected = math.pi * radius_px * radius_px
+    hued = ours | washed
+    best, best_off = None, math.inf
+    for k in range(1, n):
+        x, y, w, h, area = (int(s) for s in stats[k])
+        if not MIN_AREA_FRACTION * expected <= area <= MAX_AREA_FRACTION * expected:
+            continue
+        if area / (math.pi / 4.0 * w * h) < MIN_FILL:
+            continue
+        one = labels == k
+        if int((one & hued).sum()) < MIN_HUE_PIXELS:
+            continue
+        blob = Blob(area, float(uu[one].mean()), float(vv[one].mean()), (u0 + x, v0 + y, u0 + x + w, v0 + y + h))
+        recentre(image, blob, classifier, name, radius_px)
+        off = abs(math.hypot(blob.u - other.u, blob.v - other.v) - spacing_px)
+        if off > tolerance * spacing_px or off >= best_off:
+            continue
+        if any(math.hypot(b.u - blob.u, b.v - blob.v) < radius_px for b in same):
+            continue
+        if patch_cut(blob, width, height, radius_px):
+            continue
+        best, best_off = blob, off
+    return best
+
+
+def rescue_washed_out_patches(image: np.ndarray, found: Found, pairs: list[PatchPair], classifier: ColourClassifier,
+                              mapping, marker: MarkerConfig, spacing_tolerance: float) -> list[PatchPair]:
+    """New pairs for the patches that no pair holds, whose partner a highlight washed
+    out (see the module's text). pairs: every pair of the frame, whole or cut."""
+    rears, fronts = found.of(REAR), found.of(FRONT)
+    paired = {id(b) for p in pairs for b in (p.rear, p.front)}
+    lonely = [(b, FRONT) for b in rears if id(b) not in paired] + [(b, REAR) for b in fronts if id(b) not in paired]
+    if not lonely:
+        return []
+    height, width = image.shape[:2]
+    rescued = []
+    for patch, wanted in lonely:
+        if patch_cut(patch, width, height, None):
+            continue
+        scale = mapping.mm_per_px_at(patch.u, patch.v)
+        partner = _candidate(image, patch, rears if wanted == REAR else fronts, classifier, wanted,
+                             marker.patch_spacing_mm / scale, marker.patch_radius_mm / scale, spacing_tolerance)
+        if partner is not None:
+            rescued.append(PatchPair(partner, patch) if wanted == REAR else PatchPair(patch, partner))
+    return rescued
