@@ -105,6 +105,38 @@ def test_a_highlight_on_a_patch_moves_neither_centre_nor_heading(du, dv, radius)
     assert math.hypot(r.x_mm, r.y_mm) < 0.5
 
 
+@pytest.mark.parametrize("seed,frame,x_mm,y_mm", [
+    (75, 0, 640.0, 438.0),      # the rear patch washed out (4.4 mm/px)
+    (241, 1, 1140.0, 399.0),    # the front patch left as a broken ring round the spot, in the dim corner
+])
+def test_a_robot_whose_patch_a_spot_washed_out_is_found(seed, frame, x_mm, y_mm):
+    # Two of the seven robots that 1000 frames of every effect at once missed
+    # (python -m fieldnav.services.vision.tools.heldout_sweep --list).
+    drawn = heldout_frame("all at once", seed, MARKER, frame=frame)
+    (truth,) = [t for t in drawn.robots if math.hypot(t.x_mm - x_mm, t.y_mm - y_mm) < 2.0]
+    poses = VisionPipeline(CONFIG, robot_ids=list(range(1, 12))).process(drawn.image, 0, 0, drawn.mm_per_px)
+    near = [r for r in poses.robots if not r.missing and math.hypot(r.x_mm - truth.x_mm, r.y_mm - truth.y_mm) < 60.0]
+    assert len(near) == 1
+    assert math.hypot(near[0].x_mm - truth.x_mm, near[0].y_mm - truth.y_mm) < 3.0
+    assert math.degrees(abs(math.remainder(near[0].theta_rad - truth.theta_rad, math.tau))) < 3.0
+
+
+def test_a_white_spot_on_the_body_is_no_washed_out_patch():
+    # A rear patch alone on a body (its front patch painted over) and a spot where the
+    # front patch would be: white on dark grey has no blue in it, so no robot.
+    canvas = FieldCanvas(W, H, 4.4, FLOOR)
+    x, y, theta, d = 100.0, -50.0, 0.7, MARKER.patch_offset_mm
+    canvas.disc(x, y, MARKER.body_radius_mm, MARKER.body_bgr)
+    canvas.disc(x - d * math.cos(theta), y - d * math.sin(theta), MARKER.patch_radius_mm, MARKER.rear_patch_bgr)
+    canvas.disc(x + d * math.cos(theta), y + d * math.sin(theta), 5.0, (255, 255, 255))
+    image = canvas.image()
+    cu, cv = (W - 1) / 2 + (x + d * math.cos(theta)) / 4.4, (H - 1) / 2 - (y + d * math.sin(theta)) / 4.4
+    vv, uu = np.mgrid[0:H, 0:W].astype(np.float32)
+    image += (300.0 * np.exp(-((uu - cu) ** 2 + (vv - cv) ** 2) / (2 * 3.0 ** 2)))[:, :, None]
+    poses = VisionPipeline(CONFIG, robot_ids=[1]).process(np.clip(image + 0.5, 0, 255).astype(np.uint8), 0, 0, 4.4)
+    assert all(r.missing for r in poses.robots)
+
+
 def test_a_highlight_across_a_thin_obstacle_leaves_it_one_obstacle():
     canvas = field()
     canvas.polygon(np.array([[-60.0, -15.0], [60.0, -15.0], [60.0, 15.0], [-60.0, 15.0]]) + (200.0, 100.0),
