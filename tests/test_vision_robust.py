@@ -121,6 +121,18 @@ def test_a_robot_whose_patch_a_spot_washed_out_is_found(seed, frame, x_mm, y_mm)
     assert math.degrees(abs(math.remainder(near[0].theta_rad - truth.theta_rad, math.tau))) < 3.0
 
 
+@pytest.mark.parametrize("seed,frame,x_mm,y_mm", [(26, 1, 671.0, 95.0), (95, 2, 1423.0, -80.0)])
+def test_a_robot_whose_front_patch_is_out_of_view_is_not_rescued_from_the_floor(seed, frame, x_mm, y_mm):
+    # Its rear patch whole, its front one past the image edge, a few blurred blue
+    # pixels at the border, and a purplish floor whose noisy hue comes near the blue
+    # class's: the floor is no washed-out patch (three phantoms of the first rescue).
+    drawn = heldout_frame("all at once", seed, MARKER, frame=frame)
+    (truth,) = [t for t in drawn.robots if math.hypot(t.x_mm - x_mm, t.y_mm - y_mm) < 2.0]
+    poses = VisionPipeline(CONFIG, robot_ids=list(range(1, 12))).process(drawn.image, 0, 0, drawn.mm_per_px)
+    assert not [r for r in poses.robots
+                if not r.missing and math.hypot(r.x_mm - truth.x_mm, r.y_mm - truth.y_mm) < 150.0]
+
+
 def test_a_white_spot_on_the_body_is_no_washed_out_patch():
     # A rear patch alone on a body (its front patch painted over) and a spot where the
     # front patch would be: white on dark grey has no blue in it, so no robot.

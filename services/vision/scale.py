@@ -14,13 +14,14 @@ pixel neither reject one that is off by a twentieth nor make the scale look sure
 than it is.
 
 With no estimate there is no scale: no millimetres, not a guess. Nor is there one
-until the estimates agree (``settled``): at least MIN_AGREEING of them kept (with
-two, a pair a highlight bit 9 % long cannot be told from the good one; with three
-it is outvoted), and the standard error small enough that it moves a point
-reach_px from the image centre — the view's corner — by at most
-SETTLED_SIGMA_MM. Until then the frame gives no millimetres (issue #15: the first
-frame of a clip, its only pair bitten, put every robot, the goal and the obstacles
-beyond their match radii).
+until the estimates agree (``settled``): at least MIN_AGREEING of them kept (one pair
+cannot be checked), with a standard error small enough that it moves a point
+reach_px from the image centre — the view's corner — by at most SETTLED_SIGMA_MM. A
+pair a highlight bit 8.7 % long is so never the scale alone, nor with one good pair
+beside it (they disagree: at 4.4 mm/px their standard error moves the corner by
+70 mm); a third outvotes it. Until then the frame gives no millimetres (issue #15: the first frame of a clip,
+its only pair bitten, put every robot, the goal and the obstacles beyond their
+match radii).
 """
 from __future__ import annotations
 
@@ -34,7 +35,7 @@ MAD_REJECT = 3.0            # scaled MADs from the median beyond which an estima
 MAD_TO_SIGMA = 1.4826       # σ of normal data per MAD
 ESTIMATES_PER_FRAME = 11    # the window holds `frames` frames of a full team
 SPACING_SIGMA_MIN_PX = 0.05  # px: a pair's spacing is never known better than this
-MIN_AGREEING = 3            # estimates kept before a scale is given
+MIN_AGREEING = 2            # estimates kept before a scale is given
 SETTLED_SIGMA_MM = 12.0     # mm: the scale's standard error at the view's corner, at most, before it is given
 
 

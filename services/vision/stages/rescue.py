@@ -6,14 +6,17 @@ below the saturation its class needs, or leave only a broken ring of it, each pi
 smaller than a patch: no blob is left, and pairing (stage 4) leaves the other patch
 alone. For each rear or front patch that no pair holds,
 ``rescue_washed_out_patches`` looks at the patch spacing around it for what is left
-of its partner: pixels of the partner's class, highlights (``highlights``: bright and
-washed out) and washed-out pixels of that class's hue, each at most the patch radius
-(× RING_REACH) off the circle of the nominal spacing round the lonely patch. Their
+of its partner, in a window reaching the spacing and WINDOW_REACH patch radii round
+the lonely patch: pixels of the partner's class, highlights (``highlights``: bright
+and washed out) and washed-out pixels of that class's hue (brighter than its own
+pixels there and than the floor; with none of its own in the window, there is
+nothing to rescue). Their
 8-connected components are candidates; one is taken for the partner when it looks
 like a patch:
 
 - its area is MIN_AREA_FRACTION to MAX_AREA_FRACTION of the painted patch's,
 - it fills at least MIN_FILL of its bounding ellipse (a white line does not),
+- it does not reach the window's edge (a bluish floor, a line running on),
 - at least MIN_HUE_PIXELS of it carry the class's hue (a spot on the dark body or
   the floor is white, not green or blue),
 - its centre, re-measured as ``highlights.recentre`` does for a bitten patch, lies
@@ -41,7 +44,7 @@ from fieldnav.services.vision.stages.edge_cut import patch_cut
 from fieldnav.services.vision.stages.highlights import highlight_pixels, recentre, washed_out_pixels
 from fieldnav.services.vision.stages.pairing import PatchPair
 
-RING_REACH = 1.3            # × patch radius: how far off the spacing circle a rear patch's pixels may lie
+WINDOW_REACH = 2.5          # × patch radius beyond the spacing: the window searched round a lonely patch
 MIN_AREA_FRACTION = 0.35    # of the painted patch's area (px): a washed-out patch may shrink this far
 MAX_AREA_FRACTION = 1.8     # blur and the spot's halo spread it up to this
 MIN_FILL = 0.5              # area / (π/4 · bounding box w · h)
@@ -54,7 +57,7 @@ def _candidate(image: np.ndarray, other: Blob, same: list[Blob], classifier: Col
     """The washed-out patch of class name at the spacing round the other patch, if one
     fits (see the module's text); same: that class's blobs."""
     height, width = image.shape[:2]
-    reach = spacing_px + RING_REACH * radius_px
+    reach = spacing_px + WINDOW_REACH * radius_px
     u0, v0 = max(0, int(math.floor(other.u - reach))), max(0, int(math.floor(other.v - reach)))
     u1, v1 = min(width, int(math.ceil(other.u + reach)) + 1), min(height, int(math.ceil(other.v + reach)) + 1)
     if u0 >= u1 or v0 >= v1:
@@ -63,18 +66,20 @@ def _candidate(image: np.ndarray, other: Blob, same: list[Blob], classifier: Col
     threshold = classifier.thresholds[classifier.names.index(name)]
     bits = classifier.classify(window)
     ours = (bits & classifier.bit[name]) > 0
+    if not ours.any():   # nothing of the class's colour left: a white spot is no patch of it
+        return None
     hsv = cv2.cvtColor(window, cv2.COLOR_BGR2HSV)
-    of_hue = hue_accepts(threshold, hsv[:, :, 0])
-    # Washed out: brighter than the class's own pixels here, or than its value floor when none are left.
-    level = float(np.median(hsv[:, :, 2][ours])) if ours.any() else float(threshold.val_min)
-    washed = washed_out_pixels(window, hsv, bits, level, threshold.sat_min, classifier.floor_bgr) & of_hue
-    member = ours | washed | highlight_pixels(window, threshold.sat_min, classifier.floor_bgr)
-    vv, uu = np.mgrid[v0:v1, u0:u1]
-    off_circle = np.abs(np.hypot(uu - other.u, vv - other.v) - spacing_px)
-    member &= off_circle <= RING_REACH * radius_px
+    # Washed out: of the class's hue, brighter than its own pixels here and than the floor
+    # (light added to them; a floor whose hue comes near the class's is no brighter than itself).
+    level = float(np.median(hsv[:, :, 2][ours]))
+    if classifier.floor_bgr is not None:
+        level = max(level, float(max(classifier.floor_bgr)))
+    washed = (washed_out_pixels(window, hsv, bits, level, threshold.sat_min, classifier.floor_bgr)
+              & hue_accepts(threshold, hsv[:, :, 0]))
+    hued = ours | washed
+    member = hued | highlight_pixels(window, threshold.sat_min, classifier.floor_bgr)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(member.astype(np.uint8), connectivity=8)
     expected = math.pi * radius_px * radius_px
-    hued = ours | washed
     best, best_off = None, math.inf
     for k in range(1, n):
         x, y, w, h, area = (int(s) for s in stats[k])
@@ -82,10 +87,15 @@ def _candidate(image: np.ndarray, other: Blob, same: list[Blob], classifier: Col
             continue
         if area / (math.pi / 4.0 * w * h) < MIN_FILL:
             continue
-        one = labels == k
-        if int((one & hued).sum()) < MIN_HUE_PIXELS:
+        # Reaching the window's edge (not the image's), it is part of something larger.
+        if (x == 0 and u0 > 0) or (y == 0 and v0 > 0) or (x + w == u1 - u0 and u1 < width) or \
+                (y + h == v1 - v0 and v1 < height):
             continue
-        blob = Blob(area, float(uu[one].mean()), float(vv[one].mean()), (u0 + x, v0 + y, u0 + x + w, v0 + y + h))
+        one = labels[y:y + h, x:x + w] == k
+        if int((one & hued[y:y + h, x:x + w]).sum()) < MIN_HUE_PIXELS:
+            continue
+        vv, uu = np.nonzero(one)
+        blob = Blob(area, float(uu.mean()) + u0 + x, float(vv.mean()) + v0 + y, (u0 + x, v0 + y, u0 + x + w, v0 + y + h))
         recentre(image, blob, classifier, name, radius_px)
         off = abs(math.hypot(blob.u - other.u, blob.v - other.v) - spacing_px)
         if off > tolerance * spacing_px or off >= best_off:
