@@ -168,7 +168,8 @@ class VisionPipeline:
         self.report = PixelReport(robots_px=[p.centre for p in pairs], edge_cut_px=[p.centre for p in cut],
                                   goal_px=[(b.u, b.v) for b in found.of("goal")],
                                   obstacles_px=[(b.u, b.v) for b in found.of("obstacle")],
-                                  scale_source=source, scale=self._scale.settled(reach_px) if source == "patches" else None)
+                                  scale_source=source,
+                                  scale=self._scale.settled(reach_px) if source == "patches" else None)
         if not valid:
             pairs, found = [], Found()
 

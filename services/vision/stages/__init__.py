@@ -10,6 +10,8 @@ plugin stack, each stage takes and gives plain data):
   window (or over the whole frame, the baseline strategy) as ``Blob`` s;
 - ``pairing``: rear and front patch blobs → ``PatchPair`` s (robots in pixels),
   named by id patches, with a confidence;
+- ``rescue``: a patch no pair holds and what a specular spot left of its partner →
+  ``PatchPair`` s;
 - then ``field_mapping`` (beside this package): pixels → field millimetres.
 
 ``blobs`` holds what they hand each other.

@@ -48,7 +48,7 @@ WINDOW_REACH = 2.5          # × patch radius beyond the spacing: the window sea
 MIN_AREA_FRACTION = 0.35    # of the painted patch's area (px): a washed-out patch may shrink this far
 MAX_AREA_FRACTION = 1.8     # blur and the spot's halo spread it up to this
 MIN_FILL = 0.5              # area / (π/4 · bounding box w · h)
-MIN_HUE_PIXELS = 3          # pixels of the rear class or, washed out, of its hue
+MIN_HUE_PIXELS = 3          # pixels of the class or, washed out, of its hue
 REAR, FRONT = "rear_patch", "front_patch"
 
 
@@ -95,7 +95,8 @@ def _candidate(image: np.ndarray, other: Blob, same: list[Blob], classifier: Col
         if int((one & hued[y:y + h, x:x + w]).sum()) < MIN_HUE_PIXELS:
             continue
         vv, uu = np.nonzero(one)
-        blob = Blob(area, float(uu.mean()) + u0 + x, float(vv.mean()) + v0 + y, (u0 + x, v0 + y, u0 + x + w, v0 + y + h))
+        blob = Blob(area, float(uu.mean()) + u0 + x, float(vv.mean()) + v0 + y,
+                    (u0 + x, v0 + y, u0 + x + w, v0 + y + h))
         recentre(image, blob, classifier, name, radius_px)
         off = abs(math.hypot(blob.u - other.u, blob.v - other.v) - spacing_px)
         if off > tolerance * spacing_px or off >= best_off:
@@ -118,13 +119,15 @@ def rescue_washed_out_patches(image: np.ndarray, found: Found, pairs: list[Patch
     if not lonely:
         return []
     height, width = image.shape[:2]
+    taken = {REAR: list(rears), FRONT: list(fronts)}   # a rescued partner is no one else's
     rescued = []
     for patch, wanted in lonely:
         if patch_cut(patch, width, height, None):
             continue
         scale = mapping.mm_per_px_at(patch.u, patch.v)
-        partner = _candidate(image, patch, rears if wanted == REAR else fronts, classifier, wanted,
-                             marker.patch_spacing_mm / scale, marker.patch_radius_mm / scale, spacing_tolerance)
+        partner = _candidate(image, patch, taken[wanted], classifier, wanted, marker.patch_spacing_mm / scale,
+                             marker.patch_radius_mm / scale, spacing_tolerance)
         if partner is not None:
+            taken[wanted].append(partner)
             rescued.append(PatchPair(partner, patch) if wanted == REAR else PatchPair(patch, partner))
     return rescued
