@@ -97,9 +97,27 @@ def test_known_scale_accuracy_under_camera_conditions(name):
 
 
 def test_scale_from_patch_spacing_when_unknown():
-    p95 = run_condition("unknown_scale", {"noise_sigma": 3.0}, 12, 0.0)
-    print("\nunknown scale (thesis 3.3.1) p95: " + " ".join(f"{k}={v:.2f}" for k, v in p95.items()))
-    assert p95["pos_mm"] < 15.0  # one frame's scale: ~1 % error, times up to 1 m from the centre
+    # One pair alone is never the scale (scale.py: it cannot be checked): a fresh
+    # pipeline's first frame of one robot gives no millimetres, its second, whose pair
+    # agrees with the first, does.
+    rng = np.random.default_rng(zlib.crc32(b"unknown_scale"))
+    renderer = Renderer(make_scene({"noise_sigma": 3.0}), CONFIG.marker, seed=int(rng.integers(1 << 30)))
+    poses_seen = free_poses(rng, 24)
+    pos_err, head_err = [], []
+    for i in range(0, len(poses_seen), 2):
+        pipeline = VisionPipeline(CONFIG)
+        first = pipeline.process(renderer.render([poses_seen[i]], 0.1 * i), i, i, 0.0)
+        assert not first.valid and first.robots[0].missing and len(pipeline.report.robots_px) == 1
+        truth = poses_seen[i + 1]
+        second = pipeline.process(renderer.render([truth], 0.1 * (i + 1)), i + 1, i + 1, 0.0)
+        assert second.valid and second.scale_source == "patches"
+        (robot,) = second.robots
+        assert not robot.missing
+        pos_err.append(math.hypot(robot.x_mm - truth[0], robot.y_mm - truth[1]))
+        head_err.append(angle_error_deg(robot.theta_rad, truth[2]))
+    p95 = {"pos_mm": float(np.percentile(pos_err, 95)), "heading_deg": float(np.percentile(head_err, 95))}
+    print("\nunknown scale (thesis 3.3.1), two frames p95: " + " ".join(f"{k}={v:.2f}" for k, v in p95.items()))
+    assert p95["pos_mm"] < 15.0  # two pairs' scale: ~1 % error, times up to 1 m from the centre
     assert p95["heading_deg"] < 1.5
 
 
@@ -218,11 +236,17 @@ def test_detect_cli_on_a_rendered_png(tmp_path, capsys):
 
 
 def test_detect_cli_measures_scale_without_mm_per_px(tmp_path, capsys):
+    # Two robots' pairs agreeing give the scale; one robot's pair alone cannot be checked.
     path = tmp_path / "frame.png"
-    cv2.imwrite(str(path), Renderer(make_scene({}), CONFIG.marker).render([(-300.0, 200.0, 1.0)], 0.0))
+    renderer = Renderer(make_scene({}), CONFIG.marker)
+    cv2.imwrite(str(path), renderer.render([(-300.0, 200.0, 1.0), (500.0, -450.0, -2.0)], 0.0))
+    assert cli.main([str(path), "--json", "--robots", "1,2"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["scale_known"] and out["mm_per_px"] == pytest.approx(MM_PER_PX, rel=0.02)
+    cv2.imwrite(str(path), renderer.render([(-300.0, 200.0, 1.0)], 0.0))
     assert cli.main([str(path), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["mm_per_px"] == pytest.approx(MM_PER_PX, rel=0.02)
+    assert not out["scale_known"] and out["robots"] == [] and len(out["pixels"]["robots"]) == 1
 
 
 @pytest.mark.parametrize("content", [None, b"not an image at all"])

@@ -180,7 +180,8 @@ def main(argv: list[str]) -> int:
                "--config (written by fieldnav vision calibrate ...: geometry and colours, see its --help); "
                "--scale-mm-per-px; the mm_per_px a camera frame carries (the emulated camera's, or "
                "fieldnav camera --mm-per-px); else measured from the robots' patch spacing over the last "
-               "frames (outliers rejected by their median absolute deviation). Until one is known, field/poses carries valid=false "
+               "frames (outliers rejected by their median absolute deviation), given once two or more pairs "
+               "agree (its standard error moving the view's corner by 12 mm at most). Until then field/poses carries valid=false "
                "and no positions. Pixel (u, v) centres are integers; the field origin is the image "
                "centre ((W-1)/2, (H-1)/2).")
     parser.add_argument("--cam", default="cam0", help="camera name (key camera/<cam>/frame; default: %(default)s)")

@@ -91,7 +91,8 @@ def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="fieldnav detect", description="Find robots, goal and obstacles in an image.")
     parser.add_argument("image", help="image file (PNG, JPEG, ...), BGR colour")
     parser.add_argument("--mm-per-px", type=float, default=0.0,
-                        help="known scale; 0 (default) measures it from the robot's patch spacing")
+                        help="known scale; 0 (default) measures it from the robots' patch spacing "
+                             "(two robots or more whose spacings agree: one alone gives no millimetres)")
     parser.add_argument("--config", help="vision TOML overriding fieldnav/data/vision.toml")
     parser.add_argument("--robots", type=robot_id_list, metavar="ID,ID,...",
                         help="the robot ids expected in the image (default: every robot found, numbered 1, 2, …)")
