@@ -10,8 +10,7 @@ for normal data) from the median are dropped, and the scale is the mean of the r
 as precise), reported with its standard error σ / √n. A pair's spacing is never
 taken as known better than SPACING_SIGMA_MIN_PX (the pixel grid, the sensor's
 noise): σ has that floor, so that pairs that happen to agree to a hundredth of a
-pixel neither reject one that is off by a twentieth nor make the scale look surer
-than it is.
+pixel do not make the scale look surer than it is.
 
 With no estimate there is no scale: no millimetres, not a guess. Nor is there one
 until the estimates agree (``settled``): at least MIN_AGREEING of them kept (one pair
@@ -71,11 +70,11 @@ class RobustScale:
         if self._cached is None:
             x = np.fromiter(self._estimates, float)
             median = float(np.median(x))
-            # An estimate's spread is at least what SPACING_SIGMA_MIN_PX makes of it (mm/px per px of spacing).
-            floor = SPACING_SIGMA_MIN_PX * median * median / self._spacing_mm
-            spread = max(float(np.median(np.abs(x - median))) * MAD_TO_SIGMA, floor)
-            kept = x[np.abs(x - median) <= MAD_REJECT * spread]
+            mad = float(np.median(np.abs(x - median))) * MAD_TO_SIGMA
+            kept = x[np.abs(x - median) <= MAD_REJECT * mad] if mad > 0 else x
             value = float(np.mean(kept))
+            # An estimate's spread is at least what SPACING_SIGMA_MIN_PX makes of it (mm/px per px of spacing).
+            floor = SPACING_SIGMA_MIN_PX * value * value / self._spacing_mm
             # One estimate says nothing of its spread: its uncertainty is all of it.
             sigma = max(float(np.std(kept, ddof=1)), floor) / math.sqrt(len(kept)) if len(kept) > 1 else value
             self._cached = ScaleEstimate(value, sigma, len(kept), len(x) - len(kept))
