@@ -59,7 +59,7 @@ def highlight_pixels(window: np.ndarray, sat_floor: int, floor_bgr) -> np.ndarra
 
 
 def washed_out_pixels(window: np.ndarray, hsv: np.ndarray, bits: np.ndarray, level: float, sat_floor: int,
-                floor_bgr) -> np.ndarray:
+                      floor_bgr) -> np.ndarray:
     """Pixels light was added to: of no class, less saturated than the class's floor and
     brighter than `level` (the surface's own), and not the floor's colour (unless
     brighter than it by more than noise: white under a grey floor is light, not paint)."""
