@@ -82,9 +82,11 @@ def test_a_robot_cut_by_the_image_edge_is_flagged_given_no_pose_and_no_scale():
     found = [r for r in poses.robots if not r.missing]
     assert len(found) == 1 and math.hypot(found[0].x_mm, found[0].y_mm) < 0.5
     assert len(pipeline.report.edge_cut_px) == 1 and pipeline.report.edge_cut_px[0][0] > W - 30
-    # Without a scale, only the whole robot measures it.
+    # Without a scale, only the whole robots measure it (three: the fewest that give one).
+    robot(image, -400.0, 250.0, 1.0)
+    robot(image, -400.0, -250.0, -2.0)
     poses, pipeline = seen(image, mm_per_px=0.0)
-    assert pipeline.report.scale_source == "patches" and pipeline.report.scale.samples == 1
+    assert pipeline.report.scale_source == "patches" and pipeline.report.scale.samples == 3
     assert poses.mm_per_px == pytest.approx(S, rel=0.01)
 
 
@@ -101,6 +103,50 @@ def test_a_highlight_on_a_patch_moves_neither_centre_nor_heading(du, dv, radius)
     (r,) = [r for r in poses.robots if not r.missing]
     assert abs(math.degrees(r.theta_rad)) < 0.5
     assert math.hypot(r.x_mm, r.y_mm) < 0.5
+
+
+@pytest.mark.parametrize("seed,frame,x_mm,y_mm", [
+    (75, 0, 640.0, 438.0),      # the rear patch washed out (4.4 mm/px)
+    (241, 1, 1140.0, 399.0),    # the front patch left as a broken ring round the spot, in the dim corner
+])
+def test_a_robot_whose_patch_a_spot_washed_out_is_found(seed, frame, x_mm, y_mm):
+    # Two of the seven robots that 1000 frames of every effect at once missed
+    # (python -m fieldnav.services.vision.tools.heldout_sweep --list).
+    drawn = heldout_frame("all at once", seed, MARKER, frame=frame)
+    (truth,) = [t for t in drawn.robots if math.hypot(t.x_mm - x_mm, t.y_mm - y_mm) < 2.0]
+    poses = VisionPipeline(CONFIG, robot_ids=list(range(1, 12))).process(drawn.image, 0, 0, drawn.mm_per_px)
+    near = [r for r in poses.robots if not r.missing and math.hypot(r.x_mm - truth.x_mm, r.y_mm - truth.y_mm) < 60.0]
+    assert len(near) == 1
+    assert math.hypot(near[0].x_mm - truth.x_mm, near[0].y_mm - truth.y_mm) < 3.0
+    assert math.degrees(abs(math.remainder(near[0].theta_rad - truth.theta_rad, math.tau))) < 3.0
+
+
+@pytest.mark.parametrize("seed,frame,x_mm,y_mm", [(26, 1, 671.0, 95.0), (95, 2, 1423.0, -80.0)])
+def test_a_robot_whose_front_patch_is_out_of_view_is_not_rescued_from_the_floor(seed, frame, x_mm, y_mm):
+    # Its rear patch whole, its front one past the image edge, a few blurred blue
+    # pixels at the border, and a purplish floor whose noisy hue comes near the blue
+    # class's: the floor is no washed-out patch (three phantoms of the first rescue).
+    drawn = heldout_frame("all at once", seed, MARKER, frame=frame)
+    (truth,) = [t for t in drawn.robots if math.hypot(t.x_mm - x_mm, t.y_mm - y_mm) < 2.0]
+    poses = VisionPipeline(CONFIG, robot_ids=list(range(1, 12))).process(drawn.image, 0, 0, drawn.mm_per_px)
+    assert not [r for r in poses.robots
+                if not r.missing and math.hypot(r.x_mm - truth.x_mm, r.y_mm - truth.y_mm) < 150.0]
+
+
+def test_a_white_spot_on_the_body_is_no_washed_out_patch():
+    # A rear patch alone on a body (its front patch painted over) and a spot where the
+    # front patch would be: white on dark grey has no blue in it, so no robot.
+    canvas = FieldCanvas(W, H, 4.4, FLOOR)
+    x, y, theta, d = 100.0, -50.0, 0.7, MARKER.patch_offset_mm
+    canvas.disc(x, y, MARKER.body_radius_mm, MARKER.body_bgr)
+    canvas.disc(x - d * math.cos(theta), y - d * math.sin(theta), MARKER.patch_radius_mm, MARKER.rear_patch_bgr)
+    canvas.disc(x + d * math.cos(theta), y + d * math.sin(theta), 5.0, (255, 255, 255))
+    image = canvas.image()
+    cu, cv = (W - 1) / 2 + (x + d * math.cos(theta)) / 4.4, (H - 1) / 2 - (y + d * math.sin(theta)) / 4.4
+    vv, uu = np.mgrid[0:H, 0:W].astype(np.float32)
+    image += (300.0 * np.exp(-((uu - cu) ** 2 + (vv - cv) ** 2) / (2 * 3.0 ** 2)))[:, :, None]
+    poses = VisionPipeline(CONFIG, robot_ids=[1]).process(np.clip(image + 0.5, 0, 255).astype(np.uint8), 0, 0, 4.4)
+    assert all(r.missing for r in poses.robots)
 
 
 def test_a_highlight_across_a_thin_obstacle_leaves_it_one_obstacle():
@@ -203,6 +249,43 @@ def test_the_robust_scale_rejects_outliers_and_reports_its_uncertainty():
     assert e.mm_per_px == pytest.approx(3.0, abs=0.01) and 0 < e.sigma_mm_per_px < 0.005
 
 
+def test_one_pair_gives_no_scale_until_others_agree_and_outvote_a_bitten_one():
+    scale = RobustScale(frames=10)
+    spacing_mm, true = 80.0, 4.4
+    reach_px = 400.0                                    # a 640×480 view's corner
+    scale.add([spacing_mm / true * 1.087], spacing_mm)   # one pair, a highlight made it 8.7 % long
+    assert scale.estimate() is not None and scale.settled(reach_px) is None
+    scale.add([spacing_mm / true * 0.998], spacing_mm)   # a second one disagreeing: which is right?
+    assert scale.settled(reach_px) is None
+    scale.add([spacing_mm / true * s for s in (1.002, 0.999, 1.001)], spacing_mm)
+    e = scale.settled(reach_px)
+    assert e is not None and e.rejected == 1 and e.mm_per_px == pytest.approx(true, rel=0.003)
+    assert e.sigma_mm_per_px * reach_px <= 12.0
+
+
+def test_three_pairs_agreeing_to_a_hundredth_of_a_pixel_do_not_make_the_scale_surer_than_the_pixel_grid():
+    scale = RobustScale(frames=10)
+    scale.add([20.0, 20.0, 20.0], 80.0)
+    e = scale.estimate()
+    assert e.mm_per_px == 4.0 and e.sigma_mm_per_px == pytest.approx(0.05 * 4.0 * 4.0 / 80.0 / math.sqrt(3))
+
+
+def test_a_clip_whose_first_pair_a_highlight_bit_gives_no_millimetres_then_the_right_ones():
+    # Seed 8 of every effect at once: the first frame's only whole pair is 8.7 % long
+    # (a spot on a patch in the dim corner); given as the scale, it put the frame's
+    # robot, goal and obstacles beyond their match radii, and the next frame 2 % off.
+    first = heldout_frame("all at once", 8, MARKER, frame=0)
+    pipeline = VisionPipeline(CONFIG, robot_ids=list(range(1, 12)))
+    poses = pipeline.process(first.image, 0, 0, 0.0)
+    assert not poses.valid and poses.mm_per_px == 0.0 and poses.goal is None and poses.obstacles == []
+    assert pipeline.report.scale_source == "none" and len(pipeline.report.robots_px) == 1
+    row = evaluate_condition("all at once", CONFIG, seeds=1, scale_given=False, first_seed=8)
+    assert row.frames_without_scale >= 1 and row.robots > 0
+    assert (row.robots_missed, row.phantom_robots, row.goals_missed, row.phantom_goals) == (0, 0, 0, 0)
+    assert (row.obstacles_missed, row.phantom_obstacles) == (0, 0)
+    assert row.max_position_mm <= 12.0
+
+
 @pytest.mark.parametrize("condition,scale_given,p95_mm,p95_deg", [
     ("plain", True, 3.0, 2.0),
     ("warm cast, pinkish floor", True, 3.0, 2.0),
@@ -217,7 +300,8 @@ def test_held_out_frames_are_found_within_bounds(condition, scale_given, p95_mm,
     assert row.robots > 0 and row.robots_missed == 0 and row.phantom_robots == 0
     assert row.goals_missed == 0 and row.phantom_goals == 0
     assert row.p95_position_mm <= p95_mm and row.p95_heading_deg <= p95_deg
-    assert row.frames_without_scale == 0
+    # From the patches, the first frames of a clip may have no scale yet (scale.py); a single effect's never.
+    assert row.frames_without_scale <= (row.frames // 4 if condition == "all at once" else 0)
     if scale_given:
         assert row.obstacles_missed == 0 and row.phantom_obstacles == 0
 
@@ -296,9 +380,11 @@ def test_the_inline_vision_path_fills_the_scale_s_source_and_uncertainty():
 
 def test_a_red_speck_is_no_obstacle_in_the_frame_that_first_gives_the_scale():
     # Checked before any scale was known, a speck has no size in mm; the frame's own
-    # pairs then give the scale, and the speck must be checked again (12 mm < 15 mm).
+    # pairs (three: the fewest that give a scale) then give it, and the speck must be
+    # checked again (12 mm < 15 mm).
     image = field()
-    robot(image, -200.0, 0.0, 0.4)
+    for x, y, theta in ((-200.0, 0.0, 0.4), (-450.0, 300.0, 2.0), (-400.0, -300.0, -1.0)):
+        robot(image, x, y, theta)
     disc(image, 250.0, 150.0, 12.0, MARKER.obstacle_bgr)
     disc(image, 250.0, -200.0, 80.0, MARKER.obstacle_bgr)
     poses, pipeline = seen(image, mm_per_px=0.0)
