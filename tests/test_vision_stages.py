@@ -17,6 +17,7 @@ from fieldnav.services.vision.stages.candidates import (candidate_rects, coarse_
                                                         tracked_rects)
 from fieldnav.services.vision.stages.components import WindowComponents, full_frame_blobs, min_areas
 from fieldnav.services.vision.stages.pairing import PatchPair, confidence, name_pairs, pair_patches
+from fieldnav.services.vision.stages.window_memo import MEMO_PROBE_MISSES
 from fieldnav.services.vision.stages.windows import MAX_WINDOW_GROWTH, measure_windows, merge_rects, window_rects
 
 CONFIG = load_vision_config()
@@ -322,3 +323,28 @@ def test_a_large_window_seen_again_is_answered_from_memory_only_if_every_pixel_i
     fresh = WindowComponents(classifier, min_area).measure_reaching(changed, window)
     assert [(found_rows(f), s) for f, s in answer] == [(found_rows(f), s) for f, s in fresh]
     assert answer[0][0].of("obstacle")[0].area == first[0][0].of("obstacle")[0].area - 1
+
+
+def test_a_memo_that_never_hits_keeps_few_windows_and_still_finds_one_that_repeats(classifier):
+    """A live camera's noise never repeats a large window: from MEMO_PROBE_MISSES misses
+    in a row on, the memo keeps only every MEMO_PROBE_MISSES-th window, and a window
+    seen again after one it kept is answered from memory."""
+    components = WindowComponents(classifier, min_areas(CONFIG.area, classifier.names))
+    memo, window = components._memo, [(10, 10, 230, 150)]
+    rng = np.random.default_rng(4)
+    images = [large_obstacle_image(rng) for _ in range(2 * MEMO_PROBE_MISSES)]   # new sensor noise every frame
+    newest_kept = []
+    for image in images[:-1]:
+        components.measure_reaching(image, window)
+        newest_kept.append(next(reversed(memo._entries))[1])
+    assert memo.misses_in_a_row == len(images) - 1
+    sample = [memo.key(image, window[0])[1] for image in images]
+    # Up to the probe threshold every window is kept; after it, only the threshold's own.
+    assert newest_kept[:MEMO_PROBE_MISSES] == sample[:MEMO_PROBE_MISSES]
+    assert set(newest_kept[MEMO_PROBE_MISSES:]) == {sample[MEMO_PROBE_MISSES - 1]}
+    components.measure_reaching(images[-1], window)   # the next kept one ...
+    measured = []
+    kernel = components._finder.find_reaching
+    components._finder.find_reaching = lambda *a: measured.append(a) or kernel(*a)
+    components.measure_reaching(images[-1].copy(), window)   # ... seen again is not measured again
+    assert not measured and memo.misses_in_a_row == 0

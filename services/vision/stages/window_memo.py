@@ -5,8 +5,11 @@ A window's components (window_components.c) and outlines are a pure function of 
 place, its pixels, the colour table and the area floors; the last two belong to one
 ``WindowComponents``, which keeps this memo. Nothing is assumed about the scene: a
 hit is proven by comparing every pixel with the stored copy. A camera's sensor noise
-makes every frame new (no hits; the look-up reads a sparse sample of a large
-window); frames drawn from a bank of noise layers (the emulated camera,
+makes every frame new: no hits (the look-up reads a sparse sample of a large
+window), and after MEMO_PROBE_MISSES large windows in a row without one the memo
+keeps only every MEMO_PROBE_MISSES-th window measured, so that a live camera's frame
+loop does not copy every large window for nothing while a scene that starts to
+repeat is still found. Frames drawn from a bank of noise layers (the emulated camera,
 field_emu/render.py) repeat what stands still, such as a large static obstacle, whose
 window is the costliest one of a frame to measure (docs/navigation.md has figures).
 """
@@ -22,6 +25,7 @@ from fieldnav.services.vision.stages.blobs import Rect
 MEMO_MIN_AREA_PX = 4096     # smaller windows cost the kernel about what remembering them would
 MEMO_ENTRIES = 32           # windows remembered (a static obstacle under 8 noise layers takes 8)
 SAMPLES_PER_SIDE = 8        # pixels per row and column of the sample a window is looked up by
+MEMO_PROBE_MISSES = 64      # large windows looked up in a row without a hit, before the memo keeps few
 
 # What a window measured: per class name, its blobs' (area, u, v, rect, label, contour);
 # and the sides of the window its components reach.
@@ -34,6 +38,7 @@ class WindowMemo:
     def __init__(self) -> None:
         # (rect, sampled pixels) → (a copy of the window's pixels, what they measured); oldest first.
         self._entries: collections.OrderedDict = collections.OrderedDict()
+        self.misses_in_a_row = 0   # large windows looked up since the last hit
 
     @staticmethod
     def key(image: np.ndarray, rect: Rect) -> tuple | None:
@@ -49,16 +54,20 @@ class WindowMemo:
     def get(self, key: tuple, image: np.ndarray) -> Measured | None:
         """What the window measured when its pixels were these same ones, if remembered."""
         entry = self._entries.get(key)
-        if entry is None:
-            return None
-        pixels, measured = entry
         u0, v0, u1, v1 = key[0]
-        if cv2.norm(image[v0:v1, u0:u1], pixels, cv2.NORM_INF) != 0:
-            return None   # the sample matched, some other pixel did not
+        if entry is None or cv2.norm(image[v0:v1, u0:u1], entry[0], cv2.NORM_INF) != 0:
+            self.misses_in_a_row += 1   # not remembered, or the sample matched and some other pixel did not
+            return None
+        self.misses_in_a_row = 0
         self._entries.move_to_end(key)
-        return measured
+        return entry[1]
 
     def put(self, key: tuple, image: np.ndarray, measured: Measured) -> None:
+        """Remembers the window's measurement; after MEMO_PROBE_MISSES misses in a row,
+        only that of every MEMO_PROBE_MISSES-th miss."""
+        misses = self.misses_in_a_row
+        if misses >= MEMO_PROBE_MISSES and misses % MEMO_PROBE_MISSES:
+            return
         u0, v0, u1, v1 = key[0]
         self._entries[key] = (image[v0:v1, u0:u1].copy(), measured)
         self._entries.move_to_end(key)
