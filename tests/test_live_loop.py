@@ -201,6 +201,10 @@ def test_radio_reopens_a_port_that_vanished_and_came_back(tmp_path, free_port):
                                          vl_mm_s=50, vr_mm_s=50))
                     time.sleep(0.05)
 
+            # The radio is up, subscribed and has the port open before the first command
+            # (its start-up, imports and Zenoh session, can take seconds on a busy machine).
+            assert _wait(lambda: (s := stats.snapshot().get("radio/radio0/stats")) and s.port_open, 20.0), \
+                "the radio never reported its port open"
             drive_for(2.0)
             assert b"\x55\x55\x55\x55\xff\xff\x01" in read_all(master)
             os.close(master)
