@@ -391,3 +391,16 @@ def test_a_red_speck_is_no_obstacle_in_the_frame_that_first_gives_the_scale():
     assert pipeline.report.scale_source == "patches" and poses.valid
     (o,) = poses.obstacles
     assert math.hypot(o.x_mm - 250.0, o.y_mm + 200.0) < 2.0
+
+
+def test_the_held_out_sweep_prints_its_row_and_progress_and_names_a_bad_config(tmp_path, capsys):
+    from fieldnav.services.vision.tools.heldout_sweep import main as sweep
+    assert sweep(["--seeds", "2", "--frames", "1"]) == 0
+    out, err = capsys.readouterr()
+    assert "| all at once | given | 2 |" in out
+    assert "heldout_sweep: 2/2 seeds" in err
+    bad = tmp_path / "vision.toml"
+    bad.write_text("[threshold.goal]\nhue_min = 'red'\n")
+    assert sweep(["--config", str(bad)]) == 2
+    out, err = capsys.readouterr()
+    assert err.startswith("heldout_sweep: ") and str(bad) in err and len(err.strip().splitlines()) == 1

@@ -141,15 +141,18 @@ def evaluate_condition(condition: str, config: VisionConfig, seeds: int, scale_g
 
 
 def evaluate_frames_given(condition: str, config: VisionConfig, seeds: int, frames: int,
-                          first_seed: int = 0) -> tuple[HeldoutRow, list[tuple[int, int, str]]]:
+                          first_seed: int = 0, progress=None) -> tuple[HeldoutRow, list[tuple[int, int, str]]]:
     """Frames 0 … frames-1 of each seed, each by a fresh pipeline with the scale given
-    (``heldout_sweep``): the row, and (seed, frame, what) for everything got wrong."""
+    (``heldout_sweep``): the row, and (seed, frame, what) for everything got wrong.
+    progress(seeds done, seeds), if given, after each seed."""
     tally, faults = _Tally(), []
-    for seed in range(first_seed, first_seed + seeds):
+    for done, seed in enumerate(range(first_seed, first_seed + seeds), start=1):
         for k in range(frames):
             frame = heldout_frame(condition, seed, config.marker, frame=k)
             seen = VisionPipeline(config, robot_ids=_robot_ids(frame)).process(frame.image, 0, 0, frame.mm_per_px)
             faults += [(seed, k, what) for what in tally.score(frame, seen)]
+        if progress is not None:
+            progress(done, seeds)
     return tally.row(condition, True), faults
 
 

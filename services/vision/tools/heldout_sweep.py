@@ -8,7 +8,7 @@ the effects at once).
 Frames 0 … frames-1 of each seed (``heldout.heldout_frame``), each by a fresh
 pipeline with the camera's mm per pixel, scored as in ``heldout_accuracy``; prints
 that table's row and, with ``--list``, every missed or phantom robot, goal and
-obstacle by seed and frame (each run gives the same figures: everything is a pure
+obstacle by seed and frame; progress every ten seeds on stderr (each run gives the same figures: everything is a pure
 function of the seeds).
 """
 from __future__ import annotations
@@ -18,7 +18,7 @@ import sys
 
 import cv2
 
-from fieldnav.services.vision.config import load_vision_config
+from fieldnav.services.vision.config import VisionConfigError, load_vision_config
 from fieldnav.services.vision.tools.heldout import CONDITIONS
 from fieldnav.services.vision.tools.heldout_accuracy import evaluate_frames_given, format_heldout_table
 
@@ -40,9 +40,18 @@ def main(argv: list[str]) -> int:
     if args.seeds < 1 or args.frames < 1 or args.first_seed < 0:
         print("heldout_sweep: --seeds and --frames must be >= 1, --first-seed >= 0", file=sys.stderr)
         return 2
+    try:
+        config = load_vision_config(args.config)
+    except VisionConfigError as exc:
+        print(f"heldout_sweep: {exc}", file=sys.stderr)
+        return 2
     cv2.setNumThreads(1)
-    row, faults = evaluate_frames_given(args.condition, load_vision_config(args.config), args.seeds, args.frames,
-                                        args.first_seed)
+
+    def progress(done: int, total: int) -> None:
+        if done % 10 == 0 or done == total:
+            print(f"heldout_sweep: {done}/{total} seeds", file=sys.stderr, flush=True)
+
+    row, faults = evaluate_frames_given(args.condition, config, args.seeds, args.frames, args.first_seed, progress)
     print(format_heldout_table([row]))
     if args.list:
         for seed, frame, what in faults:
