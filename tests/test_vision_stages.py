@@ -64,6 +64,64 @@ def test_candidates_one_rectangle_per_region_of_any_class(classifier):
     assert rects[0][0] <= 10 and rects[0][2] >= 30 and rects[1][0] <= 70 and rects[1][3] >= 70
 
 
+def findcontours_candidate_rects(bits: np.ndarray, f: int) -> list[tuple[int, int, int, int]]:
+    """The reference the C regions are held to (how the candidate pass was first
+    written): OpenCV's outer contours of the grid dilated by one pixel, one bounding
+    box each, taken back in by that pixel except at the grid's border, padded."""
+    import cv2
+    rows, cols = bits.shape
+    contours, _ = cv2.findContours(cv2.dilate(bits, np.ones((3, 3), np.uint8)), cv2.RETR_EXTERNAL,
+                                   cv2.CHAIN_APPROX_SIMPLE)
+    offset, pad, rects = f // 2, f + WINDOW_PAD_PX, []
+    for contour in contours:
+        j0, i0, w, h = cv2.boundingRect(contour)
+        j1, i1 = j0 + w - 1, i0 + h - 1
+        j0, i0 = j0 + (j0 > 0), i0 + (i0 > 0)
+        j1, i1 = j1 - (j1 < cols - 1), i1 - (i1 < rows - 1)
+        rects.append((offset + j0 * f - pad, offset + i0 * f - pad, offset + j1 * f + pad + 1, offset + i1 * f + pad + 1))
+    return rects
+
+
+CLASS_COLOURS = np.array([MARKER.rear_patch_bgr, MARKER.front_patch_bgr, MARKER.goal_bgr, MARKER.obstacle_bgr],
+                         np.uint8)
+
+
+def grid_image(bits: np.ndarray, f: int, rng: np.random.Generator) -> np.ndarray:
+    """An image whose candidate grid (pixel j·f + f//2) is of some class (each cell's
+    drawn at random) where bits is set, floor elsewhere."""
+    rows, cols = bits.shape
+    image = np.full((rows * f, cols * f, 3), GREY, np.uint8)
+    on = bits.astype(bool)
+    image[f // 2::f, f // 2::f][on] = CLASS_COLOURS[rng.integers(0, len(CLASS_COLOURS), int(on.sum()))]
+    return image
+
+
+def test_candidate_regions_are_those_of_outer_contours_in_the_same_order(classifier):
+    """On random grids of every density (regions with holes, regions in holes, regions
+    on the border), and a ring around a dot around a dot: the same rectangles, in the
+    same order, as OpenCV's findContours(RETR_EXTERNAL) gives."""
+    rng = np.random.default_rng(12)
+    grids = []
+    for density in (0.01, 0.03, 0.08, 0.2, 0.5):
+        for shape in ((96, 128), (60, 80), (7, 5), (1, 9), (13, 1)):
+            grids += [(rng.random(shape) < density).astype(np.uint8) for _ in range(8)]
+    nested = np.zeros((30, 30), np.uint8)
+    nested[2:28, 2:28] = 1
+    nested[5:25, 5:25] = 0
+    nested[10:20, 10:20] = 1
+    nested[13:17, 13:17] = 0
+    nested[15, 15] = 1   # a dot in a hole of a ring in a hole of a ring: only the outer ring counts
+    grids += [nested, np.ones((9, 9), np.uint8), np.zeros((9, 9), np.uint8)]
+    shuffled_orders = 0
+    for bits in grids:
+        for f in (5, 8):
+            got = candidate_rects(classifier, grid_image(bits, f, rng), f)
+            assert got == findcontours_candidate_rects(bits, f), (bits.shape, f)
+            shuffled_orders += got != sorted(got)
+    assert len(candidate_rects(classifier, grid_image(nested, 5, rng), 5)) == 1
+    assert shuffled_orders > 0   # the order itself was compared, not only the set
+
+
 def test_candidate_grid_follows_the_patch_size():
     s = CONFIG.search
     assert coarse_factor(s, MARKER, None) == min(s.coarse_factor, s.coarse_factor_unknown_scale)

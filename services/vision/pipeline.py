@@ -60,7 +60,7 @@ from fieldnav.services.vision.stages.blob_checks import PATCH_CLASSES, checked
 from fieldnav.services.vision.stages.edge_cut import split_cut
 from fieldnav.services.vision.stages.highlights import join_split_obstacles, recentre_patches
 from fieldnav.services.vision.stages.blobs import WINDOW_PAD_PX, Blob, Found, Rect  # noqa: F401 (re-exported)
-from fieldnav.services.vision.stages.candidates import (candidate_rects, coarse_factor, predicted_robot_rects,
+from fieldnav.services.vision.stages.candidates import (CandidateGrid, coarse_factor, predicted_robot_rects,
                                                         tracked_rects)
 from fieldnav.services.vision.stages.components import (WindowComponents, colour_mask,  # noqa: F401 (re-exported)
                                                         full_frame_blobs, min_areas)
@@ -106,6 +106,7 @@ class VisionPipeline:
         self._previous: Found | None = None    # what the last frame found, for its windows
         self._frames_since_full_pass = 0
         self._all_robots_seen = False          # every tracked robot was in the last frame
+        self._candidates = CandidateGrid()
         self.set_config(config)
 
     def set_config(self, config: VisionConfig) -> None:
@@ -234,7 +235,7 @@ class VisionPipeline:
                 self._frames_since_full_pass += 1
                 self._previous = found
                 return found, None
-        rects = candidate_rects(self.classifier, image, f)
+        rects = self._candidates.rects(self.classifier, image, f)
         found = measured(rects)
         pairs = None
         # Tracked robots the candidate pass did not find: search around the prediction.

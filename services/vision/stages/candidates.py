@@ -1,8 +1,9 @@
 """Stage 1, candidates: where to look. Rectangles (full-image pixels, not yet clipped
 to the image) around what may be an object, from three sources:
 
-- ``candidate_rects``: the whole-image pass on a sparse grid (every f-th pixel of
-  every f-th row, ``coarse_factor``), one rectangle per region of any class;
+- ``CandidateGrid.rects`` (``candidate_rects`` for one frame): the whole-image pass
+  on a sparse grid (every f-th pixel of every f-th row, ``coarse_factor``), one
+  rectangle per region of any class (the regions in C: candidate_regions.c);
 - ``tracked_rects``: around each blob found in the last frame;
 - ``predicted_robot_rects``: around tracked robots' predicted positions that no
   pair found this frame lies near (thesis 3.3.1: a circle whose radius follows
@@ -13,9 +14,9 @@ from __future__ import annotations
 import math
 from bisect import bisect_left, bisect_right
 
-import cv2
 import numpy as np
 
+from fieldnav._vision_kernels import ffi, lib
 from fieldnav.services.vision.colour_classes import ColourClassifier
 from fieldnav.services.vision.config import MarkerConfig, SearchConfig
 from fieldnav.services.vision.stages.blobs import WINDOW_PAD_PX, Found, Rect
@@ -35,36 +36,46 @@ def coarse_factor(search: SearchConfig, marker: MarkerConfig, mapping) -> int:
     return max(1, min(search.coarse_factor, int(patch_radius_px / search.coarse_min_patch_radius_px)))
 
 
-GRID_NEIGHBOURS = np.ones((3, 3), np.uint8)   # grid pixels within one step join a candidate
 ROUNDING_MARGIN_MM = 1.0   # predicted_robot_rects: widens the search along x far beyond any rounding
+INITIAL_RECTS = 64         # rectangles there is room for at first; a frame with more makes room
+
+
+class CandidateGrid:
+    """The candidate pass, with room for its rectangles kept between frames (its
+    answer is a pure function of the frame)."""
+
+    def __init__(self) -> None:
+        self._rects = np.empty((INITIAL_RECTS, 4), np.int32)
+
+    def rects(self, classifier: ColourClassifier, image: np.ndarray, f: int) -> list[Rect]:
+        """One rectangle per region of grid pixels of any class (regions less than two
+        grid steps apart taken as one: a robot's patches and dots, whose padded
+        rectangles would overlap and be merged anyway), padded to hold everything of the
+        object that the grid pixels between them may have missed."""
+        offset = f // 2
+        # Candidate pass on a sparse grid: pixel j·f + f//2 of each row and column
+        # (a strided view, read in place through the colour table's summary).
+        bits = classify(classifier, image[offset::f, offset::f])
+        rows, cols = bits.shape
+        # The regions of the grid grown by one pixel (nearby regions join: one rectangle
+        # for a robot, not one per patch and dot, makes a team cheap), each box taken
+        # back in by that pixel except at the grid's border where it could not grow;
+        # sparse pixel j is full pixel offset + j·f, and the object may reach up to f - 1
+        # pixels beyond the outermost sparse pixels that saw it (candidate_regions.c).
+        pad = f + WINDOW_PAD_PX
+        while True:
+            n = lib.candidate_regions(ffi.cast("const uint8_t *", bits.ctypes.data), cols, rows, f, offset, pad,
+                                      ffi.from_buffer("int32_t[]", self._rects), len(self._rects))
+            if n < 0:
+                raise MemoryError(f"candidate_regions: no scratch memory for a {cols}x{rows} grid")
+            if n <= len(self._rects):
+                return list(map(tuple, self._rects[:n].tolist()))
+            self._rects = np.empty((n, 4), np.int32)
 
 
 def candidate_rects(classifier: ColourClassifier, image: np.ndarray, f: int) -> list[Rect]:
-    """One rectangle per region of grid pixels of any class (regions less than two grid
-    steps apart taken as one: a robot's patches and dots, whose padded rectangles
-    would overlap and be merged anyway), padded to hold everything of the object that
-    the grid pixels between them may have missed."""
-    offset = f // 2
-    # Candidate pass on a sparse grid: pixel j·f + f//2 of each row and column
-    # (a strided view, read in place through the colour table's summary).
-    bits = classify(classifier, image[offset::f, offset::f])
-    rows, cols = bits.shape
-    # One candidate per region of any class (windows measure every class anyway), of
-    # the grid grown by one pixel: nearby regions join (one rectangle for a robot,
-    # not one per patch and dot, makes a team cheap), and each box is taken back in
-    # by that pixel, except at the grid's border where it could not grow.
-    contours, _ = cv2.findContours(cv2.dilate(bits, GRID_NEIGHBOURS), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    pad = f + WINDOW_PAD_PX
-    rects = []
-    for contour in contours:
-        j0, i0, w, h = cv2.boundingRect(contour)
-        j1, i1 = j0 + w - 1, i0 + h - 1
-        j0, i0 = j0 + (j0 > 0), i0 + (i0 > 0)
-        j1, i1 = j1 - (j1 < cols - 1), i1 - (i1 < rows - 1)
-        # Sparse pixel j is full pixel offset + j·f; the object may reach up to
-        # f - 1 pixels beyond the outermost sparse pixels that saw it.
-        rects.append((offset + j0 * f - pad, offset + i0 * f - pad, offset + j1 * f + pad + 1, offset + i1 * f + pad + 1))
-    return rects
+    """CandidateGrid.rects for a single frame."""
+    return CandidateGrid().rects(classifier, image, f)
 
 
 def tracked_rects(previous: Found, pad_px: int) -> list[Rect]:
