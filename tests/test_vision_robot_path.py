@@ -19,6 +19,7 @@ from fieldnav.services.vision.stages.components import TOUCH_AREA_FRACTION, Wind
 from fieldnav.services.vision.stages.windows import measure_windows, merge_rects, reached_sides, window_rects
 from fieldnav.services.vision.field_mapping import Orthographic
 from fieldnav.services.vision.tools import testset
+from fieldnav._vision_kernels import lib
 from fieldnav.services.vision.window_components import ComponentFinder, classify, colour_summary, merge_windows
 
 CONFIG = load_vision_config()
@@ -50,8 +51,14 @@ def test_the_summary_answers_only_for_cubes_whose_colours_share_their_classes(re
     table = table.reshape(32, 8, 32, 8, 32, 8)   # R, G, B (index B | G << 8 | R << 16): cube, level in it
     low, high = table.min(axis=(1, 3, 5)), table.max(axis=(1, 3, 5))
     shared = np.where(low == high, low, MIXED).reshape(-1)
-    assert np.array_equal(summary, shared)
-    assert 0 < np.count_nonzero(summary == MIXED) < summary.size / 2   # both kinds occur
+    cells = summary[:lib.WC_SUMMARY_CELLS]
+    assert np.array_equal(cells, shared)
+    assert 0 < np.count_nonzero(cells == MIXED) < cells.size / 2   # both kinds occur
+    # After the cells: the least chroma and value of any colour with a class.
+    colour = np.flatnonzero(np.asarray(colour_table(classifier.thresholds, classifier.floor_bgr)))
+    bgr = np.stack((colour & 255, (colour >> 8) & 255, colour >> 16))
+    assert summary[lib.WC_SUMMARY_LEAST_CHROMA] == (bgr.max(axis=0) - bgr.min(axis=0)).min()
+    assert summary[lib.WC_SUMMARY_LEAST_VALUE] == bgr.max(axis=0).min()
 
 
 def test_c_and_python_components_agree_in_the_pipelines_windows(rendered):

@@ -366,8 +366,8 @@ def test_a_large_window_seen_again_is_answered_from_memory_only_if_every_pixel_i
     window = [(10, 10, 230, 150)]
     first = components.measure_reaching(image, window)
     measured = []
-    kernel = components._finder.find_reaching
-    components._finder.find_reaching = lambda *a: measured.append(a) or kernel(*a)
+    kernel = components._finder.find_rows
+    components._finder.find_rows = lambda *a: measured.append(a) or kernel(*a)
     again = components.measure_reaching(image.copy(), window)
     assert not measured                                             # from memory
     assert [(found_rows(f), s) for f, s in again] == [(found_rows(f), s) for f, s in first]
@@ -402,7 +402,7 @@ def test_a_memo_that_never_hits_keeps_few_windows_and_still_finds_one_that_repea
     assert set(newest_kept[MEMO_PROBE_MISSES:]) == {sample[MEMO_PROBE_MISSES - 1]}
     components.measure_reaching(images[-1], window)   # the next kept one ...
     measured = []
-    kernel = components._finder.find_reaching
-    components._finder.find_reaching = lambda *a: measured.append(a) or kernel(*a)
+    kernel = components._finder.find_rows
+    components._finder.find_rows = lambda *a: measured.append(a) or kernel(*a)
     components.measure_reaching(images[-1].copy(), window)   # ... seen again is not measured again
     assert not measured and memo.misses_in_a_row == 0

@@ -128,3 +128,43 @@ def test_the_pipeline_sees_a_strided_frame_as_its_contiguous_copy():
     strided = VisionPipeline(config).process(wide[:, ::2], 0, 0, 3.0)
     plain = VisionPipeline(config).process(frame, 0, 0, 3.0)
     assert strided == plain and not strided.robots[0].missing
+
+
+def colours_at_the_classes_bounds(rng, n: int, least_chroma: int, least_value: int) -> np.ndarray:
+    """n BGR colours whose chroma (largest channel less smallest) or value (largest
+    channel) lies within two levels of the least a class has, the other free."""
+    at_chroma = rng.random(n) < 0.5
+    chroma = np.where(at_chroma, rng.integers(least_chroma - 2, least_chroma + 3, n), rng.integers(0, 256, n))
+    value = np.where(at_chroma, rng.integers(0, 256, n), rng.integers(least_value - 2, least_value + 3, n))
+    value = np.clip(np.maximum(value, chroma), 0, 255)
+    low = value - np.minimum(chroma, value)
+    middle = low + (rng.random(n) * (value - low + 1)).astype(int).clip(0, value - low)
+    channels = np.stack((value, low, middle), axis=1)
+    return np.take_along_axis(channels, rng.permuted(np.tile([0, 1, 2], (n, 1)), axis=1), axis=1).astype(np.uint8)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_pixels_at_the_grey_and_dark_bounds_are_classed_as_the_table_says(seed):
+    """The kernel takes five pixels at a time as classless when each is greyer or darker
+    than every class's colours (the summary's least chroma and value): on colours
+    within two levels of those bounds, in windows of every width from 1 to 13 (every
+    place in a group of five, and the row's tail), the components are OpenCV's on the
+    table's own classes."""
+    from fieldnav._vision_kernels import lib
+    from fieldnav.services.vision.window_components import colour_summary
+    rng = np.random.default_rng(seed)
+    classifier = ColourClassifier(CLASSES)
+    summary = colour_summary(classifier)
+    least_chroma, least_value = int(summary[lib.WC_SUMMARY_LEAST_CHROMA]), int(summary[lib.WC_SUMMARY_LEAST_VALUE])
+    assert 5 < least_chroma < 100 and 5 < least_value < 100   # bounds that leave grey and dark pixels out
+    height, width = 40, 96
+    image = colours_at_the_classes_bounds(rng, height * width, least_chroma, least_value).reshape(height, width, 3)
+    bits = classifier.classify(image)
+    assert 0.1 < np.count_nonzero(bits) / bits.size < 0.9   # the bounds cut through these colours
+    windows = [(u, v, u + w, v + 3) for w in range(1, 14) for u, v in ((0, 3 * w - 3), (width - w, 3 * w - 3))]
+    components, _ = components_in_windows(classifier, image, windows, [1] * 8)
+    for k, (u0, v0, u1, v1) in enumerate(windows):
+        for c in range(len(CLASSES)):
+            mine = sorted((area, a0, b0, a1, b1, round(u, 9), round(v, 9))
+                          for w, cls, area, a0, b0, a1, b1, _, u, v in components if w == k and cls == c)
+            assert mine == opencv_components(bits[v0:v1, u0:u1], 1 << c, (u0, v0), 1), (k, c)

@@ -32,6 +32,9 @@ class Orthographic:
     def __init__(self, width: int, height: int, mm_per_px: float):
         self.width, self.height = width, height
         self.mm_per_px = float(mm_per_px)
+        # The scale at every pixel, where it is the same everywhere (Projective: None):
+        # stages that need one per patch or robot take it once instead of asking each.
+        self.uniform_mm_per_px = self.mm_per_px
         self._centre_u, self._centre_v = image_centre_px(width, height)
         self._centre = np.array((self._centre_u, self._centre_v))
         self._flip = np.array([mm_per_px, -mm_per_px])
@@ -63,6 +66,7 @@ class Projective:
         self._dist = np.array(geometry.distortion, dtype=float) if geometry.distortion else None
         # Nominal scale at the image centre: sizes windows and the coarse grid.
         self.mm_per_px = self.mm_per_px_at(width / 2.0, height / 2.0)
+        self.uniform_mm_per_px = None   # it changes across the view: ask mm_per_px_at
 
     def _undistort(self, uv: np.ndarray) -> np.ndarray:
         if self._dist is None:

@@ -146,12 +146,14 @@ class VisionPipeline:
         else:
             found, pairs = self._detect_windowed(image, mapping, stamp_ns)
         marker = self.config.marker
+        patches_found = sum(len(found.of(name)) for name in PATCH_CLASSES)
         found = checked(found, mapping, marker, width, height)
         recentre_patches(image, found, self.classifier, mapping, marker.patch_radius_mm)   # moves blobs in place
         join_split_obstacles(image, found, self.classifier)
         if pairs is None:
             pairs = self._pairs(found, width, mapping)
-        else:   # paired on the way: keep the pairs whose patches passed the checks
+        elif sum(len(found.of(name)) for name in PATCH_CLASSES) < patches_found:
+            # Paired on the way, and the checks dropped patches: keep the pairs whose patches passed.
             kept = {id(b) for name in PATCH_CLASSES for b in found.of(name)}
             pairs = [p for p in pairs if id(p.rear) in kept and id(p.front) in kept]
         pairs, cut = split_cut(pairs, width, height, mapping, marker.patch_radius_mm)

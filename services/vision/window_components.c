@@ -11,6 +11,10 @@
 #include <stdlib.h>
 #include <string.h>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include "colour_index.h"
 #include "window_components.h"
 
@@ -154,9 +158,83 @@ static inline uint32_t cell_index(const uint8_t *bgr)
            | ((uint32_t)(bgr[2] >> WC_CELL_SHIFT) << (2 * k));
 }
 
+/* A pixel's colour index (colour_index.h) in one 4-byte load: its three bytes and the
+ * next pixel's first, masked off; so never for the last pixel of an image. */
+static inline uint32_t colour_index_of_word(const uint8_t *bgr)
+{
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    uint32_t word;
+    memcpy(&word, bgr, sizeof word);
+    return word & 0xFFFFFFu;
+#else
+    return colour_index(bgr);
+#endif
+}
+
+/* cell_index from the colour index: the top 8 - WC_CELL_SHIFT bits of each byte, packed. */
+static inline uint32_t cell_of_colour(uint32_t colour)
+{
+    const unsigned k = 8 - WC_CELL_SHIFT;
+    const uint32_t top = (1u << k) - 1u;
+    return ((colour >> WC_CELL_SHIFT) & top) | ((colour >> (2 * WC_CELL_SHIFT)) & (top << k))
+           | ((colour >> (3 * WC_CELL_SHIFT)) & (top << (2 * k)));
+}
+
+/* Lowers *least_chroma and *least_value to colour (B, G, R)'s chroma and value where they are less. */
+static void lower_to(const uint8_t bgr[3], int *least_chroma, int *least_value)
+{
+    int high = bgr[0], low = bgr[0];
+    for (int c = 1; c < 3; c++) {
+        if (bgr[c] > high) high = bgr[c];
+        if (bgr[c] < low) low = bgr[c];
+    }
+    if (high - low < *least_chroma) *least_chroma = high - low;
+    if (high < *least_value) *least_value = high;
+}
+
+/* Lowers *least_chroma and *least_value to those of the classed colours of the cube
+ * of colours from corner (B, G, R) up by WC_CELL_LEVELS - 1 each, whose summary is
+ * shared (nonzero). */
+static void lower_to_cube(const uint8_t *table, const uint8_t corner[3], uint8_t shared, int *least_chroma,
+                          int *least_value)
+{
+    if (shared == 0)
+        return;
+    if (shared != WC_MIXED) {
+        /* Every colour of the cube has a class: its least chroma and value are the
+         * cube's, at the corner nearest the grey axis and at its darkest corner. */
+        int highest_floor = corner[0], lowest_ceiling = corner[0] + WC_CELL_LEVELS - 1;
+        for (int c = 1; c < 3; c++) {
+            if (corner[c] > highest_floor) highest_floor = corner[c];
+            if (corner[c] + WC_CELL_LEVELS - 1 < lowest_ceiling) lowest_ceiling = corner[c] + WC_CELL_LEVELS - 1;
+        }
+        const int chroma = highest_floor > lowest_ceiling ? highest_floor - lowest_ceiling : 0;
+        if (chroma < *least_chroma) *least_chroma = chroma;
+        if (highest_floor < *least_value) *least_value = highest_floor;
+        return;
+    }
+    for (uint32_t r = 0; r < WC_CELL_LEVELS; r++)
+        for (uint32_t g = 0; g < WC_CELL_LEVELS; g++)
+            for (uint32_t b = 0; b < WC_CELL_LEVELS; b++) {
+                const uint8_t bgr[3] = {(uint8_t)(corner[0] + b), (uint8_t)(corner[1] + g), (uint8_t)(corner[2] + r)};
+                if (table[colour_index(bgr)])
+                    lower_to(bgr, least_chroma, least_value);
+            }
+}
+
+/* A pixel's class bits through the summary, its colour read in one 4-byte load (so
+ * never for the last pixel of an image). */
+static inline uint8_t classes_of_word(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr)
+{
+    const uint32_t colour = colour_index_of_word(bgr);
+    const uint8_t shared = summary[cell_of_colour(colour)];
+    return shared != WC_MIXED ? shared : table[colour];
+}
+
 void colour_summary(const uint8_t *table, uint8_t *summary)
 {
     const uint32_t cubes = 256 / WC_CELL_LEVELS;
+    int least_chroma = 255, least_value = 255;
     for (uint32_t r0 = 0; r0 < cubes; r0++)
         for (uint32_t g0 = 0; g0 < cubes; g0++)
             for (uint32_t b0 = 0; b0 < cubes; b0++) {
@@ -174,7 +252,10 @@ void colour_summary(const uint8_t *table, uint8_t *summary)
                             }
                     }
                 summary[cell_index(corner)] = shared;
+                lower_to_cube(table, corner, shared, &least_chroma, &least_value);
             }
+    summary[WC_SUMMARY_LEAST_CHROMA] = (uint8_t)least_chroma;
+    summary[WC_SUMMARY_LEAST_VALUE] = (uint8_t)least_value;
 }
 
 void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t *src, ptrdiff_t src_row_bytes,
@@ -214,6 +295,17 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
         return -1000000;
     }
 
+#if defined(__SSE2__)
+    /* Pixels whose chroma is at most below_chroma, or whose value is at most
+     * below_value, are greyer or darker than every class's colours. */
+    enum { FIVE_PIXELS = 0x1249 };   /* bytes 0, 3, 6, 9 and 12 of 16: five pixels' first channels */
+    const int least_chroma = summary[WC_SUMMARY_LEAST_CHROMA], least_value = summary[WC_SUMMARY_LEAST_VALUE];
+    const int chroma_counts = least_chroma > 0, value_counts = least_value > 0;   /* a least of 0 excludes nothing */
+    const int use_grey_test = chroma_counts || value_counts;
+    const __m128i below_chroma = _mm_set1_epi8((char)(least_chroma > 0 ? least_chroma - 1 : 0));
+    const __m128i below_value = _mm_set1_epi8((char)(least_value > 0 ? least_value - 1 : 0));
+    const __m128i zero = _mm_setzero_si128();
+#endif
     int found = 0;
     ptrdiff_t mask_used = 0;   /* bytes of masks so far, those that fit masks and those that do not */
     for (int k = 0; k < n_windows; k++) {
@@ -234,10 +326,43 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
                 prefetch_row(p + PREFETCH_ROWS_AHEAD * image_row_bytes, width);
             uint8_t *q = s.bits + (ptrdiff_t)v * width;
             uint8_t row = 0;
-            for (int u = 0; u < width; u++, p += 3) {
+            int u = 0;
+#if defined(__SSE2__)
+            /* Five pixels at a time while a sixth follows in the row (16 bytes are
+             * read): five greyer than any class's colours are classless at once. */
+            for (; use_grey_test && u + 5 < width; u += 5, p += 15) {
+                const __m128i x = _mm_loadu_si128((const __m128i *)p);
+                const __m128i x1 = _mm_srli_si128(x, 1), x2 = _mm_srli_si128(x, 2);
+                const __m128i value = _mm_max_epu8(_mm_max_epu8(x, x1), x2);
+                const __m128i chroma = _mm_subs_epu8(value, _mm_min_epu8(_mm_min_epu8(x, x1), x2));
+                const int greyer = chroma_counts
+                                   ? _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_subs_epu8(chroma, below_chroma), zero)) : 0;
+                const int darker = value_counts
+                                   ? _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_subs_epu8(value, below_value), zero)) : 0;
+                const int classless = greyer | darker;
+                if ((classless & FIVE_PIXELS) == FIVE_PIXELS) {
+                    memset(q + u, 0, 5);
+                    continue;
+                }
+                for (int i = 0; i < 5; i++) {
+                    const uint8_t classes = (classless >> (3 * i)) & 1 ? 0 : classes_of_word(table, summary, p + 3 * i);
+                    q[u + i] = classes;
+                    row |= classes;
+                }
+            }
+#endif
+            /* The rest, every pixel but the row's last in one load each (the last
+             * one's fourth byte may lie past the image). */
+            for (; u < width - 1; u++, p += 3) {
+                const uint8_t classes = classes_of_word(table, summary, p);
+                q[u] = classes;
+                row |= classes;
+            }
+            if (width > 0) {
                 const uint8_t shared = summary[cell_index(p)];
-                q[u] = shared != WC_MIXED ? shared : table[colour_index(p)];
-                row |= q[u];
+                const uint8_t classes = shared != WC_MIXED ? shared : table[colour_index(p)];
+                q[width - 1] = classes;
+                row |= classes;
             }
             int lo = 0, hi = width;
             if (row) {

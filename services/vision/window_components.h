@@ -14,8 +14,15 @@
  * the 16 MiB table would not, and gives those pixels' bits without touching it. */
 #define WC_CELL_SHIFT 3
 #define WC_CELL_LEVELS (1 << WC_CELL_SHIFT)
-#define WC_SUMMARY_BYTES (1 << (3 * (8 - WC_CELL_SHIFT)))
+#define WC_SUMMARY_CELLS (1 << (3 * (8 - WC_CELL_SHIFT)))
 #define WC_MIXED 0xFF
+/* After the cells, two bytes: the least chroma (the largest of B, G, R less the
+ * smallest) and the least value (the largest of B, G, R) of any colour with a class.
+ * Floor and robot bodies are greyer or darker: a window's pixels are tested against
+ * them several at a time, and only those that reach both are looked up. */
+#define WC_SUMMARY_LEAST_CHROMA WC_SUMMARY_CELLS
+#define WC_SUMMARY_LEAST_VALUE (WC_SUMMARY_CELLS + 1)
+#define WC_SUMMARY_BYTES (WC_SUMMARY_CELLS + 2)
 
 /* A window's sides, as bits. */
 #define WC_LEFT 1
@@ -34,7 +41,7 @@ typedef struct wc_component {
     double u, v;                    /* centroid, image pixels */
 } wc_component_t;
 
-/* Fills summary (WC_SUMMARY_BYTES) from table (see WC_CELL_SHIFT). */
+/* Fills summary (WC_SUMMARY_BYTES) from table (see WC_CELL_SHIFT and WC_SUMMARY_LEAST_CHROMA). */
 void colour_summary(const uint8_t *table, uint8_t *summary);
 
 /* Class bits of each pixel of a width x height BGR image (which may be strided: any

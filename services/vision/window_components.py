@@ -25,7 +25,13 @@ COMPONENT_DTYPE = np.dtype([("window", "i4"), ("colour_class", "i4"), ("area", "
                             ("u1", "i4"), ("v1", "i4"), ("label", "i4"), ("mask", "i4"), ("u", "f8"), ("v", "f8")],
                            align=True)
 assert COMPONENT_DTYPE.itemsize == ffi.sizeof("wc_component_t")
-COMPONENT_FIELDS = [name for name in COMPONENT_DTYPE.names if name != "mask"]   # a Component's, in order
+# The records read as rows of int32 (window ... mask) and of float64 (u, v): numpy turns
+# plain rows into lists at a third of the cost per record of the structured ones.
+INT_FIELDS = COMPONENT_DTYPE.names.index("mask") + 1
+INT_WIDTH, FLOAT_WIDTH = COMPONENT_DTYPE.itemsize // 4, COMPONENT_DTYPE.itemsize // 8
+FLOAT_FIRST = COMPONENT_DTYPE.fields["u"][1] // 8
+assert [COMPONENT_DTYPE.fields[name][1] for name in COMPONENT_DTYPE.names[:INT_FIELDS]] == list(range(0, 4 * INT_FIELDS, 4))
+assert COMPONENT_DTYPE.fields["v"][1] == 8 * (FLOAT_FIRST + 1)
 INITIAL_ROOM = 256       # components there is room for at first; more is made when a frame needs it
 INITIAL_MASK_BYTES = 1 << 16   # room for masks at first; more is made when a frame needs it
 NO_ALLOCATION = -1000000
@@ -96,7 +102,7 @@ class ComponentFinder:
         self.mask_min_area = mask_min_area
         self._floors = np.array(floor_by_class, np.int32)
         self._floors_ptr = ffi.from_buffer("int32_t[]", self._floors)
-        self._out = np.empty(INITIAL_ROOM, COMPONENT_DTYPE)
+        self._room(INITIAL_ROOM)
         self._masks = np.empty(INITIAL_MASK_BYTES, np.uint8)
         self._mask_bytes = ffi.new("ptrdiff_t *")
 
@@ -114,6 +120,14 @@ class ComponentFinder:
         """What ``find`` gives, and per window the sides (SIDE_LEFT | SIDE_TOP |
         SIDE_RIGHT | SIDE_BOTTOM) that a component reaches, other than the image's
         edges: where the window may cut something off."""
+        rows, centroids, masks, sides = self.find_rows(image, windows)
+        return [tuple(r[:-1]) + (u, v) for r, (u, v) in zip(rows, centroids)], masks, sides
+
+    def find_rows(self, image: np.ndarray, windows: list[tuple[int, int, int, int]]
+                  ) -> tuple[list[list[int]], list[list[float]], dict[int, np.ndarray], list[int]]:
+        """``find_reaching``'s answer as the kernel gives it (the pipeline's measuring
+        step reads it so): per component its [window, class index, area, u0, v0, u1,
+        v1, label, mask offset] and its [u, v]; the masks; the sides."""
         height, width = image.shape[:2]
         if image.ndim != 3 or image.shape[2] != 3 or image.strides[1:] != (3, 1) or image.dtype != np.uint8:
             raise ValueError(f"expected an HxWx3 uint8 BGR image with rows of adjacent pixels, "
@@ -134,17 +148,21 @@ class ComponentFinder:
             if found <= len(self._out) and self._mask_bytes[0] <= self._masks.size:
                 break
             if found > len(self._out):
-                self._out = np.empty(found, COMPONENT_DTYPE)
+                self._room(found)
             if self._mask_bytes[0] > self._masks.size:
                 self._masks = np.empty(self._mask_bytes[0], np.uint8)
-        out = self._out[:found]
-        components = out[COMPONENT_FIELDS].tolist()
+        rows = self._ints[:found].tolist()
         masks = {}
-        for i in np.flatnonzero(out["mask"] >= 0).tolist():
-            _, _, _, u0, v0, u1, v1, *_ = components[i]
-            at = int(out["mask"][i])
-            masks[i] = self._masks[at:at + (u1 - u0) * (v1 - v0)].reshape(v1 - v0, u1 - u0)
-        return components, masks, sides.tolist()
+        for n, (_, _, _, u0, v0, u1, v1, _, at) in enumerate(rows):
+            if at >= 0:
+                masks[n] = self._masks[at:at + (u1 - u0) * (v1 - v0)].reshape(v1 - v0, u1 - u0)
+        return rows, self._floats[:found].tolist(), masks, sides.tolist()
+
+    def _room(self, components: int) -> None:
+        """Room for this many components, and its views as plain rows."""
+        self._out = np.empty(components, COMPONENT_DTYPE)
+        self._ints = self._out.view(np.int32).reshape(components, INT_WIDTH)[:, :INT_FIELDS]
+        self._floats = self._out.view(np.float64).reshape(components, FLOAT_WIDTH)[:, FLOAT_FIRST:FLOAT_FIRST + 2]
 
 
 def merge_windows(rects: list[tuple[int, int, int, int]]) -> list[tuple[int, int, int, int]]:

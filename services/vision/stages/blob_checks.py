@@ -65,6 +65,12 @@ def checked(found: Found, mapping, marker: MarkerConfig, width: int, height: int
         elif name == "obstacle":
             blobs = [b for b in blobs if plausible_obstacle(b, width, height, mapping)]
         elif name in PATCH_CLASSES:
-            blobs = [b for b in blobs if plausible_patch(b, mapping, marker)]
+            uniform = None if mapping is None else mapping.uniform_mm_per_px
+            if uniform is not None:   # plausible_patch with the scale taken once
+                expected = math.pi * (marker.patch_radius_mm / uniform) ** 2
+                low, high = PATCH_AREA_RANGE[0] * expected, PATCH_AREA_RANGE[1] * expected
+                blobs = [b for b in blobs if low <= b.area <= high]
+            else:
+                blobs = [b for b in blobs if plausible_patch(b, mapping, marker)]
         out.add(name, blobs)
     return out

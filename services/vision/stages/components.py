@@ -116,10 +116,10 @@ class WindowComponents:
 
     def _measure_reaching(self, image: np.ndarray, rects: list[Rect]) -> list[tuple[Found, int]]:
         """measure_reaching's answer for each window, from one C call."""
-        components, masks, sides = self._finder.find_reaching(image, rects)
+        rows, centroids, masks, sides = self._finder.find_rows(image, rects)
         by_name: list[dict[str, list[Blob]]] = [{} for _ in rects]   # per window, as Found.blobs
         names, min_area, outlined = self.names, self._min_area_by_class, self.outlined_class
-        for i, (k, c, area, u0, v0, u1, v1, label, u, v) in enumerate(components):
+        for i, ((k, c, area, u0, v0, u1, v1, label, _), (u, v)) in enumerate(zip(rows, centroids)):
             if area >= min_area[c]:
                 blob = Blob(area, u, v, (u0, v0, u1, v1), label)
                 if c == outlined:

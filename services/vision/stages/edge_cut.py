@@ -28,8 +28,11 @@ def split_cut(pairs: list[PatchPair], width: int, height: int, mapping,
     """(whole pairs, pairs cut by the image edge)."""
     whole, cut = [], []
     scale_at = None if mapping is None else mapping.mm_per_px_at
+    uniform = None if mapping is None else mapping.uniform_mm_per_px
+    radius = None if uniform is None else patch_radius_mm / uniform
     for p in pairs:
-        rear, front = p.rear, p.front
-        radius = None if scale_at is None else patch_radius_mm / scale_at(*p.centre)
-        (cut if patch_cut(rear, width, height, radius) or patch_cut(front, width, height, radius) else whole).append(p)
+        if scale_at is not None and uniform is None:
+            radius = patch_radius_mm / scale_at(*p.centre)
+        (cut if patch_cut(p.rear, width, height, radius) or patch_cut(p.front, width, height, radius)
+         else whole).append(p)
     return whole, cut

@@ -51,8 +51,9 @@ def pair_patches(rears: list[Blob], fronts: list[Blob], half_window_px: float, m
     ok = (np.abs(du) <= half_window_px) & (np.abs(dv) <= half_window_px)
     key = np.hypot(du, dv)
     if mapping is not None:
-        spacing_mm, scale_at = marker.patch_spacing_mm, mapping.mm_per_px_at
-        nominal_px = np.array([spacing_mm / scale_at(r.u, r.v) for r in rears])[:, None]
+        spacing_mm, scale_at, uniform = marker.patch_spacing_mm, mapping.mm_per_px_at, mapping.uniform_mm_per_px
+        nominal_px = (spacing_mm / uniform if uniform is not None
+                      else np.array([spacing_mm / scale_at(r.u, r.v) for r in rears])[:, None])
         key = np.abs(key - nominal_px)
         ok &= key <= spacing_tolerance * nominal_px
     ri, fi = np.nonzero(ok)
@@ -97,8 +98,12 @@ def confidences(pairs: list[PatchPair], mapping, marker: MarkerConfig, spacing_t
         return []
     if mapping is None:
         return [min(p.rear.area, p.front.area) / max(p.rear.area, p.front.area) for p in pairs]
-    rear, front, spacing, scale = np.array([(p.rear.area, p.front.area, p.spacing_px, mapping.mm_per_px_at(*p.centre))
-                                            for p in pairs], dtype=float).T
+    scale = mapping.uniform_mm_per_px
+    if scale is not None:
+        rear, front, spacing = np.array([(p.rear.area, p.front.area, p.spacing_px) for p in pairs], dtype=float).T
+    else:
+        rear, front, spacing, scale = np.array([(p.rear.area, p.front.area, p.spacing_px, mapping.mm_per_px_at(*p.centre))
+                                                for p in pairs], dtype=float).T
     expected = math.pi * (marker.patch_radius_mm / scale) ** 2
     nominal = marker.patch_spacing_mm / scale
     terms = np.stack((np.minimum(rear, expected) / np.maximum(rear, expected),
