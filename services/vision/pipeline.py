@@ -178,7 +178,8 @@ class VisionPipeline:
 
         tolerance = self.config.search.spacing_tolerance
         sure = confidences(pairs, mapping, marker, tolerance)
-        detections = [Detection(x, y, theta, confidence=c, robot_id=self._id_of.get(p.id_name))
+        id_of = self._id_of
+        detections = [Detection(x, y, theta, c, id_of.get(p.id_name))   # confidence, robot_id
                       for p, c, (x, y, theta) in zip(pairs, sure, pair_poses(pairs, mapping) if pairs else [])]
         predict_s = self.config.tracker.predict_latency_s + max(0.0, latency_s)
         robots = self.tracker.update(detections, stamp_ns, predict_s)

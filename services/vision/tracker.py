@@ -30,7 +30,8 @@ robot takes is dropped (it is not one of ours).
 from __future__ import annotations
 
 from bisect import bisect_left, bisect_right
-from dataclasses import dataclass
+
+import msgspec
 
 from fieldnav.core.geometry import wrap_angle
 from fieldnav.core.messages import RobotPose
@@ -39,8 +40,7 @@ from fieldnav.services.vision.config import TrackerConfig
 NS_PER_S = 1_000_000_000
 
 
-@dataclass(slots=True)
-class Detection:
+class Detection(msgspec.Struct, gc=False):
     """A robot seen in one frame, field frame."""
 
     x_mm: float
@@ -50,8 +50,7 @@ class Detection:
     robot_id: int | None = None   # from an id colour patch, when the robot wears one
 
 
-@dataclass(slots=True)
-class _Track:
+class _Track(msgspec.Struct, gc=False):
     x_mm: float
     y_mm: float
     theta_rad: float

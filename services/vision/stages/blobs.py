@@ -1,8 +1,12 @@
-"""What the vision stages hand each other: rectangles, blobs and a frame's finds."""
+"""What the vision stages hand each other: rectangles, blobs and a frame's finds.
+
+Blobs and finds (and the pairs, detections and tracks made of them, one of each per
+robot and frame) are msgspec Structs, built in C at half a dataclass's cost; none
+holds anything that could refer back to it, so they are kept out of the garbage
+collector's cycle search (gc=False)."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
+import msgspec
 import numpy as np
 
 Rect = tuple[int, int, int, int]  # u0, v0, u1, v1: columns u0..u1-1, rows v0..v1-1
@@ -10,8 +14,7 @@ Rect = tuple[int, int, int, int]  # u0, v0, u1, v1: columns u0..u1-1, rows v0..v
 WINDOW_PAD_PX = 2   # around a candidate's extent, for blurred edges
 
 
-@dataclass(slots=True)
-class Blob:
+class Blob(msgspec.Struct, gc=False):
     """A connected component: area (px), centroid and extent in full-image pixels."""
 
     area: int
@@ -22,11 +25,10 @@ class Blob:
     contour: np.ndarray | None = None  # obstacles: simplified outer outline, full-image px
 
 
-@dataclass(slots=True)
-class Found:
-    """Everything measured in one frame, in pixels, by class name."""
+class Found(msgspec.Struct, gc=False):
+    """Everything measured in one frame (or window), in pixels, by class name."""
 
-    blobs: dict[str, list[Blob]] = field(default_factory=dict)
+    blobs: dict[str, list[Blob]] = msgspec.field(default_factory=dict)
 
     def add(self, name: str, blobs: list[Blob]) -> None:
         self.blobs.setdefault(name, []).extend(blobs)

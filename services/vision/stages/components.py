@@ -23,7 +23,7 @@ from fieldnav.services.vision.colour_classes import MAX_CLASSES, ColourClassifie
 from fieldnav.services.vision.config import AreaThresholds, ColourThreshold
 from fieldnav.services.vision.floor_model import FloorBgr, floor_pixels
 from fieldnav.services.vision.stages.blobs import Blob, Found, Rect
-from fieldnav.services.vision.stages.window_memo import Measured, WindowMemo
+from fieldnav.services.vision.stages.window_memo import MEMO_MIN_AREA_PX, Measured, WindowMemo
 from fieldnav.services.vision.window_components import ComponentFinder
 
 CONTOUR_TOLERANCE_PX = 1.0   # approxPolyDP: simplified outline within 1 px of the pixels
@@ -99,6 +99,8 @@ class WindowComponents:
         results: list[tuple[Found, int] | None] = [None] * len(rects)
         keys: dict[int, tuple] = {}   # window index → its memo key: the large windows only
         for k, rect in enumerate(rects):
+            if (rect[2] - rect[0]) * (rect[3] - rect[1]) < MEMO_MIN_AREA_PX:
+                continue   # too small to remember (WindowMemo.key's own test, without the call)
             key = self._memo.key(image, rect)
             if key is not None:
                 remembered = self._memo.get(key, image)

@@ -8,16 +8,15 @@ around it; with a known scale the pair's spacing must also match the marker's.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
+import msgspec
 import numpy as np
 
 from fieldnav.services.vision.config import MarkerConfig
 from fieldnav.services.vision.stages.blobs import Blob
 
 
-@dataclass(slots=True)
-class PatchPair:
+class PatchPair(msgspec.Struct, gc=False):
     """A robot in pixels: rear and front patch centroids, and its id patch if any."""
 
     rear: Blob
