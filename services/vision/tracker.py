@@ -29,6 +29,7 @@ robot takes is dropped (it is not one of ours).
 """
 from __future__ import annotations
 
+import math
 from bisect import bisect_left, bisect_right
 
 import msgspec
@@ -38,6 +39,7 @@ from fieldnav.core.messages import RobotPose
 from fieldnav.services.vision.config import TrackerConfig
 
 NS_PER_S = 1_000_000_000
+PI, TAU = math.pi, 2.0 * math.pi   # wrap_angle's constants, for its arithmetic inline in the per-track loops
 
 
 class Detection(msgspec.Struct, gc=False):
@@ -100,9 +102,10 @@ class RobotTracker:
         out = {}
         speed, margin = self.config.max_speed_mm_s, self.config.gate_margin_mm
         for rid, t in self._tracks.items():
-            dt = (stamp_ns - t.last_seen_ns) / NS_PER_S     # _Track.predicted, inline: it runs per track and frame
-            out[rid] = (t.x_mm + t.vx_mm_s * dt, t.y_mm + t.vy_mm_s * dt, wrap_angle(t.theta_rad + t.omega_rad_s * dt),
-                        speed * max(0.0, dt) + margin)
+            # _Track.predicted and wrap_angle, inline: this runs per track and frame.
+            dt = (stamp_ns - t.last_seen_ns) / NS_PER_S
+            out[rid] = (t.x_mm + t.vx_mm_s * dt, t.y_mm + t.vy_mm_s * dt,
+                        PI - (PI - (t.theta_rad + t.omega_rad_s * dt)) % TAU, speed * (dt if dt > 0.0 else 0.0) + margin)
         self._predicted = (stamp_ns, out)
         return out
 
@@ -121,11 +124,10 @@ class RobotTracker:
                 continue
             det = detections[i]
             t = self._filter(rid, det, stamp_ns, predicted.get(rid))
-            poses.append(RobotPose(id=rid, x_mm=det.x_mm + t.vx_mm_s * predict_s,
-                                   y_mm=det.y_mm + t.vy_mm_s * predict_s,
-                                   theta_rad=wrap_angle(det.theta_rad + t.omega_rad_s * predict_s),
-                                   confidence=det.confidence,
-                                   vx_mm_s=t.vx_mm_s, vy_mm_s=t.vy_mm_s, omega_rad_s=t.omega_rad_s))
+            vx, vy, omega = t.vx_mm_s, t.vy_mm_s, t.omega_rad_s
+            poses.append(RobotPose(id=rid, x_mm=det.x_mm + vx * predict_s, y_mm=det.y_mm + vy * predict_s,
+                                   theta_rad=PI - (PI - (det.theta_rad + omega * predict_s)) % TAU,   # wrap_angle
+                                   confidence=det.confidence, vx_mm_s=vx, vy_mm_s=vy, omega_rad_s=omega))
         return poses
 
     def _drop_lost(self, stamp_ns: int) -> None:
@@ -181,10 +183,11 @@ class RobotTracker:
         dt = (stamp_ns - track.last_seen_ns) / NS_PER_S
         if dt <= 0:
             return track
-        a, b = self.config.alpha, self.config.beta
+        config = self.config
+        a, b = config.alpha, config.beta
         px, py, pth = predicted[:3] if predicted is not None else track.predicted(stamp_ns)
-        rx, ry, rth = det.x_mm - px, det.y_mm - py, wrap_angle(det.theta_rad - pth)
-        track.x_mm, track.y_mm, track.theta_rad = px + a * rx, py + a * ry, wrap_angle(pth + a * rth)
+        rx, ry, rth = det.x_mm - px, det.y_mm - py, PI - (PI - (det.theta_rad - pth)) % TAU   # wrap_angle, inline
+        track.x_mm, track.y_mm, track.theta_rad = px + a * rx, py + a * ry, PI - (PI - (pth + a * rth)) % TAU
         rate_gain = b / dt
         track.vx_mm_s += rate_gain * rx
         track.vy_mm_s += rate_gain * ry
