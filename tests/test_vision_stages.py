@@ -111,7 +111,10 @@ def test_candidate_regions_are_those_of_outer_contours_in_the_same_order(classif
     nested[10:20, 10:20] = 1
     nested[13:17, 13:17] = 0
     nested[15, 15] = 1   # a dot in a hole of a ring in a hole of a ring: only the outer ring counts
-    grids += [nested, np.ones((9, 9), np.uint8), np.zeros((9, 9), np.uint8)]
+    u_trap = np.zeros((40, 50), np.uint8)
+    u_trap[5:35, 8:11] = u_trap[5:35, 38:41] = u_trap[32:35, 8:41] = 1
+    u_trap[18, 24] = 1   # a robot inside the U's box, not in a hole: it counts
+    grids += [nested, u_trap, np.ones((9, 9), np.uint8), np.zeros((9, 9), np.uint8)]
     shuffled_orders = 0
     for bits in grids:
         for f in (5, 8):
@@ -119,6 +122,7 @@ def test_candidate_regions_are_those_of_outer_contours_in_the_same_order(classif
             assert got == findcontours_candidate_rects(bits, f), (bits.shape, f)
             shuffled_orders += got != sorted(got)
     assert len(candidate_rects(classifier, grid_image(nested, 5, rng), 5)) == 1
+    assert len(candidate_rects(classifier, grid_image(u_trap, 5, rng), 5)) == 2
     assert shuffled_orders > 0   # the order itself was compared, not only the set
 
 

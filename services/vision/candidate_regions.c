@@ -6,16 +6,14 @@
  *
  * Regions are 8-connected, so holes are 4-connected (the duality findContours keeps,
  * after Suzuki & Abe, 1985), and a hole is ringed by one region: a region can lie in
- * a hole only when its box lies strictly inside another region's box. Only then is
- * the background outside every hole flood-filled, and a region kept when it touches
- * the grid's border or that background. */
+ * a hole only when its box lies strictly inside another region's box. Only then are
+ * the background's runs labelled (4-connected), and such a region kept when it
+ * touches the grid's border or a background set that does. */
 #include <stddef.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "candidate_regions.h"
-
-enum { BACKGROUND = 0, FOREGROUND = 1, OUTSIDE = 2 };
 
 typedef struct box {
     int32_t j0, i0, j1, i1;   /* inclusive grid cells */
@@ -90,42 +88,66 @@ static void grow(const uint8_t *restrict bits, int cols, int rows, uint8_t *rest
     }
 }
 
-/* Marks every background cell of grown 4-connected to the grid's border OUTSIDE
- * (each marked as it is pushed: the stack holds a cell at most once). */
-static void fill_outside(uint8_t *grown, int cols, int rows, int32_t *stack)
+/* The background's runs (the gaps between a row's runs of the grown grid, labelled
+ * 4-connected: runs of adjacent rows join where their columns overlap), and per run
+ * whether its set reaches the grid's border: the background outside every hole. */
+typedef struct background {
+    int32_t *start, *end, *parent, *row_first;
+    uint8_t *outside;   /* per root */
+} background_t;
+
+static void label_background(background_t *bg, const int32_t *run_start, const int32_t *run_end,
+                             const int32_t *row_first, int cols, int rows)
 {
-    int32_t top = 0;
-    for (int32_t at = 0; at < rows * cols; at++) {
-        const int i = at / cols, j = at % cols;
-        if ((i == 0 || j == 0 || i == rows - 1 || j == cols - 1) && grown[at] == BACKGROUND) {
-            grown[at] = OUTSIDE;
-            stack[top++] = at;
+    int32_t n = 0;
+    for (int i = 0; i < rows; i++) {
+        bg->row_first[i] = n;
+        int32_t u = 0;
+        for (int32_t r = row_first[i]; r <= row_first[i + 1]; r++) {
+            const int32_t next = r < row_first[i + 1] ? run_start[r] : cols;
+            if (next > u) {
+                bg->start[n] = u;
+                bg->end[n] = next;
+                bg->parent[n] = n;
+                n++;
+            }
+            if (r < row_first[i + 1])
+                u = run_end[r];
         }
     }
-    while (top) {
-        const int32_t at = stack[--top];
-        const int i = at / cols, j = at % cols;
-        const int32_t next[4] = {j > 0 ? at - 1 : -1, j < cols - 1 ? at + 1 : -1, i > 0 ? at - cols : -1,
-                                 i < rows - 1 ? at + cols : -1};
-        for (int n = 0; n < 4; n++)
-            if (next[n] >= 0 && grown[next[n]] == BACKGROUND) {
-                grown[next[n]] = OUTSIDE;
-                stack[top++] = next[n];
+    bg->row_first[rows] = n;
+    for (int i = 1; i < rows; i++) {
+        int32_t a = bg->row_first[i - 1];
+        for (int32_t b = bg->row_first[i]; b < bg->row_first[i + 1]; b++)
+            for (int32_t c = a; c < bg->row_first[i] && bg->start[c] < bg->end[b]; c++) {
+                if (bg->end[c] <= bg->start[b]) {
+                    a = c + 1;   /* ends before this run: before every later one too */
+                    continue;
+                }
+                join(bg->parent, b, c);
             }
     }
+    for (int32_t k = 0; k < n; k++)
+        bg->outside[k] = 0;
+    for (int i = 0; i < rows; i++)
+        for (int32_t k = bg->row_first[i]; k < bg->row_first[i + 1]; k++)
+            if (i == 0 || i == rows - 1 || bg->start[k] == 0 || bg->end[k] == cols)
+                bg->outside[root_of(bg->parent, k)] = 1;
 }
 
-/* Whether run [start, end) of row i touches the grid's border or an OUTSIDE cell. */
-static int run_meets_outside(const uint8_t *grown, int cols, int rows, int i, int32_t start, int32_t end)
+/* Whether the run [start, end) of row i touches the grid's border or the background
+ * outside every hole (its cells left and right, and those above and below it). */
+static int run_meets_outside(background_t *bg, int cols, int rows, int i, int32_t start, int32_t end)
 {
     if (i == 0 || i == rows - 1 || start == 0 || end == cols)
         return 1;
-    const uint8_t *row = grown + (ptrdiff_t)i * cols;
-    if (row[start - 1] == OUTSIDE || row[end] == OUTSIDE)
-        return 1;
-    for (int32_t j = start; j < end; j++)
-        if (row[j - cols] == OUTSIDE || row[j + cols] == OUTSIDE)
+    for (int32_t k = bg->row_first[i]; k < bg->row_first[i + 1]; k++)
+        if ((bg->end[k] == start || bg->start[k] == end) && bg->outside[root_of(bg->parent, k)])
             return 1;
+    for (int di = -1; di <= 1; di += 2)
+        for (int32_t k = bg->row_first[i + di]; k < bg->row_first[i + di + 1]; k++)
+            if (bg->start[k] < end && start < bg->end[k] && bg->outside[root_of(bg->parent, k)])
+                return 1;
     return 0;
 }
 
@@ -222,21 +244,25 @@ int candidate_regions(const uint8_t *bits, int cols, int rows, int step, int off
             }
     }
     if (any_inside) {
-        int32_t *stack = malloc(sizeof(int32_t) * cells);
-        if (!stack) {
+        const size_t max_background = (size_t)n_runs + (size_t)rows;   /* a row's gaps: its runs + 1 */
+        background_t bg = {malloc(sizeof(int32_t) * max_background), malloc(sizeof(int32_t) * max_background),
+                           malloc(sizeof(int32_t) * max_background), malloc(sizeof(int32_t) * ((size_t)rows + 1)),
+                           malloc(max_background)};
+        const int ready = bg.start && bg.end && bg.parent && bg.row_first && bg.outside;
+        if (ready) {
+            label_background(&bg, run_start, run_end, row_first, cols, rows);
+            for (int i = 0; i < rows; i++)
+                for (int32_t r = row_first[i]; r < row_first[i + 1]; r++) {
+                    const int32_t k = region_of[root_of(parent, run_label[r])];
+                    if (!keep[k] && run_meets_outside(&bg, cols, rows, i, run_start[r], run_end[r]))
+                        keep[k] = 1;
+                }
+        }
+        free(bg.start); free(bg.end); free(bg.parent); free(bg.row_first); free(bg.outside);
+        if (!ready) {
             regions = -1;
             goto done;
         }
-        for (size_t at = 0; at < cells; at++)   /* class bits -> FOREGROUND, so that OUTSIDE stands apart */
-            grown[at] = grown[at] ? FOREGROUND : BACKGROUND;
-        fill_outside(grown, cols, rows, stack);
-        free(stack);
-        for (int i = 0; i < rows; i++)
-            for (int32_t r = row_first[i]; r < row_first[i + 1]; r++) {
-                const int32_t k = region_of[root_of(parent, run_label[r])];
-                if (!keep[k] && run_meets_outside(grown, cols, rows, i, run_start[r], run_end[r]))
-                    keep[k] = 1;
-            }
     }
 
     /* Written out in reverse raster order, each box taken back in by the cell the
