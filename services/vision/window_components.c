@@ -7,6 +7,8 @@
  * class present in a window, straight on the frame:
  * each pixel's classes come from the colour table (colour_lookup.c), so the windows
  * need no copying, packing or per-class masks, and a frame's windows cost one call.
+ * A window's classes may also come in already looked up: recall_classes takes the
+ * rows a window shares byte for byte with windows seen before from those windows.
  */
 #include <stdlib.h>
 #include <string.h>
@@ -83,14 +85,14 @@ static int reserve(scratch_t *s, ptrdiff_t area, ptrdiff_t rows)
         && s->row_classes && s->row_lo && s->row_hi;
 }
 
-/* Labels the runs of class bit `bit` in a width x height bits image (8-connected:
+/* Labels the runs of class bit `bit` in a width x height image of class bits (8-connected:
  * a run joins every run of the row above that overlaps it or touches it
  * diagonally). Returns the number of provisional labels + 1. */
-static int32_t label_runs(scratch_t *s, int width, int height, uint8_t bit)
+static int32_t label_runs(scratch_t *s, const uint8_t *bits, int width, int height, uint8_t bit)
 {
     int32_t n_runs = 0, next = 1;
     for (int v = 0; v < height; v++) {
-        const uint8_t *q = s->bits + (ptrdiff_t)v * width;
+        const uint8_t *q = bits + (ptrdiff_t)v * width;
         s->row_first[v] = n_runs;
         int32_t above = v > 0 ? s->row_first[v - 1] : 0;
         const int32_t above_end = n_runs;
@@ -190,12 +192,73 @@ void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t 
     }
 }
 
+/* One row of width adjacent pixels' class bits, as summary_lookup gives them. */
+static inline void classify_row(const uint8_t *table, const uint8_t *summary, const uint8_t *p, int width, uint8_t *q)
+{
+    for (int u = 0; u < width; u++, p += 3) {
+        const uint8_t shared = summary[cell_index(p)];
+        q[u] = shared != WC_MIXED ? shared : table[colour_index(p)];
+    }
+}
+
+/* Notes row v's classes (bits: that row's class bits) and the columns they span in
+ * the scratch; returns the classes. */
+static uint8_t row_extent(scratch_t *s, int v, const uint8_t *bits, int width)
+{
+    uint8_t row = 0;
+    for (int u = 0; u < width; u++)
+        row |= bits[u];
+    int lo = 0, hi = width;
+    if (row) {
+        while (!bits[lo])
+            lo++;
+        while (!bits[hi - 1])
+            hi--;
+    }
+    s->row_classes[v] = row;
+    s->row_lo[v] = lo;
+    s->row_hi[v] = hi;
+    return row;
+}
+
+int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *pixels, ptrdiff_t row_bytes,
+                   int width, int height, int n_earlier, const uint8_t *const *earlier_pixels,
+                   const uint8_t *const *earlier_classes, uint8_t *classes, int32_t *source)
+{
+    const size_t pixel_row_bytes = 3 * (size_t)width;
+    int recalled = 0, last = 0;   /* the earlier window the last row came from: the likeliest for the next */
+    for (int v = 0; v < PREFETCH_ROWS_AHEAD && v < height; v++)
+        prefetch_row(pixels + v * row_bytes, width);
+    for (int v = 0; v < height; v++) {
+        const uint8_t *p = pixels + v * row_bytes;
+        if (v + PREFETCH_ROWS_AHEAD < height)
+            prefetch_row(p + PREFETCH_ROWS_AHEAD * row_bytes, width);
+        uint8_t *q = classes + (ptrdiff_t)v * width;
+        int from = -1;
+        for (int tried = 0; tried < n_earlier && from < 0; tried++) {
+            const int e = (last + tried) % n_earlier;
+            if (!memcmp(p, earlier_pixels[e] + v * pixel_row_bytes, pixel_row_bytes))
+                from = e;
+        }
+        source[v] = from;
+        if (from < 0) {
+            classify_row(table, summary, p, width, q);
+            continue;
+        }
+        memcpy(q, earlier_classes[from] + (ptrdiff_t)v * width, (size_t)width);
+        last = from;
+        recalled++;
+    }
+    return recalled;
+}
+
 int window_components(const uint8_t *table, const uint8_t *summary, const uint8_t *image,
                       int image_width, int image_height,
                       ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows,
                       const int32_t *floor_by_class, int mask_class, int32_t mask_min_area,
                       uint8_t *masks, ptrdiff_t mask_room, ptrdiff_t *mask_bytes,
-                      wc_component_t *components, int max_components, int32_t *sides)
+                      wc_component_t *components, int max_components, int32_t *sides,
+                      const uint8_t *const *window_classes)
 {
     ptrdiff_t largest = 0, tallest = 0;
     for (int k = 0; k < n_windows; k++) {
@@ -226,36 +289,28 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
         int32_t reached = 0;
         uint8_t present = 0;
         const uint8_t *const window_pixels = image + wv0 * image_row_bytes + 3 * (ptrdiff_t)wu0;
-        for (int v = 0; v < PREFETCH_ROWS_AHEAD && v < height; v++)
-            prefetch_row(window_pixels + v * image_row_bytes, width);
-        for (int v = 0; v < height; v++) {
-            const uint8_t *p = window_pixels + v * image_row_bytes;
-            if (v + PREFETCH_ROWS_AHEAD < height)
-                prefetch_row(p + PREFETCH_ROWS_AHEAD * image_row_bytes, width);
-            uint8_t *q = s.bits + (ptrdiff_t)v * width;
-            uint8_t row = 0;
-            for (int u = 0; u < width; u++, p += 3) {
-                const uint8_t shared = summary[cell_index(p)];
-                q[u] = shared != WC_MIXED ? shared : table[colour_index(p)];
-                row |= q[u];
+        const uint8_t *const given = window_classes ? window_classes[k] : NULL;
+        const uint8_t *const bits = given ? given : s.bits;
+        if (given) {
+            for (int v = 0; v < height; v++)
+                present |= row_extent(&s, v, given + (ptrdiff_t)v * width, width);
+        } else {
+            for (int v = 0; v < PREFETCH_ROWS_AHEAD && v < height; v++)
+                prefetch_row(window_pixels + v * image_row_bytes, width);
+            for (int v = 0; v < height; v++) {
+                const uint8_t *p = window_pixels + v * image_row_bytes;
+                if (v + PREFETCH_ROWS_AHEAD < height)
+                    prefetch_row(p + PREFETCH_ROWS_AHEAD * image_row_bytes, width);
+                uint8_t *q = s.bits + (ptrdiff_t)v * width;
+                classify_row(table, summary, p, width, q);
+                present |= row_extent(&s, v, q, width);
             }
-            int lo = 0, hi = width;
-            if (row) {
-                while (!q[lo])
-                    lo++;
-                while (!q[hi - 1])
-                    hi--;
-            }
-            s.row_classes[v] = row;
-            s.row_lo[v] = lo;
-            s.row_hi[v] = hi;
-            present |= row;
         }
         for (int c = 0; c < WC_MAX_CLASSES; c++) {
             const uint8_t bit = (uint8_t)(1u << c);
             if (!(present & bit))
                 continue;
-            const int32_t next = label_runs(&s, width, height, bit);
+            const int32_t next = label_runs(&s, bits, width, height, bit);
             /* Final labels in the raster order of each set's first run (so of its
              * first pixel), and the moments, run by run. */
             memset(s.final, 0, sizeof(int32_t) * (size_t)next);

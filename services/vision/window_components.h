@@ -64,6 +64,10 @@ void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t 
  * WC_RIGHT | WC_BOTTOM) that any component listed reaches, other than the image's own
  * edges: where its window cuts something off.
  *
+ * window_classes (NULL: none) may give window k's class bits already looked up
+ * (window_classes[k], rows of u1 - u0 bytes, as recall_classes gives them; NULL:
+ * look them up here).
+ *
  * Returns the number of components found (only the first max_components are
  * written: call again with more room if it is larger), -(k + 1) if window k does not
  * fit the image, or -1000000 if scratch memory could not be allocated. */
@@ -72,7 +76,19 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
                       ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows,
                       const int32_t *floor_by_class, int mask_class, int32_t mask_min_area,
                       uint8_t *masks, ptrdiff_t mask_room, ptrdiff_t *mask_bytes,
-                      wc_component_t *components, int max_components, int32_t *sides);
+                      wc_component_t *components, int max_components, int32_t *sides,
+                      const uint8_t *const *window_classes);
+
+/* The class bits of a width x height window (pixels: its first pixel, rows row_bytes
+ * apart, adjacent pixels) into classes (rows of width bytes), as summary_lookup gives
+ * them. A row whose pixels are byte for byte the same row of one of n_earlier windows
+ * of the same size seen before (earlier_pixels[e]: rows of 3 * width bytes, one after
+ * the other; earlier_classes[e]: their class bits, as classes) takes that window's
+ * bits instead of being looked up; source[v] receives the e row v was taken from, or
+ * -1. Returns how many rows were taken. */
+int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *pixels, ptrdiff_t row_bytes,
+                   int width, int height, int n_earlier, const uint8_t *const *earlier_pixels,
+                   const uint8_t *const *earlier_classes, uint8_t *classes, int32_t *source);
 
 /* Joins overlapping rectangles (rects[4k .. 4k+3] = u0, v0, u1, v1, exclusive ends)
  * until none overlap, in place, as stages/windows.merge_rects does: each round joins

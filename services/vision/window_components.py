@@ -109,24 +109,33 @@ class ComponentFinder:
         components, masks, _ = self.find_reaching(image, windows)
         return components, masks
 
-    def find_reaching(self, image: np.ndarray, windows: list[tuple[int, int, int, int]]
+    def find_reaching(self, image: np.ndarray, windows: list[tuple[int, int, int, int]],
+                      classes: dict[int, np.ndarray] | None = None
                       ) -> tuple[list[Component], dict[int, np.ndarray], list[int]]:
         """What ``find`` gives, and per window the sides (SIDE_LEFT | SIDE_TOP |
         SIDE_RIGHT | SIDE_BOTTOM) that a component reaches, other than the image's
-        edges: where the window may cut something off."""
+        edges: where the window may cut something off. classes: by window index, the
+        window's class bits already looked up (``recall_classes``)."""
+        _check_image(image)
         height, width = image.shape[:2]
-        if image.ndim != 3 or image.shape[2] != 3 or image.strides[1:] != (3, 1) or image.dtype != np.uint8:
-            raise ValueError(f"expected an HxWx3 uint8 BGR image with rows of adjacent pixels, "
-                             f"got shape {image.shape} {image.dtype} strides {image.strides}")
         spec = int32_rows(windows)
         sides = np.empty(len(windows), np.int32)
+        given = ffi.NULL
+        if classes:
+            for k, bits in classes.items():
+                u0, v0, u1, v1 = windows[k]
+                if bits.shape != (v1 - v0, u1 - u0) or bits.dtype != np.uint8 or not bits.flags.c_contiguous:
+                    raise ValueError(f"class bits of window {windows[k]} must be a contiguous "
+                                     f"{v1 - v0}x{u1 - u0} uint8 array, got {bits.shape} {bits.dtype}")
+            given = ffi.new("uint8_t *[]", [ffi.from_buffer("uint8_t[]", classes[k]) if k in classes else ffi.NULL
+                                            for k in range(len(windows))])
         while True:
             found = lib.window_components(
                 self.classifier.table_pointer, self._summary_ptr, ffi.cast("const uint8_t *", image.ctypes.data),
                 width, height, image.strides[0], ffi.from_buffer("int32_t[]", spec), len(windows), self._floors_ptr,
                 self.mask_class, self.mask_min_area, ffi.from_buffer("uint8_t[]", self._masks), self._masks.size,
                 self._mask_bytes, ffi.cast("wc_component_t *", ffi.from_buffer(self._out)), len(self._out),
-                ffi.from_buffer("int32_t[]", sides))
+                ffi.from_buffer("int32_t[]", sides), given)
             if found == NO_ALLOCATION:
                 raise MemoryError(f"window_components: no scratch memory for windows {windows}")
             if found < 0:
@@ -145,6 +154,51 @@ class ComponentFinder:
             at = int(out["mask"][i])
             masks[i] = self._masks[at:at + (u1 - u0) * (v1 - v0)].reshape(v1 - v0, u1 - u0)
         return components, masks, sides.tolist()
+
+    def recall_classes(self, image: np.ndarray, window: tuple[int, int, int, int],
+                       earlier: list[SeenWindow]) -> tuple[np.ndarray, np.ndarray]:
+        """The window's class bits (a new H x W uint8 array, as ``classify`` gives them),
+        each row that is byte for byte the same row of an earlier window of the same
+        size taken from it; and per row, the index in earlier of the window it was
+        taken from, or -1 (looked up)."""
+        _check_image(image)
+        u0, v0, u1, v1 = window
+        width, height = u1 - u0, v1 - v0
+        if not (0 <= u0 <= u1 <= image.shape[1] and 0 <= v0 <= v1 <= image.shape[0]):
+            raise ValueError(f"window {window} does not fit a {image.shape[1]}x{image.shape[0]} image")
+        for seen in earlier:
+            if seen.classes.shape != (height, width):
+                raise ValueError(f"an earlier window of {window} must be {height}x{width}, got {seen.classes.shape}")
+        classes = np.empty((height, width), np.uint8)
+        source = np.empty(height, np.int32)
+        lib.recall_classes(self.classifier.table_pointer, self._summary_ptr,
+                           ffi.cast("const uint8_t *", image.ctypes.data) + (v0 * image.strides[0] + 3 * u0),
+                           image.strides[0], width, height, len(earlier),
+                           [seen.pixels_pointer for seen in earlier], [seen.classes_pointer for seen in earlier],
+                           ffi.from_buffer("uint8_t[]", classes), ffi.from_buffer("int32_t[]", source))
+        return classes, source
+
+
+class SeenWindow:
+    """A window's pixels (an H x W x 3 copy) and their class bits, kept to recall rows
+    from, with the pointers the kernel reads them by."""
+
+    __slots__ = ("pixels", "classes", "pixels_pointer", "classes_pointer")
+
+    def __init__(self, pixels: np.ndarray, classes: np.ndarray) -> None:
+        if pixels.shape != classes.shape + (3,) or pixels.dtype != np.uint8 or classes.dtype != np.uint8:
+            raise ValueError(f"expected H x W x 3 pixels and H x W class bits, uint8, "
+                             f"got {pixels.shape} {pixels.dtype} and {classes.shape} {classes.dtype}")
+        self.pixels = np.ascontiguousarray(pixels)
+        self.classes = np.ascontiguousarray(classes)
+        self.pixels_pointer = ffi.from_buffer("uint8_t[]", self.pixels)
+        self.classes_pointer = ffi.from_buffer("uint8_t[]", self.classes)
+
+
+def _check_image(image: np.ndarray) -> None:
+    if image.ndim != 3 or image.shape[2] != 3 or image.strides[1:] != (3, 1) or image.dtype != np.uint8:
+        raise ValueError(f"expected an HxWx3 uint8 BGR image with rows of adjacent pixels, "
+                         f"got shape {image.shape} {image.dtype} strides {image.strides}")
 
 
 def merge_windows(rects: list[tuple[int, int, int, int]]) -> list[tuple[int, int, int, int]]:

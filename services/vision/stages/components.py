@@ -8,7 +8,8 @@ centroid and extent (thesis 3.3.1), and the obstacles' outlines (3.3.3).
   those to see whether something runs off their edge); ``measure_reaching``: the
   same blobs, and which sides of its window those components reach, from the C call
   itself; a large window whose pixels it measured a few frames before, byte for
-  byte, it answers from memory (``window_memo``). Obstacles are outlined from the
+  byte, it answers from memory, and one that shares rows with such windows gets
+  those rows' classes from them (``window_memo``). Obstacles are outlined from the
   masks the C call gives of them (``mask_outline``).
 - ``full_frame_blobs``: the straightforward baseline: HSV of the whole image, one
   ``inRange`` mask per class (``colour_mask``), OpenCV's connected components on
@@ -93,7 +94,8 @@ class WindowComponents:
         """What ``measure`` gives, with per window, instead of the components that may
         reach its edges, the sides they reach (window_components.SIDE_* bits; the
         image's own edges left out), found in the same C call. A large window whose
-        pixels were measured a few frames ago is not measured again (``window_memo``)."""
+        pixels were measured a few frames ago is not measured again, and one whose rows
+        were, in part, has those rows' classes recalled (``window_memo``)."""
         if not rects:
             return []
         results: list[tuple[Found, int] | None] = [None] * len(rects)
@@ -106,17 +108,29 @@ class WindowComponents:
                     keys[k] = key
                 else:
                     results[k] = _found_of(remembered)
+        # The missed large windows' classes, the rows seen before at the same place
+        # recalled; while the memo keeps few windows, the kernel looks them up itself.
+        recalled: dict[int, tuple] = {}   # window index → what it was compared with, its classes and their source
+        if self._memo.keeps_misses():
+            for k, key in keys.items():
+                earlier = self._memo.earlier(key)
+                classes, source = self._finder.recall_classes(image, rects[k], [seen for _, seen in earlier])
+                recalled[k] = earlier, classes, source
         todo = [k for k, result in enumerate(results) if result is None]
         if todo:
-            for k, result in zip(todo, self._measure_reaching(image, [rects[k] for k in todo])):
+            given = {i: recalled[k][1] for i, k in enumerate(todo) if k in recalled}
+            for k, result in zip(todo, self._measure_reaching(image, [rects[k] for k in todo], given)):
                 results[k] = result
-                if k in keys:
-                    self._memo.put(keys[k], image, _measured_of(result))
+                if k in recalled:
+                    earlier, classes, source = recalled[k]
+                    self._memo.put(keys[k], image, classes, _measured_of(result), earlier, source)
         return results
 
-    def _measure_reaching(self, image: np.ndarray, rects: list[Rect]) -> list[tuple[Found, int]]:
-        """measure_reaching's answer for each window, from one C call."""
-        components, masks, sides = self._finder.find_reaching(image, rects)
+    def _measure_reaching(self, image: np.ndarray, rects: list[Rect],
+                          classes: dict[int, np.ndarray]) -> list[tuple[Found, int]]:
+        """measure_reaching's answer for each window, from one C call (classes: by
+        window index, class bits looked up already)."""
+        components, masks, sides = self._finder.find_reaching(image, rects, classes)
         by_name: list[dict[str, list[Blob]]] = [{} for _ in rects]   # per window, as Found.blobs
         names, min_area, outlined = self.names, self._min_area_by_class, self.outlined_class
         for i, (k, c, area, u0, v0, u1, v1, label, u, v) in enumerate(components):

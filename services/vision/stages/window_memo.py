@@ -1,17 +1,23 @@
 """Stage 3's memory of large windows: a window whose pixels are, byte for byte, those
-of a window measured a few frames ago at the same place gets that measurement again.
+of a window measured a few frames ago at the same place gets that measurement again;
+one that shares only some rows with such windows gets those rows' colour classes
+again (the classes of a pixel are a function of its colour alone), and only its other
+rows are looked up (window_components.recall_classes).
 
 A window's components (window_components.c) and outlines are a pure function of its
 place, its pixels, the colour table and the area floors; the last two belong to one
 ``WindowComponents``, which keeps this memo. Nothing is assumed about the scene: a
-hit is proven by comparing every pixel with the stored copy. A camera's sensor noise
-makes every frame new: no hits (the look-up reads a sparse sample of a large
-window), and after MEMO_PROBE_MISSES large windows in a row without one the memo
-keeps only every MEMO_PROBE_MISSES-th window measured, so that a live camera's frame
-loop does not copy every large window for nothing while a scene that starts to
-repeat is still found. Frames drawn from a bank of noise layers (the emulated camera,
-field_emu/render.py) repeat what stands still, such as a large static obstacle, whose
-window is the costliest one of a frame to measure (docs/navigation.md has figures).
+hit is proven by comparing every pixel with the stored copy, a recalled row by
+comparing every byte of it. A camera's sensor noise makes every frame new: no hits
+(the look-up reads a sparse sample of a large window), no rows recalled, and after
+MEMO_PROBE_MISSES large windows in a row neither answered nor mostly recalled from
+memory, the memo keeps only every MEMO_PROBE_MISSES-th window measured, so that a
+live camera's frame loop does not copy every large window for nothing while a scene
+that starts to repeat is still found. Frames drawn from a bank of noise layers (the
+emulated camera, field_emu/render.py) repeat what stands still, such as a large
+static obstacle, whose window is the costliest one of a frame to measure; with a
+robot inside that window, all its rows but the robot's (docs/navigation.md has
+figures).
 """
 from __future__ import annotations
 
@@ -21,11 +27,13 @@ import cv2
 import numpy as np
 
 from fieldnav.services.vision.stages.blobs import Rect
+from fieldnav.services.vision.window_components import SeenWindow
 
 MEMO_MIN_AREA_PX = 4096     # smaller windows cost the kernel about what remembering them would
 MEMO_ENTRIES = 32           # windows remembered (a static obstacle under 8 noise layers takes 8)
 SAMPLES_PER_SIDE = 8        # pixels per row and column of the sample a window is looked up by
 MEMO_PROBE_MISSES = 64      # large windows looked up in a row without a hit, before the memo keeps few
+RECALL_FROM_MAX = 16        # remembered windows at one place whose rows a window's are compared with
 
 # What a window measured: per class name, its blobs' (area, u, v, rect, label, contour);
 # and the sides of the window its components reach.
@@ -36,9 +44,10 @@ class WindowMemo:
     """The last MEMO_ENTRIES large windows measured, by place and pixels."""
 
     def __init__(self) -> None:
-        # (rect, sampled pixels) → (a copy of the window's pixels, what they measured); oldest first.
-        self._entries: collections.OrderedDict = collections.OrderedDict()
-        self.misses_in_a_row = 0   # large windows looked up since the last hit
+        # (rect, sampled pixels) → (a copy of the window's pixels with their class bits,
+        # what they measured); oldest first.
+        self._entries: collections.OrderedDict[tuple, tuple[SeenWindow, Measured]] = collections.OrderedDict()
+        self.misses_in_a_row = 0   # large windows since the last one answered or mostly recalled from memory
 
     @staticmethod
     def key(image: np.ndarray, rect: Rect) -> tuple | None:
@@ -55,21 +64,53 @@ class WindowMemo:
         """What the window measured when its pixels were these same ones, if remembered."""
         entry = self._entries.get(key)
         u0, v0, u1, v1 = key[0]
-        if entry is None or cv2.norm(image[v0:v1, u0:u1], entry[0], cv2.NORM_INF) != 0:
+        if entry is None or cv2.norm(image[v0:v1, u0:u1], entry[0].pixels, cv2.NORM_INF) != 0:
             self.misses_in_a_row += 1   # not remembered, or the sample matched and some other pixel did not
             return None
         self.misses_in_a_row = 0
         self._entries.move_to_end(key)
         return entry[1]
 
-    def put(self, key: tuple, image: np.ndarray, measured: Measured) -> None:
-        """Remembers the window's measurement; after MEMO_PROBE_MISSES misses in a row,
-        only that of every MEMO_PROBE_MISSES-th miss."""
+    def keeps_misses(self) -> bool:
+        """Whether the windows missed now are to be kept (their classes looked up apart,
+        ``earlier``): after MEMO_PROBE_MISSES misses in a row only every
+        MEMO_PROBE_MISSES-th."""
         misses = self.misses_in_a_row
-        if misses >= MEMO_PROBE_MISSES and misses % MEMO_PROBE_MISSES:
-            return
+        return misses < MEMO_PROBE_MISSES or misses % MEMO_PROBE_MISSES == 0
+
+    def earlier(self, key: tuple) -> list[tuple[tuple, SeenWindow]]:
+        """The windows remembered at the key's place (at most RECALL_FROM_MAX, by key,
+        newest first): those a missed window's rows may be recalled from."""
+        rect = key[0]
+        found = []
+        for earlier_key, (seen, _) in reversed(self._entries.items()):
+            if earlier_key[0] == rect:
+                found.append((earlier_key, seen))
+                if len(found) == RECALL_FROM_MAX:
+                    break
+        return found
+
+    def put(self, key: tuple, image: np.ndarray, classes: np.ndarray, measured: Measured,
+            earlier: list[tuple[tuple, SeenWindow]], source: np.ndarray) -> None:
+        """Remembers a missed window's class bits and measurement; earlier and source:
+        the windows its rows were compared with and, per row, the index of the one it
+        was recalled from (-1: looked up; window_components.recall_classes). A window
+        most of whose rows came from one remembered window counts as a hit (the scene
+        repeats) and takes that window's place: the same view, newer."""
         u0, v0, u1, v1 = key[0]
-        self._entries[key] = (image[v0:v1, u0:u1].copy(), measured)
+        window = image[v0:v1, u0:u1]
+        rows_from = np.bincount(source + 1, minlength=len(earlier) + 1)[1:]   # per earlier window
+        most = int(rows_from.argmax()) if earlier else -1
+        if most >= 0 and 2 * rows_from[most] > v1 - v0:
+            self.misses_in_a_row = 0
+            earlier_key, seen = earlier[most]
+            self._entries.pop(earlier_key, None)
+            pixels = seen.pixels                 # brought up to date where they differ
+            stale = source != most
+            pixels[stale] = window[stale]
+        else:
+            pixels = window.copy()
+        self._entries[key] = (SeenWindow(pixels, classes), measured)
         self._entries.move_to_end(key)
         while len(self._entries) > MEMO_ENTRIES:
             self._entries.popitem(last=False)
