@@ -15,6 +15,7 @@ from fieldnav.services.vision.field_mapping import (Orthographic, goal_in_field,
 from fieldnav.services.vision.stages.blobs import WINDOW_PAD_PX, Blob, Found
 from fieldnav.services.vision.stages.candidates import (candidate_rects, coarse_factor, predicted_robot_rects,
                                                         tracked_rects)
+from fieldnav.services.vision.stages import components as components_stage
 from fieldnav.services.vision.stages.components import WindowComponents, full_frame_blobs, min_areas
 from fieldnav.services.vision.stages.pairing import PatchPair, confidence, name_pairs, pair_patches
 from fieldnav.services.vision.stages.window_memo import MEMO_PROBE_MISSES
@@ -334,10 +335,14 @@ def test_a_memo_that_never_hits_keeps_few_windows_and_still_finds_one_that_repea
     rng = np.random.default_rng(4)
     images = [large_obstacle_image(rng) for _ in range(2 * MEMO_PROBE_MISSES)]   # new sensor noise every frame
     newest_kept = []
+    recalls = []   # windows whose classes were looked up apart, to keep
+    recall = components._finder.recall_classes
+    components._finder.recall_classes = lambda *a: recalls.append(a) or recall(*a)
     for image in images[:-1]:
         components.measure_reaching(image, window)
         newest_kept.append(next(reversed(memo._entries))[1])
     assert memo.misses_in_a_row == len(images) - 1
+    assert len(recalls) == MEMO_PROBE_MISSES   # the others the kernel classified, as with no memo
     sample = [memo.key(image, window[0])[1] for image in images]
     # Up to the probe threshold every window is kept; after it, only the threshold's own.
     assert newest_kept[:MEMO_PROBE_MISSES] == sample[:MEMO_PROBE_MISSES]
@@ -348,3 +353,36 @@ def test_a_memo_that_never_hits_keeps_few_windows_and_still_finds_one_that_repea
     components._finder.find_reaching = lambda *a: measured.append(a) or kernel(*a)
     components.measure_reaching(images[-1].copy(), window)   # ... seen again is not measured again
     assert not measured and memo.misses_in_a_row == 0
+
+
+def test_a_patch_moving_inside_a_large_window_is_measured_as_without_memory(classifier, monkeypatch):
+    """Frames of two noise layers, taken in turn, with a patch moving inside the L's
+    window: every frame measures what a memo-less measurement does, and from the
+    third frame on most of the window's rows come from the last frame of the same
+    layer (the patch's rows looked up again), and the L's outline from memory."""
+    min_area = min_areas(CONFIG.area, classifier.names)
+    components = WindowComponents(classifier, min_area)
+    rng = np.random.default_rng(5)
+    layers = [large_obstacle_image(rng) for _ in range(2)]
+    window = [(10, 10, 230, 150)]
+    sources, recall = [], components._finder.recall_classes   # per window recalled: each row's source
+
+    def recording_recall(*args):
+        classes, source = recall(*args)
+        sources.append(source)
+        return classes, source
+
+    components._finder.recall_classes = recording_recall
+    outlined, outline = [], components_stage.mask_outline
+    monkeypatch.setattr(components_stage, "mask_outline", lambda mask, rect: outlined.append(rect) or outline(mask, rect))
+    for t in range(10):
+        image = layers[t % 2].copy()
+        image[60:70, 60 + 9 * t:70 + 9 * t] = MARKER.front_patch_bgr
+        answer = components.measure_reaching(image, window)
+        fresh = WindowComponents(classifier, min_area).measure_reaching(image, window)
+        assert [(found_rows(f), s) for f, s in answer] == [(found_rows(f), s) for f, s in fresh]
+        assert len(answer[0][0].of("front_patch")) == 1
+    looked_up = [np.flatnonzero(source < 0).tolist() for source in sources]
+    assert looked_up[:2] == [list(range(140))] * 2
+    assert all(rows == list(range(50, 60)) for rows in looked_up[2:])   # the patch's rows, 60-70 in the image
+    assert len(outlined) == 1 + 10   # the L once; each fresh measurement's own

@@ -8,7 +8,7 @@ import pytest
 
 from fieldnav.services.vision.colour_classes import ColourClassifier
 from fieldnav.services.vision.config import ColourThreshold
-from fieldnav.services.vision.window_components import ComponentFinder
+from fieldnav.services.vision.window_components import ComponentFinder, SeenWindow, classify
 
 
 def components_in_windows(classifier, image, windows, floors, mask_class=-1, mask_min_area=1):
@@ -106,6 +106,42 @@ def test_many_components_are_all_returned():
     image[::2, ::2] = cv2.cvtColor(np.uint8([[[30, 255, 220]]]), cv2.COLOR_HSV2BGR)[0, 0]   # 1024 single pixels
     components, _ = components_in_windows(classifier, image, [(0, 0, 64, 64)], [1] * 8)
     assert len(components) == 1024
+
+
+def test_recalled_classes_are_the_looked_up_ones_and_only_identical_rows_are_taken():
+    """recall_classes takes a row's class bits from an earlier window only where every
+    byte of the row is the same (rows with one byte changed are looked up); the
+    bits it gives are classify's, and the components found from them the kernel's own."""
+    rng = np.random.default_rng(11)
+    classifier = ColourClassifier(CLASSES)
+    finder = ComponentFinder(classifier, [1] * 8, mask_class=1, mask_min_area=5)
+    window = (7, 4, 107, 84)
+    u0, v0, u1, v1 = window
+    older, old = speckled_image(rng), speckled_image(rng)
+    image = old.copy()
+    image[30:50] = speckled_image(rng)[30:50]   # a band that moved ...
+    image[60, 50, 1] ^= 1                       # ... and a row one byte off
+    image[70:75] = older[70:75]                 # rows seen in another earlier frame
+    # Wrong bits in the earlier windows would show: the rows taken from them are not looked up.
+    earlier = [SeenWindow(w[v0:v1, u0:u1].copy(), classify(classifier, w[v0:v1, u0:u1])) for w in (old, older)]
+    classes, source = finder.recall_classes(image, window, earlier)
+    assert np.array_equal(classes, classify(classifier, image[v0:v1, u0:u1]))
+
+    def same_row(a: np.ndarray, v: int) -> bool:
+        return np.array_equal(image[v, u0:u1], a[v, u0:u1])
+
+    expected = [0 if same_row(old, v) else 1 if same_row(older, v) else -1 for v in range(v0, v1)]
+    assert source.tolist() == expected
+    assert expected.count(1) == 5 and source[60 - v0] == -1 and expected.count(-1) == 21
+
+    def found(classes_given):
+        components, masks, sides = finder.find_reaching(image, [window], classes_given)
+        return components, {i: m.tolist() for i, m in masks.items()}, sides
+
+    assert found({0: classes}) == found(None)
+    assert found({0: np.zeros_like(classes)})[0] == []   # the kernel labels the classes it is given
+    with pytest.raises(ValueError, match="must be 80x100"):
+        finder.recall_classes(image, window, [SeenWindow(image[:10, :10].copy(), np.zeros((10, 10), np.uint8))])
 
 
 def test_a_window_off_the_image_is_refused_by_name():

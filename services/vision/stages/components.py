@@ -8,8 +8,9 @@ centroid and extent (thesis 3.3.1), and the obstacles' outlines (3.3.3).
   those to see whether something runs off their edge); ``measure_reaching``: the
   same blobs, and which sides of its window those components reach, from the C call
   itself; a large window whose pixels it measured a few frames before, byte for
-  byte, it answers from memory, and one that shares rows with such windows gets
-  those rows' classes from them (``window_memo``). Obstacles are outlined from the
+  byte, it answers from memory, one that shares rows with such windows gets those
+  rows' classes from them, and a large obstacle's mask seen before its outline
+  (``window_memo``). Obstacles are outlined from the
   masks the C call gives of them (``mask_outline``).
 - ``full_frame_blobs``: the straightforward baseline: HSV of the whole image, one
   ``inRange`` mask per class (``colour_mask``), OpenCV's connected components on
@@ -24,7 +25,7 @@ from fieldnav.services.vision.colour_classes import MAX_CLASSES, ColourClassifie
 from fieldnav.services.vision.config import AreaThresholds, ColourThreshold
 from fieldnav.services.vision.floor_model import FloorBgr, floor_pixels
 from fieldnav.services.vision.stages.blobs import Blob, Found, Rect
-from fieldnav.services.vision.stages.window_memo import Measured, WindowMemo
+from fieldnav.services.vision.stages.window_memo import Measured, OutlineMemo, WindowMemo
 from fieldnav.services.vision.window_components import ComponentFinder
 
 CONTOUR_TOLERANCE_PX = 1.0   # approxPolyDP: simplified outline within 1 px of the pixels
@@ -69,6 +70,7 @@ class WindowComponents:
         self._finder = ComponentFinder(classifier, floors, self.outlined_class, min_area[OUTLINED])
         self._min_area_by_class = [min_area[name] for name in self.names]
         self._memo = WindowMemo()
+        self._outlines = OutlineMemo()
 
     def measure(self, image: np.ndarray, rects: list[Rect]) -> list[tuple[Found, list[Blob]]]:
         """Measure non-overlapping windows inside the image, all in one call
@@ -137,9 +139,18 @@ class WindowComponents:
             if area >= min_area[c]:
                 blob = Blob(area, u, v, (u0, v0, u1, v1), label)
                 if c == outlined:
-                    blob.contour = mask_outline(masks[i], blob.rect)
+                    blob.contour = self._outline(masks[i], blob)
                 by_name[k].setdefault(names[c], []).append(blob)
         return [(Found(blobs), reached) for blobs, reached in zip(by_name, sides)]
+
+
+    def _outline(self, mask: np.ndarray, blob: Blob) -> np.ndarray:
+        """mask_outline, a large mask seen before answered from memory (``window_memo``)."""
+        outline = self._outlines.get(mask, blob.rect, blob.area)
+        if outline is None:
+            outline = mask_outline(mask, blob.rect)
+            self._outlines.put(mask, blob.rect, blob.area, outline)
+        return outline
 
 
 def _measured_of(result: tuple[Found, int]) -> Measured:

@@ -34,10 +34,17 @@ MEMO_ENTRIES = 32           # windows remembered (a static obstacle under 8 nois
 SAMPLES_PER_SIDE = 8        # pixels per row and column of the sample a window is looked up by
 MEMO_PROBE_MISSES = 64      # large windows looked up in a row without a hit, before the memo keeps few
 RECALL_FROM_MAX = 16        # remembered windows at one place whose rows a window's are compared with
+OUTLINE_ENTRIES = 16        # large obstacles' masks remembered with their outlines
 
 # What a window measured: per class name, its blobs' (area, u, v, rect, label, contour);
 # and the sides of the window its components reach.
 Measured = tuple[tuple[tuple[str, tuple[tuple, ...]], ...], int]
+
+
+def keeps_after(misses_in_a_row: int) -> bool:
+    """Whether a memo keeps what it missed after so many misses in a row: after
+    MEMO_PROBE_MISSES, only every MEMO_PROBE_MISSES-th."""
+    return misses_in_a_row < MEMO_PROBE_MISSES or misses_in_a_row % MEMO_PROBE_MISSES == 0
 
 
 class WindowMemo:
@@ -73,10 +80,8 @@ class WindowMemo:
 
     def keeps_misses(self) -> bool:
         """Whether the windows missed now are to be kept (their classes looked up apart,
-        ``earlier``): after MEMO_PROBE_MISSES misses in a row only every
-        MEMO_PROBE_MISSES-th."""
-        misses = self.misses_in_a_row
-        return misses < MEMO_PROBE_MISSES or misses % MEMO_PROBE_MISSES == 0
+        ``earlier``)."""
+        return keeps_after(self.misses_in_a_row)
 
     def earlier(self, key: tuple) -> list[tuple[tuple, SeenWindow]]:
         """The windows remembered at the key's place (at most RECALL_FROM_MAX, by key,
@@ -113,4 +118,38 @@ class WindowMemo:
         self._entries[key] = (SeenWindow(pixels, classes), measured)
         self._entries.move_to_end(key)
         while len(self._entries) > MEMO_ENTRIES:
+            self._entries.popitem(last=False)
+
+
+class OutlineMemo:
+    """The outlines of the last OUTLINE_ENTRIES large obstacles outlined, by their
+    bounding box, area and mask: an outline is a function of its mask alone, and a
+    large static obstacle's mask comes again whatever the noise layer (its colour is
+    far from its class's edges), even while a robot inside its window changes it."""
+
+    def __init__(self) -> None:
+        # (bounding box, area) → (a copy of the mask, its outline); oldest first.
+        self._entries: collections.OrderedDict[tuple, tuple[np.ndarray, np.ndarray]] = collections.OrderedDict()
+        self.misses_in_a_row = 0
+
+    def get(self, mask: np.ndarray, rect: Rect, area: int) -> np.ndarray | None:
+        """The outline of this mask (its component's bounding box rect, area px), if
+        remembered: a copy to change."""
+        if mask.size < MEMO_MIN_AREA_PX:
+            return None
+        entry = self._entries.get((rect, area))
+        if entry is None or cv2.norm(mask, entry[0], cv2.NORM_INF) != 0:
+            self.misses_in_a_row += 1
+            return None
+        self.misses_in_a_row = 0
+        self._entries.move_to_end((rect, area))
+        return entry[1].copy()
+
+    def put(self, mask: np.ndarray, rect: Rect, area: int, outline: np.ndarray) -> None:
+        """Remembers a large mask's outline (few after MEMO_PROBE_MISSES misses in a row)."""
+        if mask.size < MEMO_MIN_AREA_PX or not keeps_after(self.misses_in_a_row):
+            return
+        self._entries[(rect, area)] = (mask.copy(), outline.copy())
+        self._entries.move_to_end((rect, area))
+        while len(self._entries) > OUTLINE_ENTRIES:
             self._entries.popitem(last=False)
