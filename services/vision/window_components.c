@@ -85,6 +85,23 @@ static int reserve(scratch_t *s, ptrdiff_t area, ptrdiff_t rows)
         && s->row_classes && s->row_lo && s->row_hi;
 }
 
+/* The first pixel from u on (before end, else end) of class bits q that has class
+ * bit `bit` (having 0) or lacks it (having 1; with having 0, bit may hold several
+ * classes: the first pixel of any); eight pixels a step while all eight are alike
+ * (most of a row is floor, most of a run inside an obstacle). */
+static inline int skip_pixels(const uint8_t *q, int u, int end, uint8_t bit, int having)
+{
+    const uint64_t all = 0x0101010101010101ull * bit, wanted = having ? all : 0;
+    for (uint64_t eight; u + 8 <= end; u += 8) {
+        memcpy(&eight, q + u, 8);
+        if ((eight & all) != wanted)
+            break;
+    }
+    while (u < end && !(q[u] & bit) == !having)
+        u++;
+    return u;
+}
+
 /* Labels the runs of class bit `bit` in a width x height image of class bits (8-connected:
  * a run joins every run of the row above that overlaps it or touches it
  * diagonally). Returns the number of provisional labels + 1. */
@@ -99,14 +116,12 @@ static int32_t label_runs(scratch_t *s, const uint8_t *bits, int width, int heig
         if (!(s->row_classes[v] & bit))
             continue;   /* no run of this class in the row */
         const int row_end = s->row_hi[v];
-        for (int u = s->row_lo[v]; u < row_end;) {
-            if (!(q[u] & bit)) {
-                u++;
-                continue;
-            }
+        for (int u = s->row_lo[v];;) {
+            u = skip_pixels(q, u, row_end, bit, 0);
+            if (u == row_end)
+                break;
             const int32_t start = u;
-            while (u < row_end && (q[u] & bit))
-                u++;
+            u = skip_pixels(q, u, row_end, bit, 1);
             const int32_t end = u;
             /* Runs above that end before this one's diagonal reach cannot touch it, nor any later run. */
             while (above < above_end && s->run_end[above] < start)
@@ -205,20 +220,39 @@ static inline void classify_row(const uint8_t *table, const uint8_t *summary, co
  * the scratch; returns the classes. */
 static uint8_t row_extent(scratch_t *s, int v, const uint8_t *bits, int width)
 {
+    int lo = skip_pixels(bits, 0, width, 0xFF, 0), hi = width;
     uint8_t row = 0;
-    for (int u = 0; u < width; u++)
-        row |= bits[u];
-    int lo = 0, hi = width;
-    if (row) {
-        while (!bits[lo])
-            lo++;
+    if (lo < width) {
         while (!bits[hi - 1])
             hi--;
+        for (int u = lo; u < hi; u++)
+            row |= bits[u];
+    } else {
+        lo = 0;
     }
     s->row_classes[v] = row;
     s->row_lo[v] = lo;
     s->row_hi[v] = hi;
     return row;
+}
+
+/* A row of width pixels p that is not the same as a row seen before: its class bits
+ * into q, those of each stretch of RECALL_TILE_PIXELS that is byte for byte the
+ * same as in the row seen before at earlier (NULL: none; its class bits
+ * earlier_bits) taken from it, the others looked up (a robot covers a few of a large
+ * window's columns). */
+enum { RECALL_TILE_PIXELS = 32 };
+
+static void recall_tiles(const uint8_t *table, const uint8_t *summary, const uint8_t *p, const uint8_t *earlier,
+                         const uint8_t *earlier_bits, int width, uint8_t *q)
+{
+    for (int u = 0; u < width; u += RECALL_TILE_PIXELS) {
+        const int tile = width - u < RECALL_TILE_PIXELS ? width - u : RECALL_TILE_PIXELS;
+        if (earlier && !memcmp(p + 3 * (ptrdiff_t)u, earlier + 3 * (ptrdiff_t)u, 3 * (size_t)tile))
+            memcpy(q + u, earlier_bits + u, (size_t)tile);
+        else
+            classify_row(table, summary, p + 3 * (ptrdiff_t)u, tile, q + u);
+    }
 }
 
 int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *pixels, ptrdiff_t row_bytes,
@@ -242,7 +276,8 @@ int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *
         }
         source[v] = from;
         if (from < 0) {
-            classify_row(table, summary, p, width, q);
+            recall_tiles(table, summary, p, n_earlier ? earlier_pixels[last] + v * pixel_row_bytes : NULL,
+                         n_earlier ? earlier_classes[last] + (ptrdiff_t)v * width : NULL, width, q);
             continue;
         }
         memcpy(q, earlier_classes[from] + (ptrdiff_t)v * width, (size_t)width);

@@ -85,7 +85,9 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
  * of the same size seen before (earlier_pixels[e]: rows of 3 * width bytes, one after
  * the other; earlier_classes[e]: their class bits, as classes) takes that window's
  * bits instead of being looked up; source[v] receives the e row v was taken from, or
- * -1. Returns how many rows were taken. */
+ * -1. A row not taken whole takes the bits of its stretches of 32 pixels that are
+ * the same as in the earlier window the last row taken came from. Returns how many
+ * rows were taken whole. */
 int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *pixels, ptrdiff_t row_bytes,
                    int width, int height, int n_earlier, const uint8_t *const *earlier_pixels,
                    const uint8_t *const *earlier_classes, uint8_t *classes, int32_t *source);
