@@ -103,19 +103,13 @@ class WindowMemo:
         most of whose rows came from one remembered window counts as a hit (the scene
         repeats) and takes that window's place: the same view, newer."""
         u0, v0, u1, v1 = key[0]
-        window = image[v0:v1, u0:u1]
-        rows_from = np.bincount(source + 1, minlength=len(earlier) + 1)[1:]   # per earlier window
-        most = int(rows_from.argmax()) if earlier else -1
-        if most >= 0 and 2 * rows_from[most] > v1 - v0:
-            self.misses_in_a_row = 0
-            earlier_key, seen = earlier[most]
-            self._entries.pop(earlier_key, None)
-            pixels = seen.pixels                 # brought up to date where they differ
-            stale = source != most
-            pixels[stale] = window[stale]
-        else:
-            pixels = window.copy()
-        self._entries[key] = (SeenWindow(pixels, classes), measured)
+        if earlier:
+            rows_from = np.bincount(source + 1, minlength=len(earlier) + 1)[1:]   # per earlier window
+            most = int(rows_from.argmax())
+            if 2 * rows_from[most] > v1 - v0:
+                self.misses_in_a_row = 0
+                self._entries.pop(earlier[most][0], None)
+        self._entries[key] = (SeenWindow(image[v0:v1, u0:u1].copy(), classes), measured)
         self._entries.move_to_end(key)
         while len(self._entries) > MEMO_ENTRIES:
             self._entries.popitem(last=False)
@@ -128,8 +122,8 @@ class OutlineMemo:
     far from its class's edges), even while a robot inside its window changes it."""
 
     def __init__(self) -> None:
-        # (bounding box, area) → (a copy of the mask, its outline); oldest first.
-        self._entries: collections.OrderedDict[tuple, tuple[np.ndarray, np.ndarray]] = collections.OrderedDict()
+        # (bounding box, area) → (the mask's bytes, its outline); oldest first.
+        self._entries: collections.OrderedDict[tuple, tuple[bytes, np.ndarray]] = collections.OrderedDict()
         self.misses_in_a_row = 0
 
     def get(self, mask: np.ndarray, rect: Rect, area: int) -> np.ndarray | None:
@@ -138,7 +132,7 @@ class OutlineMemo:
         if mask.size < MEMO_MIN_AREA_PX:
             return None
         entry = self._entries.get((rect, area))
-        if entry is None or cv2.norm(mask, entry[0], cv2.NORM_INF) != 0:
+        if entry is None or mask.tobytes() != entry[0]:
             self.misses_in_a_row += 1
             return None
         self.misses_in_a_row = 0
@@ -149,7 +143,7 @@ class OutlineMemo:
         """Remembers a large mask's outline (few after MEMO_PROBE_MISSES misses in a row)."""
         if mask.size < MEMO_MIN_AREA_PX or not keeps_after(self.misses_in_a_row):
             return
-        self._entries[(rect, area)] = (mask.copy(), outline.copy())
+        self._entries[(rect, area)] = (mask.tobytes(), outline.copy())
         self._entries.move_to_end((rect, area))
         while len(self._entries) > OUTLINE_ENTRIES:
             self._entries.popitem(last=False)
