@@ -386,3 +386,33 @@ def test_a_patch_moving_inside_a_large_window_is_measured_as_without_memory(clas
     assert looked_up[:2] == [list(range(140))] * 2
     assert all(rows == list(range(50, 60)) for rows in looked_up[2:])   # the patch's rows, 60-70 in the image
     assert len(outlined) == 1 + 10   # the L once; each fresh measurement's own
+
+
+def test_the_robot_inside_exp12s_u_is_seen_as_by_a_pipeline_that_remembers_no_window(monkeypatch):
+    """exp12's U under the emulated camera's noise layers, the robot driving inside the
+    U's window: every frame's poses (robot, goal, the U's outline) are those of a
+    pipeline that forgets its windows every frame, and most rows of the U's window
+    come from memory."""
+    from fieldnav.services.field_emu.render import Renderer
+    from fieldnav.services.vision.pipeline import VisionPipeline
+    from fieldnav.services.vision.window_components import ComponentFinder
+    from fieldnav.sim.experiments import resolve_scene
+    scene = resolve_scene("exp12")
+    renderer = Renderer(scene, MARKER, seed=0)
+    sources, recall = [], ComponentFinder.recall_classes
+
+    def recording_recall(self, *args):
+        classes, source = recall(self, *args)
+        sources.append(source)
+        return classes, source
+
+    monkeypatch.setattr(ComponentFinder, "recall_classes", recording_recall)
+    remembering, forgetting = VisionPipeline(CONFIG), VisionPipeline(CONFIG)
+    for k in range(30):
+        frame = renderer.render([(-200.0 + 10.0 * k, 160.0, math.pi, 1)], 0.1 * k)
+        forgetting._components = WindowComponents(forgetting.classifier, forgetting._min_area)
+        seen = remembering.process(frame, stamp_ns=k, seq=k, mm_per_px=3.0)
+        assert seen == forgetting.process(frame, stamp_ns=k, seq=k, mm_per_px=3.0)
+        assert not seen.robots[0].missing and len(seen.obstacles) == 1
+    mostly_recalled = [s for s in sources if 2 * (s >= 0).sum() > s.size]
+    assert len(mostly_recalled) >= 10 and all((s < 0).any() for s in mostly_recalled)   # the robot's rows looked up
