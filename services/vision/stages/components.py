@@ -143,7 +143,6 @@ class WindowComponents:
                 by_name[k].setdefault(names[c], []).append(blob)
         return [(Found(blobs), reached) for blobs, reached in zip(by_name, sides)]
 
-
     def _outline(self, mask: np.ndarray, blob: Blob) -> np.ndarray:
         """mask_outline, a large mask seen before answered from memory (``window_memo``)."""
         outline = self._outlines.get(mask, blob.rect, blob.area)
