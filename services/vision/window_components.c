@@ -7,6 +7,8 @@
  * class present in a window, straight on the frame:
  * each pixel's classes come from the colour table (colour_lookup.c), so the windows
  * need no copying, packing or per-class masks, and a frame's windows cost one call.
+ * A window's classes may also come in already looked up: recall_classes takes the
+ * rows a window shares byte for byte with windows seen before from those windows.
  */
 #include <stdlib.h>
 #include <string.h>
@@ -87,28 +89,43 @@ static int reserve(scratch_t *s, ptrdiff_t area, ptrdiff_t rows)
         && s->row_classes && s->row_lo && s->row_hi;
 }
 
-/* Labels the runs of class bit `bit` in a width x height bits image (8-connected:
+/* The first pixel from u on (before end, else end) of class bits q that has class
+ * bit `bit` (having 0) or lacks it (having 1; with having 0, bit may hold several
+ * classes: the first pixel of any); eight pixels a step while all eight are alike
+ * (most of a row is floor, most of a run inside an obstacle). */
+static inline int skip_pixels(const uint8_t *q, int u, int end, uint8_t bit, int having)
+{
+    const uint64_t all = 0x0101010101010101ull * bit, wanted = having ? all : 0;
+    for (uint64_t eight; u + 8 <= end; u += 8) {
+        memcpy(&eight, q + u, 8);
+        if ((eight & all) != wanted)
+            break;
+    }
+    while (u < end && !(q[u] & bit) == !having)
+        u++;
+    return u;
+}
+
+/* Labels the runs of class bit `bit` in a width x height image of class bits (8-connected:
  * a run joins every run of the row above that overlaps it or touches it
  * diagonally). Returns the number of provisional labels + 1. */
-static int32_t label_runs(scratch_t *s, int width, int height, uint8_t bit)
+static int32_t label_runs(scratch_t *s, const uint8_t *bits, int width, int height, uint8_t bit)
 {
     int32_t n_runs = 0, next = 1;
     for (int v = 0; v < height; v++) {
-        const uint8_t *q = s->bits + (ptrdiff_t)v * width;
+        const uint8_t *q = bits + (ptrdiff_t)v * width;
         s->row_first[v] = n_runs;
         int32_t above = v > 0 ? s->row_first[v - 1] : 0;
         const int32_t above_end = n_runs;
         if (!(s->row_classes[v] & bit))
             continue;   /* no run of this class in the row */
         const int row_end = s->row_hi[v];
-        for (int u = s->row_lo[v]; u < row_end;) {
-            if (!(q[u] & bit)) {
-                u++;
-                continue;
-            }
+        for (int u = s->row_lo[v];;) {
+            u = skip_pixels(q, u, row_end, bit, 0);
+            if (u == row_end)
+                break;
             const int32_t start = u;
-            while (u < row_end && (q[u] & bit))
-                u++;
+            u = skip_pixels(q, u, row_end, bit, 1);
             const int32_t end = u;
             /* Runs above that end before this one's diagonal reach cannot touch it, nor any later run. */
             while (above < above_end && s->run_end[above] < start)
@@ -271,12 +288,126 @@ void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t 
     }
 }
 
+/* One row (or stretch of a row) of width adjacent pixels' class bits, as
+ * summary_lookup gives them. Five pixels at a time while a sixth follows (16 bytes
+ * are read) are classless at once when each is greyer or darker than every class's
+ * colours (WC_SUMMARY_LEAST_CHROMA and _VALUE); the others are read in one 4-byte
+ * load each, but the last, whose fourth byte may lie past the image. */
+static inline void classify_row(const uint8_t *table, const uint8_t *summary, const uint8_t *p, int width, uint8_t *q)
+{
+    int u = 0;
+#if defined(__SSE2__)
+    enum { FIVE_PIXELS = 0x1249 };   /* bytes 0, 3, 6, 9 and 12 of 16: five pixels' first channels */
+    const int least_chroma = summary[WC_SUMMARY_LEAST_CHROMA], least_value = summary[WC_SUMMARY_LEAST_VALUE];
+    const int chroma_counts = least_chroma > 0, value_counts = least_value > 0;   /* a least of 0 excludes nothing */
+    /* A pixel whose chroma is at most below_chroma, or value at most below_value, is classless. */
+    const __m128i below_chroma = _mm_set1_epi8((char)(chroma_counts ? least_chroma - 1 : 0));
+    const __m128i below_value = _mm_set1_epi8((char)(value_counts ? least_value - 1 : 0));
+    const __m128i zero = _mm_setzero_si128();
+    for (; (chroma_counts || value_counts) && u + 5 < width; u += 5, p += 15) {
+        const __m128i x = _mm_loadu_si128((const __m128i *)p);
+        const __m128i x1 = _mm_srli_si128(x, 1), x2 = _mm_srli_si128(x, 2);
+        const __m128i value = _mm_max_epu8(_mm_max_epu8(x, x1), x2);
+        const __m128i chroma = _mm_subs_epu8(value, _mm_min_epu8(_mm_min_epu8(x, x1), x2));
+        const int greyer = chroma_counts
+                           ? _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_subs_epu8(chroma, below_chroma), zero)) : 0;
+        const int darker = value_counts
+                           ? _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_subs_epu8(value, below_value), zero)) : 0;
+        const int classless = greyer | darker;
+        if ((classless & FIVE_PIXELS) == FIVE_PIXELS) {
+            memset(q + u, 0, 5);
+            continue;
+        }
+        for (int i = 0; i < 5; i++)
+            q[u + i] = (classless >> (3 * i)) & 1 ? 0 : classes_of_word(table, summary, p + 3 * i);
+    }
+#endif
+    for (; u < width - 1; u++, p += 3)
+        q[u] = classes_of_word(table, summary, p);
+    if (u < width) {
+        const uint8_t shared = summary[cell_index(p)];
+        q[u] = shared != WC_MIXED ? shared : table[colour_index(p)];
+    }
+}
+
+/* Notes row v's classes (bits: that row's class bits) and the columns they span in
+ * the scratch; returns the classes. */
+static uint8_t row_extent(scratch_t *s, int v, const uint8_t *bits, int width)
+{
+    int lo = skip_pixels(bits, 0, width, 0xFF, 0), hi = width;
+    uint8_t row = 0;
+    if (lo < width) {
+        while (!bits[hi - 1])
+            hi--;
+        for (int u = lo; u < hi; u++)
+            row |= bits[u];
+    } else {
+        lo = 0;
+    }
+    s->row_classes[v] = row;
+    s->row_lo[v] = lo;
+    s->row_hi[v] = hi;
+    return row;
+}
+
+/* A row of width pixels p that is not the same as a row seen before: its class bits
+ * into q, those of each stretch of RECALL_TILE_PIXELS that is byte for byte the
+ * same as in the row seen before at earlier (NULL: none; its class bits
+ * earlier_bits) taken from it, the others looked up (a robot covers a few of a large
+ * window's columns). */
+enum { RECALL_TILE_PIXELS = 32 };
+
+static void recall_tiles(const uint8_t *table, const uint8_t *summary, const uint8_t *p, const uint8_t *earlier,
+                         const uint8_t *earlier_bits, int width, uint8_t *q)
+{
+    for (int u = 0; u < width; u += RECALL_TILE_PIXELS) {
+        const int tile = width - u < RECALL_TILE_PIXELS ? width - u : RECALL_TILE_PIXELS;
+        if (earlier && !memcmp(p + 3 * (ptrdiff_t)u, earlier + 3 * (ptrdiff_t)u, 3 * (size_t)tile))
+            memcpy(q + u, earlier_bits + u, (size_t)tile);
+        else
+            classify_row(table, summary, p + 3 * (ptrdiff_t)u, tile, q + u);
+    }
+}
+
+int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *pixels, ptrdiff_t row_bytes,
+                   int width, int height, int n_earlier, const uint8_t *const *earlier_pixels,
+                   const uint8_t *const *earlier_classes, uint8_t *classes, int32_t *source)
+{
+    const size_t pixel_row_bytes = 3 * (size_t)width;
+    int recalled = 0, last = 0;   /* the earlier window the last row came from: the likeliest for the next */
+    for (int v = 0; v < PREFETCH_ROWS_AHEAD && v < height; v++)
+        prefetch_row(pixels + v * row_bytes, width);
+    for (int v = 0; v < height; v++) {
+        const uint8_t *p = pixels + v * row_bytes;
+        if (v + PREFETCH_ROWS_AHEAD < height)
+            prefetch_row(p + PREFETCH_ROWS_AHEAD * row_bytes, width);
+        uint8_t *q = classes + (ptrdiff_t)v * width;
+        int from = -1;
+        for (int tried = 0; tried < n_earlier && from < 0; tried++) {
+            const int e = (last + tried) % n_earlier;
+            if (!memcmp(p, earlier_pixels[e] + v * pixel_row_bytes, pixel_row_bytes))
+                from = e;
+        }
+        source[v] = from;
+        if (from < 0) {
+            recall_tiles(table, summary, p, n_earlier ? earlier_pixels[last] + v * pixel_row_bytes : NULL,
+                         n_earlier ? earlier_classes[last] + (ptrdiff_t)v * width : NULL, width, q);
+            continue;
+        }
+        memcpy(q, earlier_classes[from] + (ptrdiff_t)v * width, (size_t)width);
+        last = from;
+        recalled++;
+    }
+    return recalled;
+}
+
 int window_components(const uint8_t *table, const uint8_t *summary, const uint8_t *image,
                       int image_width, int image_height,
                       ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows,
                       const int32_t *floor_by_class, int mask_class, int32_t mask_min_area,
                       uint8_t *masks, ptrdiff_t mask_room, ptrdiff_t *mask_bytes,
-                      wc_component_t *components, int max_components, int32_t *sides)
+                      wc_component_t *components, int max_components, int32_t *sides,
+                      const uint8_t *const *window_classes)
 {
     ptrdiff_t largest = 0, tallest = 0;
     for (int k = 0; k < n_windows; k++) {
@@ -295,17 +426,6 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
         return -1000000;
     }
 
-#if defined(__SSE2__)
-    /* Pixels whose chroma is at most below_chroma, or whose value is at most
-     * below_value, are greyer or darker than every class's colours. */
-    enum { FIVE_PIXELS = 0x1249 };   /* bytes 0, 3, 6, 9 and 12 of 16: five pixels' first channels */
-    const int least_chroma = summary[WC_SUMMARY_LEAST_CHROMA], least_value = summary[WC_SUMMARY_LEAST_VALUE];
-    const int chroma_counts = least_chroma > 0, value_counts = least_value > 0;   /* a least of 0 excludes nothing */
-    const int use_grey_test = chroma_counts || value_counts;
-    const __m128i below_chroma = _mm_set1_epi8((char)(least_chroma > 0 ? least_chroma - 1 : 0));
-    const __m128i below_value = _mm_set1_epi8((char)(least_value > 0 ? least_value - 1 : 0));
-    const __m128i zero = _mm_setzero_si128();
-#endif
     int found = 0;
     ptrdiff_t mask_used = 0;   /* bytes of masks so far, those that fit masks and those that do not */
     for (int k = 0; k < n_windows; k++) {
@@ -318,69 +438,28 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
         int32_t reached = 0;
         uint8_t present = 0;
         const uint8_t *const window_pixels = image + wv0 * image_row_bytes + 3 * (ptrdiff_t)wu0;
-        for (int v = 0; v < PREFETCH_ROWS_AHEAD && v < height; v++)
-            prefetch_row(window_pixels + v * image_row_bytes, width);
-        for (int v = 0; v < height; v++) {
-            const uint8_t *p = window_pixels + v * image_row_bytes;
-            if (v + PREFETCH_ROWS_AHEAD < height)
-                prefetch_row(p + PREFETCH_ROWS_AHEAD * image_row_bytes, width);
-            uint8_t *q = s.bits + (ptrdiff_t)v * width;
-            uint8_t row = 0;
-            int u = 0;
-#if defined(__SSE2__)
-            /* Five pixels at a time while a sixth follows in the row (16 bytes are
-             * read): five greyer than any class's colours are classless at once. */
-            for (; use_grey_test && u + 5 < width; u += 5, p += 15) {
-                const __m128i x = _mm_loadu_si128((const __m128i *)p);
-                const __m128i x1 = _mm_srli_si128(x, 1), x2 = _mm_srli_si128(x, 2);
-                const __m128i value = _mm_max_epu8(_mm_max_epu8(x, x1), x2);
-                const __m128i chroma = _mm_subs_epu8(value, _mm_min_epu8(_mm_min_epu8(x, x1), x2));
-                const int greyer = chroma_counts
-                                   ? _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_subs_epu8(chroma, below_chroma), zero)) : 0;
-                const int darker = value_counts
-                                   ? _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_subs_epu8(value, below_value), zero)) : 0;
-                const int classless = greyer | darker;
-                if ((classless & FIVE_PIXELS) == FIVE_PIXELS) {
-                    memset(q + u, 0, 5);
-                    continue;
-                }
-                for (int i = 0; i < 5; i++) {
-                    const uint8_t classes = (classless >> (3 * i)) & 1 ? 0 : classes_of_word(table, summary, p + 3 * i);
-                    q[u + i] = classes;
-                    row |= classes;
-                }
+        const uint8_t *const given = window_classes ? window_classes[k] : NULL;
+        const uint8_t *const bits = given ? given : s.bits;
+        if (given) {
+            for (int v = 0; v < height; v++)
+                present |= row_extent(&s, v, given + (ptrdiff_t)v * width, width);
+        } else {
+            for (int v = 0; v < PREFETCH_ROWS_AHEAD && v < height; v++)
+                prefetch_row(window_pixels + v * image_row_bytes, width);
+            for (int v = 0; v < height; v++) {
+                const uint8_t *p = window_pixels + v * image_row_bytes;
+                if (v + PREFETCH_ROWS_AHEAD < height)
+                    prefetch_row(p + PREFETCH_ROWS_AHEAD * image_row_bytes, width);
+                uint8_t *q = s.bits + (ptrdiff_t)v * width;
+                classify_row(table, summary, p, width, q);
+                present |= row_extent(&s, v, q, width);
             }
-#endif
-            /* The rest, every pixel but the row's last in one load each (the last
-             * one's fourth byte may lie past the image). */
-            for (; u < width - 1; u++, p += 3) {
-                const uint8_t classes = classes_of_word(table, summary, p);
-                q[u] = classes;
-                row |= classes;
-            }
-            if (width > 0) {
-                const uint8_t shared = summary[cell_index(p)];
-                const uint8_t classes = shared != WC_MIXED ? shared : table[colour_index(p)];
-                q[width - 1] = classes;
-                row |= classes;
-            }
-            int lo = 0, hi = width;
-            if (row) {
-                while (!q[lo])
-                    lo++;
-                while (!q[hi - 1])
-                    hi--;
-            }
-            s.row_classes[v] = row;
-            s.row_lo[v] = lo;
-            s.row_hi[v] = hi;
-            present |= row;
         }
         for (int c = 0; c < WC_MAX_CLASSES; c++) {
             const uint8_t bit = (uint8_t)(1u << c);
             if (!(present & bit))
                 continue;
-            const int32_t next = label_runs(&s, width, height, bit);
+            const int32_t next = label_runs(&s, bits, width, height, bit);
             /* Final labels in the raster order of each set's first run (so of its
              * first pixel), and the moments, run by run. */
             memset(s.final, 0, sizeof(int32_t) * (size_t)next);

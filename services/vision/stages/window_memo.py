@@ -1,17 +1,23 @@
 """Stage 3's memory of large windows: a window whose pixels are, byte for byte, those
-of a window measured a few frames ago at the same place gets that measurement again.
+of a window measured a few frames ago at the same place gets that measurement again;
+one that shares only some rows with such windows gets those rows' colour classes
+again (the classes of a pixel are a function of its colour alone), and only its other
+rows are looked up (window_components.recall_classes).
 
 A window's components (window_components.c) and outlines are a pure function of its
 place, its pixels, the colour table and the area floors; the last two belong to one
 ``WindowComponents``, which keeps this memo. Nothing is assumed about the scene: a
-hit is proven by comparing every pixel with the stored copy. A camera's sensor noise
-makes every frame new: no hits (the look-up reads a sparse sample of a large
-window), and after MEMO_PROBE_MISSES large windows in a row without one the memo
-keeps only every MEMO_PROBE_MISSES-th window measured, so that a live camera's frame
-loop does not copy every large window for nothing while a scene that starts to
-repeat is still found. Frames drawn from a bank of noise layers (the emulated camera,
-field_emu/render.py) repeat what stands still, such as a large static obstacle, whose
-window is the costliest one of a frame to measure (docs/navigation.md has figures).
+hit is proven by comparing every pixel with the stored copy, a recalled row by
+comparing every byte of it. A camera's sensor noise makes every frame new: no hits
+(the look-up reads a sparse sample of a large window), no rows recalled, and after
+MEMO_PROBE_MISSES large windows in a row neither answered nor mostly recalled from
+memory, the memo keeps only every MEMO_PROBE_MISSES-th window measured, so that a
+live camera's frame loop does not copy every large window for nothing while a scene
+that starts to repeat is still found. Frames drawn from a bank of noise layers (the
+emulated camera, field_emu/render.py) repeat what stands still, such as a large
+static obstacle, whose window is the costliest one of a frame to measure; with a
+robot inside that window, all its rows but the robot's (docs/navigation.md has
+figures).
 """
 from __future__ import annotations
 
@@ -21,24 +27,34 @@ import cv2
 import numpy as np
 
 from fieldnav.services.vision.stages.blobs import Rect
+from fieldnav.services.vision.window_components import SeenWindow
 
 MEMO_MIN_AREA_PX = 4096     # smaller windows cost the kernel about what remembering them would
 MEMO_ENTRIES = 32           # windows remembered (a static obstacle under 8 noise layers takes 8)
 SAMPLES_PER_SIDE = 8        # pixels per row and column of the sample a window is looked up by
 MEMO_PROBE_MISSES = 64      # large windows looked up in a row without a hit, before the memo keeps few
+RECALL_FROM_MAX = 16        # remembered windows at one place whose rows a window's are compared with
+OUTLINE_ENTRIES = 16        # large obstacles' masks remembered with their outlines
 
 # What a window measured: per class name, its blobs' (area, u, v, rect, label, contour);
 # and the sides of the window its components reach.
 Measured = tuple[tuple[tuple[str, tuple[tuple, ...]], ...], int]
 
 
+def keeps_after(misses_in_a_row: int) -> bool:
+    """Whether a memo keeps what it missed after so many misses in a row: after
+    MEMO_PROBE_MISSES, only every MEMO_PROBE_MISSES-th."""
+    return misses_in_a_row < MEMO_PROBE_MISSES or misses_in_a_row % MEMO_PROBE_MISSES == 0
+
+
 class WindowMemo:
     """The last MEMO_ENTRIES large windows measured, by place and pixels."""
 
     def __init__(self) -> None:
-        # (rect, sampled pixels) → (a copy of the window's pixels, what they measured); oldest first.
-        self._entries: collections.OrderedDict = collections.OrderedDict()
-        self.misses_in_a_row = 0   # large windows looked up since the last hit
+        # (rect, sampled pixels) → (a copy of the window's pixels with their class bits,
+        # what they measured); oldest first.
+        self._entries: collections.OrderedDict[tuple, tuple[SeenWindow, Measured]] = collections.OrderedDict()
+        self.misses_in_a_row = 0   # large windows since the last one answered or mostly recalled from memory
 
     @staticmethod
     def key(image: np.ndarray, rect: Rect) -> tuple | None:
@@ -55,21 +71,79 @@ class WindowMemo:
         """What the window measured when its pixels were these same ones, if remembered."""
         entry = self._entries.get(key)
         u0, v0, u1, v1 = key[0]
-        if entry is None or cv2.norm(image[v0:v1, u0:u1], entry[0], cv2.NORM_INF) != 0:
+        if entry is None or cv2.norm(image[v0:v1, u0:u1], entry[0].pixels, cv2.NORM_INF) != 0:
             self.misses_in_a_row += 1   # not remembered, or the sample matched and some other pixel did not
             return None
         self.misses_in_a_row = 0
         self._entries.move_to_end(key)
         return entry[1]
 
-    def put(self, key: tuple, image: np.ndarray, measured: Measured) -> None:
-        """Remembers the window's measurement; after MEMO_PROBE_MISSES misses in a row,
-        only that of every MEMO_PROBE_MISSES-th miss."""
-        misses = self.misses_in_a_row
-        if misses >= MEMO_PROBE_MISSES and misses % MEMO_PROBE_MISSES:
-            return
+    def keeps_misses(self) -> bool:
+        """Whether the windows missed now are to be kept (their classes looked up apart,
+        ``earlier``)."""
+        return keeps_after(self.misses_in_a_row)
+
+    def earlier(self, key: tuple) -> list[tuple[tuple, SeenWindow]]:
+        """The windows remembered at the key's place (at most RECALL_FROM_MAX, by key,
+        newest first): those a missed window's rows may be recalled from."""
+        rect = key[0]
+        found = []
+        for earlier_key, (seen, _) in reversed(self._entries.items()):
+            if earlier_key[0] == rect:
+                found.append((earlier_key, seen))
+                if len(found) == RECALL_FROM_MAX:
+                    break
+        return found
+
+    def put(self, key: tuple, image: np.ndarray, classes: np.ndarray, measured: Measured,
+            earlier: list[tuple[tuple, SeenWindow]], source: np.ndarray) -> None:
+        """Remembers a missed window's class bits and measurement; earlier and source:
+        the windows its rows were compared with and, per row, the index of the one it
+        was recalled from (-1: looked up; window_components.recall_classes). A window
+        most of whose rows came from one remembered window counts as a hit (the scene
+        repeats) and takes that window's place: the same view, newer."""
         u0, v0, u1, v1 = key[0]
-        self._entries[key] = (image[v0:v1, u0:u1].copy(), measured)
+        if earlier:
+            rows_from = np.bincount(source + 1, minlength=len(earlier) + 1)[1:]   # per earlier window
+            most = int(rows_from.argmax())
+            if 2 * rows_from[most] > v1 - v0:
+                self.misses_in_a_row = 0
+                self._entries.pop(earlier[most][0], None)
+        self._entries[key] = (SeenWindow(image[v0:v1, u0:u1].copy(), classes), measured)
         self._entries.move_to_end(key)
         while len(self._entries) > MEMO_ENTRIES:
+            self._entries.popitem(last=False)
+
+
+class OutlineMemo:
+    """The outlines of the last OUTLINE_ENTRIES large obstacles outlined, by their
+    bounding box, area and mask: an outline is a function of its mask alone, and a
+    large static obstacle's mask comes again whatever the noise layer (its colour is
+    far from its class's edges), even while a robot inside its window changes it."""
+
+    def __init__(self) -> None:
+        # (bounding box, area) → (the mask's bytes, its outline); oldest first.
+        self._entries: collections.OrderedDict[tuple, tuple[bytes, np.ndarray]] = collections.OrderedDict()
+        self.misses_in_a_row = 0
+
+    def get(self, mask: np.ndarray, rect: Rect, area: int) -> np.ndarray | None:
+        """The outline of this mask (its component's bounding box rect, area px), if
+        remembered: a copy to change."""
+        if mask.size < MEMO_MIN_AREA_PX:
+            return None
+        entry = self._entries.get((rect, area))
+        if entry is None or mask.tobytes() != entry[0]:
+            self.misses_in_a_row += 1
+            return None
+        self.misses_in_a_row = 0
+        self._entries.move_to_end((rect, area))
+        return entry[1].copy()
+
+    def put(self, mask: np.ndarray, rect: Rect, area: int, outline: np.ndarray) -> None:
+        """Remembers a large mask's outline (few after MEMO_PROBE_MISSES misses in a row)."""
+        if mask.size < MEMO_MIN_AREA_PX or not keeps_after(self.misses_in_a_row):
+            return
+        self._entries[(rect, area)] = (mask.tobytes(), outline.copy())
+        self._entries.move_to_end((rect, area))
+        while len(self._entries) > OUTLINE_ENTRIES:
             self._entries.popitem(last=False)
