@@ -404,3 +404,32 @@ def test_the_held_out_sweep_prints_its_row_and_progress_and_names_a_bad_config(t
     assert sweep(["--config", str(bad)]) == 2
     out, err = capsys.readouterr()
     assert err.startswith("heldout_sweep: ") and str(bad) in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_bridge_test_is_answered_from_memory_only_for_the_same_pieces_and_pixels(monkeypatch):
+    """A frame seen again (the emulated camera's noise bank repeats a static scene)
+    takes the bridge test's answers from memory, and they are the ones computed: the
+    split obstacle joined, the separate ones left apart; one pixel changed in a
+    window, that pair is tested again."""
+    from fieldnav.services.vision.stages import highlights
+    computed = []
+    test = highlights._bridging_highlight
+    monkeypatch.setattr(highlights, "_bridging_highlight", lambda *a: computed.append(a[1].rect) or test(*a))
+    split = heldout_frame("all at once", 7, MARKER, frame=0)
+    canvas = field(floor=(150, 185, 205))
+    left = np.array([[-60.0, -15.0], [0.0, -15.0], [0.0, 15.0], [-60.0, 15.0]])
+    canvas.polygon(left + (150.0, 100.0), MARKER.obstacle_bgr)
+    canvas.polygon(left + (228.0, 100.0), MARKER.obstacle_bgr)
+    apart = blurred_on_beige(canvas)
+    for image, scale, obstacles in ((split.image, split.mm_per_px, len(split.obstacles)), (apart, S, 2)):
+        pipeline = VisionPipeline(CONFIG, robot_ids=list(range(1, 12)))
+        first = pipeline.process(image, 0, 0, scale)
+        tested = len(computed)
+        assert tested > 0 and len(first.obstacles) == obstacles
+        again = pipeline.process(image.copy(), 100_000_000, 1, scale)
+        assert len(computed) == tested                     # from memory
+        assert again.obstacles == first.obstacles
+        changed = image.copy()
+        changed[computed[-1][1], computed[-1][0]] ^= 1     # one pixel of the last pair's first piece
+        pipeline.process(changed, 200_000_000, 2, scale)
+        assert len(computed) > tested                      # tested again

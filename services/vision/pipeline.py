@@ -58,7 +58,7 @@ from fieldnav.services.vision.floor_model import FloorModel
 from fieldnav.services.vision.scale import RobustScale, ScaleEstimate
 from fieldnav.services.vision.stages.blob_checks import PATCH_CLASSES, checked
 from fieldnav.services.vision.stages.edge_cut import split_cut
-from fieldnav.services.vision.stages.highlights import join_split_obstacles, recentre_patches
+from fieldnav.services.vision.stages.highlights import BridgeMemo, join_split_obstacles, recentre_patches
 from fieldnav.services.vision.stages.blobs import WINDOW_PAD_PX, Blob, Found, Rect  # noqa: F401 (re-exported)
 from fieldnav.services.vision.stages.candidates import (CandidateGrid, coarse_factor, predicted_robot_rects,
                                                         tracked_rects)
@@ -149,7 +149,7 @@ class VisionPipeline:
         patches_found = sum(len(found.of(name)) for name in PATCH_CLASSES)
         found = checked(found, mapping, marker, width, height)
         recentre_patches(image, found, self.classifier, mapping, marker.patch_radius_mm)   # moves blobs in place
-        join_split_obstacles(image, found, self.classifier)
+        join_split_obstacles(image, found, self.classifier, memo=self._bridges)
         if pairs is None:
             pairs = self._pairs(found, width, mapping)
         elif sum(len(found.of(name)) for name in PATCH_CLASSES) < patches_found:
@@ -204,6 +204,7 @@ class VisionPipeline:
         self.classifier = ColourClassifier(self.config.colour_classes(), self._floor.floor_bgr)
         self._min_area = min_areas(self.config.area, self.classifier.names)
         self._components = WindowComponents(self.classifier, self._min_area)
+        self._bridges = BridgeMemo()   # its answers hold for this classifier only
 
     def _pairs(self, found: Found, width: int, mapping) -> list[PatchPair]:
         """The frame's robots in pixels (pairing stage), named by their id patches."""

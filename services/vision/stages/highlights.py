@@ -26,9 +26,16 @@ pixels connect them (8-connected, with the class's pixels) and the bridge looks 
 a spot on them: it holds a core HIGHLIGHT_CORE_ABOVE levels brighter still, covers
 at most BRIDGE_MAX_FRACTION of the pieces' area, and stays inside the window (a white
 line running past them is no spot).
+
+The test reads a whole window around the two pieces (~0.7 ms); a static scene's
+pieces come every frame. ``BridgeMemo`` keeps its answers by the pieces (boxes,
+areas, outlines) and the window's pixels, byte for byte: the emulated camera's bank of
+noise layers repeats them; a live camera's noise does not, and the memo then keeps
+few (the window memo's back-off, ``window_memo.keeps_after``).
 """
 from __future__ import annotations
 
+import collections
 import math
 
 import cv2
@@ -36,7 +43,8 @@ import numpy as np
 
 from fieldnav.services.vision.colour_classes import ColourClassifier, hue_accepts
 from fieldnav.services.vision.floor_model import FLOOR_DISTANCE_LEVELS, floor_pixels
-from fieldnav.services.vision.stages.blobs import Blob, Found
+from fieldnav.services.vision.stages.blobs import Blob, Found, Rect
+from fieldnav.services.vision.stages.window_memo import keeps_after
 
 FULL_FILL = 0.9              # area / (π/4 · bounding box w · h) of a patch that needs no re-measuring
 HIGHLIGHT_MIN_LEVEL = 200    # grey levels, brightest channel
@@ -49,6 +57,7 @@ SPLIT_GAP_PX = 12            # bounding boxes this close may be one obstacle spl
 BRIDGE_WINDOW_PAD_PX = 10    # around the two pieces: a bright region reaching further is no spot on them
 BRIDGE_MAX_FRACTION = 0.5    # of the two pieces' area: more is not a spot on them
 HIGHLIGHT_CORE_ABOVE = 40    # grey levels above the class and the floor around it
+BRIDGE_MEMO_ENTRIES = 96     # answers kept: a dozen pairs of pieces under 8 noise layers (~10 KiB a window)
 
 
 def highlight_pixels(window: np.ndarray, sat_floor: int, floor_bgr) -> np.ndarray:
@@ -118,15 +127,59 @@ def recentre_patches(image: np.ndarray, found: Found, classifier: ColourClassifi
             recentre(image, b, classifier, name, radius)
 
 
-def _bridging_highlight(image: np.ndarray, a: Blob, b: Blob, classifier: ColourClassifier, name: str) -> bool:
-    """Whether a specular spot, and only a spot, separates a and b (see the module's text)."""
+def bridge_window(image: np.ndarray, a: Blob, b: Blob) -> Rect:
+    """The window the bridge test reads: both pieces, BRIDGE_WINDOW_PAD_PX around."""
     height, width = image.shape[:2]
     pad = BRIDGE_WINDOW_PAD_PX
-    u0, v0 = max(0, min(a.rect[0], b.rect[0]) - pad), max(0, min(a.rect[1], b.rect[1]) - pad)
-    u1, v1 = min(width, max(a.rect[2], b.rect[2]) + pad), min(height, max(a.rect[3], b.rect[3]) + pad)
+    return (max(0, min(a.rect[0], b.rect[0]) - pad), max(0, min(a.rect[1], b.rect[1]) - pad),
+            min(width, max(a.rect[2], b.rect[2]) + pad), min(height, max(a.rect[3], b.rect[3]) + pad))
+
+
+class BridgeMemo:
+    """The last BRIDGE_MEMO_ENTRIES answers of the bridge test, by the class, the two
+    pieces and the window's pixels (see the module's text)."""
+
+    def __init__(self) -> None:
+        # (class, window, each piece's box, area and outline) → (the window's pixels, the answer); oldest first.
+        self._entries: collections.OrderedDict[tuple, tuple[np.ndarray, bool]] = collections.OrderedDict()
+        self.misses_in_a_row = 0
+
+    def bridged(self, image: np.ndarray, a: Blob, b: Blob, classifier: ColourClassifier, name: str) -> bool:
+        """_bridging_highlight(image, a, b, classifier, name), from memory where the
+        pieces and the window's pixels are those of an answer kept."""
+        rect = bridge_window(image, a, b)
+        key = (name, rect) + tuple((p.rect, p.area, p.contour.shape, p.contour.tobytes()) for p in (a, b))
+        u0, v0, u1, v1 = rect
+        pixels = image[v0:v1, u0:u1]
+        entry = self._entries.get(key)
+        if entry is not None and cv2.norm(pixels, entry[0], cv2.NORM_INF) == 0:
+            self.misses_in_a_row = 0
+            self._entries.move_to_end(key)
+            return entry[1]
+        self.misses_in_a_row += 1
+        answer = _bridging_highlight(image, a, b, classifier, name)
+        if keeps_after(self.misses_in_a_row):
+            self._entries[key] = (pixels.copy(), answer)
+            self._entries.move_to_end(key)
+            while len(self._entries) > BRIDGE_MEMO_ENTRIES:
+                self._entries.popitem(last=False)
+        return answer
+
+
+def _bridging_highlight(image: np.ndarray, a: Blob, b: Blob, classifier: ColourClassifier, name: str) -> bool:
+    """Whether a specular spot, and only a spot, separates a and b (see the module's text)."""
+    u0, v0, u1, v1 = bridge_window(image, a, b)
     window = np.ascontiguousarray(image[v0:v1, u0:u1])
     bits = classifier.classify(window)
     ours = (bits & classifier.bit[name]) > 0
+    # A spot's core is a classless pixel at least HIGHLIGHT_CORE_ABOVE levels above the
+    # level below, which is at least the class's own median (value: the brightest
+    # channel, as HSV's): with no classless pixel that bright there is none (the usual
+    # answer, found without the HSV, floor and component work below).
+    brightest = np.maximum(np.maximum(window[:, :, 0], window[:, :, 1]), window[:, :, 2])
+    classless = brightest[bits == 0]
+    if classless.size == 0 or classless.max() < min(float(np.median(brightest[ours])) + HIGHLIGHT_CORE_ABOVE, 255):
+        return False
     hsv = cv2.cvtColor(window, cv2.COLOR_BGR2HSV)
     value = hsv[:, :, 2].astype(np.int16)
     floor = (floor_pixels(window, classifier.floor_bgr) if classifier.floor_bgr is not None
@@ -161,8 +214,11 @@ def _bridging_highlight(image: np.ndarray, a: Blob, b: Blob, classifier: ColourC
     return False
 
 
-def join_split_obstacles(image: np.ndarray, found: Found, classifier: ColourClassifier, name: str = "obstacle") -> None:
-    """Joins, in place, obstacle blobs that a highlight split (see the module's text)."""
+def join_split_obstacles(image: np.ndarray, found: Found, classifier: ColourClassifier, name: str = "obstacle",
+                         memo: BridgeMemo | None = None) -> None:
+    """Joins, in place, obstacle blobs that a highlight split (see the module's text);
+    memo: answers of the bridge test kept between frames (None: none)."""
+    bridged = memo.bridged if memo is not None else _bridging_highlight
     blobs = found.of(name)
     if len(blobs) < 2:
         return
@@ -173,7 +229,7 @@ def join_split_obstacles(image: np.ndarray, found: Found, classifier: ColourClas
             for b in blobs[i + 1:]:
                 near = max(a.rect[0] - b.rect[2], b.rect[0] - a.rect[2], a.rect[1] - b.rect[3], b.rect[1] - a.rect[3])
                 if (near > SPLIT_GAP_PX or a.contour is None or b.contour is None
-                        or not _bridging_highlight(image, a, b, classifier, name)):
+                        or not bridged(image, a, b, classifier, name)):
                     continue
                 area = a.area + b.area
                 a.u, a.v = (a.u * a.area + b.u * b.area) / area, (a.v * a.area + b.v * b.area) / area
