@@ -14,29 +14,11 @@
 #include <string.h>
 
 #include "candidate_regions.h"
+#include "union_find.h"
 
 typedef struct box {
     int32_t j0, i0, j1, i1;   /* inclusive grid cells */
 } box_t;
-
-static int32_t root_of(int32_t *parent, int32_t label)
-{
-    while (parent[label] != label) {
-        parent[label] = parent[parent[label]];   /* path halving */
-        label = parent[label];
-    }
-    return label;
-}
-
-static void join(int32_t *parent, int32_t a, int32_t b)
-{
-    a = root_of(parent, a);
-    b = root_of(parent, b);
-    if (a < b)
-        parent[b] = a;
-    else
-        parent[a] = b;
-}
 
 /* Whether n bytes from p are all zero, eight at a time (most of the grid is floor). */
 static int all_zero(const uint8_t *p, int n)

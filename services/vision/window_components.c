@@ -19,33 +19,12 @@
 
 #include "colour_index.h"
 #include "window_components.h"
+#include "union_find.h"
 
 typedef struct accumulator {
     int64_t area, sum_u, sum_v;
     int32_t u0, v0, u1, v1;
 } accumulator_t;
-
-static int32_t root_of(int32_t *parent, int32_t label)
-{
-    while (parent[label] != label) {
-        parent[label] = parent[parent[label]];   /* path halving */
-        label = parent[label];
-    }
-    return label;
-}
-
-/* Joins two provisional labels' sets; returns the set's root (the smaller root). */
-static int32_t join(int32_t *parent, int32_t a, int32_t b)
-{
-    a = root_of(parent, a);
-    b = root_of(parent, b);
-    if (a < b) {
-        parent[b] = a;
-        return a;
-    }
-    parent[a] = b;
-    return b;
-}
 
 /* Scratch for the largest window: class bits, the runs of one class (per row, in
  * order: first and one-past-last column, provisional label), the row each run
