@@ -49,11 +49,17 @@ def plausible_obstacle(b: Blob, width: int, height: int, mapping) -> bool:
     return b.area <= OBSTACLE_MAX_IMAGE_FRACTION * width * height and not spans_all
 
 
+def patch_areas(marker: MarkerConfig, mm_per_px: float) -> tuple[float, float]:
+    """The least and largest area (px) of a patch blob where the scale is mm_per_px."""
+    expected = math.pi * (marker.patch_radius_mm / mm_per_px) ** 2
+    return PATCH_AREA_RANGE[0] * expected, PATCH_AREA_RANGE[1] * expected
+
+
 def plausible_patch(b: Blob, mapping, marker: MarkerConfig) -> bool:
     if mapping is None:
         return True
-    expected = math.pi * (marker.patch_radius_mm / mapping.mm_per_px_at(b.u, b.v)) ** 2
-    return PATCH_AREA_RANGE[0] * expected <= b.area <= PATCH_AREA_RANGE[1] * expected
+    low, high = patch_areas(marker, mapping.mm_per_px_at(b.u, b.v))
+    return low <= b.area <= high
 
 
 def checked(found: Found, mapping, marker: MarkerConfig, width: int, height: int) -> Found:
@@ -67,8 +73,7 @@ def checked(found: Found, mapping, marker: MarkerConfig, width: int, height: int
         elif name in PATCH_CLASSES:
             uniform = None if mapping is None else mapping.uniform_mm_per_px
             if uniform is not None:   # plausible_patch with the scale taken once
-                expected = math.pi * (marker.patch_radius_mm / uniform) ** 2
-                low, high = PATCH_AREA_RANGE[0] * expected, PATCH_AREA_RANGE[1] * expected
+                low, high = patch_areas(marker, uniform)
                 blobs = [b for b in blobs if low <= b.area <= high]
             else:
                 blobs = [b for b in blobs if plausible_patch(b, mapping, marker)]
