@@ -182,6 +182,31 @@ def test_stop_halts_the_robot_and_resume_drives_on(system):
     assert stop_s < 0.3, f"Stop took {stop_s * 1e3:.0f} ms from the click (the issue: 0.3 s)"
 
 
+PLANNER_ANSWER_S = 15.0   # the planner's answer to an apply, on a loaded machine
+
+
+@pytest.fixture(autouse=True)
+def _no_dialog_left_open(request):
+    """A test that fails with the parameters dialog open leaves it closed for the next
+    (an open modal dialog takes every click on the page)."""
+    yield
+    if "system" in request.fixturenames:
+        page = request.getfixturevalue("system").page
+        if page.locator("#planner-dialog").evaluate("d => d.open"):
+            page.locator("#planner-dialog").evaluate("d => d.close()")
+
+
+def _wait_for_answer(page, condition: str) -> None:
+    """Waits for the planner's answer in the dialog to meet the JavaScript condition on
+    its text, naming what it says when it does not."""
+    try:
+        page.wait_for_function(f"(t => {condition})(document.getElementById('planner-answer').textContent)",
+                               timeout=PLANNER_ANSWER_S * 1e3)
+    except Exception as e:   # Playwright's TimeoutError
+        raise AssertionError(f"the planner's answer {page.locator('#planner-answer').inner_text()!r} "
+                             f"did not meet {condition} in {PLANNER_ANSWER_S:g} s") from e
+
+
 def _planner_dialog(page):
     if not page.locator("#planner-dialog").evaluate("d => d.open"):
         page.get_by_role("button", name="Controller parameters…").click()
@@ -194,7 +219,7 @@ def test_invalid_parameter_shows_the_planners_reason_and_changes_nothing(system)
     _planner_dialog(page).fill("-5")
     page.locator("#planner-apply").click()
     answer = page.locator("#planner-answer")
-    page.wait_for_function("document.getElementById('planner-answer').textContent.includes('rejected')", timeout=5000)
+    _wait_for_answer(page, "t.includes('rejected')")
     assert "max_speed_mm_s" in answer.inner_text()
     page.locator("#planner-dialog button[value=close]").click()
     values = page.request.get(page.url.split("?")[0] + "api/params/planner").json()["values"]
@@ -210,15 +235,13 @@ def test_valid_parameter_changes_the_commanded_wheel_speeds(system):
     field.fill("50")
     system.api_goal(*system.far_goal())    # a loaded machine may be slow to fill the field: not at the goal yet
     page.locator("#planner-apply").click()
-    page.wait_for_function("document.getElementById('planner-answer').textContent.startsWith('applied')",
-                           timeout=5000)
+    _wait_for_answer(page, "t.startsWith('applied')")
     slow = lambda: (c := system.cmd()) and c.ctrl == "drive" and 0 < (c.vl_mm_s + c.vr_mm_s) / 2 <= 52
     assert _wait(slow, 5.0), f"the commanded speed did not drop to 50 mm/s: {system.cmd()}"
     page.locator("#planner-answer").evaluate("e => e.textContent = ''")
     _planner_dialog(page).fill("130")
     page.locator("#planner-apply").click()
-    page.wait_for_function("document.getElementById('planner-answer').textContent.includes('=130')",
-                           timeout=5000)
+    _wait_for_answer(page, "t.includes('=130')")
     page.locator("#planner-dialog button[value=close]").click()
 
 
