@@ -22,6 +22,7 @@ figures).
 from __future__ import annotations
 
 import collections
+import itertools
 
 import cv2
 import numpy as np
@@ -30,7 +31,8 @@ from fieldnav.services.vision.stages.blobs import Rect
 from fieldnav.services.vision.window_components import SeenWindow
 
 MEMO_MIN_AREA_PX = 4096     # smaller windows cost the kernel about what remembering them would
-MEMO_ENTRIES = 32           # windows remembered (a static obstacle under 8 noise layers takes 8)
+MEMO_BYTES = 32 << 20       # pixels and class bits of the windows remembered: a static obstacle under
+                            # 8 noise layers takes 8 windows, a clutter world's dozen of them ~100 (~10 MiB)
 SAMPLES_PER_SIDE = 8        # pixels per row and column of the sample a window is looked up by
 MEMO_PROBE_MISSES = 64      # large windows looked up in a row without a hit, before the memo keeps few
 RECALL_FROM_MAX = 16        # remembered windows at one place whose rows a window's are compared with
@@ -48,12 +50,17 @@ def keeps_after(misses_in_a_row: int) -> bool:
 
 
 class WindowMemo:
-    """The last MEMO_ENTRIES large windows measured, by place and pixels."""
+    """The large windows measured last, up to MEMO_BYTES of them, by place and pixels."""
 
     def __init__(self) -> None:
         # (rect, sampled pixels) → (a copy of the window's pixels with their class bits,
         # what they measured); oldest first.
         self._entries: collections.OrderedDict[tuple, tuple[SeenWindow, Measured]] = collections.OrderedDict()
+        # rect → the keys remembered at that place, oldest first (what ``earlier`` reads:
+        # a frame's dozen places, each under its noise layers, would cost a walk through
+        # every entry per window).
+        self._places: dict[Rect, collections.OrderedDict[tuple, None]] = {}
+        self._bytes = 0
         self.misses_in_a_row = 0   # large windows since the last one answered or mostly recalled from memory
 
     @staticmethod
@@ -76,6 +83,7 @@ class WindowMemo:
             return None
         self.misses_in_a_row = 0
         self._entries.move_to_end(key)
+        self._places[key[0]].move_to_end(key)
         return entry[1]
 
     def keeps_misses(self) -> bool:
@@ -86,14 +94,11 @@ class WindowMemo:
     def earlier(self, key: tuple) -> list[tuple[tuple, SeenWindow]]:
         """The windows remembered at the key's place (at most RECALL_FROM_MAX, by key,
         newest first): those a missed window's rows may be recalled from."""
-        rect = key[0]
-        found = []
-        for earlier_key, (seen, _) in reversed(self._entries.items()):
-            if earlier_key[0] == rect:
-                found.append((earlier_key, seen))
-                if len(found) == RECALL_FROM_MAX:
-                    break
-        return found
+        keys = self._places.get(key[0])
+        if not keys:
+            return []
+        newest = itertools.islice(reversed(keys), RECALL_FROM_MAX)
+        return [(earlier_key, self._entries[earlier_key][0]) for earlier_key in newest]
 
     def put(self, key: tuple, image: np.ndarray, classes: np.ndarray, measured: Measured,
             earlier: list[tuple[tuple, SeenWindow]], source: np.ndarray) -> None:
@@ -108,11 +113,24 @@ class WindowMemo:
             most = int(rows_from.argmax())
             if 2 * rows_from[most] > v1 - v0:
                 self.misses_in_a_row = 0
-                self._entries.pop(earlier[most][0], None)
-        self._entries[key] = (SeenWindow(image[v0:v1, u0:u1].copy(), classes), measured)
-        self._entries.move_to_end(key)
-        while len(self._entries) > MEMO_ENTRIES:
-            self._entries.popitem(last=False)
+                self._forget(earlier[most][0])
+        self._forget(key)
+        seen = SeenWindow(image[v0:v1, u0:u1].copy(), classes)
+        self._entries[key] = (seen, measured)
+        self._places.setdefault(key[0], collections.OrderedDict())[key] = None
+        self._bytes += seen.pixels.nbytes + seen.classes.nbytes
+        while self._bytes > MEMO_BYTES and len(self._entries) > 1:
+            self._forget(next(iter(self._entries)))
+
+    def _forget(self, key: tuple) -> None:
+        entry = self._entries.pop(key, None)
+        if entry is None:
+            return
+        self._bytes -= entry[0].pixels.nbytes + entry[0].classes.nbytes
+        keys = self._places[key[0]]
+        del keys[key]
+        if not keys:
+            del self._places[key[0]]
 
 
 class OutlineMemo:
