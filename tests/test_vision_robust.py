@@ -433,3 +433,27 @@ def test_the_bridge_test_is_answered_from_memory_only_for_the_same_pieces_and_pi
         changed[computed[-1][1], computed[-1][0]] ^= 1     # one pixel of the last pair's first piece
         pipeline.process(changed, 200_000_000, 2, scale)
         assert len(computed) > tested                      # tested again
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_bridge_tests_early_levels_are_those_numpy_gives(seed):
+    """The bridge test's early "no" reads two levels from one C pass (level_stats.c):
+    the brightest classless pixel and the class's median value, equal to numpy's max and
+    np.median on windows of every shape, with no classless pixel, or no pixel of the class."""
+    from fieldnav.services.vision.stages.highlights import _classless_top_and_class_median
+    rng = np.random.default_rng(seed)
+    for _ in range(40):
+        height, width = int(rng.integers(1, 60)), int(rng.integers(1, 60))
+        window = rng.integers(0, 256, (height, width, 3), dtype=np.uint8)
+        bits = rng.choice(np.array([0, 1, 2, 3, 4], np.uint8), (height, width),
+                          p=rng.dirichlet(np.ones(5) * rng.choice([0.2, 1.0, 5.0])))
+        bit = int(rng.choice([1, 2, 4]))
+        value = window.max(axis=2)
+        top, median = _classless_top_and_class_median(window, bits, bit)
+        classless = value[bits == 0]
+        assert top == (int(classless.max()) if classless.size else -1)
+        ours = value[(bits & bit) > 0]
+        if ours.size:
+            assert median == float(np.median(ours))
+        else:
+            assert math.isnan(median)

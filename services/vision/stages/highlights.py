@@ -41,6 +41,7 @@ import math
 import cv2
 import numpy as np
 
+from fieldnav._vision_kernels import ffi as _ffi, lib as _kernels
 from fieldnav.services.vision.colour_classes import ColourClassifier, hue_accepts
 from fieldnav.services.vision.floor_model import FLOOR_DISTANCE_LEVELS, floor_pixels
 from fieldnav.services.vision.stages.blobs import Blob, Found, Rect
@@ -166,20 +167,36 @@ class BridgeMemo:
         return answer
 
 
+def _classless_top_and_class_median(window: np.ndarray, bits: np.ndarray, class_bit: int) -> tuple[int, float]:
+    """The highest value (brightest channel) of a pixel of no class (-1: none), and the
+    median value of the pixels with class_bit (as np.median: the mean of the two middle
+    ones for an even count; nan for none), in one pass of level_stats.c."""
+    histogram = np.empty(256, np.int32)
+    top = _kernels.level_stats(_ffi.from_buffer("uint8_t[]", window), window.strides[0],
+                               _ffi.from_buffer("uint8_t[]", bits), bits.strides[0], window.shape[1], window.shape[0],
+                               class_bit, _ffi.from_buffer("int32_t[]", histogram))
+    count = int(histogram.sum())
+    if count == 0:
+        return top, math.nan
+    below = np.cumsum(histogram)
+    low = int(np.searchsorted(below, (count - 1) // 2, side="right"))
+    high = int(np.searchsorted(below, count // 2, side="right"))
+    return top, (low + high) / 2
+
+
 def _bridging_highlight(image: np.ndarray, a: Blob, b: Blob, classifier: ColourClassifier, name: str) -> bool:
     """Whether a specular spot, and only a spot, separates a and b (see the module's text)."""
     u0, v0, u1, v1 = bridge_window(image, a, b)
     window = np.ascontiguousarray(image[v0:v1, u0:u1])
     bits = classifier.classify(window)
-    ours = (bits & classifier.bit[name]) > 0
     # A spot's core is a classless pixel at least HIGHLIGHT_CORE_ABOVE levels above the
     # level below, which is at least the class's own median (value: the brightest
     # channel, as HSV's): with no classless pixel that bright there is none (the usual
     # answer, found without the HSV, floor and component work below).
-    brightest = np.maximum(np.maximum(window[:, :, 0], window[:, :, 1]), window[:, :, 2])
-    classless = brightest[bits == 0]
-    if classless.size == 0 or classless.max() < min(float(np.median(brightest[ours])) + HIGHLIGHT_CORE_ABOVE, 255):
+    classless_top, class_median = _classless_top_and_class_median(window, bits, classifier.bit[name])
+    if classless_top < 0 or classless_top < min(class_median + HIGHLIGHT_CORE_ABOVE, 255):
         return False
+    ours = (bits & classifier.bit[name]) > 0
     hsv = cv2.cvtColor(window, cv2.COLOR_BGR2HSV)
     value = hsv[:, :, 2].astype(np.int16)
     floor = (floor_pixels(window, classifier.floor_bgr) if classifier.floor_bgr is not None
