@@ -36,7 +36,8 @@ MEMO_BYTES = 32 << 20       # pixels and class bits of the windows remembered: a
 SAMPLES_PER_SIDE = 8        # pixels per row and column of the sample a window is looked up by
 MEMO_PROBE_MISSES = 64      # large windows looked up in a row without a hit, before the memo keeps few
 RECALL_FROM_MAX = 16        # remembered windows at one place whose rows a window's are compared with
-OUTLINE_ENTRIES = 16        # large obstacles' masks remembered with their outlines
+OUTLINE_ENTRIES = 64        # obstacles' masks remembered with their outlines (a clutter world has 14 obstacles)
+OUTLINE_MIN_AREA_PX = 256   # smaller masks cost findContours about what remembering them would
 
 # What a window measured: per class name, its blobs' (area, u, v, rect, label, contour);
 # and the sides of the window its components reach.
@@ -134,34 +135,38 @@ class WindowMemo:
 
 
 class OutlineMemo:
-    """The outlines of the last OUTLINE_ENTRIES large obstacles outlined, by their
-    bounding box, area and mask: an outline is a function of its mask alone, and a
-    large static obstacle's mask comes again whatever the noise layer (its colour is
-    far from its class's edges), even while a robot inside its window changes it."""
+    """The outlines of the last OUTLINE_ENTRIES obstacles outlined, by their bounding
+    box, area and mask: an outline is a function of its mask alone, and a static
+    obstacle's mask comes again, whatever the noise layer for a large one (its colour
+    is far from its class's edges), one of a few for a small one (noise moves its
+    blurred edge's pixels across the class's edge), even while a robot inside its
+    window changes it."""
 
     def __init__(self) -> None:
-        # (bounding box, area) → (the mask's bytes, its outline); oldest first.
-        self._entries: collections.OrderedDict[tuple, tuple[bytes, np.ndarray]] = collections.OrderedDict()
+        # (bounding box, area, the mask's bytes) → its outline; oldest first.
+        self._entries: collections.OrderedDict[tuple, np.ndarray] = collections.OrderedDict()
         self.misses_in_a_row = 0
 
     def get(self, mask: np.ndarray, rect: Rect, area: int) -> np.ndarray | None:
         """The outline of this mask (its component's bounding box rect, area px), if
         remembered: a copy to change."""
-        if mask.size < MEMO_MIN_AREA_PX:
+        if mask.size < OUTLINE_MIN_AREA_PX:
             return None
-        entry = self._entries.get((rect, area))
-        if entry is None or mask.tobytes() != entry[0]:
+        key = (rect, area, mask.tobytes())
+        outline = self._entries.get(key)
+        if outline is None:
             self.misses_in_a_row += 1
             return None
         self.misses_in_a_row = 0
-        self._entries.move_to_end((rect, area))
-        return entry[1].copy()
+        self._entries.move_to_end(key)
+        return outline.copy()
 
     def put(self, mask: np.ndarray, rect: Rect, area: int, outline: np.ndarray) -> None:
-        """Remembers a large mask's outline (few after MEMO_PROBE_MISSES misses in a row)."""
-        if mask.size < MEMO_MIN_AREA_PX or not keeps_after(self.misses_in_a_row):
+        """Remembers a mask's outline (few after MEMO_PROBE_MISSES misses in a row)."""
+        if mask.size < OUTLINE_MIN_AREA_PX or not keeps_after(self.misses_in_a_row):
             return
-        self._entries[(rect, area)] = (mask.tobytes(), outline.copy())
-        self._entries.move_to_end((rect, area))
+        key = (rect, area, mask.tobytes())
+        self._entries[key] = outline.copy()
+        self._entries.move_to_end(key)
         while len(self._entries) > OUTLINE_ENTRIES:
             self._entries.popitem(last=False)
