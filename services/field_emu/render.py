@@ -80,8 +80,10 @@ def _pose_of(robot) -> tuple[float, float, float, int | None]:
     return float(robot.x_mm), float(robot.y_mm), float(robot.theta_rad), rid
 
 
+@functools.lru_cache(maxsize=4)
 def lighting_gain(width: int, height: int, brightness: float, gradient: float, vignette: float) -> np.ndarray:
-    """Per-pixel gain, HxWx3 float32 (one per channel, as cv2.multiply wants).
+    """Per-pixel gain, HxWx3 float32 (one per channel, as cv2.multiply wants); read-only,
+    and kept for the next scene with the same camera (a new world of a benchmark).
 
     gain = brightness · (1 + gradient·(u/(W-1) - 1/2)) · (1 - vignette·(r/r_corner)²),
     r the distance from the image centre: the gradient changes brightness by the
@@ -94,7 +96,23 @@ def lighting_gain(width: int, height: int, brightness: float, gradient: float, v
     ramp = 1.0 + gradient * (u / max(1, width - 1) - 0.5)
     r2 = ((u[None, :] - uc) ** 2 + (v[:, None] - vc) ** 2) / (uc ** 2 + vc ** 2)
     gain = brightness * ramp[None, :] * (1.0 - vignette * r2)
-    return np.repeat(gain.astype(np.float32)[:, :, None], 3, axis=2)
+    gain = np.repeat(gain.astype(np.float32)[:, :, None], 3, axis=2)
+    gain.flags.writeable = False
+    return gain
+
+
+@functools.lru_cache(maxsize=2)
+def noise_bank(seed: int, width: int, height: int, sigma: float, size: int) -> tuple[np.ndarray, ...]:
+    """``size`` layers of sensor noise for a width x height frame (module text), int16,
+    read-only: windows of one field of N(0, sigma²) samples drawn from the seed. Kept for
+    the next scene with the same camera and seed: the samples cost more than drawing
+    the rest of a scene."""
+    pad = NOISE_SHIFT_RANGE_PX
+    rng = np.random.default_rng(seed)
+    field = np.rint(rng.standard_normal((height + pad, width + pad, 3), np.float32) * sigma).astype(np.int16)
+    field.flags.writeable = False
+    shifts = [((k * 37) % pad, (k * 23) % pad) for k in range(max(1, size))]
+    return tuple(field[dy:dy + height, dx:dx + width] for dy, dx in shifts)
 
 
 DISC_SUBPIXEL_STEPS = 16  # disc centres are placed to 1/16 px (0.19 mm at 3 mm/px)
@@ -222,13 +240,8 @@ class Renderer:
             self._paint_obstacle(self._static_low, (0, 0), obstacle)
         self._static_lit = self._light(self._static_low, self._gain)
 
-        rng = np.random.default_rng(self.seed)
         if cam.noise_sigma > 0:
-            pad = NOISE_SHIFT_RANGE_PX
-            field = np.rint(rng.standard_normal((self.height + pad, self.width + pad, 3), np.float32)
-                            * cam.noise_sigma).astype(np.int16)
-            shifts = [((k * 37) % pad, (k * 23) % pad) for k in range(max(1, noise_bank_size))]
-            self._noise = [field[dy:dy + self.height, dx:dx + self.width] for dy, dx in shifts]
+            self._noise = list(noise_bank(self.seed, self.width, self.height, float(cam.noise_sigma), noise_bank_size))
         else:
             self._noise = [None]
         # The static scene with each noise layer, made when first composed on: a
