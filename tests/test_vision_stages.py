@@ -478,3 +478,42 @@ def test_the_robot_inside_exp12s_u_is_seen_as_by_a_pipeline_that_remembers_no_wi
         assert not seen.robots[0].missing and len(seen.obstacles) == 1
     mostly_recalled = [s for s in sources if 2 * (s >= 0).sum() > s.size]
     assert len(mostly_recalled) >= 10 and all((s < 0).any() for s in mostly_recalled)   # the robot's rows looked up
+
+
+def test_pairing_looks_past_no_front_in_reach_of_a_rear():
+    """pair_patches reads only the fronts within reach along u (sorted fronts, a pixel
+    more each side): its pairs are those of every rear against every front, also for
+    fronts at exactly the half window, or a float's width inside or outside it."""
+    marker, tolerance = CONFIG.marker, CONFIG.search.spacing_tolerance
+    rng = np.random.default_rng(7)
+    for trial in range(400):
+        half = float(rng.choice([20.0, 48.0, 150.0]))
+        rears = [Blob(40, float(rng.uniform(0, 300)), float(rng.uniform(0, 300)), (0, 0, 1, 1), 1)
+                 for _ in range(int(rng.integers(1, 12)))]
+        fronts = []
+        for _ in range(int(rng.integers(1, 12))):
+            rear = rears[int(rng.integers(len(rears)))]
+            du = float(rng.choice([half, -half, np.nextafter(half, 0), np.nextafter(half, 1e9), rng.uniform(-2, 2) * half]))
+            fronts.append(Blob(40, rear.u + du, rear.v + float(rng.uniform(-1, 1) * half), (0, 0, 1, 1), 1))
+        for mapping in (Orthographic(640, 480, float(rng.uniform(1.0, 6.0))), None):
+            candidates = []
+            for r, rear in enumerate(rears):
+                for f, front in enumerate(fronts):
+                    du, dv = front.u - rear.u, front.v - rear.v
+                    if abs(du) > half or abs(dv) > half:
+                        continue
+                    key = math.hypot(du, dv)
+                    if mapping is not None:
+                        nominal = marker.patch_spacing_mm / mapping.mm_per_px
+                        key = abs(key - nominal)
+                        if key > tolerance * nominal:
+                            continue
+                    candidates.append((key, r, f))
+            expected, used_r, used_f = [], set(), set()
+            for _, r, f in sorted(candidates):
+                if r not in used_r and f not in used_f:
+                    expected.append((r, f))
+                    used_r.add(r)
+                    used_f.add(f)
+            pairs = pair_patches(rears, fronts, half, mapping, marker, tolerance)
+            assert [(rears.index(p.rear), fronts.index(p.front)) for p in pairs] == expected, trial

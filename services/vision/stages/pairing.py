@@ -7,10 +7,10 @@ around it; with a known scale the pair's spacing must also match the marker's.
 """
 from __future__ import annotations
 
+import bisect
 import math
 
 import msgspec
-import numpy as np
 
 from fieldnav.services.vision.config import MarkerConfig
 from fieldnav.services.vision.stages.blobs import Blob
@@ -37,28 +37,40 @@ def pair_patches(rears: list[Blob], fronts: list[Blob], half_window_px: float, m
     """Pairs of a rear and a front patch at most half_window_px apart along u and v;
     with a mapping (the scale known), only those whose spacing is within
     spacing_tolerance of the marker's, closest to it first; without, nearest first
-    (ties: lower rear, then front index first). Each patch is used once. Every rear
-    against every front at once, in numpy: a team's patches cost little more than one
-    robot's."""
+    (ties: lower rear, then front index first). Each patch is used once.
+
+    Plain floats, not numpy: numpy's cost per call exceeds a robot's pairs. The fronts
+    are sorted by u, so each rear looks only at those within reach along u (a pixel
+    more each side, where the exact test decides): a team's patches cost little more
+    than one robot's."""
     if not rears or not fronts:
         return []
-    # Flat lists: numpy reads them faster than lists of pairs.
-    rear_uv = np.array([c for r in rears for c in (r.u, r.v)]).reshape(-1, 2)
-    front_uv = np.array([c for f in fronts for c in (f.u, f.v)]).reshape(-1, 2)
-    du = front_uv[None, :, 0] - rear_uv[:, None, 0]
-    dv = front_uv[None, :, 1] - rear_uv[:, None, 1]
-    ok = (np.abs(du) <= half_window_px) & (np.abs(dv) <= half_window_px)
-    key = np.hypot(du, dv)
-    if mapping is not None:
-        spacing_mm, scale_at, uniform = marker.patch_spacing_mm, mapping.mm_per_px_at, mapping.uniform_mm_per_px
-        nominal_px = (spacing_mm / uniform if uniform is not None
-                      else np.array([spacing_mm / scale_at(r.u, r.v) for r in rears])[:, None])
-        key = np.abs(key - nominal_px)
-        ok &= key <= spacing_tolerance * nominal_px
-    ri, fi = np.nonzero(ok)
-    order = np.lexsort((fi, ri, key[ri, fi]))
+    by_u = sorted(range(len(fronts)), key=lambda f: fronts[f].u)
+    front_us = [fronts[f].u for f in by_u]
+    uniform = None if mapping is None else mapping.uniform_mm_per_px
+    spacing_mm = marker.patch_spacing_mm
+    hypot = math.hypot
+    candidates = []   # (key, rear index, front index): sorted, the order pairs are made in
+    for r, rear in enumerate(rears):
+        ru, rv = rear.u, rear.v
+        if mapping is not None:
+            nominal_px = spacing_mm / (uniform if uniform is not None else mapping.mm_per_px_at(ru, rv))
+            limit = spacing_tolerance * nominal_px
+        for at in range(bisect.bisect_left(front_us, ru - half_window_px - 1.0),
+                        bisect.bisect_right(front_us, ru + half_window_px + 1.0)):
+            f = by_u[at]
+            du, dv = fronts[f].u - ru, fronts[f].v - rv
+            if abs(du) > half_window_px or abs(dv) > half_window_px:
+                continue
+            key = hypot(du, dv)
+            if mapping is not None:
+                key = abs(key - nominal_px)
+                if not key <= limit:
+                    continue
+            candidates.append((key, r, f))
+    candidates.sort()
     pairs, used_r, used_f = [], set(), set()
-    for r, f in zip(ri[order].tolist(), fi[order].tolist()):
+    for _, r, f in candidates:
         if r not in used_r and f not in used_f:
             pairs.append(PatchPair(rears[r], fronts[f]))
             used_r.add(r)
@@ -92,20 +104,17 @@ def confidence(pair: PatchPair, mapping, marker: MarkerConfig, spacing_tolerance
 
 
 def confidences(pairs: list[PatchPair], mapping, marker: MarkerConfig, spacing_tolerance: float) -> list[float]:
-    """confidence of every pair, all at once (numpy)."""
-    if not pairs:
-        return []
+    """confidence of every pair (plain floats: numpy's cost per call exceeds a team's)."""
     if mapping is None:
         return [min(p.rear.area, p.front.area) / max(p.rear.area, p.front.area) for p in pairs]
-    scale = mapping.uniform_mm_per_px
-    if scale is not None:
-        rear, front, spacing = np.array([(p.rear.area, p.front.area, p.spacing_px) for p in pairs], dtype=float).T
-    else:
-        rear, front, spacing, scale = np.array([(p.rear.area, p.front.area, p.spacing_px, mapping.mm_per_px_at(*p.centre))
-                                                for p in pairs], dtype=float).T
-    expected = math.pi * (marker.patch_radius_mm / scale) ** 2
-    nominal = marker.patch_spacing_mm / scale
-    terms = np.stack((np.minimum(rear, expected) / np.maximum(rear, expected),
-                      np.minimum(front, expected) / np.maximum(front, expected),
-                      np.maximum(0.0, 1.0 - np.abs(spacing - nominal) / (spacing_tolerance * nominal))))
-    return terms.min(axis=0).tolist()
+    uniform = mapping.uniform_mm_per_px
+    out = []
+    for p in pairs:
+        scale = uniform if uniform is not None else mapping.mm_per_px_at(*p.centre)
+        expected = math.pi * (marker.patch_radius_mm / scale) ** 2
+        nominal = marker.patch_spacing_mm / scale
+        rear, front = float(p.rear.area), float(p.front.area)
+        out.append(min(min(rear, expected) / max(rear, expected),
+                       min(front, expected) / max(front, expected),
+                       max(0.0, 1.0 - abs(p.spacing_px - nominal) / (spacing_tolerance * nominal))))
+    return out
