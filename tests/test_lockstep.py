@@ -60,14 +60,24 @@ def test_run_folder_without_movie(tmp_path):
 
 
 def test_lockstep_benchmark_prints_its_figures():
-    out = subprocess.run([sys.executable, "-m", "fieldnav", "bench", "lockstep", "--repeat", "1", "--json"],
-                         capture_output=True, text=True, timeout=120)
+    """Per scenario and mode a row; over several scenarios, how many reach 100x real
+    time, the median and the lowest."""
+    out = subprocess.run([sys.executable, "-m", "fieldnav", "bench", "lockstep", "--scenario", "exp09",
+                          "--scenario", "demo", "--repeat", "1", "--json"],
+                         capture_output=True, text=True, timeout=180)
     assert out.returncode == 0, out.stderr
-    rows = [json.loads(line) for line in out.stdout.splitlines()]
-    assert [r["mode"] for r in rows] == ["vision", "truth"]
+    lines = [json.loads(line) for line in out.stdout.splitlines()]
+    rows, summaries = [r for r in lines if "mode" in r], [r for r in lines if "summary" in r]
+    assert [(r["scenario"], r["mode"]) for r in rows] == [
+        ("exp09-goal-near-obstacle", "vision"), ("exp09-goal-near-obstacle", "truth"), ("demo", "vision"), ("demo", "truth")]
     for r in rows:
         assert r["outcome"] == "reached" and r["speedup_vs_real_time"] > 0 and r["frames"] > 0
-        print(f"\nlockstep {r['mode']}: {r['speedup_vs_real_time']}x real time, {r['ms_per_frame']} ms per frame")
+        print(f"\nlockstep {r['scenario']} {r['mode']}: {r['speedup_vs_real_time']}x real time, {r['ms_per_frame']} ms per frame")
+    for summary in summaries:
+        speeds = [r["speedup_vs_real_time"] for r in rows if r["mode"] == summary["summary"]]
+        assert summary["scenarios"] == 2 and summary["lowest"] == min(speeds)
+        assert summary["at_least_100x"] == sum(v >= 100 for v in speeds)
+    assert [s["summary"] for s in summaries] == ["vision", "truth"]
 
 
 PIPELINE_CHECK = r"""

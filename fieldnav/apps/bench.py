@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import statistics
 import sys
 import time
 
@@ -36,14 +37,17 @@ def at_least_one(text: str) -> int:
 def lockstep_main(argv: list[str]) -> int:
     import cv2
 
+    from fieldnav.core.scene import load_scene
+    from fieldnav.sim.experiments import reported_scenario_names, resolve_scene, scene_dir
     from fieldnav.sim.lockstep import run_scenario
     from fieldnav.sim.presets import PRESETS, get_preset
-    from fieldnav.sim.experiments import resolve_scene
     from fieldnav.sim.variants import variant_setup
 
     parser = argparse.ArgumentParser(prog="fieldnav bench lockstep",
                                      description="Speed of the lockstep runner against real time.")
-    parser.add_argument("--scenario", default="demo", help="scenario name or scene file (default: %(default)s)")
+    parser.add_argument("--scenario", action="append",
+                        help="scenario name or scene file, again for more; 'all': the report's one-robot "
+                             "scenarios (default: demo)")
     parser.add_argument("--preset", default="thesis-lab", choices=sorted(PRESETS),
                         help="realism preset (default: %(default)s)")
     parser.add_argument("--variant", default="thesis", help="controller variant (default: %(default)s)")
@@ -53,36 +57,52 @@ def lockstep_main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     cv2.setNumThreads(1)  # one core per runner; parallel runs scale better than threads inside one
     try:
-        scene = resolve_scene(args.scenario)
+        scenes = []
+        for name in args.scenario or ["demo"]:
+            if name == "all":
+                scenes += [scene for scene in (load_scene(scene_dir() / f"{n}.toml") for n in reported_scenario_names())
+                           if len(scene.robots) == 1]
+            else:
+                scenes.append(resolve_scene(name))
     except ValueError as exc:
         print(f"fieldnav bench lockstep: {exc}", file=sys.stderr)
         return 2
     navigator, params = variant_setup(args.variant)
     rows = []
-    for mode, truth in (("vision", False), ("truth", True)):
-        walls = []
-        for _ in range(max(1, args.repeat)):
-            started = time.perf_counter()
-            result = run_scenario(scene, navigator=navigator, params=params, preset=get_preset(args.preset),
-                                  truth=truth, variant_label=args.variant)
-            walls.append(time.perf_counter() - started)
-        # The first run builds the renderer (static scene, noise bank); later runs of the
-        # same scene reuse it, as the report and `scenario run all` do.
-        first, best = walls[0], min(walls)
-        rows.append({"scenario": scene.name, "preset": args.preset, "mode": mode, "outcome": result.outcome,
-                     "simulated_s": round(result.time_s, 2), "frames": result.frames,
-                     "wall_s_first": round(first, 4), "wall_s_best": round(best, 4),
-                     "ms_per_frame": round(1e3 * best / max(1, result.frames), 3),
-                     "speedup_first": round(result.time_s / first, 1),
-                     "speedup_vs_real_time": round(result.time_s / best, 1)})
-    for row in rows:
-        if args.json:
-            print(json.dumps(row))
-        else:
-            print(f"{row['scenario']} [{row['preset']}, {row['mode']:<6}] {row['outcome']}: "
-                  f"{row['simulated_s']} s simulated in {row['wall_s_best']} s wall "
-                  f"({row['ms_per_frame']} ms per frame) = {row['speedup_vs_real_time']}x real time "
-                  f"(first run {row['speedup_first']}x)")
+    for scene in scenes:
+        for mode, truth in (("vision", False), ("truth", True)):
+            walls = []
+            for _ in range(max(1, args.repeat)):
+                started = time.perf_counter()
+                result = run_scenario(scene, navigator=navigator, params=params, preset=get_preset(args.preset),
+                                      truth=truth, variant_label=args.variant)
+                walls.append(time.perf_counter() - started)
+            # The first run builds the renderer (static scene, noise bank); later runs of the
+            # same scene reuse it, as the report and `scenario run all` do.
+            first, best = walls[0], min(walls)
+            row = {"scenario": scene.name, "preset": args.preset, "mode": mode, "outcome": result.outcome,
+                   "simulated_s": round(result.time_s, 2), "frames": result.frames,
+                   "wall_s_first": round(first, 4), "wall_s_best": round(best, 4),
+                   "ms_per_frame": round(1e3 * best / max(1, result.frames), 3),
+                   "speedup_first": round(result.time_s / first, 1),
+                   "speedup_vs_real_time": round(result.time_s / best, 1)}
+            rows.append(row)
+            if args.json:
+                print(json.dumps(row), flush=True)
+            else:
+                print(f"{row['scenario']} [{row['preset']}, {row['mode']:<6}] {row['outcome']}: "
+                      f"{row['simulated_s']} s simulated in {row['wall_s_best']} s wall "
+                      f"({row['ms_per_frame']} ms per frame) = {row['speedup_vs_real_time']}x real time "
+                      f"(first run {row['speedup_first']}x)", flush=True)
+    if len(scenes) > 1:
+        for mode in ("vision", "truth"):
+            speeds = sorted((r["speedup_vs_real_time"], r["scenario"]) for r in rows if r["mode"] == mode)
+            summary = {"summary": mode, "scenarios": len(speeds), "lowest": speeds[0][0], "lowest_scenario": speeds[0][1],
+                       "median": round(statistics.median(v for v, _ in speeds), 1),
+                       "at_least_100x": sum(v >= 100.0 for v, _ in speeds)}
+            print(json.dumps(summary) if args.json else
+                  f"{mode}: {summary['at_least_100x']} of {summary['scenarios']} scenarios at >= 100x real time; "
+                  f"median {summary['median']}x, lowest {summary['lowest']}x ({summary['lowest_scenario']})")
     return 0
 
 
