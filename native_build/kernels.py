@@ -2,9 +2,8 @@
 (cffi_modules), like the firmware's build:
 
 - ``fieldnav._vision_kernels``: vision's colour lookup (services/vision/colour_lookup.c),
-  the connected components of each class in windows (vision/window_components.c), the
-  candidate pass's regions on its sparse grid (vision/candidate_regions.c) and the
-  bridge test's levels (vision/level_stats.c);
+  the connected components of each class in windows (vision/window_components.c) and
+  the candidate pass's regions on its sparse grid (vision/candidate_regions.c);
 - ``fieldnav._render_kernels``: the emulated camera's disc blending and exposure
   (services/field_emu/render_kernels.c);
 - ``fieldnav._planner_kernels``: A* on the planning grid (services/planner/grid_astar.c).
@@ -31,7 +30,7 @@ def kernel_builder(module: str, folder: str, names: list[str]):
                      [source_dir / f"{name}.c" for name in names], source_dir, COMPILE_ARGS)
 
 
-vision_ffi = kernel_builder("fieldnav._vision_kernels", "vision", ["colour_lookup", "window_components", "candidate_regions", "level_stats"])
+vision_ffi = kernel_builder("fieldnav._vision_kernels", "vision", ["colour_lookup", "window_components", "candidate_regions"])
 render_ffi = kernel_builder("fieldnav._render_kernels", "field_emu", ["render_kernels"])
 planner_ffi = kernel_builder("fieldnav._planner_kernels", "planner", ["grid_astar"])
 

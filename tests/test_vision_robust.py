@@ -437,23 +437,32 @@ def test_the_bridge_test_is_answered_from_memory_only_for_the_same_pieces_and_pi
 
 @pytest.mark.parametrize("seed", range(6))
 def test_the_bridge_tests_early_levels_are_those_numpy_gives(seed):
-    """The bridge test's early "no" reads two levels from one C pass (level_stats.c):
-    the brightest classless pixel and the class's median value, equal to numpy's max and
-    np.median on windows of every shape, with no classless pixel, or no pixel of the class."""
+    """The bridge test's early "no" reads two levels from one C pass that also classes
+    the pixels (window_components.c's level_stats): the brightest classless pixel and the class's median
+    value, equal to numpy's max and np.median over the classifier's classes, on windows
+    of every shape, with no classless pixel, or no pixel of the class."""
+    from fieldnav.services.vision.colour_classes import ColourClassifier
     from fieldnav.services.vision.stages.highlights import _classless_top_and_class_median
+    classifier = ColourClassifier(CONFIG.colour_classes())
     rng = np.random.default_rng(seed)
+    marker = CONFIG.marker
+    palette = np.array([marker.obstacle_bgr, marker.goal_bgr, (200, 200, 200), (250, 250, 250), (30, 30, 30)], np.int16)
     for _ in range(40):
         height, width = int(rng.integers(1, 60)), int(rng.integers(1, 60))
-        window = rng.integers(0, 256, (height, width, 3), dtype=np.uint8)
-        bits = rng.choice(np.array([0, 1, 2, 3, 4], np.uint8), (height, width),
-                          p=rng.dirichlet(np.ones(5) * rng.choice([0.2, 1.0, 5.0])))
-        bit = int(rng.choice([1, 2, 4]))
+        weights = rng.dirichlet(np.ones(len(palette)) * rng.choice([0.2, 1.0, 5.0]))
+        base = palette[rng.choice(len(palette), (height, width), p=weights)]
+        window = np.clip(base + rng.integers(-40, 41, base.shape), 0, 255).astype(np.uint8)
+        name = str(rng.choice(["obstacle", "goal"]))
+        bits = classifier.classify(window)
         value = window.max(axis=2)
-        top, median = _classless_top_and_class_median(window, bits, bit)
+        top, median = _classless_top_and_class_median(classifier, window, name)
         classless = value[bits == 0]
         assert top == (int(classless.max()) if classless.size else -1)
-        ours = value[(bits & bit) > 0]
+        ours = value[(bits & classifier.bit[name]) > 0]
         if ours.size:
             assert median == float(np.median(ours))
         else:
             assert math.isnan(median)
+    solid = np.full((7, 9, 3), marker.obstacle_bgr, np.uint8)   # every pixel of the class: none classless
+    assert classifier.classify(solid).all()
+    assert _classless_top_and_class_median(classifier, solid, "obstacle") == (-1, float(max(marker.obstacle_bgr)))

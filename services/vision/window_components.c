@@ -380,6 +380,41 @@ int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *
     return recalled;
 }
 
+int level_stats(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr, ptrdiff_t row_bytes,
+                int width, int height, uint8_t class_bit, int32_t *middle)
+{
+    enum { LEVELS = 256 };
+    int32_t histogram[LEVELS] = {0};   /* per value, the pixels of the class */
+    int32_t count = 0;
+    int classless_top = -1;
+    for (int v = 0; v < height; v++) {
+        const uint8_t *pixel = bgr + v * row_bytes;
+        for (int u = 0; u < width; u++, pixel += 3) {
+            int value = pixel[0] > pixel[1] ? pixel[0] : pixel[1];
+            if (pixel[2] > value)
+                value = pixel[2];
+            const uint8_t shared = summary[cell_index(pixel)];
+            const uint8_t classes = shared != WC_MIXED ? shared : table[colour_index(pixel)];
+            if (classes == 0) {
+                if (value > classless_top)
+                    classless_top = value;
+            } else if (classes & class_bit) {
+                histogram[value]++;
+                count++;
+            }
+        }
+    }
+    middle[0] = middle[1] = -1;
+    const int32_t wanted[2] = {(count - 1) / 2, count / 2};
+    int32_t through = 0;   /* pixels of the class with a value up to the current one */
+    for (int value = 0, k = 0; count > 0 && value < LEVELS && k < 2; value++) {
+        through += histogram[value];
+        while (k < 2 && wanted[k] < through)
+            middle[k++] = value;
+    }
+    return classless_top;
+}
+
 int window_components(const uint8_t *table, const uint8_t *summary, const uint8_t *image,
                       int image_width, int image_height,
                       ptrdiff_t image_row_bytes, const int32_t *windows, int n_windows,

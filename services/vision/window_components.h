@@ -99,6 +99,16 @@ int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *
                    int width, int height, int n_earlier, const uint8_t *const *earlier_pixels,
                    const uint8_t *const *earlier_classes, uint8_t *classes, int32_t *source);
 
+/* Over a width x height BGR window (its first pixel, rows row_bytes apart, adjacent
+ * pixels), each pixel classed as summary_lookup does and valued by its brightest
+ * channel (HSV's V): returns the highest value of a pixel of no class, or -1 when
+ * every pixel has a class; middle[0] and middle[1] receive the values at sorted
+ * positions (n - 1) / 2 and n / 2 of the n pixels whose classes include class_bit
+ * (their median is the mean of the two), or -1 when there are none. The bridge test's
+ * early answer (stages/highlights.py), in one pass. */
+int level_stats(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr, ptrdiff_t row_bytes,
+                int width, int height, uint8_t class_bit, int32_t *middle);
+
 /* Joins overlapping rectangles (rects[4k .. 4k+3] = u0, v0, u1, v1, exclusive ends)
  * until none overlap, in place, as stages/windows.merge_rects does: each round joins
  * every set of rectangles linked by overlaps into their union, listed in the order

@@ -46,6 +46,7 @@ from fieldnav.services.vision.colour_classes import ColourClassifier, hue_accept
 from fieldnav.services.vision.floor_model import FLOOR_DISTANCE_LEVELS, floor_pixels
 from fieldnav.services.vision.stages.blobs import Blob, Found, Rect
 from fieldnav.services.vision.stages.window_memo import keeps_after
+from fieldnav.services.vision.window_components import colour_summary
 
 FULL_FILL = 0.9              # area / (π/4 · bounding box w · h) of a patch that needs no re-measuring
 HIGHLIGHT_MIN_LEVEL = 200    # grey levels, brightest channel
@@ -167,35 +168,30 @@ class BridgeMemo:
         return answer
 
 
-def _classless_top_and_class_median(window: np.ndarray, bits: np.ndarray, class_bit: int) -> tuple[int, float]:
-    """The highest value (brightest channel) of a pixel of no class (-1: none), and the
-    median value of the pixels with class_bit (as np.median: the mean of the two middle
-    ones for an even count; nan for none), in one pass of level_stats.c."""
-    histogram = np.empty(256, np.int32)
-    top = _kernels.level_stats(_ffi.from_buffer("uint8_t[]", window), window.strides[0],
-                               _ffi.from_buffer("uint8_t[]", bits), bits.strides[0], window.shape[1], window.shape[0],
-                               class_bit, _ffi.from_buffer("int32_t[]", histogram))
-    count = int(histogram.sum())
-    if count == 0:
-        return top, math.nan
-    below = np.cumsum(histogram)
-    low = int(np.searchsorted(below, (count - 1) // 2, side="right"))
-    high = int(np.searchsorted(below, count // 2, side="right"))
-    return top, (low + high) / 2
+def _classless_top_and_class_median(classifier: ColourClassifier, window: np.ndarray, name: str) -> tuple[int, float]:
+    """The highest value (brightest channel) of a window's pixels of no class (-1: none),
+    and the median value of its pixels of class name (as np.median: the mean of the two
+    middle ones for an even count; nan for none), in one pass that also classes them
+    through the table's summary (window_components.c's level_stats)."""
+    middle = _ffi.new("int32_t[2]")
+    top = _kernels.level_stats(classifier.table_pointer, _ffi.from_buffer("uint8_t[]", colour_summary(classifier)),
+                               _ffi.from_buffer("uint8_t[]", window), window.strides[0],
+                               window.shape[1], window.shape[0], classifier.bit[name], middle)
+    return top, (math.nan if middle[0] < 0 else (middle[0] + middle[1]) / 2)
 
 
 def _bridging_highlight(image: np.ndarray, a: Blob, b: Blob, classifier: ColourClassifier, name: str) -> bool:
     """Whether a specular spot, and only a spot, separates a and b (see the module's text)."""
     u0, v0, u1, v1 = bridge_window(image, a, b)
     window = np.ascontiguousarray(image[v0:v1, u0:u1])
-    bits = classifier.classify(window)
     # A spot's core is a classless pixel at least HIGHLIGHT_CORE_ABOVE levels above the
     # level below, which is at least the class's own median (value: the brightest
     # channel, as HSV's): with no classless pixel that bright there is none (the usual
     # answer, found without the HSV, floor and component work below).
-    classless_top, class_median = _classless_top_and_class_median(window, bits, classifier.bit[name])
+    classless_top, class_median = _classless_top_and_class_median(classifier, window, name)
     if classless_top < 0 or classless_top < min(class_median + HIGHLIGHT_CORE_ABOVE, 255):
         return False
+    bits = classifier.classify(window)
     ours = (bits & classifier.bit[name]) > 0
     hsv = cv2.cvtColor(window, cv2.COLOR_BGR2HSV)
     value = hsv[:, :, 2].astype(np.int16)
