@@ -107,12 +107,14 @@ def confidences(pairs: list[PatchPair], mapping, marker: MarkerConfig, spacing_t
     """confidence of every pair (plain floats: numpy's cost per call exceeds a team's)."""
     if mapping is None:
         return [min(p.rear.area, p.front.area) / max(p.rear.area, p.front.area) for p in pairs]
-    uniform = mapping.uniform_mm_per_px
+    radius_mm, spacing_mm, uniform = marker.patch_radius_mm, marker.patch_spacing_mm, mapping.uniform_mm_per_px
+    if uniform is not None:   # the painted patch's area and spacing in px, the same for every pair
+        expected, nominal = math.pi * (radius_mm / uniform) ** 2, spacing_mm / uniform
     out = []
     for p in pairs:
-        scale = uniform if uniform is not None else mapping.mm_per_px_at(*p.centre)
-        expected = math.pi * (marker.patch_radius_mm / scale) ** 2
-        nominal = marker.patch_spacing_mm / scale
+        if uniform is None:
+            scale = mapping.mm_per_px_at(*p.centre)
+            expected, nominal = math.pi * (radius_mm / scale) ** 2, spacing_mm / scale
         rear, front = float(p.rear.area), float(p.front.area)
         out.append(min(min(rear, expected) / max(rear, expected),
                        min(front, expected) / max(front, expected),
