@@ -279,3 +279,41 @@ def test_a_frame_waits_briefly_for_the_rest_of_one_poses_commands():
     plain.sent(plain.next_frame(9.9, int(9.9 * NS)), 9.9)
     plain.offer(cmd(1, 2, 10.0), 10.0)
     assert [c.robot_id for c in plain.next_frame(10.0, 10 * NS).commands] == [1]
+
+
+def test_quiet_until_is_never_late():
+    """The lockstep runner skips asking for a frame until quiet_until_s: at every instant
+    before it, next_frame must say None and leave the scheduler as it was. Random histories
+    of several robots, drive and exit commands, periods of 20-200 ms, asked every millisecond."""
+    import copy
+    import random
+
+    rng = random.Random(7)
+    for history in range(30):
+        s = LinkScheduler([1, 2, 3], repeats_between_commands=history % 3 != 0)
+        seq, t_ms, skipped, sent = 0, 0, 0, 0
+        next_offer_ms = {rid: rng.randrange(0, 50) for rid in (1, 2, 3)}
+        period_ms = {rid: rng.choice((20, 50, 100, 100, 200)) for rid in (1, 2, 3)}
+        while t_ms < 3000:
+            now_s = t_ms / 1000
+            for rid, due_ms in next_offer_ms.items():
+                if due_ms == t_ms and rng.random() < 0.9:     # now and then the planner skips one
+                    seq += 1
+                    late_s = rng.choice((0.0, 0.0, 0.1, 0.3, 0.4))     # the stamp of an older frame
+                    make = exit_cmd if rng.random() < 0.03 else cmd
+                    s.offer(make(rid, seq, max(0.0, now_s - late_s)), now_s)
+                if due_ms == t_ms:
+                    next_offer_ms[rid] = t_ms + period_ms[rid] + rng.randrange(-5, 6)
+            quiet_s = s.quiet_until_s()
+            if now_s < quiet_s:
+                before = copy.deepcopy(s)
+                assert s.next_frame(now_s, t_ms * 1_000_000) is None, (history, t_ms)
+                assert s == before, (history, t_ms)
+                skipped += 1
+            else:
+                frame = s.next_frame(now_s, t_ms * 1_000_000)
+                if frame is not None:
+                    s.sent(frame, now_s)
+                    sent += 1
+            t_ms += 1
+        assert skipped > 1000 and sent > 20        # the bound is tight enough to be of use

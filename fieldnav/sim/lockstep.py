@@ -164,6 +164,9 @@ class LockstepWorld:
     path: list = field(default_factory=list)        # (t_s, x_mm, y_mm, theta_rad) of the first robot, per frame
     recorder: object | None = None
     ball: BallState | None = None                   # the scene's ball, pushed by the robots (field_emu/ball.py)
+    # The radio's scheduler has nothing to send or drop before this tick (LinkScheduler.quiet_until_s);
+    # a new command makes it ask again at once.
+    radio_quiet_until_ns: int = 0
 
     def due(self, time_ns: int, kind: str, payload) -> None:
         heapq.heappush(self.events, (time_ns, next(self.order), kind, payload))
@@ -288,15 +291,19 @@ def _plan(w: LockstepWorld, stamp_ns: int, seen) -> None:
             if w.recorder is not None and i == 0:
                 w.recorder.add_trace(stamp_ns / 1e9, trace)
         w.radio.offer(command, w.t_ns / 1e9)
+    w.radio_quiet_until_ns = 0
 
 
 def _transmit(w: LockstepWorld) -> None:
     """The radio's link scheduler, as the live radio runs it: a frame when the channel is free."""
     now_s = w.t_ns / 1e9
     frame = w.radio.next_frame(now_s, w.t_ns)
+    if frame is not None:
+        w.radio.sent(frame, now_s)
+    quiet_s = w.radio.quiet_until_s()   # infinite with nothing pending: then nothing asks
+    w.radio_quiet_until_ns = math.ceil(quiet_s * 1e9) if quiet_s < math.inf else 0
     if frame is None:
         return
-    w.radio.sent(frame, now_s)
     if w.preset.command_loss and w.rng.random() < w.preset.command_loss:
         return  # lost on the air
     w.due(w.t_ns + int(air_time_s(len(frame.data), w.preset.baud) * 1e9), "bytes", frame.data)
@@ -344,7 +351,7 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
             else:
                 for robot in emulated:
                     robot.feed(payload)
-        if w.radio.pending:
+        if w.radio.pending and w.t_ns >= w.radio_quiet_until_ns:
             _transmit(w)
         # One firmware tick for each robot: PI loop, motors, kinematics; then the judge.
         for robot in emulated:

@@ -14,6 +14,7 @@ FW_EXIT_CONFIRM_MS (PROTOCOL.md, "Exit needs two frames"); its repeats are pairs
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, field
 
 from fieldnav._firmware import lib as _firmware
@@ -35,6 +36,8 @@ REPEAT_GUARD_S = 0.005
 # wait for the channel's next frame (20 ms at 9600 baud). So a frame waits for the rest
 # of one poses' drive commands, at most this long after the first of them arrived.
 GATHER_S = 0.002
+# quiet_until_s's bounds are this much early, s: far above float rounding, far below a 10 ms tick.
+QUIET_MARGIN_S = 1e-6
 
 
 def air_time_s(n_bytes: int, baud: int) -> float:
@@ -141,6 +144,35 @@ class LinkScheduler:
             return 0.0
         first_s = min(p.arrived_s for p in fresh if p.command.stamp_ns == newest)
         return max(0.0, GATHER_S - (now_s - first_s))
+
+    def quiet_until_s(self) -> float:
+        """An instant before which next_frame returns None and changes nothing, as long as no
+        command is offered and no frame sent meanwhile: a caller that asks on a clock (the
+        lockstep runner, every 10 ms) may skip asking until then.
+
+        A lower bound, never late: the channel must be free; then an exit's second frame or a
+        command never sent goes out, and otherwise the earliest a command can be repeated
+        (now - sent_s >= its repeat period, in either branch of _repeat_due) or turns stale
+        (and is dropped from pending). QUIET_MARGIN_S below each bound keeps float rounding of
+        the comparisons on the early side.
+        """
+        pending = self.pending.values()
+        if any(p.pair_second_due for p in pending):
+            free_s = self.last_frame_s + frame_air_time_s(len(self.robot_ids), self.baud)
+        else:
+            free_s = self.last_frame_s + self.min_interval_s
+        if not any(p.sent_s is None or p.pair_second_due for p in pending):
+            free_s = max(free_s, min((min(p.sent_s + self._least_repeat_period_s(p),
+                                          p.command.stamp_ns / 1e9 + CMD_STALE_S,
+                                          p.arrived_s + REPEAT_WINDOW_S) for p in pending), default=math.inf))
+        return free_s - QUIET_MARGIN_S
+
+    def _least_repeat_period_s(self, p: Pending) -> float:
+        """The time since its last sending after which _repeat_due may first say yes."""
+        if (not self.repeats_between_commands or p.period_s is None or p.period_s <= 0
+                or p.period_s > REPEAT_WINDOW_S):
+            return REPEAT_PERIOD_S
+        return min(REPEAT_PERIOD_S, p.period_s / 2)
 
     def next_frame(self, now_s: float, now_ns: int) -> Frame | None:
         """The frame to send now, or None (channel busy, or nothing fresh to say)."""
