@@ -23,7 +23,7 @@ from fieldnav.core.outcomes import OscillationCounter, RobotJudge, field_edge_cl
 from fieldnav.core.body import ROBOT_RADIUS_MM
 from fieldnav.core.scene import RobotStart, Scene
 from fieldnav.core.topology import Rates
-from fieldnav.core.world import clearance_mm
+from fieldnav.core.world import ObstacleTimeline
 from fieldnav.services.field_emu.ball import BallState, Pusher, step_ball
 from fieldnav.services.planner.chase import BALL_HOME_MM
 from fieldnav.services.planner.params import ControllerParams
@@ -335,9 +335,8 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
     others = [[o for o in emulated if o is not r] for r in emulated]
     limit_ns = int(scene.time_limit_s * 1e9)
     wheel_base_mm = w.params.wheel_base_mm
-    # Hoisted out of the 10 ms loop: the obstacles, if none of them moves.
-    moving = any(o.motion is not None for o in scene.obstacles)
-    static_obstacles = scene.obstacles
+    # The judge's obstacles, made ready once for the 10 ms loop.
+    obstacle_timeline = ObstacleTimeline(scene.obstacles)
     field_size = scene.field_size_mm
     half_field = (field_size[0] / 2.0, field_size[1] / 2.0)
     while w.t_ns <= limit_ns:
@@ -361,13 +360,13 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
                                half_field)
         w.t_ns += TICK_NS
         t_s = w.t_ns / 1e9
-        obstacles = scene.obstacles_at(t_s) if moving else static_obstacles
+        obstacles = obstacle_timeline.at(t_s)
         touched = False
         for i, run_robot in enumerate(robots):
             robot = run_robot.emulated
             x, y = robot.x_mm, robot.y_mm
             # The field's edge is a wall: leaving the camera's view is a collision.
-            clearance = min(clearance_mm(obstacles, x, y), field_edge_clearance_mm(field_size, x, y))
+            clearance = min(obstacles.clearance_mm(x, y), field_edge_clearance_mm(field_size, x, y))
             if others[i]:
                 clearance = min(clearance, robot_gap_mm(robot, others[i]))
             touching = run_robot.judge.update(t_s, x, y, clearance)

@@ -1,0 +1,42 @@
+"""The lockstep judge's prepared obstacles give clearance_mm's values to the bit."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from fieldnav.core.scene import Motion, ObstacleShape, load_scene
+from fieldnav.core.world import ObstacleTimeline, clearance_mm
+
+SCENES = Path(__file__).resolve().parents[1] / "scenes"
+
+
+
+def _obstacles():
+    square = ((300.0, 400.0), (460.0, 400.0), (460.0, 560.0), (300.0, 560.0))
+    return (
+        ObstacleShape("circle", (-250.0, 300.0), radius_mm=90.0),
+        ObstacleShape("polygon", (380.0, 480.0), vertices_mm=square, motion=Motion((0.0, -130.0), 0.0, 8.0)),
+        ObstacleShape("circle", (600.0, 100.0), radius_mm=90.0, motion=Motion((-100.0, 0.0), 1.0, 6.0)),
+        ObstacleShape("polygon", (0.0, -200.0), vertices_mm=((-100.0, -250.0), (120.0, -230.0), (0.0, -100.0))),
+    )
+
+
+def test_moving_and_still_obstacles_give_clearance_mm_to_the_bit():
+    obstacles = _obstacles()
+    timeline = ObstacleTimeline(obstacles)
+    rng = np.random.default_rng(3)
+    for t_s in np.arange(0.0, 10.0, 0.01):        # through the motions, their stops and after
+        placed = timeline.at(float(t_s))
+        moved = tuple(o.at(float(t_s)) for o in obstacles)
+        for x, y in rng.uniform(-800, 800, (3, 2)):
+            assert placed.clearance_mm(x, y) == clearance_mm(moved, x, y)
+
+
+def test_scene_obstacles_and_none():
+    scene = load_scene(SCENES / "exp12-u-trap.toml")
+    placed = ObstacleTimeline(scene.obstacles).at(1.0)
+    for x, y in np.random.default_rng(4).uniform(-900, 900, (200, 2)):
+        assert placed.clearance_mm(x, y) == clearance_mm(scene.obstacles, x, y)
+    assert ObstacleTimeline(()).at(0.0).clearance_mm(1.0, 2.0) == math.inf
