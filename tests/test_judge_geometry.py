@@ -40,3 +40,25 @@ def test_scene_obstacles_and_none():
     for x, y in np.random.default_rng(4).uniform(-900, 900, (200, 2)):
         assert placed.clearance_mm(x, y) == clearance_mm(scene.obstacles, x, y)
     assert ObstacleTimeline(()).at(0.0).clearance_mm(1.0, 2.0) == math.inf
+
+
+def test_above_the_exact_limit_a_lower_bound_that_stays_above_it():
+    """exact_up_to_mm: at or below it the exact clearance; above it a value above it too and
+    never above the exact one (what the lockstep judge relies on to skip pointPolygonTest)."""
+    obstacles = _obstacles()
+    timeline = ObstacleTimeline(obstacles)
+    rng = np.random.default_rng(5)
+    bounded = 0
+    for t_s in np.arange(0.0, 10.0, 0.05):
+        placed = timeline.at(float(t_s))
+        moved = tuple(o.at(float(t_s)) for o in obstacles)
+        for x, y in rng.uniform(-800, 800, (4, 2)):
+            exact = clearance_mm(moved, x, y)
+            for limit in (0.0, 15.0, 120.0, exact, np.nextafter(exact, -math.inf)):
+                got = placed.clearance_mm(x, y, limit)
+                if exact <= limit:
+                    assert got == exact
+                else:
+                    assert limit < got <= exact
+                    bounded += got != exact
+    assert bounded > 100      # the bound is used, not only the exact figure

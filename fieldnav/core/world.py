@@ -38,55 +38,100 @@ def clearance_mm(obstacles: tuple[ObstacleShape, ...], x_mm: float, y_mm: float,
     return min(distance_to_obstacle_mm(o, x_mm, y_mm) for o in obstacles) - robot_radius_mm
 
 
+# A polygon's bounding circle is made this much larger (mm) than its farthest vertex, so that
+# the distance to it stays below the exact distance to the polygon despite float32 contours.
+BOUND_SLACK_MM = 0.01
+
+
+class _Polygon:
+    """A polygon at one instant: its bounding circle, and its contour once asked for."""
+
+    __slots__ = ("centre_x", "centre_y", "reach_mm", "_vertices", "_offset", "_contour")
+
+    def __init__(self, centre_x: float, centre_y: float, reach_mm: float, contour: np.ndarray | None,
+                 vertices: np.ndarray | None = None, offset_mm: tuple[float, float] = (0.0, 0.0)) -> None:
+        self.centre_x, self.centre_y, self.reach_mm = centre_x, centre_y, reach_mm
+        self._contour = contour
+        self._vertices, self._offset = vertices, offset_mm   # a moving one's: where it started, how far it went
+
+    def distance_mm(self, point: tuple[float, float]) -> float:
+        """Signed distance to the boundary (negative inside), as distance_to_obstacle_mm."""
+        if self._contour is None:
+            self._contour = (self._vertices + self._offset).astype(np.float32).reshape(-1, 1, 2)
+        return -float(cv2.pointPolygonTest(self._contour, point, True))
+
+
 class PlacedObstacles:
-    """The obstacles where they are at one instant, ready for clearance asked many times:
-    polygons as the float32 contours pointPolygonTest takes, circles as (x, y, radius)."""
+    """The obstacles where they are at one instant, ready for clearance asked many times."""
 
-    def __init__(self, contours: list[np.ndarray], circles: list[tuple[float, float, float]]) -> None:
-        self._contours = contours
+    def __init__(self, polygons: list[_Polygon], circles: list[tuple[float, float, float]]) -> None:
+        self._polygons = polygons
         self._circles = circles
-        self._none = not contours and not circles
+        self._none = not polygons and not circles
 
-    def clearance_mm(self, x_mm: float, y_mm: float, robot_radius_mm: float = ROBOT_RADIUS_MM) -> float:
-        """What clearance_mm gives for these obstacles, to the bit (the same operations)."""
+    def clearance_mm(self, x_mm: float, y_mm: float, exact_up_to_mm: float = math.inf,
+                     robot_radius_mm: float = ROBOT_RADIUS_MM) -> float:
+        """What clearance_mm gives for these obstacles, to the bit (the same operations), if
+        that is at most exact_up_to_mm; above it, maybe a lower bound that is above it too.
+
+        A judge that keeps only the least clearance and whether it is negative is told the
+        same by that bound (exact_up_to_mm: the least so far, or 0), and a polygon whose
+        bounding circle is far enough away costs one hypot instead of pointPolygonTest.
+        """
         if self._none:
             return math.inf
         point = (float(x_mm), float(y_mm))
-        nearest = min((-float(cv2.pointPolygonTest(c, point, True)) for c in self._contours), default=math.inf)
+        skip_beyond_mm = exact_up_to_mm + robot_radius_mm
+        nearest = math.inf
+        for polygon in self._polygons:
+            bound = math.hypot(x_mm - polygon.centre_x, y_mm - polygon.centre_y) - polygon.reach_mm
+            nearest = min(nearest, bound if bound > skip_beyond_mm else polygon.distance_mm(point))
         for cx, cy, radius in self._circles:
             nearest = min(nearest, math.hypot(x_mm - cx, y_mm - cy) - radius)
         return nearest - robot_radius_mm
 
 
+def _bounding_circle(vertices: np.ndarray) -> tuple[float, float, float]:
+    """(centre x, centre y, radius) of a circle holding every vertex, BOUND_SLACK_MM to spare."""
+    centre = vertices.mean(axis=0)
+    reach = float(np.max(np.hypot(vertices[:, 0] - centre[0], vertices[:, 1] - centre[1])))
+    return float(centre[0]), float(centre[1]), reach + BOUND_SLACK_MM
+
+
 class ObstacleTimeline:
     """A scene's obstacles for a judge that asks their clearance every 10 ms tick: the
-    static ones' contours made once, a moving polygon's vertices moved as one array.
+    still ones' contours made once, a moving polygon's vertices moved as one array and
+    made a contour only when its bounding circle is near enough to matter.
 
     ``at(t_s)`` places them as ``ObstacleShape.at`` does (the same float64 sums, then float32
     for OpenCV as _contour), so clearances come out as clearance_mm's of obstacles_at(t_s).
     """
 
     def __init__(self, obstacles: tuple[ObstacleShape, ...]) -> None:
-        still = [o for o in obstacles if o.motion is None]
+        polygons = [o for o in obstacles if o.kind != "circle"]
+        self._still_polygons = [_Polygon(*_bounding_circle(np.asarray(o.vertices_mm, dtype=np.float64)),
+                                         _contour(o.vertices_mm))
+                                for o in polygons if o.motion is None]
         self._moving_polygons = [(np.asarray(o.vertices_mm, dtype=np.float64), o.motion)
-                                 for o in obstacles if o.motion is not None and o.kind != "circle"]
+                                 for o in polygons if o.motion is not None]
+        self._moving_bounds = [_bounding_circle(vertices) for vertices, _ in self._moving_polygons]
         self._moving_circles = [o for o in obstacles if o.motion is not None and o.kind == "circle"]
-        self._still_contours = [_contour(o.vertices_mm) for o in still if o.kind != "circle"]
-        self._still_circles = [(o.center_mm[0], o.center_mm[1], o.radius_mm) for o in still if o.kind == "circle"]
-        self._still = PlacedObstacles(self._still_contours, self._still_circles)
+        self._still_circles = [(o.center_mm[0], o.center_mm[1], o.radius_mm)
+                               for o in obstacles if o.motion is None and o.kind == "circle"]
+        self._still = PlacedObstacles(self._still_polygons, self._still_circles)
 
     def at(self, t_s: float) -> PlacedObstacles:
         if not self._moving_polygons and not self._moving_circles:
             return self._still
-        contours = list(self._still_contours)
-        for vertices, motion in self._moving_polygons:
+        polygons = list(self._still_polygons)
+        for (vertices, motion), (bx, by, reach) in zip(self._moving_polygons, self._moving_bounds):
             dx, dy = motion.offset_mm(t_s)
-            contours.append((vertices + (dx, dy)).astype(np.float32).reshape(-1, 1, 2))
+            polygons.append(_Polygon(bx + dx, by + dy, reach, None, vertices, (dx, dy)))
         circles = list(self._still_circles)
         for o in self._moving_circles:
             dx, dy = o.motion.offset_mm(t_s)
             circles.append((o.center_mm[0] + dx, o.center_mm[1] + dy, o.radius_mm))
-        return PlacedObstacles(contours, circles)
+        return PlacedObstacles(polygons, circles)
 
 
 @dataclass

@@ -366,7 +366,10 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
             robot = run_robot.emulated
             x, y = robot.x_mm, robot.y_mm
             # The field's edge is a wall: leaving the camera's view is a collision.
-            clearance = min(obstacles.clearance_mm(x, y), field_edge_clearance_mm(field_size, x, y))
+            # The judge keeps the least clearance and whether it is below zero: above both, the
+            # exact figure changes nothing, and the recorder is the only one to want it.
+            exact_up_to_mm = math.inf if record_dir is not None else max(0.0, run_robot.judge.collisions.min_clearance_mm)
+            clearance = min(obstacles.clearance_mm(x, y, exact_up_to_mm), field_edge_clearance_mm(field_size, x, y))
             if others[i]:
                 clearance = min(clearance, robot_gap_mm(robot, others[i]))
             touching = run_robot.judge.update(t_s, x, y, clearance)
