@@ -9,7 +9,8 @@ import pytest
 from fieldnav.core.scene import parse_scene
 import cv2
 
-from fieldnav.services.field_emu.render import CanvasBank, FrameCanvas, Renderer, blend_onto, expose_into
+from fieldnav.services.field_emu.render import (SUPERSAMPLE, CanvasBank, FrameCanvas, Renderer, blend_onto, expose_into,
+                                                paint_onto)
 from fieldnav.services.vision.config import load_vision_config
 
 MARKER = load_vision_config().marker
@@ -112,6 +113,35 @@ def test_pixel_kernels_compute_exactly_the_array_expressions_they_replace():
         out = np.zeros((60, 80, 3), np.uint8)
         expose_into(out[10:47, 2:64], image[3:40, 4:66], gain[3:40, 4:66], None if n is None else n[3:40, 4:66])
         assert np.array_equal(out[10:47, 2:64], expected)
+
+
+def test_supersampled_painting_is_exactly_upsampling_filling_and_area_averaging():
+    """paint_onto against what it replaces: nearest 4x upsampling of the canvas, fillPoly
+    of the colour, two 2x INTER_AREA halvings; on polygons and circles at sub-pixel
+    positions over a background of any colours, in a strided part of a canvas."""
+    rng = np.random.default_rng(11)
+    for trial in range(60):
+        canvas = rng.integers(0, 256, (40, 50, 3), dtype=np.uint8)
+        canvas[:, ::2] = canvas[:, :1]                    # flat runs as well as busy pixels
+        height, width = int(rng.integers(3, 30)), int(rng.integers(3, 40))
+        v0, u0 = int(rng.integers(0, 40 - height)), int(rng.integers(0, 50 - width))
+        corners = rng.uniform(-8, [SUPERSAMPLE * width + 8, SUPERSAMPLE * height + 8], (int(rng.integers(3, 9)), 2))
+        if trial % 3 == 0:                                # a circle's polygon, as Renderer draws circles
+            angles = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+            corners = corners[0] + rng.uniform(2, 60) * np.column_stack((np.cos(angles), np.sin(angles)))
+        fixed = [(corners * 16).astype(np.int32)]
+        bgr = tuple(int(c) for c in rng.integers(0, 256, 3))
+        part = canvas[v0:v0 + height, u0:u0 + width]
+        hi = cv2.resize(part, (SUPERSAMPLE * width, SUPERSAMPLE * height), interpolation=cv2.INTER_NEAREST)
+        cv2.fillPoly(hi, fixed, bgr, cv2.LINE_8, 4)
+        for _ in range(2):
+            hi = cv2.resize(hi, (hi.shape[1] // 2, hi.shape[0] // 2), interpolation=cv2.INTER_AREA)
+        mask = np.zeros((SUPERSAMPLE * height, SUPERSAMPLE * width), np.uint8)
+        cv2.fillPoly(mask, fixed, 255, cv2.LINE_8, 4)
+        expected = canvas.copy()
+        expected[v0:v0 + height, u0:u0 + width] = hi
+        paint_onto(part, mask, bgr)
+        assert np.array_equal(canvas, expected), trial
 
 
 def test_thesis_colours_where_the_objects_are():

@@ -61,6 +61,7 @@ NOISE_SHIFT_RANGE_PX = 64  # noise layers are windows of one noise field shifted
 # fillPoly fills every pixel whose centre lies on the outline, so a filled shape is
 # half a (supersampled) pixel larger on each side; circles are drawn that much smaller.
 FILL_GROWTH_PX = 0.5     # supersampled pixels
+MASK_INSIDE = 255        # a supersampled pixel a shape covers, on its mask
 
 
 def _splitmix64(x: int) -> int:
@@ -148,8 +149,28 @@ class CanvasBank:
         return canvas
 
 
+def paint_onto(low: np.ndarray, mask: np.ndarray, bgr) -> None:
+    """Paints bgr onto an HxWx3 uint8 canvas (rows may be strided) where a (SUPERSAMPLE·H) x
+    (SUPERSAMPLE·W) uint8 mask is set, in place: exactly what upsampling the canvas by
+    SUPERSAMPLE (nearest), filling bgr where the mask is set and halving back down with
+    OpenCV's 2x area average (cv2.INTER_AREA, the cheaper steps) gives, without the
+    supersampled colour canvas (render_kernels.c)."""
+    height, width = low.shape[:2]
+    if not (low.dtype == np.uint8 and low.shape[2:] == (3,) and low.strides[1:] == (3, 1)
+            and mask.dtype == np.uint8 and mask.shape == (SUPERSAMPLE * height, SUPERSAMPLE * width)
+            and mask.strides[1] == 1):
+        raise ValueError(f"paint_onto: needs an HxWx3 uint8 canvas and its {SUPERSAMPLE}x uint8 mask, got "
+                         f"{low.shape} {low.dtype} and {mask.shape} {mask.dtype}")
+    if lib.paint_supersampled(_address(low, "uint8_t *"), width, height, low.strides[0],
+                              _address(mask, "const uint8_t *"), mask.strides[0], SUPERSAMPLE, *bgr):
+        raise ValueError(f"paint_onto: the kernel paints 4x supersampled masks, not {SUPERSAMPLE}x")
+
+
 def _address(array: np.ndarray, ctype: str):
-    return ffi.cast(ctype, array.__array_interface__["data"][0])
+    """The array's first element as a C pointer (the array must outlive its use)."""
+    if array.flags.c_contiguous:   # the cheap way (__array_interface__ builds a dict each time)
+        return ffi.cast(ctype, ffi.from_buffer(array))
+    return ffi.cast(ctype, array.ctypes.data)
 
 
 def blend_onto(canvas: np.ndarray, coverage: np.ndarray, u0: int, v0: int, bgr) -> None:
@@ -249,12 +270,11 @@ class Renderer:
                            s * (self._origin_v - origin_px[1]) + (s - 1) / 2.0])
         return offset + points_mm * np.array([s / self.mm_per_px, -s / self.mm_per_px])
 
-    def _fill(self, canvas: np.ndarray, points_hi: np.ndarray, bgr) -> None:
+    @staticmethod
+    def _fill(mask: np.ndarray, points_hi: np.ndarray) -> None:
+        """Marks the supersampled pixels inside an outline (supersampled px) on a mask."""
         fixed = (points_hi * (1 << SUBPIXEL_BITS)).astype(np.int32)
-        cv2.fillPoly(canvas, [fixed], bgr, cv2.LINE_8, SUBPIXEL_BITS)
-
-    def _draw_polygon(self, canvas: np.ndarray, origin_px, points_mm: np.ndarray, bgr) -> None:
-        self._fill(canvas, self._hi_points(origin_px, points_mm), bgr)
+        cv2.fillPoly(mask, [fixed], MASK_INSIDE, cv2.LINE_8, SUBPIXEL_BITS)
 
     def _unit_circle(self, radius_hi: float) -> np.ndarray:
         """Vertices of a unit circle, enough that the polygon strays < 0.1 supersampled px."""
@@ -264,10 +284,11 @@ class Renderer:
             self._circles[n] = np.column_stack((np.cos(a), np.sin(a)))
         return self._circles[n]
 
-    def _draw_circle(self, canvas: np.ndarray, origin_px, centre_mm, radius_mm: float, bgr) -> None:
+    def _circle_outline_hi(self, origin_px, centre_mm, radius_mm: float) -> np.ndarray:
+        """A circle's polygon in supersampled px of a canvas at origin_px, FILL_GROWTH_PX smaller."""
         centre_hi = self._hi_points(origin_px, np.asarray(centre_mm, dtype=float))
         radius_hi = max(0.0, radius_mm * SUPERSAMPLE / self.mm_per_px - FILL_GROWTH_PX)
-        self._fill(canvas, centre_hi + radius_hi * self._unit_circle(radius_hi), bgr)
+        return centre_hi + radius_hi * self._unit_circle(radius_hi)
 
     def _blend_disc(self, low: np.ndarray, origin_px: tuple[int, int], centre_mm, radius_mm: float, bgr) -> None:
         """An anti-aliased disc blended onto an output-resolution canvas.
@@ -304,32 +325,32 @@ class Renderer:
         for centre_mm, radius_mm, bgr in patches:
             self._blend_disc(low, origin_px, centre_mm, radius_mm, bgr)
 
-    def _paint(self, low: np.ndarray, origin_px: tuple[int, int], bbox_px, draw) -> None:
-        """Supersample the part of an output-resolution canvas under bbox_px (output
-        pixels u0, v0, u1, v1), let draw(hi, hi_origin_px) paint on it, and average it
-        back down. Nearest upsampling then area averaging returns every untouched
-        pixel unchanged, so only the new shape's edges gain partial coverage."""
+    def _paint(self, low: np.ndarray, origin_px: tuple[int, int], bbox_px, outline_hi, bgr) -> None:
+        """Paint a shape supersampled onto the part of an output-resolution canvas under
+        bbox_px (output pixels u0, v0, u1, v1): outline_hi(hi_origin_px) is its outline in
+        the supersampled px of that part. What nearest upsampling of the part, filling the
+        shape and area averaging back down gives (paint_onto): every untouched pixel stays
+        as it was, and only the shape's edges gain partial coverage."""
         h, w = low.shape[:2]
         a0, b0 = max(0, int(math.floor(bbox_px[0])) - 1 - origin_px[0]), max(0, int(math.floor(bbox_px[1])) - 1 - origin_px[1])
         a1, b1 = min(w, int(math.ceil(bbox_px[2])) + 2 - origin_px[0]), min(h, int(math.ceil(bbox_px[3])) + 2 - origin_px[1])
         if a0 >= a1 or b0 >= b1:
             return
-        hi = cv2.resize(low[b0:b1, a0:a1], ((a1 - a0) * SUPERSAMPLE, (b1 - b0) * SUPERSAMPLE),
-                        interpolation=cv2.INTER_NEAREST)
-        draw(hi, (origin_px[0] + a0, origin_px[1] + b0))
-        low[b0:b1, a0:a1] = self._downsample(hi)
+        mask = np.zeros(((b1 - b0) * SUPERSAMPLE, (a1 - a0) * SUPERSAMPLE), np.uint8)
+        self._fill(mask, outline_hi((origin_px[0] + a0, origin_px[1] + b0)))
+        paint_onto(low[b0:b1, a0:a1], mask, bgr)
 
     def _paint_circle(self, low: np.ndarray, origin_px, centre_mm, radius_mm: float, bgr) -> None:
         bbox = self._bbox_px(np.array([centre_mm], dtype=float), radius_mm)
-        self._paint(low, origin_px, bbox, lambda hi, o: self._draw_circle(hi, o, centre_mm, radius_mm, bgr))
+        self._paint(low, origin_px, bbox, lambda o: self._circle_outline_hi(o, centre_mm, radius_mm), bgr)
 
     def _paint_obstacle(self, low: np.ndarray, origin_px, obstacle: ObstacleShape) -> None:
         if obstacle.kind == "circle":
             self._paint_circle(low, origin_px, obstacle.center_mm, obstacle.radius_mm, self.marker.obstacle_bgr)
             return
         vertices = np.asarray(obstacle.vertices_mm, dtype=float)
-        self._paint(low, origin_px, self._bbox_px(vertices),
-                    lambda hi, o: self._draw_polygon(hi, o, vertices, self.marker.obstacle_bgr))
+        self._paint(low, origin_px, self._bbox_px(vertices), lambda o: self._hi_points(o, vertices),
+                    self.marker.obstacle_bgr)
 
     def _bbox_px(self, points_mm: np.ndarray, radius_mm: float = 0.0) -> tuple[float, float, float, float]:
         u, v = self.to_pixel(points_mm[:, 0], points_mm[:, 1])
@@ -337,15 +358,6 @@ class Renderer:
         return float(u.min() - r), float(v.min() - r), float(u.max() + r), float(v.max() + r)
 
     # --- image formation ------------------------------------------------------------
-
-    @staticmethod
-    def _downsample(canvas_hi: np.ndarray) -> np.ndarray:
-        """Supersampled canvas → output resolution, each pixel the mean of its cell."""
-        low = canvas_hi
-        for _ in range(SUPERSAMPLE.bit_length() - 1):
-            # Halving steps: OpenCV's 2x area average is ~3x faster than one 4x step.
-            low = cv2.resize(low, (low.shape[1] // 2, low.shape[0] // 2), interpolation=cv2.INTER_AREA)
-        return low
 
     def _light(self, low: np.ndarray, gain: np.ndarray) -> np.ndarray:
         """Unlit output-resolution canvas → blurred, lit uint8 image.

@@ -3,10 +3,12 @@
  *
  * Each computes exactly what the numpy / OpenCV expression it replaces computes
  * (the same float operations in the same order; OpenCV's multiply rounds to nearest,
- * ties to even), in one pass instead of several over temporaries.
+ * ties to even; its 2x area resize of uint8 rounds (a + b + c + d + 2) >> 2), in one
+ * pass instead of several over temporaries.
  */
 #include <stddef.h>
 #include <stdint.h>
+#include <string.h>
 
 #include "render_kernels.h"
 
@@ -64,4 +66,46 @@ void expose(const uint8_t *low, ptrdiff_t low_row, const float *gain, ptrdiff_t 
                 o[k] = (uint8_t)clamp_u8((int)round_to_even((float)l[k] * g[k]));
         }
     }
+}
+
+/* The covered subpixels among the 2x2 at (row, col) of a mask. */
+static inline int covered_2x2(const uint8_t *mask, ptrdiff_t row_bytes, int col)
+{
+    return (mask[col] != 0) + (mask[col + 1] != 0) + (mask[row_bytes + col] != 0) + (mask[row_bytes + col + 1] != 0);
+}
+
+int paint_supersampled(uint8_t *canvas, int width, int height, ptrdiff_t canvas_row_bytes,
+                       const uint8_t *mask, ptrdiff_t mask_row_bytes, int supersample,
+                       int blue, int green, int red)
+{
+    const int colour[3] = {blue, green, red};
+    if (supersample != 4)
+        return -1;
+    for (int v = 0; v < height; v++) {
+        const uint8_t *top = mask + 4 * (ptrdiff_t)v * mask_row_bytes;      /* subpixel rows 0-1 */
+        const uint8_t *bottom = top + 2 * mask_row_bytes;                   /* subpixel rows 2-3 */
+        uint8_t *p = canvas + v * canvas_row_bytes;
+        for (int u = 0; u < width; u++, p += 3) {
+            uint32_t rows[4];
+            for (int i = 0; i < 4; i++)
+                memcpy(&rows[i], top + i * mask_row_bytes + 4 * u, sizeof rows[i]);
+            if ((rows[0] | rows[1] | rows[2] | rows[3]) == 0)
+                continue;  /* every subpixel keeps the pixel's value, and so do its averages */
+            if ((rows[0] & rows[1] & rows[2] & rows[3]) == 0xFFFFFFFFu) {
+                for (int c = 0; c < 3; c++)
+                    p[c] = (uint8_t)colour[c];
+                continue;
+            }
+            /* First halving: each 2x2 quad holds n subpixels of the colour and 4 - n of the pixel. */
+            const int n[4] = {covered_2x2(top, mask_row_bytes, 4 * u), covered_2x2(top, mask_row_bytes, 4 * u + 2),
+                              covered_2x2(bottom, mask_row_bytes, 4 * u), covered_2x2(bottom, mask_row_bytes, 4 * u + 2)};
+            for (int c = 0; c < 3; c++) {
+                int sum = 2;
+                for (int k = 0; k < 4; k++)
+                    sum += (n[k] * colour[c] + (4 - n[k]) * p[c] + 2) >> 2;
+                p[c] = (uint8_t)(sum >> 2);   /* the second halving */
+            }
+        }
+    }
+    return 0;
 }
