@@ -252,6 +252,9 @@ class Renderer:
             self._noise = [field[dy:dy + self.height, dx:dx + self.width] for dy, dx in shifts]
         else:
             self._noise = [None]
+        # C pointers to the gain and each noise layer, made once: a window is exposed every frame.
+        self._gain_ptr = _address(self._gain, "const float *")
+        self._noise_ptrs = [ffi.NULL if n is None else _address(n, "const int16_t *") for n in self._noise]
         # The static scene with each noise layer, made when first composed on: a
         # process that only draws what moves (the lockstep runner's) never needs them.
         self._static_frames: list[np.ndarray | None] = [None] * len(self._noise)
@@ -341,7 +344,7 @@ class Renderer:
         paint_onto(low[b0:b1, a0:a1], mask, bgr)
 
     def _paint_circle(self, low: np.ndarray, origin_px, centre_mm, radius_mm: float, bgr) -> None:
-        bbox = self._bbox_px(np.array([centre_mm], dtype=float), radius_mm)
+        bbox = self._bbox_px((centre_mm,), radius_mm)
         self._paint(low, origin_px, bbox, lambda o: self._circle_outline_hi(o, centre_mm, radius_mm), bgr)
 
     def _paint_obstacle(self, low: np.ndarray, origin_px, obstacle: ObstacleShape) -> None:
@@ -349,13 +352,16 @@ class Renderer:
             self._paint_circle(low, origin_px, obstacle.center_mm, obstacle.radius_mm, self.marker.obstacle_bgr)
             return
         vertices = np.asarray(obstacle.vertices_mm, dtype=float)
-        self._paint(low, origin_px, self._bbox_px(vertices), lambda o: self._hi_points(o, vertices),
+        self._paint(low, origin_px, self._bbox_px(obstacle.vertices_mm), lambda o: self._hi_points(o, vertices),
                     self.marker.obstacle_bgr)
 
-    def _bbox_px(self, points_mm: np.ndarray, radius_mm: float = 0.0) -> tuple[float, float, float, float]:
-        u, v = self.to_pixel(points_mm[:, 0], points_mm[:, 1])
+    def _bbox_px(self, points_mm: Sequence[tuple[float, float]], radius_mm: float = 0.0) -> tuple[float, float, float, float]:
+        """Pixel bounds (u0, v0, u1, v1) of points grown by a radius; in plain floats, as
+        to_pixel: a few points each frame, where numpy's per-call cost would dominate."""
+        us = [self._origin_u + x / self.mm_per_px for x, _ in points_mm]
+        vs = [self._origin_v - y / self.mm_per_px for _, y in points_mm]
         r = radius_mm / self.mm_per_px
-        return float(u.min() - r), float(v.min() - r), float(u.max() + r), float(v.max() + r)
+        return min(us) - r, min(vs) - r, max(us) + r, max(vs) + r
 
     # --- image formation ------------------------------------------------------------
 
@@ -394,9 +400,9 @@ class Renderer:
             items.append(((u - body_px, v - body_px, u + body_px, v + body_px), pose))
         for o in moving:
             if o.kind == "circle":
-                items.append((self._bbox_px(np.array([o.center_mm]), o.radius_mm), o))
+                items.append((self._bbox_px((o.center_mm,), o.radius_mm), o))
             else:
-                items.append((self._bbox_px(np.asarray(o.vertices_mm, dtype=float)), o))
+                items.append((self._bbox_px(o.vertices_mm), o))
         return self._clipped(items)
 
     def _clipped(self, items) -> list[tuple[tuple[int, int, int, int], object]]:
@@ -430,11 +436,10 @@ class Renderer:
         poses = [_pose_of(r) for r in robots]
         items = self._moving_items(poses, [o.at(t_s) for o in self._moving])
         if ball is not None:   # anything with x_mm, y_mm, radius_mm (field_emu/ball.py BallState)
-            items += self._clipped([(self._bbox_px(np.array([(ball.x_mm, ball.y_mm)]), ball.radius_mm), ball)])
+            items += self._clipped([(self._bbox_px(((ball.x_mm, ball.y_mm),), ball.radius_mm), ball)])
         # Obstacles are drawn before robots: a robot that touches an obstacle is on top.
         items.sort(key=lambda item: isinstance(item[1], tuple))
         layer = self.noise_layer(t_s)
-        noise = self._noise[layer]
         margin = self._blur_radius_px
         windows = []
         for (u0, v0, u1, v1), _ in items:
@@ -452,9 +457,21 @@ class Renderer:
                 self._draw_robot(low, (a0, b0), pose)
             blurred = self._blur(low)[v0 - b0:v1 - b0, u0 - a0:u1 - a0]
             pixels = np.empty((v1 - v0, u1 - u0, 3), np.uint8)
-            expose_into(pixels, blurred, self._gain[v0:v1, u0:u1], None if noise is None else noise[v0:v1, u0:u1])
+            self._expose_window(pixels, blurred, u0, v0, layer)
             windows.append(((u0, v0, u1, v1), pixels))
         return FramePatches(layer, windows)
+
+    def _expose_window(self, out: np.ndarray, low: np.ndarray, u0: int, v0: int, layer: int) -> None:
+        """expose_into for the window of the frame at (u0, v0) that out and low cover,
+        with this renderer's gain and noise layer, through their pointers made once."""
+        height, width = out.shape[:2]
+        gain_row = self._gain.strides[0] // self._gain.itemsize
+        noise = self._noise[layer]
+        noise_row = 0 if noise is None else noise.strides[0] // noise.itemsize
+        noise_ptr = self._noise_ptrs[layer]
+        lib.expose(_address(low, "const uint8_t *"), low.strides[0], self._gain_ptr + (v0 * gain_row + 3 * u0), gain_row,
+                   noise_ptr if noise is None else noise_ptr + (v0 * noise_row + 3 * u0), noise_row,
+                   _address(out, "uint8_t *"), out.strides[0], width, height)
 
     def compose(self, patches: FramePatches, out: np.ndarray | FrameCanvas | CanvasBank | None = None) -> np.ndarray:
         """The frame: the static scene with the patches' noise layer, the patches pasted on."""
