@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from fieldnav.core.scene import Motion, ObstacleShape, load_scene
-from fieldnav.core.world import ObstacleTimeline, clearance_mm
+from fieldnav.core.world import ObstacleTimeline, StillMemo, clearance_mm
 
 SCENES = Path(__file__).resolve().parents[1] / "scenes"
 
@@ -62,3 +62,27 @@ def test_above_the_exact_limit_a_lower_bound_that_stays_above_it():
                     assert limit < got <= exact
                     bounded += got != exact
     assert bounded > 100      # the bound is used, not only the exact figure
+
+
+def test_a_robot_walking_with_its_memo_is_told_what_its_judge_needs():
+    """A robot's walk of 1.3 mm ticks past still and moving obstacles, its limit the least
+    clearance so far (as the lockstep judge asks): the least and the touching come out as
+    from the exact clearances, and the memo spares most looks at the still obstacles."""
+    scene = load_scene(SCENES / "exp01-arc-left.toml")
+    obstacles = scene.obstacles + _obstacles()
+    timeline = ObstacleTimeline(obstacles)
+    memo, least, least_exact, remembered = StillMemo(), math.inf, math.inf, 0
+    rng = np.random.default_rng(6)
+    x, y, heading = -700.0, 0.0, 0.0
+    for tick in range(3000):
+        t_s = tick * 0.01
+        heading += rng.normal(0.0, 0.05)
+        x, y = x + 1.3 * math.cos(heading), y + 1.3 * math.sin(heading)
+        exact = clearance_mm(tuple(o.at(t_s) for o in obstacles), x, y)
+        before = memo.x_mm, memo.y_mm
+        got = timeline.at(t_s).clearance_mm(x, y, max(0.0, least), memo)
+        remembered += (memo.x_mm, memo.y_mm) == before
+        assert (got < 0) == (exact < 0)
+        least, least_exact = min(least, got), min(least_exact, exact)
+        assert least == least_exact
+    assert remembered > 1500 and least < 0.0, (remembered, least)   # it did touch one

@@ -61,34 +61,62 @@ class _Polygon:
         return -float(cv2.pointPolygonTest(self._contour, point, True))
 
 
+@dataclass
+class StillMemo:
+    """What one robot's last look at the still obstacles found: where it stood and a lower
+    bound of its distance to the nearest of them (mm, before the robot's radius)."""
+
+    x_mm: float = math.nan
+    y_mm: float = math.nan
+    nearest_mm: float = -math.inf
+
+
+def _nearest_mm(polygons: list[_Polygon], circles: list[tuple[float, float, float]], x_mm: float, y_mm: float,
+                skip_beyond_mm: float) -> float:
+    """Distance from a point to the nearest of these obstacles; a polygon whose bounding
+    circle lies beyond skip_beyond_mm counts with the distance to that circle instead."""
+    point = (float(x_mm), float(y_mm))
+    nearest = math.inf
+    for polygon in polygons:
+        bound = math.hypot(x_mm - polygon.centre_x, y_mm - polygon.centre_y) - polygon.reach_mm
+        nearest = min(nearest, bound if bound > skip_beyond_mm else polygon.distance_mm(point))
+    for cx, cy, radius in circles:
+        nearest = min(nearest, math.hypot(x_mm - cx, y_mm - cy) - radius)
+    return nearest
+
+
 class PlacedObstacles:
     """The obstacles where they are at one instant, ready for clearance asked many times."""
 
-    def __init__(self, polygons: list[_Polygon], circles: list[tuple[float, float, float]]) -> None:
-        self._polygons = polygons
-        self._circles = circles
-        self._none = not polygons and not circles
+    def __init__(self, still: tuple[list[_Polygon], list[tuple[float, float, float]]],
+                 moving: tuple[list[_Polygon], list[tuple[float, float, float]]] = ([], [])) -> None:
+        self._still, self._moving = still, moving
+        self._none = not (still[0] or still[1] or moving[0] or moving[1])
 
     def clearance_mm(self, x_mm: float, y_mm: float, exact_up_to_mm: float = math.inf,
-                     robot_radius_mm: float = ROBOT_RADIUS_MM) -> float:
-        """What clearance_mm gives for these obstacles, to the bit (the same operations), if
-        that is at most exact_up_to_mm; above it, maybe a lower bound that is above it too.
+                     memo: StillMemo | None = None, robot_radius_mm: float = ROBOT_RADIUS_MM) -> float:
+        """What clearance_mm gives for these obstacles, to the bit (the same operations, the
+        same least), if that is at most exact_up_to_mm; above it, maybe a lower bound that is
+        above it too.
 
         A judge that keeps only the least clearance and whether it is negative is told the
-        same by that bound (exact_up_to_mm: the least so far, or 0), and a polygon whose
-        bounding circle is far enough away costs one hypot instead of pointPolygonTest.
+        same by that bound (exact_up_to_mm: the least so far, or 0). So a polygon whose
+        bounding circle is far enough away costs one hypot instead of pointPolygonTest, and
+        with a robot's memo the still obstacles cost one hypot while the robot is nearer to
+        where it last looked than it was to them: the distance to a fixed set changes by no
+        more than the point moves.
         """
         if self._none:
             return math.inf
-        point = (float(x_mm), float(y_mm))
         skip_beyond_mm = exact_up_to_mm + robot_radius_mm
-        nearest = math.inf
-        for polygon in self._polygons:
-            bound = math.hypot(x_mm - polygon.centre_x, y_mm - polygon.centre_y) - polygon.reach_mm
-            nearest = min(nearest, bound if bound > skip_beyond_mm else polygon.distance_mm(point))
-        for cx, cy, radius in self._circles:
-            nearest = min(nearest, math.hypot(x_mm - cx, y_mm - cy) - radius)
-        return nearest - robot_radius_mm
+        still = -math.inf
+        if memo is not None:
+            still = memo.nearest_mm - math.hypot(x_mm - memo.x_mm, y_mm - memo.y_mm) - BOUND_SLACK_MM
+        if not still > skip_beyond_mm:
+            still = _nearest_mm(*self._still, x_mm, y_mm, skip_beyond_mm)
+            if memo is not None:
+                memo.x_mm, memo.y_mm, memo.nearest_mm = x_mm, y_mm, still
+        return min(still, _nearest_mm(*self._moving, x_mm, y_mm, skip_beyond_mm)) - robot_radius_mm
 
 
 def _bounding_circle(vertices: np.ndarray) -> tuple[float, float, float]:
@@ -118,20 +146,20 @@ class ObstacleTimeline:
         self._moving_circles = [o for o in obstacles if o.motion is not None and o.kind == "circle"]
         self._still_circles = [(o.center_mm[0], o.center_mm[1], o.radius_mm)
                                for o in obstacles if o.motion is None and o.kind == "circle"]
-        self._still = PlacedObstacles(self._still_polygons, self._still_circles)
+        self._still = PlacedObstacles((self._still_polygons, self._still_circles))
 
     def at(self, t_s: float) -> PlacedObstacles:
         if not self._moving_polygons and not self._moving_circles:
             return self._still
-        polygons = list(self._still_polygons)
+        polygons = []
         for (vertices, motion), (bx, by, reach) in zip(self._moving_polygons, self._moving_bounds):
             dx, dy = motion.offset_mm(t_s)
             polygons.append(_Polygon(bx + dx, by + dy, reach, None, vertices, (dx, dy)))
-        circles = list(self._still_circles)
+        circles = []
         for o in self._moving_circles:
             dx, dy = o.motion.offset_mm(t_s)
             circles.append((o.center_mm[0] + dx, o.center_mm[1] + dy, o.radius_mm))
-        return PlacedObstacles(polygons, circles)
+        return PlacedObstacles((self._still_polygons, self._still_circles), (polygons, circles))
 
 
 @dataclass

@@ -23,7 +23,7 @@ from fieldnav.core.outcomes import OscillationCounter, RobotJudge, field_edge_cl
 from fieldnav.core.body import ROBOT_RADIUS_MM
 from fieldnav.core.scene import RobotStart, Scene
 from fieldnav.core.topology import Rates
-from fieldnav.core.world import ObstacleTimeline
+from fieldnav.core.world import ObstacleTimeline, StillMemo
 from fieldnav.services.field_emu.ball import BallState, Pusher, step_ball
 from fieldnav.services.planner.chase import BALL_HOME_MM
 from fieldnav.services.planner.params import ControllerParams
@@ -137,6 +137,7 @@ class RunRobot:
     oscillation: OscillationCounter = field(default_factory=OscillationCounter)
     latest_trace: ControllerTrace | None = None
     outcome: str | None = None
+    still_memo: StillMemo = field(default_factory=StillMemo)   # its last look at the still obstacles
 
 
 @dataclass
@@ -369,7 +370,8 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
             # The judge keeps the least clearance and whether it is below zero: above both, the
             # exact figure changes nothing, and the recorder is the only one to want it.
             exact_up_to_mm = math.inf if record_dir is not None else max(0.0, run_robot.judge.collisions.min_clearance_mm)
-            clearance = min(obstacles.clearance_mm(x, y, exact_up_to_mm), field_edge_clearance_mm(field_size, x, y))
+            clearance = min(obstacles.clearance_mm(x, y, exact_up_to_mm, run_robot.still_memo),
+                            field_edge_clearance_mm(field_size, x, y))
             if others[i]:
                 clearance = min(clearance, robot_gap_mm(robot, others[i]))
             touching = run_robot.judge.update(t_s, x, y, clearance)
