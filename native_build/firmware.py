@@ -13,9 +13,9 @@ from cbuild import declarations, extension, make_lists  # noqa: E402
 
 FIRMWARE = Path(__file__).resolve().parents[1] / "firmware"
 INCLUDE = FIRMWARE / "include"
-# What the emulator calls: the firmware, the host HAL and the one-call tick, with the
+# What the emulator calls: the firmware, the host HAL, the one-call tick and the drive, with the
 # headers they include (hal.h, protocol.h, pi.h).
-HEADERS = ["crc24.h", "firmware.h", "hal_host.h", "fw_host.h"]
+HEADERS = ["crc24.h", "firmware.h", "hal_host.h", "fw_host.h", "plant.h"]
 # Opaque to Python (cbuild.declarations): their arrays are sized by computed constants,
 # which cffi cannot parse, and Python only hands them to the C functions.
 OPAQUE_STRUCTS = ("proto_parser", "fw_state")

@@ -303,3 +303,56 @@ def test_failsafe_trips_250_to_300_ms_after_the_last_command(make):
     firmware = make()
     assert DOCUMENTED_CMD_TIMEOUT_MS <= _failsafe_trip_ms(firmware, 0) <= 300
     assert DOCUMENTED_CMD_TIMEOUT_MS <= _failsafe_trip_ms(firmware, 5000) <= 300
+
+
+def _python_model(robot_id: int, x_mm: float, y_mm: float, theta_rad: float, params: RobotParams):
+    """The tick as motor.py, kinematics.py and the firmware's Python face compute it: the
+    reference plant.c must match to the bit."""
+    firmware = Firmware(robot_id, params.cmd_timeout_ms, kp_pct_per_mm_s=params.kp_pct_per_mm_s,
+                        ki_pct_per_mm=params.ki_pct_per_mm, mm_per_count=params.mm_per_count)
+    load = 0.5 * params.mass_kg * (params.wheel_radius_mm / 1000.0) ** 2
+    left, right = WheelDrive(params.motor, load, TICK_S), WheelDrive(params.motor, load, TICK_S)
+    per_rad = params.encoder_counts_per_rev / (2.0 * math.pi)
+    state = {"pose": (x_mm, y_mm, theta_rad), "ticks": 0}
+
+    def tick():
+        duties = firmware.tick(state["ticks"] * TICK_MS, math.floor(left.angle_rad * per_rad),
+                               math.floor(right.angle_rad * per_rad))
+        left_mm = left.advance(duties[0]) * params.wheel_radius_mm
+        right_mm = right.advance(duties[1]) * params.wheel_radius_mm
+        if left_mm or right_mm:
+            state["pose"] = integrate_arc(*state["pose"], left_mm, right_mm, params.wheel_base_mm)
+        state["ticks"] += 1
+        return (*state["pose"], left.speed_rad_s * params.wheel_radius_mm, right.speed_rad_s * params.wheel_radius_mm,
+                duties, firmware.measured_mm_s())
+
+    return firmware, tick
+
+
+def test_the_c_tick_is_the_python_model_to_the_bit():
+    """Random speeds, reversals, stops and silences (the failsafe) over 40 s of two robot
+    designs: pose, true and measured wheel speeds and duties equal at every tick."""
+    import random
+
+    rng = random.Random(9)
+    for params in (RobotParams(), RobotParams(wheel_radius_mm=20.0, mass_kg=1.4, encoder_counts_per_rev=1024,
+                                              motor=MotorParams(coulomb_nm=0.03, static_nm=0.05))):
+        robot = EmulatedRobot(3, -100.0, 250.0, 3.0, params)
+        firmware, tick = _python_model(3, -100.0, 250.0, 3.0, params)
+        vl = vr = 0.0
+        for k in range(4000):
+            if k % 10 == 0 and rng.random() < 0.9:
+                if rng.random() < 0.2:
+                    vl, vr = rng.choice(((0.0, 0.0), (-vl, -vr), (vr, vl)))
+                else:
+                    vl, vr = rng.uniform(-300, 300), rng.uniform(-300, 300)
+                frame = encode_frame([(3, vl, vr, "stop" if rng.random() < 0.05 else "drive")], seq=k // 10)
+                robot.feed(frame)
+                firmware.set_clock_ms(k * TICK_MS)
+                firmware.rx(frame)
+            robot.tick()
+            x, y, theta, true_vl, true_vr, duties, measured = tick()
+            assert (robot.x_mm, robot.y_mm, robot.theta_rad) == (x, y, theta), k
+            assert (robot.true_vl_mm_s, robot.true_vr_mm_s) == (true_vl, true_vr), k
+            assert robot.duty_pct == duties and robot.measured_wheels_mm_s() == measured, k
+        assert robot.time_s == 4000 * TICK_S

@@ -82,6 +82,14 @@ class WheelDrive:
     def time_constant_s(self) -> float:
         return self._time_constant_s
 
+    def c_fields(self) -> dict[str, float]:
+        """State and model constants by the field names of plant_wheel_t (firmware/include/
+        plant.h), whose C tick does advance()'s arithmetic for the emulated robot."""
+        return {"angle_rad": self.angle_rad, "speed_rad_s": self.speed_rad_s,
+                "volts_per_pct": self._volts_per_pct, "gain": self._gain, "damping": self._damping,
+                "time_constant_s": self._time_constant_s, "coulomb_nm": self._coulomb,
+                "static_nm": self._static, "dt_s": self._dt_s, "decay": self._decay, "settle_s": self._settle_s}
+
     def advance(self, duty_pct: float) -> float:
         """Advance one tick at constant duty; returns the wheel's turn in rad."""
         drive = self._gain * duty_pct * self._volts_per_pct

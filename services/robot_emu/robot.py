@@ -5,6 +5,10 @@ the firmware reads the encoder counts and the clock through its host HAL and set
 the motor duties; then each wheel is advanced in closed form at that duty for 10 ms
 (motor.py), and the body moves along the arc the wheels traced (kinematics.py).
 Radio bytes given to feed() reach the firmware's parser at the current emulated time.
+
+The tick runs as one C call (firmware/host/plant.c: the firmware's tick, then motor.py's
+and kinematics.py's arithmetic operation for operation), since the lockstep runner asks
+for it 100 times a simulated second per robot; the robot's state lives in its C struct.
 """
 from __future__ import annotations
 
@@ -12,8 +16,7 @@ import math
 from dataclasses import dataclass, field
 
 from fieldnav.core.body import WHEEL_BASE_MM
-from fieldnav.services.robot_emu.firmware import TICK_MS, Firmware, unpack_duties
-from fieldnav.services.robot_emu.kinematics import integrate_arc
+from fieldnav.services.robot_emu.firmware import TICK_MS, Firmware, ffi, lib
 from fieldnav.services.robot_emu.motor import MotorParams, WheelDrive
 
 TICK_S = TICK_MS / 1000.0
@@ -59,22 +62,23 @@ class EmulatedRobot:
                                  mm_per_count=params.mm_per_count)
         radius_m = params.wheel_radius_mm / 1000.0
         half_mass_inertia = 0.5 * params.mass_kg * radius_m ** 2
-        self.left = WheelDrive(params.motor, half_mass_inertia, TICK_S)
-        self.right = WheelDrive(params.motor, half_mass_inertia, TICK_S)
-        self.x_mm, self.y_mm, self.theta_rad = float(x_mm), float(y_mm), float(theta_rad)
-        self._ticks = 0
+        self._plant = plant = ffi.new("plant_t *")
+        for wheel in (plant.left, plant.right):
+            for name, value in WheelDrive(params.motor, half_mass_inertia, TICK_S).c_fields().items():
+                setattr(wheel, name, value)
+        plant.x_mm, plant.y_mm, plant.theta_rad = float(x_mm), float(y_mm), float(theta_rad)
+        plant.wheel_radius_mm = self._radius_mm = params.wheel_radius_mm
+        plant.wheel_base_mm = params.wheel_base_mm
+        plant.counts_per_rad = params.encoder_counts_per_rev / (2.0 * math.pi)
+        plant.measured_left_mm_s, plant.measured_right_mm_s = self.firmware.measured_mm_s()
         self._remainder_s = 0.0
-        self._counts_per_rad = params.encoder_counts_per_rev / (2.0 * math.pi)
-        self._radius_mm = params.wheel_radius_mm
-        self._wheel_base_mm = params.wheel_base_mm
-        # The firmware's one-call tick, called straight: it runs 100 times a simulated second.
-        self._host_tick, self._fw_state = self.firmware.host_tick()
-        self.duty_pct = (0, 0)
+        # The tick, called straight: it runs 100 times a simulated second.
+        self._plant_tick, self._fw_state = lib.plant_tick, self.firmware.host_tick()[1]
 
     # -- inputs -------------------------------------------------------------------
     def feed(self, data: bytes) -> None:
         """Radio bytes arriving now (at time_s)."""
-        self.firmware.set_clock_ms(self._ticks * TICK_MS)
+        self.firmware.set_clock_ms(self._plant.ticks * TICK_MS)
         self.firmware.rx(data)
 
     def step(self, dt_s: float) -> int:
@@ -89,27 +93,45 @@ class EmulatedRobot:
         return n
 
     def tick(self) -> None:
-        """One firmware tick (TICK_S), whatever remainder step() keeps."""
-        left, right = self.left, self.right
-        per_rad = self._counts_per_rad
-        # Encoders count whole steps of the wheel angle (quantisation).
-        packed = self._host_tick(self._fw_state, (self._ticks * TICK_MS) & 0xFFFFFFFF,
-                                 math.floor(left.angle_rad * per_rad), math.floor(right.angle_rad * per_rad))
-        duty_left, duty_right = unpack_duties(packed)
-        radius = self._radius_mm
-        left_mm = left.advance(duty_left) * radius
-        right_mm = right.advance(duty_right) * radius
-        if left_mm or right_mm:
-            self.x_mm, self.y_mm, self.theta_rad = integrate_arc(
-                self.x_mm, self.y_mm, self.theta_rad, left_mm, right_mm, self._wheel_base_mm)
-        self.duty_pct = (duty_left, duty_right)
-        self._ticks += 1
+        """One firmware tick (TICK_S), whatever remainder step() keeps: the encoders count
+        whole steps of the wheel angles (quantisation), the firmware sets the duties, the
+        wheels turn and the body moves (plant.c)."""
+        self._plant_tick(self._plant, self._fw_state)
 
     # -- ground truth and firmware state -------------------------------------------
     @property
+    def x_mm(self) -> float:
+        return self._plant.x_mm
+
+    @x_mm.setter
+    def x_mm(self, value: float) -> None:
+        self._plant.x_mm = value
+
+    @property
+    def y_mm(self) -> float:
+        return self._plant.y_mm
+
+    @y_mm.setter
+    def y_mm(self, value: float) -> None:
+        self._plant.y_mm = value
+
+    @property
+    def theta_rad(self) -> float:
+        return self._plant.theta_rad
+
+    @theta_rad.setter
+    def theta_rad(self, value: float) -> None:
+        self._plant.theta_rad = value
+
+    @property
+    def duty_pct(self) -> tuple[int, int]:
+        """(left, right) duty % the firmware set in the last tick."""
+        return self._plant.duty_left_pct, self._plant.duty_right_pct
+
+    @property
     def time_s(self) -> float:
         """Emulated time of the current state (whole ticks; the remainder is pending)."""
-        return self._ticks * TICK_S
+        return self._plant.ticks * TICK_S
 
     @property
     def vl_mm_s(self) -> float:
@@ -121,16 +143,16 @@ class EmulatedRobot:
         return self.firmware.measured_mm_s()[1]
 
     def measured_wheels_mm_s(self) -> tuple[float, float]:
-        """(left, right) wheel speeds as the firmware measured them, in one call."""
-        return self.firmware.measured_mm_s()
+        """(left, right) wheel speeds as the firmware measured them in the last tick."""
+        return self._plant.measured_left_mm_s, self._plant.measured_right_mm_s
 
     @property
     def true_vl_mm_s(self) -> float:
-        return self.left.speed_rad_s * self._radius_mm
+        return self._plant.left.speed_rad_s * self._radius_mm
 
     @property
     def true_vr_mm_s(self) -> float:
-        return self.right.speed_rad_s * self._radius_mm
+        return self._plant.right.speed_rad_s * self._radius_mm
 
     @property
     def ref_vl_mm_s(self) -> float:
