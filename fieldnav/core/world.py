@@ -147,19 +147,22 @@ class ObstacleTimeline:
         self._still_circles = [(o.center_mm[0], o.center_mm[1], o.radius_mm)
                                for o in obstacles if o.motion is None and o.kind == "circle"]
         self._still = PlacedObstacles((self._still_polygons, self._still_circles))
+        self._last: tuple[list, PlacedObstacles] | None = None   # the moving ones' offsets, placed
 
     def at(self, t_s: float) -> PlacedObstacles:
         if not self._moving_polygons and not self._moving_circles:
             return self._still
-        polygons = []
-        for (vertices, motion), (bx, by, reach) in zip(self._moving_polygons, self._moving_bounds):
-            dx, dy = motion.offset_mm(t_s)
-            polygons.append(_Polygon(bx + dx, by + dy, reach, None, vertices, (dx, dy)))
-        circles = []
-        for o in self._moving_circles:
-            dx, dy = o.motion.offset_mm(t_s)
-            circles.append((o.center_mm[0] + dx, o.center_mm[1] + dy, o.radius_mm))
-        return PlacedObstacles((self._still_polygons, self._still_circles), (polygons, circles))
+        offsets = [motion.offset_mm(t_s) for _, motion in self._moving_polygons] + \
+                  [o.motion.offset_mm(t_s) for o in self._moving_circles]
+        if self._last is not None and self._last[0] == offsets:
+            return self._last[1]    # before their start, after their stop: where they were (contours kept)
+        polygons = [_Polygon(bx + dx, by + dy, reach, None, vertices, (dx, dy))
+                    for (vertices, _), (bx, by, reach), (dx, dy) in zip(self._moving_polygons, self._moving_bounds, offsets)]
+        circles = [(o.center_mm[0] + dx, o.center_mm[1] + dy, o.radius_mm)
+                   for o, (dx, dy) in zip(self._moving_circles, offsets[len(self._moving_polygons):])]
+        placed = PlacedObstacles((self._still_polygons, self._still_circles), (polygons, circles))
+        self._last = (offsets, placed)
+        return placed
 
 
 @dataclass

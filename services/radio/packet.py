@@ -6,6 +6,7 @@ PROTOCOL.md byte for byte.
 """
 from __future__ import annotations
 
+import functools
 import math
 from typing import Iterable, Sequence
 
@@ -90,7 +91,9 @@ def encode_velocities(vl_mm_s: float, vr_mm_s: float) -> tuple[int, int, int]:
     return CTRL_CM_PER_S, _round_half_away(vl_mm_s / 10.0), _round_half_away(vr_mm_s / 10.0)
 
 
+@functools.lru_cache(maxsize=64)
 def _entry(robot_id: int, vl_mm_s: float, vr_mm_s: float, ctrl: str) -> bytes:
+    """One robot's 4 bytes; kept for the few latest commands, which the radio repeats."""
     if not isinstance(robot_id, int) or not 0 <= robot_id <= 255:
         raise ValueError(f"radio command: robot_id must be an integer 0..255, got {robot_id!r}")
     if ctrl not in CTRL_MODES:

@@ -5,7 +5,8 @@
 Over one tick the wheels travel s_L and s_R; the robot moves along the circular arc
 with those end points (exact when both wheels keep their speed ratio during the tick,
 as they do at constant references). The chord form, length Δs·sin(Δφ/2)/(Δφ/2) in
-direction φ + Δφ/2, has no division by a small ω.
+direction φ + Δφ/2, has no division by a small ω. EmulatedRobot's tick does the same
+arithmetic in C (firmware/host/plant.c), held to the bit by tests/test_robot_emu.py.
 """
 from __future__ import annotations
 

@@ -22,6 +22,10 @@ and the static-friction test decides what happens for the rest of it.
 J is the wheel's own inertia plus the rotor's through the gearbox plus half the robot's
 mass at the wheel radius (each wheel carries half the robot; the coupling through the
 robot's rotational inertia is neglected).
+
+EmulatedRobot's tick runs this arithmetic in C (firmware/host/plant.c, fed by
+WheelDrive.c_fields), operation for operation; tests/test_robot_emu.py holds the two to
+the bit.
 """
 from __future__ import annotations
 
