@@ -323,17 +323,22 @@ def ball_home(w: LockstepWorld) -> bool:
     return math.hypot(w.ball.x_mm - gx, w.ball.y_mm - gy) <= BALL_HOME_MM
 
 
-def robot_gap_mm(robot: EmulatedRobot, others: list[EmulatedRobot]) -> float:
-    """Gap between a robot's body and the nearest other robot's (negative: touching)."""
-    return min((math.hypot(o.x_mm - robot.x_mm, o.y_mm - robot.y_mm) for o in others),
-               default=math.inf) - 2.0 * ROBOT_RADIUS_MM
+def robot_gaps_mm(positions: list[tuple[float, float]]) -> list[float]:
+    """Gap between each robot's body and the nearest other robot's (negative: touching;
+    infinite for a robot alone), from their (x_mm, y_mm): each pair's distance once."""
+    nearest = [math.inf] * len(positions)
+    for i, (xi, yi) in enumerate(positions):
+        for j in range(i + 1, len(positions)):
+            distance = math.hypot(positions[j][0] - xi, positions[j][1] - yi)
+            nearest[i] = min(nearest[i], distance)
+            nearest[j] = min(nearest[j], distance)
+    return [d - 2.0 * ROBOT_RADIUS_MM for d in nearest]
 
 
 def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
          progress: Callable[[float, float], None] | None) -> str:
     scene, robots = w.scene, w.robots
     emulated = [r.emulated for r in robots]
-    others = [[o for o in emulated if o is not r] for r in emulated]
     limit_ns = int(scene.time_limit_s * 1e9)
     wheel_base_mm = w.params.wheel_base_mm
     # The judge's obstacles, made ready once for the 10 ms loop.
@@ -363,17 +368,19 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
         t_s = w.t_ns / 1e9
         obstacles = obstacle_timeline.at(t_s)
         touched = False
+        positions = [(robot.x_mm, robot.y_mm) for robot in emulated]
+        gaps = robot_gaps_mm(positions) if len(positions) > 1 else None
         for i, run_robot in enumerate(robots):
             robot = run_robot.emulated
-            x, y = robot.x_mm, robot.y_mm
+            x, y = positions[i]
             # The field's edge is a wall: leaving the camera's view is a collision.
             # The judge keeps the least clearance and whether it is below zero: above both, the
             # exact figure changes nothing, and the recorder is the only one to want it.
             exact_up_to_mm = math.inf if record_dir is not None else max(0.0, run_robot.judge.collisions.min_clearance_mm)
             clearance = min(obstacles.clearance_mm(x, y, exact_up_to_mm, run_robot.still_memo),
                             field_edge_clearance_mm(field_size, x, y))
-            if others[i]:
-                clearance = min(clearance, robot_gap_mm(robot, others[i]))
+            if gaps is not None:
+                clearance = min(clearance, gaps[i])
             touching = run_robot.judge.update(t_s, x, y, clearance)
             vl, vr = robot.measured_wheels_mm_s()
             run_robot.oscillation.update((vr - vl) / wheel_base_mm)
