@@ -156,16 +156,16 @@ class LinkScheduler:
         (and is dropped from pending). QUIET_MARGIN_S below each bound keeps float rounding of
         the comparisons on the early side.
         """
-        pending = self.pending.values()
-        if any(p.pair_second_due for p in pending):
-            free_s = self.last_frame_s + frame_air_time_s(len(self.robot_ids), self.baud)
-        else:
-            free_s = self.last_frame_s + self.min_interval_s
-        if not any(p.sent_s is None or p.pair_second_due for p in pending):
-            free_s = max(free_s, min((min(p.sent_s + self._least_repeat_period_s(p),
-                                          p.command.stamp_ns / 1e9 + CMD_STALE_S,
-                                          p.arrived_s + REPEAT_WINDOW_S) for p in pending), default=math.inf))
-        return free_s - QUIET_MARGIN_S
+        earliest_s = math.inf      # nothing pending: nothing to send, ever
+        for p in self.pending.values():
+            if p.pair_second_due:
+                return self.last_frame_s + frame_air_time_s(len(self.robot_ids), self.baud) - QUIET_MARGIN_S
+            if p.sent_s is None:
+                earliest_s = -math.inf
+            else:
+                earliest_s = min(earliest_s, p.sent_s + self._least_repeat_period_s(p),
+                                 p.command.stamp_ns / 1e9 + CMD_STALE_S, p.arrived_s + REPEAT_WINDOW_S)
+        return max(self.last_frame_s + self.min_interval_s, earliest_s) - QUIET_MARGIN_S
 
     def _least_repeat_period_s(self, p: Pending) -> float:
         """The time since its last sending after which _repeat_due may first say yes."""
