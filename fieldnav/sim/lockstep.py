@@ -23,7 +23,7 @@ from fieldnav.core.outcomes import OscillationCounter, RobotJudge, field_edge_cl
 from fieldnav.core.body import ROBOT_RADIUS_MM
 from fieldnav.core.scene import RobotStart, Scene
 from fieldnav.core.topology import Rates
-from fieldnav.core.world import clearance_mm
+from fieldnav.core.world import ObstacleTimeline, StillMemo
 from fieldnav.services.field_emu.ball import BallState, Pusher, step_ball
 from fieldnav.services.planner.chase import BALL_HOME_MM
 from fieldnav.services.planner.params import ControllerParams
@@ -137,6 +137,7 @@ class RunRobot:
     oscillation: OscillationCounter = field(default_factory=OscillationCounter)
     latest_trace: ControllerTrace | None = None
     outcome: str | None = None
+    still_memo: StillMemo = field(default_factory=StillMemo)   # its last look at the still obstacles
 
 
 @dataclass
@@ -164,6 +165,9 @@ class LockstepWorld:
     path: list = field(default_factory=list)        # (t_s, x_mm, y_mm, theta_rad) of the first robot, per frame
     recorder: object | None = None
     ball: BallState | None = None                   # the scene's ball, pushed by the robots (field_emu/ball.py)
+    # The radio's scheduler has nothing to send or drop before this tick (LinkScheduler.quiet_until_s);
+    # a new command makes it ask again at once.
+    radio_quiet_until_ns: int = 0
 
     def due(self, time_ns: int, kind: str, payload) -> None:
         heapq.heappush(self.events, (time_ns, next(self.order), kind, payload))
@@ -288,15 +292,19 @@ def _plan(w: LockstepWorld, stamp_ns: int, seen) -> None:
             if w.recorder is not None and i == 0:
                 w.recorder.add_trace(stamp_ns / 1e9, trace)
         w.radio.offer(command, w.t_ns / 1e9)
+    w.radio_quiet_until_ns = 0
 
 
 def _transmit(w: LockstepWorld) -> None:
     """The radio's link scheduler, as the live radio runs it: a frame when the channel is free."""
     now_s = w.t_ns / 1e9
     frame = w.radio.next_frame(now_s, w.t_ns)
+    if frame is not None:
+        w.radio.sent(frame, now_s)
+    quiet_s = w.radio.quiet_until_s()   # infinite with nothing pending: then nothing asks
+    w.radio_quiet_until_ns = math.ceil(quiet_s * 1e9) if quiet_s < math.inf else 0
     if frame is None:
         return
-    w.radio.sent(frame, now_s)
     if w.preset.command_loss and w.rng.random() < w.preset.command_loss:
         return  # lost on the air
     w.due(w.t_ns + int(air_time_s(len(frame.data), w.preset.baud) * 1e9), "bytes", frame.data)
@@ -315,22 +323,26 @@ def ball_home(w: LockstepWorld) -> bool:
     return math.hypot(w.ball.x_mm - gx, w.ball.y_mm - gy) <= BALL_HOME_MM
 
 
-def robot_gap_mm(robot: EmulatedRobot, others: list[EmulatedRobot]) -> float:
-    """Gap between a robot's body and the nearest other robot's (negative: touching)."""
-    return min((math.hypot(o.x_mm - robot.x_mm, o.y_mm - robot.y_mm) for o in others),
-               default=math.inf) - 2.0 * ROBOT_RADIUS_MM
+def robot_gaps_mm(positions: list[tuple[float, float]]) -> list[float]:
+    """Gap between each robot's body and the nearest other robot's (negative: touching;
+    infinite for a robot alone), from their (x_mm, y_mm): each pair's distance once."""
+    nearest = [math.inf] * len(positions)
+    for i, (xi, yi) in enumerate(positions):
+        for j in range(i + 1, len(positions)):
+            distance = math.hypot(positions[j][0] - xi, positions[j][1] - yi)
+            nearest[i] = min(nearest[i], distance)
+            nearest[j] = min(nearest[j], distance)
+    return [d - 2.0 * ROBOT_RADIUS_MM for d in nearest]
 
 
 def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
          progress: Callable[[float, float], None] | None) -> str:
     scene, robots = w.scene, w.robots
     emulated = [r.emulated for r in robots]
-    others = [[o for o in emulated if o is not r] for r in emulated]
     limit_ns = int(scene.time_limit_s * 1e9)
     wheel_base_mm = w.params.wheel_base_mm
-    # Hoisted out of the 10 ms loop: the obstacles, if none of them moves.
-    moving = any(o.motion is not None for o in scene.obstacles)
-    static_obstacles = scene.obstacles
+    # The judge's obstacles, made ready once for the 10 ms loop.
+    obstacle_timeline = ObstacleTimeline(scene.obstacles)
     field_size = scene.field_size_mm
     half_field = (field_size[0] / 2.0, field_size[1] / 2.0)
     while w.t_ns <= limit_ns:
@@ -344,7 +356,7 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
             else:
                 for robot in emulated:
                     robot.feed(payload)
-        if w.radio.pending:
+        if w.radio.pending and w.t_ns >= w.radio_quiet_until_ns:
             _transmit(w)
         # One firmware tick for each robot: PI loop, motors, kinematics; then the judge.
         for robot in emulated:
@@ -354,15 +366,21 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
                                half_field)
         w.t_ns += TICK_NS
         t_s = w.t_ns / 1e9
-        obstacles = scene.obstacles_at(t_s) if moving else static_obstacles
+        obstacles = obstacle_timeline.at(t_s)
         touched = False
+        positions = [(robot.x_mm, robot.y_mm) for robot in emulated]
+        gaps = robot_gaps_mm(positions) if len(positions) > 1 else None
         for i, run_robot in enumerate(robots):
             robot = run_robot.emulated
-            x, y = robot.x_mm, robot.y_mm
+            x, y = positions[i]
             # The field's edge is a wall: leaving the camera's view is a collision.
-            clearance = min(clearance_mm(obstacles, x, y), field_edge_clearance_mm(field_size, x, y))
-            if others[i]:
-                clearance = min(clearance, robot_gap_mm(robot, others[i]))
+            # The judge keeps the least clearance and whether it is below zero: above both, the
+            # exact figure changes nothing, and the recorder is the only one to want it.
+            exact_up_to_mm = math.inf if record_dir is not None else max(0.0, run_robot.judge.collisions.min_clearance_mm)
+            clearance = min(obstacles.clearance_mm(x, y, exact_up_to_mm, run_robot.still_memo),
+                            field_edge_clearance_mm(field_size, x, y))
+            if gaps is not None:
+                clearance = min(clearance, gaps[i])
             touching = run_robot.judge.update(t_s, x, y, clearance)
             vl, vr = robot.measured_wheels_mm_s()
             run_robot.oscillation.update((vr - vl) / wheel_base_mm)

@@ -22,6 +22,10 @@ and the static-friction test decides what happens for the rest of it.
 J is the wheel's own inertia plus the rotor's through the gearbox plus half the robot's
 mass at the wheel radius (each wheel carries half the robot; the coupling through the
 robot's rotational inertia is neglected).
+
+EmulatedRobot's tick runs this arithmetic in C (firmware/host/plant.c, fed by
+WheelDrive.c_fields), operation for operation; tests/test_robot_emu.py holds the two to
+the bit.
 """
 from __future__ import annotations
 
@@ -81,6 +85,14 @@ class WheelDrive:
     @property
     def time_constant_s(self) -> float:
         return self._time_constant_s
+
+    def c_fields(self) -> dict[str, float]:
+        """State and model constants by the field names of plant_wheel_t (firmware/include/
+        plant.h), whose C tick does advance()'s arithmetic for the emulated robot."""
+        return {"angle_rad": self.angle_rad, "speed_rad_s": self.speed_rad_s,
+                "volts_per_pct": self._volts_per_pct, "gain": self._gain, "damping": self._damping,
+                "time_constant_s": self._time_constant_s, "coulomb_nm": self._coulomb,
+                "static_nm": self._static, "dt_s": self._dt_s, "decay": self._decay, "settle_s": self._settle_s}
 
     def advance(self, duty_pct: float) -> float:
         """Advance one tick at constant duty; returns the wheel's turn in rad."""
