@@ -33,6 +33,8 @@ class Grid:
     cell_mm: float
     field_size_mm: tuple[float, float]
     clearance_mm: np.ndarray        # (rows, cols): distance from the cell centre to the nearest obstacle or edge
+    # The clearances are the least of the exact one and this (rasterise_near); inf: exact everywhere.
+    clearance_cap_mm: float = math.inf
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -50,7 +52,51 @@ class Grid:
                 (row + 0.5) * self.cell_mm - self.field_size_mm[1] / 2)
 
     def free(self, robot_radius_mm: float) -> np.ndarray:
+        if robot_radius_mm > self.clearance_cap_mm:
+            raise ValueError(f"free: a radius of {robot_radius_mm} mm is beyond the grid's clearances, "
+                             f"capped at {self.clearance_cap_mm} mm")
         return self.clearance_mm >= robot_radius_mm
+
+
+@dataclass(frozen=True)
+class _Raster:
+    """How a field's grid is drawn: rows x cols cells of ``sub`` x ``sub`` pixels, ``scale`` pixels per mm."""
+
+    width_mm: float
+    height_mm: float
+    rows: int
+    cols: int
+    sub: int
+    scale: float
+
+    @classmethod
+    def of(cls, field_size_mm: tuple[float, float], cell_mm: float, supersample: int) -> "_Raster":
+        width, height = field_size_mm
+        return cls(float(width), float(height), rows=int(math.ceil(height / cell_mm)),
+                   cols=int(math.ceil(width / cell_mm)), sub=supersample, scale=supersample / cell_mm)
+
+    def polygon_px16(self, vertices) -> np.ndarray:
+        """A polygon's vertices in pixels with 4 fraction bits, as cv2.fillPoly takes them (shift=4)."""
+        v = np.asarray(vertices, float)
+        return np.round(((v + (self.width_mm / 2, self.height_mm / 2)) * self.scale) * 16).astype(np.int32)
+
+    def circle_px16(self, x_mm: float, y_mm: float, radius_mm: float) -> tuple[int, int, int]:
+        """A circle's centre and radius in pixels with 4 fraction bits, as cv2.circle takes them (shift=4)."""
+        return (int(round((x_mm + self.width_mm / 2) * self.scale * 16)),
+                int(round((y_mm + self.height_mm / 2) * self.scale * 16)), int(round(radius_mm * self.scale * 16)))
+
+
+def _draw_polygon(image: np.ndarray, pts16: np.ndarray) -> None:
+    cv2.fillPoly(image, [pts16.reshape(-1, 1, 2)], 1, lineType=cv2.LINE_8, shift=4)
+
+
+def _draw_circle(image: np.ndarray, x16: int, y16: int, r16: int) -> None:
+    cv2.circle(image, (x16, y16), r16, 1, thickness=-1, lineType=cv2.LINE_8, shift=4)
+
+
+def _distance_px(occupied: np.ndarray) -> np.ndarray:
+    """Each pixel's exact Euclidean distance (pixels) to the nearest occupied one (cv2's exact transform)."""
+    return cv2.distanceTransform((occupied == 0).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
 
 
 def rasterise(field_size_mm: tuple[float, float], cell_mm: float, polygons=(), circles=(),
@@ -59,27 +105,127 @@ def rasterise(field_size_mm: tuple[float, float], cell_mm: float, polygons=(), c
     circles as (x_mm, y_mm, radius_mm).  The edges of the field are obstacles too.
     Drawn at ``supersample`` times the resolution, so that thin walls and narrow gaps keep
     their size (the clearance is exact to cell_mm / supersample)."""
-    width, height = field_size_mm
-    cols, rows = int(math.ceil(width / cell_mm)), int(math.ceil(height / cell_mm))
-    sub = supersample
-    scale = sub / cell_mm
-    occupied = np.zeros((rows * sub, cols * sub), np.uint8)
+    raster = _Raster.of(field_size_mm, cell_mm, supersample)
+    sub = raster.sub
+    occupied = np.zeros((raster.rows * sub, raster.cols * sub), np.uint8)
     for vertices in polygons:
-        v = np.asarray(vertices, float)
-        if len(v) < 3:
-            continue
-        pts = np.round(((v + (width / 2, height / 2)) * scale) * 16).astype(np.int32)
-        cv2.fillPoly(occupied, [pts.reshape(-1, 1, 2)], 1, lineType=cv2.LINE_8, shift=4)
+        if len(vertices) >= 3:
+            _draw_polygon(occupied, raster.polygon_px16(vertices))
     for x, y, r in circles:
-        centre = (int(round((x + width / 2) * scale * 16)), int(round((y + height / 2) * scale * 16)))
-        cv2.circle(occupied, centre, int(round(r * scale * 16)), 1, thickness=-1, lineType=cv2.LINE_8, shift=4)
+        _draw_circle(occupied, *raster.circle_px16(x, y, r))
     # The field's edges: a one-pixel frame round the sub-grid.
-    framed = np.pad(occupied, 1, constant_values=1)
-    distance_px = cv2.distanceTransform((framed == 0).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    distance_px = distance_px[1:-1, 1:-1]
+    distance_px = _distance_px(np.pad(occupied, 1, constant_values=1))[1:-1, 1:-1]
     # The clearance at each cell's centre pixel.
-    centres = distance_px[sub // 2::sub, sub // 2::sub][:rows, :cols]
-    return Grid(cell_mm, (float(width), float(height)), centres.astype(float) / scale)
+    centres = distance_px[sub // 2::sub, sub // 2::sub][:raster.rows, :raster.cols]
+    return Grid(cell_mm, (raster.width_mm, raster.height_mm), centres.astype(float) / raster.scale)
+
+
+# --- the same grid, exact up to a cap, from one small window per obstacle -------------------
+
+_NEAR_FIELDS: dict[tuple, tuple[int, int, np.ndarray]] = {}
+NEAR_FIELDS_KEPT = 512      # obstacle windows remembered (a few kB each); the oldest forgotten first
+_EDGE_FIELDS: dict[tuple, np.ndarray] = {}
+
+
+def rasterise_near(field_size_mm: tuple[float, float], cell_mm: float, polygons=(), circles=(),
+                   supersample: int = 4, *, cap_mm: float) -> Grid:
+    """``rasterise``'s grid with each clearance capped: the least of the exact one and ``cap_mm``.
+
+    A cell's clearance is its distance to the union of the obstacles and the field's edges,
+    which is the least of its distances to each of them. Within the cap, an obstacle's
+    distance field only reaches cap_mm beyond its outline, so it is worked out on a window
+    of the grid round the obstacle (drawn at the same pixels as on the whole grid, so the
+    pixels and distances are the same) and remembered by the obstacle's drawn outline: an
+    obstacle that stays costs nothing the next time, one that moves a window, where the
+    whole grid's distance transform cost more than the rest of a frame's planning. The edges'
+    distance at a pixel is its distance to the frame round the grid, remembered per grid size.
+
+    So whoever asks only which cells are free for radii up to cap_mm, or about clearances below it
+    (hybrid.py), gets rasterise's answers (tests/test_global_plan_near.py checks it on random worlds).
+    """
+    raster = _Raster.of(field_size_mm, cell_mm, supersample)
+    # Pixels this far beyond an obstacle's drawn outline are farther from it than the cap.
+    reach_px = int(math.ceil(cap_mm * raster.scale)) + 1
+    clearance_px = _edge_distance_px(raster).copy()
+    for vertices in polygons:
+        if len(vertices) >= 3:
+            pts16 = raster.polygon_px16(vertices)
+            low, high = pts16.min(axis=0), pts16.max(axis=0)
+            _take_nearer(clearance_px, _near_field(raster, reach_px, ("polygon", pts16.tobytes()), low, high,
+                                                   lambda image, dx16, dy16: _draw_polygon(image, pts16 - (dx16, dy16))))
+    for x, y, r in circles:
+        x16, y16, r16 = raster.circle_px16(x, y, r)
+        low, high = np.array([x16 - r16, y16 - r16]), np.array([x16 + r16, y16 + r16])
+        _take_nearer(clearance_px, _near_field(raster, reach_px, ("circle", x16, y16, r16), low, high,
+                                               lambda image, dx16, dy16: _draw_circle(image, x16 - dx16, y16 - dy16, r16)))
+    # Below the cap, each cell's nearest obstacle is one whose window covers it, so the value is
+    # the exact one; at or above it, every value taken is at least the exact one.
+    clearance_mm = np.minimum(clearance_px.astype(float) / raster.scale, cap_mm)
+    return Grid(cell_mm, (raster.width_mm, raster.height_mm), clearance_mm, clearance_cap_mm=float(cap_mm))
+
+
+def _take_nearer(clearance_px: np.ndarray, near: tuple[int, int, np.ndarray] | None) -> None:
+    if near is not None:
+        row, col, distances = near
+        window = clearance_px[row:row + distances.shape[0], col:col + distances.shape[1]]
+        np.minimum(window, distances, out=window)
+
+
+def _near_field(raster: _Raster, reach_px: int, shape_key: tuple, low16: np.ndarray, high16: np.ndarray,
+                draw) -> tuple[int, int, np.ndarray] | None:
+    """(first row, first col, distances in pixels at the cell centres of a window) of one obstacle,
+    whose drawing lies inside the box low16..high16 (pixels with 4 fraction bits); None: it lies off the grid.
+
+    The window is whole cells, so that its cell centres are the grid's; it reaches ``reach_px``
+    beyond the box, one pixel more for the rounding of the drawing, and stops at the grid's
+    borders, where cv2 clips what it draws the same way on the window as on the whole grid.
+    """
+    key = (raster.rows, raster.cols, raster.sub, reach_px) + shape_key
+    near = _NEAR_FIELDS.get(key)
+    if near is not None or key in _NEAR_FIELDS:
+        return near
+    sub = raster.sub
+    (x_low, y_low), (x_high, y_high) = (low16 >> 4) - reach_px - 1, (high16 >> 4) + reach_px + 2
+    col0, col1 = max(0, int(x_low) // sub), min(raster.cols, -(-int(x_high) // sub))
+    row0, row1 = max(0, int(y_low) // sub), min(raster.rows, -(-int(y_high) // sub))
+    if col0 >= col1 or row0 >= row1:
+        near = None
+    else:
+        image = np.zeros(((row1 - row0) * sub, (col1 - col0) * sub), np.uint8)
+        draw(image, col0 * sub * 16, row0 * sub * 16)
+        near = (row0, col0, _correctly_rounded(_distance_px(image)[sub // 2::sub, sub // 2::sub]))
+    if len(_NEAR_FIELDS) >= NEAR_FIELDS_KEPT:
+        _NEAR_FIELDS.pop(next(iter(_NEAR_FIELDS)))
+    _NEAR_FIELDS[key] = near
+    return near
+
+
+def _correctly_rounded(distance_px: np.ndarray) -> np.ndarray:
+    """cv2's distances as the float32 nearest to the exact ones, sqrt(dx^2 + dy^2).
+
+    cv2 has two exact transforms that round differently: its own (correctly rounded) and
+    IPP's (off by a unit in the last place at about a quarter of the pixels), taken for
+    images under 2^14 pixels or when cv2 runs on one thread. A window is small and the whole
+    grid is not, so the window's values are made the whole grid's (on more than one thread):
+    both find the same nearest pixel, so the squared distance is a whole number a rounding away.
+    """
+    squared = np.rint(distance_px.astype(np.float64) ** 2)
+    return np.sqrt(squared).astype(np.float32)
+
+
+def _edge_distance_px(raster: _Raster) -> np.ndarray:
+    """Each cell centre pixel's distance (pixels) to the one-pixel frame round the grid
+    (rasterise's field edges): straight across to the nearest side."""
+    key = (raster.rows, raster.cols, raster.sub)
+    distances = _EDGE_FIELDS.get(key)
+    if distances is None:
+        sub, height, width = raster.sub, raster.rows * raster.sub, raster.cols * raster.sub
+        y = np.arange(raster.rows) * sub + sub // 2
+        x = np.arange(raster.cols) * sub + sub // 2
+        distances = np.minimum(np.minimum(y + 1, height - y)[:, None], np.minimum(x + 1, width - x)[None, :])
+        distances = _EDGE_FIELDS[key] = distances.astype(np.float32)
+        distances.flags.writeable = False
+    return distances
 
 
 def nearest_free(free: np.ndarray, cell: tuple[int, int], max_cells: int = 10) -> tuple[int, int] | None:

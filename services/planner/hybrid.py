@@ -30,14 +30,15 @@ from fieldnav.core.geometry import wrap_angle
 
 from . import arbitration, layers
 from .controller import Decision, NavigatorState, decide_variant, empty_trace, stop, Variant
-from .global_plan import Grid, astar, line_is_free, nearest_free, rasterise, shortcut
+from .global_plan import Grid, astar, line_is_free, nearest_free, rasterise, rasterise_near, shortcut
 from .motion_control import wheel_speeds
 from .obstacle_models import OBSTACLE_MODELS
 from .params import ControllerParams
 from .perception import Perception, side_of
 from .speed_laws import SPEED_LAWS, proximity_speed_cap
 
-CELL_MM = 20.0                # the planning grid: 150 x 100 cells on a 3 x 2 m field
+CELL_MM = 20.0                # the planning grid: 150 x 100 cells on a 3 x 2 m field ...
+GRID_SUPERSAMPLE = 2          # ... drawn at 10 mm pixels
 PLAN_MARGIN_MM = 12.0         # cells nearer an obstacle than the robot's radius plus this are blocked
 PREFER_CLEAR_MM = 120.0       # cells within this of the blocked zone cost more ...
 CLEAR_PENALTY = 2.0           # ... up to this many times more, so that the plan keeps to the middle
@@ -56,7 +57,9 @@ FALLBACK = Variant("hybrid-reactive", "closest_point", "modified", True, "distan
 
 @dataclass
 class HybridMemory:
-    grid: Grid | None = None
+    grid: Grid | None = None                   # where the body fits, on what is seen (_grid) ...
+    shapes: tuple | None = None                # ... what it was drawn from ...
+    plan_grid: tuple | None = None             # ... and, when a plan was due, the whole grid: (grids, Grid)
     seen: np.ndarray | None = None             # the fingerprint of the obstacles the grid was made from
     grids: int = 0                             # grids made so far ...
     planned_on: int = -1                       # ... and the one the path was planned on
@@ -87,14 +90,37 @@ def _fingerprint(perception: Perception) -> np.ndarray:
     return np.array([(field[0], field[1], 0.0)] + rows, float)
 
 
-def _grid(perception: Perception) -> Grid:
+def _shapes(perception: Perception) -> tuple:
+    """What the grid is drawn from: (field size, polygons, circles)."""
     polygons, circles = [], []
     for o in perception.obstacles:
         if len(o.contour_mm) >= 3:
             polygons.append(np.asarray(o.contour_mm, float))
         else:
             circles.append((o.x_mm, o.y_mm, o.radius_mm))
-    return rasterise(perception.field_size_mm or NO_FIELD_MM, CELL_MM, polygons, circles, supersample=2)
+    return perception.field_size_mm or NO_FIELD_MM, polygons, circles
+
+
+def _grid(shapes: tuple, robot_radius_mm: float) -> Grid:
+    """The grid where the body fits, made on every change of what is seen: its clearances are
+    only asked up to the robot's radius, so they are capped a cell beyond, and each obstacle
+    costs a small window, one that stays nothing (rasterise_near)."""
+    field, polygons, circles = shapes
+    return rasterise_near(field, CELL_MM, polygons, circles, supersample=GRID_SUPERSAMPLE,
+                          cap_mm=robot_radius_mm + CELL_MM)
+
+
+def _plan_grid(memory: HybridMemory) -> Grid:
+    """The whole grid of the shapes memory.grid was made from, for A*'s free cells and penalty.
+
+    Made only when a plan is due, and exact beyond the radius: the penalty is graded over
+    PREFER_CLEAR_MM, and A*'s choice between two near-equal ways turns on its last bits. Those
+    are cv2's, which rounds the same distance differently with the image and its thread count
+    (global_plan._correctly_rounded), so only the whole grid's transform gives the same plans."""
+    if memory.plan_grid is None or memory.plan_grid[0] != memory.grids:
+        field, polygons, circles = memory.shapes
+        memory.plan_grid = (memory.grids, rasterise(field, CELL_MM, polygons, circles, supersample=GRID_SUPERSAMPLE))
+    return memory.plan_grid[1]
 
 
 def _distances_to_path(memory: HybridMemory, xy: tuple[float, float]) -> np.ndarray:
@@ -143,7 +169,8 @@ def _needs_replan(memory: HybridMemory, perception: Perception, now_s: float) ->
     return _path_is_blocked(memory, perception)
 
 
-def _plan(memory: HybridMemory, perception: Perception, grid: Grid, now_s: float) -> None:
+def _plan(memory: HybridMemory, perception: Perception, now_s: float) -> None:
+    grid = _plan_grid(memory)
     radius = perception.robot_radius_mm
     free = grid.free(radius + PLAN_MARGIN_MM)
     # Away from walls costs less; 0 from PREFER_CLEAR_MM beyond the blocked zone.
@@ -208,11 +235,12 @@ def _refresh(memory: HybridMemory, perception: Perception, now_s: float) -> None
     seen = _fingerprint(perception)
     if memory.grid is None or memory.seen is None or memory.seen.shape != seen.shape \
             or float(np.max(np.abs(memory.seen - seen))) > SAME_OBSTACLES_MM:
-        grid = _grid(perception)
+        memory.shapes = _shapes(perception)
+        grid = _grid(memory.shapes, perception.robot_radius_mm)
         memory.grid, memory.seen, memory.body_free = grid, seen, grid.free(perception.robot_radius_mm)
         memory.grids += 1
     if _needs_replan(memory, perception, now_s):
-        _plan(memory, perception, memory.grid, now_s)
+        _plan(memory, perception, now_s)
 
 
 def hybrid(perception: Perception, params: ControllerParams, state: NavigatorState, now_s: float) -> Decision:
