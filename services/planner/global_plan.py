@@ -277,27 +277,38 @@ def path_length_mm(grid: Grid, path: list[tuple[int, int]]) -> float:
 
 
 def line_is_free(free: np.ndarray, a: tuple[int, int], b: tuple[int, int]) -> bool:
-    """Whether every cell on the straight segment between two cells is free (sampled at half a cell)."""
-    n = int(max(abs(b[0] - a[0]), abs(b[1] - a[1])) * 2) + 1
-    t = np.arange(n + 1) / n
-    rows = np.rint(a[0] + t * (b[0] - a[0])).astype(int)
-    cols = np.rint(a[1] + t * (b[1] - a[1])).astype(int)
-    return bool(free[rows, cols].all())
+    """Whether every cell on the straight segment between two cells is free (sampled at half a cell).
+
+    In C (grid_astar.c): the hybrid navigator asks this several times a frame, and numpy's
+    overhead on a segment of a few dozen samples cost more than the samples."""
+    return bool(_astar_lib.grid_line_is_free(_cells(free), free.shape[1], int(a[0]), int(a[1]), int(b[0]), int(b[1])))
 
 
 def shortcut(free: np.ndarray, path: list[tuple[int, int]]) -> list[tuple[int, int]]:
     """The path with the vertices dropped that a straight free segment skips (greedy string pulling)."""
     if len(path) < 3:
         return list(path)
-    out = [path[0]]
-    i, j = 0, 2
-    while j < len(path):
-        if not line_is_free(free, path[i], path[j]):
-            i = j - 1
-            out.append(path[i])
-        j += 1
-    out.append(path[-1])
-    return out
+    cols = free.shape[1]
+    indices = np.array([r * cols + c for r, c in path], np.int32)
+    kept = np.empty(len(path), np.int32)
+    n = _astar_lib.grid_shortcut(_cells(free), cols, _astar_ffi.from_buffer("int32_t[]", indices), len(path),
+                                 _astar_ffi.from_buffer("int32_t[]", kept))
+    return [divmod(int(i), cols) for i in kept[:n]]
+
+
+_LAST_CELLS: list = [None]   # (the free array, its cells as C sees them): asked of the same array many times a frame
+
+
+def _cells(free: np.ndarray):
+    """The free cells as a C array of bytes (a bool array's own memory, when it is contiguous)."""
+    last = _LAST_CELLS[0]
+    if last is not None and last[0] is free:
+        return last[1]
+    if free.dtype != np.bool_ or not free.flags.c_contiguous:   # a copy: not remembered, free may change
+        return _astar_ffi.from_buffer("uint8_t[]", np.ascontiguousarray(free, dtype=np.uint8))
+    buffer = _astar_ffi.from_buffer("uint8_t[]", free.view(np.uint8))   # free's own memory, changes and all
+    _LAST_CELLS[0] = (free, buffer)   # the array kept alive with its buffer
+    return buffer
 
 
 def optimal_length_mm(grid: Grid, robot_radius_mm: float, start_mm: tuple[float, float],

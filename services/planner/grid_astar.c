@@ -120,3 +120,35 @@ done:
     free(heap.items);
     return result;
 }
+
+int grid_line_is_free(const uint8_t *free_cells, int cols, int r0, int c0, int r1, int c1) {
+    int dr = r1 - r0, dc = c1 - c0;
+    int span = abs(dr) > abs(dc) ? abs(dr) : abs(dc);
+    int n = 2 * span + 1;
+    /* Each sample as numpy's a + (k / n) * (b - a) in doubles, then rint (half to even in
+     * the default rounding mode): the same cells as the Python version, bit for bit. */
+    for (int k = 0; k <= n; k++) {
+        double t = (double)k / (double)n;
+        int r = (int)rint((double)r0 + t * (double)dr);
+        int c = (int)rint((double)c0 + t * (double)dc);
+        if (!free_cells[(size_t)r * (size_t)cols + (size_t)c]) return 0;
+    }
+    return 1;
+}
+
+int grid_shortcut(const uint8_t *free_cells, int cols, const int32_t *path, int n, int32_t *out) {
+    if (n < 3) {
+        for (int k = 0; k < n; k++) out[k] = path[k];
+        return n;
+    }
+    int kept = 0, i = 0;
+    out[kept++] = path[0];
+    for (int j = 2; j < n; j++) {
+        if (!grid_line_is_free(free_cells, cols, path[i] / cols, path[i] % cols, path[j] / cols, path[j] % cols)) {
+            i = j - 1;
+            out[kept++] = path[i];
+        }
+    }
+    out[kept++] = path[n - 1];
+    return kept;
+}

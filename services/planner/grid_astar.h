@@ -14,4 +14,13 @@
 int grid_astar(const uint8_t *free_cells, const double *penalty, int rows, int cols,
                int start, int goal, int32_t *path_out, int capacity);
 
+/* Whether every cell on the straight segment between cells (r0, c0) and (r1, c1), both
+ * inside the grid, is free: sampled at n + 1 points t = k / n, n = 2 max(|dr|, |dc|) + 1,
+ * each rounded half to even, as global_plan.line_is_free's numpy did (1: free, 0: not). */
+int grid_line_is_free(const uint8_t *free_cells, int cols, int r0, int c0, int r1, int c1);
+
+/* Greedy string pulling (global_plan.shortcut) of a path of n cell indices: writes the
+ * vertices kept, first and last included, into out (room for n) and returns their number. */
+int grid_shortcut(const uint8_t *free_cells, int cols, const int32_t *path, int n, int32_t *out);
+
 #endif
