@@ -48,13 +48,11 @@ def circles(perception: Perception, params: ControllerParams, goal_side: float) 
 
 
 def closest_point(perception: Perception, params: ControllerParams, goal_side: float) -> ObstacleView | None:
-    seen = perception.sense_points(params.sensor_range_mm, params.sensor_half_angle_rad)
-    if seen.bearing_rad.size == 0:
+    seen = perception.closest_sensed_point(params.sensor_range_mm, params.sensor_half_angle_rad)
+    if seen is None:
         return None
-    i = int(np.argmin(seen.centre_distance_mm))
-    distance = float(seen.centre_distance_mm[i]) - perception.robot_radius_mm
-    return ObstacleView(point_xy_mm=(float(seen.x_mm[i]), float(seen.y_mm[i])),
-                        bearing_rad=float(seen.bearing_rad[i]), distance_mm=distance,
+    distance = seen.centre_distance_mm - perception.robot_radius_mm
+    return ObstacleView(point_xy_mm=(seen.x_mm, seen.y_mm), bearing_rad=seen.bearing_rad, distance_mm=distance,
                         nearest_distance_mm=distance, dead_ahead_side=goal_side)
 
 

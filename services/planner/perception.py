@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fieldnav._planner_kernels import ffi as _kernels_ffi, lib as _kernels_lib
 from fieldnav.core.body import ROBOT_RADIUS_MM
 from fieldnav.core.geometry import circle_outline, wrap_angle, wrap_angles
 from fieldnav.core.messages import FieldPoses, Obstacle
@@ -51,6 +52,17 @@ class SensedPoints:
     centre_distance_mm: np.ndarray   # (M,) from the robot's centre
     bearing_rad: np.ndarray          # (M,) from the heading, CCW positive
     obstacle_index: np.ndarray       # (M,) which entry of Perception.obstacles
+
+
+@dataclass(frozen=True)
+class SensedPoint:
+    """One outline point inside the sensor range, as SensedPoints holds it."""
+
+    x_mm: float
+    y_mm: float
+    centre_distance_mm: float
+    bearing_rad: float
+    obstacle_index: int
 
 
 @dataclass(frozen=True)
@@ -99,7 +111,9 @@ class Perception:
     robot_id: int = 0
     # The ball, when vision (or the truth) sees one: the chase behaviour's (chase.py).
     ball_xy_mm: tuple[float, float] | None = None
-    # (points (N, 2), x (N,), y (N,), owner index (N,)), built on first use.
+    # Each obstacle's outline, then the field's edges ((N, 2) arrays), and them stacked:
+    # (points (N, 2), x (N,), y (N,), owner index (N,)); built on first use.
+    _chunks_cache: list | None = field(default=None, init=False, repr=False)
     _outline_cache: tuple | None = field(default=None, init=False, repr=False)
 
     @property
@@ -189,8 +203,9 @@ class Perception:
         points, _, _, owners = self._outline()
         return points, owners
 
-    def _outline(self) -> tuple:
-        if self._outline_cache is None:
+    def _chunks(self) -> list[np.ndarray]:
+        """Each obstacle's outline (obstacle i's is chunk i), then the field's edges, one chunk each."""
+        if self._chunks_cache is None:
             chunks = []
             for i, o in enumerate(self.obstacles):
                 contour = _contour_array(o.contour_mm, i)
@@ -201,7 +216,12 @@ class Perception:
                 chunks.append(contour)
             if self.field_size_mm is not None:   # the edges: owners after the obstacles, one per edge
                 chunks += field_wall_points(self.field_size_mm)
-            self._outline_cache = _stacked_outline(chunks)
+            self._chunks_cache = chunks
+        return self._chunks_cache
+
+    def _outline(self) -> tuple:
+        if self._outline_cache is None:
+            self._outline_cache = _stacked_outline(self._chunks())
         return self._outline_cache
 
     def sense_points(self, range_mm: float, half_angle_rad: float) -> SensedPoints:
@@ -220,6 +240,26 @@ class Perception:
         ahead = np.abs(bearing) <= half_angle_rad
         seen = near[ahead]
         return SensedPoints(x[seen], y[seen], np.sqrt(distance_sq[seen]), bearing[ahead], owners[seen])
+
+    def closest_sensed_point(self, range_mm: float, half_angle_rad: float) -> SensedPoint | None:
+        """The point of sense_points's with the least centre distance (the first of them), or None.
+
+        The same point, from each outline as it is (sensing.c): the closest-point model asks
+        for nothing else, and stacking the outlines, which vision's change from frame to frame,
+        cost more than the search."""
+        chunks = self._chunks()
+        if not chunks:
+            return None
+        pointers, lengths, _copies = _chunk_pointers(chunks)   # the copies alive until the search is done
+        found = _kernels_ffi.new("int32_t[2]")
+        answer = _kernels_ffi.new("double[2]")
+        if not _kernels_lib.closest_sensed_point(
+                pointers, lengths, len(chunks), self.robot_xy_mm[0], self.robot_xy_mm[1],
+                math.cos(self.robot_theta_rad), math.sin(self.robot_theta_rad), range_mm * range_mm, half_angle_rad,
+                found, found + 1, answer, answer + 1):
+            return None
+        point = chunks[found[0]][found[1]]
+        return SensedPoint(float(point[0]), float(point[1]), answer[0], answer[1], int(found[0]))
 
     def sense_circles(self, range_mm: float, half_angle_rad: float) -> SensedCircles:
         """Circles whose centre is within ±half_angle and whose edge is within range_mm (thesis 3.3.3)."""
@@ -255,6 +295,36 @@ def _stacked_outline(chunks: list[np.ndarray]) -> tuple:
     if all(not c.flags.writeable for c in chunks):   # only arrays nobody changes are matched by identity
         _STACKED[0] = (chunks, stack)
     return stack
+
+
+_POINTERS: dict[int, tuple] = {}   # id of an outline array -> (the array, its C pointer): kept alive, so the id stays its own
+POINTERS_KEPT = 1024                # outline arrays remembered; most are the remembered ones of densified and the edges'
+
+
+def _chunk_pointers(chunks: list[np.ndarray]) -> tuple:
+    """The outlines as sensing.c takes them: an array of pointers to their x, y pairs, and their lengths.
+
+    A pointer to an array nobody may change (densified's, the edges') is remembered; any
+    other array is passed as a contiguous float copy, made afresh."""
+    pointers = _kernels_ffi.new("double *[]", len(chunks))
+    lengths = _kernels_ffi.new("int32_t[]", [len(c) for c in chunks])
+    keep = []
+    for k, chunk in enumerate(chunks):
+        known = _POINTERS.get(id(chunk))
+        if known is not None and known[0] is chunk:
+            pointers[k] = known[1]
+            continue
+        fixed = not chunk.flags.writeable and chunk.dtype == np.float64 and chunk.flags.c_contiguous
+        array = chunk if fixed else np.ascontiguousarray(chunk, dtype=np.float64)
+        pointer = _kernels_ffi.cast("double *", _kernels_ffi.from_buffer("double[]", array))
+        if fixed:
+            if len(_POINTERS) >= POINTERS_KEPT:
+                _POINTERS.pop(next(iter(_POINTERS)))
+            _POINTERS[id(chunk)] = (chunk, pointer)
+        else:
+            keep.append(array)
+        pointers[k] = pointer
+    return pointers, lengths, keep
 
 
 _DENSIFIED: dict[bytes, np.ndarray] = {}
