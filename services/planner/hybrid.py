@@ -30,6 +30,8 @@ from fieldnav.core.geometry import wrap_angle
 
 from . import arbitration, layers
 from .controller import Decision, NavigatorState, decide_variant, empty_trace, stop, Variant
+from fieldnav._planner_kernels import ffi as _kernels_ffi, lib as _kernels_lib
+
 from .global_plan import Grid, astar, line_is_free, nearest_free, rasterise, rasterise_near, shortcut
 from .motion_control import wheel_speeds
 from .obstacle_models import OBSTACLE_MODELS
@@ -68,14 +70,18 @@ class HybridMemory:
     body_free: np.ndarray | None = None        # cells where the robot's body fits (line of sight to the carrot)
     planned_s: float = -math.inf
     plans: int = 0
-    # Asked several times a frame, of the same path: the robot's distance to each path point,
-    # for the position it was worked out at ...
-    distances: tuple | None = None             # (path, robot xy, (K,) distances)
-    # ... and which path points the body does not fit on, for the grid it was worked out on.
+    # Asked several times a frame, of the same path: the robot's nearest path point, for the
+    # position it was worked out at ...
+    nearest: tuple | None = None               # (path, robot xy, index, distance)
+    # ... the path points' cells (flat indices into the grid) and which of them the body does
+    # not fit in, for the grid that was worked out on ...
+    path_cells: tuple | None = None            # (path, (K,) cell indices)
     unfit: tuple | None = None                 # (path, grids, indices of those points)
+    # ... and the path as C reads it.
+    path_buffer: tuple | None = None           # (path, cffi buffer)
     # From frame to frame, while the path and the robot's nearest point on it stay: the
-    # distances along the path from that point ...
-    along: tuple | None = None                 # (path, index, (K - index,) distances)
+    # carrot's index and the length of the rest of the path from that point ...
+    along: tuple | None = None                 # (path, index, carrot index, length)
     # ... and the line-of-sight answers between cells, for the body_free they were read from.
     sight: tuple | None = None                 # (body_free, {(cell, cell): free})
 
@@ -123,12 +129,23 @@ def _plan_grid(memory: HybridMemory) -> Grid:
     return memory.plan_grid[1]
 
 
-def _distances_to_path(memory: HybridMemory, xy: tuple[float, float]) -> np.ndarray:
-    """The robot's distance to each point of the path (kept for the next question at the same place)."""
-    cached = memory.distances
+def _path_c(memory: HybridMemory):
+    """The path's points as C reads them (path_geometry.c)."""
+    if memory.path_buffer is None or memory.path_buffer[0] is not memory.path_mm:
+        memory.path_buffer = (memory.path_mm, _kernels_ffi.from_buffer("double[]", memory.path_mm))
+    return memory.path_buffer[1]
+
+
+def _nearest_on_path(memory: HybridMemory, xy: tuple[float, float]) -> tuple[int, float]:
+    """(index, distance) of the path point nearest the robot, the first of the nearest (kept for the
+    next question at the same place). In C: numpy's overhead on a path of a hundred points cost
+    more than the distances."""
+    cached = memory.nearest
     if cached is None or cached[0] is not memory.path_mm or cached[1] != xy:
-        cached = memory.distances = (memory.path_mm, xy, np.hypot(*(memory.path_mm - np.asarray(xy)).T))
-    return cached[2]
+        distance = _kernels_ffi.new("double *")
+        index = _kernels_lib.path_nearest(_path_c(memory), len(memory.path_mm), xy[0], xy[1], distance)
+        cached = memory.nearest = (memory.path_mm, xy, index, distance[0])
+    return cached[2], cached[3]
 
 
 def _unfit_points(memory: HybridMemory) -> np.ndarray:
@@ -136,17 +153,21 @@ def _unfit_points(memory: HybridMemory) -> np.ndarray:
     cached = memory.unfit
     if cached is None or cached[0] is not memory.path_mm or cached[1] != memory.grids:
         grid, path = memory.grid, memory.path_mm
-        rows = ((path[:, 1] + grid.field_size_mm[1] / 2) // grid.cell_mm).astype(int).clip(0, grid.shape[0] - 1)
-        cols = ((path[:, 0] + grid.field_size_mm[0] / 2) // grid.cell_mm).astype(int).clip(0, grid.shape[1] - 1)
-        cached = memory.unfit = (path, memory.grids, np.flatnonzero(~memory.body_free[rows, cols]))
+        if memory.path_cells is None or memory.path_cells[0] is not path:
+            rows = ((path[:, 1] + grid.field_size_mm[1] / 2) // grid.cell_mm).astype(int).clip(0, grid.shape[0] - 1)
+            cols = ((path[:, 0] + grid.field_size_mm[0] / 2) // grid.cell_mm).astype(int).clip(0, grid.shape[1] - 1)
+            memory.path_cells = (path, rows * grid.shape[1] + cols)
+        cached = memory.unfit = (path, memory.grids, np.flatnonzero(~memory.body_free.ravel()[memory.path_cells[1]]))
     return cached[2]
 
 
 def _path_is_blocked(memory: HybridMemory, perception: Perception) -> bool:
     """Whether the body no longer fits somewhere on the rest of the path (the robot's own
     cell excepted: it may stand inside the margin)."""
-    i = int(np.argmin(_distances_to_path(memory, perception.robot_xy_mm)))
     unfit = _unfit_points(memory)
+    if not len(unfit):
+        return False
+    i, _ = _nearest_on_path(memory, perception.robot_xy_mm)
     ahead = memory.path_mm[unfit[unfit > i]]
     # The last stretch, from the last free cell into the goal disc, may pass where the body does not fit.
     reach_mm = perception.goal_radius_mm + perception.robot_radius_mm + 2.0 * CELL_MM
@@ -164,7 +185,7 @@ def _needs_replan(memory: HybridMemory, perception: Perception, now_s: float) ->
         return goal_moved or now_s - memory.planned_s >= NO_PATH_RETRY_S
     if goal_moved or (now_s - memory.planned_s >= REPLAN_PERIOD_S and memory.planned_on != memory.grids):
         return True
-    if float(np.min(_distances_to_path(memory, perception.robot_xy_mm))) > STRAY_MM:
+    if _nearest_on_path(memory, perception.robot_xy_mm)[1] > STRAY_MM:
         return True
     return _path_is_blocked(memory, perception)
 
@@ -203,15 +224,14 @@ def _densify(points: np.ndarray, spacing_mm: float) -> np.ndarray:
 
 def _carrot(memory: HybridMemory, perception: Perception) -> tuple[tuple[float, float], float]:
     """(sub-goal, distance left along the path from the robot)."""
-    path = memory.path_mm
-    xy = np.asarray(perception.robot_xy_mm)
-    i = int(np.argmin(_distances_to_path(memory, perception.robot_xy_mm)))
+    path, xy = memory.path_mm, perception.robot_xy_mm
+    i, to_path_mm = _nearest_on_path(memory, xy)
     if memory.along is None or memory.along[0] is not path or memory.along[1] != i:
-        steps = np.hypot(*np.diff(path[i:], axis=0).T) if len(path) - i > 1 else np.zeros(0)
-        memory.along = (path, i, np.concatenate([[0.0], np.cumsum(steps)]))
-    along = memory.along[2]
-    remaining = float(along[-1]) + float(np.hypot(*(path[i] - xy)))
-    j = i + int(np.searchsorted(along, LOOKAHEAD_MM))
+        length = _kernels_ffi.new("double *")
+        j = _kernels_lib.path_ahead(_path_c(memory), len(path), i, LOOKAHEAD_MM, length)
+        memory.along = (path, i, j, length[0])
+    _, _, j, length_mm = memory.along
+    remaining = length_mm + to_path_mm
     j = min(j, len(path) - 1)
     grid, free = memory.grid, memory.body_free
     if memory.sight is None or memory.sight[0] is not free or len(memory.sight[1]) >= SIGHT_ANSWERS_KEPT:
