@@ -47,6 +47,13 @@ class Grid:
         row = int((y_mm + self.field_size_mm[1] / 2) // self.cell_mm)
         return min(max(row, 0), rows - 1), min(max(col, 0), cols - 1)
 
+    def cells_of(self, points_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, cols) of (K, 2) field points: cell_of's, point by point (numpy's floor division is Python's)."""
+        rows, cols = self.shape
+        row = ((points_mm[:, 1] + self.field_size_mm[1] / 2) // self.cell_mm).astype(int).clip(0, rows - 1)
+        col = ((points_mm[:, 0] + self.field_size_mm[0] / 2) // self.cell_mm).astype(int).clip(0, cols - 1)
+        return row, col
+
     def centre_of(self, row: int, col: int) -> tuple[float, float]:
         return ((col + 0.5) * self.cell_mm - self.field_size_mm[0] / 2,
                 (row + 0.5) * self.cell_mm - self.field_size_mm[1] / 2)

@@ -154,8 +154,7 @@ def _unfit_points(memory: HybridMemory) -> np.ndarray:
     if cached is None or cached[0] is not memory.path_mm or cached[1] != memory.grids:
         grid, path = memory.grid, memory.path_mm
         if memory.path_cells is None or memory.path_cells[0] is not path:
-            rows = ((path[:, 1] + grid.field_size_mm[1] / 2) // grid.cell_mm).astype(int).clip(0, grid.shape[0] - 1)
-            cols = ((path[:, 0] + grid.field_size_mm[0] / 2) // grid.cell_mm).astype(int).clip(0, grid.shape[1] - 1)
+            rows, cols = grid.cells_of(path)
             memory.path_cells = (path, rows * grid.shape[1] + cols)
         cached = memory.unfit = (path, memory.grids, np.flatnonzero(~memory.body_free.ravel()[memory.path_cells[1]]))
     return cached[2]
@@ -197,8 +196,8 @@ def _plan(memory: HybridMemory, perception: Perception, now_s: float) -> None:
     # Away from walls costs less; 0 from PREFER_CLEAR_MM beyond the blocked zone.
     penalty = CLEAR_PENALTY * np.clip(1.0 - (grid.clearance_mm - radius - PLAN_MARGIN_MM) / PREFER_CLEAR_MM, 0.0, 1.0)
     if memory.path_mm is not None and math.dist(memory.goal, perception.goal_xy_mm) <= GOAL_SHIFT_MM:
-        for x, y in memory.path_mm:
-            penalty[grid.cell_of(x, y)] -= PATH_HYSTERESIS
+        # Once for each path point in the cell (ufunc.at subtracts in turn, as a loop would).
+        np.subtract.at(penalty, grid.cells_of(memory.path_mm), PATH_HYSTERESIS)
     reach_cells = int((perception.goal_radius_mm + radius) // CELL_MM)
     start = nearest_free(free, grid.cell_of(*perception.robot_xy_mm), 8)
     goal = nearest_free(free, grid.cell_of(*perception.goal_xy_mm), max(3, reach_cells))

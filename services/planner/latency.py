@@ -19,7 +19,6 @@ decide on what the frame showed, as the thesis's controller did.
 """
 from __future__ import annotations
 
-import copy
 import dataclasses
 import functools
 import math
@@ -56,7 +55,7 @@ def predicted(perception: Perception, dt_s: float) -> Perception:
     dx, dy = arc_displacement_mm(*perception.robot_velocity_mm_s, perception.robot_omega_rad_s, dt_s)
     x, y = perception.robot_xy_mm
     # A shallow copy keeps the outline points worked out for the frame: the obstacles are the same ones.
-    ahead = copy.copy(perception)
+    ahead = perception.shallow_copy()
     ahead.robot_xy_mm = (x + dx, y + dy)
     ahead.robot_theta_rad = wrap_angle(perception.robot_theta_rad + perception.robot_omega_rad_s * dt_s)
     ahead.age_s = perception.age_s - dt_s

@@ -181,6 +181,12 @@ class Perception:
                    neighbours=neighbours, robot_velocity_mm_s=_velocity_of(robot),
                    robot_omega_rad_s=robot_omega_rad_s, robot_id=_id_of(robot))
 
+    def shallow_copy(self) -> "Perception":
+        """copy.copy's copy, without its generic protocol (the planner makes one every frame)."""
+        copied = object.__new__(type(self))
+        copied.__dict__.update(self.__dict__)
+        return copied
+
     def without_neighbours(self) -> "Perception":
         """The same view with the other robots left out (they are the last obstacles)."""
         if not self.neighbours:
