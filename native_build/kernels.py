@@ -7,7 +7,7 @@
 - ``fieldnav._render_kernels``: the emulated camera's disc blending and exposure
   (services/field_emu/render_kernels.c);
 - ``fieldnav._planner_kernels``: A* and line of sight on the planning grid (services/planner/grid_astar.c),
-  the closest outline point in the sensor range (planner/sensing.c) and the robot's place on
+  the exact distances of an obstacle's window of it (planner/sampled_distances.c), the closest outline point in the sensor range (planner/sensing.c) and the robot's place on
   its path (planner/path_geometry.c).
 
 The declarations cffi needs are read from the C headers themselves (cbuild.declarations),
@@ -34,7 +34,7 @@ def kernel_builder(module: str, folder: str, names: list[str]):
 
 vision_ffi = kernel_builder("fieldnav._vision_kernels", "vision", ["colour_lookup", "window_components", "candidate_regions"])
 render_ffi = kernel_builder("fieldnav._render_kernels", "field_emu", ["render_kernels"])
-planner_ffi = kernel_builder("fieldnav._planner_kernels", "planner", ["grid_astar", "sensing", "path_geometry"])
+planner_ffi = kernel_builder("fieldnav._planner_kernels", "planner", ["grid_astar", "sampled_distances", "sensing", "path_geometry"])
 
 if __name__ == "__main__":
     vision_ffi.compile(verbose=True)

@@ -142,32 +142,33 @@ def rasterise_near(field_size_mm: tuple[float, float], cell_mm: float, polygons=
     which is the least of its distances to each of them. Within the cap, an obstacle's
     distance field only reaches cap_mm beyond its outline, so it is worked out on a window
     of the grid round the obstacle (drawn at the same pixels as on the whole grid, so the
-    pixels and distances are the same) and remembered by the obstacle's drawn outline: an
-    obstacle that stays costs nothing the next time, one that moves a window, where the
-    whole grid's distance transform cost more than the rest of a frame's planning. The edges'
-    distance at a pixel is its distance to the frame round the grid, remembered per grid size.
+    pixels and distances are the same) and remembered by the obstacle's outline: an obstacle
+    that stays costs nothing the next time, one that moves a window, where the whole grid's
+    distance transform cost more than the rest of a frame's planning. The edges' distance
+    at a pixel is its distance to the frame round the grid, remembered per grid size.
 
-    So whoever asks only which cells are free for radii up to cap_mm, or about clearances below it
-    (hybrid.py), gets rasterise's answers (tests/test_global_plan_near.py checks it on random worlds).
+    The distances are exact, rounded to the nearest float32 as cv2's own transform rounds
+    them (rasterise's, on more than one thread and 2^14 pixels or more; IPP's, which cv2 takes
+    otherwise, is off by a unit in the last place at about a quarter of the pixels). So whoever
+    asks only which cells are free for radii up to cap_mm (hybrid.py) gets rasterise's answers
+    (tests/test_global_plan_near.py checks the grid on random worlds).
     """
     raster = _Raster.of(field_size_mm, cell_mm, supersample)
     # Pixels this far beyond an obstacle's drawn outline are farther from it than the cap.
     reach_px = int(math.ceil(cap_mm * raster.scale)) + 1
+    context = (raster, reach_px)
     clearance_px = _edge_distance_px(raster).copy()
     for vertices in polygons:
         if len(vertices) >= 3:
-            pts16 = raster.polygon_px16(vertices)
-            low, high = pts16.min(axis=0), pts16.max(axis=0)
-            _take_nearer(clearance_px, _near_field(raster, reach_px, ("polygon", pts16.tobytes()), low, high,
-                                                   lambda image, dx16, dy16: _draw_polygon(image, pts16 - (dx16, dy16))))
+            v = np.asarray(vertices, float)
+            _take_nearer(clearance_px, _near_field(context, ("polygon", v.shape, v.tobytes()), v, _polygon_field))
     for x, y, r in circles:
-        x16, y16, r16 = raster.circle_px16(x, y, r)
-        low, high = np.array([x16 - r16, y16 - r16]), np.array([x16 + r16, y16 + r16])
-        _take_nearer(clearance_px, _near_field(raster, reach_px, ("circle", x16, y16, r16), low, high,
-                                               lambda image, dx16, dy16: _draw_circle(image, x16 - dx16, y16 - dy16, r16)))
+        _take_nearer(clearance_px, _near_field(context, ("circle", x, y, r), (x, y, r), _circle_field))
     # Below the cap, each cell's nearest obstacle is one whose window covers it, so the value is
     # the exact one; at or above it, every value taken is at least the exact one.
-    clearance_mm = np.minimum(clearance_px.astype(float) / raster.scale, cap_mm)
+    clearance_mm = clearance_px.astype(float)
+    clearance_mm /= raster.scale
+    np.minimum(clearance_mm, cap_mm, out=clearance_mm)
     return Grid(cell_mm, (raster.width_mm, raster.height_mm), clearance_mm, clearance_cap_mm=float(cap_mm))
 
 
@@ -178,8 +179,34 @@ def _take_nearer(clearance_px: np.ndarray, near: tuple[int, int, np.ndarray] | N
         np.minimum(window, distances, out=window)
 
 
-def _near_field(raster: _Raster, reach_px: int, shape_key: tuple, low16: np.ndarray, high16: np.ndarray,
-                draw) -> tuple[int, int, np.ndarray] | None:
+def _near_field(context: tuple, key: tuple, shape, make) -> tuple[int, int, np.ndarray] | None:
+    """One obstacle's window, remembered by the grid it is drawn on and the shape's own numbers."""
+    key = (context[0].rows, context[0].cols, context[0].sub, context[0].width_mm, context[0].height_mm,
+           context[0].scale, context[1]) + key
+    near = _NEAR_FIELDS.get(key)
+    if near is None and key not in _NEAR_FIELDS:
+        near = make(*context, shape)
+        if len(_NEAR_FIELDS) >= NEAR_FIELDS_KEPT:
+            _NEAR_FIELDS.pop(next(iter(_NEAR_FIELDS)))
+        _NEAR_FIELDS[key] = near
+    return near
+
+
+def _polygon_field(raster: _Raster, reach_px: int, vertices: np.ndarray):
+    pts16 = raster.polygon_px16(vertices)
+    x, y, w, h = cv2.boundingRect(pts16)
+    return _window(raster, reach_px, (x, y), (x + w - 1, y + h - 1),
+                   lambda image, dx16, dy16: _draw_polygon(image, pts16 - (dx16, dy16)))
+
+
+def _circle_field(raster: _Raster, reach_px: int, circle: tuple[float, float, float]):
+    x16, y16, r16 = raster.circle_px16(*circle)
+    return _window(raster, reach_px, (x16 - r16, y16 - r16), (x16 + r16, y16 + r16),
+                   lambda image, dx16, dy16: _draw_circle(image, x16 - dx16, y16 - dy16, r16))
+
+
+def _window(raster: _Raster, reach_px: int, low16: tuple[int, int], high16: tuple[int, int],
+            draw) -> tuple[int, int, np.ndarray] | None:
     """(first row, first col, distances in pixels at the cell centres of a window) of one obstacle,
     whose drawing lies inside the box low16..high16 (pixels with 4 fraction bits); None: it lies off the grid.
 
@@ -187,37 +214,20 @@ def _near_field(raster: _Raster, reach_px: int, shape_key: tuple, low16: np.ndar
     beyond the box, one pixel more for the rounding of the drawing, and stops at the grid's
     borders, where cv2 clips what it draws the same way on the window as on the whole grid.
     """
-    key = (raster.rows, raster.cols, raster.sub, reach_px) + shape_key
-    near = _NEAR_FIELDS.get(key)
-    if near is not None or key in _NEAR_FIELDS:
-        return near
     sub = raster.sub
-    (x_low, y_low), (x_high, y_high) = (low16 >> 4) - reach_px - 1, (high16 >> 4) + reach_px + 2
-    col0, col1 = max(0, int(x_low) // sub), min(raster.cols, -(-int(x_high) // sub))
-    row0, row1 = max(0, int(y_low) // sub), min(raster.rows, -(-int(y_high) // sub))
+    x_low, y_low = (low16[0] >> 4) - reach_px - 1, (low16[1] >> 4) - reach_px - 1
+    x_high, y_high = (high16[0] >> 4) + reach_px + 2, (high16[1] >> 4) + reach_px + 2
+    col0, col1 = max(0, x_low // sub), min(raster.cols, -(-x_high // sub))
+    row0, row1 = max(0, y_low // sub), min(raster.rows, -(-y_high // sub))
     if col0 >= col1 or row0 >= row1:
-        near = None
-    else:
-        image = np.zeros(((row1 - row0) * sub, (col1 - col0) * sub), np.uint8)
-        draw(image, col0 * sub * 16, row0 * sub * 16)
-        near = (row0, col0, _correctly_rounded(_distance_px(image)[sub // 2::sub, sub // 2::sub]))
-    if len(_NEAR_FIELDS) >= NEAR_FIELDS_KEPT:
-        _NEAR_FIELDS.pop(next(iter(_NEAR_FIELDS)))
-    _NEAR_FIELDS[key] = near
-    return near
-
-
-def _correctly_rounded(distance_px: np.ndarray) -> np.ndarray:
-    """cv2's distances as the float32 nearest to the exact ones, sqrt(dx^2 + dy^2).
-
-    cv2 has two exact transforms that round differently: its own (correctly rounded) and
-    IPP's (off by a unit in the last place at about a quarter of the pixels), taken for
-    images under 2^14 pixels or when cv2 runs on one thread. A window is small and the whole
-    grid is not, so the window's values are made the whole grid's (on more than one thread):
-    both find the same nearest pixel, so the squared distance is a whole number a rounding away.
-    """
-    squared = np.rint(distance_px.astype(np.float64) ** 2)
-    return np.sqrt(squared).astype(np.float32)
+        return None
+    image = np.zeros(((row1 - row0) * sub, (col1 - col0) * sub), np.uint8)
+    draw(image, col0 * sub * 16, row0 * sub * 16)
+    distances = np.empty((row1 - row0, col1 - col0), np.float32)
+    if _astar_lib.sampled_distances(_astar_ffi.from_buffer("uint8_t[]", image), image.shape[0], image.shape[1],
+                                    sub // 2, sub, _astar_ffi.from_buffer("float[]", distances)):
+        raise MemoryError("rasterise_near: out of memory")
+    return row0, col0, distances
 
 
 def _edge_distance_px(raster: _Raster) -> np.ndarray:

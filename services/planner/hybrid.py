@@ -121,8 +121,8 @@ def _plan_grid(memory: HybridMemory) -> Grid:
 
     Made only when a plan is due, and exact beyond the radius: the penalty is graded over
     PREFER_CLEAR_MM, and A*'s choice between two near-equal ways turns on its last bits. Those
-    are cv2's, which rounds the same distance differently with the image and its thread count
-    (global_plan._correctly_rounded), so only the whole grid's transform gives the same plans."""
+    are cv2's, whose transform rounds the same distance differently with the image and its
+    thread count (global_plan.rasterise_near), so only the whole grid's gives the same plans."""
     if memory.plan_grid is None or memory.plan_grid[0] != memory.grids:
         field, polygons, circles = memory.shapes
         memory.plan_grid = (memory.grids, rasterise(field, CELL_MM, polygons, circles, supersample=GRID_SUPERSAMPLE))
