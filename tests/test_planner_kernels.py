@@ -4,6 +4,7 @@ the robot's place on its path (path_geometry.c). Each must give the same answer 
 import math
 
 import numpy as np
+import pytest
 
 from fieldnav._planner_kernels import ffi, lib
 from fieldnav.core.messages import Obstacle
@@ -67,6 +68,8 @@ def test_the_closest_sensed_point_is_sense_points_closest():
             points = rng.normal(size=(rng.integers(1, 30), 2)) * 200
             if rng.random() < 0.5:
                 points = np.round(points / 10) * 10    # ties in distance and points on the heading
+            if rng.random() < 0.2:
+                points = points / 100 + points[:1]     # an outline already dense (every edge below 10 mm)
             contour = rng.choice(["list", "fortran", "float32", "none", "array"])
             contour = {"list": points.tolist(), "fortran": np.asfortranarray(points), "float32": points.astype(np.float32),
                        "none": [], "array": points}[contour]
@@ -83,6 +86,16 @@ def test_the_closest_sensed_point_is_sense_points_closest():
         got = None if seen is None else (seen.x_mm, seen.y_mm, seen.centre_distance_mm, seen.bearing_rad,
                                          seen.obstacle_index)
         assert got == expected
+
+
+def test_an_outline_with_a_point_not_finite_is_refused_by_both():
+    obstacle = Obstacle(x_mm=0.0, y_mm=0.0, radius_mm=5.0, contour_mm=[[0.0, 0.0], [50.0, 0.0], [math.inf, 10.0]])
+    perception = Perception(robot_xy_mm=(0.0, -20.0), robot_theta_rad=0.0, goal_xy_mm=(0.0, 0.0),
+                            goal_radius_mm=0.0, obstacles=[obstacle])
+    with pytest.raises(ValueError), np.errstate(invalid="ignore"):
+        perception.sense_points(350.0, math.pi)
+    with pytest.raises(ValueError, match=r"obstacles\[0\].contour_mm"):
+        perception.closest_sensed_point(350.0, math.pi)
 
 
 def test_the_nearest_path_point_and_the_carrot_index_are_numpys():

@@ -209,25 +209,31 @@ class Perception:
         points, _, _, owners = self._outline()
         return points, owners
 
-    def _chunks(self) -> list[np.ndarray]:
-        """Each obstacle's outline (obstacle i's is chunk i), then the field's edges, one chunk each."""
+    def _chunks(self) -> tuple[list[np.ndarray], list[bool]]:
+        """Each obstacle's outline as it came (obstacle i's is chunk i; one round a circle
+        without a contour), then the field's edges, one chunk each; and for each whether it is
+        densified (densify_closed_outline) before it is sensed: the outlines that came."""
         if self._chunks_cache is None:
-            chunks = []
+            chunks, dense = [], []
             for i, o in enumerate(self.obstacles):
                 contour = _contour_array(o.contour_mm, i)
                 if contour.size == 0:
-                    contour = circle_outline(o.x_mm, o.y_mm, o.radius_mm, FALLBACK_OUTLINE_SPACING_MM)
+                    chunks.append(circle_outline(o.x_mm, o.y_mm, o.radius_mm, FALLBACK_OUTLINE_SPACING_MM))
+                    dense.append(False)
                 else:
-                    contour = densified(contour)
-                chunks.append(contour)
+                    chunks.append(contour)
+                    dense.append(True)
             if self.field_size_mm is not None:   # the edges: owners after the obstacles, one per edge
-                chunks += field_wall_points(self.field_size_mm)
-            self._chunks_cache = chunks
+                edges = field_wall_points(self.field_size_mm)
+                chunks += edges
+                dense += [False] * len(edges)
+            self._chunks_cache = (chunks, dense)
         return self._chunks_cache
 
     def _outline(self) -> tuple:
         if self._outline_cache is None:
-            self._outline_cache = _stacked_outline(self._chunks())
+            chunks, dense = self._chunks()
+            self._outline_cache = _stacked_outline([densified(c) if d else c for c, d in zip(chunks, dense)])
         return self._outline_cache
 
     def sense_points(self, range_mm: float, half_angle_rad: float) -> SensedPoints:
@@ -250,22 +256,24 @@ class Perception:
     def closest_sensed_point(self, range_mm: float, half_angle_rad: float) -> SensedPoint | None:
         """The point of sense_points's with the least centre distance (the first of them), or None.
 
-        The same point, from each outline as it is (sensing.c): the closest-point model asks
-        for nothing else, and stacking the outlines, which vision's change from frame to frame,
-        cost more than the search."""
-        chunks = self._chunks()
+        The same point, from each outline as it came, densified on the way (sensing.c): the
+        closest-point model asks for nothing else, and densifying and stacking the outlines,
+        which vision's change from frame to frame, cost more than the search."""
+        chunks, dense = self._chunks()
         if not chunks:
             return None
         pointers, lengths, _copies = _chunk_pointers(chunks)   # the copies alive until the search is done
-        found = _kernels_ffi.new("int32_t[2]")
-        answer = _kernels_ffi.new("double[2]")
-        if not _kernels_lib.closest_sensed_point(
-                pointers, lengths, len(chunks), self.robot_xy_mm[0], self.robot_xy_mm[1],
-                math.cos(self.robot_theta_rad), math.sin(self.robot_theta_rad), range_mm * range_mm, half_angle_rad,
-                found, found + 1, answer, answer + 1):
+        chunk = _kernels_ffi.new("int32_t *")
+        answer = _kernels_ffi.new("double[4]")   # x, y, centre distance, bearing
+        found = _kernels_lib.closest_sensed_point(
+            pointers, lengths, _kernels_ffi.new("uint8_t[]", dense), len(chunks), FALLBACK_OUTLINE_SPACING_MM,
+            self.robot_xy_mm[0], self.robot_xy_mm[1], math.cos(self.robot_theta_rad), math.sin(self.robot_theta_rad),
+            range_mm * range_mm, half_angle_rad, chunk, answer, answer + 2, answer + 3)
+        if found < 0:
+            raise ValueError(f"obstacles[{_first_unbounded(chunks, dense)}].contour_mm: a point is not finite")
+        if not found:
             return None
-        point = chunks[found[0]][found[1]]
-        return SensedPoint(float(point[0]), float(point[1]), answer[0], answer[1], int(found[0]))
+        return SensedPoint(answer[0], answer[1], answer[2], answer[3], chunk[0])
 
     def sense_circles(self, range_mm: float, half_angle_rad: float) -> SensedCircles:
         """Circles whose centre is within ±half_angle and whose edge is within range_mm (thesis 3.3.3)."""
@@ -304,14 +312,18 @@ def _stacked_outline(chunks: list[np.ndarray]) -> tuple:
 
 
 _POINTERS: dict[int, tuple] = {}   # id of an outline array -> (the array, its C pointer): kept alive, so the id stays its own
-POINTERS_KEPT = 1024                # outline arrays remembered; most are the remembered ones of densified and the edges'
+POINTERS_KEPT = 1024                # outline arrays remembered: the field edges', and any other nobody may change
+
+
+def _first_unbounded(chunks: list[np.ndarray], dense: list[bool]) -> int:
+    return next(i for i, (c, d) in enumerate(zip(chunks, dense)) if d and not np.isfinite(c).all())
 
 
 def _chunk_pointers(chunks: list[np.ndarray]) -> tuple:
     """The outlines as sensing.c takes them: an array of pointers to their x, y pairs, and their lengths.
 
-    A pointer to an array nobody may change (densified's, the edges') is remembered; any
-    other array is passed as a contiguous float copy, made afresh."""
+    A pointer to an array nobody may change (the edges', circles') is remembered; an outline
+    that came as a contiguous float array is passed as it is, any other as a contiguous float copy."""
     pointers = _kernels_ffi.new("double *[]", len(chunks))
     lengths = _kernels_ffi.new("int32_t[]", [len(c) for c in chunks])
     keep = []
@@ -321,7 +333,7 @@ def _chunk_pointers(chunks: list[np.ndarray]) -> tuple:
             pointers[k] = known[1]
             continue
         fixed = not chunk.flags.writeable and chunk.dtype == np.float64 and chunk.flags.c_contiguous
-        array = chunk if fixed else np.ascontiguousarray(chunk, dtype=np.float64)
+        array = np.ascontiguousarray(chunk, dtype=np.float64)
         pointer = _kernels_ffi.cast("double *", _kernels_ffi.from_buffer("double[]", array))
         if fixed:
             if len(_POINTERS) >= POINTERS_KEPT:

@@ -4,30 +4,76 @@
 
 /* No fused multiply-adds: -std=c99 turns GCC's contraction off, so each product and sum
  * rounds as numpy's separate operations do. */
-int closest_sensed_point(const double *const *chunks, const int32_t *lengths, int n_chunks,
-                         double robot_x, double robot_y, double cos_theta, double sin_theta,
-                         double range_sq, double half_angle,
-                         int32_t *chunk_out, int32_t *index_out, double *distance_out, double *bearing_out) {
-    int found = 0;
-    double best = 0.0;
+
+typedef struct {
+    double robot_x, robot_y, cos_theta, sin_theta, range_sq, half_angle;
+    int found;
+    double best_sq;
+    int32_t *chunk_out;
+    double *point_out, *distance_out, *bearing_out;
+} search;
+
+static void consider(search *s, int32_t chunk, double x, double y) {
+    double dx = x - s->robot_x, dy = y - s->robot_y;
+    double distance_sq = dx * dx + dy * dy;
+    if (!(distance_sq <= s->range_sq)) return;
+    /* Not nearer than the best so far: its square root is not less either, so it cannot
+     * become the first of the least, whatever its bearing. */
+    if (s->found && distance_sq >= s->best_sq) return;
+    double bearing = atan2(dy * s->cos_theta - dx * s->sin_theta, dx * s->cos_theta + dy * s->sin_theta);
+    if (!(fabs(bearing) <= s->half_angle)) return;
+    double distance = sqrt(distance_sq);
+    if (!s->found || distance < *s->distance_out) {   /* the first of the least, as numpy's argmin */
+        s->found = 1;
+        s->best_sq = distance_sq;
+        *s->chunk_out = chunk;
+        s->point_out[0] = x;
+        s->point_out[1] = y;
+        *s->distance_out = distance;
+        *s->bearing_out = bearing;
+    }
+}
+
+/* The number of points on the edge from point i to the next (densify_closed_outline's counts);
+ * -1 for an edge of no finite length. */
+static double edge_points(const double *points, int32_t n, int32_t i, double spacing, double *ex, double *ey) {
+    int32_t j = i + 1 < n ? i + 1 : 0;
+    *ex = points[2 * j] - points[2 * i];
+    *ey = points[2 * j + 1] - points[2 * i + 1];
+    double count = ceil(hypot(*ex, *ey) / spacing);
+    if (!isfinite(count)) return -1.0;
+    return count > 1.0 ? count : 1.0;
+}
+
+int closest_sensed_point(const double *const *chunks, const int32_t *lengths, const uint8_t *densify,
+                         int n_chunks, double spacing, double robot_x, double robot_y,
+                         double cos_theta, double sin_theta, double range_sq, double half_angle,
+                         int32_t *chunk_out, double *point_out, double *distance_out, double *bearing_out) {
+    search s = {robot_x, robot_y, cos_theta, sin_theta, range_sq, half_angle, 0, 0.0,
+                chunk_out, point_out, distance_out, bearing_out};
     for (int k = 0; k < n_chunks; k++) {
         const double *points = chunks[k];
-        for (int32_t i = 0; i < lengths[k]; i++) {
-            double dx = points[2 * i] - robot_x, dy = points[2 * i + 1] - robot_y;
-            double distance_sq = dx * dx + dy * dy;
-            if (!(distance_sq <= range_sq)) continue;
-            double bearing = atan2(dy * cos_theta - dx * sin_theta, dx * cos_theta + dy * sin_theta);
-            if (!(fabs(bearing) <= half_angle)) continue;
-            double distance = sqrt(distance_sq);
-            if (!found || distance < best) {   /* the first of the least, as numpy's argmin */
-                found = 1;
-                best = distance;
-                *chunk_out = k;
-                *index_out = i;
-                *distance_out = distance;
-                *bearing_out = bearing;
+        int32_t n = lengths[k];
+        double ex, ey;
+        int dense = 1;   /* an outline already dense comes back as it is */
+        if (densify[k] && n >= 2) {
+            for (int32_t i = 0; i < n; i++) {
+                double count = edge_points(points, n, i, spacing, &ex, &ey);
+                if (count < 0.0) return -1;
+                if (count > 1.0) dense = 0;
+            }
+        }
+        if (dense) {
+            for (int32_t i = 0; i < n; i++) consider(&s, k, points[2 * i], points[2 * i + 1]);
+            continue;
+        }
+        for (int32_t i = 0; i < n; i++) {
+            double count = edge_points(points, n, i, spacing, &ex, &ey);
+            for (double step = 0.0; step < count; step += 1.0) {
+                double fraction = step / count;
+                consider(&s, k, points[2 * i] + fraction * ex, points[2 * i + 1] + fraction * ey);
             }
         }
     }
-    return found;
+    return s.found;
 }
