@@ -111,9 +111,11 @@ class Perception:
     robot_id: int = 0
     # The ball, when vision (or the truth) sees one: the chase behaviour's (chase.py).
     ball_xy_mm: tuple[float, float] | None = None
-    # Each obstacle's outline, then the field's edges ((N, 2) arrays), and them stacked:
-    # (points (N, 2), x (N,), y (N,), owner index (N,)); built on first use.
-    _chunks_cache: list | None = field(default=None, init=False, repr=False)
+    # The obstacles' contours as they came in one array, each obstacle's outline and then the
+    # field's edges ((N, 2) arrays), and them stacked: (points (N, 2), x (N,), y (N,), owner
+    # index (N,)); built on first use.
+    _contours_cache: tuple | None = field(default=None, init=False, repr=False)
+    _chunks_cache: tuple | None = field(default=None, init=False, repr=False)
     _outline_cache: tuple | None = field(default=None, init=False, repr=False)
 
     @property
@@ -209,20 +211,26 @@ class Perception:
         points, _, _, owners = self._outline()
         return points, owners
 
+    def _contours(self) -> tuple[np.ndarray, list[int]]:
+        """Every obstacle's contour as it came, in one contiguous (M, 2) float array, and each one's number of points."""
+        if self._contours_cache is None:
+            self._contours_cache = _contours_of(self.obstacles)
+        return self._contours_cache
+
     def _chunks(self) -> tuple[list[np.ndarray], list[bool]]:
         """Each obstacle's outline as it came (obstacle i's is chunk i; one round a circle
         without a contour), then the field's edges, one chunk each; and for each whether it is
         densified (densify_closed_outline) before it is sensed: the outlines that came."""
         if self._chunks_cache is None:
-            chunks, dense = [], []
-            for i, o in enumerate(self.obstacles):
-                contour = _contour_array(o.contour_mm, i)
-                if contour.size == 0:
-                    chunks.append(circle_outline(o.x_mm, o.y_mm, o.radius_mm, FALLBACK_OUTLINE_SPACING_MM))
-                    dense.append(False)
+            points, counts = self._contours()
+            chunks, dense, start = [], [], 0
+            for o, n in zip(self.obstacles, counts):
+                if n:
+                    chunks.append(points[start:start + n])
                 else:
-                    chunks.append(contour)
-                    dense.append(True)
+                    chunks.append(circle_outline(o.x_mm, o.y_mm, o.radius_mm, FALLBACK_OUTLINE_SPACING_MM))
+                dense.append(n > 0)
+                start += n
             if self.field_size_mm is not None:   # the edges: owners after the obstacles, one per edge
                 edges = field_wall_points(self.field_size_mm)
                 chunks += edges
@@ -259,18 +267,35 @@ class Perception:
         The same point, from each outline as it came, densified on the way (sensing.c): the
         closest-point model asks for nothing else, and densifying and stacking the outlines,
         which vision's change from frame to frame, cost more than the search."""
-        chunks, dense = self._chunks()
-        if not chunks:
+        points, counts = self._contours()
+        edges = [] if self.field_size_mm is None else _edge_pointers(self.field_size_mm)
+        n_chunks = len(counts) + len(edges)
+        if not n_chunks:
             return None
-        pointers, lengths, _copies = _chunk_pointers(chunks)   # the copies alive until the search is done
+        pointers = _kernels_ffi.new("double *[]", n_chunks)
+        lengths = _kernels_ffi.new("int32_t[]", n_chunks)
+        dense = _kernels_ffi.new("uint8_t[]", n_chunks)
+        circles = []   # alive until the search is done
+        base = _kernels_ffi.cast("double *", _kernels_ffi.from_buffer("double[]", points))
+        start = 0
+        for k, (o, n) in enumerate(zip(self.obstacles, counts)):
+            if n:
+                pointers[k], lengths[k], dense[k] = base + 2 * start, n, 1
+                start += n
+            else:
+                circles.append(circle_outline(o.x_mm, o.y_mm, o.radius_mm, FALLBACK_OUTLINE_SPACING_MM))
+                pointers[k] = _kernels_ffi.cast("double *", _kernels_ffi.from_buffer("double[]", circles[-1]))
+                lengths[k] = len(circles[-1])
+        for k, (pointer, n) in enumerate(edges, start=len(counts)):
+            pointers[k], lengths[k] = pointer, n
         chunk = _kernels_ffi.new("int32_t *")
         answer = _kernels_ffi.new("double[4]")   # x, y, centre distance, bearing
         found = _kernels_lib.closest_sensed_point(
-            pointers, lengths, _kernels_ffi.new("uint8_t[]", dense), len(chunks), FALLBACK_OUTLINE_SPACING_MM,
+            pointers, lengths, dense, n_chunks, FALLBACK_OUTLINE_SPACING_MM,
             self.robot_xy_mm[0], self.robot_xy_mm[1], math.cos(self.robot_theta_rad), math.sin(self.robot_theta_rad),
             range_mm * range_mm, half_angle_rad, chunk, answer, answer + 2, answer + 3)
         if found < 0:
-            raise ValueError(f"obstacles[{_first_unbounded(chunks, dense)}].contour_mm: a point is not finite")
+            raise ValueError(f"obstacles[{_first_unbounded(points, counts)}].contour_mm: a point is not finite")
         if not found:
             return None
         return SensedPoint(answer[0], answer[1], answer[2], answer[3], chunk[0])
@@ -311,38 +336,45 @@ def _stacked_outline(chunks: list[np.ndarray]) -> tuple:
     return stack
 
 
-_POINTERS: dict[int, tuple] = {}   # id of an outline array -> (the array, its C pointer): kept alive, so the id stays its own
-POINTERS_KEPT = 1024                # outline arrays remembered: the field edges', and any other nobody may change
 
 
-def _first_unbounded(chunks: list[np.ndarray], dense: list[bool]) -> int:
-    return next(i for i, (c, d) in enumerate(zip(chunks, dense)) if d and not np.isfinite(c).all())
+def _first_unbounded(points: np.ndarray, counts: list[int]) -> int:
+    ends = np.cumsum(counts)
+    return next(i for i, (end, n) in enumerate(zip(ends, counts)) if not np.isfinite(points[end - n:end]).all())
 
 
-def _chunk_pointers(chunks: list[np.ndarray]) -> tuple:
-    """The outlines as sensing.c takes them: an array of pointers to their x, y pairs, and their lengths.
+_EDGE_POINTERS: dict[tuple, tuple] = {}   # field size -> ([(C pointer, points)], the edges' arrays, kept alive)
 
-    A pointer to an array nobody may change (the edges', circles') is remembered; an outline
-    that came as a contiguous float array is passed as it is, any other as a contiguous float copy."""
-    pointers = _kernels_ffi.new("double *[]", len(chunks))
-    lengths = _kernels_ffi.new("int32_t[]", [len(c) for c in chunks])
-    keep = []
-    for k, chunk in enumerate(chunks):
-        known = _POINTERS.get(id(chunk))
-        if known is not None and known[0] is chunk:
-            pointers[k] = known[1]
-            continue
-        fixed = not chunk.flags.writeable and chunk.dtype == np.float64 and chunk.flags.c_contiguous
-        array = np.ascontiguousarray(chunk, dtype=np.float64)
-        pointer = _kernels_ffi.cast("double *", _kernels_ffi.from_buffer("double[]", array))
-        if fixed:
-            if len(_POINTERS) >= POINTERS_KEPT:
-                _POINTERS.pop(next(iter(_POINTERS)))
-            _POINTERS[id(chunk)] = (chunk, pointer)
-        else:
-            keep.append(array)
-        pointers[k] = pointer
-    return pointers, lengths, keep
+
+def _edge_pointers(field_size_mm: tuple[float, float]) -> list[tuple]:
+    """The field's edges (field_wall_points) as sensing.c takes them, remembered per field size."""
+    key = (float(field_size_mm[0]), float(field_size_mm[1]))
+    if key not in _EDGE_POINTERS:
+        edges = field_wall_points(field_size_mm)
+        _EDGE_POINTERS[key] = ([(_kernels_ffi.cast("double *", _kernels_ffi.from_buffer("double[]", e)), len(e))
+                                for e in edges], edges)
+    return _EDGE_POINTERS[key][0]
+
+
+def _contours_of(obstacles: list[Obstacle]) -> tuple[np.ndarray, list[int]]:
+    """Every obstacle's contour in one contiguous (M, 2) float array, and each one's number of points.
+
+    Vision's contours (lists of [x, y] lists, every frame) are read in one pass over all of
+    them: one at a time, reading them cost more than the closest-point search. Any other, or
+    one that is no list of [x, y] points, is read by _contour_array, which names a bad one."""
+    contours = [o.contour_mm for o in obstacles]
+    if not any(isinstance(c, np.ndarray) for c in contours):
+        try:
+            if set(map(len, itertools.chain.from_iterable(contours))) <= {2}:
+                counts = [len(c) for c in contours]
+                flat = np.fromiter(itertools.chain.from_iterable(itertools.chain.from_iterable(contours)), float,
+                                   count=2 * sum(counts))
+                return flat.reshape(-1, 2), counts
+        except (TypeError, ValueError):
+            pass   # named below
+    arrays = [_contour_array(c, i) for i, c in enumerate(contours)]
+    points = np.ascontiguousarray(np.concatenate(arrays), dtype=float) if arrays else np.empty((0, 2))
+    return points, [len(a) for a in arrays]
 
 
 _DENSIFIED: dict[bytes, np.ndarray] = {}
