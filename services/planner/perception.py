@@ -14,6 +14,7 @@ import dataclasses
 import itertools
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -54,9 +55,8 @@ class SensedPoints:
     obstacle_index: np.ndarray       # (M,) which entry of Perception.obstacles
 
 
-@dataclass(frozen=True)
-class SensedPoint:
-    """One outline point inside the sensor range, as SensedPoints holds it."""
+class SensedPoint(NamedTuple):
+    """One outline point inside the sensor range, as SensedPoints holds it (a tuple: one is made every frame)."""
 
     x_mm: float
     y_mm: float
@@ -111,10 +111,10 @@ class Perception:
     robot_id: int = 0
     # The ball, when vision (or the truth) sees one: the chase behaviour's (chase.py).
     ball_xy_mm: tuple[float, float] | None = None
-    # The obstacles' contours as they came in one array, each obstacle's outline and then the
-    # field's edges ((N, 2) arrays), and them stacked: (points (N, 2), x (N,), y (N,), owner
-    # index (N,)); built on first use.
-    _contours_cache: tuple | None = field(default=None, init=False, repr=False)
+    # The obstacles' outlines in one array (_outlines), each of them and then the field's
+    # edges ((N, 2) arrays), and them stacked: (points (N, 2), x (N,), y (N,), owner index
+    # (N,)); built on first use.
+    _outlines_cache: tuple | None = field(default=None, init=False, repr=False)
     _chunks_cache: tuple | None = field(default=None, init=False, repr=False)
     _outline_cache: tuple | None = field(default=None, init=False, repr=False)
 
@@ -211,26 +211,33 @@ class Perception:
         points, _, _, owners = self._outline()
         return points, owners
 
-    def _contours(self) -> tuple[np.ndarray, list[int]]:
-        """Every obstacle's contour as it came, in one contiguous (M, 2) float array, and each one's number of points."""
-        if self._contours_cache is None:
-            self._contours_cache = _contours_of(self.obstacles)
-        return self._contours_cache
+    def _outlines(self) -> tuple[np.ndarray, list[int], bytes]:
+        """Each obstacle's outline (one round a circle for an obstacle without a contour), one
+        after the other in one contiguous (M, 2) float array; each one's number of points; and
+        for each whether it is densified (densify_closed_outline) before it is sensed: those
+        that came as contours."""
+        if self._outlines_cache is None:
+            points, counts = _contours_of(self.obstacles)
+            dense = bytes(n > 0 for n in counts)
+            if not all(counts):   # circles made up for those without a contour
+                parts, start = [], 0
+                for o, n in zip(self.obstacles, counts):
+                    parts.append(points[start:start + n] if n else
+                                 circle_outline(o.x_mm, o.y_mm, o.radius_mm, FALLBACK_OUTLINE_SPACING_MM))
+                    start += n
+                points = np.ascontiguousarray(np.concatenate(parts))
+                counts = [len(part) for part in parts]
+            self._outlines_cache = (points, counts, dense)
+        return self._outlines_cache
 
     def _chunks(self) -> tuple[list[np.ndarray], list[bool]]:
-        """Each obstacle's outline as it came (obstacle i's is chunk i; one round a circle
-        without a contour), then the field's edges, one chunk each; and for each whether it is
-        densified (densify_closed_outline) before it is sensed: the outlines that came."""
+        """Each obstacle's outline (obstacle i's is chunk i), then the field's edges, one chunk
+        each; and for each whether it is densified before it is sensed."""
         if self._chunks_cache is None:
-            points, counts = self._contours()
-            chunks, dense, start = [], [], 0
-            for o, n in zip(self.obstacles, counts):
-                if n:
-                    chunks.append(points[start:start + n])
-                else:
-                    chunks.append(circle_outline(o.x_mm, o.y_mm, o.radius_mm, FALLBACK_OUTLINE_SPACING_MM))
-                dense.append(n > 0)
-                start += n
+            points, counts, dense = self._outlines()
+            ends = np.cumsum(counts)
+            chunks = [points[end - n:end] for end, n in zip(ends, counts)]
+            dense = [bool(d) for d in dense]
             if self.field_size_mm is not None:   # the edges: owners after the obstacles, one per edge
                 edges = field_wall_points(self.field_size_mm)
                 chunks += edges
@@ -267,38 +274,22 @@ class Perception:
         The same point, from each outline as it came, densified on the way (sensing.c): the
         closest-point model asks for nothing else, and densifying and stacking the outlines,
         which vision's change from frame to frame, cost more than the search."""
-        points, counts = self._contours()
-        edges = [] if self.field_size_mm is None else _edge_pointers(self.field_size_mm)
-        n_chunks = len(counts) + len(edges)
-        if not n_chunks:
+        points, counts, dense = self._outlines()
+        edges, edge_lengths, n_edges = (_kernels_ffi.NULL, _kernels_ffi.NULL, 0) if self.field_size_mm is None \
+            else _edge_pointers(self.field_size_mm)
+        found = _kernels_ffi.new("double[5]")   # outline, x, y, centre distance, bearing
+        status = _kernels_lib.closest_sensed_point(
+            _kernels_ffi.from_buffer("double[]", points), _kernels_ffi.new("int32_t[]", counts),
+            _kernels_ffi.from_buffer("uint8_t[]", dense), len(counts), edges, edge_lengths, n_edges,
+            FALLBACK_OUTLINE_SPACING_MM, self.robot_xy_mm[0], self.robot_xy_mm[1],
+            math.cos(self.robot_theta_rad), math.sin(self.robot_theta_rad), range_mm * range_mm, half_angle_rad, found)
+        if status < 0:
+            ends = np.cumsum(counts)
+            bad = next(i for i, (end, n) in enumerate(zip(ends, counts)) if not np.isfinite(points[end - n:end]).all())
+            raise ValueError(f"obstacles[{bad}].contour_mm: a point is not finite")
+        if not status:
             return None
-        pointers = _kernels_ffi.new("double *[]", n_chunks)
-        lengths = _kernels_ffi.new("int32_t[]", n_chunks)
-        dense = _kernels_ffi.new("uint8_t[]", n_chunks)
-        circles = []   # alive until the search is done
-        base = _kernels_ffi.cast("double *", _kernels_ffi.from_buffer("double[]", points))
-        start = 0
-        for k, (o, n) in enumerate(zip(self.obstacles, counts)):
-            if n:
-                pointers[k], lengths[k], dense[k] = base + 2 * start, n, 1
-                start += n
-            else:
-                circles.append(circle_outline(o.x_mm, o.y_mm, o.radius_mm, FALLBACK_OUTLINE_SPACING_MM))
-                pointers[k] = _kernels_ffi.cast("double *", _kernels_ffi.from_buffer("double[]", circles[-1]))
-                lengths[k] = len(circles[-1])
-        for k, (pointer, n) in enumerate(edges, start=len(counts)):
-            pointers[k], lengths[k] = pointer, n
-        chunk = _kernels_ffi.new("int32_t *")
-        answer = _kernels_ffi.new("double[4]")   # x, y, centre distance, bearing
-        found = _kernels_lib.closest_sensed_point(
-            pointers, lengths, dense, n_chunks, FALLBACK_OUTLINE_SPACING_MM,
-            self.robot_xy_mm[0], self.robot_xy_mm[1], math.cos(self.robot_theta_rad), math.sin(self.robot_theta_rad),
-            range_mm * range_mm, half_angle_rad, chunk, answer, answer + 2, answer + 3)
-        if found < 0:
-            raise ValueError(f"obstacles[{_first_unbounded(points, counts)}].contour_mm: a point is not finite")
-        if not found:
-            return None
-        return SensedPoint(answer[0], answer[1], answer[2], answer[3], chunk[0])
+        return SensedPoint(found[1], found[2], found[3], found[4], int(found[0]))
 
     def sense_circles(self, range_mm: float, half_angle_rad: float) -> SensedCircles:
         """Circles whose centre is within ±half_angle and whose edge is within range_mm (thesis 3.3.3)."""
@@ -343,17 +334,18 @@ def _first_unbounded(points: np.ndarray, counts: list[int]) -> int:
     return next(i for i, (end, n) in enumerate(zip(ends, counts)) if not np.isfinite(points[end - n:end]).all())
 
 
-_EDGE_POINTERS: dict[tuple, tuple] = {}   # field size -> ([(C pointer, points)], the edges' arrays, kept alive)
+_EDGE_POINTERS: dict[tuple, tuple] = {}   # field size -> (C pointers, lengths, count, the edges' arrays kept alive)
 
 
-def _edge_pointers(field_size_mm: tuple[float, float]) -> list[tuple]:
+def _edge_pointers(field_size_mm: tuple[float, float]) -> tuple:
     """The field's edges (field_wall_points) as sensing.c takes them, remembered per field size."""
     key = (float(field_size_mm[0]), float(field_size_mm[1]))
     if key not in _EDGE_POINTERS:
         edges = field_wall_points(field_size_mm)
-        _EDGE_POINTERS[key] = ([(_kernels_ffi.cast("double *", _kernels_ffi.from_buffer("double[]", e)), len(e))
-                                for e in edges], edges)
-    return _EDGE_POINTERS[key][0]
+        pointers = _kernels_ffi.new("double *[]", [_kernels_ffi.cast("double *", _kernels_ffi.from_buffer("double[]", e))
+                                                    for e in edges])
+        _EDGE_POINTERS[key] = (pointers, _kernels_ffi.new("int32_t[]", [len(e) for e in edges]), len(edges), edges)
+    return _EDGE_POINTERS[key][:3]
 
 
 def _contours_of(obstacles: list[Obstacle]) -> tuple[np.ndarray, list[int]]:
