@@ -30,14 +30,17 @@ from fieldnav.core.geometry import wrap_angle
 
 from . import arbitration, layers
 from .controller import Decision, NavigatorState, decide_variant, empty_trace, stop, Variant
-from .global_plan import Grid, astar, line_is_free, nearest_free, rasterise, shortcut
+from fieldnav._planner_kernels import ffi as _kernels_ffi, lib as _kernels_lib
+
+from .global_plan import Grid, astar, line_is_free, nearest_free, rasterise, rasterise_near, shortcut
 from .motion_control import wheel_speeds
 from .obstacle_models import OBSTACLE_MODELS
 from .params import ControllerParams
 from .perception import Perception, side_of
 from .speed_laws import SPEED_LAWS, proximity_speed_cap
 
-CELL_MM = 20.0                # the planning grid: 150 x 100 cells on a 3 x 2 m field
+CELL_MM = 20.0                # the planning grid: 150 x 100 cells on a 3 x 2 m field ...
+GRID_SUPERSAMPLE = 2          # ... drawn at 10 mm pixels
 PLAN_MARGIN_MM = 12.0         # cells nearer an obstacle than the robot's radius plus this are blocked
 PREFER_CLEAR_MM = 120.0       # cells within this of the blocked zone cost more ...
 CLEAR_PENALTY = 2.0           # ... up to this many times more, so that the plan keeps to the middle
@@ -56,7 +59,9 @@ FALLBACK = Variant("hybrid-reactive", "closest_point", "modified", True, "distan
 
 @dataclass
 class HybridMemory:
-    grid: Grid | None = None
+    grid: Grid | None = None                   # where the body fits, on what is seen (_grid) ...
+    shapes: tuple | None = None                # ... what it was drawn from ...
+    plan_grid: tuple | None = None             # ... and, when a plan was due, the whole grid: (grids, Grid)
     seen: np.ndarray | None = None             # the fingerprint of the obstacles the grid was made from
     grids: int = 0                             # grids made so far ...
     planned_on: int = -1                       # ... and the one the path was planned on
@@ -65,14 +70,18 @@ class HybridMemory:
     body_free: np.ndarray | None = None        # cells where the robot's body fits (line of sight to the carrot)
     planned_s: float = -math.inf
     plans: int = 0
-    # Asked several times a frame, of the same path: the robot's distance to each path point,
-    # for the position it was worked out at ...
-    distances: tuple | None = None             # (path, robot xy, (K,) distances)
-    # ... and which path points the body does not fit on, for the grid it was worked out on.
+    # Asked several times a frame, of the same path: the robot's nearest path point, for the
+    # position it was worked out at ...
+    nearest: tuple | None = None               # (path, robot xy, index, distance)
+    # ... the path points' cells (flat indices into the grid) and which of them the body does
+    # not fit in, for the grid that was worked out on ...
+    path_cells: tuple | None = None            # (path, (K,) cell indices)
     unfit: tuple | None = None                 # (path, grids, indices of those points)
+    # ... and the path as C reads it.
+    path_buffer: tuple | None = None           # (path, cffi buffer)
     # From frame to frame, while the path and the robot's nearest point on it stay: the
-    # distances along the path from that point ...
-    along: tuple | None = None                 # (path, index, (K - index,) distances)
+    # carrot's index and the length of the rest of the path from that point ...
+    along: tuple | None = None                 # (path, index, carrot index, length)
     # ... and the line-of-sight answers between cells, for the body_free they were read from.
     sight: tuple | None = None                 # (body_free, {(cell, cell): free})
 
@@ -87,22 +96,56 @@ def _fingerprint(perception: Perception) -> np.ndarray:
     return np.array([(field[0], field[1], 0.0)] + rows, float)
 
 
-def _grid(perception: Perception) -> Grid:
+def _shapes(perception: Perception) -> tuple:
+    """What the grid is drawn from: (field size, polygons, circles)."""
     polygons, circles = [], []
     for o in perception.obstacles:
         if len(o.contour_mm) >= 3:
             polygons.append(np.asarray(o.contour_mm, float))
         else:
             circles.append((o.x_mm, o.y_mm, o.radius_mm))
-    return rasterise(perception.field_size_mm or NO_FIELD_MM, CELL_MM, polygons, circles, supersample=2)
+    return perception.field_size_mm or NO_FIELD_MM, polygons, circles
 
 
-def _distances_to_path(memory: HybridMemory, xy: tuple[float, float]) -> np.ndarray:
-    """The robot's distance to each point of the path (kept for the next question at the same place)."""
-    cached = memory.distances
+def _grid(shapes: tuple, robot_radius_mm: float) -> Grid:
+    """The grid where the body fits, made on every change of what is seen: its clearances are
+    only asked up to the robot's radius, so they are capped a cell beyond, and each obstacle
+    costs a small window, one that stays nothing (rasterise_near)."""
+    field, polygons, circles = shapes
+    return rasterise_near(field, CELL_MM, polygons, circles, supersample=GRID_SUPERSAMPLE,
+                          cap_mm=robot_radius_mm + CELL_MM)
+
+
+def _plan_grid(memory: HybridMemory) -> Grid:
+    """The whole grid of the shapes memory.grid was made from, for A*'s free cells and penalty.
+
+    Made only when a plan is due, and exact beyond the radius: the penalty is graded over
+    PREFER_CLEAR_MM, and A*'s choice between two near-equal ways turns on its last bits. Those
+    are cv2's, whose transform rounds the same distance differently with the image and its
+    thread count (global_plan.rasterise_near), so only the whole grid's gives the same plans."""
+    if memory.plan_grid is None or memory.plan_grid[0] != memory.grids:
+        field, polygons, circles = memory.shapes
+        memory.plan_grid = (memory.grids, rasterise(field, CELL_MM, polygons, circles, supersample=GRID_SUPERSAMPLE))
+    return memory.plan_grid[1]
+
+
+def _path_c(memory: HybridMemory):
+    """The path's points as C reads them (path_geometry.c)."""
+    if memory.path_buffer is None or memory.path_buffer[0] is not memory.path_mm:
+        memory.path_buffer = (memory.path_mm, _kernels_ffi.from_buffer("double[]", memory.path_mm))
+    return memory.path_buffer[1]
+
+
+def _nearest_on_path(memory: HybridMemory, xy: tuple[float, float]) -> tuple[int, float]:
+    """(index, distance) of the path point nearest the robot, the first of the nearest (kept for the
+    next question at the same place). In C: numpy's overhead on a path of a hundred points cost
+    more than the distances."""
+    cached = memory.nearest
     if cached is None or cached[0] is not memory.path_mm or cached[1] != xy:
-        cached = memory.distances = (memory.path_mm, xy, np.hypot(*(memory.path_mm - np.asarray(xy)).T))
-    return cached[2]
+        distance = _kernels_ffi.new("double *")
+        index = _kernels_lib.path_nearest(_path_c(memory), len(memory.path_mm), xy[0], xy[1], distance)
+        cached = memory.nearest = (memory.path_mm, xy, index, distance[0])
+    return cached[2], cached[3]
 
 
 def _unfit_points(memory: HybridMemory) -> np.ndarray:
@@ -110,17 +153,20 @@ def _unfit_points(memory: HybridMemory) -> np.ndarray:
     cached = memory.unfit
     if cached is None or cached[0] is not memory.path_mm or cached[1] != memory.grids:
         grid, path = memory.grid, memory.path_mm
-        rows = ((path[:, 1] + grid.field_size_mm[1] / 2) // grid.cell_mm).astype(int).clip(0, grid.shape[0] - 1)
-        cols = ((path[:, 0] + grid.field_size_mm[0] / 2) // grid.cell_mm).astype(int).clip(0, grid.shape[1] - 1)
-        cached = memory.unfit = (path, memory.grids, np.flatnonzero(~memory.body_free[rows, cols]))
+        if memory.path_cells is None or memory.path_cells[0] is not path:
+            rows, cols = grid.cells_of(path)
+            memory.path_cells = (path, rows * grid.shape[1] + cols)
+        cached = memory.unfit = (path, memory.grids, np.flatnonzero(~memory.body_free.ravel()[memory.path_cells[1]]))
     return cached[2]
 
 
 def _path_is_blocked(memory: HybridMemory, perception: Perception) -> bool:
     """Whether the body no longer fits somewhere on the rest of the path (the robot's own
     cell excepted: it may stand inside the margin)."""
-    i = int(np.argmin(_distances_to_path(memory, perception.robot_xy_mm)))
     unfit = _unfit_points(memory)
+    if not len(unfit):
+        return False
+    i, _ = _nearest_on_path(memory, perception.robot_xy_mm)
     ahead = memory.path_mm[unfit[unfit > i]]
     # The last stretch, from the last free cell into the goal disc, may pass where the body does not fit.
     reach_mm = perception.goal_radius_mm + perception.robot_radius_mm + 2.0 * CELL_MM
@@ -138,19 +184,20 @@ def _needs_replan(memory: HybridMemory, perception: Perception, now_s: float) ->
         return goal_moved or now_s - memory.planned_s >= NO_PATH_RETRY_S
     if goal_moved or (now_s - memory.planned_s >= REPLAN_PERIOD_S and memory.planned_on != memory.grids):
         return True
-    if float(np.min(_distances_to_path(memory, perception.robot_xy_mm))) > STRAY_MM:
+    if _nearest_on_path(memory, perception.robot_xy_mm)[1] > STRAY_MM:
         return True
     return _path_is_blocked(memory, perception)
 
 
-def _plan(memory: HybridMemory, perception: Perception, grid: Grid, now_s: float) -> None:
+def _plan(memory: HybridMemory, perception: Perception, now_s: float) -> None:
+    grid = _plan_grid(memory)
     radius = perception.robot_radius_mm
     free = grid.free(radius + PLAN_MARGIN_MM)
     # Away from walls costs less; 0 from PREFER_CLEAR_MM beyond the blocked zone.
     penalty = CLEAR_PENALTY * np.clip(1.0 - (grid.clearance_mm - radius - PLAN_MARGIN_MM) / PREFER_CLEAR_MM, 0.0, 1.0)
     if memory.path_mm is not None and math.dist(memory.goal, perception.goal_xy_mm) <= GOAL_SHIFT_MM:
-        for x, y in memory.path_mm:
-            penalty[grid.cell_of(x, y)] -= PATH_HYSTERESIS
+        # Once for each path point in the cell (ufunc.at subtracts in turn, as a loop would).
+        np.subtract.at(penalty, grid.cells_of(memory.path_mm), PATH_HYSTERESIS)
     reach_cells = int((perception.goal_radius_mm + radius) // CELL_MM)
     start = nearest_free(free, grid.cell_of(*perception.robot_xy_mm), 8)
     goal = nearest_free(free, grid.cell_of(*perception.goal_xy_mm), max(3, reach_cells))
@@ -176,15 +223,14 @@ def _densify(points: np.ndarray, spacing_mm: float) -> np.ndarray:
 
 def _carrot(memory: HybridMemory, perception: Perception) -> tuple[tuple[float, float], float]:
     """(sub-goal, distance left along the path from the robot)."""
-    path = memory.path_mm
-    xy = np.asarray(perception.robot_xy_mm)
-    i = int(np.argmin(_distances_to_path(memory, perception.robot_xy_mm)))
+    path, xy = memory.path_mm, perception.robot_xy_mm
+    i, to_path_mm = _nearest_on_path(memory, xy)
     if memory.along is None or memory.along[0] is not path or memory.along[1] != i:
-        steps = np.hypot(*np.diff(path[i:], axis=0).T) if len(path) - i > 1 else np.zeros(0)
-        memory.along = (path, i, np.concatenate([[0.0], np.cumsum(steps)]))
-    along = memory.along[2]
-    remaining = float(along[-1]) + float(np.hypot(*(path[i] - xy)))
-    j = i + int(np.searchsorted(along, LOOKAHEAD_MM))
+        length = _kernels_ffi.new("double *")
+        j = _kernels_lib.path_ahead(_path_c(memory), len(path), i, LOOKAHEAD_MM, length)
+        memory.along = (path, i, j, length[0])
+    _, _, j, length_mm = memory.along
+    remaining = length_mm + to_path_mm
     j = min(j, len(path) - 1)
     grid, free = memory.grid, memory.body_free
     if memory.sight is None or memory.sight[0] is not free or len(memory.sight[1]) >= SIGHT_ANSWERS_KEPT:
@@ -208,11 +254,12 @@ def _refresh(memory: HybridMemory, perception: Perception, now_s: float) -> None
     seen = _fingerprint(perception)
     if memory.grid is None or memory.seen is None or memory.seen.shape != seen.shape \
             or float(np.max(np.abs(memory.seen - seen))) > SAME_OBSTACLES_MM:
-        grid = _grid(perception)
+        memory.shapes = _shapes(perception)
+        grid = _grid(memory.shapes, perception.robot_radius_mm)
         memory.grid, memory.seen, memory.body_free = grid, seen, grid.free(perception.robot_radius_mm)
         memory.grids += 1
     if _needs_replan(memory, perception, now_s):
-        _plan(memory, perception, memory.grid, now_s)
+        _plan(memory, perception, now_s)
 
 
 def hybrid(perception: Perception, params: ControllerParams, state: NavigatorState, now_s: float) -> Decision:

@@ -14,9 +14,11 @@ import dataclasses
 import itertools
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
+from fieldnav._planner_kernels import ffi as _kernels_ffi, lib as _kernels_lib
 from fieldnav.core.body import ROBOT_RADIUS_MM
 from fieldnav.core.geometry import circle_outline, wrap_angle, wrap_angles
 from fieldnav.core.messages import FieldPoses, Obstacle
@@ -51,6 +53,16 @@ class SensedPoints:
     centre_distance_mm: np.ndarray   # (M,) from the robot's centre
     bearing_rad: np.ndarray          # (M,) from the heading, CCW positive
     obstacle_index: np.ndarray       # (M,) which entry of Perception.obstacles
+
+
+class SensedPoint(NamedTuple):
+    """One outline point inside the sensor range, as SensedPoints holds it (a tuple: one is made every frame)."""
+
+    x_mm: float
+    y_mm: float
+    centre_distance_mm: float
+    bearing_rad: float
+    obstacle_index: int
 
 
 @dataclass(frozen=True)
@@ -99,7 +111,11 @@ class Perception:
     robot_id: int = 0
     # The ball, when vision (or the truth) sees one: the chase behaviour's (chase.py).
     ball_xy_mm: tuple[float, float] | None = None
-    # (points (N, 2), x (N,), y (N,), owner index (N,)), built on first use.
+    # The obstacles' outlines in one array (_outlines), each of them and then the field's
+    # edges ((N, 2) arrays), and them stacked: (points (N, 2), x (N,), y (N,), owner index
+    # (N,)); built on first use.
+    _outlines_cache: tuple | None = field(default=None, init=False, repr=False)
+    _chunks_cache: tuple | None = field(default=None, init=False, repr=False)
     _outline_cache: tuple | None = field(default=None, init=False, repr=False)
 
     @property
@@ -167,6 +183,12 @@ class Perception:
                    neighbours=neighbours, robot_velocity_mm_s=_velocity_of(robot),
                    robot_omega_rad_s=robot_omega_rad_s, robot_id=_id_of(robot))
 
+    def shallow_copy(self) -> "Perception":
+        """copy.copy's copy, without its generic protocol (the planner makes one every frame)."""
+        copied = object.__new__(type(self))
+        copied.__dict__.update(self.__dict__)
+        return copied
+
     def without_neighbours(self) -> "Perception":
         """The same view with the other robots left out (they are the last obstacles)."""
         if not self.neighbours:
@@ -189,19 +211,44 @@ class Perception:
         points, _, _, owners = self._outline()
         return points, owners
 
+    def _outlines(self) -> tuple[np.ndarray, list[int], bytes]:
+        """Each obstacle's outline (one round a circle for an obstacle without a contour), one
+        after the other in one contiguous (M, 2) float array; each one's number of points; and
+        for each whether it is densified (densify_closed_outline) before it is sensed: those
+        that came as contours."""
+        if self._outlines_cache is None:
+            points, counts = _contours_of(self.obstacles)
+            dense = bytes(n > 0 for n in counts)
+            if not all(counts):   # circles made up for those without a contour
+                parts, start = [], 0
+                for o, n in zip(self.obstacles, counts):
+                    parts.append(points[start:start + n] if n else
+                                 circle_outline(o.x_mm, o.y_mm, o.radius_mm, FALLBACK_OUTLINE_SPACING_MM))
+                    start += n
+                points = np.ascontiguousarray(np.concatenate(parts))
+                counts = [len(part) for part in parts]
+            self._outlines_cache = (points, counts, dense)
+        return self._outlines_cache
+
+    def _chunks(self) -> tuple[list[np.ndarray], list[bool]]:
+        """Each obstacle's outline (obstacle i's is chunk i), then the field's edges, one chunk
+        each; and for each whether it is densified before it is sensed."""
+        if self._chunks_cache is None:
+            points, counts, dense = self._outlines()
+            ends = np.cumsum(counts)
+            chunks = [points[end - n:end] for end, n in zip(ends, counts)]
+            dense = [bool(d) for d in dense]
+            if self.field_size_mm is not None:   # the edges: owners after the obstacles, one per edge
+                edges = field_wall_points(self.field_size_mm)
+                chunks += edges
+                dense += [False] * len(edges)
+            self._chunks_cache = (chunks, dense)
+        return self._chunks_cache
+
     def _outline(self) -> tuple:
         if self._outline_cache is None:
-            chunks = []
-            for i, o in enumerate(self.obstacles):
-                contour = _contour_array(o.contour_mm, i)
-                if contour.size == 0:
-                    contour = circle_outline(o.x_mm, o.y_mm, o.radius_mm, FALLBACK_OUTLINE_SPACING_MM)
-                else:
-                    contour = densified(contour)
-                chunks.append(contour)
-            if self.field_size_mm is not None:   # the edges: owners after the obstacles, one per edge
-                chunks += field_wall_points(self.field_size_mm)
-            self._outline_cache = _stacked_outline(chunks)
+            chunks, dense = self._chunks()
+            self._outline_cache = _stacked_outline([densified(c) if d else c for c, d in zip(chunks, dense)])
         return self._outline_cache
 
     def sense_points(self, range_mm: float, half_angle_rad: float) -> SensedPoints:
@@ -220,6 +267,29 @@ class Perception:
         ahead = np.abs(bearing) <= half_angle_rad
         seen = near[ahead]
         return SensedPoints(x[seen], y[seen], np.sqrt(distance_sq[seen]), bearing[ahead], owners[seen])
+
+    def closest_sensed_point(self, range_mm: float, half_angle_rad: float) -> SensedPoint | None:
+        """The point of sense_points's with the least centre distance (the first of them), or None.
+
+        The same point, from each outline as it came, densified on the way (sensing.c): the
+        closest-point model asks for nothing else, and densifying and stacking the outlines,
+        which vision's change from frame to frame, cost more than the search."""
+        points, counts, dense = self._outlines()
+        edges, edge_lengths, n_edges = (_kernels_ffi.NULL, _kernels_ffi.NULL, 0) if self.field_size_mm is None \
+            else _edge_pointers(self.field_size_mm)
+        found = _kernels_ffi.new("double[5]")   # outline, x, y, centre distance, bearing
+        status = _kernels_lib.closest_sensed_point(
+            _kernels_ffi.from_buffer("double[]", points), _kernels_ffi.new("int32_t[]", counts),
+            _kernels_ffi.from_buffer("uint8_t[]", dense), len(counts), edges, edge_lengths, n_edges,
+            FALLBACK_OUTLINE_SPACING_MM, self.robot_xy_mm[0], self.robot_xy_mm[1],
+            math.cos(self.robot_theta_rad), math.sin(self.robot_theta_rad), range_mm * range_mm, half_angle_rad, found)
+        if status < 0:
+            ends = np.cumsum(counts)
+            bad = next(i for i, (end, n) in enumerate(zip(ends, counts)) if not np.isfinite(points[end - n:end]).all())
+            raise ValueError(f"obstacles[{bad}].contour_mm: a point is not finite")
+        if not status:
+            return None
+        return SensedPoint(found[1], found[2], found[3], found[4], int(found[0]))
 
     def sense_circles(self, range_mm: float, half_angle_rad: float) -> SensedCircles:
         """Circles whose centre is within ±half_angle and whose edge is within range_mm (thesis 3.3.3)."""
@@ -255,6 +325,48 @@ def _stacked_outline(chunks: list[np.ndarray]) -> tuple:
     if all(not c.flags.writeable for c in chunks):   # only arrays nobody changes are matched by identity
         _STACKED[0] = (chunks, stack)
     return stack
+
+
+
+
+def _first_unbounded(points: np.ndarray, counts: list[int]) -> int:
+    ends = np.cumsum(counts)
+    return next(i for i, (end, n) in enumerate(zip(ends, counts)) if not np.isfinite(points[end - n:end]).all())
+
+
+_EDGE_POINTERS: dict[tuple, tuple] = {}   # field size -> (C pointers, lengths, count, the edges' arrays kept alive)
+
+
+def _edge_pointers(field_size_mm: tuple[float, float]) -> tuple:
+    """The field's edges (field_wall_points) as sensing.c takes them, remembered per field size."""
+    key = (float(field_size_mm[0]), float(field_size_mm[1]))
+    if key not in _EDGE_POINTERS:
+        edges = field_wall_points(field_size_mm)
+        pointers = _kernels_ffi.new("double *[]", [_kernels_ffi.cast("double *", _kernels_ffi.from_buffer("double[]", e))
+                                                    for e in edges])
+        _EDGE_POINTERS[key] = (pointers, _kernels_ffi.new("int32_t[]", [len(e) for e in edges]), len(edges), edges)
+    return _EDGE_POINTERS[key][:3]
+
+
+def _contours_of(obstacles: list[Obstacle]) -> tuple[np.ndarray, list[int]]:
+    """Every obstacle's contour in one contiguous (M, 2) float array, and each one's number of points.
+
+    Vision's contours (lists of [x, y] lists, every frame) are read in one pass over all of
+    them: one at a time, reading them cost more than the closest-point search. Any other, or
+    one that is no list of [x, y] points, is read by _contour_array, which names a bad one."""
+    contours = [o.contour_mm for o in obstacles]
+    if not any(isinstance(c, np.ndarray) for c in contours):
+        try:
+            if set(map(len, itertools.chain.from_iterable(contours))) <= {2}:
+                counts = [len(c) for c in contours]
+                flat = np.fromiter(itertools.chain.from_iterable(itertools.chain.from_iterable(contours)), float,
+                                   count=2 * sum(counts))
+                return flat.reshape(-1, 2), counts
+        except (TypeError, ValueError):
+            pass   # named below
+    arrays = [_contour_array(c, i) for i, c in enumerate(contours)]
+    points = np.ascontiguousarray(np.concatenate(arrays), dtype=float) if arrays else np.empty((0, 2))
+    return points, [len(a) for a in arrays]
 
 
 _DENSIFIED: dict[bytes, np.ndarray] = {}
