@@ -18,6 +18,7 @@ from the robots' patch spacing, is ``scale.RobustScale``.
 """
 from __future__ import annotations
 
+import collections
 import math
 
 import cv2
@@ -127,13 +128,40 @@ def goal_in_field(blobs, mapping) -> Goal | None:
     return Goal(x_mm=gx, y_mm=gy, radius_mm=math.sqrt(g.area / math.pi) * mapping.mm_per_px_at(g.u, g.v))
 
 
-def obstacles_in_field(blobs, mapping) -> list[Obstacle]:
+OUTLINES_KEPT = 256   # obstacle outlines kept in field mm (a clutter world's 14 under a few masks each)
+
+
+class FieldOutlines:
+    """Obstacle outlines in field mm, by their pixels, for an orthographic mapping: a
+    static obstacle's outline comes again frame after frame (the outline memo's), and
+    numpy's mapping of a few dozen points costs several times a look-up. Each answer is
+    new lists (messages are changed in place downstream) of the same numbers."""
+
+    def __init__(self) -> None:
+        self._kept: collections.OrderedDict[tuple, tuple[tuple[float, float], ...]] = collections.OrderedDict()
+
+    def outline_mm(self, contour: np.ndarray, mapping) -> list[list[float]]:
+        if mapping.uniform_mm_per_px is None:   # a calibrated view: no memory, as each point maps its own way
+            return mapping.to_field(contour).tolist()
+        key = (mapping.mm_per_px, mapping.width, mapping.height, contour.dtype.str, contour.shape, contour.tobytes())
+        kept = self._kept.get(key)
+        if kept is None:
+            kept = self._kept[key] = tuple(map(tuple, mapping.to_field(contour).tolist()))
+            if len(self._kept) > OUTLINES_KEPT:
+                self._kept.popitem(last=False)
+        else:
+            self._kept.move_to_end(key)
+        return [[x, y] for x, y in kept]
+
+
+def obstacles_in_field(blobs, mapping, outlines: FieldOutlines | None = None) -> list[Obstacle]:
     """Each blob (area px, centroid u, v, outline contour px) as an obstacle: centroid,
-    area-equivalent radius and outline in field mm."""
+    area-equivalent radius and outline in field mm (outlines: those mapped before)."""
     obstacles = []
     for b in blobs:
         ox, oy = mapping.point_to_field(b.u, b.v)
         obstacles.append(Obstacle(x_mm=ox, y_mm=oy,
                                   radius_mm=math.sqrt(b.area / math.pi) * mapping.mm_per_px_at(b.u, b.v),
-                                  contour_mm=mapping.to_field(b.contour).tolist()))
+                                  contour_mm=(mapping.to_field(b.contour).tolist() if outlines is None
+                                              else outlines.outline_mm(b.contour, mapping))))
     return obstacles

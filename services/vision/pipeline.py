@@ -53,7 +53,8 @@ import numpy as np
 from fieldnav.core.messages import FieldPoses
 from fieldnav.services.vision.colour_classes import ColourClassifier
 from fieldnav.services.vision.config import VisionConfig
-from fieldnav.services.vision.field_mapping import goal_in_field, mapping_for, obstacles_in_field, pair_poses
+from fieldnav.services.vision.field_mapping import (FieldOutlines, goal_in_field, mapping_for, obstacles_in_field,
+                                                    pair_poses)
 from fieldnav.services.vision.floor_model import FloorModel
 from fieldnav.services.vision.scale import RobustScale, ScaleEstimate
 from fieldnav.services.vision.stages.blob_checks import PATCH_CLASSES, checked
@@ -107,6 +108,7 @@ class VisionPipeline:
         self._frames_since_full_pass = 0
         self._all_robots_seen = False          # every tracked robot was in the last frame
         self._candidates = CandidateGrid()
+        self._outlines_mm = FieldOutlines()
         self.set_config(config)
 
     def set_config(self, config: VisionConfig) -> None:
@@ -190,7 +192,7 @@ class VisionPipeline:
         goal_blobs, ball = ball_in_field(found.of("goal"), mapping, self.config.ball_max_radius_mm)
         return FieldPoses(seq=seq, stamp_ns=stamp_ns, cam=self.cam, robots=robots, ball=ball,
                           goal=goal_in_field(goal_blobs, mapping),
-                          obstacles=obstacles_in_field(found.of("obstacle"), mapping),
+                          obstacles=obstacles_in_field(found.of("obstacle"), mapping, self._outlines_mm),
                           mm_per_px=mapping.mm_per_px, valid=True, scale_source=source,
                           mm_per_px_sigma=self.report.scale.sigma_mm_per_px if self.report.scale else 0.0)
 
