@@ -509,6 +509,8 @@ function changedValues(container, all = false) {
 async function openParams(service) {
   const dialog = $(`${service}-dialog`), answerBox = $(`${service}-answer`);
   answerBox.textContent = "asking…"; answerBox.className = "answer";
+  // The last opening's fields go: typed into while asking, they would be overwritten by the answer.
+  $(`${service}-fields`).innerHTML = "";
   dialog.showModal();
   const response = await fetch(`/api/params/${service}`);
   const answer = await response.json();
