@@ -182,11 +182,13 @@ def test_radio_reopens_a_port_that_vanished_and_came_back(tmp_path, free_port):
 
     router = subprocess.Popen([sys.executable, "-m", "fieldnav", "router", "--listen", endpoint],
                               stderr=subprocess.DEVNULL)
+    from fieldnav.apps.launcher import endpoint_host_port, wait_for_port
+    # The router first: a Zenoh client that finds no router at start-up exits (a loaded
+    # CI machine once started the radio's session before the router listened).
+    assert wait_for_port(*endpoint_host_port(endpoint), timeout_s=10)
     radio = subprocess.Popen([sys.executable, "-m", "fieldnav", "radio", "--connect", endpoint, "--port", str(link),
                               "--robots", "1", "--stats-hz", "5"], stderr=subprocess.PIPE, text=True)
     master, slave = make_pty()
-    from fieldnav.apps.launcher import endpoint_host_port, wait_for_port
-    assert wait_for_port(*endpoint_host_port(endpoint), timeout_s=10)
     try:
         stats: Latest[LinkStats] = Latest()
         with Bus("test", BusOptions(connect=[endpoint], mode="client")) as bus:
@@ -204,7 +206,7 @@ def test_radio_reopens_a_port_that_vanished_and_came_back(tmp_path, free_port):
             # The radio is up, subscribed and has the port open before the first command
             # (its start-up, imports and Zenoh session, can take seconds on a busy machine).
             assert _wait(lambda: (s := stats.snapshot().get("radio/radio0/stats")) and s.port_open, 20.0), \
-                "the radio never reported its port open"
+                f"the radio never reported its port open (exit code {radio.poll()})"
             drive_for(2.0)
             assert b"\x55\x55\x55\x55\xff\xff\x01" in read_all(master)
             os.close(master)
@@ -220,6 +222,7 @@ def test_radio_reopens_a_port_that_vanished_and_came_back(tmp_path, free_port):
         for p in (radio, router):
             p.send_signal(signal.SIGTERM)
         radio_log = radio.communicate(timeout=10)[1]
+        print(radio_log)   # shown with a failure
         router.wait(timeout=10)
         os.close(master)
         os.close(slave)
