@@ -26,12 +26,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fieldnav._planner_kernels import ffi as _kernels_ffi, lib as _kernels_lib
 from fieldnav.core.geometry import wrap_angle
 
 from . import arbitration, layers
 from .controller import Decision, NavigatorState, decide_variant, empty_trace, stop, Variant
-from fieldnav._planner_kernels import ffi as _kernels_ffi, lib as _kernels_lib
-
 from .global_plan import Grid, astar, line_is_free, nearest_free, rasterise, rasterise_near, shortcut
 from .motion_control import wheel_speeds
 from .obstacle_models import OBSTACLE_MODELS
