@@ -147,6 +147,20 @@ static inline void prefetch_row(const uint8_t *row, int width)
 #endif
 }
 
+/* Before a window's rows are read top to bottom: its first PREFETCH_ROWS_AHEAD rows asked for. */
+static inline void prefetch_first_rows(const uint8_t *first_row, ptrdiff_t row_bytes, int width, int height)
+{
+    for (int v = 0; v < PREFETCH_ROWS_AHEAD && v < height; v++)
+        prefetch_row(first_row + v * row_bytes, width);
+}
+
+/* While row v (at row) is read: the row PREFETCH_ROWS_AHEAD further down asked for, if any. */
+static inline void prefetch_ahead(const uint8_t *row, ptrdiff_t row_bytes, int v, int width, int height)
+{
+    if (v + PREFETCH_ROWS_AHEAD < height)
+        prefetch_row(row + PREFETCH_ROWS_AHEAD * row_bytes, width);
+}
+
 static inline uint32_t cell_index(const uint8_t *bgr)
 {
     const unsigned k = 8 - WC_CELL_SHIFT;
@@ -354,12 +368,10 @@ int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *
 {
     const size_t pixel_row_bytes = 3 * (size_t)width;
     int recalled = 0, last = 0;   /* the earlier window the last row came from: the likeliest for the next */
-    for (int v = 0; v < PREFETCH_ROWS_AHEAD && v < height; v++)
-        prefetch_row(pixels + v * row_bytes, width);
+    prefetch_first_rows(pixels, row_bytes, width, height);
     for (int v = 0; v < height; v++) {
         const uint8_t *p = pixels + v * row_bytes;
-        if (v + PREFETCH_ROWS_AHEAD < height)
-            prefetch_row(p + PREFETCH_ROWS_AHEAD * row_bytes, width);
+        prefetch_ahead(p, row_bytes, v, width, height);
         uint8_t *q = classes + (ptrdiff_t)v * width;
         int from = -1;
         for (int tried = 0; tried < n_earlier && from < 0; tried++) {
@@ -458,12 +470,10 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
             for (int v = 0; v < height; v++)
                 present |= row_extent(&s, v, given + (ptrdiff_t)v * width, width);
         } else {
-            for (int v = 0; v < PREFETCH_ROWS_AHEAD && v < height; v++)
-                prefetch_row(window_pixels + v * image_row_bytes, width);
+            prefetch_first_rows(window_pixels, image_row_bytes, width, height);
             for (int v = 0; v < height; v++) {
                 const uint8_t *p = window_pixels + v * image_row_bytes;
-                if (v + PREFETCH_ROWS_AHEAD < height)
-                    prefetch_row(p + PREFETCH_ROWS_AHEAD * image_row_bytes, width);
+                prefetch_ahead(p, image_row_bytes, v, width, height);
                 uint8_t *q = s.bits + (ptrdiff_t)v * width;
                 classify_row(table, summary, p, width, q);
                 present |= row_extent(&s, v, q, width);
