@@ -26,7 +26,9 @@ import atexit
 import multiprocessing
 import os
 import pickle
+import select
 import signal
+import socket
 import struct
 import time
 
@@ -40,30 +42,31 @@ from fieldnav.services.vision.config import MarkerConfig, VisionConfig
 from fieldnav.services.vision.pipeline import VisionPipeline
 
 RENDERER_CACHE_SIZE = 8    # scenes whose renderer a process keeps
-# Each side polls the pipe this long before it sleeps on it. A sleeping process
-# takes 15-120 µs to wake on this VM (a round trip through the pipe: 30-250 µs, a
-# fifth of a frame's work), a polling one ~1 µs; a run hands over twice a frame.
+# Each side polls the socket this long before it sleeps on it. A sleeping process
+# takes 15-120 µs to wake on this VM (a round trip: 30-250 µs, a fifth of a frame's
+# work), a polling one ~1 µs; a run hands over twice a frame.
 POLL_BEFORE_SLEEP_S = 0.002
+_LENGTH = struct.Struct("<I")            # each message's length in bytes, before it
 
 _decode_poses = decoder(FieldPoses).decode
 
-# Messages to the worker, each one send_bytes: a kind byte, then its body.
+# Messages to the worker, each one Channel message: a kind byte, then its body.
 RUN, FRAME, STOP = b"R", b"F", b"S"
 _FRAME_HEAD = struct.Struct("<qqii")     # stamp_ns, seq, noise layer, number of windows
 _WINDOW = struct.Struct("<iiii")         # u0, v0, u1, v1
 
 
-def frame_message(patches: FramePatches, stamp_ns: int, seq: int) -> bytes:
-    """A frame for the worker: its head, the windows' rectangles, then their pixels.
-    (Pickled, the arrays cost ~60 µs a frame to send, a tenth of the frame's work;
-    this way ~20 µs.)"""
+def frame_message(patches: FramePatches, stamp_ns: int, seq: int) -> list:
+    """A frame for the worker, in parts: its head, the windows' rectangles, then their
+    pixels. (Pickled, the arrays cost ~60 µs a frame to send, a tenth of the frame's
+    work; this way a few µs.)"""
     parts = [FRAME, _FRAME_HEAD.pack(stamp_ns, seq, patches.layer, len(patches.windows))]
     parts += [_WINDOW.pack(*rect) for rect, _ in patches.windows]
     parts += [np.ascontiguousarray(pixels).data for _, pixels in patches.windows]
-    return b"".join(parts)
+    return parts
 
 
-def read_frame_message(message: bytes) -> tuple[FramePatches, int, int]:
+def read_frame_message(message: bytes | bytearray) -> tuple[FramePatches, int, int]:
     stamp_ns, seq, layer, count = _FRAME_HEAD.unpack_from(message, 1)
     at = 1 + _FRAME_HEAD.size
     rects = [_WINDOW.unpack_from(message, at + k * _WINDOW.size) for k in range(count)]
@@ -108,13 +111,50 @@ def fork_is_safe() -> bool:
         return False
 
 
-def _when_readable(conn) -> None:
-    """Returns once conn has data (or is closed): polling first, then sleeping."""
-    deadline = time.perf_counter() + POLL_BEFORE_SLEEP_S
-    while not conn.poll():
-        if time.perf_counter() > deadline:
-            conn.poll(None)
-            return
+class Channel:
+    """One end of a socket pair that carries whole messages, each after its length.
+
+    multiprocessing's Connection builds a selector for every poll (~12 µs on this VM)
+    and reads through a buffer object (~11 µs); a run polls and reads twice a frame on
+    each side. Here a poll is one poll(2) on a poller made once, and a message two reads
+    into its own buffer.
+    """
+
+    def __init__(self, sock: socket.socket) -> None:
+        self._sock = sock
+        self._poller = select.poll()
+        self._poller.register(sock, select.POLLIN)
+        self._head = bytearray(_LENGTH.size)
+        self.closed = False
+
+    def send(self, *parts) -> None:
+        """Sends the parts (bytes-like) as one message."""
+        self._sock.sendall(b"".join([_LENGTH.pack(sum(memoryview(p).nbytes for p in parts)), *parts]))
+
+    def recv(self) -> bytearray:
+        """The next message, once it has come: polling first, then sleeping. EOFError once
+        the other end is gone."""
+        deadline = time.perf_counter() + POLL_BEFORE_SLEEP_S
+        while not self._poller.poll(0):
+            if time.perf_counter() > deadline:
+                self._poller.poll()
+                break
+        self._read_into(memoryview(self._head))
+        message = bytearray(_LENGTH.unpack(self._head)[0])
+        self._read_into(memoryview(message))
+        return message
+
+    def _read_into(self, view: memoryview) -> None:
+        got = 0
+        while got < len(view):
+            n = self._sock.recv_into(view[got:])
+            if n == 0:
+                raise EOFError("the other end of the vision channel is closed")
+            got += n
+
+    def close(self) -> None:
+        self.closed = True
+        self._sock.close()
 
 
 class FrameSeer:
@@ -155,9 +195,10 @@ class InlineVision:
         self._answers.clear()
 
 
-def _serve(conn) -> None:
+def _serve(conn: Channel, runner_end: Channel) -> None:
     """The worker: RUN (scene, seed, config, robot_ids) starts a run; FRAME composes
     and sees a frame; STOP ends."""
+    runner_end.close()   # the fork's copy of it: with it open, the runner's exit would go unseen
     # Ctrl-C reaches the whole process group: the runner decides when the worker ends
     # (it drains the run and stops it at exit), so the worker does not die mid-answer.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -165,11 +206,10 @@ def _serve(conn) -> None:
     seer = None
     try:
         while True:
-            _when_readable(conn)
-            message = conn.recv_bytes()
+            message = conn.recv()
             kind = message[:1]
             if kind == FRAME:
-                conn.send_bytes(encode(seer.see(*read_frame_message(message))))
+                conn.send(encode(seer.see(*read_frame_message(message))))
             elif kind == RUN:
                 seer = FrameSeer(*pickle.loads(message[1:]))
             else:
@@ -191,17 +231,19 @@ class VisionWorker:
 
     def __init__(self) -> None:
         context = multiprocessing.get_context("fork")
-        self.conn, child = context.Pipe()
-        self._process = context.Process(target=_serve, name="lockstep-vision", daemon=True, args=(child,))
+        runner_end, worker_end = (Channel(sock) for sock in socket.socketpair())
+        self.conn = runner_end
+        self._process = context.Process(target=_serve, name="lockstep-vision", daemon=True,
+                                        args=(worker_end, runner_end))
         self._process.start()
-        child.close()
+        worker_end.close()
 
     def alive(self) -> bool:
         return self._process.is_alive() and not self.conn.closed
 
     def close(self) -> None:
         try:
-            self.conn.send_bytes(STOP)
+            self.conn.send(STOP)
         except OSError:
             pass
         self._process.join(timeout=5)
@@ -241,7 +283,7 @@ class ParallelVision:
                  robot_ids: list[int]) -> None:
         self._worker = worker
         self._conn = worker.conn
-        self._conn.send_bytes(RUN + pickle.dumps((scene, seed, config, list(robot_ids))))
+        self._conn.send(RUN, pickle.dumps((scene, seed, config, list(robot_ids))))
         self._sent: list[int] = []                 # tickets whose answers are not read yet, oldest first
         self._answers: dict[int, FieldPoses] = {}
         self._next_ticket = 0
@@ -249,14 +291,13 @@ class ParallelVision:
     def submit(self, patches: FramePatches, stamp_ns: int, seq: int) -> int:
         """Hands a frame (what moved in it) to the worker."""
         ticket, self._next_ticket = self._next_ticket, self._next_ticket + 1
-        self._conn.send_bytes(frame_message(patches, stamp_ns, seq))
+        self._conn.send(*frame_message(patches, stamp_ns, seq))
         self._sent.append(ticket)
         return ticket
 
     def _read_oldest(self) -> None:
         ticket = self._sent.pop(0)
-        _when_readable(self._conn)
-        self._answers[ticket] = _decode_poses(self._conn.recv_bytes())
+        self._answers[ticket] = _decode_poses(self._conn.recv())
 
     def result(self, ticket: int) -> FieldPoses:
         while ticket not in self._answers:
