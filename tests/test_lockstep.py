@@ -118,6 +118,54 @@ def test_pipelined_vision_gives_the_same_run_as_inline():
     assert result["ssl"] == {"same": True, "outcome": "reached"}
 
 
+DRAWING_SIDES_CHECK = r"""
+import json, sys
+import numpy as np
+import fieldnav.sim.lockstep as L
+import fieldnav.sim.vision_worker as LV
+from fieldnav.sim.presets import get_preset
+from fieldnav.core.scene import load_scene
+from fieldnav.sim.variants import variant_setup
+read = LV.ParallelVision._read_oldest
+drawn_by = {"worker": 0, "runner": 0}
+def forced(self):          # whatever the timing says, the side under test draws every frame
+    read(self)
+    self._worker_draws = SIDE == "worker"
+def counting(self, *a):
+    drawn_by["worker" if self._worker_draws else "runner"] += 1
+    return submit(self, *a)
+submit = LV.ParallelVision.submit_moment
+LV.ParallelVision._read_oldest, LV.ParallelVision.submit_moment = forced, counting
+navigator, params = variant_setup("hybrid")
+scene = load_scene(sys.argv[1])
+run = lambda pipelined: L.run_scenario(scene, navigator=navigator, params=params, preset=get_preset("thesis-lab"),
+                                       pipelined=pipelined)
+inline = run(False)
+out = {}
+for SIDE in ("worker", "runner"):
+    drawn_by = {"worker": 0, "runner": 0}
+    piped = run(True)
+    out[SIDE] = {"same": bool(np.array_equal(inline.path, piped.path)) and inline.outcome == piped.outcome,
+                 "drawn_by": max(drawn_by, key=drawn_by.get), "by_the_other": min(drawn_by.values())}
+print(json.dumps(out))
+"""
+
+
+def test_frames_drawn_by_the_worker_or_the_runner_give_the_same_run():
+    """The pipelined runner hands each frame over as a moment (the worker draws it) or
+    as its drawn windows (the runner draws it), by which side has the time: forced to
+    either side (from the third frame: the first answer is read after the second frame
+    went), a scene with a moving obstacle runs as inline, bit for bit."""
+    scene = Path(__file__).resolve().parents[1] / "scenes" / "dynamic1-moving-obstacle.toml"
+    out = subprocess.run([sys.executable, "-c", DRAWING_SIDES_CHECK, str(scene)], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)
+    assert result["worker"]["same"] and result["runner"]["same"]
+    assert result["worker"]["drawn_by"] == "worker" and result["runner"]["drawn_by"] == "runner"
+    assert result["worker"]["by_the_other"] == 0 and result["runner"]["by_the_other"] == 2
+
+
 def test_vision_stays_inline_where_a_fork_is_unsafe():
     from fieldnav.core.bus import Bus, BusOptions
     from fieldnav.sim.vision_worker import InlineVision, fork_is_safe, make_vision, stop_shared_worker

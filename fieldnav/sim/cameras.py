@@ -83,6 +83,9 @@ class FusedVision:
         self._answers[seq] = fused
         return seq
 
+    def submit_moment(self, robots, t_s: float, ball, stamp_ns: int, seq: int) -> int:
+        return self.submit(self._cameras.draw_moving(robots, t_s, ball), stamp_ns, seq)
+
     def result(self, ticket: int) -> FieldPoses:
         return self._answers.pop(ticket)
 

@@ -251,8 +251,9 @@ def _camera_frame(w: LockstepWorld, record_dir: Path | None, movie: bool) -> Non
     emulated = [r.emulated for r in w.robots]
     first = emulated[0]
     w.path.append((t_s, first.x_mm, first.y_mm, first.theta_rad))
-    # What moved; vision composes the frame from it (vision_worker.py).
-    patches = None if w.renderer is None else w.renderer.draw_moving(emulated, t_s, w.ball)
+    # What moved, drawn here where the recorder wants the picture; vision composes the
+    # frame from it, or draws it where it has the time (vision_worker.py).
+    patches = w.renderer.draw_moving(emulated, t_s, w.ball) if record_dir is not None else None
     if record_dir is not None:
         image = w.renderer.compose(patches)
         if w.recorder is None:
@@ -270,7 +271,9 @@ def _camera_frame(w: LockstepWorld, record_dir: Path | None, movie: bool) -> Non
             for perception in seen:
                 perception.ball_xy_mm = (w.ball.x_mm, w.ball.y_mm)
     else:
-        seen = w.vision.submit(patches, w.t_ns, w.frames)   # a ticket: the poses are read when due
+        # A ticket: the poses are read when due.
+        seen = (w.vision.submit(patches, w.t_ns, w.frames) if patches is not None else
+                w.vision.submit_moment(emulated, t_s, w.ball, w.t_ns, w.frames))
     w.due(w.t_ns + w.delay_ns, "perception", (w.t_ns, seen))
     w.next_frame_ns += w.frame_period_ns
 

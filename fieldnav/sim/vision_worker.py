@@ -37,6 +37,7 @@ import numpy as np
 
 from fieldnav.core.messages import FieldPoses, decoder, encode
 from fieldnav.core.scene import Scene
+from fieldnav.services.field_emu.ball import BallState
 from fieldnav.services.field_emu.render import CanvasBank, FramePatches, Renderer
 from fieldnav.services.vision.config import MarkerConfig, VisionConfig
 from fieldnav.services.vision.pipeline import VisionPipeline
@@ -51,9 +52,12 @@ _LENGTH = struct.Struct("<I")            # each message's length in bytes, befor
 _decode_poses = decoder(FieldPoses).decode
 
 # Messages to the worker, each one Channel message: a kind byte, then its body.
-RUN, FRAME, STOP = b"R", b"F", b"S"
+RUN, FRAME, MOMENT, STOP = b"R", b"F", b"M", b"S"
 _FRAME_HEAD = struct.Struct("<qqii")     # stamp_ns, seq, noise layer, number of windows
 _WINDOW = struct.Struct("<iiii")         # u0, v0, u1, v1
+_MOMENT_HEAD = struct.Struct("<qqdi?")   # stamp_ns, seq, t_s, number of robots, a ball follows
+_ROBOT_POSE = struct.Struct("<dddi")     # x_mm, y_mm, theta_rad, robot id
+_BALL = struct.Struct("<ddd")            # x_mm, y_mm, radius_mm
 
 
 def frame_message(patches: FramePatches, stamp_ns: int, seq: int) -> list:
@@ -77,6 +81,27 @@ def read_frame_message(message: bytes | bytearray) -> tuple[FramePatches, int, i
         windows.append(((u0, v0, u1, v1), np.frombuffer(message, np.uint8, size, at).reshape(v1 - v0, u1 - u0, 3)))
         at += size
     return FramePatches(layer, windows), stamp_ns, seq
+def moment_message(robots, t_s: float, ball, stamp_ns: int, seq: int) -> bytes:
+    """What the worker needs to draw the frame itself: the instant, the robots' poses
+    (objects with x_mm, y_mm, theta_rad, robot_id) and the ball's place, if any."""
+    parts = [MOMENT, _MOMENT_HEAD.pack(stamp_ns, seq, t_s, len(robots), ball is not None)]
+    parts += [_ROBOT_POSE.pack(r.x_mm, r.y_mm, r.theta_rad, r.robot_id) for r in robots]
+    if ball is not None:
+        parts.append(_BALL.pack(ball.x_mm, ball.y_mm, ball.radius_mm))
+    return b"".join(parts)
+
+
+def read_moment_message(message: bytes | bytearray) -> tuple[list, float, BallState | None, int, int]:
+    stamp_ns, seq, t_s, count, has_ball = _MOMENT_HEAD.unpack_from(message, 1)
+    at = 1 + _MOMENT_HEAD.size
+    poses = [_ROBOT_POSE.unpack_from(message, at + k * _ROBOT_POSE.size) for k in range(count)]
+    ball = None
+    if has_ball:
+        x_mm, y_mm, radius_mm = _BALL.unpack_from(message, at + count * _ROBOT_POSE.size)
+        ball = BallState(x_mm, y_mm, radius_mm=radius_mm)
+    return poses, t_s, ball, stamp_ns, seq
+
+
 _RENDERERS: dict = {}      # what a Renderer draws once, kept across runs of the same scene
 _CANVASES: dict[tuple, CanvasBank] = {}    # frame shape → its canvases, kept across runs
 
@@ -131,6 +156,10 @@ class Channel:
         """Sends the parts (bytes-like) as one message."""
         self._sock.sendall(b"".join([_LENGTH.pack(sum(memoryview(p).nbytes for p in parts)), *parts]))
 
+    def ready(self) -> bool:
+        """A message (or the end) is waiting to be read."""
+        return bool(self._poller.poll(0))
+
     def recv(self) -> bytearray:
         """The next message, once it has come: polling first, then sleeping. EOFError once
         the other end is gone."""
@@ -176,6 +205,9 @@ class FrameSeer:
         image = self.renderer.compose(patches, out=self._canvases)
         return self.pipeline.process(image, stamp_ns=stamp_ns, seq=seq, mm_per_px=self.mm_per_px)
 
+    def draw_and_see(self, robots, t_s: float, ball, stamp_ns: int, seq: int) -> FieldPoses:
+        return self.see(self.renderer.draw_moving(robots, t_s, ball), stamp_ns, seq)
+
 
 class InlineVision:
     """Sees each frame when it is submitted."""
@@ -186,6 +218,10 @@ class InlineVision:
 
     def submit(self, patches: FramePatches, stamp_ns: int, seq: int) -> int:
         self._answers[seq] = self._seer.see(patches, stamp_ns, seq)
+        return seq
+
+    def submit_moment(self, robots, t_s: float, ball, stamp_ns: int, seq: int) -> int:
+        self._answers[seq] = self._seer.draw_and_see(robots, t_s, ball, stamp_ns, seq)
         return seq
 
     def result(self, ticket: int) -> FieldPoses:
@@ -210,6 +246,8 @@ def _serve(conn: Channel, runner_end: Channel) -> None:
             kind = message[:1]
             if kind == FRAME:
                 conn.send(encode(seer.see(*read_frame_message(message))))
+            elif kind == MOMENT:
+                conn.send(encode(seer.draw_and_see(*read_moment_message(message))))
             elif kind == RUN:
                 seer = FrameSeer(*pickle.loads(message[1:]))
             else:
@@ -277,26 +315,46 @@ atexit.register(stop_shared_worker)
 
 
 class ParallelVision:
-    """One run's vision on the shared worker; result() waits for a frame's poses when they are due."""
+    """One run's vision on the shared worker; result() waits for a frame's poses when they are due.
+
+    A frame given as a moment is drawn by whichever side has the time: by the worker
+    when its last answer was waiting for the runner (the runner is the slower side),
+    by the runner when the runner had to wait for it. Both sides' renderers are of
+    the same scene and seed, so the frame is the same either way; only who spends the
+    drawing's ~0.1-0.3 ms changes, and the two sides' work per frame evens out.
+    """
 
     def __init__(self, worker: VisionWorker, scene: Scene, seed: int, config: VisionConfig,
                  robot_ids: list[int]) -> None:
         self._worker = worker
         self._conn = worker.conn
         self._conn.send(RUN, pickle.dumps((scene, seed, config, list(robot_ids))))
+        self._renderer = cached_renderer(scene, config.marker, seed)   # for the frames drawn here
         self._sent: list[int] = []                 # tickets whose answers are not read yet, oldest first
         self._answers: dict[int, FieldPoses] = {}
         self._next_ticket = 0
+        self._worker_draws = True
 
     def submit(self, patches: FramePatches, stamp_ns: int, seq: int) -> int:
         """Hands a frame (what moved in it) to the worker."""
-        ticket, self._next_ticket = self._next_ticket, self._next_ticket + 1
         self._conn.send(*frame_message(patches, stamp_ns, seq))
+        return self._ticket()
+
+    def submit_moment(self, robots, t_s: float, ball, stamp_ns: int, seq: int) -> int:
+        """Hands the frame of this instant to the worker: drawn here or there (see the class)."""
+        if self._worker_draws:
+            self._conn.send(moment_message(robots, t_s, ball, stamp_ns, seq))
+            return self._ticket()
+        return self.submit(self._renderer.draw_moving(robots, t_s, ball), stamp_ns, seq)
+
+    def _ticket(self) -> int:
+        ticket, self._next_ticket = self._next_ticket, self._next_ticket + 1
         self._sent.append(ticket)
         return ticket
 
     def _read_oldest(self) -> None:
         ticket = self._sent.pop(0)
+        self._worker_draws = self._conn.ready()
         self._answers[ticket] = _decode_poses(self._conn.recv())
 
     def result(self, ticket: int) -> FieldPoses:
