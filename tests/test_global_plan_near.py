@@ -1,6 +1,7 @@
 """The hybrid navigator's grid from one window per obstacle (global_plan.rasterise_near)
 against the whole grid's distance transform (global_plan.rasterise)."""
 import math
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -101,3 +102,28 @@ def test_sampled_distances_are_the_exact_euclidean_ones_rounded_to_float32():
         else:
             expected = np.full(r.shape, np.inf, np.float32)
         assert np.array_equal(_sampled(image, first, step), expected)
+
+
+@pytest.mark.parametrize("threads", [None, 1])
+def test_hybrid_plans_on_the_exact_grid_whatever_opencv_s_thread_count(threads):
+    """Where A* reads hybrid's plan grid (free cells, penalty) it is the whole grid with
+    every distance exactly rounded: the same plans on one thread or several."""
+    from fieldnav.services.planner.hybrid import CELL_MM, GRID_SUPERSAMPLE, HybridMemory, _plan_grid, plan_costs
+    rng = np.random.default_rng(7)
+    before = cv2.getNumThreads()
+    if threads is not None:
+        cv2.setNumThreads(threads)
+    try:
+        for _ in range(40):
+            field, polygons, circles = _random_world(rng)
+            memory = HybridMemory(shapes=(field, polygons, circles), grids=1)
+            whole = rasterise(field, CELL_MM, polygons, circles, supersample=GRID_SUPERSAMPLE)
+            exact = replace(whole, clearance_mm=_exactly_rounded(whole, GRID_SUPERSAMPLE))
+            for radius in (90.0, 85.5):
+                memory.plan_grid = None
+                free, penalty = plan_costs(_plan_grid(memory, radius), radius)
+                exact_free, exact_penalty = plan_costs(exact, radius)
+                assert np.array_equal(free, exact_free)
+                assert np.array_equal(penalty, exact_penalty)
+    finally:
+        cv2.setNumThreads(before)

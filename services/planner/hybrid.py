@@ -31,7 +31,7 @@ from fieldnav.core.geometry import wrap_angle
 
 from . import arbitration, layers
 from .controller import Decision, NavigatorState, decide_variant, empty_trace, stop, Variant
-from .global_plan import Grid, astar, line_is_free, nearest_free, rasterise, rasterise_near, shortcut
+from .global_plan import Grid, astar, line_is_free, nearest_free, rasterise_near, shortcut
 from .motion_control import wheel_speeds
 from .obstacle_models import OBSTACLE_MODELS
 from .params import ControllerParams
@@ -60,7 +60,7 @@ FALLBACK = Variant("hybrid-reactive", "closest_point", "modified", True, "distan
 class HybridMemory:
     grid: Grid | None = None                   # where the body fits, on what is seen (_grid) ...
     shapes: tuple | None = None                # ... what it was drawn from ...
-    plan_grid: tuple | None = None             # ... and, when a plan was due, the whole grid: (grids, Grid)
+    plan_grid: tuple | None = None             # ... and, when a plan was due, the plan's grid: (grids, Grid)
     seen: np.ndarray | None = None             # the fingerprint of the obstacles the grid was made from
     grids: int = 0                             # grids made so far ...
     planned_on: int = -1                       # ... and the one the path was planned on
@@ -115,16 +115,21 @@ def _grid(shapes: tuple, robot_radius_mm: float) -> Grid:
                           cap_mm=robot_radius_mm + CELL_MM)
 
 
-def _plan_grid(memory: HybridMemory) -> Grid:
-    """The whole grid of the shapes memory.grid was made from, for A*'s free cells and penalty.
+def _plan_grid(memory: HybridMemory, robot_radius_mm: float) -> Grid:
+    """The grid of the shapes memory.grid was made from, for A*'s free cells and penalty,
+    made only when a plan is due.
 
-    Made only when a plan is due, and exact beyond the radius: the penalty is graded over
-    PREFER_CLEAR_MM, and A*'s choice between two near-equal ways turns on its last bits. Those
-    are cv2's, whose transform rounds the same distance differently with the image and its
-    thread count (global_plan.rasterise_near), so only the whole grid's gives the same plans."""
+    Its clearances are exact up to a cell beyond where the penalty ends (PREFER_CLEAR_MM past
+    the blocked zone), so A* sees what it would on the whole grid's exact transform; beyond
+    that every cell costs nothing extra either way. Exact, from one window per obstacle
+    (rasterise_near), not from cv2's whole-grid transform, which on one thread (IPP) rounds
+    the last bit of about one distance in eight differently, and A*'s choice between two
+    near-equal ways turns on that bit: the plans depended on OpenCV's thread count."""
     if memory.plan_grid is None or memory.plan_grid[0] != memory.grids:
         field, polygons, circles = memory.shapes
-        memory.plan_grid = (memory.grids, rasterise(field, CELL_MM, polygons, circles, supersample=GRID_SUPERSAMPLE))
+        cap_mm = robot_radius_mm + PLAN_MARGIN_MM + PREFER_CLEAR_MM + CELL_MM
+        memory.plan_grid = (memory.grids, rasterise_near(field, CELL_MM, polygons, circles,
+                                                         supersample=GRID_SUPERSAMPLE, cap_mm=cap_mm))
     return memory.plan_grid[1]
 
 
@@ -189,11 +194,9 @@ def _needs_replan(memory: HybridMemory, perception: Perception, now_s: float) ->
 
 
 def _plan(memory: HybridMemory, perception: Perception, now_s: float) -> None:
-    grid = _plan_grid(memory)
     radius = perception.robot_radius_mm
-    free = grid.free(radius + PLAN_MARGIN_MM)
-    # Away from walls costs less; 0 from PREFER_CLEAR_MM beyond the blocked zone.
-    penalty = CLEAR_PENALTY * np.clip(1.0 - (grid.clearance_mm - radius - PLAN_MARGIN_MM) / PREFER_CLEAR_MM, 0.0, 1.0)
+    grid = _plan_grid(memory, radius)
+    free, penalty = plan_costs(grid, radius)
     if memory.path_mm is not None and math.dist(memory.goal, perception.goal_xy_mm) <= GOAL_SHIFT_MM:
         # Once for each path point in the cell (ufunc.at subtracts in turn, as a loop would).
         np.subtract.at(penalty, grid.cells_of(memory.path_mm), PATH_HYSTERESIS)
@@ -210,6 +213,15 @@ def _plan(memory: HybridMemory, perception: Perception, now_s: float) -> None:
     points = np.array([grid.centre_of(r, c) for r, c in cells])
     points[-1] = perception.goal_xy_mm
     memory.path_mm = _densify(np.vstack([perception.robot_xy_mm, points]), CELL_MM)
+
+
+def plan_costs(grid: Grid, robot_radius_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """A*'s free cells and extra cost per cell: away from walls costs less, nothing from
+    PREFER_CLEAR_MM beyond the blocked zone."""
+    free = grid.free(robot_radius_mm + PLAN_MARGIN_MM)
+    penalty = CLEAR_PENALTY * np.clip(1.0 - (grid.clearance_mm - robot_radius_mm - PLAN_MARGIN_MM) / PREFER_CLEAR_MM,
+                                      0.0, 1.0)
+    return free, penalty
 
 
 def _densify(points: np.ndarray, spacing_mm: float) -> np.ndarray:
