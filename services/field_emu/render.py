@@ -116,7 +116,7 @@ def noise_bank(seed: int, width: int, height: int, sigma: float, size: int) -> t
     return tuple(field[dy:dy + height, dx:dx + width] for dy, dx in shifts)
 
 
-DISC_SUBPIXEL_STEPS = 16  # disc centres are placed to 1/16 px (0.19 mm at 3 mm/px)
+DISC_SUBPIXEL_STEPS = lib.DISC_SUBPIXEL_STEPS  # disc centres are placed to 1/16 px (0.19 mm at 3 mm/px); render_kernels.h
 
 
 @functools.lru_cache(maxsize=4096)
@@ -323,22 +323,28 @@ class Renderer:
         reach = (coverage.shape[0] - 1) // 2
         blend_onto(low, coverage, iu - reach, iv - reach, bgr)
 
-    def _draw_robot(self, low: np.ndarray, origin_px: tuple[int, int], pose) -> None:
-        """A robot on an output-resolution (unlit) canvas whose pixel (0, 0) is output
-        pixel origin_px: body, then its patches, as anti-aliased discs (thesis 3.3.1 marker)."""
+    def _robot_discs(self, pose) -> list[tuple[tuple[float, float], float, tuple]]:
+        """A robot's discs in drawing order, each (centre_mm, radius_mm, bgr): body, then its
+        patches (thesis 3.3.1 marker)."""
         m = self.marker
         x, y, theta, rid = pose
-        self._blend_disc(low, origin_px, (x, y), m.body_radius_mm, m.body_bgr)
         c, s = math.cos(theta), math.sin(theta)
-        patches = [((x - m.patch_offset_mm * c, y - m.patch_offset_mm * s), m.patch_radius_mm, m.rear_patch_bgr),
-                   ((x + m.patch_offset_mm * c, y + m.patch_offset_mm * s), m.patch_radius_mm, m.front_patch_bgr)]
+        discs = [((x, y), m.body_radius_mm, m.body_bgr),
+                 ((x - m.patch_offset_mm * c, y - m.patch_offset_mm * s), m.patch_radius_mm, m.rear_patch_bgr),
+                 ((x + m.patch_offset_mm * c, y + m.patch_offset_mm * s), m.patch_radius_mm, m.front_patch_bgr)]
         id_bgr = m.id_patch_bgr(rid)
         if id_bgr is not None:  # to the left of the heading
-            patches.append(((x - m.id_patch_offset_mm * s, y + m.id_patch_offset_mm * c), m.id_patch_radius_mm, id_bgr))
+            discs.append(((x - m.id_patch_offset_mm * s, y + m.id_patch_offset_mm * c), m.id_patch_radius_mm, id_bgr))
         if m.id_pattern is not None:  # the robot's id pattern (vision/id_patterns.py), in its own frame
-            patches += [((x + ahead * c - left * s, y + ahead * s + left * c), m.id_pattern.radius_mm, bgr)
-                        for ahead, left, bgr in m.id_pattern.dots_of(rid)]
-        for centre_mm, radius_mm, bgr in patches:
+            discs += [((x + ahead * c - left * s, y + ahead * s + left * c), m.id_pattern.radius_mm, bgr)
+                      for ahead, left, bgr in m.id_pattern.dots_of(rid)]
+        return discs
+
+    def _draw_robot(self, low: np.ndarray, origin_px: tuple[int, int], pose) -> None:
+        """A robot on an output-resolution (unlit) canvas whose pixel (0, 0) is output
+        pixel origin_px: its discs, anti-aliased (_blend_disc). draw_moving draws them in C
+        (blend_discs, discs_exposed), the same arithmetic."""
+        for centre_mm, radius_mm, bgr in self._robot_discs(pose):
             self._blend_disc(low, origin_px, centre_mm, radius_mm, bgr)
 
     def _paint(self, low: np.ndarray, origin_px: tuple[int, int], bbox_px, outline_hi, bgr) -> None:
@@ -460,19 +466,52 @@ class Renderer:
             a0, b0 = max(0, u0 - margin), max(0, v0 - margin)
             a1, b1 = min(self.width, u1 + margin), min(self.height, v1 + margin)
             inside = [thing for (p0, q0, p1, q1), thing in items if p0 < a1 and a0 < p1 and q0 < b1 and b0 < q1]
-            low = self._static_low[b0:b1, a0:a1].copy()
-            for obstacle in (t for t in inside if isinstance(t, ObstacleShape)):
-                self._paint_obstacle(low, (a0, b0), obstacle)
-            for ball_ in (t for t in inside if not isinstance(t, (tuple, ObstacleShape))):
-                # The ball: goal orange, told from the goal by its size (vision config [ball]).
-                self._blend_disc(low, (a0, b0), (ball_.x_mm, ball_.y_mm), ball_.radius_mm, self.marker.goal_bgr)
+            obstacles = [t for t in inside if isinstance(t, ObstacleShape)]
+            # The ball: goal orange, told from the goal by its size (vision config [ball]); robots on top.
+            discs = [((t.x_mm, t.y_mm), t.radius_mm, self.marker.goal_bgr)
+                     for t in inside if not isinstance(t, (tuple, ObstacleShape))]
             for pose in (t for t in inside if isinstance(t, tuple)):
-                self._draw_robot(low, (a0, b0), pose)
-            blurred = self._blur(low)[v0 - b0:v1 - b0, u0 - a0:u1 - a0]
+                discs += self._robot_discs(pose)
+            low = self._static_low[b0:b1, a0:a1]
+            if obstacles:
+                low = low.copy()
+                for obstacle in obstacles:
+                    self._paint_obstacle(low, (a0, b0), obstacle)
             pixels = np.empty((v1 - v0, u1 - u0, 3), np.uint8)
-            self._expose_window(pixels, blurred, u0, v0, layer)
+            if margin:
+                if not obstacles:
+                    low = low.copy()
+                self._blend_discs(low, (a0, b0), discs)
+                self._expose_window(pixels, self._blur(low)[v0 - b0:v1 - b0, u0 - a0:u1 - a0], u0, v0, layer)
+            else:   # no blur: the window is what it draws on, discs and exposure in one pass
+                self._discs_exposed(pixels, low, u0, v0, discs, layer)
             windows.append(((u0, v0, u1, v1), pixels))
         return FramePatches(layer, windows)
+
+    def _disc_array(self, discs):
+        """Discs (centre_mm, radius_mm, bgr) as the C kernels take them: DISC_FIELDS doubles each."""
+        return ffi.new("double[]", [value for (x, y), radius_mm, (b, g, r) in discs
+                                    for value in (x, y, radius_mm, b, g, r)])
+
+    def _blend_discs(self, low: np.ndarray, origin_px: tuple[int, int], discs) -> None:
+        """_blend_disc of each disc in turn onto a contiguous canvas, in one C call."""
+        height, width = low.shape[:2]
+        lib.blend_discs(_address(low, "uint8_t *"), width, height, low.strides[0], origin_px[0], origin_px[1],
+                        self._origin_u, self._origin_v, self.mm_per_px, self._disc_array(discs), len(discs))
+
+    def _discs_exposed(self, out: np.ndarray, low: np.ndarray, u0: int, v0: int, discs, layer: int) -> None:
+        """out = the window of the frame at (u0, v0) that low (unlit, rows may be strided) covers,
+        with the discs blended on (_blend_disc), then exposed (_expose_window): one C pass."""
+        height, width = out.shape[:2]
+        gain_row = self._gain.strides[0] // self._gain.itemsize
+        noise = self._noise[layer]
+        noise_row = 0 if noise is None else noise.strides[0] // noise.itemsize
+        noise_ptr = self._noise_ptrs[layer]
+        lib.discs_exposed(_address(low, "const uint8_t *"), low.strides[0], width, height, u0, v0,
+                          self._origin_u, self._origin_v, self.mm_per_px, self._disc_array(discs), len(discs),
+                          self._gain_ptr + (v0 * gain_row + 3 * u0), gain_row,
+                          noise_ptr if noise is None else noise_ptr + (v0 * noise_row + 3 * u0), noise_row,
+                          _address(out, "uint8_t *"), out.strides[0])
 
     def _expose_window(self, out: np.ndarray, low: np.ndarray, u0: int, v0: int, layer: int) -> None:
         """expose_into for the window of the frame at (u0, v0) that out and low cover,
