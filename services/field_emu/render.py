@@ -271,6 +271,7 @@ class Renderer:
         # The static scene with each noise layer, made when first composed on: a
         # process that only draws what moves (the lockstep runner's) never needs them.
         self._static_frames: list[np.ndarray | None] = [None] * len(self._noise)
+        self._painted_last: dict = {}   # the last frame's windows with obstacles painted (_painted)
 
     # --- geometry -------------------------------------------------------------------
 
@@ -461,6 +462,7 @@ class Renderer:
         layer = self.noise_layer(t_s)
         margin = self._blur_radius_px
         windows = []
+        painted: dict = {}     # this frame's _painted windows
         for (u0, v0, u1, v1), _ in items:
             # Draw with blur context around the window, then keep only the window.
             a0, b0 = max(0, u0 - margin), max(0, v0 - margin)
@@ -472,21 +474,34 @@ class Renderer:
                      for t in inside if not isinstance(t, (tuple, ObstacleShape))]
             for pose in (t for t in inside if isinstance(t, tuple)):
                 discs += self._robot_discs(pose)
-            low = self._static_low[b0:b1, a0:a1]
-            if obstacles:
-                low = low.copy()
-                for obstacle in obstacles:
-                    self._paint_obstacle(low, (a0, b0), obstacle)
+            # What the discs are drawn on (never itself drawn on: static, or kept for the next frame).
+            low = self._painted(painted, (a0, b0, a1, b1), obstacles) if obstacles else self._static_low[b0:b1, a0:a1]
             pixels = np.empty((v1 - v0, u1 - u0, 3), np.uint8)
             if margin:
-                if not obstacles:
-                    low = low.copy()
+                low = low.copy()
                 self._blend_discs(low, (a0, b0), discs)
                 self._expose_window(pixels, self._blur(low)[v0 - b0:v1 - b0, u0 - a0:u1 - a0], u0, v0, layer)
             else:   # no blur: the window is what it draws on, discs and exposure in one pass
                 self._discs_exposed(pixels, low, u0, v0, discs, layer)
             windows.append(((u0, v0, u1, v1), pixels))
+        self._painted_last = painted
         return FramePatches(layer, windows)
+
+    def _painted(self, painted: dict, window: tuple[int, int, int, int], obstacles: list[ObstacleShape]) -> np.ndarray:
+        """The static scene's unlit window (u0, v0, u1, v1) with these obstacles painted on
+        (_paint_obstacle), read-only; noted in painted for the next frame, which takes it
+        from there if it paints the same obstacles in the same window: a moving obstacle that
+        has stopped (or not started) is painted once, not every frame."""
+        key = (window, tuple(obstacles))
+        low = self._painted_last.get(key)
+        if low is None:
+            a0, b0, a1, b1 = window
+            low = self._static_low[b0:b1, a0:a1].copy()
+            for obstacle in obstacles:
+                self._paint_obstacle(low, (a0, b0), obstacle)
+            low.flags.writeable = False
+        painted[key] = low
+        return low
 
     def _disc_array(self, discs):
         """Discs (centre_mm, radius_mm, bgr) as the C kernels take them: DISC_FIELDS doubles each."""
