@@ -267,6 +267,7 @@ class Renderer:
             self._noise = [None]
         # C pointers to the gain and each noise layer, made once: a window is exposed every frame.
         self._gain_ptr = _address(self._gain, "const float *")
+        self._static_low_ptr = _address(self._static_low, "const uint8_t *")
         self._noise_ptrs = [ffi.NULL if n is None else _address(n, "const int16_t *") for n in self._noise]
         # The static scene with each noise layer, made when first composed on: a
         # process that only draws what moves (the lockstep runner's) never needs them.
@@ -522,7 +523,11 @@ class Renderer:
         noise = self._noise[layer]
         noise_row = 0 if noise is None else noise.strides[0] // noise.itemsize
         noise_ptr = self._noise_ptrs[layer]
-        lib.discs_exposed(_address(low, "const uint8_t *"), low.strides[0], width, height, u0, v0,
+        if low.base is self._static_low:   # a window of it: its pointer from the one made once
+            low_ptr = self._static_low_ptr + (v0 * low.strides[0] + 3 * u0)
+        else:
+            low_ptr = _address(low, "const uint8_t *")
+        lib.discs_exposed(low_ptr, low.strides[0], width, height, u0, v0,
                           self._origin_u, self._origin_v, self.mm_per_px, self._disc_array(discs), len(discs),
                           self._gain_ptr + (v0 * gain_row + 3 * u0), gain_row,
                           noise_ptr if noise is None else noise_ptr + (v0 * noise_row + 3 * u0), noise_row,
