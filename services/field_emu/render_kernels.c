@@ -240,6 +240,31 @@ static inline int covered_2x2(const uint8_t *mask, ptrdiff_t row_bytes, int col)
     return (mask[col] != 0) + (mask[col + 1] != 0) + (mask[row_bytes + col] != 0) + (mask[row_bytes + col + 1] != 0);
 }
 
+/* One pixel of paint_supersampled: its 4x4 subpixels at column 4u of the mask rows from top. */
+static inline void paint_pixel(uint8_t *p, const uint8_t *top, ptrdiff_t mask_row_bytes, int u, const int colour[3])
+{
+    uint32_t rows[4];
+    for (int i = 0; i < 4; i++)
+        memcpy(&rows[i], top + i * mask_row_bytes + 4 * u, sizeof rows[i]);
+    if ((rows[0] | rows[1] | rows[2] | rows[3]) == 0)
+        return;  /* every subpixel keeps the pixel's value, and so do its averages */
+    if ((rows[0] & rows[1] & rows[2] & rows[3]) == 0xFFFFFFFFu) {
+        for (int c = 0; c < 3; c++)
+            p[c] = (uint8_t)colour[c];
+        return;
+    }
+    /* First halving: each 2x2 quad holds n subpixels of the colour and 4 - n of the pixel. */
+    const uint8_t *bottom = top + 2 * mask_row_bytes;
+    const int n[4] = {covered_2x2(top, mask_row_bytes, 4 * u), covered_2x2(top, mask_row_bytes, 4 * u + 2),
+                      covered_2x2(bottom, mask_row_bytes, 4 * u), covered_2x2(bottom, mask_row_bytes, 4 * u + 2)};
+    for (int c = 0; c < 3; c++) {
+        int sum = 2;
+        for (int k = 0; k < 4; k++)
+            sum += (n[k] * colour[c] + (4 - n[k]) * p[c] + 2) >> 2;
+        p[c] = (uint8_t)(sum >> 2);   /* the second halving */
+    }
+}
+
 int paint_supersampled(uint8_t *canvas, int width, int height, ptrdiff_t canvas_row_bytes,
                        const uint8_t *mask, ptrdiff_t mask_row_bytes, int supersample,
                        int blue, int green, int red)
@@ -248,30 +273,25 @@ int paint_supersampled(uint8_t *canvas, int width, int height, ptrdiff_t canvas_
     if (supersample != 4)
         return -1;
     for (int v = 0; v < height; v++) {
-        const uint8_t *top = mask + 4 * (ptrdiff_t)v * mask_row_bytes;      /* subpixel rows 0-1 */
-        const uint8_t *bottom = top + 2 * mask_row_bytes;                   /* subpixel rows 2-3 */
+        const uint8_t *top = mask + 4 * (ptrdiff_t)v * mask_row_bytes;      /* the pixel row's 4 subpixel rows */
         uint8_t *p = canvas + v * canvas_row_bytes;
-        for (int u = 0; u < width; u++, p += 3) {
-            uint32_t rows[4];
+        int u = 0;
+        for (; u + 2 <= width; u += 2, p += 6) {   /* two pixels at a time where both are outside or inside */
+            uint64_t rows[4];
             for (int i = 0; i < 4; i++)
                 memcpy(&rows[i], top + i * mask_row_bytes + 4 * u, sizeof rows[i]);
             if ((rows[0] | rows[1] | rows[2] | rows[3]) == 0)
-                continue;  /* every subpixel keeps the pixel's value, and so do its averages */
-            if ((rows[0] & rows[1] & rows[2] & rows[3]) == 0xFFFFFFFFu) {
+                continue;
+            if ((rows[0] & rows[1] & rows[2] & rows[3]) == UINT64_MAX) {
                 for (int c = 0; c < 3; c++)
-                    p[c] = (uint8_t)colour[c];
+                    p[c] = p[3 + c] = (uint8_t)colour[c];
                 continue;
             }
-            /* First halving: each 2x2 quad holds n subpixels of the colour and 4 - n of the pixel. */
-            const int n[4] = {covered_2x2(top, mask_row_bytes, 4 * u), covered_2x2(top, mask_row_bytes, 4 * u + 2),
-                              covered_2x2(bottom, mask_row_bytes, 4 * u), covered_2x2(bottom, mask_row_bytes, 4 * u + 2)};
-            for (int c = 0; c < 3; c++) {
-                int sum = 2;
-                for (int k = 0; k < 4; k++)
-                    sum += (n[k] * colour[c] + (4 - n[k]) * p[c] + 2) >> 2;
-                p[c] = (uint8_t)(sum >> 2);   /* the second halving */
-            }
+            paint_pixel(p, top, mask_row_bytes, u, colour);
+            paint_pixel(p + 3, top, mask_row_bytes, u + 1, colour);
         }
+        if (u < width)
+            paint_pixel(p, top, mask_row_bytes, u, colour);
     }
     return 0;
 }
