@@ -92,6 +92,7 @@ class PlacedObstacles:
                  moving: tuple[list[_Polygon], list[tuple[float, float, float]]] = ([], [])) -> None:
         self._still, self._moving = still, moving
         self._none = not (still[0] or still[1] or moving[0] or moving[1])
+        self._any_moving = bool(moving[0] or moving[1])
 
     def clearance_mm(self, x_mm: float, y_mm: float, exact_up_to_mm: float = math.inf,
                      memo: StillMemo | None = None, robot_radius_mm: float = ROBOT_RADIUS_MM) -> float:
@@ -116,6 +117,8 @@ class PlacedObstacles:
             still = _nearest_mm(*self._still, x_mm, y_mm, skip_beyond_mm)
             if memo is not None:
                 memo.x_mm, memo.y_mm, memo.nearest_mm = x_mm, y_mm, still
+        if not self._any_moving:   # min(still, inf): still
+            return still - robot_radius_mm
         return min(still, _nearest_mm(*self._moving, x_mm, y_mm, skip_beyond_mm)) - robot_radius_mm
 
 
@@ -148,10 +151,21 @@ class ObstacleTimeline:
                                for o in obstacles if o.motion is None and o.kind == "circle"]
         self._still = PlacedObstacles((self._still_polygons, self._still_circles))
         self._last: tuple[list, PlacedObstacles] | None = None   # the moving ones' offsets, placed
+        # From this time on no obstacle moves (every motion has stopped): where they stopped.
+        self._settled_s = max((o.motion.stop_s for o in obstacles if o.motion is not None), default=-math.inf)
+        self._settled: PlacedObstacles | None = None
 
     def at(self, t_s: float) -> PlacedObstacles:
         if not self._moving_polygons and not self._moving_circles:
             return self._still
+        if self._settled is not None and t_s >= self._settled_s:
+            return self._settled
+        placed = self._placed_at(t_s)
+        if t_s >= self._settled_s:
+            self._settled = placed
+        return placed
+
+    def _placed_at(self, t_s: float) -> PlacedObstacles:
         offsets = [motion.offset_mm(t_s) for _, motion in self._moving_polygons] + \
                   [o.motion.offset_mm(t_s) for o in self._moving_circles]
         if self._last is not None and self._last[0] == offsets:

@@ -367,7 +367,7 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
         w.t_ns += TICK_NS
         t_s = w.t_ns / 1e9
         obstacles = obstacle_timeline.at(t_s)
-        touched = False
+        touched = reached = False
         positions = [(robot.x_mm, robot.y_mm) for robot in emulated]
         gaps = robot_gaps_mm(positions) if len(positions) > 1 else None
         for i, run_robot in enumerate(robots):
@@ -390,13 +390,14 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
                 run_robot.outcome = "collided"
                 touched = True
             elif run_robot.outcome is None and run_robot.judge.reached_s is not None:
-                run_robot.outcome = "reached"
+                run_robot.outcome = reached = "reached"
         if touched:
             return "collided"
         if w.ball is not None and ball_home(w):   # a chase: done when the ball is home
             robots[0].outcome = "reached"
             return "reached"
-        if w.ball is None and all(r.outcome == "reached" for r in robots):
+        # The last robot to reach its goal ends the run (asked only when one has just reached it).
+        if reached and w.ball is None and all(r.outcome == "reached" for r in robots):
             return "reached"
         if w.t_ns % TRAP_CHECK_NS == 0:
             trapped = [r for r in robots if r.outcome is None and r.judge.trapped(t_s)]
