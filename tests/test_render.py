@@ -115,6 +115,72 @@ def test_pixel_kernels_compute_exactly_the_array_expressions_they_replace():
         assert np.array_equal(out[10:47, 2:64], expected)
 
 
+def test_disc_kernels_draw_exactly_what_blend_disc_draws():
+    """blend_discs and discs_exposed (render_kernels.c) against _blend_disc, the numpy coverage
+    they replace, disc after disc, then expose_into: centres at any sub-pixel position, on the
+    window and hanging off any side of it, radii from a patch's to a large ball's, whole and
+    fractional colours, cameras of other scales, with and without sensor noise."""
+    rng = np.random.default_rng(13)
+    for camera in ({"noise_sigma": 3.0}, {"noise_sigma": 0.0, "mm_per_px": 2.0}, {"noise_sigma": 2.0, "mm_per_px": 4.3}):
+        r = Renderer(make_scene(**camera), MARKER, seed=2)
+        for trial in range(40):
+            height, width = int(rng.integers(1, 90)), int(rng.integers(1, 90))
+            u0, v0 = int(rng.integers(0, r.width - width)), int(rng.integers(0, r.height - height))
+            x0, y0 = (np.array([u0, v0]) - r.to_pixel(0.0, 0.0)) * r.mm_per_px * np.array([1, -1])
+            discs = []
+            for _ in range(int(rng.integers(1, 7))):
+                centre = (float(x0 + rng.uniform(-60, width * r.mm_per_px + 60)),
+                          float(y0 - rng.uniform(-60, height * r.mm_per_px + 60)))
+                radius = float(rng.choice([MARKER.body_radius_mm, MARKER.patch_radius_mm, 4.0, rng.uniform(1, 150)]))
+                bgr = tuple(int(c) for c in rng.integers(0, 256, 3)) if trial % 4 else tuple(rng.uniform(0, 255, 3))
+                discs.append((centre, radius, bgr))
+            canvas = rng.integers(0, 256, (height, width, 3), dtype=np.uint8)
+            expected = canvas.copy()
+            for centre, radius, bgr in discs:
+                r._blend_disc(expected, (u0, v0), centre, radius, bgr)
+            got = canvas.copy()
+            r._blend_discs(got, (u0, v0), discs)
+            assert np.array_equal(got, expected), (camera, trial)
+
+            layer = int(rng.integers(0, len(r._noise)))
+            noise = r._noise[layer]
+            exposed = np.empty_like(canvas)
+            expose_into(exposed, expected, r._gain[v0:v0 + height, u0:u0 + width],
+                        None if noise is None else noise[v0:v0 + height, u0:u0 + width])
+            strided = np.zeros((height + 3, width + 5, 3), np.uint8)
+            strided[1:height + 1, 2:width + 2] = canvas       # the unlit window may be a view with longer rows
+            one_pass = np.empty_like(canvas)
+            r._discs_exposed(one_pass, strided[1:height + 1, 2:width + 2], u0, v0, discs, layer)
+            assert np.array_equal(one_pass, exposed), (camera, trial)
+            assert np.array_equal(strided[1:height + 1, 2:width + 2], canvas)   # drawn on a copy
+
+
+def test_an_obstacle_that_stopped_is_drawn_as_a_fresh_renderer_draws_it():
+    """draw_moving keeps a window's painted obstacles for the next frame (Renderer._painted):
+    frames before the obstacle starts, while it moves, after it stopped, with a robot driving
+    through its window, must equal a fresh renderer's, which has kept nothing."""
+    scene = parse_scene({
+        "camera": {"noise_sigma": 3.0},
+        "robot": {"id": 1, "x_mm": -600.0, "y_mm": 0.0},
+        "goal": {"x_mm": 600.0, "y_mm": 400.0, "radius_mm": 30.0},
+        "obstacles": [
+            {"shape": "rect", "center_mm": [0.0, 300.0], "size_mm": [160.0, 160.0], "velocity_mm_s": [0.0, -130.0],
+             "move_start_s": 0.3, "move_stop_s": 1.0},
+            {"shape": "circle", "center_mm": [-300.0, -300.0], "radius_mm": 60.0, "velocity_mm_s": [90.0, 0.0],
+             "move_stop_s": 0.5},
+        ],
+    }, "test")
+    kept = Renderer(scene, MARKER, seed=4)
+    for k in range(24):
+        t = 0.1 * k
+        robots = [(-600.0 + 50.0 * k, 40.0 - 2.0 * k, 0.1 * k, 1)]
+        patches = kept.draw_moving(robots, t)
+        fresh = Renderer(scene, MARKER, seed=4).draw_moving(robots, t)
+        assert patches.layer == fresh.layer and len(patches.windows) == len(fresh.windows)
+        for (rect, pixels), (fresh_rect, fresh_pixels) in zip(patches.windows, fresh.windows):
+            assert rect == fresh_rect and np.array_equal(pixels, fresh_pixels), (k, rect)
+
+
 def test_supersampled_painting_is_exactly_upsampling_filling_and_area_averaging():
     """paint_onto against what it replaces: nearest 4x upsampling of the canvas, fillPoly
     of the colour, two 2x INTER_AREA halvings; on polygons and circles at sub-pixel
