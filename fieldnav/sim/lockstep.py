@@ -345,6 +345,11 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
     obstacle_timeline = ObstacleTimeline(scene.obstacles)
     field_size = scene.field_size_mm
     half_field = (field_size[0] / 2.0, field_size[1] / 2.0)
+    # The recorder wants every clearance exact; the judge alone only those up to its least so far.
+    exact_always = record_dir is not None
+    tickers = [robot.ticker() for robot in emulated]
+    judged = [(run_robot, run_robot.emulated, run_robot.judge, run_robot.judge.collisions, run_robot.still_memo,
+               run_robot.oscillation) for run_robot in robots]
     while w.t_ns <= limit_ns:
         if w.t_ns >= w.next_frame_ns:
             _camera_frame(w, record_dir, movie)
@@ -359,8 +364,8 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
         if w.radio.pending and w.t_ns >= w.radio_quiet_until_ns:
             _transmit(w)
         # One firmware tick for each robot: PI loop, motors, kinematics; then the judge.
-        for robot in emulated:
-            robot.tick()
+        for tick in tickers:
+            tick()
         if w.ball is not None:   # pushed by whoever touches it; touching the ball is no collision
             w.ball = step_ball(w.ball, TICK_S, [Pusher(r.x_mm, r.y_mm, *true_velocity(r)) for r in emulated],
                                half_field)
@@ -370,26 +375,25 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
         touched = reached = False
         positions = [(robot.x_mm, robot.y_mm) for robot in emulated]
         gaps = robot_gaps_mm(positions) if len(positions) > 1 else None
-        for i, run_robot in enumerate(robots):
-            robot = run_robot.emulated
+        for i, (run_robot, robot, judge, collisions, still_memo, oscillation) in enumerate(judged):
             x, y = positions[i]
             # The field's edge is a wall: leaving the camera's view is a collision.
             # The judge keeps the least clearance and whether it is below zero: above both, the
             # exact figure changes nothing, and the recorder is the only one to want it.
-            exact_up_to_mm = math.inf if record_dir is not None else max(0.0, run_robot.judge.collisions.min_clearance_mm)
-            clearance = min(obstacles.clearance_mm(x, y, exact_up_to_mm, run_robot.still_memo),
+            exact_up_to_mm = math.inf if exact_always else max(0.0, collisions.min_clearance_mm)
+            clearance = min(obstacles.clearance_mm(x, y, exact_up_to_mm, still_memo),
                             field_edge_clearance_mm(field_size, x, y))
             if gaps is not None:
                 clearance = min(clearance, gaps[i])
-            touching = run_robot.judge.update(t_s, x, y, clearance)
+            touching = judge.update(t_s, x, y, clearance)
             vl, vr = robot.measured_wheels_mm_s()
-            run_robot.oscillation.update((vr - vl) / wheel_base_mm)
+            oscillation.update((vr - vl) / wheel_base_mm)
             if w.recorder is not None and i == 0:
                 w.recorder.add_truth(t_s, x, y, robot.theta_rad, vl, vr, clearance, touching)
             if touching:
                 run_robot.outcome = "collided"
                 touched = True
-            elif run_robot.outcome is None and run_robot.judge.reached_s is not None:
+            elif run_robot.outcome is None and judge.reached_s is not None:
                 run_robot.outcome = reached = "reached"
         if touched:
             return "collided"

@@ -103,6 +103,9 @@ def _entry(robot_id: int, vl_mm_s: float, vr_mm_s: float, ctrl: str) -> bytes:
     return bytes((robot_id, CTRL_MODES[ctrl] | unit, vl & 0xFF, vr & 0xFF))
 
 
+_FRAME_START = PREAMBLE + SYNC + bytes((START_BYTE,))   # what every frame starts with, before LEN
+
+
 def encode_frame(commands: Sequence[tuple[int, float, float, str]], seq: int) -> bytes:
     """One frame on the air for (robot_id, vl_mm_s, vr_mm_s, ctrl) commands.
 
@@ -112,14 +115,15 @@ def encode_frame(commands: Sequence[tuple[int, float, float, str]], seq: int) ->
     commands = list(commands)
     if not 1 <= len(commands) <= MAX_ROBOTS_PER_FRAME:
         raise ValueError(f"radio frame: needs 1..{MAX_ROBOTS_PER_FRAME} commands, got {len(commands)}")
-    ids = [command[0] for command in commands]
-    if len(set(ids)) != len(ids):
-        raise ValueError(f"radio frame: robot ids must be unique in a frame, got {ids}")
+    if len(commands) > 1:
+        ids = [command[0] for command in commands]
+        if len(set(ids)) != len(ids):
+            raise ValueError(f"radio frame: robot ids must be unique in a frame, got {ids}")
     if not isinstance(seq, int) or seq < 0:
         raise ValueError(f"radio frame: seq must be a non-negative integer, got {seq!r}")
-    body = bytes((seq & 0xFF,)) + b"".join(_entry(*command) for command in commands)
-    checked = bytes((len(body),)) + body
-    return PREAMBLE + SYNC + bytes((START_BYTE,)) + checked + crc24(checked).to_bytes(CHECK_BYTES, "big")
+    entries = b"".join([_entry(*command) for command in commands])
+    checked = bytes((1 + len(entries), seq & 0xFF)) + entries     # LEN counts SEQ and the entries
+    return _FRAME_START + checked + crc24(checked).to_bytes(CHECK_BYTES, "big")
 
 
 # Where the first robot entry starts in a frame: preamble, sync, start byte, LEN, SEQ.

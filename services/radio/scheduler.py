@@ -124,15 +124,17 @@ class LinkScheduler:
         an exit pair follows at the air time, whatever max_hz says), or the next frame
         still waits for the rest of one poses' commands."""
         interval_s = self.min_interval_s
-        if any(p.pair_second_due for p in self.pending.values()):
-            interval_s = frame_air_time_s(len(self.robot_ids), self.baud)
+        for p in self.pending.values():
+            if p.pair_second_due:
+                interval_s = frame_air_time_s(len(self.robot_ids), self.baud)
+                break
         return max(0.0, interval_s - (now_s - self.last_frame_s), self._gathering_s(now_s))
 
     def _gathering_s(self, now_s: float) -> float:
         """How much longer to wait for the drive commands planned from the same poses as
         the newest unsent one: robots driven lately whose command is older still."""
-        if not self.gathers_commands_of_a_frame:
-            return 0.0
+        if not self.gathers_commands_of_a_frame or len(self.pending) < 2:
+            return 0.0     # a command alone awaits no other (one robot, or one that spoke lately)
         fresh = [p for p in self.pending.values()
                  if p.sent_s is None and p.command.ctrl == "drive" and not p.pair_second_due]
         if not fresh:

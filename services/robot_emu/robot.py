@@ -12,8 +12,10 @@ for it 100 times a simulated second per robot; the robot's state lives in its C 
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
+from typing import Callable
 
 from fieldnav.core.body import WHEEL_BASE_MM
 from fieldnav.services.robot_emu.firmware import TICK_MS, Firmware, ffi, lib
@@ -97,6 +99,11 @@ class EmulatedRobot:
         whole steps of the wheel angles (quantisation), the firmware sets the duties, the
         wheels turn and the body moves (plant.c)."""
         self._plant_tick(self._plant, self._fw_state)
+
+    def ticker(self) -> Callable[[], None]:
+        """tick, as a callable that goes straight to the C call (no Python frame in between):
+        for a loop that ticks every robot 100 times a simulated second."""
+        return functools.partial(self._plant_tick, self._plant, self._fw_state)
 
     # -- ground truth and firmware state -------------------------------------------
     @property
