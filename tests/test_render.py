@@ -206,8 +206,11 @@ def test_supersampled_painting_is_exactly_upsampling_filling_and_area_averaging(
         cv2.fillPoly(mask, fixed, 255, cv2.LINE_8, 4)
         expected = canvas.copy()
         expected[v0:v0 + height, u0:u0 + width] = hi
+        whole = canvas.copy()
         paint_onto(part, mask, bgr)
         assert np.array_equal(canvas, expected), trial
+        paint_onto(whole, mask, bgr, at=(u0, v0))          # the part given by where it lies on the canvas
+        assert np.array_equal(whole, expected), trial
 
 
 def test_thesis_colours_where_the_objects_are():

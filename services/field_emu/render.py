@@ -167,20 +167,22 @@ class CanvasBank:
         return canvas
 
 
-def paint_onto(low: np.ndarray, mask: np.ndarray, bgr) -> None:
-    """Paints bgr onto an HxWx3 uint8 canvas (rows may be strided) where a (SUPERSAMPLE·H) x
-    (SUPERSAMPLE·W) uint8 mask is set, in place: exactly what upsampling the canvas by
-    SUPERSAMPLE (nearest), filling bgr where the mask is set and halving back down with
-    OpenCV's 2x area average (cv2.INTER_AREA, the cheaper steps) gives, without the
-    supersampled colour canvas (render_kernels.c)."""
-    height, width = low.shape[:2]
-    if not (low.dtype == np.uint8 and low.shape[2:] == (3,) and low.strides[1:] == (3, 1)
+def paint_onto(low: np.ndarray, mask: np.ndarray, bgr, at: tuple[int, int] = (0, 0)) -> None:
+    """Paints bgr onto the HxW part of a uint8 BGR canvas (rows may be strided) whose top-left
+    pixel is at = (u, v), where a (SUPERSAMPLE·H) x (SUPERSAMPLE·W) uint8 mask is set, in
+    place: exactly what upsampling that part by SUPERSAMPLE (nearest), filling bgr where the
+    mask is set and halving back down with OpenCV's 2x area average (cv2.INTER_AREA, the
+    cheaper steps) gives, without the supersampled colour canvas (render_kernels.c)."""
+    height, width = mask.shape[0] // SUPERSAMPLE, mask.shape[1] // SUPERSAMPLE
+    u0, v0 = at
+    if not (low.dtype == np.uint8 and low.ndim == 3 and low.shape[2] == 3 and low.strides[1:] == (3, 1)
+            and 0 <= u0 and u0 + width <= low.shape[1] and 0 <= v0 and v0 + height <= low.shape[0]
             and mask.dtype == np.uint8 and mask.shape == (SUPERSAMPLE * height, SUPERSAMPLE * width)
             and mask.strides[1] == 1):
-        raise ValueError(f"paint_onto: needs an HxWx3 uint8 canvas and its {SUPERSAMPLE}x uint8 mask, got "
-                         f"{low.shape} {low.dtype} and {mask.shape} {mask.dtype}")
-    if lib.paint_supersampled(_address(low, "uint8_t *"), width, height, low.strides[0],
-                              _address(mask, "const uint8_t *"), mask.strides[0], SUPERSAMPLE, *bgr):
+        raise ValueError(f"paint_onto: needs an HxWx3 uint8 canvas holding its part at {at} and a {SUPERSAMPLE}x "
+                         f"uint8 mask of the part, got {low.shape} {low.dtype} and {mask.shape} {mask.dtype}")
+    if lib.paint_supersampled(_address(low, "uint8_t *") + (v0 * low.strides[0] + 3 * u0), width, height,
+                              low.strides[0], _address(mask, "const uint8_t *"), mask.strides[0], SUPERSAMPLE, *bgr):
         raise ValueError(f"paint_onto: the kernel paints 4x supersampled masks, not {SUPERSAMPLE}x")
 
 
@@ -362,7 +364,7 @@ class Renderer:
             return
         mask = np.zeros(((b1 - b0) * SUPERSAMPLE, (a1 - a0) * SUPERSAMPLE), np.uint8)
         self._fill(mask, outline_hi((origin_px[0] + a0, origin_px[1] + b0)))
-        paint_onto(low[b0:b1, a0:a1], mask, bgr)
+        paint_onto(low, mask, bgr, at=(a0, b0))
 
     def _paint_circle(self, low: np.ndarray, origin_px, centre_mm, radius_mm: float, bgr) -> None:
         bbox = self._bbox_px((centre_mm,), radius_mm)
