@@ -37,7 +37,8 @@ def field_edge_clearance_mm(field_size_mm: tuple[float, float], x_mm: float, y_m
     The field's edge is a wall: a robot that crosses it leaves the camera's view, and
     the judge counts that as a collision (negative: the body sticks out).
     """
-    return min(field_size_mm[0] / 2 - abs(x_mm), field_size_mm[1] / 2 - abs(y_mm)) - robot_radius_mm
+    across_mm, along_mm = field_size_mm[0] / 2 - abs(x_mm), field_size_mm[1] / 2 - abs(y_mm)
+    return (along_mm if along_mm < across_mm else across_mm) - robot_radius_mm   # min(), asked every tick
 
 
 @dataclass

@@ -77,11 +77,16 @@ def _nearest_mm(polygons: list[_Polygon], circles: list[tuple[float, float, floa
     circle lies beyond skip_beyond_mm counts with the distance to that circle instead."""
     point = (float(x_mm), float(y_mm))
     nearest = math.inf
+    # min() by comparisons (the same least, NaN and all): asked for every obstacle every tick.
     for polygon in polygons:
         bound = math.hypot(x_mm - polygon.centre_x, y_mm - polygon.centre_y) - polygon.reach_mm
-        nearest = min(nearest, bound if bound > skip_beyond_mm else polygon.distance_mm(point))
+        distance = bound if bound > skip_beyond_mm else polygon.distance_mm(point)
+        if distance < nearest:
+            nearest = distance
     for cx, cy, radius in circles:
-        nearest = min(nearest, math.hypot(x_mm - cx, y_mm - cy) - radius)
+        distance = math.hypot(x_mm - cx, y_mm - cy) - radius
+        if distance < nearest:
+            nearest = distance
     return nearest
 
 
@@ -188,7 +193,8 @@ class CollisionCounter:
     in_contact: bool = False
 
     def update(self, clearance: float) -> bool:
-        self.min_clearance_mm = min(self.min_clearance_mm, clearance)
+        if clearance < self.min_clearance_mm:    # min(), asked every tick
+            self.min_clearance_mm = clearance
         touching = clearance < 0.0
         if touching and not self.in_contact:
             self.collisions += 1

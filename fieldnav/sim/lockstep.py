@@ -330,8 +330,10 @@ def robot_gaps_mm(positions: list[tuple[float, float]]) -> list[float]:
     for i, (xi, yi) in enumerate(positions):
         for j in range(i + 1, len(positions)):
             distance = math.hypot(positions[j][0] - xi, positions[j][1] - yi)
-            nearest[i] = min(nearest[i], distance)
-            nearest[j] = min(nearest[j], distance)
+            if distance < nearest[i]:    # min() without its call: every pair, every tick
+                nearest[i] = distance
+            if distance < nearest[j]:
+                nearest[j] = distance
     return [d - 2.0 * ROBOT_RADIUS_MM for d in nearest]
 
 
@@ -380,11 +382,14 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
             # The field's edge is a wall: leaving the camera's view is a collision.
             # The judge keeps the least clearance and whether it is below zero: above both, the
             # exact figure changes nothing, and the recorder is the only one to want it.
-            exact_up_to_mm = math.inf if exact_always else max(0.0, collisions.min_clearance_mm)
-            clearance = min(obstacles.clearance_mm(x, y, exact_up_to_mm, still_memo),
-                            field_edge_clearance_mm(field_size, x, y))
-            if gaps is not None:
-                clearance = min(clearance, gaps[i])
+            least_mm = collisions.min_clearance_mm
+            exact_up_to_mm = math.inf if exact_always else (least_mm if least_mm > 0.0 else 0.0)
+            clearance = obstacles.clearance_mm(x, y, exact_up_to_mm, still_memo)
+            edge_mm = field_edge_clearance_mm(field_size, x, y)
+            if edge_mm < clearance:   # min() without its call, as below: these run every tick
+                clearance = edge_mm
+            if gaps is not None and gaps[i] < clearance:
+                clearance = gaps[i]
             touching = judge.update(t_s, x, y, clearance)
             vl, vr = robot.measured_wheels_mm_s()
             oscillation.update((vr - vl) / wheel_base_mm)
