@@ -350,6 +350,7 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
     # The recorder wants every clearance exact; the judge alone only those up to its least so far.
     exact_always = record_dir is not None
     tickers = [robot.ticker() for robot in emulated]
+    several = len(emulated) > 1     # robots that can touch each other
     judged = [(run_robot, run_robot.emulated, run_robot.judge, run_robot.judge.collisions, run_robot.still_memo,
                run_robot.oscillation) for run_robot in robots]
     while w.t_ns <= limit_ns:
@@ -375,10 +376,9 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
         t_s = w.t_ns / 1e9
         obstacles = obstacle_timeline.at(t_s)
         touched = reached = False
-        positions = [(robot.x_mm, robot.y_mm) for robot in emulated]
-        gaps = robot_gaps_mm(positions) if len(positions) > 1 else None
+        gaps = robot_gaps_mm([(robot.x_mm, robot.y_mm) for robot in emulated]) if several else None
         for i, (run_robot, robot, judge, collisions, still_memo, oscillation) in enumerate(judged):
-            x, y = positions[i]
+            x, y = robot.x_mm, robot.y_mm
             # The field's edge is a wall: leaving the camera's view is a collision.
             # The judge keeps the least clearance and whether it is below zero: above both, the
             # exact figure changes nothing, and the recorder is the only one to want it.

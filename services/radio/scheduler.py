@@ -91,7 +91,8 @@ class LinkScheduler:
 
     @property
     def min_interval_s(self) -> float:
-        return max(1.0 / self.max_hz, frame_air_time_s(len(self.robot_ids), self.baud))
+        rate_s, air_s = 1.0 / self.max_hz, frame_air_time_s(len(self.robot_ids), self.baud)
+        return air_s if air_s > rate_s else rate_s   # max(), without its call: asked several times a frame
 
     def offer(self, command: WheelCommand, now_s: float) -> None:
         """A new command from the planner; only robots of this link are taken."""
