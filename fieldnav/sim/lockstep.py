@@ -333,8 +333,10 @@ def robot_gaps_mm(positions: list[tuple[float, float]]) -> list[float]:
     for i, (xi, yi) in enumerate(positions):
         for j in range(i + 1, len(positions)):
             distance = math.hypot(positions[j][0] - xi, positions[j][1] - yi)
-            nearest[i] = min(nearest[i], distance)
-            nearest[j] = min(nearest[j], distance)
+            if distance < nearest[i]:    # min() without its call: every pair, every tick
+                nearest[i] = distance
+            if distance < nearest[j]:
+                nearest[j] = distance
     return [d - 2.0 * ROBOT_RADIUS_MM for d in nearest]
 
 
@@ -348,6 +350,12 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
     obstacle_timeline = ObstacleTimeline(scene.obstacles)
     field_size = scene.field_size_mm
     half_field = (field_size[0] / 2.0, field_size[1] / 2.0)
+    # The recorder wants every clearance exact; the judge alone only those up to its least so far.
+    exact_always = record_dir is not None
+    tickers = [robot.ticker() for robot in emulated]
+    several = len(emulated) > 1     # robots that can touch each other
+    judged = [(run_robot, run_robot.emulated, run_robot.judge, run_robot.judge.collisions, run_robot.still_memo,
+               run_robot.oscillation) for run_robot in robots]
     while w.t_ns <= limit_ns:
         if w.t_ns >= w.next_frame_ns:
             _camera_frame(w, record_dir, movie)
@@ -362,44 +370,46 @@ def _run(w: LockstepWorld, record_dir: Path | None, movie: bool,
         if w.radio.pending and w.t_ns >= w.radio_quiet_until_ns:
             _transmit(w)
         # One firmware tick for each robot: PI loop, motors, kinematics; then the judge.
-        for robot in emulated:
-            robot.tick()
+        for tick in tickers:
+            tick()
         if w.ball is not None:   # pushed by whoever touches it; touching the ball is no collision
             w.ball = step_ball(w.ball, TICK_S, [Pusher(r.x_mm, r.y_mm, *true_velocity(r)) for r in emulated],
                                half_field)
         w.t_ns += TICK_NS
         t_s = w.t_ns / 1e9
         obstacles = obstacle_timeline.at(t_s)
-        touched = False
-        positions = [(robot.x_mm, robot.y_mm) for robot in emulated]
-        gaps = robot_gaps_mm(positions) if len(positions) > 1 else None
-        for i, run_robot in enumerate(robots):
-            robot = run_robot.emulated
-            x, y = positions[i]
+        touched = reached = False
+        gaps = robot_gaps_mm([(robot.x_mm, robot.y_mm) for robot in emulated]) if several else None
+        for i, (run_robot, robot, judge, collisions, still_memo, oscillation) in enumerate(judged):
+            x, y = robot.x_mm, robot.y_mm
             # The field's edge is a wall: leaving the camera's view is a collision.
             # The judge keeps the least clearance and whether it is below zero: above both, the
             # exact figure changes nothing, and the recorder is the only one to want it.
-            exact_up_to_mm = math.inf if record_dir is not None else max(0.0, run_robot.judge.collisions.min_clearance_mm)
-            clearance = min(obstacles.clearance_mm(x, y, exact_up_to_mm, run_robot.still_memo),
-                            field_edge_clearance_mm(field_size, x, y))
-            if gaps is not None:
-                clearance = min(clearance, gaps[i])
-            touching = run_robot.judge.update(t_s, x, y, clearance)
+            least_mm = collisions.min_clearance_mm
+            exact_up_to_mm = math.inf if exact_always else (least_mm if least_mm > 0.0 else 0.0)
+            clearance = obstacles.clearance_mm(x, y, exact_up_to_mm, still_memo)
+            edge_mm = field_edge_clearance_mm(field_size, x, y)
+            if edge_mm < clearance:   # min() without its call, as below: these run every tick
+                clearance = edge_mm
+            if gaps is not None and gaps[i] < clearance:
+                clearance = gaps[i]
+            touching = judge.update(t_s, x, y, clearance)
             vl, vr = robot.measured_wheels_mm_s()
-            run_robot.oscillation.update((vr - vl) / wheel_base_mm)
+            oscillation.update((vr - vl) / wheel_base_mm)
             if w.recorder is not None and i == 0:
                 w.recorder.add_truth(t_s, x, y, robot.theta_rad, vl, vr, clearance, touching)
             if touching:
                 run_robot.outcome = "collided"
                 touched = True
-            elif run_robot.outcome is None and run_robot.judge.reached_s is not None:
-                run_robot.outcome = "reached"
+            elif run_robot.outcome is None and judge.reached_s is not None:
+                run_robot.outcome = reached = "reached"
         if touched:
             return "collided"
         if w.ball is not None and ball_home(w):   # a chase: done when the ball is home
             robots[0].outcome = "reached"
             return "reached"
-        if w.ball is None and all(r.outcome == "reached" for r in robots):
+        # The last robot to reach its goal ends the run (asked only when one has just reached it).
+        if reached and w.ball is None and all(r.outcome == "reached" for r in robots):
             return "reached"
         if w.t_ns % TRAP_CHECK_NS == 0:
             trapped = [r for r in robots if r.outcome is None and r.judge.trapped(t_s)]
