@@ -409,30 +409,105 @@ def test_the_held_out_sweep_prints_its_row_and_progress_and_names_a_bad_config(t
 def test_the_bridge_test_is_answered_from_memory_only_for_the_same_pieces_and_pixels(monkeypatch):
     """A frame seen again (the emulated camera's noise bank repeats a static scene)
     takes the bridge test's answers from memory, and they are the ones computed: the
-    split obstacle joined, the separate ones left apart; one pixel changed in a
+    split obstacle joined (its whole test remembered), the separate ones left apart
+    (their window remembered as answered "no" by its levels); one pixel changed in a
     window, that pair is tested again."""
     from fieldnav.services.vision.stages import highlights
     computed = []
     test = highlights._bridging_highlight
     monkeypatch.setattr(highlights, "_bridging_highlight", lambda *a: computed.append(a[1].rect) or test(*a))
     split = heldout_frame("all at once", 7, MARKER, frame=0)
+    pipeline = VisionPipeline(CONFIG, robot_ids=list(range(1, 12)))
+    first = pipeline.process(split.image, 0, 0, split.mm_per_px)
+    tested = len(computed)
+    assert tested > 0 and len(first.obstacles) == len(split.obstacles)
+    again = pipeline.process(split.image.copy(), 100_000_000, 1, split.mm_per_px)
+    assert len(computed) == tested                     # from memory
+    assert again.obstacles == first.obstacles
+    changed = split.image.copy()
+    changed[computed[-1][1], computed[-1][0]] ^= 1     # one pixel of the last pair's first piece
+    pipeline.process(changed, 200_000_000, 2, split.mm_per_px)
+    assert len(computed) > tested                      # tested again
+
     canvas = field(floor=(150, 185, 205))
     left = np.array([[-60.0, -15.0], [0.0, -15.0], [0.0, 15.0], [-60.0, 15.0]])
     canvas.polygon(left + (150.0, 100.0), MARKER.obstacle_bgr)
     canvas.polygon(left + (228.0, 100.0), MARKER.obstacle_bgr)
     apart = blurred_on_beige(canvas)
-    for image, scale, obstacles in ((split.image, split.mm_per_px, len(split.obstacles)), (apart, S, 2)):
-        pipeline = VisionPipeline(CONFIG, robot_ids=list(range(1, 12)))
-        first = pipeline.process(image, 0, 0, scale)
-        tested = len(computed)
-        assert tested > 0 and len(first.obstacles) == obstacles
-        again = pipeline.process(image.copy(), 100_000_000, 1, scale)
-        assert len(computed) == tested                     # from memory
-        assert again.obstacles == first.obstacles
+    tested = len(computed)
+    pipeline = VisionPipeline(CONFIG, robot_ids=list(range(1, 12)))
+    first = pipeline.process(apart, 0, 0, S)
+    answered_no = pipeline._bridges.answered_no    # (made anew with the classifier, once the floor is known)
+    assert len(first.obstacles) == 2 and answered_no.count == 1   # the pair's window, answered by its levels
+    again = pipeline.process(apart.copy(), 100_000_000, 1, S)
+    assert again.obstacles == first.obstacles
+    assert answered_no.count == 1 and answered_no.used[0] == answered_no.tick   # found again
+    u0, v0 = answered_no.rects[0][:2]
+    changed = apart.copy()
+    changed[v0, u0] ^= 1
+    assert pipeline.process(changed, 200_000_000, 2, S).obstacles == first.obstacles
+    assert answered_no.count == 2                      # tested again, and kept too
+    assert len(computed) == tested                     # no whole test for a pair answered "no" by its levels
+
+
+def _pairs_numpy_leaves(image, blobs, classifier, name):
+    """The pairs the bridge test asks about, by the Python definition: outlined, near,
+    and not answered "no" by _bridging_highlight's early levels."""
+    from fieldnav.services.vision.stages import highlights as hl
+    pairs = []
+    for i, a in enumerate(blobs):
+        for j in range(i + 1, len(blobs)):
+            b = blobs[j]
+            near = max(a.rect[0] - b.rect[2], b.rect[0] - a.rect[2], a.rect[1] - b.rect[3], b.rect[1] - a.rect[3])
+            if near > hl.SPLIT_GAP_PX or a.contour is None or b.contour is None:
+                continue
+            u0, v0, u1, v1 = hl.bridge_window(image, a, b)
+            top, median = hl._classless_top_and_class_median(classifier, np.ascontiguousarray(image[v0:v1, u0:u1]),
+                                                             name)
+            if top < 0 or top < min(median + hl.HIGHLIGHT_CORE_ABOVE, 255):
+                continue
+            pairs.append((i, j))
+    return pairs
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_pairs_the_bridge_test_asks_about_are_those_its_early_levels_leave(seed):
+    """window_components.c's bridge_pairs, which finds the near pairs and answers their
+    early "no" for a whole frame in one pass, and takes a window remembered as "no" as
+    "no" at once, leaves the pairs that the Python definition leaves: on frames of
+    random pieces over a grey floor with bright washed-out spots, seen again, and seen
+    with pixels changed."""
+    from fieldnav.services.vision.colour_classes import ColourClassifier
+    from fieldnav.services.vision.stages.blobs import Blob
+    from fieldnav.services.vision.stages.highlights import WindowsAnsweredNo, pairs_to_test
+    classifier = ColourClassifier(CONFIG.colour_classes(), (200, 200, 200))
+    rng = np.random.default_rng(seed)
+    height, width = 120, 160
+    image = np.clip(200 + rng.normal(0, 3, (height, width, 3)), 0, 255).astype(np.uint8)
+    blobs = []
+    for _ in range(12):
+        u0, v0 = int(rng.integers(-5, width - 10)), int(rng.integers(-5, height - 10))
+        u1, v1 = u0 + int(rng.integers(4, 30)), v0 + int(rng.integers(4, 30))
+        u0, v0, u1, v1 = max(0, u0), max(0, v0), min(width, u1), min(height, v1)
+        image[v0:v1, u0:u1] = np.clip(np.array(MARKER.obstacle_bgr) + rng.integers(-60, 61, 3), 0, 255)
+        outline = None if rng.random() < 0.15 else np.array([[u0, v0], [u1 - 1, v1 - 1]], np.int32)
+        blobs.append(Blob((u1 - u0) * (v1 - v0), (u0 + u1) / 2, (v0 + v1) / 2, (u0, v0, u1, v1), 1, outline))
+    for _ in range(int(rng.integers(0, 6))):   # washed-out spots, brighter than the floor
+        u, v = int(rng.integers(0, width - 4)), int(rng.integers(0, height - 4))
+        image[v:v + 3, u:u + 3] = int(rng.integers(210, 256))
+    answered_no = WindowsAnsweredNo()
+    frames = [image, image.copy()]
+    for _ in range(3):
         changed = image.copy()
-        changed[computed[-1][1], computed[-1][0]] ^= 1     # one pixel of the last pair's first piece
-        pipeline.process(changed, 200_000_000, 2, scale)
-        assert len(computed) > tested                      # tested again
+        v, u = int(rng.integers(0, height)), int(rng.integers(0, width))
+        changed[v, u] = 255 - changed[v, u]
+        frames += [changed, image]
+    for frame in frames:
+        expected = _pairs_numpy_leaves(frame, blobs, classifier, "obstacle")
+        assert pairs_to_test(frame, blobs, classifier, "obstacle") == expected
+        assert pairs_to_test(frame, blobs, classifier, "obstacle", answered_no) == expected
+    assert 0 < answered_no.count <= len(blobs) * (len(blobs) - 1) // 2
+    assert (answered_no.used[:answered_no.count] == answered_no.tick).any()   # the last frame's found again
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -451,7 +526,8 @@ def test_the_bridge_tests_early_levels_are_those_numpy_gives(seed):
         height, width = int(rng.integers(1, 60)), int(rng.integers(1, 60))
         weights = rng.dirichlet(np.ones(len(palette)) * rng.choice([0.2, 1.0, 5.0]))
         base = palette[rng.choice(len(palette), (height, width), p=weights)]
-        window = np.clip(base + rng.integers(-40, 41, base.shape), 0, 255).astype(np.uint8)
+        noise = int(rng.choice([3, 40]))   # little: runs of grey pixels, taken five at a time
+        window = np.clip(base + rng.integers(-noise, noise + 1, base.shape), 0, 255).astype(np.uint8)
         name = str(rng.choice(["obstacle", "goal"]))
         bits = classifier.classify(window)
         value = window.max(axis=2)

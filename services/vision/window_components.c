@@ -392,6 +392,30 @@ int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *
     return recalled;
 }
 
+/* One pixel into level_stats's tallies: classless, its value raises *classless_top;
+ * of class_bit, its value is counted in histogram. */
+static inline void tally_pixel(const uint8_t *table, const uint8_t *summary, const uint8_t *pixel, int last,
+                               uint8_t class_bit, int *classless_top, int32_t *histogram, int32_t *count)
+{
+    int value = pixel[0] > pixel[1] ? pixel[0] : pixel[1];
+    if (pixel[2] > value)
+        value = pixel[2];
+    uint8_t classes;
+    if (last) {   /* its fourth byte may lie past the image */
+        const uint8_t shared = summary[cell_index(pixel)];
+        classes = shared != WC_MIXED ? shared : table[colour_index(pixel)];
+    } else {
+        classes = classes_of_word(table, summary, pixel);
+    }
+    if (classes == 0) {
+        if (value > *classless_top)
+            *classless_top = value;
+    } else if (classes & class_bit) {
+        histogram[value]++;
+        (*count)++;
+    }
+}
+
 int level_stats(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr, ptrdiff_t row_bytes,
                 int width, int height, uint8_t class_bit, int32_t *middle)
 {
@@ -399,23 +423,66 @@ int level_stats(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr
     int32_t histogram[LEVELS] = {0};   /* per value, the pixels of the class */
     int32_t count = 0;
     int classless_top = -1;
+#if defined(__SSE2__)
+    /* As classify_row: five pixels at a time while a sixth follows are classless at
+     * once when each is greyer or darker than every class's colours; their values
+     * (bytes 0, 3, 6, 9 and 12 of the brightest-channel vector) raise top_five. */
+    enum { FIVE_PIXELS = 0x1249 };
+    const int least_chroma = summary[WC_SUMMARY_LEAST_CHROMA], least_value = summary[WC_SUMMARY_LEAST_VALUE];
+    const int chroma_counts = least_chroma > 0, value_counts = least_value > 0;
+    const __m128i below_chroma = _mm_set1_epi8((char)(chroma_counts ? least_chroma - 1 : 0));
+    const __m128i below_value = _mm_set1_epi8((char)(value_counts ? least_value - 1 : 0));
+    const __m128i zero = _mm_setzero_si128();
+    const __m128i five_values = _mm_setr_epi8(-1, 0, 0, -1, 0, 0, -1, 0, 0, -1, 0, 0, -1, 0, 0, 0);
+    __m128i top_five = zero;
+    int any_five = 0;   /* whether five classless pixels were taken at once */
+#endif
+    prefetch_first_rows(bgr, row_bytes, width, height);
     for (int v = 0; v < height; v++) {
-        const uint8_t *pixel = bgr + v * row_bytes;
-        for (int u = 0; u < width; u++, pixel += 3) {
-            int value = pixel[0] > pixel[1] ? pixel[0] : pixel[1];
-            if (pixel[2] > value)
-                value = pixel[2];
-            const uint8_t shared = summary[cell_index(pixel)];
-            const uint8_t classes = shared != WC_MIXED ? shared : table[colour_index(pixel)];
-            if (classes == 0) {
-                if (value > classless_top)
-                    classless_top = value;
-            } else if (classes & class_bit) {
-                histogram[value]++;
-                count++;
+        const uint8_t *p = bgr + v * row_bytes;
+        prefetch_ahead(p, row_bytes, v, width, height);
+        int u = 0;
+#if defined(__SSE2__)
+        for (; (chroma_counts || value_counts) && u + 5 < width; u += 5, p += 15) {
+            const __m128i x = _mm_loadu_si128((const __m128i *)p);
+            const __m128i x1 = _mm_srli_si128(x, 1), x2 = _mm_srli_si128(x, 2);
+            const __m128i value = _mm_max_epu8(_mm_max_epu8(x, x1), x2);
+            const __m128i chroma = _mm_subs_epu8(value, _mm_min_epu8(_mm_min_epu8(x, x1), x2));
+            const int greyer = chroma_counts
+                               ? _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_subs_epu8(chroma, below_chroma), zero)) : 0;
+            const int darker = value_counts
+                               ? _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_subs_epu8(value, below_value), zero)) : 0;
+            const int classless = greyer | darker;
+            if ((classless & FIVE_PIXELS) == FIVE_PIXELS) {
+                top_five = _mm_max_epu8(top_five, _mm_and_si128(value, five_values));
+                any_five = 1;
+                continue;
+            }
+            for (int i = 0; i < 5; i++) {
+                const uint8_t *pixel = p + 3 * i;
+                if ((classless >> (3 * i)) & 1) {
+                    const int level = pixel[0] > pixel[1] ? (pixel[0] > pixel[2] ? pixel[0] : pixel[2])
+                                                          : (pixel[1] > pixel[2] ? pixel[1] : pixel[2]);
+                    if (level > classless_top)
+                        classless_top = level;
+                } else {
+                    tally_pixel(table, summary, pixel, 0, class_bit, &classless_top, histogram, &count);
+                }
             }
         }
+#endif
+        for (; u < width; u++, p += 3)
+            tally_pixel(table, summary, p, u == width - 1, class_bit, &classless_top, histogram, &count);
     }
+#if defined(__SSE2__)
+    if (any_five) {
+        uint8_t lanes[16];
+        _mm_storeu_si128((__m128i *)lanes, top_five);
+        for (int i = 0; i < 16; i++)
+            if (lanes[i] > classless_top)
+                classless_top = lanes[i];
+    }
+#endif
     middle[0] = middle[1] = -1;
     const int32_t wanted[2] = {(count - 1) / 2, count / 2};
     int32_t through = 0;   /* pixels of the class with a value up to the current one */
@@ -425,6 +492,74 @@ int level_stats(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr
             middle[k++] = value;
     }
     return classless_top;
+}
+
+/* Whether window (u0, v0) .. (u1, v1) of the image is kept: a kept window of the same
+ * place whose pixels are, row by row, the same; its `used` becomes tick. */
+static int kept_window(const uint8_t *image, ptrdiff_t row_bytes, int32_t u0, int32_t v0, int32_t u1, int32_t v1,
+                       int n_kept, const int32_t *kept_rects, const uint8_t *const *kept_pixels, int64_t *kept_used,
+                       int64_t tick)
+{
+    const size_t pixel_row_bytes = 3 * (size_t)(u1 - u0);
+    for (int e = 0; e < n_kept; e++) {
+        const int32_t *r = kept_rects + 4 * e;
+        if (r[0] != u0 || r[1] != v0 || r[2] != u1 || r[3] != v1)
+            continue;
+        int same = 1;
+        for (int32_t v = v0; v < v1 && same; v++)
+            same = !memcmp(image + v * row_bytes + 3 * (ptrdiff_t)u0, kept_pixels[e] + (v - v0) * pixel_row_bytes,
+                           pixel_row_bytes);
+        if (same) {
+            kept_used[e] = tick;
+            return 1;
+        }
+    }
+    return 0;
+}
+
+int bridge_pairs(const uint8_t *table, const uint8_t *summary, const uint8_t *image, int image_width,
+                 int image_height, ptrdiff_t row_bytes, const int32_t *rects, const uint8_t *outlined, int n,
+                 int32_t gap_px, int32_t pad_px, int32_t core_above, int32_t most_level, uint8_t class_bit,
+                 int n_kept, const int32_t *kept_rects, const uint8_t *const *kept_pixels, int64_t *kept_used,
+                 int64_t tick, int32_t *pairs, int32_t *fresh, int32_t *n_fresh)
+{
+    int kept = 0;
+    *n_fresh = 0;
+    for (int i = 0; i < n; i++) {
+        const int32_t *a = rects + 4 * i;
+        for (int j = i + 1; j < n; j++) {
+            const int32_t *b = rects + 4 * j;
+            int32_t near = a[0] - b[2];
+            if (b[0] - a[2] > near) near = b[0] - a[2];
+            if (a[1] - b[3] > near) near = a[1] - b[3];
+            if (b[1] - a[3] > near) near = b[1] - a[3];
+            if (near > gap_px || !outlined[i] || !outlined[j])
+                continue;
+            /* The window: both pieces, pad_px around, inside the image. */
+            int32_t u0 = (a[0] < b[0] ? a[0] : b[0]) - pad_px, v0 = (a[1] < b[1] ? a[1] : b[1]) - pad_px;
+            int32_t u1 = (a[2] > b[2] ? a[2] : b[2]) + pad_px, v1 = (a[3] > b[3] ? a[3] : b[3]) + pad_px;
+            if (u0 < 0) u0 = 0;
+            if (v0 < 0) v0 = 0;
+            if (u1 > image_width) u1 = image_width;
+            if (v1 > image_height) v1 = image_height;
+            if (u1 <= u0 || v1 <= v0
+                || kept_window(image, row_bytes, u0, v0, u1, v1, n_kept, kept_rects, kept_pixels, kept_used, tick))
+                continue;
+            int32_t middle[2];
+            const int top = level_stats(table, summary, image + v0 * row_bytes + 3 * (ptrdiff_t)u0, row_bytes,
+                                        u1 - u0, v1 - v0, class_bit, middle);
+            /* No: no classless pixel, or none as bright as min(the class's median + core_above, most_level). */
+            if (top < 0 || (middle[0] >= 0 && 2 * top < middle[0] + middle[1] + 2 * core_above && top < most_level)) {
+                int32_t *out = fresh + 4 * (*n_fresh)++;
+                out[0] = u0; out[1] = v0; out[2] = u1; out[3] = v1;
+                continue;
+            }
+            pairs[2 * kept] = i;
+            pairs[2 * kept + 1] = j;
+            kept++;
+        }
+    }
+    return kept;
 }
 
 int window_components(const uint8_t *table, const uint8_t *summary, const uint8_t *image,

@@ -27,11 +27,15 @@ a spot on them: it holds a core HIGHLIGHT_CORE_ABOVE levels brighter still, cove
 at most BRIDGE_MAX_FRACTION of the pieces' area, and stays inside the window (a white
 line running past them is no spot).
 
-The test reads a whole window around the two pieces (~0.7 ms); a static scene's
-pieces come every frame. ``BridgeMemo`` keeps its answers by the pieces (boxes,
-areas, outlines) and the window's pixels, byte for byte: the emulated camera's bank of
-noise layers repeats them; a live camera's noise does not, and the memo then keeps
-few (the window memo's back-off, ``window_memo.keeps_after``).
+The test reads a whole window around the two pieces; a static scene's pieces come
+every frame. Its early "no" (no classless pixel as bright as the class's median +
+HIGHLIGHT_CORE_ABOVE) settles nearly every pair: the near pairs and their early
+answers come from one C pass over all of a frame's pairs (``pairs_to_test``).
+``BridgeMemo`` keeps the whole test's answers by the pieces (boxes, areas, outlines)
+and the window's pixels, and the windows answered "no" early by their place and
+pixels (``WindowsAnsweredNo``), byte for byte: the emulated camera's bank of noise
+layers repeats them; a live camera's noise does not, and the memo then keeps few (the
+window memo's back-off, ``window_memo.keeps_after``).
 """
 from __future__ import annotations
 
@@ -60,6 +64,7 @@ BRIDGE_WINDOW_PAD_PX = 10    # around the two pieces: a bright region reaching f
 BRIDGE_MAX_FRACTION = 0.5    # of the two pieces' area: more is not a spot on them
 HIGHLIGHT_CORE_ABOVE = 40    # grey levels above the class and the floor around it
 BRIDGE_MEMO_ENTRIES = 96     # answers kept: a dozen pairs of pieces under 8 noise layers (~10 KiB a window)
+BRIDGE_NO_WINDOWS = 128      # windows answered "no" kept, as many (~15 KiB each)
 
 
 def highlight_pixels(window: np.ndarray, sat_floor: int, floor_bgr) -> np.ndarray:
@@ -137,14 +142,52 @@ def bridge_window(image: np.ndarray, a: Blob, b: Blob) -> Rect:
             min(width, max(a.rect[2], b.rect[2]) + pad), min(height, max(a.rect[3], b.rect[3]) + pad))
 
 
+class WindowsAnsweredNo:
+    """The last BRIDGE_NO_WINDOWS windows that the bridge test's levels answered "no",
+    by place and pixels, for window_components.c's bridge_pairs (see the module's text)."""
+
+    def __init__(self) -> None:
+        self.rects = np.zeros((BRIDGE_NO_WINDOWS, 4), np.int32)
+        self.used = np.zeros(BRIDGE_NO_WINDOWS, np.int64)     # the tick each was last found again
+        self.pixels = _ffi.new("uint8_t *[]", BRIDGE_NO_WINDOWS)
+        self._copies: list[np.ndarray | None] = [None] * BRIDGE_NO_WINDOWS   # what pixels points into
+        self.count = 0
+        self.tick = 0
+        self.misses_in_a_row = 0
+
+    def keep(self, image: np.ndarray, fresh: np.ndarray) -> None:
+        """After a bridge_pairs call: fresh, the windows it answered "no" from their
+        levels (rows u0, v0, u1, v1), are kept (few after MEMO_PROBE_MISSES in a row),
+        each in place of the one found again longest ago once there are
+        BRIDGE_NO_WINDOWS."""
+        if (self.used[:self.count] == self.tick).any():
+            self.misses_in_a_row = 0
+        for u0, v0, u1, v1 in fresh.tolist():
+            self.misses_in_a_row += 1
+            if not keeps_after(self.misses_in_a_row):
+                continue
+            e = self.count if self.count < BRIDGE_NO_WINDOWS else int(self.used.argmin())
+            self.count = max(self.count, e + 1)
+            copy = np.ascontiguousarray(image[v0:v1, u0:u1]).copy()
+            self._copies[e] = copy
+            self.pixels[e] = _ffi.from_buffer("uint8_t[]", copy)
+            self.rects[e] = (u0, v0, u1, v1)
+            self.used[e] = self.tick
+
+
+_NOTHING_KEPT = WindowsAnsweredNo()   # for pairs_to_test without a memo: never changed, none kept
+
+
 class BridgeMemo:
-    """The last BRIDGE_MEMO_ENTRIES answers of the bridge test, by the class, the two
-    pieces and the window's pixels (see the module's text)."""
+    """The bridge test's answers kept between frames: the last BRIDGE_MEMO_ENTRIES
+    answers of the whole test, by the class, the two pieces and the window's pixels,
+    and the windows answered "no" from their levels alone (see the module's text)."""
 
     def __init__(self) -> None:
         # (class, window, each piece's box, area and outline) → (the window's pixels, the answer); oldest first.
         self._entries: collections.OrderedDict[tuple, tuple[np.ndarray, bool]] = collections.OrderedDict()
         self.misses_in_a_row = 0
+        self.answered_no = WindowsAnsweredNo()
 
     def bridged(self, image: np.ndarray, a: Blob, b: Blob, classifier: ColourClassifier, name: str) -> bool:
         """_bridging_highlight(image, a, b, classifier, name), from memory where the
@@ -227,31 +270,55 @@ def _bridging_highlight(image: np.ndarray, a: Blob, b: Blob, classifier: ColourC
     return False
 
 
+def pairs_to_test(image: np.ndarray, blobs: list[Blob], classifier: ColourClassifier, name: str,
+                  answered_no: WindowsAnsweredNo | None = None) -> list[tuple[int, int]]:
+    """The pairs (i, j), i < j, of blobs whose bridge test's answer is not "no" at once:
+    both outlined, bounding boxes within SPLIT_GAP_PX, and their window not answered
+    "no" by its levels alone (_bridging_highlight's early answer); in the order i, then
+    j. One C pass over every pair's window (window_components.c's bridge_pairs), which
+    takes a window that is one of answered_no's (None: none kept) as "no" at once."""
+    n = len(blobs)
+    rects = np.array([b.rect for b in blobs], np.int32)
+    outlined = bytes(b.contour is not None for b in blobs)
+    pairs = np.empty((n * (n - 1) // 2, 2), np.int32)
+    fresh = np.empty((n * (n - 1) // 2, 4), np.int32)
+    n_fresh = _ffi.new("int32_t *")
+    height, width = image.shape[:2]
+    kept = answered_no if answered_no is not None else _NOTHING_KEPT
+    if answered_no is not None:
+        answered_no.tick += 1
+    found = _kernels.bridge_pairs(classifier.table_pointer, _ffi.from_buffer("uint8_t[]", colour_summary(classifier)),
+                                  _ffi.from_buffer("uint8_t[]", image), width, height, image.strides[0],
+                                  _ffi.from_buffer("int32_t[]", rects), outlined, n, SPLIT_GAP_PX,
+                                  BRIDGE_WINDOW_PAD_PX, HIGHLIGHT_CORE_ABOVE, 255, classifier.bit[name],
+                                  kept.count, _ffi.from_buffer("int32_t[]", kept.rects), kept.pixels,
+                                  _ffi.from_buffer("int64_t[]", kept.used), kept.tick,
+                                  _ffi.from_buffer("int32_t[]", pairs), _ffi.from_buffer("int32_t[]", fresh), n_fresh)
+    if answered_no is not None and n_fresh[0]:
+        answered_no.keep(image, fresh[:n_fresh[0]])
+    return [tuple(p) for p in pairs[:found].tolist()]
+
+
 def join_split_obstacles(image: np.ndarray, found: Found, classifier: ColourClassifier, name: str = "obstacle",
                          memo: BridgeMemo | None = None) -> None:
-    """Joins, in place, obstacle blobs that a highlight split (see the module's text);
-    memo: answers of the bridge test kept between frames (None: none)."""
+    """Joins, in place, obstacle blobs that a highlight split (see the module's text):
+    the first pair in the order i, then j that is bridged, then again from the start,
+    until no pair is; memo: answers of the bridge test kept between frames (None: none)."""
     bridged = memo.bridged if memo is not None else _bridging_highlight
     blobs = found.of(name)
-    if len(blobs) < 2:
-        return
     joined = True
-    while joined:
+    while joined and len(blobs) >= 2:
         joined = False
-        for i, a in enumerate(blobs):
-            for b in blobs[i + 1:]:
-                near = max(a.rect[0] - b.rect[2], b.rect[0] - a.rect[2], a.rect[1] - b.rect[3], b.rect[1] - a.rect[3])
-                if (near > SPLIT_GAP_PX or a.contour is None or b.contour is None
-                        or not bridged(image, a, b, classifier, name)):
-                    continue
-                area = a.area + b.area
-                a.u, a.v = (a.u * a.area + b.u * b.area) / area, (a.v * a.area + b.v * b.area) / area
-                a.area = area
-                a.rect = (min(a.rect[0], b.rect[0]), min(a.rect[1], b.rect[1]),
-                          max(a.rect[2], b.rect[2]), max(a.rect[3], b.rect[3]))
-                a.contour = cv2.convexHull(np.vstack((a.contour, b.contour)).astype(np.int32)).reshape(-1, 2)
-                blobs.remove(b)
-                joined = True
-                break
-            if joined:
-                break
+        for i, j in pairs_to_test(image, blobs, classifier, name, memo.answered_no if memo is not None else None):
+            a, b = blobs[i], blobs[j]
+            if not bridged(image, a, b, classifier, name):
+                continue
+            area = a.area + b.area
+            a.u, a.v = (a.u * a.area + b.u * b.area) / area, (a.v * a.area + b.v * b.area) / area
+            a.area = area
+            a.rect = (min(a.rect[0], b.rect[0]), min(a.rect[1], b.rect[1]),
+                      max(a.rect[2], b.rect[2]), max(a.rect[3], b.rect[3]))
+            a.contour = cv2.convexHull(np.vstack((a.contour, b.contour)).astype(np.int32)).reshape(-1, 2)
+            blobs.remove(b)
+            joined = True
+            break
