@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import collections
 import itertools
+import weakref
 
 import numpy as np
 
@@ -64,6 +65,19 @@ def colour_summary(classifier: ColourClassifier) -> np.ndarray:
     return summary
 
 
+_summary_pointers: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()   # classifier → (summary, its pointer)
+
+
+def summary_pointer(classifier: ColourClassifier):
+    """colour_summary(classifier) as the kernels take it, found once per classifier (the
+    look-up by thresholds and floor costs several times a kernel call's own)."""
+    kept = _summary_pointers.get(classifier)
+    if kept is None:
+        summary = colour_summary(classifier)
+        kept = _summary_pointers[classifier] = (summary, ffi.from_buffer("uint8_t[]", summary))
+    return kept[1]
+
+
 def classify(classifier: ColourClassifier, bgr: np.ndarray) -> np.ndarray:
     """classifier.classify(bgr) (an HxWx3 uint8 image or strided view of one, with
     adjacent channels), read through the table's summary: the same bits, with fewer
@@ -74,7 +88,7 @@ def classify(classifier: ColourClassifier, bgr: np.ndarray) -> np.ndarray:
     height, width = bgr.shape[:2]
     out = np.empty((height, width), np.uint8)
     if height and width:
-        lib.summary_lookup(classifier.table_pointer, ffi.from_buffer("uint8_t[]", colour_summary(classifier)),
+        lib.summary_lookup(classifier.table_pointer, summary_pointer(classifier),
                            ffi.cast("const uint8_t *", bgr.ctypes.data), bgr.strides[0], bgr.strides[1], width, height,
                            ffi.cast("uint8_t *", out.ctypes.data), out.strides[0])
     return out

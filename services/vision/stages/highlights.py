@@ -50,7 +50,7 @@ from fieldnav.services.vision.colour_classes import ColourClassifier, hue_accept
 from fieldnav.services.vision.floor_model import FLOOR_DISTANCE_LEVELS, floor_pixels
 from fieldnav.services.vision.stages.blobs import Blob, Found, Rect
 from fieldnav.services.vision.stages.window_memo import keeps_after
-from fieldnav.services.vision.window_components import colour_summary
+from fieldnav.services.vision.window_components import int32_rows, summary_pointer
 
 FULL_FILL = 0.9              # area / (π/4 · bounding box w · h) of a patch that needs no re-measuring
 HIGHLIGHT_MIN_LEVEL = 200    # grey levels, brightest channel
@@ -150,25 +150,28 @@ class WindowsAnsweredNo:
         self.rects = np.zeros((BRIDGE_NO_WINDOWS, 4), np.int32)
         self.used = np.zeros(BRIDGE_NO_WINDOWS, np.int64)     # the tick each was last found again
         self.pixels = _ffi.new("uint8_t *[]", BRIDGE_NO_WINDOWS)
+        self.rects_pointer = _ffi.from_buffer("int32_t[]", self.rects)
+        self.used_pointer = _ffi.from_buffer("int64_t[]", self.used)
         self._copies: list[np.ndarray | None] = [None] * BRIDGE_NO_WINDOWS   # what pixels points into
         self.count = 0
         self.tick = 0
         self.misses_in_a_row = 0
 
-    def keep(self, image: np.ndarray, fresh: np.ndarray) -> None:
+    def keep(self, image: np.ndarray, fresh: list[int]) -> None:
         """After a bridge_pairs call: fresh, the windows it answered "no" from their
-        levels (rows u0, v0, u1, v1), are kept (few after MEMO_PROBE_MISSES in a row),
+        levels (u0, v0, u1, v1 of each, one after the other), are kept (few after MEMO_PROBE_MISSES in a row),
         each in place of the one found again longest ago once there are
         BRIDGE_NO_WINDOWS."""
         if (self.used[:self.count] == self.tick).any():
             self.misses_in_a_row = 0
-        for u0, v0, u1, v1 in fresh.tolist():
+        for f in range(0, len(fresh), 4):
+            u0, v0, u1, v1 = fresh[f:f + 4]
             self.misses_in_a_row += 1
             if not keeps_after(self.misses_in_a_row):
                 continue
             e = self.count if self.count < BRIDGE_NO_WINDOWS else int(self.used.argmin())
             self.count = max(self.count, e + 1)
-            copy = np.ascontiguousarray(image[v0:v1, u0:u1]).copy()
+            copy = image[v0:v1, u0:u1].copy()   # C order: rows one after the other
             self._copies[e] = copy
             self.pixels[e] = _ffi.from_buffer("uint8_t[]", copy)
             self.rects[e] = (u0, v0, u1, v1)
@@ -217,7 +220,7 @@ def _classless_top_and_class_median(classifier: ColourClassifier, window: np.nda
     middle ones for an even count; nan for none), in one pass that also classes them
     through the table's summary (window_components.c's level_stats)."""
     middle = _ffi.new("int32_t[2]")
-    top = _kernels.level_stats(classifier.table_pointer, _ffi.from_buffer("uint8_t[]", colour_summary(classifier)),
+    top = _kernels.level_stats(classifier.table_pointer, summary_pointer(classifier),
                                _ffi.from_buffer("uint8_t[]", window), window.strides[0],
                                window.shape[1], window.shape[0], classifier.bit[name], middle)
     return top, (math.nan if middle[0] < 0 else (middle[0] + middle[1]) / 2)
@@ -278,25 +281,23 @@ def pairs_to_test(image: np.ndarray, blobs: list[Blob], classifier: ColourClassi
     j. One C pass over every pair's window (window_components.c's bridge_pairs), which
     takes a window that is one of answered_no's (None: none kept) as "no" at once."""
     n = len(blobs)
-    rects = np.array([b.rect for b in blobs], np.int32)
-    outlined = bytes(b.contour is not None for b in blobs)
-    pairs = np.empty((n * (n - 1) // 2, 2), np.int32)
-    fresh = np.empty((n * (n - 1) // 2, 4), np.int32)
-    n_fresh = _ffi.new("int32_t *")
+    most = n * (n - 1) // 2
+    pairs, fresh, n_fresh = _ffi.new("int32_t[]", 2 * most), _ffi.new("int32_t[]", 4 * most), _ffi.new("int32_t *")
     height, width = image.shape[:2]
     kept = answered_no if answered_no is not None else _NOTHING_KEPT
     if answered_no is not None:
         answered_no.tick += 1
-    found = _kernels.bridge_pairs(classifier.table_pointer, _ffi.from_buffer("uint8_t[]", colour_summary(classifier)),
+    found = _kernels.bridge_pairs(classifier.table_pointer, summary_pointer(classifier),
                                   _ffi.from_buffer("uint8_t[]", image), width, height, image.strides[0],
-                                  _ffi.from_buffer("int32_t[]", rects), outlined, n, SPLIT_GAP_PX,
+                                  _ffi.from_buffer("int32_t[]", int32_rows([b.rect for b in blobs])),
+                                  bytes(b.contour is not None for b in blobs), n, SPLIT_GAP_PX,
                                   BRIDGE_WINDOW_PAD_PX, HIGHLIGHT_CORE_ABOVE, 255, classifier.bit[name],
-                                  kept.count, _ffi.from_buffer("int32_t[]", kept.rects), kept.pixels,
-                                  _ffi.from_buffer("int64_t[]", kept.used), kept.tick,
-                                  _ffi.from_buffer("int32_t[]", pairs), _ffi.from_buffer("int32_t[]", fresh), n_fresh)
+                                  kept.count, kept.rects_pointer, kept.pixels, kept.used_pointer, kept.tick,
+                                  pairs, fresh, n_fresh)
     if answered_no is not None and n_fresh[0]:
-        answered_no.keep(image, fresh[:n_fresh[0]])
-    return [tuple(p) for p in pairs[:found].tolist()]
+        answered_no.keep(image, _ffi.unpack(fresh, 4 * n_fresh[0]))
+    ends = _ffi.unpack(pairs, 2 * found)
+    return list(zip(ends[0::2], ends[1::2]))
 
 
 def join_split_obstacles(image: np.ndarray, found: Found, classifier: ColourClassifier, name: str = "obstacle",
