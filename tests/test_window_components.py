@@ -8,7 +8,7 @@ import pytest
 
 from fieldnav.services.vision.colour_classes import ColourClassifier
 from fieldnav.services.vision.config import ColourThreshold
-from fieldnav.services.vision.window_components import ComponentFinder, SeenWindow, classify
+from fieldnav.services.vision.window_components import ComponentFinder, SeenWindow, classify, refresh_rows
 
 
 def components_in_windows(classifier, image, windows, floors, mask_class=-1, mask_min_area=1):
@@ -142,6 +142,30 @@ def test_recalled_classes_are_the_looked_up_ones_and_only_identical_rows_are_tak
     assert found({0: np.zeros_like(classes)})[0] == []   # the kernel labels the classes it is given
     with pytest.raises(ValueError, match="must be 80x100"):
         finder.recall_classes(image, window, [SeenWindow(image[:10, :10].copy(), np.zeros((10, 10), np.uint8))])
+
+
+def test_a_kept_copy_refreshed_from_its_recalled_rows_is_the_windows_copy():
+    """refresh_rows, which makes a kept window's copy that of a window whose rows were
+    in part recalled from it, copying in only the other rows, gives what a new copy of
+    the window gives, byte for byte (the window memo keeps that copy in its place)."""
+    rng = np.random.default_rng(5)
+    classifier = ColourClassifier(CLASSES)
+    finder = ComponentFinder(classifier, [1] * 8, mask_class=1, mask_min_area=5)
+    window = (3, 9, 98, 77)
+    u0, v0, u1, v1 = window
+    old, older = speckled_image(rng), speckled_image(rng)
+    image = old.copy()
+    image[20:31] = speckled_image(rng)[20:31]   # a band that moved
+    image[40, 9, 2] ^= 1                        # a row one byte off
+    image[50:53] = older[50:53]                 # rows of another earlier window
+    earlier = [SeenWindow(w[v0:v1, u0:u1].copy(), classify(classifier, w[v0:v1, u0:u1])) for w in (old, older)]
+    _, source = finder.recall_classes(image, window, earlier)
+    assert set(source.tolist()) == {-1, 0, 1}
+    kept = earlier[0].pixels
+    refresh_rows(kept, image, window, source, 0)
+    assert np.array_equal(kept, image[v0:v1, u0:u1])
+    with pytest.raises(ValueError, match="must be a contiguous 68x95x3"):
+        refresh_rows(kept[:10], image, window, source, 0)
 
 
 def test_a_window_off_the_image_is_refused_by_name():

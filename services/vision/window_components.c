@@ -392,6 +392,15 @@ int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *
     return recalled;
 }
 
+void refresh_rows(uint8_t *kept, const uint8_t *pixels, ptrdiff_t row_bytes, int width, int height,
+                  const int32_t *source, int32_t from)
+{
+    const size_t pixel_row_bytes = 3 * (size_t)width;
+    for (int v = 0; v < height; v++)
+        if (source[v] != from)
+            memcpy(kept + v * pixel_row_bytes, pixels + v * row_bytes, pixel_row_bytes);
+}
+
 /* One pixel into level_stats's tallies: classless, its value raises *classless_top;
  * of class_bit, its value is counted in histogram. */
 static inline void tally_pixel(const uint8_t *table, const uint8_t *summary, const uint8_t *pixel, int last,

@@ -99,6 +99,13 @@ int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *
                    int width, int height, int n_earlier, const uint8_t *const *earlier_pixels,
                    const uint8_t *const *earlier_classes, uint8_t *classes, int32_t *source);
 
+/* A kept window's copy (kept: rows of 3 * width bytes, one after the other) made that of
+ * the window pixels (its first pixel, rows row_bytes apart, adjacent pixels) whose rows
+ * v with source[v] == from (recall_classes's source) are already the same: every other
+ * row copied in. */
+void refresh_rows(uint8_t *kept, const uint8_t *pixels, ptrdiff_t row_bytes, int width, int height,
+                  const int32_t *source, int32_t from);
+
 /* Over a width x height BGR window (its first pixel, rows row_bytes apart, adjacent
  * pixels), each pixel classed as summary_lookup does and valued by its brightest
  * channel (HSV's V): returns the highest value of a pixel of no class, or -1 when

@@ -212,6 +212,24 @@ class ComponentFinder:
         return classes, source
 
 
+def refresh_rows(kept: np.ndarray, image: np.ndarray, window: tuple[int, int, int, int], source: np.ndarray,
+                 source_of_kept: int) -> None:
+    """kept (an H x W x 3 contiguous copy) made the window's pixels, in place: the rows
+    whose source (``recall_classes``'s) is source_of_kept are those already, the others
+    are copied in (a new copy of a large window costs its first writes' page faults,
+    several times the copying)."""
+    _check_image(image)
+    u0, v0, u1, v1 = window
+    if kept.shape != (v1 - v0, u1 - u0, 3) or kept.dtype != np.uint8 or not kept.flags.c_contiguous:
+        raise ValueError(f"the copy of window {window} must be a contiguous {v1 - v0}x{u1 - u0}x3 uint8 array, "
+                         f"got {kept.shape} {kept.dtype}")
+    if source.shape != (v1 - v0,) or source.dtype != np.int32:
+        raise ValueError(f"source must be {v1 - v0} int32, got {source.shape} {source.dtype}")
+    lib.refresh_rows(ffi.from_buffer("uint8_t[]", kept),
+                     ffi.cast("const uint8_t *", image.ctypes.data) + (v0 * image.strides[0] + 3 * u0),
+                     image.strides[0], u1 - u0, v1 - v0, ffi.from_buffer("int32_t[]", source), source_of_kept)
+
+
 class SeenWindow:
     """A window's pixels (an H x W x 3 copy) and their class bits, kept to recall rows
     from, with the pointers the kernel reads them by."""

@@ -28,7 +28,7 @@ import cv2
 import numpy as np
 
 from fieldnav.services.vision.stages.blobs import Rect
-from fieldnav.services.vision.window_components import SeenWindow
+from fieldnav.services.vision.window_components import SeenWindow, refresh_rows
 
 MEMO_MIN_AREA_PX = 4096     # smaller windows cost the kernel about what remembering them would
 MEMO_BYTES = 32 << 20       # pixels and class bits of the windows remembered: a static obstacle under
@@ -109,14 +109,18 @@ class WindowMemo:
         most of whose rows came from one remembered window counts as a hit (the scene
         repeats) and takes that window's place: the same view, newer."""
         u0, v0, u1, v1 = key[0]
+        pixels = None
         if earlier:
             rows_from = np.bincount(source + 1, minlength=len(earlier) + 1)[1:]   # per earlier window
             most = int(rows_from.argmax())
             if 2 * rows_from[most] > v1 - v0:
                 self.misses_in_a_row = 0
                 self._forget(earlier[most][0])
+                # Its copy becomes this window's (refresh_rows: the rows taken from it are these already).
+                pixels = earlier[most][1].pixels
+                refresh_rows(pixels, image, key[0], source, most)
         self._forget(key)
-        seen = SeenWindow(image[v0:v1, u0:u1].copy(), classes)
+        seen = SeenWindow(image[v0:v1, u0:u1].copy() if pixels is None else pixels, classes)
         self._entries[key] = (seen, measured)
         self._places.setdefault(key[0], collections.OrderedDict())[key] = None
         self._bytes += seen.pixels.nbytes + seen.classes.nbytes
