@@ -228,3 +228,29 @@ def test_pixels_at_the_grey_and_dark_bounds_are_classed_as_the_table_says(seed):
             mine = sorted((area, a0, b0, a1, b1, round(u, 9), round(v, 9))
                           for w, cls, area, a0, b0, a1, b1, _, u, v in components if w == k and cls == c)
             assert mine == opencv_components(bits[v0:v1, u0:u1], 1 << c, (u0, v0), 1), (k, c)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_grids_classes_read_four_pixels_at_a_time_are_the_tables(seed):
+    """The candidate pass's look-up (summary_lookup, through classify and classify_grid)
+    takes four pixels at a time as classless when each is greyer or darker than every
+    class's colours: on colours within two levels of those bounds, on grids of every
+    step from 1 to 7 and offset, over frames of widths that leave every place in a
+    group of four and the row's tail, its bits are the table's own."""
+    from fieldnav._vision_kernels import lib
+    from fieldnav.services.vision.window_components import classify_grid, colour_summary
+    rng = np.random.default_rng(seed)
+    classifier = ColourClassifier(CLASSES)
+    summary = colour_summary(classifier)
+    least_chroma, least_value = int(summary[lib.WC_SUMMARY_LEAST_CHROMA]), int(summary[lib.WC_SUMMARY_LEAST_VALUE])
+    for width in (1, 4, 5, 9, 23, 64):
+        height = 11
+        image = colours_at_the_classes_bounds(rng, height * width, least_chroma, least_value).reshape(height, width, 3)
+        image[::3, : width // 2] = 120   # runs of grey, classless at once
+        bits = classifier.classify(image)
+        assert np.array_equal(classify(classifier, image), bits)
+        for step in range(1, 8):
+            for offset in range(min(step, width)):
+                grid = bits[offset::step, offset::step]
+                assert np.array_equal(classify_grid(classifier, image, offset, step), grid), (width, step, offset)
+                assert np.array_equal(classify(classifier, image[offset::step, offset::step]), grid)

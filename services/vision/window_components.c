@@ -268,16 +268,56 @@ void colour_summary(const uint8_t *table, uint8_t *summary)
     summary[WC_SUMMARY_LEAST_VALUE] = (uint8_t)least_value;
 }
 
+/* A pixel's class bits through the summary (colour read byte by byte). */
+static inline uint8_t classes_of(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr)
+{
+    const uint8_t shared = summary[cell_index(bgr)];
+    return shared != WC_MIXED ? shared : table[colour_index(bgr)];
+}
+
 void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t *src, ptrdiff_t src_row_bytes,
                     ptrdiff_t src_pixel_bytes, int width, int height, uint8_t *dst, ptrdiff_t dst_row_bytes)
 {
+#if defined(__SSE2__)
+    /* Four pixels at a time (each read in one 4-byte load, so never a row's last) are
+     * classless at once when each is greyer or darker than every class's colours
+     * (WC_SUMMARY_LEAST_CHROMA and _VALUE): most of a frame is floor. */
+    enum { FOUR_PIXELS = 0x1111 };   /* bytes 0, 4, 8 and 12: the four pixels' brightest and dullest channels */
+    const int least_chroma = summary[WC_SUMMARY_LEAST_CHROMA], least_value = summary[WC_SUMMARY_LEAST_VALUE];
+    const int chroma_counts = least_chroma > 0, value_counts = least_value > 0;   /* a least of 0 excludes nothing */
+    const __m128i below_chroma = _mm_set1_epi8((char)(chroma_counts ? least_chroma - 1 : 0));
+    const __m128i below_value = _mm_set1_epi8((char)(value_counts ? least_value - 1 : 0));
+    const __m128i zero = _mm_setzero_si128();
+    const int four_at_once = (chroma_counts || value_counts) && src_pixel_bytes >= 3;
+#endif
     for (int v = 0; v < height; v++) {
         const uint8_t *p = src + v * src_row_bytes;
         uint8_t *q = dst + v * dst_row_bytes;
-        for (int u = 0; u < width; u++, p += src_pixel_bytes) {
-            const uint8_t shared = summary[cell_index(p)];
-            q[u] = shared != WC_MIXED ? shared : table[colour_index(p)];
+        int u = 0;
+#if defined(__SSE2__)
+        for (; four_at_once && u + 4 < width; u += 4, p += 4 * src_pixel_bytes) {
+            uint32_t w[4];
+            for (int i = 0; i < 4; i++)
+                memcpy(&w[i], p + i * src_pixel_bytes, sizeof w[i]);
+            const __m128i x = _mm_setr_epi32((int)w[0], (int)w[1], (int)w[2], (int)w[3]);
+            const __m128i x1 = _mm_srli_epi32(x, 8), x2 = _mm_srli_epi32(x, 16);
+            const __m128i value = _mm_max_epu8(_mm_max_epu8(x, x1), x2);
+            const __m128i chroma = _mm_subs_epu8(value, _mm_min_epu8(_mm_min_epu8(x, x1), x2));
+            const int greyer = chroma_counts
+                               ? _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_subs_epu8(chroma, below_chroma), zero)) : 0;
+            const int darker = value_counts
+                               ? _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_subs_epu8(value, below_value), zero)) : 0;
+            const int classless = greyer | darker;
+            if ((classless & FOUR_PIXELS) == FOUR_PIXELS) {
+                q[u] = q[u + 1] = q[u + 2] = q[u + 3] = 0;
+                continue;
+            }
+            for (int i = 0; i < 4; i++)
+                q[u + i] = (classless >> (4 * i)) & 1 ? 0 : classes_of(table, summary, p + i * src_pixel_bytes);
         }
+#endif
+        for (; u < width; u++, p += src_pixel_bytes)
+            q[u] = classes_of(table, summary, p);
     }
 }
 

@@ -94,6 +94,22 @@ def classify(classifier: ColourClassifier, bgr: np.ndarray) -> np.ndarray:
     return out
 
 
+def classify_grid(classifier: ColourClassifier, image: np.ndarray, offset: int, step: int) -> np.ndarray:
+    """classify(classifier, image[offset::step, offset::step]): the candidate pass's
+    grid, read in place (a C-contiguous frame's pointer costs a fifth of a view's)."""
+    if not image.flags.c_contiguous:
+        return classify(classifier, image[offset::step, offset::step])
+    _check_image(image)
+    grid = image[offset::step, offset::step]   # only its shape: no pointer asked of it
+    height, width = grid.shape[:2]
+    out = np.empty((height, width), np.uint8)
+    if height and width:
+        lib.summary_lookup(classifier.table_pointer, summary_pointer(classifier),
+                           ffi.from_buffer("uint8_t[]", image) + (offset * image.strides[0] + 3 * offset),
+                           step * image.strides[0], 3 * step, width, height, ffi.from_buffer("uint8_t[]", out), width)
+    return out
+
+
 def int32_rows(rects: list[tuple[int, int, int, int]]) -> np.ndarray:
     """The rectangles as an N x 4 int32 array (read from one flat iterator: numpy takes
     several microseconds longer to read a list of tuples)."""

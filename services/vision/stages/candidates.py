@@ -21,7 +21,7 @@ from fieldnav.services.vision.colour_classes import ColourClassifier
 from fieldnav.services.vision.config import MarkerConfig, SearchConfig
 from fieldnav.services.vision.stages.blobs import WINDOW_PAD_PX, Found, Rect
 from fieldnav.services.vision.stages.pairing import PatchPair
-from fieldnav.services.vision.window_components import classify
+from fieldnav.services.vision.window_components import classify_grid
 
 
 def coarse_factor(search: SearchConfig, marker: MarkerConfig, mapping) -> int:
@@ -55,7 +55,7 @@ class CandidateGrid:
         offset = f // 2
         # Candidate pass on a sparse grid: pixel j·f + f//2 of each row and column
         # (a strided view, read in place through the colour table's summary).
-        bits = classify(classifier, image[offset::f, offset::f])
+        bits = classify_grid(classifier, image, offset, f)
         rows, cols = bits.shape
         # The regions of the grid grown by one pixel (nearby regions join: one rectangle
         # for a robot, not one per patch and dot, makes a team cheap), each box taken
@@ -64,7 +64,7 @@ class CandidateGrid:
         # pixels beyond the outermost sparse pixels that saw it (candidate_regions.c).
         pad = f + WINDOW_PAD_PX
         while True:
-            n = lib.candidate_regions(ffi.cast("const uint8_t *", bits.ctypes.data), cols, rows, f, offset, pad,
+            n = lib.candidate_regions(ffi.from_buffer("uint8_t[]", bits), cols, rows, f, offset, pad,
                                       ffi.from_buffer("int32_t[]", self._rects), len(self._rects))
             if n < 0:
                 raise MemoryError(f"candidate_regions: no scratch memory for a {cols}x{rows} grid")
