@@ -370,9 +370,25 @@ static uint8_t row_extent(scratch_t *s, int v, const uint8_t *bits, int width)
     int lo = skip_pixels(bits, 0, width, 0xFF, 0), hi = width;
     uint8_t row = 0;
     if (lo < width) {
+        /* Eight bytes a step while they are all zero (the floor after the row's last class), then one. */
+        for (uint64_t eight; hi - 8 > lo; hi -= 8) {
+            memcpy(&eight, bits + hi - 8, 8);
+            if (eight)
+                break;
+        }
         while (!bits[hi - 1])
             hi--;
-        for (int u = lo; u < hi; u++)
+        uint64_t any = 0;   /* the classes of the stretch, eight bytes at a time */
+        int u = lo;
+        for (uint64_t eight; u + 8 <= hi; u += 8) {
+            memcpy(&eight, bits + u, 8);
+            any |= eight;
+        }
+        any |= any >> 32;
+        any |= any >> 16;
+        any |= any >> 8;
+        row = (uint8_t)any;
+        for (; u < hi; u++)
             row |= bits[u];
     } else {
         lo = 0;
