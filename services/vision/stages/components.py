@@ -146,27 +146,30 @@ class WindowComponents:
         return [(Found(blobs), reached) for blobs, reached in zip(by_name, sides)]
 
     def _outline(self, mask: np.ndarray, blob: Blob) -> np.ndarray:
-        """mask_outline, a large mask seen before answered from memory (``window_memo``)."""
+        """mask_outline, read-only (blobs and memories share outlines: a stage that joins
+        blobs makes a new one), a large mask seen before answered from memory
+        (``window_memo``)."""
         outline = self._outlines.get(mask, blob.rect, blob.area)
         if outline is None:
             outline = mask_outline(mask, blob.rect)
+            outline.flags.writeable = False
             self._outlines.put(mask, blob.rect, blob.area, outline)
         return outline
 
 
 def _measured_of(result: tuple[Found, int]) -> Measured:
-    """A window's answer as the memo keeps it: plain values, the outlines copied (later
-    stages move and join the blobs in place)."""
+    """A window's answer as the memo keeps it: plain values, and the outlines, which are
+    read-only (``_outline``)."""
     found, reached = result
-    return (tuple((name, tuple((b.area, b.u, b.v, b.rect, b.label, None if b.contour is None else b.contour.copy())
-                               for b in blobs)) for name, blobs in found.blobs.items()), reached)
+    return (tuple((name, tuple((b.area, b.u, b.v, b.rect, b.label, b.contour) for b in blobs))
+                  for name, blobs in found.blobs.items()), reached)
 
 
 def _found_of(measured: Measured) -> tuple[Found, int]:
     """Fresh blobs from what the memo kept (later stages move and join them in place)."""
     blobs, reached = measured
-    return (Found({name: [Blob(a, u, v, rect, label, None if contour is None else contour.copy())
-                          for a, u, v, rect, label, contour in specs] for name, specs in blobs}), reached)
+    return (Found({name: [Blob(a, u, v, rect, label, contour) for a, u, v, rect, label, contour in specs]
+                   for name, specs in blobs}), reached)
 
 
 # --- the full-frame baseline -----------------------------------------------------------

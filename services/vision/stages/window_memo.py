@@ -153,7 +153,7 @@ class OutlineMemo:
 
     def get(self, mask: np.ndarray, rect: Rect, area: int) -> np.ndarray | None:
         """The outline of this mask (its component's bounding box rect, area px), if
-        remembered: a copy to change."""
+        remembered (read-only: blobs share it)."""
         if mask.size < OUTLINE_MIN_AREA_PX:
             return None
         key = (rect, area, mask.tobytes())
@@ -163,14 +163,17 @@ class OutlineMemo:
             return None
         self.misses_in_a_row = 0
         self._entries.move_to_end(key)
-        return outline.copy()
+        return outline
 
     def put(self, mask: np.ndarray, rect: Rect, area: int, outline: np.ndarray) -> None:
-        """Remembers a mask's outline (few after MEMO_PROBE_MISSES misses in a row)."""
+        """Remembers a mask's outline, read-only (few after MEMO_PROBE_MISSES misses in a row)."""
         if mask.size < OUTLINE_MIN_AREA_PX or not keeps_after(self.misses_in_a_row):
             return
         key = (rect, area, mask.tobytes())
-        self._entries[key] = outline.copy()
+        if outline.flags.writeable:
+            outline = outline.copy()
+            outline.flags.writeable = False
+        self._entries[key] = outline
         self._entries.move_to_end(key)
         while len(self._entries) > OUTLINE_ENTRIES:
             self._entries.popitem(last=False)
