@@ -586,10 +586,10 @@ int bridge_pairs(const uint8_t *table, const uint8_t *summary, const uint8_t *im
                  int image_height, ptrdiff_t row_bytes, const int32_t *rects, const uint8_t *outlined, int n,
                  int32_t gap_px, int32_t pad_px, int32_t core_above, int32_t most_level, uint8_t class_bit,
                  int n_kept, const int32_t *kept_rects, const uint8_t *const *kept_pixels, int64_t *kept_used,
-                 int64_t tick, int32_t *pairs, int32_t *fresh, int32_t *n_fresh)
+                 int64_t tick, int32_t *pairs, int32_t *fresh, int32_t *n_fresh, int32_t *n_found_again)
 {
     int kept = 0;
-    *n_fresh = 0;
+    *n_fresh = *n_found_again = 0;
     for (int i = 0; i < n; i++) {
         const int32_t *a = rects + 4 * i;
         for (int j = i + 1; j < n; j++) {
@@ -607,9 +607,12 @@ int bridge_pairs(const uint8_t *table, const uint8_t *summary, const uint8_t *im
             if (v0 < 0) v0 = 0;
             if (u1 > image_width) u1 = image_width;
             if (v1 > image_height) v1 = image_height;
-            if (u1 <= u0 || v1 <= v0
-                || kept_window(image, row_bytes, u0, v0, u1, v1, n_kept, kept_rects, kept_pixels, kept_used, tick))
+            if (u1 <= u0 || v1 <= v0)
                 continue;
+            if (kept_window(image, row_bytes, u0, v0, u1, v1, n_kept, kept_rects, kept_pixels, kept_used, tick)) {
+                (*n_found_again)++;
+                continue;
+            }
             int32_t middle[2];
             const int top = level_stats(table, summary, image + v0 * row_bytes + 3 * (ptrdiff_t)u0, row_bytes,
                                         u1 - u0, v1 - v0, class_bit, middle);

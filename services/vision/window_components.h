@@ -129,13 +129,14 @@ int level_stats(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr
  * Windows answered "no" before may be kept: n_kept of them, kept_rects[4e .. 4e+3]
  * their places, kept_pixels[e] their pixels (rows of 3 (u1 - u0) bytes, one after the
  * other). A window that is, byte for byte, a kept one is "no" without its levels, and
- * that kept window's kept_used[e] becomes tick. The windows found "no" from their
- * levels are written to fresh[4f .. 4f+3] (room for n (n - 1) / 2), *n_fresh of them. */
+ * that kept window's kept_used[e] becomes tick (*n_found_again counts them). The windows
+ * found "no" from their levels are written to fresh[4f .. 4f+3] (room for n (n - 1) / 2),
+ * *n_fresh of them. */
 int bridge_pairs(const uint8_t *table, const uint8_t *summary, const uint8_t *image, int image_width,
                  int image_height, ptrdiff_t row_bytes, const int32_t *rects, const uint8_t *outlined, int n,
                  int32_t gap_px, int32_t pad_px, int32_t core_above, int32_t most_level, uint8_t class_bit,
                  int n_kept, const int32_t *kept_rects, const uint8_t *const *kept_pixels, int64_t *kept_used,
-                 int64_t tick, int32_t *pairs, int32_t *fresh, int32_t *n_fresh);
+                 int64_t tick, int32_t *pairs, int32_t *fresh, int32_t *n_fresh, int32_t *n_found_again);
 
 /* Joins overlapping rectangles (rects[4k .. 4k+3] = u0, v0, u1, v1, exclusive ends)
  * until none overlap, in place, as stages/windows.merge_rects does: each round joins

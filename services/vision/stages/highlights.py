@@ -156,13 +156,15 @@ class WindowsAnsweredNo:
         self.count = 0
         self.tick = 0
         self.misses_in_a_row = 0
+        self._room = -1   # pairs bridge_pairs's outputs have room for (none made yet)
+        self._counts = _ffi.new("int32_t[2]")   # windows answered "no" from their levels, and found again
 
-    def keep(self, image: np.ndarray, fresh: list[int]) -> None:
-        """After a bridge_pairs call: fresh, the windows it answered "no" from their
-        levels (u0, v0, u1, v1 of each, one after the other), are kept (few after MEMO_PROBE_MISSES in a row),
-        each in place of the one found again longest ago once there are
-        BRIDGE_NO_WINDOWS."""
-        if (self.used[:self.count] == self.tick).any():
+    def keep(self, image: np.ndarray, fresh: list[int], found_again: int) -> None:
+        """After a bridge_pairs call that found found_again kept windows again: fresh,
+        the windows it answered "no" from their levels (u0, v0, u1, v1 of each, one after
+        the other), are kept (few after MEMO_PROBE_MISSES in a row), each in place of
+        the one found again longest ago once there are BRIDGE_NO_WINDOWS."""
+        if found_again:
             self.misses_in_a_row = 0
         for f in range(0, len(fresh), 4):
             u0, v0, u1, v1 = fresh[f:f + 4]
@@ -174,11 +176,15 @@ class WindowsAnsweredNo:
             copy = image[v0:v1, u0:u1].copy()   # C order: rows one after the other
             self._copies[e] = copy
             self.pixels[e] = _ffi.from_buffer("uint8_t[]", copy)
-            self.rects[e] = (u0, v0, u1, v1)
-            self.used[e] = self.tick
+            self.rects_pointer[4 * e:4 * e + 4] = fresh[f:f + 4]
+            self.used_pointer[e] = self.tick
 
-
-_NOTHING_KEPT = WindowsAnsweredNo()   # for pairs_to_test without a memo: never changed, none kept
+    def room(self, pairs: int):
+        """bridge_pairs's outputs with room for this many pairs (kept between calls)."""
+        if pairs > self._room:
+            self._room = max(pairs, 2 * self._room)
+            self._pairs, self._fresh = _ffi.new("int32_t[]", 2 * self._room), _ffi.new("int32_t[]", 4 * self._room)
+        return self._pairs, self._fresh, self._counts
 
 
 class BridgeMemo:
@@ -281,21 +287,19 @@ def pairs_to_test(image: np.ndarray, blobs: list[Blob], classifier: ColourClassi
     j. One C pass over every pair's window (window_components.c's bridge_pairs), which
     takes a window that is one of answered_no's (None: none kept) as "no" at once."""
     n = len(blobs)
-    most = n * (n - 1) // 2
-    pairs, fresh, n_fresh = _ffi.new("int32_t[]", 2 * most), _ffi.new("int32_t[]", 4 * most), _ffi.new("int32_t *")
+    kept = answered_no if answered_no is not None else WindowsAnsweredNo()
+    kept.tick += 1
+    pairs, fresh, counts = kept.room(n * (n - 1) // 2)
     height, width = image.shape[:2]
-    kept = answered_no if answered_no is not None else _NOTHING_KEPT
-    if answered_no is not None:
-        answered_no.tick += 1
     found = _kernels.bridge_pairs(classifier.table_pointer, summary_pointer(classifier),
                                   _ffi.from_buffer("uint8_t[]", image), width, height, image.strides[0],
-                                  _ffi.from_buffer("int32_t[]", int32_rows([b.rect for b in blobs])),
-                                  bytes(b.contour is not None for b in blobs), n, SPLIT_GAP_PX,
+                                  _ffi.new("int32_t[]", [c for b in blobs for c in b.rect]),
+                                  bytes([b.contour is not None for b in blobs]), n, SPLIT_GAP_PX,
                                   BRIDGE_WINDOW_PAD_PX, HIGHLIGHT_CORE_ABOVE, 255, classifier.bit[name],
                                   kept.count, kept.rects_pointer, kept.pixels, kept.used_pointer, kept.tick,
-                                  pairs, fresh, n_fresh)
-    if answered_no is not None and n_fresh[0]:
-        answered_no.keep(image, _ffi.unpack(fresh, 4 * n_fresh[0]))
+                                  pairs, fresh, counts, counts + 1)
+    if answered_no is not None and counts[0]:
+        answered_no.keep(image, _ffi.unpack(fresh, 4 * counts[0]), counts[1])
     ends = _ffi.unpack(pairs, 2 * found)
     return list(zip(ends[0::2], ends[1::2]))
 
