@@ -8,7 +8,8 @@ import pytest
 
 from fieldnav.services.vision.colour_classes import ColourClassifier
 from fieldnav.services.vision.config import ColourThreshold
-from fieldnav.services.vision.window_components import ComponentFinder, SeenWindow, classify, refresh_rows
+from fieldnav.services.vision.window_components import (ComponentFinder, SeenWindow, classify, refresh_rows,
+                                                         same_pixels)
 
 
 def components_in_windows(classifier, image, windows, floors, mask_class=-1, mask_min_area=1):
@@ -166,6 +167,28 @@ def test_a_kept_copy_refreshed_from_its_recalled_rows_is_the_windows_copy():
     assert np.array_equal(kept, image[v0:v1, u0:u1])
     with pytest.raises(ValueError, match="must be a contiguous 68x95x3"):
         refresh_rows(kept[:10], image, window, source, 0)
+
+
+def test_a_window_is_the_same_as_its_copy_only_where_every_byte_is():
+    """same_pixels, the window memo's test of a hit, is numpy's equality of the window
+    and the copy: a byte changed in any row, channel or corner is a difference."""
+    rng = np.random.default_rng(8)
+    image = speckled_image(rng)
+    window = (5, 7, 61, 50)
+    u0, v0, u1, v1 = window
+    seen = SeenWindow(image[v0:v1, u0:u1].copy(), np.zeros((v1 - v0, u1 - u0), np.uint8))
+    assert same_pixels(image, window, seen)
+    for v, u, c in ((v0, u0, 0), (v1 - 1, u1 - 1, 2), (20, 30, 1), (v0, u1 - 1, 2)):
+        changed = image.copy()
+        changed[v, u, c] ^= 1
+        assert not same_pixels(changed, window, seen)
+        assert np.array_equal(changed[v0:v1, u0:u1], seen.pixels) is False
+    changed = image.copy()
+    changed[v0 - 1, u0:u1] ^= 1      # outside the window: no difference
+    changed[v0:v1, u1] ^= 1
+    assert same_pixels(changed, window, seen)
+    with pytest.raises(ValueError, match="must be 43x55x3, got \\(43, 56, 3\\)"):
+        same_pixels(image, (5, 7, 60, 50), seen)
 
 
 def test_a_window_off_the_image_is_refused_by_name():

@@ -559,22 +559,26 @@ int level_stats(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr
     return classless_top;
 }
 
+int same_pixels(const uint8_t *pixels, ptrdiff_t row_bytes, const uint8_t *kept, int width, int height)
+{
+    const size_t pixel_row_bytes = 3 * (size_t)width;
+    for (int v = 0; v < height; v++)
+        if (memcmp(pixels + v * row_bytes, kept + v * pixel_row_bytes, pixel_row_bytes))
+            return 0;
+    return 1;
+}
+
 /* Whether window (u0, v0) .. (u1, v1) of the image is kept: a kept window of the same
  * place whose pixels are, row by row, the same; its `used` becomes tick. */
 static int kept_window(const uint8_t *image, ptrdiff_t row_bytes, int32_t u0, int32_t v0, int32_t u1, int32_t v1,
                        int n_kept, const int32_t *kept_rects, const uint8_t *const *kept_pixels, int64_t *kept_used,
                        int64_t tick)
 {
-    const size_t pixel_row_bytes = 3 * (size_t)(u1 - u0);
     for (int e = 0; e < n_kept; e++) {
         const int32_t *r = kept_rects + 4 * e;
         if (r[0] != u0 || r[1] != v0 || r[2] != u1 || r[3] != v1)
             continue;
-        int same = 1;
-        for (int32_t v = v0; v < v1 && same; v++)
-            same = !memcmp(image + v * row_bytes + 3 * (ptrdiff_t)u0, kept_pixels[e] + (v - v0) * pixel_row_bytes,
-                           pixel_row_bytes);
-        if (same) {
+        if (same_pixels(image + v0 * row_bytes + 3 * (ptrdiff_t)u0, row_bytes, kept_pixels[e], u1 - u0, v1 - v0)) {
             kept_used[e] = tick;
             return 1;
         }

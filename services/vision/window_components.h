@@ -99,6 +99,11 @@ int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *
                    int width, int height, int n_earlier, const uint8_t *const *earlier_pixels,
                    const uint8_t *const *earlier_classes, uint8_t *classes, int32_t *source);
 
+/* Whether a width x height window's pixels (its first pixel, rows row_bytes apart,
+ * adjacent pixels) are byte for byte those of kept (rows of 3 * width bytes, one after
+ * the other); the rows are compared top to bottom up to the first that differs. */
+int same_pixels(const uint8_t *pixels, ptrdiff_t row_bytes, const uint8_t *kept, int width, int height);
+
 /* A kept window's copy (kept: rows of 3 * width bytes, one after the other) made that of
  * the window pixels (its first pixel, rows row_bytes apart, adjacent pixels) whose rows
  * v with source[v] == from (recall_classes's source) are already the same: every other

@@ -228,6 +228,20 @@ class ComponentFinder:
         return classes, source
 
 
+def same_pixels(image: np.ndarray, window: tuple[int, int, int, int], seen: SeenWindow) -> bool:
+    """Whether the window's pixels are byte for byte seen's (an H x W x 3 copy of a
+    window of the same size): row by row up to the first that differs (a robot inside a
+    large window leaves the rows above it the same)."""
+    _check_image(image)
+    u0, v0, u1, v1 = window
+    if not (0 <= u0 <= u1 <= image.shape[1] and 0 <= v0 <= v1 <= image.shape[0]):
+        raise ValueError(f"window {window} does not fit a {image.shape[1]}x{image.shape[0]} image")
+    if seen.pixels.shape != (v1 - v0, u1 - u0, 3):
+        raise ValueError(f"the copy of window {window} must be {v1 - v0}x{u1 - u0}x3, got {seen.pixels.shape}")
+    return bool(lib.same_pixels(_pixels_pointer(image) + (v0 * image.strides[0] + 3 * u0), image.strides[0],
+                                seen.pixels_pointer, u1 - u0, v1 - v0))
+
+
 def refresh_rows(kept: np.ndarray, image: np.ndarray, window: tuple[int, int, int, int], source: np.ndarray,
                  source_of_kept: int) -> None:
     """kept (an H x W x 3 contiguous copy) made the window's pixels, in place: the rows

@@ -24,11 +24,10 @@ from __future__ import annotations
 import collections
 import itertools
 
-import cv2
 import numpy as np
 
 from fieldnav.services.vision.stages.blobs import Rect
-from fieldnav.services.vision.window_components import SeenWindow, refresh_rows
+from fieldnav.services.vision.window_components import SeenWindow, refresh_rows, same_pixels
 
 MEMO_MIN_AREA_PX = 4096     # smaller windows cost the kernel about what remembering them would
 MEMO_BYTES = 32 << 20       # pixels and class bits of the windows remembered: a static obstacle under
@@ -78,8 +77,7 @@ class WindowMemo:
     def get(self, key: tuple, image: np.ndarray) -> Measured | None:
         """What the window measured when its pixels were these same ones, if remembered."""
         entry = self._entries.get(key)
-        u0, v0, u1, v1 = key[0]
-        if entry is None or cv2.norm(image[v0:v1, u0:u1], entry[0].pixels, cv2.NORM_INF) != 0:
+        if entry is None or not same_pixels(image, key[0], entry[0]):
             self.misses_in_a_row += 1   # not remembered, or the sample matched and some other pixel did not
             return None
         self.misses_in_a_row = 0
