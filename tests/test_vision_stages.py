@@ -520,17 +520,19 @@ def test_pairing_looks_past_no_front_in_reach_of_a_rear():
 
 
 def test_outlines_mapped_before_are_the_same_numbers_in_new_lists():
-    """FieldOutlines answers an outline seen before from memory: the numbers to_field
-    gives, in new lists (a caller may change its message in place), and a calibrated
-    view's outlines are mapped afresh."""
+    """FieldOutlines answers an outline seen before from memory (a read-only one also by
+    the array itself): the numbers to_field gives, in new lists (a caller may change its
+    message in place), and a calibrated view's outlines are mapped afresh."""
     from fieldnav.services.vision.field_mapping import FieldOutlines
     outlines = FieldOutlines()
     rng = np.random.default_rng(11)
     for _ in range(50):
         mapping = Orthographic(640, 480, float(rng.choice([2.0, 3.0, 3.3])))
         contour = rng.integers(0, 640, (int(rng.integers(3, 40)), 2)).astype(np.int32)
+        contour.flags.writeable = bool(rng.integers(2))   # read-only: known by the array itself too
         first = outlines.outline_mm(contour, mapping)
         first[0][0] = 1e9                      # changed in place by its receiver
         assert outlines.outline_mm(contour.copy(), mapping) == mapping.to_field(contour).tolist()
+        assert outlines.outline_mm(contour, mapping) == mapping.to_field(contour).tolist()
     other = Orthographic(640, 480, 2.5)   # another scale: not the first one's answer
     assert outlines.outline_mm(contour, other) == other.to_field(contour).tolist()

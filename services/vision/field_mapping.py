@@ -134,16 +134,26 @@ OUTLINES_KEPT = 256   # obstacle outlines kept in field mm (a clutter world's 14
 class FieldOutlines:
     """Obstacle outlines in field mm, by their pixels, for an orthographic mapping: a
     static obstacle's outline comes again frame after frame (the outline memo's), and
-    numpy's mapping of a few dozen points costs several times a look-up. Each answer is
-    new lists (messages are changed in place downstream) of the same numbers."""
+    numpy's mapping of a few dozen points costs several times a look-up. A read-only
+    outline (the pipeline's, which blobs and memories share: ``components._outline``)
+    is also found by the array itself, without reading its bytes. Each answer is new
+    lists (messages are changed in place downstream) of the same numbers."""
 
     def __init__(self) -> None:
         self._kept: collections.OrderedDict[tuple, tuple[tuple[float, float], ...]] = collections.OrderedDict()
+        # id of a read-only outline → (the outline, its mapping's scale and size, its points); oldest first.
+        self._by_array: collections.OrderedDict[int, tuple] = collections.OrderedDict()
 
     def outline_mm(self, contour: np.ndarray, mapping) -> list[list[float]]:
         if mapping.uniform_mm_per_px is None:   # a calibrated view: no memory, as each point maps its own way
             return mapping.to_field(contour).tolist()
-        key = (mapping.mm_per_px, mapping.width, mapping.height, contour.dtype.str, contour.shape, contour.tobytes())
+        view = (mapping.mm_per_px, mapping.width, mapping.height)
+        shared = not contour.flags.writeable
+        if shared:
+            seen = self._by_array.get(id(contour))
+            if seen is not None and seen[0] is contour and seen[1] == view:
+                return [[x, y] for x, y in seen[2]]
+        key = view + (contour.dtype.str, contour.shape, contour.tobytes())
         kept = self._kept.get(key)
         if kept is None:
             kept = self._kept[key] = tuple(map(tuple, mapping.to_field(contour).tolist()))
@@ -151,6 +161,10 @@ class FieldOutlines:
                 self._kept.popitem(last=False)
         else:
             self._kept.move_to_end(key)
+        if shared:   # kept with the array, so that its id is not another's while it is here
+            self._by_array[id(contour)] = (contour, view, kept)
+            if len(self._by_array) > OUTLINES_KEPT:
+                self._by_array.popitem(last=False)
         return [[x, y] for x, y in kept]
 
 
