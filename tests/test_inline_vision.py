@@ -113,7 +113,10 @@ def test_a_camera_with_vision_inline_publishes_poses_and_still_its_frames(tmp_pa
     scene = load_scene(REPO / "scenes" / "demo.toml")
     start = scene.robots[0]
     renderer = Renderer(scene, load_vision_config().marker, seed=0)
-    truth = [(start.x_mm + 15.0 * n, start.y_mm, start.theta_rad, start.id) for n in range(5)]
+    # Steps small enough that no jump between the frames seen is outside the tracker's gate:
+    # the camera keeps the newest frame, so a faster vision skips fewer or more of them, and
+    # --loop jumps back to the first (stamps are wall-clock, so are the velocities).
+    truth = [(start.x_mm + 3.0 * n, start.y_mm, start.theta_rad, start.id) for n in range(5)]
     for n, pose in enumerate(truth):
         cv2.imwrite(str(tmp_path / f"frame_{n:03d}.png"), renderer.render([pose], n / 10))
     endpoint = f"tcp/127.0.0.1:{free_port()}"
