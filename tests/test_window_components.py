@@ -213,6 +213,30 @@ def test_the_pipeline_sees_a_strided_frame_as_its_contiguous_copy():
     assert strided == plain and not strided.robots[0].missing
 
 
+def test_the_pipeline_sees_a_frame_with_padded_rows_as_its_copy():
+    """A frame whose rows lie apart in a larger buffer (a crop: adjacent pixels, rows not
+    one after the other) gives what its contiguous copy gives: the kernels read it in
+    place, the candidate grid, the windows and the bridge test of two nearby circles."""
+    from fieldnav.core.scene import parse_scene
+    from fieldnav.services.field_emu.render import Renderer
+    from fieldnav.services.vision.config import load_vision_config
+    from fieldnav.services.vision.pipeline import VisionPipeline
+    config = load_vision_config()
+    scene = parse_scene({"robot": {"id": 1, "x_mm": -300.0, "y_mm": 100.0}, "goal": {"x_mm": 500.0, "y_mm": 0.0},
+                         "obstacles": [{"shape": "circle", "center_mm": [0.0, 0.0], "radius_mm": 60.0},
+                                       {"shape": "circle", "center_mm": [130.0, 0.0], "radius_mm": 60.0}]}, "t")
+    frame = Renderer(scene, config.marker).render([(-300.0, 100.0, 0.5, 1)], 0.0)
+    larger = np.zeros((500, 700, 3), np.uint8)
+    larger[10:490, 30:670] = frame
+    crop = larger[10:490, 30:670]
+    assert not crop.flags.c_contiguous and crop.strides[1:] == (3, 1)
+    cropped, plain = VisionPipeline(config), VisionPipeline(config)
+    for seq in range(3):   # again: the memories' hits too
+        seen = cropped.process(crop, seq * 100_000_000, seq, 3.0)
+        assert seen == plain.process(frame.copy(), seq * 100_000_000, seq, 3.0)
+        assert len(seen.obstacles) == 2 and not seen.robots[0].missing
+
+
 def colours_at_the_classes_bounds(rng, n: int, least_chroma: int, least_value: int) -> np.ndarray:
     """n BGR colours whose chroma (largest channel less smallest) or value (largest
     channel) lies within two levels of the least a class has, the other free."""

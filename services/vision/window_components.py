@@ -176,7 +176,7 @@ class ComponentFinder:
                                             for k in range(len(windows))])
         while True:
             found = lib.window_components(
-                self.classifier.table_pointer, self._summary_ptr, _pixels_pointer(image),
+                self.classifier.table_pointer, self._summary_ptr, pixels_pointer(image),
                 width, height, image.strides[0], ffi.from_buffer("int32_t[]", spec), len(windows), self._floors_ptr,
                 self.mask_class, self.mask_min_area, ffi.from_buffer("uint8_t[]", self._masks), self._masks.size,
                 self._mask_bytes, ffi.cast("wc_component_t *", ffi.from_buffer(self._out)), len(self._out),
@@ -221,7 +221,7 @@ class ComponentFinder:
         classes = np.empty((height, width), np.uint8)
         source = np.empty(height, np.int32)
         lib.recall_classes(self.classifier.table_pointer, self._summary_ptr,
-                           _pixels_pointer(image) + (v0 * image.strides[0] + 3 * u0),
+                           pixels_pointer(image) + (v0 * image.strides[0] + 3 * u0),
                            image.strides[0], width, height, len(earlier),
                            [seen.pixels_pointer for seen in earlier], [seen.classes_pointer for seen in earlier],
                            ffi.from_buffer("uint8_t[]", classes), ffi.from_buffer("int32_t[]", source))
@@ -238,7 +238,7 @@ def same_pixels(image: np.ndarray, window: tuple[int, int, int, int], seen: Seen
         raise ValueError(f"window {window} does not fit a {image.shape[1]}x{image.shape[0]} image")
     if seen.pixels.shape != (v1 - v0, u1 - u0, 3):
         raise ValueError(f"the copy of window {window} must be {v1 - v0}x{u1 - u0}x3, got {seen.pixels.shape}")
-    return bool(lib.same_pixels(_pixels_pointer(image) + (v0 * image.strides[0] + 3 * u0), image.strides[0],
+    return bool(lib.same_pixels(pixels_pointer(image) + (v0 * image.strides[0] + 3 * u0), image.strides[0],
                                 seen.pixels_pointer, u1 - u0, v1 - v0))
 
 
@@ -256,7 +256,7 @@ def refresh_rows(kept: np.ndarray, image: np.ndarray, window: tuple[int, int, in
     if source.shape != (v1 - v0,) or source.dtype != np.int32:
         raise ValueError(f"source must be {v1 - v0} int32, got {source.shape} {source.dtype}")
     lib.refresh_rows(ffi.from_buffer("uint8_t[]", kept),
-                     _pixels_pointer(image) + (v0 * image.strides[0] + 3 * u0),
+                     pixels_pointer(image) + (v0 * image.strides[0] + 3 * u0),
                      image.strides[0], u1 - u0, v1 - v0, ffi.from_buffer("int32_t[]", source), source_of_kept)
 
 
@@ -276,7 +276,7 @@ class SeenWindow:
         self.classes_pointer = ffi.from_buffer("uint8_t[]", self.classes)
 
 
-def _pixels_pointer(image: np.ndarray):
+def pixels_pointer(image: np.ndarray):
     """The image's first pixel for the kernels (from the buffer where it is C-contiguous:
     a fifth of the cost of numpy's ctypes view)."""
     if image.flags.c_contiguous:

@@ -50,7 +50,7 @@ from fieldnav.services.vision.colour_classes import ColourClassifier, hue_accept
 from fieldnav.services.vision.floor_model import FLOOR_DISTANCE_LEVELS, floor_pixels
 from fieldnav.services.vision.stages.blobs import Blob, Found, Rect
 from fieldnav.services.vision.stages.window_memo import keeps_after
-from fieldnav.services.vision.window_components import int32_rows, summary_pointer
+from fieldnav.services.vision.window_components import int32_rows, pixels_pointer, summary_pointer
 
 FULL_FILL = 0.9              # area / (π/4 · bounding box w · h) of a patch that needs no re-measuring
 HIGHLIGHT_MIN_LEVEL = 200    # grey levels, brightest channel
@@ -292,7 +292,7 @@ def pairs_to_test(image: np.ndarray, blobs: list[Blob], classifier: ColourClassi
     pairs, fresh, counts = kept.room(n * (n - 1) // 2)
     height, width = image.shape[:2]
     found = _kernels.bridge_pairs(classifier.table_pointer, summary_pointer(classifier),
-                                  _ffi.from_buffer("uint8_t[]", image), width, height, image.strides[0],
+                                  pixels_pointer(image), width, height, image.strides[0],
                                   _ffi.new("int32_t[]", [c for b in blobs for c in b.rect]),
                                   bytes([b.contour is not None for b in blobs]), n, SPLIT_GAP_PX,
                                   BRIDGE_WINDOW_PAD_PX, HIGHLIGHT_CORE_ABOVE, 255, classifier.bit[name],
