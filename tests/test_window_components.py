@@ -8,7 +8,8 @@ import pytest
 
 from fieldnav.services.vision.colour_classes import ColourClassifier
 from fieldnav.services.vision.config import ColourThreshold
-from fieldnav.services.vision.window_components import ComponentFinder, SeenWindow, classify
+from fieldnav.services.vision.window_components import (ComponentFinder, SeenWindow, classify, refresh_rows,
+                                                         same_pixels)
 
 
 def components_in_windows(classifier, image, windows, floors, mask_class=-1, mask_min_area=1):
@@ -144,6 +145,52 @@ def test_recalled_classes_are_the_looked_up_ones_and_only_identical_rows_are_tak
         finder.recall_classes(image, window, [SeenWindow(image[:10, :10].copy(), np.zeros((10, 10), np.uint8))])
 
 
+def test_a_kept_copy_refreshed_from_its_recalled_rows_is_the_windows_copy():
+    """refresh_rows, which makes a kept window's copy that of a window whose rows were
+    in part recalled from it, copying in only the other rows, gives what a new copy of
+    the window gives, byte for byte (the window memo keeps that copy in its place)."""
+    rng = np.random.default_rng(5)
+    classifier = ColourClassifier(CLASSES)
+    finder = ComponentFinder(classifier, [1] * 8, mask_class=1, mask_min_area=5)
+    window = (3, 9, 98, 77)
+    u0, v0, u1, v1 = window
+    old, older = speckled_image(rng), speckled_image(rng)
+    image = old.copy()
+    image[20:31] = speckled_image(rng)[20:31]   # a band that moved
+    image[40, 9, 2] ^= 1                        # a row one byte off
+    image[50:53] = older[50:53]                 # rows of another earlier window
+    earlier = [SeenWindow(w[v0:v1, u0:u1].copy(), classify(classifier, w[v0:v1, u0:u1])) for w in (old, older)]
+    _, source = finder.recall_classes(image, window, earlier)
+    assert set(source.tolist()) == {-1, 0, 1}
+    kept = earlier[0].pixels
+    refresh_rows(kept, image, window, source, 0)
+    assert np.array_equal(kept, image[v0:v1, u0:u1])
+    with pytest.raises(ValueError, match="must be a contiguous 68x95x3"):
+        refresh_rows(kept[:10], image, window, source, 0)
+
+
+def test_a_window_is_the_same_as_its_copy_only_where_every_byte_is():
+    """same_pixels, the window memo's test of a hit, is numpy's equality of the window
+    and the copy: a byte changed in any row, channel or corner is a difference."""
+    rng = np.random.default_rng(8)
+    image = speckled_image(rng)
+    window = (5, 7, 61, 50)
+    u0, v0, u1, v1 = window
+    seen = SeenWindow(image[v0:v1, u0:u1].copy(), np.zeros((v1 - v0, u1 - u0), np.uint8))
+    assert same_pixels(image, window, seen)
+    for v, u, c in ((v0, u0, 0), (v1 - 1, u1 - 1, 2), (20, 30, 1), (v0, u1 - 1, 2)):
+        changed = image.copy()
+        changed[v, u, c] ^= 1
+        assert not same_pixels(changed, window, seen)
+        assert np.array_equal(changed[v0:v1, u0:u1], seen.pixels) is False
+    changed = image.copy()
+    changed[v0 - 1, u0:u1] ^= 1      # outside the window: no difference
+    changed[v0:v1, u1] ^= 1
+    assert same_pixels(changed, window, seen)
+    with pytest.raises(ValueError, match="must be 43x55x3, got \\(43, 56, 3\\)"):
+        same_pixels(image, (5, 7, 60, 50), seen)
+
+
 def test_a_window_off_the_image_is_refused_by_name():
     classifier = ColourClassifier(CLASSES)
     with pytest.raises(ValueError, match=r"window \(0, 0, 21, 5\) does not fit a 20x20 image"):
@@ -164,6 +211,30 @@ def test_the_pipeline_sees_a_strided_frame_as_its_contiguous_copy():
     strided = VisionPipeline(config).process(wide[:, ::2], 0, 0, 3.0)
     plain = VisionPipeline(config).process(frame, 0, 0, 3.0)
     assert strided == plain and not strided.robots[0].missing
+
+
+def test_the_pipeline_sees_a_frame_with_padded_rows_as_its_copy():
+    """A frame whose rows lie apart in a larger buffer (a crop: adjacent pixels, rows not
+    one after the other) gives what its contiguous copy gives: the kernels read it in
+    place, the candidate grid, the windows and the bridge test of two nearby circles."""
+    from fieldnav.core.scene import parse_scene
+    from fieldnav.services.field_emu.render import Renderer
+    from fieldnav.services.vision.config import load_vision_config
+    from fieldnav.services.vision.pipeline import VisionPipeline
+    config = load_vision_config()
+    scene = parse_scene({"robot": {"id": 1, "x_mm": -300.0, "y_mm": 100.0}, "goal": {"x_mm": 500.0, "y_mm": 0.0},
+                         "obstacles": [{"shape": "circle", "center_mm": [0.0, 0.0], "radius_mm": 60.0},
+                                       {"shape": "circle", "center_mm": [130.0, 0.0], "radius_mm": 60.0}]}, "t")
+    frame = Renderer(scene, config.marker).render([(-300.0, 100.0, 0.5, 1)], 0.0)
+    larger = np.zeros((500, 700, 3), np.uint8)
+    larger[10:490, 30:670] = frame
+    crop = larger[10:490, 30:670]
+    assert not crop.flags.c_contiguous and crop.strides[1:] == (3, 1)
+    cropped, plain = VisionPipeline(config), VisionPipeline(config)
+    for seq in range(3):   # again: the memories' hits too
+        seen = cropped.process(crop, seq * 100_000_000, seq, 3.0)
+        assert seen == plain.process(frame.copy(), seq * 100_000_000, seq, 3.0)
+        assert len(seen.obstacles) == 2 and not seen.robots[0].missing
 
 
 def colours_at_the_classes_bounds(rng, n: int, least_chroma: int, least_value: int) -> np.ndarray:
@@ -204,3 +275,29 @@ def test_pixels_at_the_grey_and_dark_bounds_are_classed_as_the_table_says(seed):
             mine = sorted((area, a0, b0, a1, b1, round(u, 9), round(v, 9))
                           for w, cls, area, a0, b0, a1, b1, _, u, v in components if w == k and cls == c)
             assert mine == opencv_components(bits[v0:v1, u0:u1], 1 << c, (u0, v0), 1), (k, c)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_grids_classes_read_four_pixels_at_a_time_are_the_tables(seed):
+    """The candidate pass's look-up (summary_lookup, through classify and classify_grid)
+    takes four pixels at a time as classless when each is greyer or darker than every
+    class's colours: on colours within two levels of those bounds, on grids of every
+    step from 1 to 7 and offset, over frames of widths that leave every place in a
+    group of four and the row's tail, its bits are the table's own."""
+    from fieldnav._vision_kernels import lib
+    from fieldnav.services.vision.window_components import classify_grid, colour_summary
+    rng = np.random.default_rng(seed)
+    classifier = ColourClassifier(CLASSES)
+    summary = colour_summary(classifier)
+    least_chroma, least_value = int(summary[lib.WC_SUMMARY_LEAST_CHROMA]), int(summary[lib.WC_SUMMARY_LEAST_VALUE])
+    for width in (1, 4, 5, 9, 23, 64):
+        height = 11
+        image = colours_at_the_classes_bounds(rng, height * width, least_chroma, least_value).reshape(height, width, 3)
+        image[::3, : width // 2] = 120   # runs of grey, classless at once
+        bits = classifier.classify(image)
+        assert np.array_equal(classify(classifier, image), bits)
+        for step in range(1, 8):
+            for offset in range(min(step, width)):
+                grid = bits[offset::step, offset::step]
+                assert np.array_equal(classify_grid(classifier, image, offset, step), grid), (width, step, offset)
+                assert np.array_equal(classify(classifier, image[offset::step, offset::step]), grid)

@@ -99,6 +99,18 @@ int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *
                    int width, int height, int n_earlier, const uint8_t *const *earlier_pixels,
                    const uint8_t *const *earlier_classes, uint8_t *classes, int32_t *source);
 
+/* Whether a width x height window's pixels (its first pixel, rows row_bytes apart,
+ * adjacent pixels) are byte for byte those of kept (rows of 3 * width bytes, one after
+ * the other); the rows are compared top to bottom up to the first that differs. */
+int same_pixels(const uint8_t *pixels, ptrdiff_t row_bytes, const uint8_t *kept, int width, int height);
+
+/* A kept window's copy (kept: rows of 3 * width bytes, one after the other) made that of
+ * the window pixels (its first pixel, rows row_bytes apart, adjacent pixels) whose rows
+ * v with source[v] == from (recall_classes's source) are already the same: every other
+ * row copied in. */
+void refresh_rows(uint8_t *kept, const uint8_t *pixels, ptrdiff_t row_bytes, int width, int height,
+                  const int32_t *source, int32_t from);
+
 /* Over a width x height BGR window (its first pixel, rows row_bytes apart, adjacent
  * pixels), each pixel classed as summary_lookup does and valued by its brightest
  * channel (HSV's V): returns the highest value of a pixel of no class, or -1 when
@@ -108,6 +120,28 @@ int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *
  * early answer (stages/highlights.py), in one pass. */
 int level_stats(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr, ptrdiff_t row_bytes,
                 int width, int height, uint8_t class_bit, int32_t *middle);
+
+/* The pairs (i, j), i < j, of n rectangles (rects[4k .. 4k+3] = u0, v0, u1, v1, exclusive
+ * ends, inside the width x height image) that the bridge test (stages/highlights.py)
+ * must still ask about: both outlined (outlined[k] nonzero), no more than gap_px apart
+ * (the largest of the gaps between them along u and v), and not answered "no" early
+ * by their window (both rectangles, pad_px around, inside the image; row_bytes
+ * apart, adjacent pixels): level_stats over it finds a classless pixel, and either
+ * no pixel of class_bit or a classless pixel at least as bright as
+ * min(the class's median + core_above, most_level). Written to pairs[2m], pairs[2m + 1]
+ * (room for n (n - 1) / 2 pairs) in the order i, then j; returns how many.
+ *
+ * Windows answered "no" before may be kept: n_kept of them, kept_rects[4e .. 4e+3]
+ * their places, kept_pixels[e] their pixels (rows of 3 (u1 - u0) bytes, one after the
+ * other). A window that is, byte for byte, a kept one is "no" without its levels, and
+ * that kept window's kept_used[e] becomes tick (*n_found_again counts them). The windows
+ * found "no" from their levels are written to fresh[4f .. 4f+3] (room for n (n - 1) / 2),
+ * *n_fresh of them. */
+int bridge_pairs(const uint8_t *table, const uint8_t *summary, const uint8_t *image, int image_width,
+                 int image_height, ptrdiff_t row_bytes, const int32_t *rects, const uint8_t *outlined, int n,
+                 int32_t gap_px, int32_t pad_px, int32_t core_above, int32_t most_level, uint8_t class_bit,
+                 int n_kept, const int32_t *kept_rects, const uint8_t *const *kept_pixels, int64_t *kept_used,
+                 int64_t tick, int32_t *pairs, int32_t *fresh, int32_t *n_fresh, int32_t *n_found_again);
 
 /* Joins overlapping rectangles (rects[4k .. 4k+3] = u0, v0, u1, v1, exclusive ends)
  * until none overlap, in place, as stages/windows.merge_rects does: each round joins

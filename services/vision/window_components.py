@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import collections
 import itertools
+import weakref
 
 import numpy as np
 
@@ -64,6 +65,19 @@ def colour_summary(classifier: ColourClassifier) -> np.ndarray:
     return summary
 
 
+_summary_pointers: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()   # classifier → (summary, its pointer)
+
+
+def summary_pointer(classifier: ColourClassifier):
+    """colour_summary(classifier) as the kernels take it, found once per classifier (the
+    look-up by thresholds and floor costs several times a kernel call's own)."""
+    kept = _summary_pointers.get(classifier)
+    if kept is None:
+        summary = colour_summary(classifier)
+        kept = _summary_pointers[classifier] = (summary, ffi.from_buffer("uint8_t[]", summary))
+    return kept[1]
+
+
 def classify(classifier: ColourClassifier, bgr: np.ndarray) -> np.ndarray:
     """classifier.classify(bgr) (an HxWx3 uint8 image or strided view of one, with
     adjacent channels), read through the table's summary: the same bits, with fewer
@@ -74,9 +88,25 @@ def classify(classifier: ColourClassifier, bgr: np.ndarray) -> np.ndarray:
     height, width = bgr.shape[:2]
     out = np.empty((height, width), np.uint8)
     if height and width:
-        lib.summary_lookup(classifier.table_pointer, ffi.from_buffer("uint8_t[]", colour_summary(classifier)),
+        lib.summary_lookup(classifier.table_pointer, summary_pointer(classifier),
                            ffi.cast("const uint8_t *", bgr.ctypes.data), bgr.strides[0], bgr.strides[1], width, height,
                            ffi.cast("uint8_t *", out.ctypes.data), out.strides[0])
+    return out
+
+
+def classify_grid(classifier: ColourClassifier, image: np.ndarray, offset: int, step: int) -> np.ndarray:
+    """classify(classifier, image[offset::step, offset::step]): the candidate pass's
+    grid, read in place (a C-contiguous frame's pointer costs a fifth of a view's)."""
+    if not image.flags.c_contiguous:
+        return classify(classifier, image[offset::step, offset::step])
+    _check_image(image)
+    grid = image[offset::step, offset::step]   # only its shape: no pointer asked of it
+    height, width = grid.shape[:2]
+    out = np.empty((height, width), np.uint8)
+    if height and width:
+        lib.summary_lookup(classifier.table_pointer, summary_pointer(classifier),
+                           ffi.from_buffer("uint8_t[]", image) + (offset * image.strides[0] + 3 * offset),
+                           step * image.strides[0], 3 * step, width, height, ffi.from_buffer("uint8_t[]", out), width)
     return out
 
 
@@ -146,7 +176,7 @@ class ComponentFinder:
                                             for k in range(len(windows))])
         while True:
             found = lib.window_components(
-                self.classifier.table_pointer, self._summary_ptr, ffi.cast("const uint8_t *", image.ctypes.data),
+                self.classifier.table_pointer, self._summary_ptr, pixels_pointer(image),
                 width, height, image.strides[0], ffi.from_buffer("int32_t[]", spec), len(windows), self._floors_ptr,
                 self.mask_class, self.mask_min_area, ffi.from_buffer("uint8_t[]", self._masks), self._masks.size,
                 self._mask_bytes, ffi.cast("wc_component_t *", ffi.from_buffer(self._out)), len(self._out),
@@ -191,11 +221,43 @@ class ComponentFinder:
         classes = np.empty((height, width), np.uint8)
         source = np.empty(height, np.int32)
         lib.recall_classes(self.classifier.table_pointer, self._summary_ptr,
-                           ffi.cast("const uint8_t *", image.ctypes.data) + (v0 * image.strides[0] + 3 * u0),
+                           pixels_pointer(image) + (v0 * image.strides[0] + 3 * u0),
                            image.strides[0], width, height, len(earlier),
                            [seen.pixels_pointer for seen in earlier], [seen.classes_pointer for seen in earlier],
                            ffi.from_buffer("uint8_t[]", classes), ffi.from_buffer("int32_t[]", source))
         return classes, source
+
+
+def same_pixels(image: np.ndarray, window: tuple[int, int, int, int], seen: SeenWindow) -> bool:
+    """Whether the window's pixels are byte for byte seen's (an H x W x 3 copy of a
+    window of the same size): row by row up to the first that differs (a robot inside a
+    large window leaves the rows above it the same)."""
+    _check_image(image)
+    u0, v0, u1, v1 = window
+    if not (0 <= u0 <= u1 <= image.shape[1] and 0 <= v0 <= v1 <= image.shape[0]):
+        raise ValueError(f"window {window} does not fit a {image.shape[1]}x{image.shape[0]} image")
+    if seen.pixels.shape != (v1 - v0, u1 - u0, 3):
+        raise ValueError(f"the copy of window {window} must be {v1 - v0}x{u1 - u0}x3, got {seen.pixels.shape}")
+    return bool(lib.same_pixels(pixels_pointer(image) + (v0 * image.strides[0] + 3 * u0), image.strides[0],
+                                seen.pixels_pointer, u1 - u0, v1 - v0))
+
+
+def refresh_rows(kept: np.ndarray, image: np.ndarray, window: tuple[int, int, int, int], source: np.ndarray,
+                 source_of_kept: int) -> None:
+    """kept (an H x W x 3 contiguous copy) made the window's pixels, in place: the rows
+    whose source (``recall_classes``'s) is source_of_kept are those already, the others
+    are copied in (a new copy of a large window costs its first writes' page faults,
+    several times the copying)."""
+    _check_image(image)
+    u0, v0, u1, v1 = window
+    if kept.shape != (v1 - v0, u1 - u0, 3) or kept.dtype != np.uint8 or not kept.flags.c_contiguous:
+        raise ValueError(f"the copy of window {window} must be a contiguous {v1 - v0}x{u1 - u0}x3 uint8 array, "
+                         f"got {kept.shape} {kept.dtype}")
+    if source.shape != (v1 - v0,) or source.dtype != np.int32:
+        raise ValueError(f"source must be {v1 - v0} int32, got {source.shape} {source.dtype}")
+    lib.refresh_rows(ffi.from_buffer("uint8_t[]", kept),
+                     pixels_pointer(image) + (v0 * image.strides[0] + 3 * u0),
+                     image.strides[0], u1 - u0, v1 - v0, ffi.from_buffer("int32_t[]", source), source_of_kept)
 
 
 class SeenWindow:
@@ -212,6 +274,14 @@ class SeenWindow:
         self.classes = np.ascontiguousarray(classes)
         self.pixels_pointer = ffi.from_buffer("uint8_t[]", self.pixels)
         self.classes_pointer = ffi.from_buffer("uint8_t[]", self.classes)
+
+
+def pixels_pointer(image: np.ndarray):
+    """The image's first pixel for the kernels (from the buffer where it is C-contiguous:
+    a fifth of the cost of numpy's ctypes view)."""
+    if image.flags.c_contiguous:
+        return ffi.cast("const uint8_t *", ffi.from_buffer("uint8_t[]", image))
+    return ffi.cast("const uint8_t *", image.ctypes.data)
 
 
 def _check_image(image: np.ndarray) -> None:

@@ -27,11 +27,15 @@ a spot on them: it holds a core HIGHLIGHT_CORE_ABOVE levels brighter still, cove
 at most BRIDGE_MAX_FRACTION of the pieces' area, and stays inside the window (a white
 line running past them is no spot).
 
-The test reads a whole window around the two pieces (~0.7 ms); a static scene's
-pieces come every frame. ``BridgeMemo`` keeps its answers by the pieces (boxes,
-areas, outlines) and the window's pixels, byte for byte: the emulated camera's bank of
-noise layers repeats them; a live camera's noise does not, and the memo then keeps
-few (the window memo's back-off, ``window_memo.keeps_after``).
+The test reads a whole window around the two pieces; a static scene's pieces come
+every frame. Its early "no" (no classless pixel as bright as the class's median +
+HIGHLIGHT_CORE_ABOVE) settles nearly every pair: the near pairs and their early
+answers come from one C pass over all of a frame's pairs (``pairs_to_test``).
+``BridgeMemo`` keeps the whole test's answers by the pieces (boxes, areas, outlines)
+and the window's pixels, and the windows answered "no" early by their place and
+pixels (``WindowsAnsweredNo``), byte for byte: the emulated camera's bank of noise
+layers repeats them; a live camera's noise does not, and the memo then keeps few (the
+window memo's back-off, ``window_memo.keeps_after``).
 """
 from __future__ import annotations
 
@@ -46,7 +50,7 @@ from fieldnav.services.vision.colour_classes import ColourClassifier, hue_accept
 from fieldnav.services.vision.floor_model import FLOOR_DISTANCE_LEVELS, floor_pixels
 from fieldnav.services.vision.stages.blobs import Blob, Found, Rect
 from fieldnav.services.vision.stages.window_memo import keeps_after
-from fieldnav.services.vision.window_components import colour_summary
+from fieldnav.services.vision.window_components import int32_rows, pixels_pointer, summary_pointer
 
 FULL_FILL = 0.9              # area / (π/4 · bounding box w · h) of a patch that needs no re-measuring
 HIGHLIGHT_MIN_LEVEL = 200    # grey levels, brightest channel
@@ -60,6 +64,7 @@ BRIDGE_WINDOW_PAD_PX = 10    # around the two pieces: a bright region reaching f
 BRIDGE_MAX_FRACTION = 0.5    # of the two pieces' area: more is not a spot on them
 HIGHLIGHT_CORE_ABOVE = 40    # grey levels above the class and the floor around it
 BRIDGE_MEMO_ENTRIES = 96     # answers kept: a dozen pairs of pieces under 8 noise layers (~10 KiB a window)
+BRIDGE_NO_WINDOWS = 128      # windows answered "no" kept, as many (~15 KiB each)
 
 
 def highlight_pixels(window: np.ndarray, sat_floor: int, floor_bgr) -> np.ndarray:
@@ -137,14 +142,61 @@ def bridge_window(image: np.ndarray, a: Blob, b: Blob) -> Rect:
             min(width, max(a.rect[2], b.rect[2]) + pad), min(height, max(a.rect[3], b.rect[3]) + pad))
 
 
+class WindowsAnsweredNo:
+    """The last BRIDGE_NO_WINDOWS windows that the bridge test's levels answered "no",
+    by place and pixels, for window_components.c's bridge_pairs (see the module's text)."""
+
+    def __init__(self) -> None:
+        self.rects = np.zeros((BRIDGE_NO_WINDOWS, 4), np.int32)
+        self.used = np.zeros(BRIDGE_NO_WINDOWS, np.int64)     # the tick each was last found again
+        self.pixels = _ffi.new("uint8_t *[]", BRIDGE_NO_WINDOWS)
+        self.rects_pointer = _ffi.from_buffer("int32_t[]", self.rects)
+        self.used_pointer = _ffi.from_buffer("int64_t[]", self.used)
+        self._copies: list[np.ndarray | None] = [None] * BRIDGE_NO_WINDOWS   # what pixels points into
+        self.count = 0
+        self.tick = 0
+        self.misses_in_a_row = 0
+        self._room = -1   # pairs bridge_pairs's outputs have room for (none made yet)
+        self._counts = _ffi.new("int32_t[2]")   # windows answered "no" from their levels, and found again
+
+    def keep(self, image: np.ndarray, fresh: list[int], found_again: int) -> None:
+        """After a bridge_pairs call that found found_again kept windows again: fresh,
+        the windows it answered "no" from their levels (u0, v0, u1, v1 of each, one after
+        the other), are kept (few after MEMO_PROBE_MISSES in a row), each in place of
+        the one found again longest ago once there are BRIDGE_NO_WINDOWS."""
+        if found_again:
+            self.misses_in_a_row = 0
+        for f in range(0, len(fresh), 4):
+            u0, v0, u1, v1 = fresh[f:f + 4]
+            self.misses_in_a_row += 1
+            if not keeps_after(self.misses_in_a_row):
+                continue
+            e = self.count if self.count < BRIDGE_NO_WINDOWS else int(self.used.argmin())
+            self.count = max(self.count, e + 1)
+            copy = image[v0:v1, u0:u1].copy()   # C order: rows one after the other
+            self._copies[e] = copy
+            self.pixels[e] = _ffi.from_buffer("uint8_t[]", copy)
+            self.rects_pointer[4 * e:4 * e + 4] = fresh[f:f + 4]
+            self.used_pointer[e] = self.tick
+
+    def room(self, pairs: int):
+        """bridge_pairs's outputs with room for this many pairs (kept between calls)."""
+        if pairs > self._room:
+            self._room = max(pairs, 2 * self._room)
+            self._pairs, self._fresh = _ffi.new("int32_t[]", 2 * self._room), _ffi.new("int32_t[]", 4 * self._room)
+        return self._pairs, self._fresh, self._counts
+
+
 class BridgeMemo:
-    """The last BRIDGE_MEMO_ENTRIES answers of the bridge test, by the class, the two
-    pieces and the window's pixels (see the module's text)."""
+    """The bridge test's answers kept between frames: the last BRIDGE_MEMO_ENTRIES
+    answers of the whole test, by the class, the two pieces and the window's pixels,
+    and the windows answered "no" from their levels alone (see the module's text)."""
 
     def __init__(self) -> None:
         # (class, window, each piece's box, area and outline) → (the window's pixels, the answer); oldest first.
         self._entries: collections.OrderedDict[tuple, tuple[np.ndarray, bool]] = collections.OrderedDict()
         self.misses_in_a_row = 0
+        self.answered_no = WindowsAnsweredNo()
 
     def bridged(self, image: np.ndarray, a: Blob, b: Blob, classifier: ColourClassifier, name: str) -> bool:
         """_bridging_highlight(image, a, b, classifier, name), from memory where the
@@ -174,7 +226,7 @@ def _classless_top_and_class_median(classifier: ColourClassifier, window: np.nda
     middle ones for an even count; nan for none), in one pass that also classes them
     through the table's summary (window_components.c's level_stats)."""
     middle = _ffi.new("int32_t[2]")
-    top = _kernels.level_stats(classifier.table_pointer, _ffi.from_buffer("uint8_t[]", colour_summary(classifier)),
+    top = _kernels.level_stats(classifier.table_pointer, summary_pointer(classifier),
                                _ffi.from_buffer("uint8_t[]", window), window.strides[0],
                                window.shape[1], window.shape[0], classifier.bit[name], middle)
     return top, (math.nan if middle[0] < 0 else (middle[0] + middle[1]) / 2)
@@ -227,31 +279,51 @@ def _bridging_highlight(image: np.ndarray, a: Blob, b: Blob, classifier: ColourC
     return False
 
 
+def pairs_to_test(image: np.ndarray, blobs: list[Blob], classifier: ColourClassifier, name: str,
+                  answered_no: WindowsAnsweredNo | None = None) -> list[tuple[int, int]]:
+    """The pairs (i, j), i < j, of blobs whose bridge test's answer is not "no" at once:
+    both outlined, bounding boxes within SPLIT_GAP_PX, and their window not answered
+    "no" by its levels alone (_bridging_highlight's early answer); in the order i, then
+    j. One C pass over every pair's window (window_components.c's bridge_pairs), which
+    takes a window that is one of answered_no's (None: none kept) as "no" at once."""
+    n = len(blobs)
+    kept = answered_no if answered_no is not None else WindowsAnsweredNo()
+    kept.tick += 1
+    pairs, fresh, counts = kept.room(n * (n - 1) // 2)
+    height, width = image.shape[:2]
+    found = _kernels.bridge_pairs(classifier.table_pointer, summary_pointer(classifier),
+                                  pixels_pointer(image), width, height, image.strides[0],
+                                  _ffi.new("int32_t[]", [c for b in blobs for c in b.rect]),
+                                  bytes([b.contour is not None for b in blobs]), n, SPLIT_GAP_PX,
+                                  BRIDGE_WINDOW_PAD_PX, HIGHLIGHT_CORE_ABOVE, 255, classifier.bit[name],
+                                  kept.count, kept.rects_pointer, kept.pixels, kept.used_pointer, kept.tick,
+                                  pairs, fresh, counts, counts + 1)
+    if answered_no is not None and counts[0]:
+        answered_no.keep(image, _ffi.unpack(fresh, 4 * counts[0]), counts[1])
+    ends = _ffi.unpack(pairs, 2 * found)
+    return list(zip(ends[0::2], ends[1::2]))
+
+
 def join_split_obstacles(image: np.ndarray, found: Found, classifier: ColourClassifier, name: str = "obstacle",
                          memo: BridgeMemo | None = None) -> None:
-    """Joins, in place, obstacle blobs that a highlight split (see the module's text);
-    memo: answers of the bridge test kept between frames (None: none)."""
+    """Joins, in place, obstacle blobs that a highlight split (see the module's text):
+    the first pair in the order i, then j that is bridged, then again from the start,
+    until no pair is; memo: answers of the bridge test kept between frames (None: none)."""
     bridged = memo.bridged if memo is not None else _bridging_highlight
     blobs = found.of(name)
-    if len(blobs) < 2:
-        return
     joined = True
-    while joined:
+    while joined and len(blobs) >= 2:
         joined = False
-        for i, a in enumerate(blobs):
-            for b in blobs[i + 1:]:
-                near = max(a.rect[0] - b.rect[2], b.rect[0] - a.rect[2], a.rect[1] - b.rect[3], b.rect[1] - a.rect[3])
-                if (near > SPLIT_GAP_PX or a.contour is None or b.contour is None
-                        or not bridged(image, a, b, classifier, name)):
-                    continue
-                area = a.area + b.area
-                a.u, a.v = (a.u * a.area + b.u * b.area) / area, (a.v * a.area + b.v * b.area) / area
-                a.area = area
-                a.rect = (min(a.rect[0], b.rect[0]), min(a.rect[1], b.rect[1]),
-                          max(a.rect[2], b.rect[2]), max(a.rect[3], b.rect[3]))
-                a.contour = cv2.convexHull(np.vstack((a.contour, b.contour)).astype(np.int32)).reshape(-1, 2)
-                blobs.remove(b)
-                joined = True
-                break
-            if joined:
-                break
+        for i, j in pairs_to_test(image, blobs, classifier, name, memo.answered_no if memo is not None else None):
+            a, b = blobs[i], blobs[j]
+            if not bridged(image, a, b, classifier, name):
+                continue
+            area = a.area + b.area
+            a.u, a.v = (a.u * a.area + b.u * b.area) / area, (a.v * a.area + b.v * b.area) / area
+            a.area = area
+            a.rect = (min(a.rect[0], b.rect[0]), min(a.rect[1], b.rect[1]),
+                      max(a.rect[2], b.rect[2]), max(a.rect[3], b.rect[3]))
+            a.contour = cv2.convexHull(np.vstack((a.contour, b.contour)).astype(np.int32)).reshape(-1, 2)
+            blobs.remove(b)
+            joined = True
+            break

@@ -24,11 +24,10 @@ from __future__ import annotations
 import collections
 import itertools
 
-import cv2
 import numpy as np
 
 from fieldnav.services.vision.stages.blobs import Rect
-from fieldnav.services.vision.window_components import SeenWindow
+from fieldnav.services.vision.window_components import SeenWindow, refresh_rows, same_pixels
 
 MEMO_MIN_AREA_PX = 4096     # smaller windows cost the kernel about what remembering them would
 MEMO_BYTES = 32 << 20       # pixels and class bits of the windows remembered: a static obstacle under
@@ -78,8 +77,7 @@ class WindowMemo:
     def get(self, key: tuple, image: np.ndarray) -> Measured | None:
         """What the window measured when its pixels were these same ones, if remembered."""
         entry = self._entries.get(key)
-        u0, v0, u1, v1 = key[0]
-        if entry is None or cv2.norm(image[v0:v1, u0:u1], entry[0].pixels, cv2.NORM_INF) != 0:
+        if entry is None or not same_pixels(image, key[0], entry[0]):
             self.misses_in_a_row += 1   # not remembered, or the sample matched and some other pixel did not
             return None
         self.misses_in_a_row = 0
@@ -109,14 +107,18 @@ class WindowMemo:
         most of whose rows came from one remembered window counts as a hit (the scene
         repeats) and takes that window's place: the same view, newer."""
         u0, v0, u1, v1 = key[0]
+        pixels = None
         if earlier:
             rows_from = np.bincount(source + 1, minlength=len(earlier) + 1)[1:]   # per earlier window
             most = int(rows_from.argmax())
             if 2 * rows_from[most] > v1 - v0:
                 self.misses_in_a_row = 0
                 self._forget(earlier[most][0])
+                # Its copy becomes this window's (refresh_rows: the rows taken from it are these already).
+                pixels = earlier[most][1].pixels
+                refresh_rows(pixels, image, key[0], source, most)
         self._forget(key)
-        seen = SeenWindow(image[v0:v1, u0:u1].copy(), classes)
+        seen = SeenWindow(image[v0:v1, u0:u1].copy() if pixels is None else pixels, classes)
         self._entries[key] = (seen, measured)
         self._places.setdefault(key[0], collections.OrderedDict())[key] = None
         self._bytes += seen.pixels.nbytes + seen.classes.nbytes
@@ -149,7 +151,7 @@ class OutlineMemo:
 
     def get(self, mask: np.ndarray, rect: Rect, area: int) -> np.ndarray | None:
         """The outline of this mask (its component's bounding box rect, area px), if
-        remembered: a copy to change."""
+        remembered (read-only: blobs share it)."""
         if mask.size < OUTLINE_MIN_AREA_PX:
             return None
         key = (rect, area, mask.tobytes())
@@ -159,14 +161,17 @@ class OutlineMemo:
             return None
         self.misses_in_a_row = 0
         self._entries.move_to_end(key)
-        return outline.copy()
+        return outline
 
     def put(self, mask: np.ndarray, rect: Rect, area: int, outline: np.ndarray) -> None:
-        """Remembers a mask's outline (few after MEMO_PROBE_MISSES misses in a row)."""
+        """Remembers a mask's outline, read-only (few after MEMO_PROBE_MISSES misses in a row)."""
         if mask.size < OUTLINE_MIN_AREA_PX or not keeps_after(self.misses_in_a_row):
             return
         key = (rect, area, mask.tobytes())
-        self._entries[key] = outline.copy()
+        if outline.flags.writeable:
+            outline = outline.copy()
+            outline.flags.writeable = False
+        self._entries[key] = outline
         self._entries.move_to_end(key)
         while len(self._entries) > OUTLINE_ENTRIES:
             self._entries.popitem(last=False)
