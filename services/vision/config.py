@@ -6,6 +6,8 @@ file and the field (``file: threshold.goal.hue_max: must be <= 179, got 200``).
 """
 from __future__ import annotations
 
+import functools
+
 import math
 from dataclasses import dataclass
 from importlib import resources
@@ -358,16 +360,28 @@ def default_config_text() -> str:
     return resources.files("fieldnav").joinpath("data/vision.toml").read_text()
 
 
+PACKAGED_CONFIG_SOURCE = "fieldnav/data/vision.toml"
+
+
 def load_vision_config(path: str | Path | None = None) -> VisionConfig:
     """The packaged defaults, overridden by the user file at ``path`` if given."""
     import tomllib
 
-    defaults_source = "fieldnav/data/vision.toml"
-    defaults = tomllib.loads(default_config_text())
+    text = default_config_text()
     if path is None:
-        return parse_vision_config(defaults, defaults_source)
+        return _packaged_config(text)
     override = load_toml(path, VisionConfigError)
-    return parse_vision_config(_merge(defaults, override), str(path))
+    return parse_vision_config(_merge(tomllib.loads(text), override), str(path))
+
+
+@functools.lru_cache(maxsize=2)
+def _packaged_config(text: str) -> VisionConfig:
+    """The packaged defaults' configuration, parsed once per text: the lockstep runner asks
+    for it every run, and parsing it took most of a run's set-up (~2 ms). A VisionConfig
+    is frozen, so every caller may have the same one."""
+    import tomllib
+
+    return parse_vision_config(tomllib.loads(text), PACKAGED_CONFIG_SOURCE)
 
 
 def with_id_patterns(config: VisionConfig, robot_ids: list[int]) -> VisionConfig:
@@ -379,6 +393,6 @@ def with_id_patterns(config: VisionConfig, robot_ids: list[int]) -> VisionConfig
 
     data = tomllib.loads(default_config_text())
     data["id_pattern"]["robots"] = list(robot_ids)
-    worn = parse_vision_config(data, config.source or "fieldnav/data/vision.toml")
+    worn = parse_vision_config(data, config.source or PACKAGED_CONFIG_SOURCE)
     return replace(config, marker=replace(config.marker, id_pattern=worn.marker.id_pattern),
                    pattern_thresholds=worn.pattern_thresholds)
