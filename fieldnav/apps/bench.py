@@ -51,7 +51,9 @@ def lockstep_main(argv: list[str]) -> int:
     parser.add_argument("--preset", default="thesis-lab", choices=sorted(PRESETS),
                         help="realism preset (default: %(default)s)")
     parser.add_argument("--variant", default="thesis", help="controller variant (default: %(default)s)")
-    parser.add_argument("--repeat", type=at_least_one, default=3,
+    # Five: this VM's speed changes by a third for a second or two at a time, and a
+    # scene's runs follow one another.
+    parser.add_argument("--repeat", type=at_least_one, default=5,
                         help="runs per mode; the best is reported (default: %(default)s)")
     parser.add_argument("--json", action="store_true", help="one JSON object per line instead of text")
     args = parser.parse_args(argv)
