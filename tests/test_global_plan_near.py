@@ -38,29 +38,32 @@ def _exactly_rounded(grid, supersample):
     return np.sqrt(np.rint(px ** 2)).astype(np.float32).astype(float) / scale
 
 
-@pytest.mark.parametrize("threads", [None, 1])
-def test_the_capped_grid_is_the_whole_grid_capped_on_random_worlds(threads):
-    rng = np.random.default_rng(1)
+@pytest.fixture(params=[None, 1], ids=["opencv-default-threads", "opencv-one-thread"])
+def opencv_threads(request):
+    """OpenCV's default thread count, then one thread (IPP's transform), restored after."""
     before = cv2.getNumThreads()
-    if threads is not None:
-        cv2.setNumThreads(threads)
-    try:
-        for _ in range(120):
-            field, polygons, circles = _random_world(rng)
-            supersample = int(rng.choice([2, 4]))
-            cell_mm = float(rng.choice([20.0, 25.0]))
-            cap_mm = float(rng.choice([110.0, 222.0, 37.3]))
-            whole = rasterise(field, cell_mm, polygons, circles, supersample=supersample)
-            near = rasterise_near(field, cell_mm, polygons, circles, supersample=supersample, cap_mm=cap_mm)
-            assert near.shape == whole.shape and near.field_size_mm == whole.field_size_mm
-            assert np.array_equal(near.clearance_mm, np.minimum(_exactly_rounded(whole, supersample), cap_mm))
-            for radius in (r for r in HYBRID_RADII_MM if r <= cap_mm):
-                assert np.array_equal(near.free(radius), whole.free(radius))
-            # Asked again, the remembered windows give the same grid.
-            again = rasterise_near(field, cell_mm, polygons, circles, supersample=supersample, cap_mm=cap_mm)
-            assert np.array_equal(again.clearance_mm, near.clearance_mm)
-    finally:
-        cv2.setNumThreads(before)
+    if request.param is not None:
+        cv2.setNumThreads(request.param)
+    yield request.param
+    cv2.setNumThreads(before)
+
+
+def test_the_capped_grid_is_the_whole_grid_capped_on_random_worlds(opencv_threads):
+    rng = np.random.default_rng(1)
+    for _ in range(120):
+        field, polygons, circles = _random_world(rng)
+        supersample = int(rng.choice([2, 4]))
+        cell_mm = float(rng.choice([20.0, 25.0]))
+        cap_mm = float(rng.choice([110.0, 222.0, 37.3]))
+        whole = rasterise(field, cell_mm, polygons, circles, supersample=supersample)
+        near = rasterise_near(field, cell_mm, polygons, circles, supersample=supersample, cap_mm=cap_mm)
+        assert near.shape == whole.shape and near.field_size_mm == whole.field_size_mm
+        assert np.array_equal(near.clearance_mm, np.minimum(_exactly_rounded(whole, supersample), cap_mm))
+        for radius in (r for r in HYBRID_RADII_MM if r <= cap_mm):
+            assert np.array_equal(near.free(radius), whole.free(radius))
+        # Asked again, the remembered windows give the same grid.
+        again = rasterise_near(field, cell_mm, polygons, circles, supersample=supersample, cap_mm=cap_mm)
+        assert np.array_equal(again.clearance_mm, near.clearance_mm)
 
 
 def test_a_capped_grid_refuses_radii_beyond_its_cap():
@@ -104,26 +107,19 @@ def test_sampled_distances_are_the_exact_euclidean_ones_rounded_to_float32():
         assert np.array_equal(_sampled(image, first, step), expected)
 
 
-@pytest.mark.parametrize("threads", [None, 1])
-def test_hybrid_plans_on_the_exact_grid_whatever_opencv_s_thread_count(threads):
+def test_hybrid_plans_on_the_exact_grid_whatever_opencv_s_thread_count(opencv_threads):
     """Where A* reads hybrid's plan grid (free cells, penalty) it is the whole grid with
     every distance exactly rounded: the same plans on one thread or several."""
     from fieldnav.services.planner.hybrid import CELL_MM, GRID_SUPERSAMPLE, HybridMemory, _plan_grid, plan_costs
     rng = np.random.default_rng(7)
-    before = cv2.getNumThreads()
-    if threads is not None:
-        cv2.setNumThreads(threads)
-    try:
-        for _ in range(40):
-            field, polygons, circles = _random_world(rng)
-            memory = HybridMemory(shapes=(field, polygons, circles), grids=1)
-            whole = rasterise(field, CELL_MM, polygons, circles, supersample=GRID_SUPERSAMPLE)
-            exact = replace(whole, clearance_mm=_exactly_rounded(whole, GRID_SUPERSAMPLE))
-            for radius in (90.0, 85.5):
-                memory.plan_grid = None
-                free, penalty = plan_costs(_plan_grid(memory, radius), radius)
-                exact_free, exact_penalty = plan_costs(exact, radius)
-                assert np.array_equal(free, exact_free)
-                assert np.array_equal(penalty, exact_penalty)
-    finally:
-        cv2.setNumThreads(before)
+    for _ in range(40):
+        field, polygons, circles = _random_world(rng)
+        memory = HybridMemory(shapes=(field, polygons, circles), grids=1)
+        whole = rasterise(field, CELL_MM, polygons, circles, supersample=GRID_SUPERSAMPLE)
+        exact = replace(whole, clearance_mm=_exactly_rounded(whole, GRID_SUPERSAMPLE))
+        for radius in (90.0, 85.5):
+            memory.plan_grid = None
+            free, penalty = plan_costs(_plan_grid(memory, radius), radius)
+            exact_free, exact_penalty = plan_costs(exact, radius)
+            assert np.array_equal(free, exact_free)
+            assert np.array_equal(penalty, exact_penalty)

@@ -275,6 +275,51 @@ static inline uint8_t classes_of(const uint8_t *table, const uint8_t *summary, c
     return shared != WC_MIXED ? shared : table[colour_index(bgr)];
 }
 
+#if defined(__SSE2__)
+enum { FIVE_PIXELS = 0x1249 };   /* bytes 0, 3, 6, 9 and 12 of 16: five pixels' first channels */
+
+/* A pixel whose chroma is at most below_chroma, or value at most below_value, is
+ * greyer or darker than every class's colours (WC_SUMMARY_LEAST_CHROMA and _VALUE):
+ * classless. A least of 0 excludes nothing, and then that test is not made. */
+typedef struct {
+    int chroma_counts, value_counts;
+    __m128i below_chroma, below_value;
+} classless_test_t;
+
+static inline classless_test_t classless_test(const uint8_t *summary)
+{
+    const int least_chroma = summary[WC_SUMMARY_LEAST_CHROMA], least_value = summary[WC_SUMMARY_LEAST_VALUE];
+    classless_test_t t;
+    t.chroma_counts = least_chroma > 0;
+    t.value_counts = least_value > 0;
+    t.below_chroma = _mm_set1_epi8((char)(t.chroma_counts ? least_chroma - 1 : 0));
+    t.below_value = _mm_set1_epi8((char)(t.value_counts ? least_value - 1 : 0));
+    return t;
+}
+
+/* Pixels whose three channels start at the same byte lane of x, x1 and x2: a bit per
+ * lane, set where that lane's pixel is classless, and each pixel's value (its brightest
+ * channel) in that lane. */
+static inline int classless_lanes(const classless_test_t *t, __m128i x, __m128i x1, __m128i x2, __m128i *value)
+{
+    const __m128i zero = _mm_setzero_si128();
+    *value = _mm_max_epu8(_mm_max_epu8(x, x1), x2);
+    const __m128i chroma = _mm_subs_epu8(*value, _mm_min_epu8(_mm_min_epu8(x, x1), x2));
+    const int greyer = t->chroma_counts
+                       ? _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_subs_epu8(chroma, t->below_chroma), zero)) : 0;
+    const int darker = t->value_counts
+                       ? _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_subs_epu8(*value, t->below_value), zero)) : 0;
+    return greyer | darker;
+}
+
+/* classless_lanes of the five pixels at p (16 bytes read; FIVE_PIXELS: all five). */
+static inline int classless_five(const classless_test_t *t, const uint8_t *p, __m128i *value)
+{
+    const __m128i x = _mm_loadu_si128((const __m128i *)p);
+    return classless_lanes(t, x, _mm_srli_si128(x, 1), _mm_srli_si128(x, 2), value);
+}
+#endif
+
 void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t *src, ptrdiff_t src_row_bytes,
                     ptrdiff_t src_pixel_bytes, int width, int height, uint8_t *dst, ptrdiff_t dst_row_bytes)
 {
@@ -283,12 +328,8 @@ void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t 
      * classless at once when each is greyer or darker than every class's colours
      * (WC_SUMMARY_LEAST_CHROMA and _VALUE): most of a frame is floor. */
     enum { FOUR_PIXELS = 0x1111 };   /* bytes 0, 4, 8 and 12: the four pixels' brightest and dullest channels */
-    const int least_chroma = summary[WC_SUMMARY_LEAST_CHROMA], least_value = summary[WC_SUMMARY_LEAST_VALUE];
-    const int chroma_counts = least_chroma > 0, value_counts = least_value > 0;   /* a least of 0 excludes nothing */
-    const __m128i below_chroma = _mm_set1_epi8((char)(chroma_counts ? least_chroma - 1 : 0));
-    const __m128i below_value = _mm_set1_epi8((char)(value_counts ? least_value - 1 : 0));
-    const __m128i zero = _mm_setzero_si128();
-    const int four_at_once = (chroma_counts || value_counts) && src_pixel_bytes >= 3;
+    const classless_test_t test = classless_test(summary);
+    const int four_at_once = (test.chroma_counts || test.value_counts) && src_pixel_bytes >= 3;
 #endif
     for (int v = 0; v < height; v++) {
         const uint8_t *p = src + v * src_row_bytes;
@@ -300,14 +341,8 @@ void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t 
             for (int i = 0; i < 4; i++)
                 memcpy(&w[i], p + i * src_pixel_bytes, sizeof w[i]);
             const __m128i x = _mm_setr_epi32((int)w[0], (int)w[1], (int)w[2], (int)w[3]);
-            const __m128i x1 = _mm_srli_epi32(x, 8), x2 = _mm_srli_epi32(x, 16);
-            const __m128i value = _mm_max_epu8(_mm_max_epu8(x, x1), x2);
-            const __m128i chroma = _mm_subs_epu8(value, _mm_min_epu8(_mm_min_epu8(x, x1), x2));
-            const int greyer = chroma_counts
-                               ? _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_subs_epu8(chroma, below_chroma), zero)) : 0;
-            const int darker = value_counts
-                               ? _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_subs_epu8(value, below_value), zero)) : 0;
-            const int classless = greyer | darker;
+            __m128i value;
+            const int classless = classless_lanes(&test, x, _mm_srli_epi32(x, 8), _mm_srli_epi32(x, 16), &value);
             if ((classless & FOUR_PIXELS) == FOUR_PIXELS) {
                 q[u] = q[u + 1] = q[u + 2] = q[u + 3] = 0;
                 continue;
@@ -330,23 +365,10 @@ static inline void classify_row(const uint8_t *table, const uint8_t *summary, co
 {
     int u = 0;
 #if defined(__SSE2__)
-    enum { FIVE_PIXELS = 0x1249 };   /* bytes 0, 3, 6, 9 and 12 of 16: five pixels' first channels */
-    const int least_chroma = summary[WC_SUMMARY_LEAST_CHROMA], least_value = summary[WC_SUMMARY_LEAST_VALUE];
-    const int chroma_counts = least_chroma > 0, value_counts = least_value > 0;   /* a least of 0 excludes nothing */
-    /* A pixel whose chroma is at most below_chroma, or value at most below_value, is classless. */
-    const __m128i below_chroma = _mm_set1_epi8((char)(chroma_counts ? least_chroma - 1 : 0));
-    const __m128i below_value = _mm_set1_epi8((char)(value_counts ? least_value - 1 : 0));
-    const __m128i zero = _mm_setzero_si128();
-    for (; (chroma_counts || value_counts) && u + 5 < width; u += 5, p += 15) {
-        const __m128i x = _mm_loadu_si128((const __m128i *)p);
-        const __m128i x1 = _mm_srli_si128(x, 1), x2 = _mm_srli_si128(x, 2);
-        const __m128i value = _mm_max_epu8(_mm_max_epu8(x, x1), x2);
-        const __m128i chroma = _mm_subs_epu8(value, _mm_min_epu8(_mm_min_epu8(x, x1), x2));
-        const int greyer = chroma_counts
-                           ? _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_subs_epu8(chroma, below_chroma), zero)) : 0;
-        const int darker = value_counts
-                           ? _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_subs_epu8(value, below_value), zero)) : 0;
-        const int classless = greyer | darker;
+    const classless_test_t test = classless_test(summary);
+    for (; (test.chroma_counts || test.value_counts) && u + 5 < width; u += 5, p += 15) {
+        __m128i value;
+        const int classless = classless_five(&test, p, &value);
         if ((classless & FIVE_PIXELS) == FIVE_PIXELS) {
             memset(q + u, 0, 5);
             continue;
@@ -492,14 +514,9 @@ int level_stats(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr
     /* As classify_row: five pixels at a time while a sixth follows are classless at
      * once when each is greyer or darker than every class's colours; their values
      * (bytes 0, 3, 6, 9 and 12 of the brightest-channel vector) raise top_five. */
-    enum { FIVE_PIXELS = 0x1249 };
-    const int least_chroma = summary[WC_SUMMARY_LEAST_CHROMA], least_value = summary[WC_SUMMARY_LEAST_VALUE];
-    const int chroma_counts = least_chroma > 0, value_counts = least_value > 0;
-    const __m128i below_chroma = _mm_set1_epi8((char)(chroma_counts ? least_chroma - 1 : 0));
-    const __m128i below_value = _mm_set1_epi8((char)(value_counts ? least_value - 1 : 0));
-    const __m128i zero = _mm_setzero_si128();
+    const classless_test_t test = classless_test(summary);
     const __m128i five_values = _mm_setr_epi8(-1, 0, 0, -1, 0, 0, -1, 0, 0, -1, 0, 0, -1, 0, 0, 0);
-    __m128i top_five = zero;
+    __m128i top_five = _mm_setzero_si128();
     int any_five = 0;   /* whether five classless pixels were taken at once */
 #endif
     prefetch_first_rows(bgr, row_bytes, width, height);
@@ -508,16 +525,9 @@ int level_stats(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr
         prefetch_ahead(p, row_bytes, v, width, height);
         int u = 0;
 #if defined(__SSE2__)
-        for (; (chroma_counts || value_counts) && u + 5 < width; u += 5, p += 15) {
-            const __m128i x = _mm_loadu_si128((const __m128i *)p);
-            const __m128i x1 = _mm_srli_si128(x, 1), x2 = _mm_srli_si128(x, 2);
-            const __m128i value = _mm_max_epu8(_mm_max_epu8(x, x1), x2);
-            const __m128i chroma = _mm_subs_epu8(value, _mm_min_epu8(_mm_min_epu8(x, x1), x2));
-            const int greyer = chroma_counts
-                               ? _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_subs_epu8(chroma, below_chroma), zero)) : 0;
-            const int darker = value_counts
-                               ? _mm_movemask_epi8(_mm_cmpeq_epi8(_mm_subs_epu8(value, below_value), zero)) : 0;
-            const int classless = greyer | darker;
+        for (; (test.chroma_counts || test.value_counts) && u + 5 < width; u += 5, p += 15) {
+            __m128i value;
+            const int classless = classless_five(&test, p, &value);
             if ((classless & FIVE_PIXELS) == FIVE_PIXELS) {
                 top_five = _mm_max_epu8(top_five, _mm_and_si128(value, five_values));
                 any_five = 1;
