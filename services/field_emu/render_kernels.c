@@ -134,6 +134,22 @@ static inline float coverage_at(float q, float edge)
  * for certain, however sqrtf rounds (its error is below 1e-5 px at these distances). */
 #define COVERAGE_SURE_PX 1e-3
 
+/* A disc's pixel at p, q its squared distance from the centre (px²): blended by its
+ * coverage if it lies on the edge (nothing beyond outside), or 1 if it lies fully
+ * inside, left for the caller to fill. */
+static inline int blend_edge_pixel(uint8_t *p, float q, double outside, double inside, float edge,
+                                   const float colour[3])
+{
+    if ((double)q > outside)
+        return 0;
+    const float a = (double)q < inside ? 1.0f : coverage_at(q, edge);
+    if (a >= 1.0f)
+        return 1;
+    if (a > 0.0f)
+        blend_pixel(p, a, colour);
+    return 0;
+}
+
 /* render.py Renderer._blend_disc of one DISC_FIELDS disc onto a width x height canvas whose
  * pixel (0, 0) is output pixel (origin_u, origin_v); field_u, field_v the output pixel under
  * the field origin. The coverage is disc_coverage's, worked out per pixel with the same float32
@@ -180,28 +196,12 @@ static void blend_disc(uint8_t *canvas, int width, int height, ptrdiff_t row_byt
         const float dv2 = dv * dv;
         uint8_t *row = canvas + v_px * row_bytes + 3 * a0;
         int left = 0, right = n - 1;
-        for (; left < n; left++) {          /* up to the first pixel fully inside */
-            const float q = du2[left] + dv2;
-            if ((double)q > outside)
-                continue;
-            const float a = (double)q < inside ? 1.0f : coverage_at(q, edge);
-            if (a >= 1.0f)
-                break;
-            if (a > 0.0f)
-                blend_pixel(row + 3 * left, a, colour);
-        }
+        while (left < n && !blend_edge_pixel(row + 3 * left, du2[left] + dv2, outside, inside, edge, colour))
+            left++;                         /* up to the first pixel fully inside */
         if (left == n)
             continue;
-        for (; right > left; right--) {     /* back from the right, to the last pixel fully inside */
-            const float q = du2[right] + dv2;
-            if ((double)q > outside)
-                continue;
-            const float a = (double)q < inside ? 1.0f : coverage_at(q, edge);
-            if (a >= 1.0f)
-                break;
-            if (a > 0.0f)
-                blend_pixel(row + 3 * right, a, colour);
-        }
+        while (right > left && !blend_edge_pixel(row + 3 * right, du2[right] + dv2, outside, inside, edge, colour))
+            right--;                        /* back from the right, to the last pixel fully inside */
         if (whole) {
             memcpy(row + 3 * left, fill, 3 * (size_t)(right - left + 1));
         } else {
