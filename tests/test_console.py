@@ -317,6 +317,14 @@ def _use_source(page, kind: str, value: str = "") -> None:
     page.get_by_role("button", name="Use source").click()
 
 
+def _leave_running(system, cam: str) -> None:
+    """A camera test that fails while its camera is stopped would starve the tests after
+    it (no frames, no commands, no radio): it starts the camera again on the way out."""
+    response = system.page.request.post(system.page.url.split("?")[0] + "api/camera",
+                                        data={"cam": cam, "running": True})
+    assert response.ok, response.text()
+
+
 def test_the_camera_stops_and_starts_from_the_page(system):
     page, frames = system.page, SampleCounter(system.bus.session, system.bus.keys.frame("cam0"))
     _close_dialogs(page)
@@ -341,12 +349,22 @@ def test_the_camera_stops_and_starts_from_the_page(system):
         assert _wait(system.driving, 20.0), "the robot did not drive on once the camera was back"
     finally:
         frames.close()
+        _leave_running(system, "cam0")
     assert system.errors == []
 
 
 def test_the_camera_source_is_chosen_from_the_page_and_refusals_give_the_reason(system, tmp_path):
     page = system.page
     _close_dialogs(page)
+    try:
+        _choose_sources(page, tmp_path)
+    finally:
+        for cam in ("cam1", "cam0"):
+            _leave_running(system, cam)
+    assert system.errors == []
+
+
+def _choose_sources(page, tmp_path) -> None:
     # The emulated field renders its scene only, and says so.
     _use_source(page, "device", "7")
     answer = _camera_answer(page, "source 7")
@@ -375,7 +393,6 @@ def test_the_camera_source_is_chosen_from_the_page_and_refusals_give_the_reason(
     assert "applied" in _camera_answer(page, "start camera")
     page.locator("#cam-select").select_option("cam0")
     page.wait_for_function("document.getElementById('live').naturalWidth === 640", timeout=15000)
-    assert system.errors == []
 
 
 def _frames_ok(system) -> int:

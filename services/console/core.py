@@ -20,7 +20,7 @@ import math
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import cv2
@@ -121,8 +121,8 @@ class ConsoleCore:
         self.cams: dict[str, float] = {}           # camera -> last frame seen (monotonic)
         # Processes from the liveliness tokens; cameras' and radios' state from their answers.
         self.board = ProcessBoard(self.bus.keys.namespace)
-        self.cameras: dict[str, tuple[float, dict]] = {}   # cam -> (answered at, values)
-        self.radios: dict[str, tuple[float, dict]] = {}    # link -> (answered at, values)
+        self.cameras: dict[str, AnsweredState] = {}
+        self.radios: dict[str, AnsweredState] = {}
         self.bus_reachable = False
         self._liveliness = None
         self._poll_thread: threading.Thread | None = None
@@ -340,9 +340,9 @@ class ConsoleCore:
                     "latency_ms": {"median": float(np.median(lat)), "max": max(lat)} if lat else None,
                 }
             stats = {name: {f: getattr(s, f) for f in s.__struct_fields__} for name, s in self.stats.items()}
-            cameras = {cam: values | {"last_frame_s": _age(now, self.cams.get(cam))}
-                       for cam, (at, values) in self.cameras.items() if now - at < STATE_FRESH_S}
-            radios = {link: values for link, (at, values) in self.radios.items() if now - at < STATE_FRESH_S}
+            cameras = {cam: st.values | {"last_frame_s": _age(now, self.cams.get(cam))}
+                       for cam, st in self.cameras.items() if now - st.heard_at < STATE_FRESH_S}
+            radios = {link: st.values for link, st in self.radios.items() if now - st.heard_at < STATE_FRESH_S}
             cams = sorted(set(self.cams) | set(cameras))
             cam_info = {cam: {"width": f.width, "height": f.height, "mm_per_px": f.mm_per_px}
                         for cam, f in self.frames.items()}
@@ -404,7 +404,7 @@ class ConsoleCore:
                              timeout_s=CAMERA_TIMEOUT_S)
         if answer is not None:
             with self._lock:
-                self.cameras[cam] = (self.clock(), answer.values | {"service": answer.service})
+                self.cameras[cam] = newest_state(self.cameras.get(cam), answer, self.clock())
         return answer
 
     def radio(self, link: str, port: str | None = None, baud: int | None = None) -> ParamsAnswer | None:
@@ -413,7 +413,7 @@ class ConsoleCore:
                              timeout_s=SERIAL_TIMEOUT_S)
         if answer is not None:
             with self._lock:
-                self.radios[link] = (self.clock(), dict(answer.values))
+                self.radios[link] = newest_state(self.radios.get(link), answer, self.clock())
         return answer
 
     def _reachable(self) -> bool:
@@ -438,12 +438,30 @@ class ConsoleCore:
                 now = self.clock()
                 with self._lock:
                     for answer in cameras:
-                        if isinstance(answer.values.get("cam"), str):
-                            self.cameras[answer.values["cam"]] = (now, answer.values | {"service": answer.service})
+                        if isinstance(cam := answer.values.get("cam"), str):
+                            self.cameras[cam] = newest_state(self.cameras.get(cam), answer, now)
                     for answer in radios:
-                        if isinstance(answer.values.get("link"), str):
-                            self.radios[answer.values["link"]] = (now, dict(answer.values))
+                        if isinstance(link := answer.values.get("link"), str):
+                            self.radios[link] = newest_state(self.radios.get(link), answer, now)
             self._stop.wait(CONTROL_POLL_S)
+
+
+@dataclass(frozen=True)
+class AnsweredState:
+    """A camera's or radio's state as its service last said it."""
+
+    heard_at: float     # console clock, s: when the console last heard from the service
+    stamp_ns: int       # the service's stamp on the answer these values come from
+    values: dict        # what is in force, with the answering service's name
+
+
+def newest_state(held: AnsweredState | None, answer: ParamsAnswer, now: float) -> AnsweredState:
+    """The state after an answer arrives. The poll's query and an operator's change run
+    at once, so an answer the service gave before a change can arrive after it: the
+    service's own stamps order them, and an older answer only says the service is there."""
+    if held is not None and answer.stamp_ns < held.stamp_ns:
+        return replace(held, heard_at=now)
+    return AnsweredState(now, answer.stamp_ns, dict(answer.values) | {"service": answer.service})
 
 
 _TRACE_NUMBERS = tuple(f for f in ControllerTrace.__struct_fields__ if f not in ("seq", "stamp_ns", "robot_id", "variant", "obs_point_mm"))
