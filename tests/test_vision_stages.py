@@ -450,6 +450,37 @@ def test_a_patch_moving_inside_a_large_window_is_measured_as_without_memory(clas
     assert len(outlined) == 1 + 10   # the L once; each fresh measurement's own
 
 
+def test_a_window_grown_at_its_edge_takes_its_rows_from_the_windows_kept_at_its_old_place(classifier):
+    """A patch at a large window's edge grows and shrinks it by a few rows from frame to
+    frame: the rows it shares with a window kept at the old place, under the same noise
+    layer, come from memory; every frame is measured as without memory."""
+    min_area = min_areas(CONFIG.area, classifier.names)
+    components = WindowComponents(classifier, min_area)
+    rng = np.random.default_rng(9)
+    layers = [large_obstacle_image(rng) for _ in range(2)]
+    places = [(10, 10, 230, 150), (10, 10, 230, 150), (10, 4, 230, 150), (10, 4, 230, 150), (10, 10, 236, 150)]
+    sources, recall = [], components._finder.recall_classes   # per window recalled: each row's source
+
+    def recording_recall(*args):
+        classes, source = recall(*args)
+        sources.append(source)
+        return classes, source
+
+    components._finder.recall_classes = recording_recall
+    for t, place in enumerate(places):
+        image = layers[t % 2].copy()
+        image[60:70, 60 + 9 * t:70 + 9 * t] = MARKER.front_patch_bgr
+        answer = components.measure_reaching(image, [place])
+        fresh = WindowComponents(classifier, min_area).measure_reaching(image, [place])
+        assert [(found_rows(f), s) for f, s in answer] == [(found_rows(f), s) for f, s in fresh]
+    looked_up = [np.flatnonzero(source < 0).tolist() for source in sources]
+    assert looked_up[:2] == [list(range(140))] * 2
+    # Grown by six rows at the top: those and the patch's rows are looked up, the rest recalled.
+    assert looked_up[2] == looked_up[3] == list(range(6)) + list(range(56, 66))
+    # Grown sideways: no earlier window holds a whole row.
+    assert len(looked_up[4]) == 140
+
+
 def test_the_robot_inside_exp12s_u_is_seen_as_by_a_pipeline_that_remembers_no_window(monkeypatch):
     """exp12's U under the emulated camera's noise layers, the robot driving inside the
     U's window: every frame's poses (robot, goal, the U's outline) are those of a

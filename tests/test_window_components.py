@@ -124,7 +124,7 @@ def test_recalled_classes_are_the_looked_up_ones_and_only_identical_rows_are_tak
     image[60, 50, 1] ^= 1                       # ... and a row one byte off
     image[70:75] = older[70:75]                 # rows seen in another earlier frame
     # Wrong bits in the earlier windows would show: the rows taken from them are not looked up.
-    earlier = [SeenWindow(w[v0:v1, u0:u1].copy(), classify(classifier, w[v0:v1, u0:u1])) for w in (old, older)]
+    earlier = [SeenWindow(window, w[v0:v1, u0:u1].copy(), classify(classifier, w[v0:v1, u0:u1])) for w in (old, older)]
     classes, source = finder.recall_classes(image, window, earlier)
     assert np.array_equal(classes, classify(classifier, image[v0:v1, u0:u1]))
 
@@ -141,8 +141,43 @@ def test_recalled_classes_are_the_looked_up_ones_and_only_identical_rows_are_tak
 
     assert found({0: classes}) == found(None)
     assert found({0: np.zeros_like(classes)})[0] == []   # the kernel labels the classes it is given
-    with pytest.raises(ValueError, match="must be 80x100"):
-        finder.recall_classes(image, window, [SeenWindow(image[:10, :10].copy(), np.zeros((10, 10), np.uint8))])
+    with pytest.raises(ValueError, match="10 x 10 x 3 pixels and 10 x 10 class bits of window"):
+        SeenWindow((0, 0, 10, 10), image[:12, :10].copy(), np.zeros((12, 10), np.uint8))
+
+
+MARK = 0x80   # a class bit CLASSES do not use: bits recalled from a window marked with it show
+
+
+def test_rows_and_stretches_are_recalled_from_windows_at_other_places():
+    """A window a robot at its edge has grown by some rows or columns shares the rest
+    with windows kept at other places: the rows one of them holds whole and the same
+    are taken from it, and of the others each stretch of 32 pixels an earlier window
+    holds and has the same; every bit is classify's."""
+    rng = np.random.default_rng(21)
+    classifier = ColourClassifier(CLASSES)
+    finder = ComponentFinder(classifier, [1] * 8, mask_class=1, mask_min_area=5)
+    image = speckled_image(rng, 120, 240)
+    window = (40, 30, 140, 90)
+    u0, v0, u1, v1 = window
+    taller, wider = (40, 20, 140, 70), (60, 50, 200, 120)    # rows 30-69 of the window whole; columns 60-139
+
+    def kept(place, frame):
+        a0, b0, a1, b1 = place
+        return SeenWindow(place, frame[b0:b1, a0:a1].copy(), classify(classifier, frame[b0:b1, a0:a1]) | MARK)
+
+    seen = image.copy()
+    seen[40:45] ^= 1                                         # rows that were different in every byte then
+    classes, source = finder.recall_classes(image, window, [kept(taller, seen), kept(wider, image)])
+    assert np.array_equal(classes & (0xFF ^ MARK), classify(classifier, image[v0:v1, u0:u1]))
+    rows = np.arange(v0, v1)
+    assert source.tolist() == [0 if 30 <= y < 70 and not 40 <= y < 45 else -1 for y in rows]
+    expected = np.zeros((v1 - v0, u1 - u0), bool)
+    expected[source == 0] = True
+    expected[rows >= 70, 32:100] = True    # window columns 32-99: whole tiles inside the wider window's 20-99
+    assert np.array_equal((classes & MARK) != 0, expected)
+    # Nothing held: every bit looked up.
+    nowhere = finder.recall_classes(image, window, [kept((150, 0, 240, 30), image)])
+    assert np.array_equal(nowhere[0], classify(classifier, image[v0:v1, u0:u1])) and (nowhere[1] == -1).all()
 
 
 def test_a_kept_copy_refreshed_from_its_recalled_rows_is_the_windows_copy():
@@ -159,7 +194,7 @@ def test_a_kept_copy_refreshed_from_its_recalled_rows_is_the_windows_copy():
     image[20:31] = speckled_image(rng)[20:31]   # a band that moved
     image[40, 9, 2] ^= 1                        # a row one byte off
     image[50:53] = older[50:53]                 # rows of another earlier window
-    earlier = [SeenWindow(w[v0:v1, u0:u1].copy(), classify(classifier, w[v0:v1, u0:u1])) for w in (old, older)]
+    earlier = [SeenWindow(window, w[v0:v1, u0:u1].copy(), classify(classifier, w[v0:v1, u0:u1])) for w in (old, older)]
     _, source = finder.recall_classes(image, window, earlier)
     assert set(source.tolist()) == {-1, 0, 1}
     kept = earlier[0].pixels
@@ -176,7 +211,7 @@ def test_a_window_is_the_same_as_its_copy_only_where_every_byte_is():
     image = speckled_image(rng)
     window = (5, 7, 61, 50)
     u0, v0, u1, v1 = window
-    seen = SeenWindow(image[v0:v1, u0:u1].copy(), np.zeros((v1 - v0, u1 - u0), np.uint8))
+    seen = SeenWindow(window, image[v0:v1, u0:u1].copy(), np.zeros((v1 - v0, u1 - u0), np.uint8))
     assert same_pixels(image, window, seen)
     for v, u, c in ((v0, u0, 0), (v1 - 1, u1 - 1, 2), (20, 30, 1), (v0, u1 - 1, 2)):
         changed = image.copy()

@@ -421,51 +421,101 @@ static uint8_t row_extent(scratch_t *s, int v, const uint8_t *bits, int width)
     return row;
 }
 
+/* Where window row v (image row v0 + v) lies in an earlier window: that window's row
+ * (its pixels and class bits from its own first column) and the window's columns
+ * [lo, hi) it holds, window column u being its column u + shift. */
+typedef struct earlier_row {
+    const uint8_t *pixels, *bits;
+    int lo, hi, shift;
+} earlier_row_t;
+
+/* Whether the earlier window at place (its u0, v0, u1, v1 in the image; its pixels
+ * and class bits, row after row) holds any of window row v, and where (row). */
+static int earlier_row(const int32_t *place, const uint8_t *pixels, const uint8_t *bits, int32_t u0, int32_t v0,
+                       int width, int v, earlier_row_t *row)
+{
+    const int32_t eu0 = place[0], ev0 = place[1], eu1 = place[2], ev1 = place[3], y = v0 + v;
+    if (y < ev0 || y >= ev1 || eu1 <= u0 || eu0 >= u0 + width)
+        return 0;
+    const ptrdiff_t first = (ptrdiff_t)(y - ev0) * (eu1 - eu0);
+    row->pixels = pixels + 3 * first;
+    row->bits = bits + first;
+    row->shift = u0 - eu0;
+    row->lo = eu0 > u0 ? eu0 - u0 : 0;
+    row->hi = eu1 < u0 + width ? eu1 - u0 : width;
+    return 1;
+}
+
+/* Whether window columns [u, u + n) of row p are byte for byte those of the earlier row. */
+static inline int same_stretch(const uint8_t *p, const earlier_row_t *row, int u, int n)
+{
+    return !memcmp(p + 3 * (ptrdiff_t)u, row->pixels + 3 * (ptrdiff_t)(u + row->shift), 3 * (size_t)n);
+}
+
 /* A row of width pixels p that is not the same as a row seen before: its class bits
- * into q, those of each stretch of RECALL_TILE_PIXELS that is byte for byte the
- * same as in the row seen before at earlier (NULL: none; its class bits
- * earlier_bits) taken from it, the others looked up (a robot covers a few of a large
- * window's columns). */
+ * into q, those of each stretch of RECALL_TILE_PIXELS that the earlier row holds
+ * (NULL: none) and that is byte for byte the same there taken from it, the others
+ * looked up (a robot covers a few of a large window's columns; a window grown
+ * sideways shares only some of them with one seen before). */
 enum { RECALL_TILE_PIXELS = 32 };
 
-static void recall_tiles(const uint8_t *table, const uint8_t *summary, const uint8_t *p, const uint8_t *earlier,
-                         const uint8_t *earlier_bits, int width, uint8_t *q)
+static void recall_tiles(const uint8_t *table, const uint8_t *summary, const uint8_t *p, const earlier_row_t *row,
+                         int width, uint8_t *q)
 {
     for (int u = 0; u < width; u += RECALL_TILE_PIXELS) {
         const int tile = width - u < RECALL_TILE_PIXELS ? width - u : RECALL_TILE_PIXELS;
-        if (earlier && !memcmp(p + 3 * (ptrdiff_t)u, earlier + 3 * (ptrdiff_t)u, 3 * (size_t)tile))
-            memcpy(q + u, earlier_bits + u, (size_t)tile);
+        if (row && u >= row->lo && u + tile <= row->hi && same_stretch(p, row, u, tile))
+            memcpy(q + u, row->bits + u + row->shift, (size_t)tile);
         else
             classify_row(table, summary, p + 3 * (ptrdiff_t)u, tile, q + u);
     }
 }
 
-int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *pixels, ptrdiff_t row_bytes,
-                   int width, int height, int n_earlier, const uint8_t *const *earlier_pixels,
-                   const uint8_t *const *earlier_classes, uint8_t *classes, int32_t *source)
+/* Whether the row's first whole tile the earlier row holds is the same there: the
+ * earlier window then has this frame's noise, and the rest of the row is worth
+ * comparing tile by tile. */
+static int first_tile_same(const uint8_t *p, const earlier_row_t *row)
 {
-    const size_t pixel_row_bytes = 3 * (size_t)width;
+    const int u = (row->lo + RECALL_TILE_PIXELS - 1) / RECALL_TILE_PIXELS * RECALL_TILE_PIXELS;
+    const int tile = row->hi - u < RECALL_TILE_PIXELS ? row->hi - u : RECALL_TILE_PIXELS;
+    return tile > 0 && same_stretch(p, row, u, tile);
+}
+
+int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *pixels, ptrdiff_t row_bytes,
+                   int32_t u0, int32_t v0, int width, int height, int n_earlier, const int32_t *earlier_places,
+                   const uint8_t *const *earlier_pixels, const uint8_t *const *earlier_classes,
+                   uint8_t *classes, int32_t *source)
+{
     int recalled = 0, last = 0;   /* the earlier window the last row came from: the likeliest for the next */
     prefetch_first_rows(pixels, row_bytes, width, height);
     for (int v = 0; v < height; v++) {
         const uint8_t *p = pixels + v * row_bytes;
         prefetch_ahead(p, row_bytes, v, width, height);
         uint8_t *q = classes + (ptrdiff_t)v * width;
-        int from = -1;
+        int from = -1, tiles_from = -1;
+        earlier_row_t row, tiles_row;
         for (int tried = 0; tried < n_earlier && from < 0; tried++) {
             const int e = (last + tried) % n_earlier;
-            if (!memcmp(p, earlier_pixels[e] + v * pixel_row_bytes, pixel_row_bytes))
+            if (!earlier_row(earlier_places + 4 * e, earlier_pixels[e], earlier_classes[e], u0, v0, width, v, &row))
+                continue;
+            if (row.lo == 0 && row.hi == width && same_stretch(p, &row, 0, width))
                 from = e;
+            else if (tiles_from < 0 && first_tile_same(p, &row))
+                tiles_from = e, tiles_row = row;
         }
         source[v] = from;
-        if (from < 0) {
-            recall_tiles(table, summary, p, n_earlier ? earlier_pixels[last] + v * pixel_row_bytes : NULL,
-                         n_earlier ? earlier_classes[last] + (ptrdiff_t)v * width : NULL, width, q);
+        if (from >= 0) {
+            memcpy(q, row.bits + row.shift, (size_t)width);
+            last = from;
+            recalled++;
             continue;
         }
-        memcpy(q, earlier_classes[from] + (ptrdiff_t)v * width, (size_t)width);
-        last = from;
-        recalled++;
+        /* No earlier tile like the first: the one the last row came from, as any other. */
+        if (tiles_from < 0 && n_earlier &&
+            earlier_row(earlier_places + 4 * last, earlier_pixels[last], earlier_classes[last], u0, v0, width, v,
+                        &tiles_row))
+            tiles_from = last;
+        recall_tiles(table, summary, p, tiles_from >= 0 ? &tiles_row : NULL, width, q);
     }
     return recalled;
 }

@@ -86,18 +86,21 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
                       wc_component_t *components, int max_components, int32_t *sides,
                       const uint8_t *const *window_classes);
 
-/* The class bits of a width x height window (pixels: its first pixel, rows row_bytes
- * apart, adjacent pixels) into classes (rows of width bytes), as summary_lookup gives
- * them. A row whose pixels are byte for byte the same row of one of n_earlier windows
- * of the same size seen before (earlier_pixels[e]: rows of 3 * width bytes, one after
- * the other; earlier_classes[e]: their class bits, as classes) takes that window's
- * bits instead of being looked up; source[v] receives the e row v was taken from, or
- * -1. A row not taken whole takes the bits of its stretches of 32 pixels that are
- * the same as in the earlier window the last row taken came from. Returns how many
- * rows were taken whole. */
+/* The class bits of a width x height window at column u0, row v0 of the image
+ * (pixels: its first pixel, rows row_bytes apart, adjacent pixels) into classes (rows
+ * of width bytes), as summary_lookup gives them. A row whose pixels are byte for byte
+ * the same in one of n_earlier windows seen before that holds the whole row
+ * (earlier_places[4e..4e+3]: its u0, v0, u1, v1 in the image; earlier_pixels[e]: its
+ * rows of 3 * (u1 - u0) bytes, one after the other; earlier_classes[e]: their class
+ * bits, as classes) takes that window's bits instead of being looked up; source[v]
+ * receives the e row v was taken from, or -1. A row not taken whole takes the bits of
+ * its stretches of 32 pixels that are the same in the first earlier window found to
+ * hold its first such stretch the same (else in the one the last row taken came
+ * from). Returns how many rows were taken whole. */
 int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *pixels, ptrdiff_t row_bytes,
-                   int width, int height, int n_earlier, const uint8_t *const *earlier_pixels,
-                   const uint8_t *const *earlier_classes, uint8_t *classes, int32_t *source);
+                   int32_t u0, int32_t v0, int width, int height, int n_earlier, const int32_t *earlier_places,
+                   const uint8_t *const *earlier_pixels, const uint8_t *const *earlier_classes,
+                   uint8_t *classes, int32_t *source);
 
 /* Whether a width x height window's pixels (its first pixel, rows row_bytes apart,
  * adjacent pixels) are byte for byte those of kept (rows of 3 * width bytes, one after

@@ -207,22 +207,21 @@ class ComponentFinder:
     def recall_classes(self, image: np.ndarray, window: tuple[int, int, int, int],
                        earlier: list[SeenWindow]) -> tuple[np.ndarray, np.ndarray]:
         """The window's class bits (a new H x W uint8 array, as ``classify`` gives them),
-        each row that is byte for byte the same row of an earlier window of the same
-        size taken from it; and per row, the index in earlier of the window it was
-        taken from, or -1 (looked up)."""
+        each row that is byte for byte the same in an earlier window that holds all of
+        it taken from that window, and stretches of other rows from one that holds them
+        (the earlier windows may lie anywhere in the image); and per row, the index in
+        earlier of the window it was taken whole from, or -1."""
         _check_image(image)
         u0, v0, u1, v1 = window
         width, height = u1 - u0, v1 - v0
         if not (0 <= u0 <= u1 <= image.shape[1] and 0 <= v0 <= v1 <= image.shape[0]):
             raise ValueError(f"window {window} does not fit a {image.shape[1]}x{image.shape[0]} image")
-        for seen in earlier:
-            if seen.classes.shape != (height, width):
-                raise ValueError(f"an earlier window of {window} must be {height}x{width}, got {seen.classes.shape}")
         classes = np.empty((height, width), np.uint8)
         source = np.empty(height, np.int32)
+        places = int32_rows([seen.place for seen in earlier])
         lib.recall_classes(self.classifier.table_pointer, self._summary_ptr,
                            pixels_pointer(image) + (v0 * image.strides[0] + 3 * u0),
-                           image.strides[0], width, height, len(earlier),
+                           image.strides[0], u0, v0, width, height, len(earlier), ffi.from_buffer("int32_t[]", places),
                            [seen.pixels_pointer for seen in earlier], [seen.classes_pointer for seen in earlier],
                            ffi.from_buffer("uint8_t[]", classes), ffi.from_buffer("int32_t[]", source))
         return classes, source
@@ -262,14 +261,19 @@ def refresh_rows(kept: np.ndarray, image: np.ndarray, window: tuple[int, int, in
 
 class SeenWindow:
     """A window's pixels (an H x W x 3 copy) and their class bits, kept to recall rows
-    from, with the pointers the kernel reads them by."""
+    from, with its place in the image (u0, v0, u1, v1) and the pointers the kernel
+    reads them by."""
 
-    __slots__ = ("pixels", "classes", "pixels_pointer", "classes_pointer")
+    __slots__ = ("place", "pixels", "classes", "pixels_pointer", "classes_pointer")
 
-    def __init__(self, pixels: np.ndarray, classes: np.ndarray) -> None:
-        if pixels.shape != classes.shape + (3,) or pixels.dtype != np.uint8 or classes.dtype != np.uint8:
-            raise ValueError(f"expected H x W x 3 pixels and H x W class bits, uint8, "
-                             f"got {pixels.shape} {pixels.dtype} and {classes.shape} {classes.dtype}")
+    def __init__(self, place: tuple[int, int, int, int], pixels: np.ndarray, classes: np.ndarray) -> None:
+        u0, v0, u1, v1 = place
+        if (pixels.shape != (v1 - v0, u1 - u0, 3) or classes.shape != pixels.shape[:2]
+                or pixels.dtype != np.uint8 or classes.dtype != np.uint8):
+            raise ValueError(f"expected the {v1 - v0} x {u1 - u0} x 3 pixels and {v1 - v0} x {u1 - u0} class bits "
+                             f"of window {tuple(place)}, uint8, got {pixels.shape} {pixels.dtype} and "
+                             f"{classes.shape} {classes.dtype}")
+        self.place = tuple(place)
         self.pixels = np.ascontiguousarray(pixels)
         self.classes = np.ascontiguousarray(classes)
         self.pixels_pointer = ffi.from_buffer("uint8_t[]", self.pixels)

@@ -149,12 +149,7 @@ class WindowComponents:
         """mask_outline, read-only (blobs and memories share outlines: a stage that joins
         blobs makes a new one), a large mask seen before answered from memory
         (``window_memo``)."""
-        outline = self._outlines.get(mask, blob.rect, blob.area)
-        if outline is None:
-            outline = mask_outline(mask, blob.rect)
-            outline.flags.writeable = False
-            self._outlines.put(mask, blob.rect, blob.area, outline)
-        return outline
+        return self._outlines.outline(mask, blob.rect, blob.area, lambda m: mask_outline(m, blob.rect))
 
 
 def _measured_of(result: tuple[Found, int]) -> Measured:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import collections
 import itertools
+from typing import Callable
 
 import numpy as np
 
@@ -91,13 +92,27 @@ class WindowMemo:
         return keeps_after(self.misses_in_a_row)
 
     def earlier(self, key: tuple) -> list[tuple[tuple, SeenWindow]]:
-        """The windows remembered at the key's place (at most RECALL_FROM_MAX, by key,
-        newest first): those a missed window's rows may be recalled from."""
-        keys = self._places.get(key[0])
-        if not keys:
-            return []
-        newest = itertools.islice(reversed(keys), RECALL_FROM_MAX)
-        return [(earlier_key, self._entries[earlier_key][0]) for earlier_key in newest]
+        """The remembered windows a missed window's rows may be recalled from (at most
+        RECALL_FROM_MAX, by key): those at its place, newest first, then those at places
+        that overlap it, the most overlapping places first (a robot at a large window's
+        edge grows or shrinks it by a few rows or columns from frame to frame)."""
+        rect = key[0]
+        keys = self._places.get(rect)
+        chosen = [] if not keys else list(itertools.islice(reversed(keys), RECALL_FROM_MAX))
+        if len(chosen) < RECALL_FROM_MAX and len(self._places) > (1 if keys else 0):
+            u0, v0, u1, v1 = rect
+            overlapping = []
+            for place in self._places:
+                width = min(u1, place[2]) - max(u0, place[0])
+                height = min(v1, place[3]) - max(v0, place[1])
+                if width > 0 and height > 0 and place != rect:
+                    overlapping.append((width * height, place))
+            overlapping.sort(reverse=True)
+            for _, place in overlapping:
+                chosen += itertools.islice(reversed(self._places[place]), RECALL_FROM_MAX - len(chosen))
+                if len(chosen) == RECALL_FROM_MAX:
+                    break
+        return [(earlier_key, self._entries[earlier_key][0]) for earlier_key in chosen]
 
     def put(self, key: tuple, image: np.ndarray, classes: np.ndarray, measured: Measured,
             earlier: list[tuple[tuple, SeenWindow]], source: np.ndarray) -> None:
@@ -105,22 +120,26 @@ class WindowMemo:
         the windows its rows were compared with and, per row, the index of the one it
         was recalled from (-1: looked up; window_components.recall_classes). A window
         most of whose rows came from one remembered window counts as a hit (the scene
-        repeats) and takes that window's place: the same view, newer."""
-        u0, v0, u1, v1 = key[0]
+        repeats); if that window is at the same place, this one takes its place: the
+        same view, newer."""
+        rect = key[0]
+        u0, v0, u1, v1 = rect
         pixels = None
         if earlier:
             rows_from = np.bincount(source + 1, minlength=len(earlier) + 1)[1:]   # per earlier window
             most = int(rows_from.argmax())
             if 2 * rows_from[most] > v1 - v0:
                 self.misses_in_a_row = 0
-                self._forget(earlier[most][0])
-                # Its copy becomes this window's (refresh_rows: the rows taken from it are these already).
-                pixels = earlier[most][1].pixels
-                refresh_rows(pixels, image, key[0], source, most)
+                most_key, most_seen = earlier[most]
+                if most_key[0] == rect:
+                    self._forget(most_key)
+                    # Its copy becomes this window's (refresh_rows: the rows taken from it are these already).
+                    pixels = most_seen.pixels
+                    refresh_rows(pixels, image, rect, source, most)
         self._forget(key)
-        seen = SeenWindow(image[v0:v1, u0:u1].copy() if pixels is None else pixels, classes)
+        seen = SeenWindow(rect, image[v0:v1, u0:u1].copy() if pixels is None else pixels, classes)
         self._entries[key] = (seen, measured)
-        self._places.setdefault(key[0], collections.OrderedDict())[key] = None
+        self._places.setdefault(rect, collections.OrderedDict())[key] = None
         self._bytes += seen.pixels.nbytes + seen.classes.nbytes
         while self._bytes > MEMO_BYTES and len(self._entries) > 1:
             self._forget(next(iter(self._entries)))
@@ -142,36 +161,47 @@ class OutlineMemo:
     obstacle's mask comes again, whatever the noise layer for a large one (its colour
     is far from its class's edges), one of a few for a small one (noise moves its
     blurred edge's pixels across the class's edge), even while a robot inside its
-    window changes it."""
+    window changes it. Masks are found by their box and area, then compared byte for
+    byte: hashing a large mask's bytes would cost more than comparing them."""
 
     def __init__(self) -> None:
-        # (bounding box, area, the mask's bytes) → its outline; oldest first.
-        self._entries: collections.OrderedDict[tuple, np.ndarray] = collections.OrderedDict()
+        # (bounding box, area) → the masks' bytes and outlines kept with that box and area,
+        # oldest first; boxes in the order last used, oldest first.
+        self._boxes: collections.OrderedDict[tuple, list[tuple[bytes, np.ndarray]]] = collections.OrderedDict()
+        self._count = 0
         self.misses_in_a_row = 0
 
-    def get(self, mask: np.ndarray, rect: Rect, area: int) -> np.ndarray | None:
-        """The outline of this mask (its component's bounding box rect, area px), if
-        remembered (read-only: blobs share it)."""
+    def outline(self, mask: np.ndarray, rect: Rect, area: int, make: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+        """The outline of this mask (its component's bounding box rect, area px):
+        remembered, or made by make(mask) and remembered (few after MEMO_PROBE_MISSES
+        misses in a row), read-only (blobs share it)."""
         if mask.size < OUTLINE_MIN_AREA_PX:
-            return None
-        key = (rect, area, mask.tobytes())
-        outline = self._entries.get(key)
-        if outline is None:
-            self.misses_in_a_row += 1
-            return None
-        self.misses_in_a_row = 0
-        self._entries.move_to_end(key)
+            return _read_only(make(mask))
+        box = (rect, area)
+        data = mask.tobytes()
+        kept = self._boxes.get(box)
+        if kept is not None:
+            for kept_data, outline in kept:
+                if kept_data == data:
+                    self.misses_in_a_row = 0
+                    self._boxes.move_to_end(box)
+                    return outline
+        self.misses_in_a_row += 1
+        outline = _read_only(make(mask))
+        if keeps_after(self.misses_in_a_row):
+            self._boxes.setdefault(box, []).append((data, outline))
+            self._boxes.move_to_end(box)
+            self._count += 1
+            while self._count > OUTLINE_ENTRIES:
+                oldest = next(iter(self._boxes.values()))
+                oldest.pop(0)
+                self._count -= 1
+                if not oldest:
+                    self._boxes.popitem(last=False)
         return outline
 
-    def put(self, mask: np.ndarray, rect: Rect, area: int, outline: np.ndarray) -> None:
-        """Remembers a mask's outline, read-only (few after MEMO_PROBE_MISSES misses in a row)."""
-        if mask.size < OUTLINE_MIN_AREA_PX or not keeps_after(self.misses_in_a_row):
-            return
-        key = (rect, area, mask.tobytes())
-        if outline.flags.writeable:
-            outline = outline.copy()
-            outline.flags.writeable = False
-        self._entries[key] = outline
-        self._entries.move_to_end(key)
-        while len(self._entries) > OUTLINE_ENTRIES:
-            self._entries.popitem(last=False)
+
+def _read_only(outline: np.ndarray) -> np.ndarray:
+    if outline.flags.writeable:
+        outline.flags.writeable = False
+    return outline
