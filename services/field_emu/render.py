@@ -208,8 +208,9 @@ def blend_onto(canvas: np.ndarray, coverage: np.ndarray, u0: int, v0: int, bgr) 
 
 
 def expose_into(out: np.ndarray, low: np.ndarray, gain: np.ndarray, noise: np.ndarray | None) -> None:
-    """out = saturate(saturate(rint(low · gain)) + noise): exactly what _light's multiply
-    followed by _add_noise gives, for HxWx3 windows whose rows may be strided."""
+    """out = saturate(saturate(rint(low · gain)) + noise): exactly what cv2.multiply(low,
+    gain, dtype=CV_8U) and then cv2.add(lit, noise, dtype=CV_8U) give, for HxWx3 windows
+    whose rows may be strided."""
     height, width = out.shape[:2]
     for array in (out, low, gain) + (() if noise is None else (noise,)):
         assert array.shape == (height, width, 3) and array.strides[1:] == (3 * array.itemsize, array.itemsize)
@@ -256,12 +257,12 @@ class Renderer:
         # The static scene, unlit, at output resolution: the canvas that moving things
         # are drawn on. Each shape is supersampled in its own bounding box only.
         self._static_low = np.empty((self.height, self.width, 3), np.uint8)
-        self._static_low[:] = cam.floor_bgr
+        self._static_low[0] = cam.floor_bgr
+        self._static_low[1:] = self._static_low[0]   # row by row: numpy fills 3-byte pixels one by one
         if scene.goal is not None:
             self._paint_circle(self._static_low, (0, 0), scene.goal, scene.goal_radius_mm, marker.goal_bgr)
         for obstacle in static:
             self._paint_obstacle(self._static_low, (0, 0), obstacle)
-        self._static_lit = self._light(self._static_low, self._gain)
 
         if cam.noise_sigma > 0:
             self._noise = list(noise_bank(self.seed, self.width, self.height, float(cam.noise_sigma), noise_bank_size))
@@ -271,8 +272,9 @@ class Renderer:
         self._gain_ptr = _address(self._gain, "const float *")
         self._static_low_ptr = _address(self._static_low, "const uint8_t *")
         self._noise_ptrs = [ffi.NULL if n is None else _address(n, "const int16_t *") for n in self._noise]
-        # The static scene with each noise layer, made when first composed on: a
-        # process that only draws what moves (the lockstep runner's) never needs them.
+        # The static scene blurred, and with each noise layer, made when first composed
+        # on: a process that only draws what moves (the lockstep runner's) never needs them.
+        self._static_blurred: np.ndarray | None = None
         self._static_frames: list[np.ndarray | None] = [None] * len(self._noise)
         self._painted_last: dict = {}   # the last frame's windows with obstacles painted (_painted)
 
@@ -388,26 +390,25 @@ class Renderer:
 
     # --- image formation ------------------------------------------------------------
 
-    def _light(self, low: np.ndarray, gain: np.ndarray) -> np.ndarray:
-        """Unlit output-resolution canvas → blurred, lit uint8 image.
-
-        Blur is applied before the lighting gain (the reverse of the optics) because
-        it is cheaper in this order; the gain changes by well under 1 % across a blur
-        kernel, so the difference is below one grey level.
-        """
-        return cv2.multiply(self._blur(low), gain, dtype=cv2.CV_8U)
-
     def _blur(self, low: np.ndarray) -> np.ndarray:
+        """An unlit canvas blurred as the optics blur it. The blur comes before the
+        lighting gain (the reverse of the optics) because it is cheaper in this order;
+        the gain changes by well under 1 % across a blur kernel, so the difference is
+        below one grey level."""
         if not self._blur_radius_px:
             return low
         k = 2 * self._blur_radius_px + 1
         return cv2.GaussianBlur(low, (k, k), self._blur_sigma_px, borderType=cv2.BORDER_REPLICATE)
 
-    @staticmethod
-    def _add_noise(lit: np.ndarray, noise: np.ndarray | None) -> np.ndarray:
-        if noise is None:
-            return lit
-        return cv2.add(lit, noise, dtype=cv2.CV_8U)  # saturates at 0 and 255
+    def _static_frame(self, layer: int) -> np.ndarray:
+        """The static scene, lit, with noise layer ``layer`` (made on first use)."""
+        static = self._static_frames[layer]
+        if static is None:
+            if self._static_blurred is None:
+                self._static_blurred = self._blur(self._static_low)
+            static = self._static_frames[layer] = np.empty_like(self._static_blurred)
+            expose_into(static, self._static_blurred, self._gain, self._noise[layer])
+        return static
 
     def noise_layer(self, t_s: float) -> int:
         """Which of the noise bank's layers the frame at t_s carries."""
@@ -551,9 +552,7 @@ class Renderer:
         """The frame: the static scene with the patches' noise layer, the patches pasted on."""
         if isinstance(out, CanvasBank):
             out = out.canvas(patches.layer)
-        static = self._static_frames[patches.layer]
-        if static is None:
-            static = self._static_frames[patches.layer] = self._add_noise(self._static_lit, self._noise[patches.layer])
+        static = self._static_frame(patches.layer)
         if out is None:
             frame = static.copy()
         elif isinstance(out, FrameCanvas):
