@@ -45,7 +45,9 @@ from fieldnav.services.vision.pipeline import VisionPipeline
 RENDERER_CACHE_SIZE = 8    # scenes whose renderer a process keeps
 # Each side polls the socket this long before it sleeps on it. A sleeping process
 # takes 15-120 µs to wake on this VM (a round trip: 30-250 µs, a fifth of a frame's
-# work), a polling one ~1 µs; a run hands over twice a frame.
+# work), a polling one ~1 µs; a run hands over twice a frame. Between polls it yields
+# its core: where both sides share one (another program busy on the other core), the
+# poller would otherwise hold the core the other side needs to answer.
 POLL_BEFORE_SLEEP_S = 0.002
 _LENGTH = struct.Struct("<I")            # each message's length in bytes, before it
 
@@ -168,6 +170,7 @@ class Channel:
             if time.perf_counter() > deadline:
                 self._poller.poll()
                 break
+            os.sched_yield()
         self._read_into(memoryview(self._head))
         message = bytearray(_LENGTH.unpack(self._head)[0])
         self._read_into(memoryview(message))
