@@ -502,12 +502,58 @@ def test_the_pairs_the_bridge_test_asks_about_are_those_its_early_levels_leave(s
         v, u = int(rng.integers(0, height)), int(rng.integers(0, width))
         changed[v, u] = 255 - changed[v, u]
         frames += [changed, image]
+    for _ in range(3):   # a bright thing moving across: kept windows' levels with its rows looked at again
+        moved = frames[-1].copy()
+        v, u = int(rng.integers(0, height - 8)), int(rng.integers(0, width - 8))
+        moved[v:v + 8, u:u + 8] = int(rng.integers(150, 256))
+        frames += [moved]
     for frame in frames:
         expected = _pairs_numpy_leaves(frame, blobs, classifier, "obstacle")
         assert pairs_to_test(frame, blobs, classifier, "obstacle") == expected
         assert pairs_to_test(frame, blobs, classifier, "obstacle", answered_no) == expected
     assert 0 < answered_no.count <= len(blobs) * (len(blobs) - 1) // 2
     assert (answered_no.used[:answered_no.count] == answered_no.tick).any()   # the last frame's found again
+
+
+def _numpy_levels(classifier, window, name):
+    """A window's levels as numpy gives them: its class's pixels counted by value
+    (the brightest channel), and per row the brightest classless pixel's value (-1: none)."""
+    bits, value = classifier.classify(window), window.max(axis=2)
+    histogram = np.bincount(value[(bits & classifier.bit[name]) > 0], minlength=256)
+    row_tops = [int(row[b == 0].max()) if (b == 0).any() else -1 for row, b in zip(value, bits)]
+    return histogram.tolist(), int(histogram.sum()), row_tops
+
+
+def test_a_window_answered_no_keeps_its_levels_and_one_that_moved_inside_gets_them_from_it():
+    """bridge_pairs keeps each window answered "no" with its levels; a window at the same
+    place with something moved inside has its levels from the kept window's, its changed
+    rows looked at again: every kept window's levels are numpy's, found either way."""
+    from fieldnav.services.vision.colour_classes import ColourClassifier
+    from fieldnav.services.vision.stages.blobs import Blob
+    from fieldnav.services.vision.stages.highlights import WindowsAnsweredNo, pairs_to_test
+    classifier = ColourClassifier(CONFIG.colour_classes(), (110, 110, 110))
+    rng = np.random.default_rng(3)
+    height, width = 120, 160
+    image = np.clip(110 + rng.normal(0, 3, (height, width, 3)), 0, 255).astype(np.uint8)   # a dark floor: "no"
+    blobs = []
+    for u0, v0 in ((20, 20), (52, 24), (90, 60), (118, 66)):   # two near pairs
+        image[v0:v0 + 26, u0:u0 + 24] = np.clip(np.array(MARKER.obstacle_bgr) + rng.integers(-10, 11, (26, 24, 3)),
+                                                0, 255)
+        blobs.append(Blob(26 * 24, u0 + 12, v0 + 13, (u0, v0, u0 + 24, v0 + 26), 1,
+                          np.array([[u0, v0], [u0 + 23, v0 + 25]], np.int32)))
+    answered_no = WindowsAnsweredNo()
+    frame = image
+    for step in range(6):
+        assert pairs_to_test(frame, blobs, classifier, "obstacle", answered_no) == []
+        for e in range(answered_no.count):
+            u0, v0, u1, v1 = answered_no.rects[e].tolist()
+            levels = answered_no.levels[e]
+            kept = (list(levels.histogram), levels.count, [levels.row_tops[v] for v in range(v1 - v0)])
+            assert kept == _numpy_levels(classifier, frame[v0:v1, u0:u1] if answered_no.used[e] == answered_no.tick
+                                         else answered_no._copies[e], "obstacle")
+        frame = image.copy()   # obstacle red and darker grey moving through both windows' rows
+        frame[30 + 5 * step:36 + 5 * step, 30:140] = (MARKER.obstacle_bgr, (90, 90, 90))[step % 2]
+    assert answered_no.count > 2   # kept from the frames after the first too
 
 
 @pytest.mark.parametrize("seed", range(6))

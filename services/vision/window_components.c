@@ -529,10 +529,11 @@ void refresh_rows(uint8_t *kept, const uint8_t *pixels, ptrdiff_t row_bytes, int
             memcpy(kept + v * pixel_row_bytes, pixels + v * row_bytes, pixel_row_bytes);
 }
 
-/* One pixel into level_stats's tallies: classless, its value raises *classless_top;
- * of class_bit, its value is counted in histogram. */
+/* One pixel into a window's levels: classless, its value raises *classless_top; of
+ * class_bit, its value is counted in histogram and *count (sign +1) or taken out of
+ * them (sign -1). */
 static inline void tally_pixel(const uint8_t *table, const uint8_t *summary, const uint8_t *pixel, int last,
-                               uint8_t class_bit, int *classless_top, int32_t *histogram, int32_t *count)
+                               uint8_t class_bit, int *classless_top, int32_t *histogram, int32_t *count, int sign)
 {
     int value = pixel[0] > pixel[1] ? pixel[0] : pixel[1];
     if (pixel[2] > value)
@@ -548,18 +549,18 @@ static inline void tally_pixel(const uint8_t *table, const uint8_t *summary, con
         if (value > *classless_top)
             *classless_top = value;
     } else if (classes & class_bit) {
-        histogram[value]++;
-        (*count)++;
+        histogram[value] += sign;
+        *count += sign;
     }
 }
 
-int level_stats(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr, ptrdiff_t row_bytes,
-                int width, int height, uint8_t class_bit, int32_t *middle)
+/* One row of width pixels p into a window's levels: its pixels of class_bit counted
+ * in histogram and *count (sign +1), or taken out of them (sign -1); returns the value
+ * of its brightest classless pixel, -1 if none. */
+static int row_levels(const uint8_t *table, const uint8_t *summary, const uint8_t *p, int width, uint8_t class_bit,
+                      int32_t *histogram, int32_t *count, int sign)
 {
-    enum { LEVELS = 256 };
-    int32_t histogram[LEVELS] = {0};   /* per value, the pixels of the class */
-    int32_t count = 0;
-    int classless_top = -1;
+    int top = -1, u = 0;
 #if defined(__SSE2__)
     /* As classify_row: five pixels at a time while a sixth follows are classless at
      * once when each is greyer or darker than every class's colours; their values
@@ -568,55 +569,113 @@ int level_stats(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr
     const __m128i five_values = _mm_setr_epi8(-1, 0, 0, -1, 0, 0, -1, 0, 0, -1, 0, 0, -1, 0, 0, 0);
     __m128i top_five = _mm_setzero_si128();
     int any_five = 0;   /* whether five classless pixels were taken at once */
-#endif
-    prefetch_first_rows(bgr, row_bytes, width, height);
-    for (int v = 0; v < height; v++) {
-        const uint8_t *p = bgr + v * row_bytes;
-        prefetch_ahead(p, row_bytes, v, width, height);
-        int u = 0;
-#if defined(__SSE2__)
-        for (; (test.chroma_counts || test.value_counts) && u + 5 < width; u += 5, p += 15) {
-            __m128i value;
-            const int classless = classless_five(&test, p, &value);
-            if ((classless & FIVE_PIXELS) == FIVE_PIXELS) {
-                top_five = _mm_max_epu8(top_five, _mm_and_si128(value, five_values));
-                any_five = 1;
-                continue;
-            }
-            for (int i = 0; i < 5; i++) {
-                const uint8_t *pixel = p + 3 * i;
-                if ((classless >> (3 * i)) & 1) {
-                    const int level = pixel[0] > pixel[1] ? (pixel[0] > pixel[2] ? pixel[0] : pixel[2])
-                                                          : (pixel[1] > pixel[2] ? pixel[1] : pixel[2]);
-                    if (level > classless_top)
-                        classless_top = level;
-                } else {
-                    tally_pixel(table, summary, pixel, 0, class_bit, &classless_top, histogram, &count);
-                }
+    for (; (test.chroma_counts || test.value_counts) && u + 5 < width; u += 5, p += 15) {
+        __m128i value;
+        const int classless = classless_five(&test, p, &value);
+        if ((classless & FIVE_PIXELS) == FIVE_PIXELS) {
+            top_five = _mm_max_epu8(top_five, _mm_and_si128(value, five_values));
+            any_five = 1;
+            continue;
+        }
+        for (int i = 0; i < 5; i++) {
+            const uint8_t *pixel = p + 3 * i;
+            if ((classless >> (3 * i)) & 1) {
+                const int level = pixel[0] > pixel[1] ? (pixel[0] > pixel[2] ? pixel[0] : pixel[2])
+                                                      : (pixel[1] > pixel[2] ? pixel[1] : pixel[2]);
+                if (level > top)
+                    top = level;
+            } else {
+                tally_pixel(table, summary, pixel, 0, class_bit, &top, histogram, count, sign);
             }
         }
-#endif
-        for (; u < width; u++, p += 3)
-            tally_pixel(table, summary, p, u == width - 1, class_bit, &classless_top, histogram, &count);
     }
-#if defined(__SSE2__)
     if (any_five) {
         uint8_t lanes[16];
         _mm_storeu_si128((__m128i *)lanes, top_five);
         for (int i = 0; i < 16; i++)
-            if (lanes[i] > classless_top)
-                classless_top = lanes[i];
+            if (lanes[i] > top)
+                top = lanes[i];
     }
 #endif
+    for (; u < width; u++, p += 3)
+        tally_pixel(table, summary, p, u == width - 1, class_bit, &top, histogram, count, sign);
+    return top;
+}
+
+/* The values at positions (count - 1) / 2 and count / 2 of the pixels a histogram
+ * counts, into middle (-1, -1 for none). */
+static void middle_levels(const int32_t *histogram, int32_t count, int32_t *middle)
+{
     middle[0] = middle[1] = -1;
     const int32_t wanted[2] = {(count - 1) / 2, count / 2};
     int32_t through = 0;   /* pixels of the class with a value up to the current one */
-    for (int value = 0, k = 0; count > 0 && value < LEVELS && k < 2; value++) {
+    for (int value = 0, k = 0; count > 0 && value < WC_LEVELS && k < 2; value++) {
         through += histogram[value];
         while (k < 2 && wanted[k] < through)
             middle[k++] = value;
     }
-    return classless_top;
+}
+
+/* The window's levels row by row (levels->row_tops: room for height values); returns
+ * its brightest classless pixel's value, -1 if none. */
+static int window_levels(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr, ptrdiff_t row_bytes,
+                         int width, int height, uint8_t class_bit, wc_levels_t *levels)
+{
+    int top = -1;
+    memset(levels->histogram, 0, sizeof levels->histogram);
+    levels->count = 0;
+    prefetch_first_rows(bgr, row_bytes, width, height);
+    for (int v = 0; v < height; v++) {
+        const uint8_t *p = bgr + v * row_bytes;
+        prefetch_ahead(p, row_bytes, v, width, height);
+        const int row_top = row_levels(table, summary, p, width, class_bit, levels->histogram, &levels->count, 1);
+        levels->row_tops[v] = (int16_t)row_top;
+        if (row_top > top)
+            top = row_top;
+    }
+    return top;
+}
+
+/* The levels of a window that shares rows with a kept one (its pixels, rows of
+ * 3 * width bytes one after the other, and their levels): the kept levels with the
+ * rows that differ taken out and the window's own rows put in. */
+static int window_levels_from(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr, ptrdiff_t row_bytes,
+                              int width, int height, uint8_t class_bit, const uint8_t *kept,
+                              const wc_levels_t *kept_levels, wc_levels_t *levels)
+{
+    const size_t pixel_row_bytes = 3 * (size_t)width;
+    int top = -1;
+    memcpy(levels->histogram, kept_levels->histogram, sizeof levels->histogram);
+    levels->count = kept_levels->count;
+    for (int v = 0; v < height; v++) {
+        const uint8_t *p = bgr + v * row_bytes, *k = kept + v * pixel_row_bytes;
+        int row_top = kept_levels->row_tops[v];
+        if (memcmp(p, k, pixel_row_bytes)) {
+            row_levels(table, summary, k, width, class_bit, levels->histogram, &levels->count, -1);
+            row_top = row_levels(table, summary, p, width, class_bit, levels->histogram, &levels->count, 1);
+        }
+        levels->row_tops[v] = (int16_t)row_top;
+        if (row_top > top)
+            top = row_top;
+    }
+    return top;
+}
+
+int level_stats(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr, ptrdiff_t row_bytes,
+                int width, int height, uint8_t class_bit, int32_t *middle)
+{
+    int32_t histogram[WC_LEVELS] = {0}, count = 0;
+    int top = -1;
+    prefetch_first_rows(bgr, row_bytes, width, height);
+    for (int v = 0; v < height; v++) {
+        const uint8_t *p = bgr + v * row_bytes;
+        prefetch_ahead(p, row_bytes, v, width, height);
+        const int row_top = row_levels(table, summary, p, width, class_bit, histogram, &count, 1);
+        if (row_top > top)
+            top = row_top;
+    }
+    middle_levels(histogram, count, middle);
+    return top;
 }
 
 int same_pixels(const uint8_t *pixels, ptrdiff_t row_bytes, const uint8_t *kept, int width, int height)
@@ -630,27 +689,45 @@ int same_pixels(const uint8_t *pixels, ptrdiff_t row_bytes, const uint8_t *kept,
 
 /* Whether window (u0, v0) .. (u1, v1) of the image is kept: a kept window of the same
  * place whose pixels are, row by row, the same; its `used` becomes tick. */
+/* Among the kept windows at the place (u0, v0, u1, v1), the one whose pixels are the
+ * window's (its index, marked used at tick), else -1; *like: one that shares its
+ * first, middle or last row with the window (the same noise, something moved inside),
+ * else -1. */
 static int kept_window(const uint8_t *image, ptrdiff_t row_bytes, int32_t u0, int32_t v0, int32_t u1, int32_t v1,
                        int n_kept, const int32_t *kept_rects, const uint8_t *const *kept_pixels, int64_t *kept_used,
-                       int64_t tick)
+                       int64_t tick, int *like)
 {
+    const int width = u1 - u0, height = v1 - v0;
+    const size_t pixel_row_bytes = 3 * (size_t)width;
+    const uint8_t *window = image + v0 * row_bytes + 3 * (ptrdiff_t)u0;
+    *like = -1;
     for (int e = 0; e < n_kept; e++) {
         const int32_t *r = kept_rects + 4 * e;
         if (r[0] != u0 || r[1] != v0 || r[2] != u1 || r[3] != v1)
             continue;
-        if (same_pixels(image + v0 * row_bytes + 3 * (ptrdiff_t)u0, row_bytes, kept_pixels[e], u1 - u0, v1 - v0)) {
+        const uint8_t *kept = kept_pixels[e];
+        int v = 0;
+        while (v < height && !memcmp(window + v * row_bytes, kept + v * pixel_row_bytes, pixel_row_bytes))
+            v++;
+        if (v == height) {
             kept_used[e] = tick;
-            return 1;
+            return e;
         }
+        if (*like < 0 && (v > 0 || !memcmp(window + (height / 2) * row_bytes, kept + (height / 2) * pixel_row_bytes,
+                                            pixel_row_bytes)
+                          || !memcmp(window + (height - 1) * row_bytes, kept + (height - 1) * pixel_row_bytes,
+                                     pixel_row_bytes)))
+            *like = e;
     }
-    return 0;
+    return -1;
 }
 
 int bridge_pairs(const uint8_t *table, const uint8_t *summary, const uint8_t *image, int image_width,
                  int image_height, ptrdiff_t row_bytes, const int32_t *rects, const uint8_t *outlined, int n,
                  int32_t gap_px, int32_t pad_px, int32_t core_above, int32_t most_level, uint8_t class_bit,
-                 int n_kept, const int32_t *kept_rects, const uint8_t *const *kept_pixels, int64_t *kept_used,
-                 int64_t tick, int32_t *pairs, int32_t *fresh, int32_t *n_fresh, int32_t *n_found_again)
+                 int n_kept, const int32_t *kept_rects, const uint8_t *const *kept_pixels,
+                 const wc_levels_t *kept_levels, int64_t *kept_used, int64_t tick, int32_t *pairs, int32_t *fresh,
+                 wc_levels_t *fresh_levels, int32_t *n_fresh, int32_t *n_found_again)
 {
     int kept = 0;
     *n_fresh = *n_found_again = 0;
@@ -673,13 +750,20 @@ int bridge_pairs(const uint8_t *table, const uint8_t *summary, const uint8_t *im
             if (v1 > image_height) v1 = image_height;
             if (u1 <= u0 || v1 <= v0)
                 continue;
-            if (kept_window(image, row_bytes, u0, v0, u1, v1, n_kept, kept_rects, kept_pixels, kept_used, tick)) {
+            int like;
+            if (kept_window(image, row_bytes, u0, v0, u1, v1, n_kept, kept_rects, kept_pixels, kept_used, tick,
+                            &like) >= 0) {
                 (*n_found_again)++;
                 continue;
             }
+            const uint8_t *window = image + v0 * row_bytes + 3 * (ptrdiff_t)u0;
+            wc_levels_t *levels = fresh_levels + *n_fresh;   /* kept by the caller if the answer is "no" */
+            const int top = like >= 0 ? window_levels_from(table, summary, window, row_bytes, u1 - u0, v1 - v0,
+                                                           class_bit, kept_pixels[like], kept_levels + like, levels)
+                                      : window_levels(table, summary, window, row_bytes, u1 - u0, v1 - v0,
+                                                      class_bit, levels);
             int32_t middle[2];
-            const int top = level_stats(table, summary, image + v0 * row_bytes + 3 * (ptrdiff_t)u0, row_bytes,
-                                        u1 - u0, v1 - v0, class_bit, middle);
+            middle_levels(levels->histogram, levels->count, middle);
             /* No: no classless pixel, or none as bright as min(the class's median + core_above, most_level). */
             if (top < 0 || (middle[0] >= 0 && 2 * top < middle[0] + middle[1] + 2 * core_above && top < most_level)) {
                 int32_t *out = fresh + 4 * (*n_fresh)++;

@@ -124,27 +124,41 @@ void refresh_rows(uint8_t *kept, const uint8_t *pixels, ptrdiff_t row_bytes, int
 int level_stats(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr, ptrdiff_t row_bytes,
                 int width, int height, uint8_t class_bit, int32_t *middle);
 
+/* A window's levels for the bridge test's early answer: its pixels of one class
+ * counted by value (the brightest channel), and per row the value of its brightest
+ * classless pixel (-1: none). */
+#define WC_LEVELS 256
+typedef struct wc_levels {
+    int32_t histogram[256];   /* WC_LEVELS: cffi's cdef takes no macro as a size */
+    int32_t count;
+    int16_t *row_tops;        /* room for the window's rows */
+} wc_levels_t;
+
 /* The pairs (i, j), i < j, of n rectangles (rects[4k .. 4k+3] = u0, v0, u1, v1, exclusive
  * ends, inside the width x height image) that the bridge test (stages/highlights.py)
  * must still ask about: both outlined (outlined[k] nonzero), no more than gap_px apart
  * (the largest of the gaps between them along u and v), and not answered "no" early
  * by their window (both rectangles, pad_px around, inside the image; row_bytes
- * apart, adjacent pixels): level_stats over it finds a classless pixel, and either
+ * apart, adjacent pixels): its levels (level_stats) find a classless pixel, and either
  * no pixel of class_bit or a classless pixel at least as bright as
  * min(the class's median + core_above, most_level). Written to pairs[2m], pairs[2m + 1]
  * (room for n (n - 1) / 2 pairs) in the order i, then j; returns how many.
  *
  * Windows answered "no" before may be kept: n_kept of them, kept_rects[4e .. 4e+3]
  * their places, kept_pixels[e] their pixels (rows of 3 (u1 - u0) bytes, one after the
- * other). A window that is, byte for byte, a kept one is "no" without its levels, and
- * that kept window's kept_used[e] becomes tick (*n_found_again counts them). The windows
- * found "no" from their levels are written to fresh[4f .. 4f+3] (room for n (n - 1) / 2),
- * *n_fresh of them. */
+ * other), kept_levels[e] their levels. A window that is, byte for byte, a kept one is
+ * "no" without its levels, and that kept window's kept_used[e] becomes tick
+ * (*n_found_again counts them); a window that shares its first, middle or last row
+ * with one kept at its place gets its levels from that one's, its rows that differ
+ * looked at again. The windows found "no" from their levels are written to
+ * fresh[4f .. 4f+3] (room for n (n - 1) / 2), *n_fresh of them, their levels to
+ * fresh_levels[f] (each with room for its rows). */
 int bridge_pairs(const uint8_t *table, const uint8_t *summary, const uint8_t *image, int image_width,
                  int image_height, ptrdiff_t row_bytes, const int32_t *rects, const uint8_t *outlined, int n,
                  int32_t gap_px, int32_t pad_px, int32_t core_above, int32_t most_level, uint8_t class_bit,
-                 int n_kept, const int32_t *kept_rects, const uint8_t *const *kept_pixels, int64_t *kept_used,
-                 int64_t tick, int32_t *pairs, int32_t *fresh, int32_t *n_fresh, int32_t *n_found_again);
+                 int n_kept, const int32_t *kept_rects, const uint8_t *const *kept_pixels,
+                 const wc_levels_t *kept_levels, int64_t *kept_used, int64_t tick, int32_t *pairs, int32_t *fresh,
+                 wc_levels_t *fresh_levels, int32_t *n_fresh, int32_t *n_found_again);
 
 /* Joins overlapping rectangles (rects[4k .. 4k+3] = u0, v0, u1, v1, exclusive ends)
  * until none overlap, in place, as stages/windows.merge_rects does: each round joins

@@ -144,30 +144,35 @@ def bridge_window(image: np.ndarray, a: Blob, b: Blob) -> Rect:
 
 class WindowsAnsweredNo:
     """The last BRIDGE_NO_WINDOWS windows that the bridge test's levels answered "no",
-    by place and pixels, for window_components.c's bridge_pairs (see the module's text)."""
+    by place and pixels, with their levels, for window_components.c's bridge_pairs (see
+    the module's text)."""
 
     def __init__(self) -> None:
         self.rects = np.zeros((BRIDGE_NO_WINDOWS, 4), np.int32)
         self.used = np.zeros(BRIDGE_NO_WINDOWS, np.int64)     # the tick each was last found again
         self.pixels = _ffi.new("uint8_t *[]", BRIDGE_NO_WINDOWS)
+        self.levels = _ffi.new("wc_levels_t[]", BRIDGE_NO_WINDOWS)
         self.rects_pointer = _ffi.from_buffer("int32_t[]", self.rects)
         self.used_pointer = _ffi.from_buffer("int64_t[]", self.used)
-        self._copies: list[np.ndarray | None] = [None] * BRIDGE_NO_WINDOWS   # what pixels points into
+        # What pixels and levels' row tops point into.
+        self._copies: list[np.ndarray | None] = [None] * BRIDGE_NO_WINDOWS
+        self._row_tops: list[np.ndarray | None] = [None] * BRIDGE_NO_WINDOWS
         self.count = 0
         self.tick = 0
         self.misses_in_a_row = 0
-        self._room = -1   # pairs bridge_pairs's outputs have room for (none made yet)
+        self._room = (-1, -1)   # pairs and rows bridge_pairs's outputs have room for (none made yet)
         self._counts = _ffi.new("int32_t[2]")   # windows answered "no" from their levels, and found again
 
     def keep(self, image: np.ndarray, fresh: list[int], found_again: int) -> None:
         """After a bridge_pairs call that found found_again kept windows again: fresh,
         the windows it answered "no" from their levels (u0, v0, u1, v1 of each, one after
-        the other), are kept (few after MEMO_PROBE_MISSES in a row), each in place of
-        the one found again longest ago once there are BRIDGE_NO_WINDOWS."""
+        the other; their levels in the call's fresh levels), are kept (few after
+        MEMO_PROBE_MISSES in a row), each in place of the one found again longest ago once
+        there are BRIDGE_NO_WINDOWS."""
         if found_again:
             self.misses_in_a_row = 0
-        for f in range(0, len(fresh), 4):
-            u0, v0, u1, v1 = fresh[f:f + 4]
+        for f in range(len(fresh) // 4):
+            u0, v0, u1, v1 = fresh[4 * f:4 * f + 4]
             self.misses_in_a_row += 1
             if not keeps_after(self.misses_in_a_row):
                 continue
@@ -176,15 +181,25 @@ class WindowsAnsweredNo:
             copy = image[v0:v1, u0:u1].copy()   # C order: rows one after the other
             self._copies[e] = copy
             self.pixels[e] = _ffi.from_buffer("uint8_t[]", copy)
-            self.rects_pointer[4 * e:4 * e + 4] = fresh[f:f + 4]
+            row_tops = self._fresh_row_tops[f, :v1 - v0].copy()
+            self._row_tops[e] = row_tops
+            _ffi.memmove(self.levels + e, self._fresh_levels + f, _ffi.sizeof("wc_levels_t"))
+            self.levels[e].row_tops = _ffi.from_buffer("int16_t[]", row_tops)
+            self.rects_pointer[4 * e:4 * e + 4] = fresh[4 * f:4 * f + 4]
             self.used_pointer[e] = self.tick
 
-    def room(self, pairs: int):
-        """bridge_pairs's outputs with room for this many pairs (kept between calls)."""
-        if pairs > self._room:
-            self._room = max(pairs, 2 * self._room)
-            self._pairs, self._fresh = _ffi.new("int32_t[]", 2 * self._room), _ffi.new("int32_t[]", 4 * self._room)
-        return self._pairs, self._fresh, self._counts
+    def room(self, pairs: int, rows: int):
+        """bridge_pairs's outputs with room for this many pairs, of windows of up to this
+        many rows (kept between calls)."""
+        if pairs > self._room[0] or rows > self._room[1]:
+            self._room = (max(pairs, 2 * self._room[0]), max(rows, self._room[1]))
+            pairs, rows = self._room
+            self._pairs, self._fresh = _ffi.new("int32_t[]", 2 * pairs), _ffi.new("int32_t[]", 4 * pairs)
+            self._fresh_levels = _ffi.new("wc_levels_t[]", pairs)
+            self._fresh_row_tops = np.empty((pairs, rows), np.int16)
+            for f in range(pairs):
+                self._fresh_levels[f].row_tops = _ffi.from_buffer("int16_t[]", self._fresh_row_tops[f])
+        return self._pairs, self._fresh, self._fresh_levels, self._counts
 
 
 class BridgeMemo:
@@ -289,15 +304,15 @@ def pairs_to_test(image: np.ndarray, blobs: list[Blob], classifier: ColourClassi
     n = len(blobs)
     kept = answered_no if answered_no is not None else WindowsAnsweredNo()
     kept.tick += 1
-    pairs, fresh, counts = kept.room(n * (n - 1) // 2)
     height, width = image.shape[:2]
+    pairs, fresh, fresh_levels, counts = kept.room(n * (n - 1) // 2, height)
     found = _kernels.bridge_pairs(classifier.table_pointer, summary_pointer(classifier),
                                   pixels_pointer(image), width, height, image.strides[0],
                                   _ffi.new("int32_t[]", [c for b in blobs for c in b.rect]),
                                   bytes([b.contour is not None for b in blobs]), n, SPLIT_GAP_PX,
                                   BRIDGE_WINDOW_PAD_PX, HIGHLIGHT_CORE_ABOVE, 255, classifier.bit[name],
-                                  kept.count, kept.rects_pointer, kept.pixels, kept.used_pointer, kept.tick,
-                                  pairs, fresh, counts, counts + 1)
+                                  kept.count, kept.rects_pointer, kept.pixels, kept.levels, kept.used_pointer,
+                                  kept.tick, pairs, fresh, fresh_levels, counts, counts + 1)
     if answered_no is not None and counts[0]:
         answered_no.keep(image, _ffi.unpack(fresh, 4 * counts[0]), counts[1])
     ends = _ffi.unpack(pairs, 2 * found)
