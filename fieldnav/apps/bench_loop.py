@@ -42,6 +42,9 @@ from fieldnav.core.topology import Process, Topology, TopologyError, load_topolo
 TOPOLOGIES = {1: "demo.toml", 3: "three-robots.toml"}
 CONFIGURATIONS = ("plain", "fast")
 WARMUP_S = 3.0                # the first seconds (sessions, routes, first frames) are not measured
+# A window with no command sent (a loaded machine's loop slower than the radio's stale
+# limit for a while) goes on, up to this many times as long: a hop with no sample says nothing.
+EXTEND_UP_TO = 3
 STARTUP_TIMEOUT_S = 30.0
 HOPS = ("capture_to_vision", "vision", "poses_to_planner", "planner", "cmd_to_radio", "radio", "capture_to_serial")
 
@@ -175,13 +178,15 @@ def run_configuration(name: str, robots: int, fps: float, seconds: float, run_di
         time.sleep(WARMUP_S)
         stamps.since_ns = time.time_ns()
         stamps.clear()
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
+        start = time.monotonic()
+        end, last = start + seconds, start + EXTEND_UP_TO * seconds
+        while time.monotonic() < end or (not stamps.sent and time.monotonic() < last):
             if launcher.check():
                 raise RuntimeError(f"{name}: {'; '.join(launcher.failures)}")
             time.sleep(0.1)
+        measured_s = time.monotonic() - start
         hops = stamps.hops_ms()
-    return {"configuration": name, "robots": robots, "fps": fps, "seconds": seconds,
+    return {"configuration": name, "robots": robots, "fps": fps, "seconds": round(measured_s, 1),
             "load_average": [round(v, 2) for v in os.getloadavg()],
             "baud": next(iter(topology.links.values())).baud, "radio_max_hz": topology.rates.radio_max_hz,
             "processes": len(launcher.children),
@@ -197,8 +202,9 @@ def print_table(rows: list[dict]) -> None:
             print(f"{row['configuration']:<14} {hop:<20} {s['samples']:>8} {' '.join(cells)}")
     r = rows[0]
     processes = ", ".join(f"{row['configuration']} {row['processes']}" for row in rows)
+    measured = ", ".join(f"{row['configuration']} {row['seconds']:g} s" for row in rows)
     print(f"({r['robots']} robot(s), {r['fps']:g} fps, processes: {processes}; {r['baud']} baud, radio at most "
-          f"{r['radio_max_hz']:g} frames/s, {r['seconds']:g} s measured per configuration; load average "
+          f"{r['radio_max_hz']:g} frames/s; measured: {measured}; load average "
           f"after each: {'; '.join(' '.join(f'{v:g}' for v in row['load_average']) for row in rows)})")
 
 
@@ -215,7 +221,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--fps", type=positive, default=10.0, help="camera frames per second")
     parser.add_argument("--robots", type=int, default=1, choices=sorted(TOPOLOGIES),
                         help="robots (deploy/demo.toml for 1, deploy/three-robots.toml for 3)")
-    parser.add_argument("--seconds", type=positive, default=20.0, help="measured seconds per configuration")
+    parser.add_argument("--seconds", type=positive, default=20.0,
+                        help=f"measured seconds per configuration (up to {EXTEND_UP_TO} times as long while nothing is sent)")
     parser.add_argument("--configurations", default=",".join(CONFIGURATIONS),
                         help=f"which to run, comma separated ({', '.join(CONFIGURATIONS)})")
     parser.add_argument("--baud", type=int, default=None,
