@@ -616,8 +616,8 @@ static void middle_levels(const int32_t *histogram, int32_t count, int32_t *midd
     }
 }
 
-/* The window's levels row by row (levels->row_tops: room for height values); returns
- * its brightest classless pixel's value, -1 if none. */
+/* The window's levels row by row (levels->row_tops: room for height values, or NULL:
+ * not wanted); returns its brightest classless pixel's value, -1 if none. */
 static int window_levels(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr, ptrdiff_t row_bytes,
                          int width, int height, uint8_t class_bit, wc_levels_t *levels)
 {
@@ -629,7 +629,8 @@ static int window_levels(const uint8_t *table, const uint8_t *summary, const uin
         const uint8_t *p = bgr + v * row_bytes;
         prefetch_ahead(p, row_bytes, v, width, height);
         const int row_top = row_levels(table, summary, p, width, class_bit, levels->histogram, &levels->count, 1);
-        levels->row_tops[v] = (int16_t)row_top;
+        if (levels->row_tops)
+            levels->row_tops[v] = (int16_t)row_top;
         if (row_top > top)
             top = row_top;
     }
@@ -664,17 +665,10 @@ static int window_levels_from(const uint8_t *table, const uint8_t *summary, cons
 int level_stats(const uint8_t *table, const uint8_t *summary, const uint8_t *bgr, ptrdiff_t row_bytes,
                 int width, int height, uint8_t class_bit, int32_t *middle)
 {
-    int32_t histogram[WC_LEVELS] = {0}, count = 0;
-    int top = -1;
-    prefetch_first_rows(bgr, row_bytes, width, height);
-    for (int v = 0; v < height; v++) {
-        const uint8_t *p = bgr + v * row_bytes;
-        prefetch_ahead(p, row_bytes, v, width, height);
-        const int row_top = row_levels(table, summary, p, width, class_bit, histogram, &count, 1);
-        if (row_top > top)
-            top = row_top;
-    }
-    middle_levels(histogram, count, middle);
+    wc_levels_t levels;
+    levels.row_tops = NULL;
+    const int top = window_levels(table, summary, bgr, row_bytes, width, height, class_bit, &levels);
+    middle_levels(levels.histogram, levels.count, middle);
     return top;
 }
 
