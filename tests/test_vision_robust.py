@@ -442,11 +442,12 @@ def test_the_bridge_test_is_answered_from_memory_only_for_the_same_pieces_and_pi
     again = pipeline.process(apart.copy(), 100_000_000, 1, S)
     assert again.obstacles == first.obstacles
     assert answered_no.count == 1 and answered_no.used[0] == answered_no.tick   # found again
-    u0, v0 = answered_no.rects[0][:2]
+    u0, v0, u1, v1 = answered_no.rects[0].tolist()
     changed = apart.copy()
     changed[v0, u0] ^= 1
     assert pipeline.process(changed, 200_000_000, 2, S).obstacles == first.obstacles
-    assert answered_no.count == 2                      # tested again, and kept too
+    # Tested again from the kept window's levels, and in its place: the same view, newer.
+    assert answered_no.count == 1 and np.array_equal(answered_no._copies[0], changed[v0:v1, u0:u1])
     assert len(computed) == tested                     # no whole test for a pair answered "no" by its levels
 
 
@@ -553,7 +554,7 @@ def test_a_window_answered_no_keeps_its_levels_and_one_that_moved_inside_gets_th
                                          else answered_no._copies[e], "obstacle")
         frame = image.copy()   # obstacle red and darker grey moving through both windows' rows
         frame[30 + 5 * step:36 + 5 * step, 30:140] = (MARKER.obstacle_bgr, (90, 90, 90))[step % 2]
-    assert answered_no.count > 2   # kept from the frames after the first too
+    assert answered_no.count == 2   # each frame's window in the place of the one it got its levels from
 
 
 @pytest.mark.parametrize("seed", range(6))

@@ -721,7 +721,7 @@ int bridge_pairs(const uint8_t *table, const uint8_t *summary, const uint8_t *im
                  int32_t gap_px, int32_t pad_px, int32_t core_above, int32_t most_level, uint8_t class_bit,
                  int n_kept, const int32_t *kept_rects, const uint8_t *const *kept_pixels,
                  const wc_levels_t *kept_levels, int64_t *kept_used, int64_t tick, int32_t *pairs, int32_t *fresh,
-                 wc_levels_t *fresh_levels, int32_t *n_fresh, int32_t *n_found_again)
+                 wc_levels_t *fresh_levels, int32_t *fresh_like, int32_t *n_fresh, int32_t *n_found_again)
 {
     int kept = 0;
     *n_fresh = *n_found_again = 0;
@@ -760,6 +760,7 @@ int bridge_pairs(const uint8_t *table, const uint8_t *summary, const uint8_t *im
             middle_levels(levels->histogram, levels->count, middle);
             /* No: no classless pixel, or none as bright as min(the class's median + core_above, most_level). */
             if (top < 0 || (middle[0] >= 0 && 2 * top < middle[0] + middle[1] + 2 * core_above && top < most_level)) {
+                fresh_like[*n_fresh] = like;
                 int32_t *out = fresh + 4 * (*n_fresh)++;
                 out[0] = u0; out[1] = v0; out[2] = u1; out[3] = v1;
                 continue;

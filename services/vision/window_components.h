@@ -152,13 +152,14 @@ typedef struct wc_levels {
  * with one kept at its place gets its levels from that one's, its rows that differ
  * looked at again. The windows found "no" from their levels are written to
  * fresh[4f .. 4f+3] (room for n (n - 1) / 2), *n_fresh of them, their levels to
- * fresh_levels[f] (each with room for its rows). */
+ * fresh_levels[f] (each with room for its rows), and to fresh_like[f] the kept window
+ * their levels came from (-1: none). */
 int bridge_pairs(const uint8_t *table, const uint8_t *summary, const uint8_t *image, int image_width,
                  int image_height, ptrdiff_t row_bytes, const int32_t *rects, const uint8_t *outlined, int n,
                  int32_t gap_px, int32_t pad_px, int32_t core_above, int32_t most_level, uint8_t class_bit,
                  int n_kept, const int32_t *kept_rects, const uint8_t *const *kept_pixels,
                  const wc_levels_t *kept_levels, int64_t *kept_used, int64_t tick, int32_t *pairs, int32_t *fresh,
-                 wc_levels_t *fresh_levels, int32_t *n_fresh, int32_t *n_found_again);
+                 wc_levels_t *fresh_levels, int32_t *fresh_like, int32_t *n_fresh, int32_t *n_found_again);
 
 /* Joins overlapping rectangles (rects[4k .. 4k+3] = u0, v0, u1, v1, exclusive ends)
  * until none overlap, in place, as stages/windows.merge_rects does: each round joins

@@ -163,29 +163,37 @@ class WindowsAnsweredNo:
         self._room = (-1, -1)   # pairs and rows bridge_pairs's outputs have room for (none made yet)
         self._counts = _ffi.new("int32_t[2]")   # windows answered "no" from their levels, and found again
 
-    def keep(self, image: np.ndarray, fresh: list[int], found_again: int) -> None:
+    def keep(self, image: np.ndarray, fresh: list[int], like: list[int], found_again: int) -> None:
         """After a bridge_pairs call that found found_again kept windows again: fresh,
         the windows it answered "no" from their levels (u0, v0, u1, v1 of each, one after
-        the other; their levels in the call's fresh levels), are kept (few after
-        MEMO_PROBE_MISSES in a row), each in place of the one found again longest ago once
-        there are BRIDGE_NO_WINDOWS."""
+        the other; their levels in the call's fresh levels; like: the kept window each
+        one's levels came from, -1: none), are kept. One whose levels came from a kept
+        window takes that one's place (the same view, newer: something moved inside it);
+        the others (few after MEMO_PROBE_MISSES in a row) each the place of the one found
+        again longest ago once there are BRIDGE_NO_WINDOWS."""
         if found_again:
             self.misses_in_a_row = 0
         for f in range(len(fresh) // 4):
             u0, v0, u1, v1 = fresh[4 * f:4 * f + 4]
-            self.misses_in_a_row += 1
-            if not keeps_after(self.misses_in_a_row):
-                continue
-            e = self.count if self.count < BRIDGE_NO_WINDOWS else int(self.used.argmin())
-            self.count = max(self.count, e + 1)
-            copy = image[v0:v1, u0:u1].copy()   # C order: rows one after the other
-            self._copies[e] = copy
-            self.pixels[e] = _ffi.from_buffer("uint8_t[]", copy)
-            row_tops = self._fresh_row_tops[f, :v1 - v0].copy()
-            self._row_tops[e] = row_tops
+            e = like[f]
+            if e >= 0:
+                self.misses_in_a_row = 0
+                np.copyto(self._copies[e], image[v0:v1, u0:u1])
+                np.copyto(self._row_tops[e], self._fresh_row_tops[f, :v1 - v0])
+            else:
+                self.misses_in_a_row += 1
+                if not keeps_after(self.misses_in_a_row):
+                    continue
+                e = self.count if self.count < BRIDGE_NO_WINDOWS else int(self.used.argmin())
+                self.count = max(self.count, e + 1)
+                copy = image[v0:v1, u0:u1].copy()   # C order: rows one after the other
+                self._copies[e] = copy
+                self.pixels[e] = _ffi.from_buffer("uint8_t[]", copy)
+                self._row_tops[e] = self._fresh_row_tops[f, :v1 - v0].copy()
+                self.rects_pointer[4 * e:4 * e + 4] = fresh[4 * f:4 * f + 4]
+            row_tops = self.levels[e].row_tops if like[f] >= 0 else _ffi.from_buffer("int16_t[]", self._row_tops[e])
             _ffi.memmove(self.levels + e, self._fresh_levels + f, _ffi.sizeof("wc_levels_t"))
-            self.levels[e].row_tops = _ffi.from_buffer("int16_t[]", row_tops)
-            self.rects_pointer[4 * e:4 * e + 4] = fresh[4 * f:4 * f + 4]
+            self.levels[e].row_tops = row_tops
             self.used_pointer[e] = self.tick
 
     def room(self, pairs: int, rows: int):
@@ -195,11 +203,11 @@ class WindowsAnsweredNo:
             self._room = (max(pairs, 2 * self._room[0]), max(rows, self._room[1]))
             pairs, rows = self._room
             self._pairs, self._fresh = _ffi.new("int32_t[]", 2 * pairs), _ffi.new("int32_t[]", 4 * pairs)
-            self._fresh_levels = _ffi.new("wc_levels_t[]", pairs)
+            self._fresh_levels, self._fresh_like = _ffi.new("wc_levels_t[]", pairs), _ffi.new("int32_t[]", pairs)
             self._fresh_row_tops = np.empty((pairs, rows), np.int16)
             for f in range(pairs):
                 self._fresh_levels[f].row_tops = _ffi.from_buffer("int16_t[]", self._fresh_row_tops[f])
-        return self._pairs, self._fresh, self._fresh_levels, self._counts
+        return self._pairs, self._fresh, self._fresh_levels, self._fresh_like, self._counts
 
 
 class BridgeMemo:
@@ -305,16 +313,16 @@ def pairs_to_test(image: np.ndarray, blobs: list[Blob], classifier: ColourClassi
     kept = answered_no if answered_no is not None else WindowsAnsweredNo()
     kept.tick += 1
     height, width = image.shape[:2]
-    pairs, fresh, fresh_levels, counts = kept.room(n * (n - 1) // 2, height)
+    pairs, fresh, fresh_levels, fresh_like, counts = kept.room(n * (n - 1) // 2, height)
     found = _kernels.bridge_pairs(classifier.table_pointer, summary_pointer(classifier),
                                   pixels_pointer(image), width, height, image.strides[0],
                                   _ffi.new("int32_t[]", [c for b in blobs for c in b.rect]),
                                   bytes([b.contour is not None for b in blobs]), n, SPLIT_GAP_PX,
                                   BRIDGE_WINDOW_PAD_PX, HIGHLIGHT_CORE_ABOVE, 255, classifier.bit[name],
                                   kept.count, kept.rects_pointer, kept.pixels, kept.levels, kept.used_pointer,
-                                  kept.tick, pairs, fresh, fresh_levels, counts, counts + 1)
+                                  kept.tick, pairs, fresh, fresh_levels, fresh_like, counts, counts + 1)
     if answered_no is not None and counts[0]:
-        answered_no.keep(image, _ffi.unpack(fresh, 4 * counts[0]), counts[1])
+        answered_no.keep(image, _ffi.unpack(fresh, 4 * counts[0]), _ffi.unpack(fresh_like, counts[0]), counts[1])
     ends = _ffi.unpack(pairs, 2 * found)
     return list(zip(ends[0::2], ends[1::2]))
 
