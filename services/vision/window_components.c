@@ -421,29 +421,39 @@ static uint8_t row_extent(scratch_t *s, int v, const uint8_t *bits, int width)
     return row;
 }
 
-/* Where window row v (image row v0 + v) lies in an earlier window: that window's row
- * (its pixels and class bits from its own first column) and the window's columns
- * [lo, hi) it holds, window column u being its column u + shift. */
+/* An earlier window as the window at (u0, v0) sees it: window row v is its row
+ * v - dv while dv <= v < v_end, window column u its column u + shift for u in
+ * [lo, hi); its pixels and class bits, row after row, rows of width pixels. */
+typedef struct earlier_view {
+    const uint8_t *pixels, *bits;
+    int dv, v_end, lo, hi, shift, width;
+} earlier_view_t;
+
+static earlier_view_t earlier_view(const int32_t *place, const uint8_t *pixels, const uint8_t *bits, int32_t u0,
+                                   int32_t v0, int width, int height)
+{
+    const int32_t eu0 = place[0], ev0 = place[1], eu1 = place[2], ev1 = place[3];
+    earlier_view_t e = {pixels, bits, ev0 - v0, ev1 - v0, eu0 > u0 ? eu0 - u0 : 0, eu1 < u0 + width ? eu1 - u0 : width,
+                        u0 - eu0, eu1 - eu0};
+    if (e.dv < 0) e.dv = 0;
+    if (e.v_end > height) e.v_end = height;
+    if (e.lo >= e.hi) e.v_end = e.dv;   /* no column in common: holds no row */
+    return e;
+}
+
+/* Where window row v lies in an earlier window: its row's pixels and class bits from
+ * its own first column, and the window's columns [lo, hi) it holds, window column u
+ * being its column u + shift. */
 typedef struct earlier_row {
     const uint8_t *pixels, *bits;
     int lo, hi, shift;
 } earlier_row_t;
 
-/* Whether the earlier window at place (its u0, v0, u1, v1 in the image; its pixels
- * and class bits, row after row) holds any of window row v, and where (row). */
-static int earlier_row(const int32_t *place, const uint8_t *pixels, const uint8_t *bits, int32_t u0, int32_t v0,
-                       int width, int v, earlier_row_t *row)
+static inline earlier_row_t row_of(const earlier_view_t *e, int v, int32_t v0_minus_ev0)
 {
-    const int32_t eu0 = place[0], ev0 = place[1], eu1 = place[2], ev1 = place[3], y = v0 + v;
-    if (y < ev0 || y >= ev1 || eu1 <= u0 || eu0 >= u0 + width)
-        return 0;
-    const ptrdiff_t first = (ptrdiff_t)(y - ev0) * (eu1 - eu0);
-    row->pixels = pixels + 3 * first;
-    row->bits = bits + first;
-    row->shift = u0 - eu0;
-    row->lo = eu0 > u0 ? eu0 - u0 : 0;
-    row->hi = eu1 < u0 + width ? eu1 - u0 : width;
-    return 1;
+    const ptrdiff_t first = (ptrdiff_t)(v + v0_minus_ev0) * e->width;
+    earlier_row_t row = {e->pixels + 3 * first, e->bits + first, e->lo, e->hi, e->shift};
+    return row;
 }
 
 /* Whether window columns [u, u + n) of row p are byte for byte those of the earlier row. */
@@ -457,7 +467,7 @@ static inline int same_stretch(const uint8_t *p, const earlier_row_t *row, int u
  * (NULL: none) and that is byte for byte the same there taken from it, the others
  * looked up (a robot covers a few of a large window's columns; a window grown
  * sideways shares only some of them with one seen before). */
-enum { RECALL_TILE_PIXELS = 32 };
+enum { RECALL_TILE_PIXELS = 32, RECALL_MAX_EARLIER = 64 };
 
 static void recall_tiles(const uint8_t *table, const uint8_t *summary, const uint8_t *p, const earlier_row_t *row,
                          int width, uint8_t *q)
@@ -486,6 +496,14 @@ int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *
                    const uint8_t *const *earlier_pixels, const uint8_t *const *earlier_classes,
                    uint8_t *classes, int32_t *source)
 {
+    earlier_view_t views[RECALL_MAX_EARLIER];
+    int32_t row_offset[RECALL_MAX_EARLIER];   /* v0 - the earlier window's v0 */
+    if (n_earlier > RECALL_MAX_EARLIER)
+        n_earlier = RECALL_MAX_EARLIER;
+    for (int e = 0; e < n_earlier; e++) {
+        views[e] = earlier_view(earlier_places + 4 * e, earlier_pixels[e], earlier_classes[e], u0, v0, width, height);
+        row_offset[e] = v0 - earlier_places[4 * e + 1];
+    }
     int recalled = 0, last = 0;   /* the earlier window the last row came from: the likeliest for the next */
     prefetch_first_rows(pixels, row_bytes, width, height);
     for (int v = 0; v < height; v++) {
@@ -495,9 +513,11 @@ int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *
         int from = -1, tiles_from = -1;
         earlier_row_t row, tiles_row;
         for (int tried = 0; tried < n_earlier && from < 0; tried++) {
-            const int e = (last + tried) % n_earlier;
-            if (!earlier_row(earlier_places + 4 * e, earlier_pixels[e], earlier_classes[e], u0, v0, width, v, &row))
+            const int e = last + tried < n_earlier ? last + tried : last + tried - n_earlier;
+            const earlier_view_t *view = views + e;
+            if (v < view->dv || v >= view->v_end)
                 continue;
+            row = row_of(view, v, row_offset[e]);
             if (row.lo == 0 && row.hi == width && same_stretch(p, &row, 0, width))
                 from = e;
             else if (tiles_from < 0 && first_tile_same(p, &row))
@@ -511,10 +531,10 @@ int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *
             continue;
         }
         /* No earlier tile like the first: the one the last row came from, as any other. */
-        if (tiles_from < 0 && n_earlier &&
-            earlier_row(earlier_places + 4 * last, earlier_pixels[last], earlier_classes[last], u0, v0, width, v,
-                        &tiles_row))
+        if (tiles_from < 0 && n_earlier && v >= views[last].dv && v < views[last].v_end) {
+            tiles_row = row_of(views + last, v, row_offset[last]);
             tiles_from = last;
+        }
         recall_tiles(table, summary, p, tiles_from >= 0 ? &tiles_row : NULL, width, q);
     }
     return recalled;

@@ -96,7 +96,7 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
  * receives the e row v was taken from, or -1. A row not taken whole takes the bits of
  * its stretches of 32 pixels that are the same in the first earlier window found to
  * hold its first such stretch the same (else in the one the last row taken came
- * from). Returns how many rows were taken whole. */
+ * from). At most 64 earlier windows are read. Returns how many rows were taken whole. */
 int recall_classes(const uint8_t *table, const uint8_t *summary, const uint8_t *pixels, ptrdiff_t row_bytes,
                    int32_t u0, int32_t v0, int width, int height, int n_earlier, const int32_t *earlier_places,
                    const uint8_t *const *earlier_pixels, const uint8_t *const *earlier_classes,

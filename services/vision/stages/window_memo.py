@@ -61,6 +61,7 @@ class WindowMemo:
         # a frame's dozen places, each under its noise layers, would cost a walk through
         # every entry per window).
         self._places: dict[Rect, collections.OrderedDict[tuple, None]] = {}
+        self._overlaps: dict[Rect, list[Rect]] = {}   # place → the other places that overlap it (earlier)
         self._bytes = 0
         self.misses_in_a_row = 0   # large windows since the last one answered or mostly recalled from memory
 
@@ -99,20 +100,26 @@ class WindowMemo:
         rect = key[0]
         keys = self._places.get(rect)
         chosen = [] if not keys else list(itertools.islice(reversed(keys), RECALL_FROM_MAX))
-        if len(chosen) < RECALL_FROM_MAX and len(self._places) > (1 if keys else 0):
-            u0, v0, u1, v1 = rect
-            overlapping = []
-            for place in self._places:
-                width = min(u1, place[2]) - max(u0, place[0])
-                height = min(v1, place[3]) - max(v0, place[1])
-                if width > 0 and height > 0 and place != rect:
-                    overlapping.append((width * height, place))
-            overlapping.sort(reverse=True)
-            for _, place in overlapping:
+        if len(chosen) < RECALL_FROM_MAX:
+            for place in self._overlapping(rect):
                 chosen += itertools.islice(reversed(self._places[place]), RECALL_FROM_MAX - len(chosen))
                 if len(chosen) == RECALL_FROM_MAX:
                     break
         return [(earlier_key, self._entries[earlier_key][0]) for earlier_key in chosen]
+
+    def _overlapping(self, rect: Rect) -> list[Rect]:
+        """The other places remembered that overlap rect, the most overlapping first (kept
+        until a place is added or forgotten)."""
+        places = self._overlaps.get(rect)
+        if places is None:
+            u0, v0, u1, v1 = rect
+            by_overlap = []
+            for place in self._places:
+                width, height = min(u1, place[2]) - max(u0, place[0]), min(v1, place[3]) - max(v0, place[1])
+                if width > 0 and height > 0 and place != rect:
+                    by_overlap.append((width * height, place))
+            places = self._overlaps[rect] = [place for _, place in sorted(by_overlap, reverse=True)]
+        return places
 
     def put(self, key: tuple, image: np.ndarray, classes: np.ndarray, measured: Measured,
             earlier: list[tuple[tuple, SeenWindow]], source: np.ndarray) -> None:
@@ -139,7 +146,10 @@ class WindowMemo:
         self._forget(key)
         seen = SeenWindow(rect, image[v0:v1, u0:u1].copy() if pixels is None else pixels, classes)
         self._entries[key] = (seen, measured)
-        self._places.setdefault(rect, collections.OrderedDict())[key] = None
+        if rect not in self._places:
+            self._places[rect] = collections.OrderedDict()
+            self._overlaps.clear()
+        self._places[rect][key] = None
         self._bytes += seen.pixels.nbytes + seen.classes.nbytes
         while self._bytes > MEMO_BYTES and len(self._entries) > 1:
             self._forget(next(iter(self._entries)))
@@ -153,6 +163,7 @@ class WindowMemo:
         del keys[key]
         if not keys:
             del self._places[key[0]]
+            self._overlaps.clear()
 
 
 class OutlineMemo:
