@@ -36,8 +36,8 @@ class Orthographic:
         # The scale at every pixel, where it is the same everywhere (Projective: None):
         # stages that need one per patch or robot take it once instead of asking each.
         self.uniform_mm_per_px = self.mm_per_px
-        self._centre_u, self._centre_v = image_centre_px(width, height)
-        self._centre = np.array((self._centre_u, self._centre_v))
+        self.centre_px = self._centre_u, self._centre_v = image_centre_px(width, height)
+        self._centre = np.array(self.centre_px)
         self._flip = np.array([mm_per_px, -mm_per_px])
 
     def to_field(self, uv: np.ndarray) -> np.ndarray:

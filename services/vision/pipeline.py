@@ -53,8 +53,7 @@ import numpy as np
 from fieldnav.core.messages import FieldPoses
 from fieldnav.services.vision.colour_classes import ColourClassifier
 from fieldnav.services.vision.config import VisionConfig
-from fieldnav.services.vision.field_mapping import (FieldOutlines, goal_in_field, mapping_for, obstacles_in_field,
-                                                    pair_poses)
+from fieldnav.services.vision.field_mapping import FieldOutlines, goal_in_field, mapping_for, obstacles_in_field
 from fieldnav.services.vision.floor_model import FloorModel
 from fieldnav.services.vision.scale import RobustScale, ScaleEstimate
 from fieldnav.services.vision.stages.blob_checks import PATCH_CLASSES, checked
@@ -67,10 +66,11 @@ from fieldnav.services.vision.stages.components import (WindowComponents, colour
                                                         full_frame_blobs, min_areas)
 from fieldnav.services.vision.id_patterns import PATTERN_CLASSES
 from fieldnav.services.vision.stages.identity import pattern_name, read_patterns
-from fieldnav.services.vision.stages.pairing import PatchPair, confidences, name_pairs, pair_patches
+from fieldnav.services.vision.stages.detections import pair_detections
+from fieldnav.services.vision.stages.pairing import PatchPair, name_pairs, pair_patches
 from fieldnav.services.vision.stages.rescue import rescue_washed_out_patches
 from fieldnav.services.vision.stages.windows import measure_windows
-from fieldnav.services.vision.tracker import Detection, RobotTracker
+from fieldnav.services.vision.tracker import RobotTracker
 from fieldnav.services.vision.ball import ball_in_field
 
 STRATEGIES = ("windowed", "full_frame")
@@ -178,11 +178,7 @@ class VisionPipeline:
         if not valid:
             pairs, found = [], Found()
 
-        tolerance = self.config.search.spacing_tolerance
-        sure = confidences(pairs, mapping, marker, tolerance)
-        id_of = self._id_of
-        detections = [Detection(x, y, theta, c, id_of.get(p.id_name))   # confidence, robot_id
-                      for p, c, (x, y, theta) in zip(pairs, sure, pair_poses(pairs, mapping) if pairs else [])]
+        detections = pair_detections(pairs, mapping, marker, self.config.search.spacing_tolerance, self._id_of)
         predict_s = self.config.tracker.predict_latency_s + max(0.0, latency_s)
         robots = self.tracker.update(detections, stamp_ns, predict_s)
         self._all_robots_seen = all(not r.missing for r in robots)

@@ -117,16 +117,35 @@ class RobotTracker:
         assigned = self._associate(detections, predicted)
         self._predicted = None
         poses = []
+        tracks = self._tracks
+        a, b = self.config.alpha, self.config.beta
         for rid in self.robot_ids:
             i = assigned.get(rid)
             if i is None:
                 poses.append(missing_pose(rid))
                 continue
             det = detections[i]
-            t = self._filter(rid, det, stamp_ns, predicted.get(rid))
-            vx, vy, omega = t.vx_mm_s, t.vy_mm_s, t.omega_rad_s
-            poses.append(RobotPose(id=rid, x_mm=det.x_mm + vx * predict_s, y_mm=det.y_mm + vy * predict_s,
-                                   theta_rad=PI - (PI - (det.theta_rad + omega * predict_s)) % TAU,   # wrap_angle
+            x, y, theta = det.x_mm, det.y_mm, det.theta_rad
+            track = tracks.get(rid)
+            if track is None:
+                tracks[rid] = _Track(x, y, theta, stamp_ns)
+                vx = vy = omega = 0.0
+            else:
+                # The α-β step (module docstring), inline: this runs per robot and frame.
+                dt = (stamp_ns - track.last_seen_ns) / NS_PER_S
+                if dt > 0:
+                    px, py, pth = predicted[rid][:3] if rid in predicted else track.predicted(stamp_ns)
+                    rx, ry, rth = x - px, y - py, PI - (PI - (theta - pth)) % TAU   # wrap_angle, inline
+                    track.x_mm, track.y_mm, track.theta_rad = px + a * rx, py + a * ry, PI - (PI - (pth + a * rth)) % TAU
+                    rate_gain = b / dt
+                    track.vx_mm_s = vx = track.vx_mm_s + rate_gain * rx
+                    track.vy_mm_s = vy = track.vy_mm_s + rate_gain * ry
+                    track.omega_rad_s = omega = track.omega_rad_s + rate_gain * rth
+                    track.last_seen_ns = stamp_ns
+                else:
+                    vx, vy, omega = track.vx_mm_s, track.vy_mm_s, track.omega_rad_s
+            poses.append(RobotPose(id=rid, x_mm=x + vx * predict_s, y_mm=y + vy * predict_s,
+                                   theta_rad=PI - (PI - (theta + omega * predict_s)) % TAU,   # wrap_angle
                                    confidence=det.confidence, vx_mm_s=vx, vy_mm_s=vy, omega_rad_s=omega))
         return poses
 
@@ -143,15 +162,19 @@ class RobotTracker:
         assigned: dict[int, int] = {}
         used: set[int] = set()
         known = self._known_ids
-        for i, d in enumerate(detections):
-            if d.robot_id in known and d.robot_id not in assigned:
-                assigned[d.robot_id] = i
-                used.add(i)
-        pairs = []
         # The open detections sorted along x: each track looks only at those within its
         # gate along x (a team's gates hold one robot each, so this is ~linear, not N²).
-        open_detections = sorted([(d.x_mm, d.y_mm, i, d.robot_id) for i, d in enumerate(detections) if i not in used])
+        open_detections = []
+        for i, d in enumerate(detections):
+            named = d.robot_id
+            if named in known and named not in assigned:
+                assigned[named] = i
+                used.add(i)
+            else:
+                open_detections.append((d.x_mm, d.y_mm, i, named))
+        open_detections.sort()
         xs = [o[0] for o in open_detections]
+        pairs = []
         for rid, (x, y, _, gate) in predicted.items():
             if rid in assigned:
                 continue
@@ -170,27 +193,3 @@ class RobotTracker:
                 if rid not in assigned and rid not in self._tracks and free:
                     assigned[rid] = free.pop(0)
         return assigned
-
-    def _filter(self, rid: int, det: Detection, stamp_ns: int,
-                predicted: tuple[float, float, float, float] | None = None) -> _Track:
-        """The α-β step of track rid with det; predicted: its predictions() entry at
-        stamp_ns if already made."""
-        track = self._tracks.get(rid)
-        if track is None:
-            track = _Track(det.x_mm, det.y_mm, det.theta_rad, stamp_ns)
-            self._tracks[rid] = track
-            return track
-        dt = (stamp_ns - track.last_seen_ns) / NS_PER_S
-        if dt <= 0:
-            return track
-        config = self.config
-        a, b = config.alpha, config.beta
-        px, py, pth = predicted[:3] if predicted is not None else track.predicted(stamp_ns)
-        rx, ry, rth = det.x_mm - px, det.y_mm - py, PI - (PI - (det.theta_rad - pth)) % TAU   # wrap_angle, inline
-        track.x_mm, track.y_mm, track.theta_rad = px + a * rx, py + a * ry, PI - (PI - (pth + a * rth)) % TAU
-        rate_gain = b / dt
-        track.vx_mm_s += rate_gain * rx
-        track.vy_mm_s += rate_gain * ry
-        track.omega_rad_s += rate_gain * rth
-        track.last_seen_ns = stamp_ns
-        return track

@@ -19,6 +19,7 @@ import numpy as np
 from fieldnav._vision_kernels import ffi, lib
 from fieldnav.services.vision.colour_classes import ColourClassifier
 from fieldnav.services.vision.config import MarkerConfig, SearchConfig
+from fieldnav.services.vision.field_mapping import Orthographic
 from fieldnav.services.vision.stages.blobs import WINDOW_PAD_PX, Found, Rect
 from fieldnav.services.vision.stages.pairing import PatchPair
 from fieldnav.services.vision.window_components import classify_grid
@@ -93,8 +94,14 @@ def predicted_robot_rects(predictions: dict[int, tuple[float, float, float, floa
     # gate along x (widened by ROUNDING_MARGIN_MM, so that rounding at the bounds cannot
     # leave out a centre that the exact test keeps): a team costs ~linear, not N².
     # (A centre off the field's plane, not finite, is near no prediction.)
-    in_field = mapping.to_field(np.array([c for p in pairs for c in p.centre])).tolist() if pairs else []
-    centres = sorted(c for c in in_field if math.isfinite(c[0]) and math.isfinite(c[1]))
+    if isinstance(mapping, Orthographic):   # to_field's arithmetic on plain floats (finite pixels stay finite)
+        s, (centre_u, centre_v) = mapping.mm_per_px, mapping.centre_px
+        flip = -s
+        centres = sorted([(((p.rear.u + p.front.u) / 2.0 - centre_u) * s,
+                           ((p.rear.v + p.front.v) / 2.0 - centre_v) * flip) for p in pairs])
+    else:
+        in_field = mapping.to_field(np.array([c for p in pairs for c in p.centre])).tolist() if pairs else []
+        centres = sorted(c for c in in_field if math.isfinite(c[0]) and math.isfinite(c[1]))
     xs = [cx for cx, _ in centres]
     rects = []
     for x, y, _, gate_mm in predictions.values():

@@ -27,12 +27,26 @@ def split_cut(pairs: list[PatchPair], width: int, height: int, mapping,
               patch_radius_mm: float) -> tuple[list[PatchPair], list[PatchPair]]:
     """(whole pairs, pairs cut by the image edge)."""
     whole, cut = [], []
-    scale_at = None if mapping is None else mapping.mm_per_px_at
     uniform = None if mapping is None else mapping.uniform_mm_per_px
-    radius = None if uniform is None else patch_radius_mm / uniform
+    if uniform is not None:
+        # patch_cut's test on both patches, inline (it runs per robot and frame), with
+        # the radius the same for every patch.
+        reach = patch_radius_mm / uniform + EDGE_MARGIN_PX
+        right, bottom = width - 0.5, height - 0.5
+        for p in pairs:
+            rear, front = p.rear, p.front
+            ru0, rv0, ru1, rv1 = rear.rect
+            fu0, fv0, fu1, fv1 = front.rect
+            (cut if (ru0 <= 0 or rv0 <= 0 or ru1 >= width or rv1 >= height
+                     or rear.u - reach < -0.5 or rear.v - reach < -0.5 or rear.u + reach > right
+                     or rear.v + reach > bottom
+                     or fu0 <= 0 or fv0 <= 0 or fu1 >= width or fv1 >= height
+                     or front.u - reach < -0.5 or front.v - reach < -0.5 or front.u + reach > right
+                     or front.v + reach > bottom) else whole).append(p)
+        return whole, cut
+    scale_at = None if mapping is None else mapping.mm_per_px_at
     for p in pairs:
-        if scale_at is not None and uniform is None:
-            radius = patch_radius_mm / scale_at(*p.centre)
+        radius = None if scale_at is None else patch_radius_mm / scale_at(*p.centre)
         (cut if patch_cut(p.rear, width, height, radius) or patch_cut(p.front, width, height, radius)
          else whole).append(p)
     return whole, cut

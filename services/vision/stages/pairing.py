@@ -40,26 +40,32 @@ def pair_patches(rears: list[Blob], fronts: list[Blob], half_window_px: float, m
     (ties: lower rear, then front index first). Each patch is used once.
 
     Plain floats, not numpy: numpy's cost per call exceeds a robot's pairs. The fronts
-    are sorted by u, so each rear looks only at those within reach along u (a pixel
-    more each side, where the exact test decides): a team's patches cost little more
-    than one robot's."""
+    are sorted by u, so each rear looks only at those within reach along u: the
+    window, or with a mapping the longest spacing the tolerance admits if that is
+    shorter (a pixel more each side, where the exact test decides): a team's patches
+    cost little more than one robot's."""
     if not rears or not fronts:
         return []
-    by_u = sorted(range(len(fronts)), key=lambda f: fronts[f].u)
-    front_us = [fronts[f].u for f in by_u]
+    # (u, index, v) sorted: by u, ties in index order (a stable sort by u).
+    by_u = sorted([(b.u, f, b.v) for f, b in enumerate(fronts)])
+    front_us = [u for u, _, _ in by_u]
     uniform = None if mapping is None else mapping.uniform_mm_per_px
     spacing_mm = marker.patch_spacing_mm
+    reach = half_window_px + 1.0
+    if uniform is not None:   # the nominal spacing in px, the same for every rear
+        nominal_px = spacing_mm / uniform
+        limit = spacing_tolerance * nominal_px
+        reach = min(half_window_px, nominal_px + limit) + 1.0
     hypot = math.hypot
     candidates = []   # (key, rear index, front index): sorted, the order pairs are made in
     for r, rear in enumerate(rears):
         ru, rv = rear.u, rear.v
-        if mapping is not None:
-            nominal_px = spacing_mm / (uniform if uniform is not None else mapping.mm_per_px_at(ru, rv))
+        if mapping is not None and uniform is None:
+            nominal_px = spacing_mm / mapping.mm_per_px_at(ru, rv)
             limit = spacing_tolerance * nominal_px
-        for at in range(bisect.bisect_left(front_us, ru - half_window_px - 1.0),
-                        bisect.bisect_right(front_us, ru + half_window_px + 1.0)):
-            f = by_u[at]
-            du, dv = fronts[f].u - ru, fronts[f].v - rv
+            reach = min(half_window_px, nominal_px + limit) + 1.0
+        for fu, f, fv in by_u[bisect.bisect_left(front_us, ru - reach):bisect.bisect_right(front_us, ru + reach)]:
+            du, dv = fu - ru, fv - rv
             if abs(du) > half_window_px or abs(dv) > half_window_px:
                 continue
             key = hypot(du, dv)
@@ -68,7 +74,8 @@ def pair_patches(rears: list[Blob], fronts: list[Blob], half_window_px: float, m
                 if not key <= limit:
                     continue
             candidates.append((key, r, f))
-    candidates.sort()
+    if len(candidates) > 1:
+        candidates.sort()
     pairs, used_r, used_f = [], set(), set()
     for _, r, f in candidates:
         if r not in used_r and f not in used_f:
