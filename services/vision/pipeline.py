@@ -181,7 +181,7 @@ class VisionPipeline:
         detections = pair_detections(pairs, mapping, marker, self.config.search.spacing_tolerance, self._id_of)
         predict_s = self.config.tracker.predict_latency_s + max(0.0, latency_s)
         robots = self.tracker.update(detections, stamp_ns, predict_s)
-        self._all_robots_seen = all(not r.missing for r in robots)
+        self._all_robots_seen = not any([r.missing for r in robots])
         if not valid:
             return FieldPoses(seq=seq, stamp_ns=stamp_ns, cam=self.cam, robots=robots, mm_per_px=0.0, valid=False,
                               scale_source="none")

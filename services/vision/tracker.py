@@ -134,7 +134,8 @@ class RobotTracker:
                 # The α-β step (module docstring), inline: this runs per robot and frame.
                 dt = (stamp_ns - track.last_seen_ns) / NS_PER_S
                 if dt > 0:
-                    px, py, pth = predicted[rid][:3] if rid in predicted else track.predicted(stamp_ns)
+                    guess = predicted.get(rid)
+                    px, py, pth = guess[:3] if guess is not None else track.predicted(stamp_ns)
                     rx, ry, rth = x - px, y - py, PI - (PI - (theta - pth)) % TAU   # wrap_angle, inline
                     track.x_mm, track.y_mm, track.theta_rad = px + a * rx, py + a * ry, PI - (PI - (pth + a * rth)) % TAU
                     rate_gain = b / dt

@@ -41,9 +41,16 @@ def pair_detections(pairs: list[PatchPair], mapping, marker: MarkerConfig, spaci
     for p in pairs:
         rear, front = p.rear, p.front
         ru, rv, fu, fv = rear.u, rear.v, front.u, front.v
-        ra, fa = float(rear.area), float(front.area)
-        sure = min(min(ra, expected) / max(ra, expected), min(fa, expected) / max(fa, expected),
-                   max(0.0, 1.0 - abs(hypot(fu - ru, fv - rv) - nominal) / spread))
+        # confidence's min(min(a, e) / max(a, e) per patch, the spacing's term) with
+        # comparisons for the builtins' calls (the same value: min keeps the first least).
+        ra, fa = rear.area, front.area
+        sure = ra / expected if ra < expected else expected / ra
+        term = fa / expected if fa < expected else expected / fa
+        if term < sure:
+            sure = term
+        term = 1.0 - abs(hypot(fu - ru, fv - rv) - nominal) / spread
+        if term < sure:
+            sure = term if term > 0.0 else 0.0
         rx, ry, fx, fy = (ru - centre_u) * s, (rv - centre_v) * flip, (fu - centre_u) * s, (fv - centre_v) * flip
         out.append(Detection((rx + fx) / 2.0, (ry + fy) / 2.0, atan2(fy - ry, fx - rx), sure, id_of.get(p.id_name)))
     return out

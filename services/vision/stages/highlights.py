@@ -86,11 +86,6 @@ def washed_out_pixels(window: np.ndarray, hsv: np.ndarray, bits: np.ndarray, lev
     return washed
 
 
-def _fill(b: Blob) -> float:
-    w, h = b.rect[2] - b.rect[0], b.rect[3] - b.rect[1]
-    return b.area / (math.pi / 4.0 * w * h)
-
-
 def recentre(image: np.ndarray, b: Blob, classifier: ColourClassifier, name: str, radius_px: float) -> None:
     """Moves b's centroid to that of its class and highlight pixels near it."""
     height, width = image.shape[:2]
@@ -124,11 +119,13 @@ def recentre(image: np.ndarray, b: Blob, classifier: ColourClassifier, name: str
 def recentre_patches(image: np.ndarray, found: Found, classifier: ColourClassifier, mapping,
                      patch_radius_mm: float) -> None:
     """Re-measures, in place, every patch blob that a highlight may have bitten."""
+    quarter_pi = math.pi / 4.0
     for name in PATCH_CLASSES:
         for b in found.of(name):
-            if _fill(b) >= FULL_FILL:
+            u0, v0, u1, v1 = b.rect
+            if b.area / (quarter_pi * (u1 - u0) * (v1 - v0)) >= FULL_FILL:   # its fill (FULL_FILL's)
                 continue
-            extent = max(b.rect[2] - b.rect[0], b.rect[3] - b.rect[1]) / 2.0
+            extent = max(u1 - u0, v1 - v0) / 2.0
             # Blur spreads a patch past its painted disc: reach over all of it.
             radius = max(patch_radius_mm / mapping.mm_per_px_at(b.u, b.v), extent) if mapping is not None else extent
             recentre(image, b, classifier, name, radius)

@@ -92,9 +92,8 @@ def measure_windows(measure: Measure, rects: list[Rect], width: int, height: int
     for attempt in range(MAX_WINDOW_GROWTH + 1):
         regrow = []
         measured = measure(pending)
-        if attempt == 0 and all(sides == 0 for _, sides in measured):   # nothing cut off: the usual frame
-            done = dict(zip(pending, (found for found, _ in measured)))
-            break
+        if attempt == 0 and not any([sides for _, sides in measured]):   # nothing cut off: the usual frame
+            return _merged([found for found, _ in measured])
         for rect, (found, sides) in zip(pending, measured):
             if not isinstance(sides, int):
                 sides = reached_sides(rect, sides, width, height)
@@ -121,8 +120,13 @@ def measure_windows(measure: Measure, rects: list[Rect], width: int, height: int
             for d in absorbed:
                 del done[d]
             pending = merge_windows(pending + absorbed)
-    total: dict[str, list[Blob]] = {}   # as Found.add, window by window
-    for found in done.values():
+    return _merged(list(done.values()))
+
+
+def _merged(founds: list[Found]) -> Found:
+    """The windows' finds as one (as Found.add, window by window)."""
+    total: dict[str, list[Blob]] = {}
+    for found in founds:
         for name, blobs in found.blobs.items():
             total.setdefault(name, []).extend(blobs)
     return Found(total)
