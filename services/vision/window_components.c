@@ -356,14 +356,33 @@ void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t 
     }
 }
 
+/* classify_row_noting's notes: a stretch of columns from..to whose pixels' classes,
+ * together, are bits. */
+static inline void note_stretch(uint8_t bits, int from, int to, int *first, int *last, uint8_t *present)
+{
+    if (bits) {
+        if (*first < 0)
+            *first = from;
+        *last = to;
+        *present |= bits;
+    }
+}
+
 /* One row (or stretch of a row) of width adjacent pixels' class bits, as
  * summary_lookup gives them. Five pixels at a time while a sixth follows (16 bytes
  * are read) are classless at once when each is greyer or darker than every class's
  * colours (WC_SUMMARY_LEAST_CHROMA and _VALUE); the others are read in one 4-byte
- * load each, but the last, whose fourth byte may lie past the image. */
-static inline void classify_row(const uint8_t *table, const uint8_t *summary, const uint8_t *p, int width, uint8_t *q)
+ * load each, but the last, whose fourth byte may lie past the image. Returns the
+ * classes present, and in *lo and *hi the first and one-past-last column holding
+ * any (0 and width where none does): what row_extent finds in the bits, noted as
+ * they are made (only the groups and pixels looked up can hold a class; the ends
+ * are then found inside the first and last such group). With note 0 (a constant:
+ * classify_row), nothing is noted and 0 is returned. */
+static inline uint8_t classify_row_noting(const uint8_t *table, const uint8_t *summary, const uint8_t *p, int width,
+                                          uint8_t *q, const int note, int *lo, int *hi)
 {
-    int u = 0;
+    int u = 0, first = -1, last = -1;   /* the first and last column of the looked-up stretches holding a class */
+    uint8_t present = 0;
 #if defined(__SSE2__)
     const classless_test_t test = classless_test(summary);
     for (; (test.chroma_counts || test.value_counts) && u + 5 < width; u += 5, p += 15) {
@@ -373,16 +392,47 @@ static inline void classify_row(const uint8_t *table, const uint8_t *summary, co
             memset(q + u, 0, 5);
             continue;
         }
-        for (int i = 0; i < 5; i++)
-            q[u + i] = (classless >> (3 * i)) & 1 ? 0 : classes_of_word(table, summary, p + 3 * i);
+        uint8_t group = 0;
+        for (int i = 0; i < 5; i++) {
+            const uint8_t bits = (classless >> (3 * i)) & 1 ? 0 : classes_of_word(table, summary, p + 3 * i);
+            q[u + i] = bits;
+            group |= bits;
+        }
+        if (note)
+            note_stretch(group, u, u + 4, &first, &last, &present);
     }
 #endif
-    for (; u < width - 1; u++, p += 3)
+    for (; u < width - 1; u++, p += 3) {
         q[u] = classes_of_word(table, summary, p);
+        if (note)
+            note_stretch(q[u], u, u, &first, &last, &present);
+    }
     if (u < width) {
         const uint8_t shared = summary[cell_index(p)];
         q[u] = shared != WC_MIXED ? shared : table[colour_index(p)];
+        if (note)
+            note_stretch(q[u], u, u, &first, &last, &present);
     }
+    if (!note)
+        return 0;
+    if (first < 0) {
+        *lo = 0;
+        *hi = width;
+        return 0;
+    }
+    while (!q[first])
+        first++;
+    while (!q[last])
+        last--;
+    *lo = first;
+    *hi = last + 1;
+    return present;
+}
+
+/* classify_row_noting's bits alone. */
+static inline void classify_row(const uint8_t *table, const uint8_t *summary, const uint8_t *p, int width, uint8_t *q)
+{
+    (void)classify_row_noting(table, summary, p, width, q, 0, NULL, NULL);
 }
 
 /* Notes row v's classes (bits: that row's class bits) and the columns they span in
@@ -691,9 +741,10 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
             for (int v = 0; v < height; v++) {
                 const uint8_t *p = window_pixels + v * image_row_bytes;
                 prefetch_ahead(p, image_row_bytes, v, width, height);
-                uint8_t *q = s.bits + (ptrdiff_t)v * width;
-                classify_row(table, summary, p, width, q);
-                present |= row_extent(&s, v, q, width);
+                const uint8_t row = classify_row_noting(table, summary, p, width, s.bits + (ptrdiff_t)v * width, 1,
+                                                        &s.row_lo[v], &s.row_hi[v]);
+                s.row_classes[v] = row;
+                present |= row;
             }
         }
         for (int c = 0; c < WC_MAX_CLASSES; c++) {
