@@ -168,7 +168,7 @@ class RobotTracker:
         open_detections = []
         for i, d in enumerate(detections):
             named = d.robot_id
-            if named in known and named not in assigned:
+            if named is not None and named in known and named not in assigned:
                 assigned[named] = i
                 used.add(i)
             else:
@@ -184,7 +184,8 @@ class RobotTracker:
                 dist_sq = (dx - x) * (dx - x) + (dy - y) * (dy - y)   # squared: the same order, no roots
                 if dist_sq <= gate_sq and (named is None or named == rid):
                     pairs.append((dist_sq, rid, i))
-        for _, rid, i in sorted(pairs):
+        pairs.sort()
+        for _, rid, i in pairs:
             if rid not in assigned and i not in used:
                 assigned[rid] = i
                 used.add(i)

@@ -193,8 +193,9 @@ class ComponentFinder:
                 self._masks = np.empty(self._mask_bytes[0], np.uint8)
         rows = self._ints[:found].tolist()
         masks = {}
-        for n, (_, _, _, u0, v0, u1, v1, _, at) in enumerate(rows):
-            if at >= 0:
+        for n, row in enumerate(rows):
+            if row[8] >= 0:   # the mask's offset: the mask class's large components only
+                _, _, _, u0, v0, u1, v1, _, at = row
                 masks[n] = self._masks[at:at + (u1 - u0) * (v1 - v0)].reshape(v1 - v0, u1 - u0)
         return rows, self._floats[:found].tolist(), masks, sides.tolist()
 

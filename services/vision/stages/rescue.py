@@ -114,8 +114,9 @@ def rescue_washed_out_patches(image: np.ndarray, found: Found, pairs: list[Patch
     """New pairs for the patches that no pair holds, whose partner a highlight washed
     out (see the module's text). pairs: every pair of the frame, whole or cut."""
     rears, fronts = found.of(REAR), found.of(FRONT)
-    paired = {id(b) for p in pairs for b in (p.rear, p.front)}
-    lonely = [(b, FRONT) for b in rears if id(b) not in paired] + [(b, REAR) for b in fronts if id(b) not in paired]
+    paired_rears, paired_fronts = {id(p.rear) for p in pairs}, {id(p.front) for p in pairs}
+    lonely = ([(b, FRONT) for b in rears if id(b) not in paired_rears]
+              + [(b, REAR) for b in fronts if id(b) not in paired_fronts])
     if not lonely:
         return []
     height, width = image.shape[:2]
