@@ -161,6 +161,40 @@ static inline void prefetch_ahead(const uint8_t *row, ptrdiff_t row_bytes, int v
         prefetch_row(row + PREFETCH_ROWS_AHEAD * row_bytes, width);
 }
 
+/* Reads one byte of every cache line of the windows' rows (those whose classes are
+ * not given; up to TOUCH_BUDGET_BYTES of pixels, which stay in a core's cache), before
+ * any window is classified. A new frame is not in the cache and a window's rows are
+ * short stretches far apart: classified row by row, each row waits for memory in
+ * turn, and prefetch instructions a few rows ahead did not hide that wait (a robot's
+ * window took ~10 µs, ~7 µs with its pixels in the cache); these loads, independent
+ * of each other, are in flight many at once. */
+enum { TOUCH_BUDGET_BYTES = 256 * 1024 };
+
+static void touch_rows(const uint8_t *image, ptrdiff_t row_bytes, const int32_t *windows, int n_windows,
+                       const uint8_t *const *window_classes)
+{
+    enum { CACHE_LINE_BYTES = 64 };
+    uint8_t sink = 0;
+    ptrdiff_t budget = TOUCH_BUDGET_BYTES;
+    for (int k = 0; k < n_windows; k++) {
+        const int32_t *w = windows + 4 * k;
+        if ((window_classes && window_classes[k]) || w[2] <= w[0])
+            continue;
+        budget -= 3 * (ptrdiff_t)(w[2] - w[0]) * (w[3] - w[1]);
+        if (budget < 0)
+            break;
+        const ptrdiff_t first = 3 * (ptrdiff_t)w[0], last = 3 * (ptrdiff_t)w[2] - 1;
+        for (int v = w[1]; v < w[3]; v++) {
+            const uint8_t *row = image + v * row_bytes;
+            for (ptrdiff_t at = first; at < last; at += CACHE_LINE_BYTES)
+                sink ^= row[at];
+            sink ^= row[last];
+        }
+    }
+    volatile uint8_t read = sink;   /* so that the loads are made */
+    (void)read;
+}
+
 static inline uint32_t cell_index(const uint8_t *bgr)
 {
     const unsigned k = 8 - WC_CELL_SHIFT;
@@ -719,6 +753,7 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
         return -1000000;
     }
 
+    touch_rows(image, image_row_bytes, windows, n_windows, window_classes);
     int found = 0;
     ptrdiff_t mask_used = 0;   /* bytes of masks so far, those that fit masks and those that do not */
     for (int k = 0; k < n_windows; k++) {
@@ -737,10 +772,8 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
             for (int v = 0; v < height; v++)
                 present |= row_extent(&s, v, given + (ptrdiff_t)v * width, width);
         } else {
-            prefetch_first_rows(window_pixels, image_row_bytes, width, height);
             for (int v = 0; v < height; v++) {
                 const uint8_t *p = window_pixels + v * image_row_bytes;
-                prefetch_ahead(p, image_row_bytes, v, width, height);
                 const uint8_t row = classify_row_noting(table, summary, p, width, s.bits + (ptrdiff_t)v * width, 1,
                                                         &s.row_lo[v], &s.row_hi[v]);
                 s.row_classes[v] = row;
