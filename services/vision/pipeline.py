@@ -40,7 +40,8 @@ and outputs, read top to bottom), the last one in ``field_mapping``; this class 
 composes them and keeps what lasts between frames (the tracker, the learned scale,
 last frame's finds):
 
-  candidates → windows → components → pairing → rescue → field mapping → tracker
+  candidates → windows → components → pairing → rescue → detections → tracker
+  (goal and obstacles: → field mapping)
   (full_frame: components over the whole frame → pairing → ...)
 """
 from __future__ import annotations

@@ -12,7 +12,9 @@ plugin stack, each stage takes and gives plain data):
   named by id patches, with a confidence;
 - ``rescue``: a patch no pair holds and what a specular spot left of its partner →
   ``PatchPair`` s;
-- then ``field_mapping`` (beside this package): pixels → field millimetres.
+- ``detections``: pairs → the tracker's ``Detection`` s in field millimetres (pose
+  through ``field_mapping``, beside this package, confidence and id);
+- then ``field_mapping``: goal and obstacles, pixels → field millimetres.
 
 ``blobs`` holds what they hand each other.
 """
