@@ -161,6 +161,40 @@ static inline void prefetch_ahead(const uint8_t *row, ptrdiff_t row_bytes, int v
         prefetch_row(row + PREFETCH_ROWS_AHEAD * row_bytes, width);
 }
 
+/* Reads one byte of every cache line of the windows' rows (those whose classes are
+ * not given; up to TOUCH_BUDGET_BYTES of pixels, which stay in a core's cache), before
+ * any window is classified. A new frame is not in the cache and a window's rows are
+ * short stretches far apart: classified row by row, each row waits for memory in
+ * turn, and prefetch instructions a few rows ahead did not hide that wait (a robot's
+ * window took ~10 µs, ~7 µs with its pixels in the cache); these loads, independent
+ * of each other, are in flight many at once. */
+enum { TOUCH_BUDGET_BYTES = 256 * 1024 };
+
+static void touch_rows(const uint8_t *image, ptrdiff_t row_bytes, const int32_t *windows, int n_windows,
+                       const uint8_t *const *window_classes)
+{
+    enum { CACHE_LINE_BYTES = 64 };
+    uint8_t sink = 0;
+    ptrdiff_t budget = TOUCH_BUDGET_BYTES;
+    for (int k = 0; k < n_windows; k++) {
+        const int32_t *w = windows + 4 * k;
+        if ((window_classes && window_classes[k]) || w[2] <= w[0])
+            continue;
+        budget -= 3 * (ptrdiff_t)(w[2] - w[0]) * (w[3] - w[1]);
+        if (budget < 0)
+            break;
+        const ptrdiff_t first = 3 * (ptrdiff_t)w[0], last = 3 * (ptrdiff_t)w[2] - 1;
+        for (int v = w[1]; v < w[3]; v++) {
+            const uint8_t *row = image + v * row_bytes;
+            for (ptrdiff_t at = first; at < last; at += CACHE_LINE_BYTES)
+                sink ^= row[at];
+            sink ^= row[last];
+        }
+    }
+    volatile uint8_t read = sink;   /* so that the loads are made */
+    (void)read;
+}
+
 static inline uint32_t cell_index(const uint8_t *bgr)
 {
     const unsigned k = 8 - WC_CELL_SHIFT;
@@ -356,14 +390,33 @@ void summary_lookup(const uint8_t *table, const uint8_t *summary, const uint8_t 
     }
 }
 
+/* classify_row_noting's notes: a stretch of columns from..to whose pixels' classes,
+ * together, are bits. */
+static inline void note_stretch(uint8_t bits, int from, int to, int *first, int *last, uint8_t *present)
+{
+    if (bits) {
+        if (*first < 0)
+            *first = from;
+        *last = to;
+        *present |= bits;
+    }
+}
+
 /* One row (or stretch of a row) of width adjacent pixels' class bits, as
  * summary_lookup gives them. Five pixels at a time while a sixth follows (16 bytes
  * are read) are classless at once when each is greyer or darker than every class's
  * colours (WC_SUMMARY_LEAST_CHROMA and _VALUE); the others are read in one 4-byte
- * load each, but the last, whose fourth byte may lie past the image. */
-static inline void classify_row(const uint8_t *table, const uint8_t *summary, const uint8_t *p, int width, uint8_t *q)
+ * load each, but the last, whose fourth byte may lie past the image. Returns the
+ * classes present, and in *lo and *hi the first and one-past-last column holding
+ * any (0 and width where none does): what row_extent finds in the bits, noted as
+ * they are made (only the groups and pixels looked up can hold a class; the ends
+ * are then found inside the first and last such group). With note 0 (a constant:
+ * classify_row), nothing is noted and 0 is returned. */
+static inline uint8_t classify_row_noting(const uint8_t *table, const uint8_t *summary, const uint8_t *p, int width,
+                                          uint8_t *q, const int note, int *lo, int *hi)
 {
-    int u = 0;
+    int u = 0, first = -1, last = -1;   /* the first and last column of the looked-up stretches holding a class */
+    uint8_t present = 0;
 #if defined(__SSE2__)
     const classless_test_t test = classless_test(summary);
     for (; (test.chroma_counts || test.value_counts) && u + 5 < width; u += 5, p += 15) {
@@ -373,16 +426,47 @@ static inline void classify_row(const uint8_t *table, const uint8_t *summary, co
             memset(q + u, 0, 5);
             continue;
         }
-        for (int i = 0; i < 5; i++)
-            q[u + i] = (classless >> (3 * i)) & 1 ? 0 : classes_of_word(table, summary, p + 3 * i);
+        uint8_t group = 0;
+        for (int i = 0; i < 5; i++) {
+            const uint8_t bits = (classless >> (3 * i)) & 1 ? 0 : classes_of_word(table, summary, p + 3 * i);
+            q[u + i] = bits;
+            group |= bits;
+        }
+        if (note)
+            note_stretch(group, u, u + 4, &first, &last, &present);
     }
 #endif
-    for (; u < width - 1; u++, p += 3)
+    for (; u < width - 1; u++, p += 3) {
         q[u] = classes_of_word(table, summary, p);
+        if (note)
+            note_stretch(q[u], u, u, &first, &last, &present);
+    }
     if (u < width) {
         const uint8_t shared = summary[cell_index(p)];
         q[u] = shared != WC_MIXED ? shared : table[colour_index(p)];
+        if (note)
+            note_stretch(q[u], u, u, &first, &last, &present);
     }
+    if (!note)
+        return 0;
+    if (first < 0) {
+        *lo = 0;
+        *hi = width;
+        return 0;
+    }
+    while (!q[first])
+        first++;
+    while (!q[last])
+        last--;
+    *lo = first;
+    *hi = last + 1;
+    return present;
+}
+
+/* classify_row_noting's bits alone. */
+static inline void classify_row(const uint8_t *table, const uint8_t *summary, const uint8_t *p, int width, uint8_t *q)
+{
+    (void)classify_row_noting(table, summary, p, width, q, 0, NULL, NULL);
 }
 
 /* Notes row v's classes (bits: that row's class bits) and the columns they span in
@@ -818,6 +902,7 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
         return -1000000;
     }
 
+    touch_rows(image, image_row_bytes, windows, n_windows, window_classes);
     int found = 0;
     ptrdiff_t mask_used = 0;   /* bytes of masks so far, those that fit masks and those that do not */
     for (int k = 0; k < n_windows; k++) {
@@ -836,13 +921,12 @@ int window_components(const uint8_t *table, const uint8_t *summary, const uint8_
             for (int v = 0; v < height; v++)
                 present |= row_extent(&s, v, given + (ptrdiff_t)v * width, width);
         } else {
-            prefetch_first_rows(window_pixels, image_row_bytes, width, height);
             for (int v = 0; v < height; v++) {
                 const uint8_t *p = window_pixels + v * image_row_bytes;
-                prefetch_ahead(p, image_row_bytes, v, width, height);
-                uint8_t *q = s.bits + (ptrdiff_t)v * width;
-                classify_row(table, summary, p, width, q);
-                present |= row_extent(&s, v, q, width);
+                const uint8_t row = classify_row_noting(table, summary, p, width, s.bits + (ptrdiff_t)v * width, 1,
+                                                        &s.row_lo[v], &s.row_hi[v]);
+                s.row_classes[v] = row;
+                present |= row;
             }
         }
         for (int c = 0; c < WC_MAX_CLASSES; c++) {
