@@ -125,6 +125,11 @@ def test_a_camera_with_vision_inline_publishes_poses_and_still_its_frames(tmp_pa
     with Bus("test", BusOptions(listen=[endpoint], mode="router")) as bus:
         bus.subscribe(bus.keys.poses(), lambda _k, m: poses.append(m))
         bus.subscribe(bus.keys.frame("cam0"), lambda _k, m: frames.append(m))
+        commands: list = []
+        bus.subscribe(bus.keys.cmd(1), lambda _k, m: commands.append(m))
+        # A planner given no field size: it takes the field inside the camera's view.
+        planner = subprocess.Popen([sys.executable, "-m", "fieldnav", "planner", "--connect", endpoint,
+                                    "--robots", "1"], stderr=subprocess.PIPE, text=True)
         proc = subprocess.Popen([sys.executable, "-m", "fieldnav", "camera", "--connect", endpoint,
                                  "--source", str(tmp_path / "frame_%03d.png"), "--loop",
                                  "--mm-per-px", f"{scene.camera.mm_per_px:g}", "--inline-vision", "--robots", "1",
@@ -132,11 +137,13 @@ def test_a_camera_with_vision_inline_publishes_poses_and_still_its_frames(tmp_pa
                                 stderr=subprocess.PIPE, text=True)
         try:
             deadline = time.monotonic() + 30
-            while time.monotonic() < deadline and (len(poses) < 4 or len(frames) < 4):
+            while time.monotonic() < deadline and (len(poses) < 4 or len(frames) < 4 or not commands):
                 time.sleep(0.05)
         finally:
             proc.terminate()
             _, err = proc.communicate(timeout=10)
+            planner.terminate()
+            _, planner_log = planner.communicate(timeout=10)
     assert proc.returncode == 0, err[-2000:]
     assert len(poses) >= 4 and len(frames) >= 4, err[-2000:]
     assert "vision inline for robots [1] onto field/poses" in err
@@ -146,3 +153,10 @@ def test_a_camera_with_vision_inline_publishes_poses_and_still_its_frames(tmp_pa
         assert p.cam == "cam0" and p.valid and not robot.missing and p.goal is not None
         assert p.stamp_ns in by_stamp and p.vision_in_ns >= p.stamp_ns and p.published_ns >= p.vision_in_ns
         assert min(math.hypot(robot.x_mm - x, robot.y_mm - y) for x, y, _, _ in truth) < 10.0
+    # The poses carry where the image ends on the field: the scene's whole field here.
+    from fieldnav.services.planner.field_walls import VIEW_CELL_MM, field_in_view
+    width, height = field_in_view(poses[0].view_mm)
+    assert scene.field_size_mm[0] - 4 * VIEW_CELL_MM <= width <= scene.field_size_mm[0]
+    assert scene.field_size_mm[1] - 4 * VIEW_CELL_MM <= height <= scene.field_size_mm[1]
+    assert planner.returncode == 0, planner_log[-2000:]
+    assert f"field from the camera's view: {width:g} x {height:g} mm" in planner_log, planner_log[-2000:]

@@ -155,9 +155,10 @@ class FieldPoses(msgspec.Struct, kw_only=True):
     vision_in_ns: int = 0
     published_ns: int = 0
     ball: Ball | None = None
-    # Where this camera's image ends on the field (its border mapped through its calibration,
-    # field mm, in order round the outline); on field/poses/<cam> only, so that fusion
-    # trusts a robot less as it nears the edge of a camera's sight. Empty: not given.
+    # Where the camera's image ends on the field (its border mapped through its calibration,
+    # field mm, in order round the outline; from fusion, its cameras' views joined): fusion
+    # trusts a robot less as it nears the edge of a camera's sight, and a planner given no
+    # field size takes the field inside it (services/planner/field_walls.py). Empty: not given.
     view_mm: Annotated[list[Point], Meta(max_length=256)] = msgspec.field(default_factory=list)
     # How mm_per_px is known: from a calibration, given (an operator's or the camera's
     # figure; both taken as exact, sigma 0), measured from the robots' patch spacing

@@ -30,6 +30,8 @@ view (``view_mm``). ``PoseFusion.update`` takes one such message and gives the f
 - Goal and ball: the cameras' sightings weighted by the same edge weight (with the
   object's radius added to the margin), else the largest. Obstacles: the union of
   what the cameras saw (``obstacles.merge_obstacles``).
+- The view: the outline of the fresh cameras' views joined (``view_mm``,
+  ``view.views_union_mm``), from which a planner given no field size takes its field.
 
 Pure: the caller passes each message and its seq; time is the messages' stamps.
 """
@@ -44,6 +46,7 @@ import numpy as np
 from fieldnav.core.geometry import wrap_angle
 from fieldnav.core.messages import Ball, FieldPoses, Goal, RobotPose
 from fieldnav.services.fusion.obstacles import merge_obstacles
+from fieldnav.services.vision.view import views_union_mm
 
 NS_PER_S = 1_000_000_000
 
@@ -136,6 +139,7 @@ class PoseFusion:
     stamp_ns: int = 0                 # the newest capture time seen: every output is at this time
     last_seen_at: dict[int, tuple[float, float]] = field(default_factory=dict)   # id -> where it was last, mm
     unassigned: int = 0               # sightings no robot id was free for
+    _views: tuple[list, list] = ([], [])   # the cameras' outlines last joined, and their union
 
     def seed(self, robot_id: int, x_mm: float, y_mm: float, theta_rad: float, stamp_ns: int) -> None:
         """A robot's known start (thesis 3.3.1), so the first sighting binds its id."""
@@ -164,7 +168,14 @@ class PoseFusion:
             mm_per_px=coarsest.mm_per_px if coarsest else 0.0, valid=bool(fresh),
             scale_source=coarsest.scale_source if coarsest else "none",
             mm_per_px_sigma=coarsest.mm_per_px_sigma if coarsest else 0.0,
-            process_ns=poses.process_ns, vision_in_ns=poses.vision_in_ns)
+            process_ns=poses.process_ns, vision_in_ns=poses.vision_in_ns,
+            view_mm=self._views_union([c.poses.view_mm for c in fresh]))
+
+    def _views_union(self, outlines: list[list]) -> list:
+        """The fresh cameras' views joined (the planner's field when no size is given)."""
+        if outlines != self._views[0]:
+            self._views = (outlines, views_union_mm(outlines))
+        return self._views[1]
 
     # --- robots -----------------------------------------------------------------------
 

@@ -5,7 +5,11 @@ only sensor), so the field's boundary is an obstacle like any other.  The planne
 knows the field as the scene's ``field_size_mm`` (camera pixels x mm per pixel,
 centred on the origin): the lockstep runner passes the scene's in both --truth and
 vision modes, the live planner takes ``--field-mm W,H`` (the launcher passes the
-topology's scene's).  Perception then carries outline points along the four edges,
+topology's scene's).  With no size given, the live planner takes the calibrated view's:
+the largest field centred on the origin (DESIGN.md: the origin is the field's centre)
+inside the camera's sight, which vision sends with its poses (``FieldPoses.view_mm``, the
+image border through the calibration; fusion sends the union of its cameras').
+Perception then carries outline points along the four edges,
 owned by four pseudo-obstacles after the real ones, so the closest-point, pie and
 classical models see them; the circles model (thesis 2.5.3, centres and radii only)
 does not.
@@ -14,9 +18,12 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 
 WALL_POINT_SPACING_MM = 10.0   # as the fallback outlines of perception.py
+VIEW_CELL_MM = 5.0             # the raster the field inside a view is found on: its edges up to 2 cells inside
+VIEW_REACH_MM = 20_000.0       # a view reaching further from the origin is looked at this far only
 
 
 def field_wall_points(field_size_mm: tuple[float, float],
@@ -50,6 +57,61 @@ def inside_field(field_size_mm: tuple[float, float] | None, x_mm: float, y_mm: f
         return True
     return abs(x_mm) <= field_size_mm[0] / 2 and abs(y_mm) <= field_size_mm[1] / 2
 
+
+
+def field_in_view(view_mm, cell_mm: float = VIEW_CELL_MM) -> tuple[float, float] | None:
+    """The largest field (width, height mm) centred on the origin inside a view outline
+    (field mm, in order round it), or None: fewer than three finite points, or the origin
+    not in sight.
+
+    The outline is rasterised (cv2.fillPoly, which takes in the cells its edges touch)
+    and eroded by a cell, so that every cell kept has its centre inside; the field is the
+    rectangle between kept cells' centres, symmetric about the origin, of most area: per
+    column the run of kept cells through y = 0 (the shorter of its halves), then per
+    half-width the smallest of those runs."""
+    points = np.asarray(view_mm, dtype=np.float64).reshape(-1, 2) if len(view_mm) else np.zeros((0, 2))
+    if len(points) < 3 or not np.isfinite(points).all():
+        return None
+    reach = np.minimum(np.abs(points).max(axis=0), VIEW_REACH_MM)
+    half_cols, half_rows = (int(math.ceil(r / cell_mm)) for r in reach)
+    if half_cols == 0 or half_rows == 0:
+        return None
+    inside = np.zeros((2 * half_rows, 2 * half_cols), np.uint8)
+    # Cell (row, col) spans x from (col - half_cols) * cell_mm, y likewise: its centre is pixel (col, row).
+    shift = 8
+    pixels = (points / cell_mm + (half_cols - 0.5, half_rows - 0.5)) * (1 << shift)
+    cv2.fillPoly(inside, [np.round(pixels).astype(np.int32)], 1, lineType=cv2.LINE_8, shift=shift)
+    inside = cv2.erode(inside, np.ones((3, 3), np.uint8), borderValue=0)
+    blocked_up = inside[half_rows:] == 0
+    blocked_down = inside[half_rows - 1::-1] == 0
+    up = np.where(blocked_up.any(axis=0), blocked_up.argmax(axis=0), half_rows)
+    down = np.where(blocked_down.any(axis=0), blocked_down.argmax(axis=0), half_rows)
+    run = np.minimum(up, down)                       # cells each side of y = 0, per column
+    pair = np.minimum(run[half_cols - 1::-1], run[half_cols:])   # columns -k-1 and k, k = 0, 1, ...
+    half_height = np.minimum.accumulate(pair)
+    area = np.arange(1, half_cols + 1) * half_height
+    k = int(area.argmax())
+    if area[k] == 0:
+        return None
+    # To the outermost kept cells' centres: a kept cell's centre is inside, not all of it.
+    return (2.0 * (k + 0.5) * cell_mm, 2.0 * (float(half_height[k]) - 0.5) * cell_mm)
+
+
+class FieldFromView:
+    """The field of the newest view outline (``field_in_view``), found again only when the
+    outline changes; None until a view is known."""
+
+    def __init__(self) -> None:
+        self._outline: list | None = None
+        self.field_size_mm: tuple[float, float] | None = None
+
+    def update(self, view_mm: list) -> bool:
+        """Take a message's outline (empty: no news); whether the field changed."""
+        if not view_mm or view_mm == self._outline:
+            return False
+        self._outline = view_mm
+        field, self.field_size_mm = self.field_size_mm, field_in_view(view_mm)
+        return field != self.field_size_mm
 
 
 def thesis_blind(navigator):

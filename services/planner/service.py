@@ -21,6 +21,7 @@ from fieldnav.core.control import HaltState, declare_params_queryable
 from fieldnav.core.messages import FieldPoses, GoalRequest, HaltRequest, ParamsChange
 from fieldnav.services.planner.control import (PlannerSettings, answer_change, field_goal_problem, goal_problem,
                                                robot_wheel_limit_mm_s)
+from fieldnav.services.planner.field_walls import FieldFromView
 from fieldnav.services.planner.params import load_params
 from fieldnav.services.planner.planning import perceive, plan_robot, stop_command
 from fieldnav.services.planner.registry import get_navigator, new_state
@@ -64,7 +65,8 @@ def main(argv: list[str]) -> int:
                              "part from the parameters)")
     parser.add_argument("--field-mm", type=parse_field_size, metavar="W,H",
                         help="the field's size (mm, centred on the origin): its edges are walls, goals off it "
-                             "are refused (the launcher passes the topology's scene's)")
+                             "are refused (the launcher passes the topology's scene's); without it, the largest "
+                             "field centred on the origin inside the camera's view that comes with the poses")
     parser.add_argument("--params", help="controller parameter file (default: the packaged one)")
     parser.add_argument("--goal", action="append", default=[], metavar="ID=X,Y",
                         help="drive robot ID to this field point (mm) instead of the goal vision sees (repeatable)")
@@ -91,6 +93,11 @@ def main(argv: list[str]) -> int:
     settings = PlannerSettings(params, args.navigator, navigator)
     wheel_limit = robot_wheel_limit_mm_s(params)
     halts = HaltState(robot_ids)
+    view_field = FieldFromView()    # the field when no --field-mm: inside the camera's view
+
+    def field_now() -> tuple[float, float] | None:
+        return args.field_mm or view_field.field_size_mm
+
     with Bus("planner", BusOptions.from_args(args)) as bus:
         cmd_pubs = {rid: bus.publisher(bus.keys.cmd(rid), express=True) for rid in robot_ids}
         trace_pubs = {rid: bus.publisher(bus.keys.trace(rid)) for rid in robot_ids}
@@ -121,13 +128,25 @@ def main(argv: list[str]) -> int:
                      request.robot_ids or "all", halted or "none")
 
         def on_goal(key: str, request: GoalRequest) -> None:
-            problem = goal_problem(request, bus.keys.robot_id_of(key), robot_ids, args.field_mm)
+            problem = goal_problem(request, bus.keys.robot_id_of(key), robot_ids, field_now())
             if problem is not None:
                 bus.drops.drop(key, f"goal refused: {problem}")
                 return
             with lock:
                 goals[request.robot_id] = (request.x_mm, request.y_mm)
             log.info("robot %d: new goal (%.0f, %.0f) mm", request.robot_id, request.x_mm, request.y_mm)
+
+        def learn_field(field_size_mm: tuple[float, float] | None) -> None:
+            """The view gave a new field: say so, and let go of the goals now off it."""
+            if field_size_mm is None:
+                log.warning("the camera's view does not hold the field's centre: no field edges known")
+                return
+            log.info("field from the camera's view: %g x %g mm", *field_size_mm)
+            with lock:
+                for rid, (x, y) in list(goals.items()):
+                    if (problem := field_goal_problem(field_size_mm, x, y)) is not None:
+                        del goals[rid]
+                        bus.drops.drop(bus.keys.goal(rid), f"goal refused: {problem}")
 
         declare_params_queryable(bus, bus.keys.params(), on_params, lambda: settings.values())
         bus.subscribe(bus.keys.halt(), on_halt)
@@ -146,6 +165,9 @@ def main(argv: list[str]) -> int:
             last_poses = time.monotonic()
             stopped_for_timeout = False
             poses_in_ns, poses = next(iter(fresh.values()))
+            if args.field_mm is None and view_field.update(poses.view_mm):
+                learn_field(view_field.field_size_mm)
+            field_size_mm = field_now()
             with lock:
                 now = settings
                 halted = set(halts.halted)
@@ -157,7 +179,7 @@ def main(argv: list[str]) -> int:
                 try:
                     age_s = (time.time_ns() - poses.stamp_ns) / 1e9   # capture to now: latency compensation
                     command, trace = plan_robot(now.navigator, now.params, states[rid],
-                                                perceive(poses, rid, frame_goals.get(rid), field_size_mm=args.field_mm,
+                                                perceive(poses, rid, frame_goals.get(rid), field_size_mm=field_size_mm,
                                                          age_s=age_s),
                                                 rid, 0, poses.stamp_ns)
                 except Exception as exc:   # e.g. a malformed contour, an overflow: stop rather than guess, go on

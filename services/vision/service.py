@@ -7,8 +7,9 @@ previous configuration kept). With tracker.predict_latency_s > 0, poses are also
 predicted forward by the latency measured from the frame's capture to publication.
 Thresholds also change live through a ``ParamsChange`` query on ``params/vision``
 (``fieldnav vision set goal.hue_min=10``), answered, in force from the next frame.
-With ``--fusion`` (one of several cameras) the poses go to ``field/poses/<cam>``,
-with the camera's view outline on the field, for the fusion service to merge.
+With ``--fusion`` (one of several cameras) the poses go to ``field/poses/<cam>``
+for the fusion service to merge. Either way they carry the camera's view outline on
+the field (``view_mm``), from which a planner given no field size takes its field.
 
 With ``--inline-vision`` a capture process (field-emu, camera) runs this same work on
 the frames it captures and publishes ``field/poses`` itself, from a session of its own
@@ -96,7 +97,7 @@ class VisionSetup:
     watch: ConfigWatch | None        # the --config file, reloaded when it changes
     robot_ids: list[int]
     starts: list[tuple[int, float, float, float]]
-    fusion: bool = False             # one of several cameras: field/poses/<cam>, with the view's outline
+    fusion: bool = False             # one of several cameras: field/poses/<cam>
 
 
 def vision_setup(args: argparse.Namespace) -> VisionSetup:
@@ -151,7 +152,7 @@ class VisionOnBus:
             self.bus.drops.drop(key, f"vision failed: {exc!r}")
             self.poses.put(FieldPoses(seq=self.poses.seq, stamp_ns=stamp_ns, cam=cam, valid=False))
             return
-        if self.fusion and result.valid:
+        if result.valid:   # where the sight ends: fusion's weights, the planner's field when given no size
             view = (self.pipeline.config.geometry, image.shape[1], image.shape[0], result.mm_per_px)
             if view not in self._outlines:
                 self._outlines.clear()

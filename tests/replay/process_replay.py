@@ -19,6 +19,7 @@ from pathlib import Path
 
 from fieldnav.core.messages import FieldPoses
 from fieldnav.records.mcapfile import read
+from fieldnav.services.planner.field_walls import FieldFromView
 from fieldnav.services.planner.params import load_params
 from fieldnav.services.planner.planning import perceive, plan_robot, stop_command
 from fieldnav.services.planner.registry import get_navigator, new_state
@@ -43,7 +44,7 @@ class Case:
     links: dict[str, list[int]]
     baud: int = 9600
     max_hz: float = 50.0
-    field_mm: tuple[float, float] | None = None    # the planner's --field-mm: the field's edges are walls
+    field_mm: tuple[float, float] | None = None    # the planner's --field-mm (else the poses' view's): walls
 
     @classmethod
     def load(cls, name: str, folder: Path = HERE) -> "Case":
@@ -65,12 +66,15 @@ def run_case(case: Case, params=None, folder: Path = HERE) -> dict:
     links = {name: LinkScheduler(ids, baud=case.baud, max_hz=case.max_hz) for name, ids in case.links.items()}
     commands, frames = [], []
     t0 = poses[0].stamp_ns if poses else 0
+    view_field = FieldFromView()
     for i, message in enumerate(poses):
         now_ns = message.stamp_ns
+        view_field.update(message.view_mm)
+        field_mm = case.field_mm or view_field.field_size_mm
         for rid in case.robots:
             seqs[rid] += 1
             try:
-                perception = perceive(message, rid, case.goals.get(rid), field_size_mm=case.field_mm)
+                perception = perceive(message, rid, case.goals.get(rid), field_size_mm=field_mm)
                 command, _trace = plan_robot(navigator, params, states[rid], perception, rid, seqs[rid], now_ns)
             except ValueError:      # the service stops a robot it cannot plan for; so does the replay
                 command = stop_command(rid, seqs[rid], now_ns)
