@@ -1,6 +1,8 @@
 """The planner's C kernels against the numpy they replaced, written out here as the reference:
 line of sight and string pulling (grid_astar.c), the closest sensed point (sensing.c) and
-the robot's place on its path (path_geometry.c). Each must give the same answer bit for bit."""
+the robot's place on its path (path_geometry.c). Each must give the same answer bit for bit,
+but for a bearing, where numpy's vectorised arctan2 and the C library's atan2 may differ
+in the last bit."""
 import math
 
 import numpy as np
@@ -85,7 +87,13 @@ def test_the_closest_sensed_point_is_sense_points_closest():
         expected = _numpy_closest(perception, range_mm, half_angle)
         got = None if seen is None else (seen.x_mm, seen.y_mm, seen.centre_distance_mm, seen.bearing_rad,
                                          seen.obstacle_index)
-        assert got == expected
+        if got is None or expected is None:
+            assert got == expected
+            continue
+        # The bearing within a unit in the last place: numpy's arctan2 is vectorised (on
+        # AVX-512 it rounds ~7 % of results a unit away from the C library's atan2).
+        assert got[:3] + got[4:] == expected[:3] + expected[4:]
+        assert abs(got[3] - expected[3]) <= np.spacing(abs(expected[3])), (got, expected)
 
 
 def test_an_outline_with_a_point_not_finite_is_refused_by_both():
