@@ -137,7 +137,9 @@ class Service:
             self.popen.send_signal(signal.SIGTERM)
         try:
             code = self.popen.wait(timeout=15)
-        except subprocess.TimeoutExpired:
+        except subprocess.TimeoutExpired:   # it hangs: its log gets every thread's stack first
+            self.popen.send_signal(signal.SIGUSR1)
+            time.sleep(1.0)
             self.popen.kill()
             code = self.popen.wait()
         self._log.close()

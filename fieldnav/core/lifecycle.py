@@ -2,10 +2,13 @@
 
 A service's main loop waits on the returned event instead of sleeping, so a stop
 request ends it within one loop period and its Zenoh session is closed on the way out.
+A process that does not stop can be asked where it is: SIGUSR1 writes every thread's
+stack to its log (``faulthandler``, which answers even while Python code cannot run).
 """
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import logging
 import signal
 import sys
@@ -19,6 +22,7 @@ def setup_logging(service: str, verbose: bool = False) -> logging.Logger:
         datefmt="%H:%M:%S",
         stream=sys.stderr,
     )
+    faulthandler.register(signal.SIGUSR1, file=sys.stderr, all_threads=True)
     return logging.getLogger(f"fieldnav.{service}")
 
 
