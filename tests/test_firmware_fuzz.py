@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections import Counter
 
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from fieldnav.services.radio.packet import encode_frame
@@ -85,15 +85,23 @@ def test_corrupted_frames_rejected_intact_ones_kept(frame_list, data):
 @given(frames, st.data())
 def test_truncated_and_concatenated_frames(frame_list, data):
     firmware = Firmware(1)
-    stream, expected = b"", []
+    pieces, cut_off, expected = [], [], []
     for cmds, seq in frame_list:
         frame = encode_frame(cmds, seq)
         if data.draw(st.booleans(), label="truncate this frame"):
-            frame = frame[:data.draw(st.integers(0, len(frame) - 1), label="keep")]
+            keep = data.draw(st.integers(0, len(frame) - 1), label="keep")
+            frame, lost = frame[:keep], frame[keep:]
             FIGURES["frames truncated"] += 1
         else:
+            lost = b""
             expected += decoded(cmds, seq)
-        stream += frame
+        pieces.append(frame)
+        cut_off.append(lost)
+    for i, lost in enumerate(cut_off):
+        # A frame cut short of bytes that the next frame happens to begin with (its last CRC
+        # byte equal to a preamble byte) is whole again in the stream: not a truncation.
+        assume(not lost or not b"".join(pieces[i + 1:]).startswith(lost))
+    stream = b"".join(pieces)
     # Byte by byte and in one piece must agree.
     assert accepted_tuples(firmware, stream) == expected
     one_by_one = Firmware(1)
