@@ -102,6 +102,10 @@ def test_frames_decode_in_place_as_views_and_publishers_know_their_audience(rout
         key = rx.keys.frame("cam0")
         frames = tx.publisher(key)
         assert not frames.has_subscribers()
+        with Bus("rx2", client_options) as passing:   # a subscriber that comes and goes: the answer follows
+            passing.subscribe(key, heard.put)
+            assert wait_until(frames.has_subscribers)
+        assert wait_until(lambda: not frames.has_subscribers())
         rx.subscribe(key, heard.put, decode_as=CameraFrameView)
         assert wait_until(frames.has_subscribers)
         frames.put(CameraFrame(seq=1, stamp_ns=time.time_ns(), cam="cam0", width=4, height=3,

@@ -200,11 +200,21 @@ class Publisher(Generic[M]):
         self.message_type = message_type
         self._pub = session.declare_publisher(key, express=express, priority=priority)
         self.seq = 0
+        self._matching: bool | None = None   # kept by a matching listener once asked
+        self._matching_listener = None
 
     def has_subscribers(self) -> bool:
         """Whether any subscriber on the bus matches the key now (Zenoh's matching status):
-        a publisher may skip encoding what nobody would receive."""
-        return self._pub.matching_status.matching
+        a publisher may skip encoding what nobody would receive. Zenoh tells a listener when
+        it changes, so asking costs the caller nothing: a capture loop asks every frame, and
+        the status itself is read from the session's routing tables under their lock."""
+        if self._matching is None:
+            self._matching_listener = self._pub.declare_matching_listener(self._matching_changed)
+            self._matching = self._pub.matching_status.matching   # after the listener: no change missed
+        return self._matching
+
+    def _matching_changed(self, status: zenoh.MatchingStatus) -> None:
+        self._matching = status.matching
 
     def next_seq(self) -> int:
         self.seq += 1
