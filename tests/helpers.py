@@ -1,8 +1,13 @@
 """Small helpers the integration tests share (importable as ``helpers``: pytest puts tests/ on the path)."""
 from __future__ import annotations
 
+import contextlib
+import signal
+import subprocess
+import sys
 import threading
 import time
+from dataclasses import dataclass
 from typing import Callable, TypeVar
 
 T = TypeVar("T")
@@ -63,3 +68,34 @@ def decoded(cmds, seq):
         scale = 10 if unit else 1
         out.append((robot_id, seq, vl_byte * scale, vr_byte * scale, ctrl))
     return out
+
+
+@dataclass
+class PlannerRun:
+    """A planner process on a router of its own: ``endpoint`` to connect to; ``log`` and
+    ``returncode`` once it has been stopped."""
+    endpoint: str
+    process: subprocess.Popen
+    log: str = ""
+    returncode: int | None = None
+
+
+@contextlib.contextmanager
+def planner_on_a_router(free_port, *planner_args: str):
+    """Starts a router and ``fieldnav planner --connect ... PLANNER_ARGS``; stops both on the way out."""
+    from fieldnav.apps.launcher import endpoint_host_port, wait_for_port
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    fieldnav = [sys.executable, "-m", "fieldnav"]
+    router = subprocess.Popen(fieldnav + ["router", "--listen", endpoint], stderr=subprocess.DEVNULL)
+    assert wait_for_port(*endpoint_host_port(endpoint), timeout_s=10)
+    run = PlannerRun(endpoint, subprocess.Popen(fieldnav + ["planner", "--connect", endpoint, *planner_args],
+                                                stderr=subprocess.PIPE, text=True))
+    try:
+        yield run
+    finally:
+        run.process.send_signal(signal.SIGTERM)
+        run.log = run.process.communicate(timeout=10)[1]
+        run.returncode = run.process.returncode
+        router.send_signal(signal.SIGTERM)
+        router.wait(timeout=10)

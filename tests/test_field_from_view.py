@@ -3,24 +3,20 @@ largest one centred on the origin inside the camera's sight (services/planner/fi
 which vision sends with its poses and fusion joins over its cameras."""
 from __future__ import annotations
 
-import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
-import pytest
 
-from fieldnav.apps.launcher import endpoint_host_port, wait_for_port
 from fieldnav.core.bus import Bus, BusOptions, Latest
-from fieldnav.core.messages import ControllerTrace, FieldPoses, Goal, GoalRequest, RobotPose, WheelCommand
+from fieldnav.core.messages import ControllerTrace, FieldPoses, Goal, GoalRequest, RobotPose
 from fieldnav.core.scene import load_scene
 from fieldnav.services.fusion.merge import PoseFusion
 from fieldnav.services.planner.field_walls import VIEW_CELL_MM, FieldFromView, field_in_view
 from fieldnav.services.vision.config import load_vision_config
 from fieldnav.services.vision.view import view_outline_mm, views_union_mm
+from helpers import planner_on_a_router
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -100,19 +96,11 @@ def test_the_field_is_found_again_only_when_the_view_changes():
 def test_a_planner_given_no_field_takes_the_cameras_view_as_its_walls_and_refuses_goals_off_it(free_port):
     """A real planner process without --field-mm: the view's edge is a wall its trace
     reports, a goal request beyond it is refused, one inside is driven to."""
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    fieldnav = [sys.executable, "-m", "fieldnav"]
-    router = subprocess.Popen(fieldnav + ["router", "--listen", endpoint], stderr=subprocess.DEVNULL)
-    assert wait_for_port(*endpoint_host_port(endpoint), timeout_s=10)
-    planner = subprocess.Popen(fieldnav + ["planner", "--connect", endpoint, "--robots", "1", "--navigator", "hybrid"],
-                               stderr=subprocess.PIPE, text=True)
     view = _box(-600, 600, -400, 400)
     traces: Latest[ControllerTrace] = Latest()
-    commands: Latest[WheelCommand] = Latest()
-    try:
-        with Bus("test", BusOptions(connect=[endpoint], mode="client")) as bus:
+    with planner_on_a_router(free_port, "--robots", "1", "--navigator", "hybrid") as planner:
+        with Bus("test", BusOptions(connect=[planner.endpoint], mode="client")) as bus:
             bus.subscribe(bus.keys.trace(1), traces.put)
-            bus.subscribe(bus.keys.cmd(1), commands.put)
             poses = bus.publisher(bus.keys.poses())
             goals = bus.publisher(bus.keys.goal(1))
 
@@ -137,11 +125,7 @@ def test_a_planner_given_no_field_takes_the_cameras_view_as_its_walls_and_refuse
             # The goal inside is taken: the robot now heads for (100, 300), not vision's goal.
             assert publish_until(lambda: trace_of() is not None and
                                  abs(trace_of().goal_dist_mm - np.hypot(480 - 100, 300)) < 5)
-    finally:
-        planner.send_signal(signal.SIGTERM)
-        log = planner.communicate(timeout=10)[1]
-        router.send_signal(signal.SIGTERM)
-        router.wait(timeout=10)
+    log = planner.log
     assert planner.returncode == 0, log
     assert "field from the camera's view: 1185 x 785 mm" in log
     assert "goal refused: goal (700, 0) mm is off the field (1185 x 785 mm" in log

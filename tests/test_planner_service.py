@@ -1,15 +1,14 @@
 """The planner as a process: poses in, commands out, parameters changed live."""
 from __future__ import annotations
 
-import signal
 import subprocess
 import sys
 import time
 
 from fieldnav.core.bus import Bus, BusOptions, Latest
-from fieldnav.apps.launcher import endpoint_host_port, wait_for_port
 from fieldnav.core.messages import ControllerTrace, FieldPoses, Goal, Obstacle, RobotPose, WheelCommand
 from fieldnav.services.planner.main import parse_assignment
+from helpers import planner_on_a_router
 
 
 def test_assignments_parse_as_toml_values():
@@ -20,15 +19,11 @@ def test_assignments_parse_as_toml_values():
 
 
 def test_planner_follows_poses_and_takes_parameter_changes_live(free_port):
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
     fieldnav = [sys.executable, "-m", "fieldnav"]
-    router = subprocess.Popen(fieldnav + ["router", "--listen", endpoint], stderr=subprocess.DEVNULL)
-    assert wait_for_port(*endpoint_host_port(endpoint), timeout_s=10)
-    planner = subprocess.Popen(fieldnav + ["planner", "--connect", endpoint, "--robots", "1", "--navigator", "layered"],
-                               stderr=subprocess.PIPE, text=True)
     traces: Latest[ControllerTrace] = Latest()
     commands: Latest[WheelCommand] = Latest()
-    try:
+    with planner_on_a_router(free_port, "--robots", "1", "--navigator", "layered") as planner:
+        endpoint = planner.endpoint
         with Bus("test", BusOptions(connect=[endpoint], mode="client")) as bus:
             bus.subscribe(bus.keys.trace(1), traces.put)
             bus.subscribe(bus.keys.cmd(1), commands.put)
@@ -72,11 +67,7 @@ def test_planner_follows_poses_and_takes_parameter_changes_live(free_port):
             assert bad.returncode == 1 and "unknown parameter no_such_gain" in bad.stderr, bad.stderr
             assert publish_until(lambda: False, timeout_s=1.0) is False   # keeps planning meanwhile
             assert "circles" in trace_of().variant
-    finally:
-        planner.send_signal(signal.SIGTERM)
-        log = planner.communicate(timeout=10)[1]
-        router.send_signal(signal.SIGTERM)
-        router.wait(timeout=10)
+    log = planner.log
     assert planner.returncode == 0
     assert "parameters changed" in log
     assert "refused parameter change {'no_such_gain': 3}" in log
