@@ -91,6 +91,12 @@ def test_the_field_is_found_again_only_when_the_view_changes():
     assert not view_field.update(_box(-500, 500, -400, 400)) and not view_field.update([])
     assert view_field.field_size_mm == first
     assert view_field.update(_box(-800, 800, -400, 400)) and view_field.field_size_mm[0] > first[0]
+    wider = view_field.field_size_mm
+    # A scale measured from the patches moves the outline by a millimetre or two each frame:
+    # the field is not looked for again until it has moved by a cell.
+    assert not view_field.update(_box(-802, 802, -401, 401)) and view_field.field_size_mm == wider
+    assert not view_field.update(_box(-804, 804, -403, 403))
+    assert view_field.update(_box(-830, 830, -400, 400)) and view_field.field_size_mm[0] > wider[0]
 
 
 def test_a_planner_given_no_field_takes_the_cameras_view_as_its_walls_and_refuses_goals_off_it(free_port):

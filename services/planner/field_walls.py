@@ -99,7 +99,8 @@ def field_in_view(view_mm, cell_mm: float = VIEW_CELL_MM) -> tuple[float, float]
 
 class FieldFromView:
     """The field of the newest view outline (``field_in_view``), found again only when the
-    outline changes; None until a view is known."""
+    outline has moved by a cell or more from the one it was found in (a scale measured
+    from the robots' patches moves it a little every frame); None until a view is known."""
 
     def __init__(self) -> None:
         self._outline: list | None = None
@@ -108,6 +109,10 @@ class FieldFromView:
     def update(self, view_mm: list) -> bool:
         """Take a message's outline (empty: no news); whether the field changed."""
         if not view_mm or view_mm == self._outline:
+            return False
+        if self._outline is not None and len(view_mm) == len(self._outline) and all(
+                abs(x - x0) < VIEW_CELL_MM and abs(y - y0) < VIEW_CELL_MM
+                for (x, y), (x0, y0) in zip(view_mm, self._outline)):
             return False
         self._outline = view_mm
         field, self.field_size_mm = self.field_size_mm, field_in_view(view_mm)
