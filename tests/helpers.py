@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import contextlib
+import math
 import signal
 import subprocess
 import sys
@@ -99,3 +100,30 @@ def planner_on_a_router(free_port, *planner_args: str):
         run.returncode = run.process.returncode
         router.send_signal(signal.SIGTERM)
         router.wait(timeout=10)
+
+
+def every_rear_with_every_front(rears, fronts, half, mapping, spacing_mm: float,
+                                tolerance: float) -> list[tuple[int, int]]:
+    """pair_patches's pairs as indices (rear, front), found the slow way (its docstring's
+    rules): every rear against every front within ``half`` pixels each way, nearest to the
+    patch spacing first (nearest first without a mapping), each patch used once."""
+    candidates = []
+    for r, rear in enumerate(rears):
+        for f, front in enumerate(fronts):
+            du, dv = front.u - rear.u, front.v - rear.v
+            if abs(du) > half or abs(dv) > half:
+                continue
+            key = math.hypot(du, dv)
+            if mapping is not None:
+                nominal = spacing_mm / mapping.mm_per_px
+                key = abs(key - nominal)
+                if not key <= tolerance * nominal:
+                    continue
+            candidates.append((key, r, f))
+    pairs, used_r, used_f = [], set(), set()
+    for _, r, f in sorted(candidates):
+        if r not in used_r and f not in used_f:
+            pairs.append((r, f))
+            used_r.add(r)
+            used_f.add(f)
+    return pairs

@@ -19,6 +19,7 @@ from fieldnav.services.vision.stages.detections import pair_detections
 from fieldnav.services.vision.stages.edge_cut import patch_cut, split_cut
 from fieldnav.services.vision.stages.pairing import PatchPair, confidences, pair_patches
 from fieldnav.services.vision.tracker import Detection
+from helpers import every_rear_with_every_front
 
 CONFIG = load_vision_config()
 MARKER = CONFIG.marker
@@ -82,30 +83,6 @@ def test_split_cut_is_patch_cut_on_both_patches():
     assert [id(p) for p in split_cut(pairs, 640, 480, None, MARKER.patch_radius_mm)[1]] == [id(p) for p in cut]
 
 
-def every_rear_with_every_front(rears, fronts, half, mapping) -> list[tuple[int, int]]:
-    """pair_patches's pairs, found the slow way (its docstring's rules)."""
-    candidates = []
-    for r, rear in enumerate(rears):
-        for f, front in enumerate(fronts):
-            du, dv = front.u - rear.u, front.v - rear.v
-            if abs(du) > half or abs(dv) > half:
-                continue
-            key = math.hypot(du, dv)
-            if mapping is not None:
-                nominal = MARKER.patch_spacing_mm / mapping.mm_per_px
-                key = abs(key - nominal)
-                if not key <= TOLERANCE * nominal:
-                    continue
-            candidates.append((key, r, f))
-    pairs, used_r, used_f = [], set(), set()
-    for _, r, f in sorted(candidates):
-        if r not in used_r and f not in used_f:
-            pairs.append((r, f))
-            used_r.add(r)
-            used_f.add(f)
-    return pairs
-
-
 def index_of(blob: Blob, blobs: list[Blob]) -> int:
     """Its index by identity (equal blobs compare equal)."""
     return next(i for i, b in enumerate(blobs) if b is blob)
@@ -129,7 +106,7 @@ def test_pairing_reaches_the_longest_spacing_the_tolerance_admits_and_no_further
             fronts.append(Blob(40, rear.u + (du if rng.random() < 0.5 else -du), rear.v + dv, (0, 0, 1, 1), 1))
         pairs = pair_patches(rears, fronts, half, mapping, MARKER, TOLERANCE)
         assert ([(index_of(p.rear, rears), index_of(p.front, fronts)) for p in pairs]
-                == every_rear_with_every_front(rears, fronts, half, mapping)), trial
+                == every_rear_with_every_front(rears, fronts, half, mapping, MARKER.patch_spacing_mm, TOLERANCE)), trial
 
 
 class ArraysOnly:

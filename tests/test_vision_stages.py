@@ -20,6 +20,7 @@ from fieldnav.services.vision.stages.components import WindowComponents, full_fr
 from fieldnav.services.vision.stages.pairing import PatchPair, confidence, name_pairs, pair_patches
 from fieldnav.services.vision.stages.window_memo import MEMO_PROBE_MISSES
 from fieldnav.services.vision.stages.windows import MAX_WINDOW_GROWTH, measure_windows, merge_rects, window_rects
+from helpers import every_rear_with_every_front
 
 CONFIG = load_vision_config()
 MARKER = CONFIG.marker
@@ -417,6 +418,19 @@ def test_a_memo_that_never_hits_keeps_few_windows_and_still_finds_one_that_repea
     assert not measured and memo.misses_in_a_row == 0
 
 
+def recorded_recalls(components: WindowComponents) -> list[np.ndarray]:
+    """Each later recall_classes call's source per row (>= 0: from memory, < 0: looked up)."""
+    sources, recall = [], components._finder.recall_classes
+
+    def recording_recall(*args):
+        classes, source = recall(*args)
+        sources.append(source)
+        return classes, source
+
+    components._finder.recall_classes = recording_recall
+    return sources
+
+
 def test_a_patch_moving_inside_a_large_window_is_measured_as_without_memory(classifier, monkeypatch):
     """Frames of two noise layers, taken in turn, with a patch moving inside the L's
     window: every frame measures what a memo-less measurement does, and from the
@@ -427,14 +441,7 @@ def test_a_patch_moving_inside_a_large_window_is_measured_as_without_memory(clas
     rng = np.random.default_rng(5)
     layers = [large_obstacle_image(rng) for _ in range(2)]
     window = [(10, 10, 230, 150)]
-    sources, recall = [], components._finder.recall_classes   # per window recalled: each row's source
-
-    def recording_recall(*args):
-        classes, source = recall(*args)
-        sources.append(source)
-        return classes, source
-
-    components._finder.recall_classes = recording_recall
+    sources = recorded_recalls(components)
     outlined, outline = [], components_stage.mask_outline
     monkeypatch.setattr(components_stage, "mask_outline", lambda mask, rect: outlined.append(rect) or outline(mask, rect))
     for t in range(10):
@@ -459,14 +466,7 @@ def test_a_window_grown_at_its_edge_takes_its_rows_from_the_windows_kept_at_its_
     rng = np.random.default_rng(9)
     layers = [large_obstacle_image(rng) for _ in range(2)]
     places = [(10, 10, 230, 150), (10, 10, 230, 150), (10, 4, 230, 150), (10, 4, 230, 150), (10, 10, 236, 150)]
-    sources, recall = [], components._finder.recall_classes   # per window recalled: each row's source
-
-    def recording_recall(*args):
-        classes, source = recall(*args)
-        sources.append(source)
-        return classes, source
-
-    components._finder.recall_classes = recording_recall
+    sources = recorded_recalls(components)
     for t, place in enumerate(places):
         image = layers[t % 2].copy()
         image[60:70, 60 + 9 * t:70 + 9 * t] = MARKER.front_patch_bgr
@@ -527,25 +527,7 @@ def test_pairing_looks_past_no_front_in_reach_of_a_rear():
             du = float(rng.choice([half, -half, np.nextafter(half, 0), np.nextafter(half, 1e9), rng.uniform(-2, 2) * half]))
             fronts.append(Blob(40, rear.u + du, rear.v + float(rng.uniform(-1, 1) * half), (0, 0, 1, 1), 1))
         for mapping in (Orthographic(640, 480, float(rng.uniform(1.0, 6.0))), None):
-            candidates = []
-            for r, rear in enumerate(rears):
-                for f, front in enumerate(fronts):
-                    du, dv = front.u - rear.u, front.v - rear.v
-                    if abs(du) > half or abs(dv) > half:
-                        continue
-                    key = math.hypot(du, dv)
-                    if mapping is not None:
-                        nominal = marker.patch_spacing_mm / mapping.mm_per_px
-                        key = abs(key - nominal)
-                        if key > tolerance * nominal:
-                            continue
-                    candidates.append((key, r, f))
-            expected, used_r, used_f = [], set(), set()
-            for _, r, f in sorted(candidates):
-                if r not in used_r and f not in used_f:
-                    expected.append((r, f))
-                    used_r.add(r)
-                    used_f.add(f)
+            expected = every_rear_with_every_front(rears, fronts, half, mapping, marker.patch_spacing_mm, tolerance)
             pairs = pair_patches(rears, fronts, half, mapping, marker, tolerance)
             assert [(rears.index(p.rear), fronts.index(p.front)) for p in pairs] == expected, trial
 
