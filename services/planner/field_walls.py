@@ -51,14 +51,6 @@ def _edges(width: float, height: float, spacing: float) -> list[np.ndarray]:
     return _CACHE[key]
 
 
-def inside_field(field_size_mm: tuple[float, float] | None, x_mm: float, y_mm: float) -> bool:
-    """Whether a point lies on the field (always, when the field is not known)."""
-    if field_size_mm is None:
-        return True
-    return abs(x_mm) <= field_size_mm[0] / 2 and abs(y_mm) <= field_size_mm[1] / 2
-
-
-
 def field_in_view(view_mm, cell_mm: float = VIEW_CELL_MM) -> tuple[float, float] | None:
     """The largest field (width, height mm) centred on the origin inside a view outline
     (field mm, in order round it), or None: fewer than three finite points, or the origin
