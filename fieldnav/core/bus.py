@@ -201,6 +201,8 @@ class Publisher(Generic[M]):
         self._pub = session.declare_publisher(key, express=express, priority=priority)
         self.seq = 0
         self._matching: bool | None = None   # kept by a matching listener once asked
+        self._matching_heard = False         # the listener has spoken: its word beats the first reading
+        self._matching_lock = threading.Lock()
         self._matching_listener = None
 
     def has_subscribers(self) -> bool:
@@ -209,12 +211,18 @@ class Publisher(Generic[M]):
         it changes, so asking costs the caller nothing: a capture loop asks every frame, and
         the status itself is read from the session's routing tables under their lock."""
         if self._matching is None:
+            # The listener first, then one reading; a change the listener reports while the
+            # reading is under way is newer than the reading, which must not overwrite it.
             self._matching_listener = self._pub.declare_matching_listener(self._matching_changed)
-            self._matching = self._pub.matching_status.matching   # after the listener: no change missed
-        return self._matching
+            reading = self._pub.matching_status.matching
+            with self._matching_lock:
+                if not self._matching_heard:
+                    self._matching = reading
+        return bool(self._matching)
 
     def _matching_changed(self, status: zenoh.MatchingStatus) -> None:
-        self._matching = status.matching
+        with self._matching_lock:
+            self._matching, self._matching_heard = status.matching, True
 
     def next_seq(self) -> int:
         self.seq += 1
