@@ -120,3 +120,37 @@ def test_frames_decode_in_place_as_views_and_publishers_know_their_audience(rout
             assert "robot/1/cmd carries WheelCommand" in str(exc)
         else:
             raise AssertionError("a view of another type was accepted")
+
+
+def test_a_session_whose_close_stalls_is_left_behind_and_said(router_options, client_options, monkeypatch, caplog):
+    """Zenoh's close has stalled behind a blocked transport: Bus.close waits CLOSE_TIMEOUT_S
+    at most, says so, and marks the process to exit without waiting for it."""
+    import threading
+
+    from fieldnav.core import bus as bus_module
+    monkeypatch.setattr(bus_module, "CLOSE_TIMEOUT_S", 0.2)
+    monkeypatch.setattr(bus_module, "_SESSIONS_LEFT_OPEN", threading.Event())
+    release = threading.Event()
+    with Bus("router", router_options):
+        stalling = Bus("stalling", client_options).__enter__()
+        real_session = stalling._session
+
+        class StallingClose:   # the real session, whose close first waits as a stalled one does
+            def __getattr__(self, name):
+                return getattr(real_session, name)
+
+            def close(self):
+                release.wait(10.0)
+                real_session.close()
+
+        stalling._session = StallingClose()
+        started = time.monotonic()
+        stalling.close()
+        assert time.monotonic() - started < 2.0
+        assert bus_module.sessions_left_open()
+        assert "still closing after 0.2 s" in caplog.text
+        release.set()
+        monkeypatch.setattr(bus_module, "_SESSIONS_LEFT_OPEN", threading.Event())
+        with Bus("quick", client_options) as quick:   # an ordinary close is waited for, and leaves nothing
+            pass
+        assert quick._session is None and not bus_module.sessions_left_open()

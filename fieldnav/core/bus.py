@@ -234,6 +234,16 @@ class Publisher(Generic[M]):
         self._pub.put(encode(message))
 
 
+CLOSE_TIMEOUT_S = 5.0   # longest a process waits for its Zenoh session to close
+_SESSIONS_LEFT_OPEN = threading.Event()
+
+
+def sessions_left_open() -> bool:
+    """Whether a session of this process did not close in time: the command then exits
+    without the interpreter's shutdown, which would wait on it (fieldnav/apps/cli.py)."""
+    return _SESSIONS_LEFT_OPEN.is_set()
+
+
 class Bus:
     """One Zenoh session for one service, with its key namespace and drop counters."""
 
@@ -271,21 +281,30 @@ class Bus:
         self.close()
 
     def close(self) -> None:
-        if self._session is not None:
-            for sub in self._subscribers:
+        """Undeclares and closes the session, waiting CLOSE_TIMEOUT_S at most: Zenoh's close
+        has stalled behind a blocked transport (a CI run saw field-emu and a launcher
+        not stop). A close not done by then is left to finish on its own thread, said in
+        the log, and the command exits without waiting for it (``sessions_left_open``)."""
+        if self._session is None:
+            return
+        session, subscribers, token = self._session, self._subscribers, self._alive_token
+        self._session, self._subscribers, self._alive_token = None, [], None
+
+        def close_all() -> None:
+            for declared in [*subscribers, *([token] if token is not None else [])]:
                 try:
-                    sub.undeclare()
+                    declared.undeclare()
                 except Exception:  # the session may already be gone; closing matters more
                     pass
-            self._subscribers.clear()
-            if self._alive_token is not None:
-                try:
-                    self._alive_token.undeclare()
-                except Exception:
-                    pass
-                self._alive_token = None
-            self._session.close()
-            self._session = None
+            session.close()
+
+        closer = threading.Thread(target=close_all, name=f"{self.service}-close", daemon=True)
+        closer.start()
+        closer.join(CLOSE_TIMEOUT_S)
+        if closer.is_alive():
+            log.warning("%s: Zenoh session still closing after %g s; exiting without waiting for it",
+                        self.service, CLOSE_TIMEOUT_S)
+            _SESSIONS_LEFT_OPEN.set()
 
     @property
     def session(self) -> zenoh.Session:
